@@ -1,0 +1,28 @@
+"""The three intents a hand orthosis acts on, and the label codes that stand for them.
+
+Every reader maps its dataset's own classes onto these codes, so everything downstream
+(windows, classifiers, reports) speaks one vocabulary.
+"""
+
+from enum import IntEnum
+
+
+class Intent(IntEnum):
+    """Per-sample intent label; ``NONE`` marks samples that belong to no intent."""
+
+    NONE = -1
+    RELAX = 0
+    OPEN = 1
+    CLOSE = 2
+
+    @property
+    def label(self) -> str:
+        """Lower-case name used in tables, JSON and config keys (``relax``, ``open``, ...)."""
+        return self.name.lower()
+
+
+#: The intents a classifier predicts and a generator is trained for, in label order.
+INTENTS: tuple[Intent, ...] = (Intent.RELAX, Intent.OPEN, Intent.CLOSE)
+
+#: Every code a label array may hold.
+LABEL_CODES: frozenset[int] = frozenset(int(i) for i in Intent)

@@ -1,0 +1,154 @@
+"""Cutting recordings into classifier windows and generator training chunks.
+
+A window's label is the label of its last sample: an online classifier is asked "what is
+the intent now?", so the windows ending just after a change of intent - the hard ones - are
+kept unless ``single_intent`` asks for windows of one intent only. A window never crosses the
+edge of a *span* (a continuous capture or a stitched motion), so it never bridges a gap
+between separately captured files. Generator chunks are stricter still: single-intent runs
+inside one original capture, never stitched.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from chatemg.data.motions import label_runs
+from chatemg.intents import Intent
+from chatemg.recording import N_CHANNELS, Interval, Recording
+
+#: The paper's window length (samples at 100 Hz) and the shortest chunk a generator trains on.
+WINDOW_LENGTH = 256
+MIN_CHUNK_LENGTH = WINDOW_LENGTH + 1
+
+
+@dataclass(frozen=True)
+class WindowSpec:
+    """How windows are cut: ``length`` samples every ``stride`` samples."""
+
+    length: int = WINDOW_LENGTH
+    stride: int = 8
+    single_intent: bool = False
+
+    def __post_init__(self) -> None:
+        if self.length < 1 or self.stride < 1:
+            raise ValueError(f"window length and stride must be >= 1, got {self}")
+
+
+@dataclass(frozen=True)
+class Windows:
+    """Windows ``x`` (N, length, 8) int16, labels ``y`` (N,) and each one's last sample index."""
+
+    x: np.ndarray
+    y: np.ndarray
+    ends: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.y.shape[0])
+
+    @staticmethod
+    def empty(length: int) -> Windows:
+        return Windows(
+            x=np.zeros((0, length, N_CHANNELS), dtype=np.int16),
+            y=np.zeros(0, dtype=np.int8),
+            ends=np.zeros(0, dtype=np.int64),
+        )
+
+    @staticmethod
+    def concatenate(parts: Iterable[Windows], length: int) -> Windows:
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return Windows.empty(length)
+        return Windows(
+            x=np.concatenate([p.x for p in parts]),
+            y=np.concatenate([p.y for p in parts]),
+            ends=np.concatenate([p.ends for p in parts]),
+        )
+
+
+def allowed_intervals(recording: Recording, regions: Iterable[Interval]) -> list[Interval]:
+    """The parts of ``regions`` inside one span each: where a window may lie whole."""
+    pieces = []
+    for start, stop in regions:
+        for span_start, span_stop in recording.spans:
+            a, b = max(start, span_start), min(stop, span_stop)
+            if a < b:
+                pieces.append((a, b))
+    return pieces
+
+
+def extract_windows(
+    recording: Recording, regions: Iterable[Interval], spec: WindowSpec = WindowSpec()
+) -> Windows:
+    """Every window of ``spec`` that lies whole in one region and one span.
+
+    Windows start at each allowed interval's first sample and every ``stride`` after; those
+    whose last sample carries no intent (``Intent.NONE``) are dropped, and so are windows
+    holding more than one intent when ``spec.single_intent`` is set.
+    """
+    parts = []
+    for start, stop in allowed_intervals(recording, regions):
+        if stop - start < spec.length:
+            continue
+        starts = np.arange(start, stop - spec.length + 1, spec.stride)
+        ends = starts + spec.length - 1
+        labels = recording.labels[ends]
+        keep = labels != Intent.NONE
+        if spec.single_intent:
+            view = np.lib.stride_tricks.sliding_window_view(recording.labels, spec.length)
+            keep &= (view[starts] == labels[:, None]).all(axis=1)
+        starts, ends = starts[keep], ends[keep]
+        if starts.size == 0:
+            continue
+        view = np.lib.stride_tricks.sliding_window_view(recording.envelope, spec.length, axis=0)
+        parts.append(
+            Windows(
+                x=np.ascontiguousarray(view[starts].transpose(0, 2, 1)),
+                y=recording.labels[ends].copy(),
+                ends=ends,
+            )
+        )
+    return Windows.concatenate(parts, spec.length)
+
+
+def intent_chunks(
+    recording: Recording, intent: Intent, min_length: int = MIN_CHUNK_LENGTH
+) -> list[np.ndarray]:
+    """Single-intent runs ``(n >= min_length, 8)`` inside one original capture each.
+
+    Pieces of one capture that the layout placed apart (the two halves of a rest file around
+    an open) are put back together first, so a 5 s rest file yields one 5 s chunk, not two.
+    """
+    chunks = []
+    for envelope, labels in _captures(recording):
+        for label, start, stop in label_runs(labels):
+            if label == intent and stop - start >= min_length:
+                chunks.append(envelope[start:stop])
+    return chunks
+
+
+def _captures(recording: Recording) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each capture's contiguous pieces joined in capture order: ``(envelope, labels)``."""
+    by_capture = defaultdict(list)
+    for segment in recording.segments:
+        by_capture[segment.capture].append(segment)
+    joined = []
+    for pieces in by_capture.values():
+        pieces.sort(key=lambda s: s.offset)
+        run = [pieces[0]]
+        for piece in pieces[1:]:
+            previous = run[-1]
+            if piece.offset != previous.offset + (previous.stop - previous.start):
+                joined.append(_join(recording, run))
+                run = []
+            run.append(piece)
+        joined.append(_join(recording, run))
+    return joined
+
+
+def _join(recording: Recording, pieces: list) -> tuple[np.ndarray, np.ndarray]:
+    index = np.concatenate([np.arange(p.start, p.stop) for p in pieces])
+    return recording.envelope[index], recording.labels[index]

@@ -1,0 +1,62 @@
+"""Writers of small recordings in each dataset's original layout, shared by the tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from chatemg.intents import Intent
+
+RATE = 100
+
+
+def protocol_labels(
+    relax_first: float = 4.0, active: float = 5.0, relax: float = 4.5, motions: int = 3
+) -> np.ndarray:
+    """Cue labels of the authors' protocol: relax, then (open, relax, close, relax) x motions."""
+    parts = [np.full(int(relax_first * RATE), Intent.RELAX)]
+    for _ in range(motions):
+        for intent, seconds in (
+            (Intent.OPEN, active),
+            (Intent.RELAX, relax),
+            (Intent.CLOSE, active),
+            (Intent.RELAX, relax),
+        ):
+            parts.append(np.full(int(seconds * RATE), intent))
+    return np.concatenate(parts).astype(int)
+
+
+def envelope_for(labels: np.ndarray, seed: int = 0) -> np.ndarray:
+    """A plausible envelope: low at rest, open on channels 0-3, close on channels 4-7."""
+    rng = np.random.default_rng(seed)
+    env = rng.integers(10, 30, size=(labels.size, 8))
+    env[labels == Intent.OPEN, :4] += 300
+    env[labels == Intent.CLOSE, 4:] += 300
+    return env
+
+
+def write_authors_csv(path: Path, labels: np.ndarray, emg: np.ndarray, **extra) -> Path:
+    """One recording in the authors' CSV format (METHOD.md section 10)."""
+    n = labels.size
+    table = pd.DataFrame(
+        {
+            "gt": labels,
+            "time_elapsed": np.arange(n) * 0.01,
+            "current_time": 20240101120000000 + np.arange(n) * 10,
+            "current_task": "",
+            **{f"emg{c}": emg[:, c] for c in range(emg.shape[1])},
+            **extra,
+        }
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(path)
+    return path
+
+
+def raw_myo(n: int, intent: Intent, seed: int) -> np.ndarray:
+    """Raw int8-range samples whose amplitude depends on the intent."""
+    rng = np.random.default_rng(seed)
+    scale = {Intent.RELAX: 2.0, Intent.OPEN: 25.0, Intent.CLOSE: 18.0}[intent]
+    return np.clip(np.rint(rng.normal(0, scale, size=(n, 8))), -128, 127).astype(np.int16)

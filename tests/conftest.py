@@ -1,0 +1,62 @@
+"""Fixtures that build small datasets in each dataset's original layout.
+
+Real recordings are never copied into the project, so readers are tested on files these
+fixtures write; tests of the shared public data run only where ``CHATEMG_DATA_DIR`` is set.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from chatemg.intents import Intent
+
+from builders import raw_myo
+
+
+@pytest.fixture
+def myoarmband_root(tmp_path: Path) -> Path:
+    """Two subjects x two blocks x 2 cycles in the Myo Armband layout (all 7 gestures)."""
+    root = tmp_path / "MyoArmbandDataset"
+    intent_of = {0: Intent.RELAX, 6: Intent.OPEN, 5: Intent.CLOSE}
+    for s, subject in enumerate(("Female0", "Male0")):
+        for b, block in enumerate(("training0", "Test0")):
+            folder = root / "EvaluationDataset" / subject / block
+            folder.mkdir(parents=True)
+            for i in range(14):
+                raw = raw_myo(1000, intent_of.get(i % 7, Intent.OPEN), seed=100 * s + 10 * b + i)
+                raw.astype("<i2").tofile(folder / f"classe_{i}.dat")
+        (root / "EvaluationDataset" / subject / "experiment.csv").write_text("age\n30\n")
+    return root
+
+
+@pytest.fixture
+def ciil_root(tmp_path: Path) -> Path:
+    """Two subjects: ``training`` with 3 reps, ``trial_1`` with 2 reps, 5 classes, 600 rows."""
+    root = tmp_path / "CIILData" / "ElectrodeShift"
+    intent_of = {2: Intent.RELAX, 1: Intent.OPEN, 0: Intent.CLOSE}
+    for s in range(2):
+        for folder, reps in (("training", 3), ("trial_1", 2)):
+            path = root / f"subject{s}" / folder
+            path.mkdir(parents=True)
+            for rep in range(reps):
+                for klass in range(5):
+                    raw = raw_myo(600, intent_of.get(klass, Intent.OPEN), seed=s * 97 + rep * 5)
+                    np.savetxt(path / f"R_{rep}_C_{klass}.csv", raw, fmt="%d", delimiter=",")
+            (path / "metadata.json").write_text("{}")
+    return root
+
+
+@pytest.fixture
+def shared_data() -> Path:
+    """The shared public recordings, or a skip where ``CHATEMG_DATA_DIR`` is unset."""
+    value = os.environ.get("CHATEMG_DATA_DIR")
+    if not value:
+        pytest.skip("CHATEMG_DATA_DIR is not set")
+    path = Path(value)
+    if not path.is_dir():
+        pytest.fail(f"CHATEMG_DATA_DIR={value} is not a folder")
+    return path

@@ -1,0 +1,97 @@
+"""Window boundaries and labels, generator chunks, and the support/query split."""
+
+import numpy as np
+import pytest
+
+from chatemg.errors import WindowError
+from chatemg.intents import Intent
+from chatemg.protocol.splits import split_support_query
+from chatemg.protocol.windows import WindowSpec, extract_windows, intent_chunks
+from chatemg.recording import Recording, Segment
+
+
+def make_recording(labels, spans, segments=None, motions=None) -> Recording:
+    labels = np.asarray(labels, dtype=np.int8)
+    n = labels.size
+    envelope = np.tile(np.arange(n, dtype=np.int16)[:, None] % 1000, (1, 8))
+    segments = segments or tuple(Segment(a, b, f"f{i}", 0) for i, (a, b) in enumerate(spans))
+    return Recording(
+        id="r",
+        dataset="test",
+        subject="s",
+        session="1",
+        condition="A",
+        envelope=envelope,
+        labels=labels,
+        motions=motions or ((0, n),),
+        segments=segments,
+        spans=tuple(spans),
+    )
+
+
+def test_window_label_is_its_last_sample_and_transitions_are_kept():
+    labels = [0] * 10 + [1] * 10
+    rec = make_recording(labels, [(0, 20)])
+    w = extract_windows(rec, [(0, 20)], WindowSpec(length=5, stride=1))
+    assert len(w) == 16
+    np.testing.assert_array_equal(w.y, np.asarray(labels)[w.ends])
+    assert w.y[6] == 1 and w.ends[6] == 10  # first window ending after the change
+    np.testing.assert_array_equal(w.x[0, :, 0], [0, 1, 2, 3, 4])
+
+
+def test_single_intent_option_drops_mixed_windows():
+    rec = make_recording([0] * 10 + [1] * 10, [(0, 20)])
+    w = extract_windows(rec, [(0, 20)], WindowSpec(length=5, stride=1, single_intent=True))
+    assert len(w) == 12
+    assert all(
+        len(set(x)) == 1
+        for x in np.asarray([0] * 10 + [1] * 10)[w.ends[:, None] - np.arange(5)[::-1]]
+    )
+
+
+def test_windows_never_cross_a_span_edge_nor_leave_the_region():
+    rec = make_recording([0] * 30, [(0, 12), (12, 30)])
+    w = extract_windows(rec, [(0, 30)], WindowSpec(length=5, stride=1))
+    starts = w.ends - 4
+    assert not np.any((starts < 12) & (w.ends >= 12))
+    assert len(w) == (12 - 5 + 1) + (18 - 5 + 1)
+    region = extract_windows(rec, [(14, 22)], WindowSpec(length=5, stride=1))
+    assert region.ends.min() - 4 >= 14 and region.ends.max() < 22
+
+
+def test_stride_and_unlabelled_samples():
+    rec = make_recording([0] * 9 + [-1] + [0] * 10, [(0, 20)])
+    w = extract_windows(rec, [(0, 20)], WindowSpec(length=4, stride=3))
+    assert list(w.ends) == [3, 6, 12, 15, 18]  # the window ending at 9 carries no intent
+
+
+def test_chunks_stay_inside_one_capture_and_rejoin_split_files():
+    labels = [0] * 5 + [1] * 6 + [0] * 5
+    segments = (Segment(0, 5, "rest", 0), Segment(5, 11, "open", 0), Segment(11, 16, "rest", 5))
+    rec = make_recording(labels, [(0, 16)], segments=segments)
+    relax = intent_chunks(rec, Intent.RELAX, min_length=8)
+    assert len(relax) == 1 and len(relax[0]) == 10
+    np.testing.assert_array_equal(relax[0][:, 0], list(range(5)) + list(range(11, 16)))
+    assert intent_chunks(rec, Intent.OPEN, min_length=7) == []
+    assert len(intent_chunks(rec, Intent.OPEN, min_length=6)) == 1
+
+
+def test_support_is_the_first_motion_and_query_the_rest():
+    labels = ([0] * 10 + [1] * 10 + [0] * 10 + [2] * 10) * 3
+    rec = make_recording(labels, [(0, 120)], motions=((0, 40), (40, 80), (80, 120)))
+    split = split_support_query(rec, WindowSpec(length=8, stride=2))
+    assert split.support.ends.max() < 40
+    assert split.query.ends.min() - 7 >= 40
+    assert set(split.support.y) == {0, 1, 2}
+
+
+def test_split_errors_say_what_is_missing():
+    labels = [0] * 10 + [1] * 10 + [2] * 3 + [0] * 17
+    rec = make_recording(labels * 2, [(0, 80)], motions=((0, 40), (40, 80)))
+    with pytest.raises(WindowError, match="no 8-sample window of intent"):
+        split_support_query(rec, WindowSpec(length=8, stride=1, single_intent=True))
+    one = make_recording(labels, [(0, 40)])
+    with pytest.raises(WindowError, match="1 motion"):
+        split_support_query(one, WindowSpec(length=8))
+    with pytest.raises(WindowError, match="no 64-sample window"):
+        split_support_query(rec, WindowSpec(length=64))
