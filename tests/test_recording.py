@@ -20,7 +20,7 @@ def rec(rec_id="a", subject="s1", simulated=False, **changes) -> Recording:
         segments=(Segment(0, n, "f", 0),),
         spans=((0, n),),
         simulated=simulated,
-        meta={"block": "b1", "nested": {"skipped": True}},
+        meta={"block": "b1", "n": np.int64(3), "nested": {"skipped": True}},
     )
     fields.update(changes)
     return Recording(**fields)
@@ -50,6 +50,7 @@ def test_description_and_select():
     table = recordings.description
     assert list(table["id"]) == ["a", "b", "c"]
     assert "block" in table.columns and "nested" not in table.columns
+    assert table["n"].tolist() == [3, 3, 3]
     assert recordings.select(subject="s2").ids == ("b", "c")
     assert recordings.select(subject=["s1", "s2"], session=1).ids == ("a", "b", "c")
     assert recordings["b"].subject == "s2" and "c" in recordings

@@ -124,8 +124,15 @@ class Recording:
             "n_motions": self.n_motions,
             "simulated": self.simulated,
             "stitched": bool(self.meta.get("stitched", False)),
-            **{k: v for k, v in self.meta.items() if isinstance(v, str | int | float | bool)},
+            **{k: _scalar(v) for k, v in self.meta.items() if _scalar(v) is not None},
         }
+
+
+def _scalar(value: Any) -> str | int | float | bool | None:
+    """A metadata value as a table cell, or None for nested values (kept in ``meta`` only)."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    return value if isinstance(value, str | int | float | bool) else None
 
 
 def _check_tiling(rec_id: str, what: str, intervals: list[Interval], length: int) -> None:

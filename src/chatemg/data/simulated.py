@@ -19,11 +19,11 @@ Signal model, for 8 electrodes evenly spaced around the forearm (electrode ``c``
 
 - ``P_open`` / ``P_close`` (per subject): a von Mises bump over electrode angle, centred near
   the extensors (``open_centre``) or the flexors (``close_centre``), with a subject-specific
-  centre, width (``pattern_kappa``) and peak (``open_level`` / ``close_level``, the mean of
-  its strongest channel), times a
-  per-electrode log-normal texture (``texture_sigma``: real patterns are not smooth), plus
-  ``co_contraction`` times the antagonist's bump - people stiffen the whole hand, which is
-  what pulls open and close towards each other in real data.
+  centre and width (``pattern_kappa``), times a per-electrode log-normal texture
+  (``texture_sigma``: real patterns are not smooth), plus ``co_contraction`` times the
+  antagonist's bump - people stiffen the whole hand, which is what pulls open and close towards
+  each other in real data. Each pattern is scaled so that its strongest channel sits at a
+  subject-specific peak (``open_level`` / ``close_level``), well below the 999 ceiling.
 - ``rest`` (per subject and electrode, uniform in ``rest_level``): the resting tone and
   electrode noise floor.
 - ``a_k(t)``: muscle activation for intent ``k``. It follows the cue only after a reaction
@@ -37,15 +37,16 @@ Signal model, for 8 electrodes evenly spaced around the forearm (electrode ``c``
   ``fluctuation_shared`` is common to all channels (overall effort wavers), the rest is per
   channel (motor units recruit unevenly). ``eps`` is white noise whose size grows with the
   signal (``noise_cv``), as an envelope's does.
-- Session (one donning): electrodes land rotated - session 1 is the reference (roll 0), every
-  later session rolls the ring by ``+-session_roll`` electrodes per subject - and each electrode's
-  contact gain changes (log-normal, ``session_gain_sigma``). A smaller per-recording gain
-  (``recording_gain_sigma``) and a slow log-linear drift over the recording
+- Session (one donning): electrodes land rotated - the first session is the reference (roll 0),
+  every later session rolls the ring by ``+-session_roll`` electrodes per subject - and each
+  electrode's contact gain changes (log-normal, ``session_gain_sigma``). A smaller
+  per-recording gain (``recording_gain_sigma``) and a slow log-linear drift over the recording
   (``drift_sigma``: sweat, fatigue) make the query motions differ from the support motion.
-- Condition (a use context inside a session, e.g. "B" = arm lifted off the table): holding the
-  arm up adds a baseline ``tone`` (a von Mises bump of peak ``condition_tone[i]`` at a
-  subject-specific angle, width ``condition_tone_kappa``) and rescales the intent patterns by
-  ``condition_intent_scale[i]``, varied per subject and intent (``condition_scale_sigma``).
+- Condition (a use context inside a session, e.g. "B" = arm lifted off the table): a condition
+  named in ``condition_effects`` as ``(name, tone, intent_scale)`` adds a baseline ``tone``
+  (holding the arm up: a von Mises bump of that peak at a subject-specific angle, width
+  ``condition_tone_kappa``) and rescales the intent patterns by ``intent_scale``, varied per
+  subject and intent (``condition_scale_sigma``). Conditions not named there are the reference.
 
 The result is rounded and clipped to integers in ``0..999`` (int16), then passed through
 ``filtering`` (the paper's median filter of 9).
@@ -104,8 +105,9 @@ class SimulatorConfig:
     """Every parameter of the simulator (see the module doc for what each one models).
 
     Times are in seconds; levels in envelope units (0..999); electrode positions in electrodes
-    (0..8 around the ring); a ``Range`` is a ``(low, high)`` uniform draw. ``condition_tone``
-    and ``condition_intent_scale`` hold one value per entry of ``conditions``.
+    (0..8 around the ring); a ``Range`` is a ``(low, high)`` uniform draw. ``condition_effects``
+    entries are ``(condition, tone peak, intent scale)``; entries for conditions that are not
+    simulated are ignored, so a config may select ``conditions=("A",)`` alone.
     """
 
     seed: int = 0
@@ -143,17 +145,15 @@ class SimulatorConfig:
     session_gain_sigma: float = 0.15
     recording_gain_sigma: float = 0.05
     drift_sigma: float = 0.1
-    condition_tone: tuple[float, ...] = (0.0, 40.0)
+    condition_effects: tuple[tuple[str, float, float], ...] = (("B", 40.0, 0.8),)
     condition_tone_kappa: float = 2.0
-    condition_intent_scale: tuple[float, ...] = (1.0, 0.8)
     condition_scale_sigma: float = 0.1
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, list | tuple):
-                items = (str(v) for v in value) if f.name in ("sessions", "conditions") else value
-                object.__setattr__(self, f.name, tuple(items))
+                object.__setattr__(self, f.name, _as_tuple(f.name, value))
         self._validate()
 
     def _validate(self) -> None:
@@ -164,9 +164,11 @@ class SimulatorConfig:
             values = getattr(self, name)
             if not values or len(set(values)) != len(values):
                 raise ValueError(f"{name} must be non-empty and unique, got {values}")
-        for name in ("condition_tone", "condition_intent_scale"):
-            if len(getattr(self, name)) != len(self.conditions):
-                raise ValueError(f"{name} needs one value per condition {self.conditions}")
+        names = [name for name, *_ in self.condition_effects]
+        if len(set(names)) != len(names) or any(len(e) != 3 for e in self.condition_effects):
+            raise ValueError("condition_effects: one (condition, tone, intent_scale) per condition")
+        if any(tone < 0 or scale <= 0 for _, tone, scale in self.condition_effects):
+            raise ValueError("condition_effects need tone >= 0 and intent_scale > 0")
         for f in fields(self):
             value = getattr(self, f.name)
             if f.type in ("Range", Range) and not (len(value) == 2 and 0 <= value[0] <= value[1]):
@@ -175,11 +177,20 @@ class SimulatorConfig:
             raise ValueError("time constants and cue_s must be positive")
         if self.cue_jitter_s >= self.cue_s or not 0 <= self.fluctuation_shared <= 1:
             raise ValueError("need cue_jitter_s < cue_s and 0 <= fluctuation_shared <= 1")
-        if self.session_roll < 0:
-            raise ValueError("session_roll must be >= 0")
+        if self.seed < 0 or self.session_roll < 0:
+            raise ValueError("seed and session_roll must be >= 0")
 
     def params(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def _as_tuple(name: str, value: list[Any] | tuple[Any, ...]) -> tuple[Any, ...]:
+    """Config files give lists (and numbers for names); keep hashable tuples, names as str."""
+    if name in ("sessions", "conditions"):
+        return tuple(str(v) for v in value)
+    if name == "condition_effects":
+        return tuple((str(e[0]), *e[1:]) for e in value)
+    return tuple(value)
 
 
 @dataclass(frozen=True)
@@ -220,8 +231,8 @@ def _subject(config: SimulatorConfig, s: int) -> _Subject:
     """Draw a subject's rest levels and co-contracting open/close patterns."""
     rng = _rng(config, _Key.SUBJECT, s)
     rest = rng.uniform(*config.rest_level, N_CHANNELS)
-    centres = np.array([config.open_centre, config.close_centre])
-    centres = centres + rng.normal(0, config.centre_sigma, 2)
+    nominal = np.array([config.open_centre, config.close_centre])
+    centres = nominal + rng.normal(0, config.centre_sigma, 2)
     bumps = np.stack([_bump(c, rng.uniform(*config.pattern_kappa)) for c in centres])
     co = rng.uniform(*config.co_contraction, 2)
     peaks = np.array([rng.uniform(*config.open_level), rng.uniform(*config.close_level)])
@@ -242,9 +253,15 @@ def _session(config: SimulatorConfig, s: int, i: int) -> _Session:
 def _condition(config: SimulatorConfig, s: int, j: int) -> _Condition:
     """Draw how a subject's signals change in use context ``j`` (same in every session)."""
     rng = _rng(config, _Key.CONDITION, s, j)
-    tone = config.condition_tone[j] * _bump(rng.uniform(0, N_CHANNELS), config.condition_tone_kappa)
-    scale = config.condition_intent_scale[j] * rng.lognormal(0, config.condition_scale_sigma, 2)
-    return _Condition(tone=tone, scale=scale)
+    effects = {name: (tone, scale) for name, tone, scale in config.condition_effects}
+    if config.conditions[j] not in effects:
+        return _Condition(tone=np.zeros(N_CHANNELS), scale=np.ones(2))
+    tone, scale = effects[config.conditions[j]]
+    centre = rng.uniform(0, N_CHANNELS)
+    return _Condition(
+        tone=tone * _bump(centre, config.condition_tone_kappa),
+        scale=scale * rng.lognormal(0, config.condition_scale_sigma, 2),
+    )
 
 
 def _timeline(config: SimulatorConfig, rng: np.random.Generator) -> np.ndarray:
