@@ -54,3 +54,12 @@ def test_shared_ciil_training_has_5_motions_and_trials_2(shared_data):
     assert len(trials) == 84 and set(trials.description["n_motions"]) == {2}
     env = np.concatenate([r.envelope for r in recordings])
     assert 8 <= np.median(env[np.concatenate([r.labels for r in recordings]) == 0]) <= 20
+
+
+def test_folder_without_a_complete_rep(ciil_root):
+    folder = ciil_root / "subject0" / "trial_1"
+    for rep in (0, 1):
+        (folder / f"R_{rep}_C_1.csv").unlink()  # both open files
+    with pytest.raises(DataError, match="no complete motion") as info:
+        read_ciil(ciil_root)
+    assert str(folder) in str(info.value)
