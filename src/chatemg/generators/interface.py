@@ -1,0 +1,70 @@
+"""The one interface the benchmark uses for every way of making synthetic windows.
+
+The paper's protocol prompts a generator with the first ``prompt_length`` steps of real support
+windows and keeps those steps real in the synthetic window. Model-based generators (ChatEMG, the
+variational alternative) need only the prompt; classic augmentations (jitter, warps) transform
+the rest of the same real window. Both fit one call: :meth:`IntentGenerator.complete` takes real
+windows and returns windows whose first ``prompt_length`` steps are untouched and whose remaining
+steps are synthetic. A model-based generator never reads past the prompt (tests check this).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from chatemg.recording import N_CHANNELS, VALUE_MAX
+
+
+class IntentGenerator(ABC):
+    """Makes synthetic windows of one intent (the paper trains one model per intent)."""
+
+    @abstractmethod
+    def fit(self, chunks: Sequence[np.ndarray], seed: int, logger: Any = False) -> None:
+        """Learn from single-intent chunks ``(n_i >= window + 1, 8)`` of training recordings.
+
+        ``logger`` is a Lightning logger for generators trained with Lightning (their curves
+        then land in the benchmark's MLflow run); others ignore it.
+        """
+
+    @abstractmethod
+    def complete(self, windows: np.ndarray, prompt_length: int, seed: int) -> np.ndarray:
+        """Windows ``(N, L, 8)`` whose first ``prompt_length`` steps equal the input's."""
+
+
+class TrainedGenerator(IntentGenerator):
+    """A generator with learned weights, which the reuse store saves and loads."""
+
+    @abstractmethod
+    def settings(self) -> dict[str, Any]:
+        """Everything that determines the trained weights besides data and seed."""
+
+    @abstractmethod
+    def save(self, directory: Path) -> None:
+        """Write the trained state into an existing ``directory``."""
+
+    @abstractmethod
+    def load(self, directory: Path) -> None:
+        """Restore the state :meth:`save` wrote."""
+
+
+def check_windows(windows: np.ndarray, prompt_length: int) -> np.ndarray:
+    """Validate the arguments of :meth:`IntentGenerator.complete`; returns int64 windows."""
+    windows = np.asarray(windows)
+    if windows.ndim != 3 or windows.shape[2] != N_CHANNELS:
+        raise ValueError(f"windows must be (N, L, {N_CHANNELS}), got {windows.shape}")
+    if not 0 < prompt_length < windows.shape[1]:
+        raise ValueError(
+            f"prompt length {prompt_length} must lie between 1 and the window length"
+            f" {windows.shape[1]} (exclusive)"
+        )
+    return windows.astype(np.int64)
+
+
+def to_envelope(values: np.ndarray) -> np.ndarray:
+    """Round and clip to the envelope's integers ``0..999`` (int16)."""
+    return np.clip(np.rint(values), 0, VALUE_MAX).astype(np.int16)

@@ -1,0 +1,226 @@
+"""The ChatEMG generator: a two-branch causal transformer over 8-channel EMG tokens.
+
+Read top to bottom like nanoGPT's ``model.py``: attention, MLP, block, one branch, the config,
+the model. Each time step is 8 integers in ``0..999`` (one per electrode). The model predicts
+the next value of channel 0 only; generation gets the other channels by rotating the electrodes
+so each one in turn sits at index 0 (``channels.rotate_channels``, ``sampling``).
+
+- *self branch*: channel 0's token embedding + a learned position embedding.
+- *context branch*: all 8 channels, each through its own token embedding, summed, + a learned
+  position embedding. The 8 tables are stored as one ``(8 * vocab, n_embd)`` table with a row
+  offset per channel: the same function as 8 ``nn.Embedding`` modules, but one gather.
+- *head*: the two branch outputs are concatenated per step (``2 * n_embd``) and mapped to
+  ``n_embd``, then the LM head (weight tied to the self branch's token embedding) gives logits.
+  ``head="linear"`` is the reference code (one bias-free ``Linear(2C, C)``); ``head="mlp3"`` is
+  the paper's 3-layer fully connected head, counted as ``Linear(2C, C)``-GELU-``Linear(C, C)``-
+  GELU and the tied LM head as the third layer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any, Literal
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from chatemg.recording import N_CHANNELS, VALUE_MAX
+
+
+class CausalSelfAttention(nn.Module):
+    def __init__(self, config: ChatEMGConfig) -> None:
+        super().__init__()
+        # key, query, value projections for all heads, fused in one matmul
+        self.c_attn = nn.Linear(config.n_embd, 3 * config.n_embd, bias=config.bias)
+        self.c_proj = nn.Linear(config.n_embd, config.n_embd, bias=config.bias)
+        self.resid_dropout = nn.Dropout(config.dropout)
+        self.n_head = config.n_head
+        self.dropout = config.dropout
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        B, T, C = x.size()
+        q, k, v = self.c_attn(x).split(C, dim=2)
+        q = q.view(B, T, self.n_head, C // self.n_head).transpose(1, 2)  # (B, nh, T, hs)
+        k = k.view(B, T, self.n_head, C // self.n_head).transpose(1, 2)  # (B, nh, T, hs)
+        v = v.view(B, T, self.n_head, C // self.n_head).transpose(1, 2)  # (B, nh, T, hs)
+        dropout_p = self.dropout if self.training else 0.0
+        y = F.scaled_dot_product_attention(q, k, v, dropout_p=dropout_p, is_causal=True)
+        y = y.transpose(1, 2).contiguous().view(B, T, C)  # re-assemble heads side by side
+        return self.resid_dropout(self.c_proj(y))
+
+
+class MLP(nn.Module):
+    def __init__(self, config: ChatEMGConfig) -> None:
+        super().__init__()
+        self.c_fc = nn.Linear(config.n_embd, 4 * config.n_embd, bias=config.bias)
+        self.gelu = nn.GELU(approximate="tanh")  # the reference's `new_gelu`
+        self.c_proj = nn.Linear(4 * config.n_embd, config.n_embd, bias=config.bias)
+        self.dropout = nn.Dropout(config.dropout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.dropout(self.c_proj(self.gelu(self.c_fc(x))))
+
+
+class Block(nn.Module):
+    """Pre-LayerNorm transformer block."""
+
+    def __init__(self, config: ChatEMGConfig) -> None:
+        super().__init__()
+        self.ln_1 = nn.LayerNorm(config.n_embd, bias=config.bias)
+        self.attn = CausalSelfAttention(config)
+        self.ln_2 = nn.LayerNorm(config.n_embd, bias=config.bias)
+        self.mlp = MLP(config)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x + self.attn(self.ln_1(x))
+        return x + self.mlp(self.ln_2(x))
+
+
+class Branch(nn.Module):
+    """Token embeddings (computed by the caller) + learned positions -> blocks -> LayerNorm."""
+
+    def __init__(self, config: ChatEMGConfig) -> None:
+        super().__init__()
+        self.wpe = nn.Embedding(config.block_size, config.n_embd)
+        self.drop = nn.Dropout(config.dropout)
+        self.h = nn.ModuleList([Block(config) for _ in range(config.n_layer)])
+        self.ln_f = nn.LayerNorm(config.n_embd, bias=config.bias)
+
+    def forward(self, tok_emb: torch.Tensor) -> torch.Tensor:
+        pos = torch.arange(tok_emb.size(1), device=tok_emb.device)  # (T,)
+        x = self.drop(tok_emb + self.wpe(pos))  # (B, T, C)
+        for block in self.h:
+            x = block(x)
+        return self.ln_f(x)
+
+
+@dataclass(frozen=True)
+class ChatEMGConfig:
+    """Shape of a ChatEMG generator; every field is a hyperparameter worth recording."""
+
+    n_layer: int = 4  # blocks per branch
+    n_head: int = 4
+    n_embd: int = 64
+    block_size: int = 256  # longest sequence (time steps) the model sees
+    vocab_size: int = VALUE_MAX + 1  # envelope values 0..999
+    n_channels: int = N_CHANNELS
+    dropout: float = 0.2
+    bias: bool = True  # biases in the blocks' Linears and LayerNorms, like GPT-2
+    head: Literal["linear", "mlp3"] = "linear"
+
+    def __post_init__(self) -> None:
+        if self.n_embd % self.n_head != 0:
+            raise ValueError(f"n_embd ({self.n_embd}) must be a multiple of n_head ({self.n_head})")
+        if self.head not in ("linear", "mlp3"):
+            raise ValueError(f"head must be 'linear' or 'mlp3', got {self.head!r}")
+
+
+PRESETS: dict[str, ChatEMGConfig] = {
+    # the paper and reference code: 12 blocks per branch, 8 heads, width 256 (~21.5M parameters)
+    "chatemg_paper": ChatEMGConfig(n_layer=12, n_head=8, n_embd=256, dropout=0.2),
+    # the same architecture sized so one intent model trains in minutes on 2 CPU cores
+    "chatemg": ChatEMGConfig(n_layer=4, n_head=4, n_embd=64, dropout=0.2),
+    # for tests: every code path, milliseconds per forward pass
+    "chatemg_tiny": ChatEMGConfig(n_layer=2, n_head=2, n_embd=16, block_size=64, dropout=0.0),
+}
+
+
+def preset(name: str, **overrides: Any) -> ChatEMGConfig:
+    """A named configuration from :data:`PRESETS`, with fields optionally overridden."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown ChatEMG preset {name!r}; known: {sorted(PRESETS)}")
+    return replace(PRESETS[name], **overrides)
+
+
+class ChatEMG(nn.Module):
+    """Next value of channel 0 at every time step, from channel 0 alone and from all channels."""
+
+    def __init__(self, config: ChatEMGConfig) -> None:
+        super().__init__()
+        self.config = config
+        C, V = config.n_embd, config.vocab_size
+        self.wte = nn.Embedding(V, C)  # self branch: channel 0's tokens
+        self.wte_context = nn.Embedding(config.n_channels * V, C)  # one V-row table per channel
+        self.register_buffer(
+            "channel_offsets", torch.arange(config.n_channels) * V, persistent=False
+        )
+        self.self_branch = Branch(config)
+        self.context_branch = Branch(config)
+        self.head = self._make_head(config)
+        self.lm_head = nn.Linear(C, V, bias=False)
+        self.wte.weight = self.lm_head.weight  # weight tying, as nanoGPT and the reference
+
+        self.apply(self._init_weights)
+        # GPT-2: scale the residual projections by 1/sqrt(number of residual additions)
+        for name, p in self.named_parameters():
+            if name.endswith("c_proj.weight"):
+                nn.init.normal_(p, mean=0.0, std=0.02 / math.sqrt(2 * config.n_layer))
+
+    @staticmethod
+    def _make_head(config: ChatEMGConfig) -> nn.Sequential:
+        C = config.n_embd
+        latent = nn.Linear(2 * C, C, bias=False)  # bias-free as in the reference code
+        if config.head == "linear":
+            return nn.Sequential(latent)
+        return nn.Sequential(
+            latent,
+            nn.GELU(approximate="tanh"),
+            nn.Dropout(config.dropout),
+            nn.Linear(C, C, bias=config.bias),
+            nn.GELU(approximate="tanh"),
+            nn.Dropout(config.dropout),
+        )
+
+    @staticmethod
+    def _init_weights(module: nn.Module) -> None:
+        if isinstance(module, nn.Linear):
+            nn.init.normal_(module.weight, mean=0.0, std=0.02)
+            if module.bias is not None:
+                nn.init.zeros_(module.bias)
+        elif isinstance(module, nn.Embedding):
+            nn.init.normal_(module.weight, mean=0.0, std=0.02)
+
+    def num_params(self) -> int:
+        """Number of parameters, the tied embedding counted once."""
+        return sum(p.numel() for p in self.parameters())
+
+    def features(self, idx: torch.Tensor) -> torch.Tensor:
+        """``idx`` (B, T, n_channels) int64 -> concatenated branch outputs (B, T, 2 * n_embd)."""
+        _, steps, n_ch = idx.size()
+        if n_ch != self.config.n_channels or steps > self.config.block_size:
+            raise ValueError(
+                f"idx must be (B, T <= {self.config.block_size}, {self.config.n_channels}), "
+                f"got {tuple(idx.shape)}"
+            )
+        x_self = self.self_branch(self.wte(idx[:, :, 0]))  # (B, T, C)
+        ctx_emb = self.wte_context(idx + self.channel_offsets).sum(dim=2)  # (B, T, C)
+        x_context = self.context_branch(ctx_emb)  # (B, T, C)
+        return torch.cat((x_self, x_context), dim=2)  # (B, T, 2C)
+
+    def forward(
+        self, idx: torch.Tensor, targets: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Logits (B, T, vocab) for the next channel-0 value at every step; loss if targets.
+
+        ``targets`` (B, T) holds channel 0 shifted by one step; the loss is the cross-entropy
+        averaged over all B * T positions.
+        """
+        logits = self.lm_head(self.head(self.features(idx)))  # (B, T, V)
+        if targets is None:
+            return logits, None
+        loss = F.cross_entropy(logits.view(-1, logits.size(-1)), targets.reshape(-1))
+        return logits, loss
+
+    def next_logits(self, idx: torch.Tensor) -> torch.Tensor:
+        """Logits (B, vocab) at the last step only: generation needs no more (as the reference)."""
+        return self.lm_head(self.head(self.features(idx)[:, -1]))
+
+    def param_groups(self, weight_decay: float) -> list[dict[str, Any]]:
+        """AdamW groups: decay the >= 2-D weights (matmuls, embeddings), not biases and norms."""
+        params = [p for p in self.parameters() if p.requires_grad]
+        return [
+            {"params": [p for p in params if p.dim() >= 2], "weight_decay": weight_decay},
+            {"params": [p for p in params if p.dim() < 2], "weight_decay": 0.0},
+        ]

@@ -1,0 +1,75 @@
+"""A content-addressed store of trained generators, so a sweep trains each one once.
+
+A benchmark sweep runs many jobs (classifiers x methods) over the same scenario folds; each
+needs the same three per-intent generators. The key of a trained generator is a hash of
+everything that determines it - the generator's config, the intent, the seed and a digest of
+the exact training chunks (so a change of data selection or preprocessing is a new key) - and
+its files are written to a temporary folder then renamed into place, so a reader never sees a
+half-written model, even when parallel jobs train the same key at once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import uuid
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+META = "meta.json"
+
+
+def chunks_digest(chunks: Sequence[np.ndarray]) -> str:
+    """A hash of the chunks' shapes, dtypes and values, in order."""
+    digest = hashlib.sha256()
+    for chunk in chunks:
+        array = np.ascontiguousarray(chunk)
+        digest.update(f"{array.shape}{array.dtype}".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
+
+
+def content_key(payload: Mapping[str, Any]) -> str:
+    """A stable hash of a JSON-able mapping (keys sorted, so order never matters)."""
+    text = json.dumps(payload, sort_keys=True, default=str, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+class GeneratorStore:
+    """Trained generators under ``root/<key>/`` with a ``meta.json`` describing each."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+
+    def get(self, key: str) -> Path | None:
+        """The folder of a complete entry, or None."""
+        folder = self.root / key
+        return folder if (folder / META).is_file() else None
+
+    def put(self, key: str, meta: Mapping[str, Any], write: Callable[[Path], None]) -> Path:
+        """Write an entry atomically: ``write(folder)`` fills a temporary folder first."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        staging = self.root / f".staging-{key}-{uuid.uuid4().hex}"
+        staging.mkdir()
+        try:
+            write(staging)
+            (staging / META).write_text(json.dumps(dict(meta), indent=2, default=str))
+            final = self.root / key
+            try:
+                os.rename(staging, final)
+            except OSError:
+                if self.get(key) is None:  # not a lost race with another writer: a real error
+                    raise
+        finally:
+            if staging.exists():
+                shutil.rmtree(staging, ignore_errors=True)
+        return self.root / key
+
+    def discard(self, key: str) -> None:
+        """Remove an entry (e.g. one whose files turned out to be unreadable)."""
+        shutil.rmtree(self.root / key, ignore_errors=True)

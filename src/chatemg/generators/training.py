@@ -1,0 +1,260 @@
+"""Training a generator on single-intent chunks with Lightning.
+
+Windows of ``block_size + 1`` samples are cut from the chunks (input = the first
+``block_size`` steps of all channels, target = channel 0 one step ahead) and augmented with
+the channel rotations (electrode-rotation invariance) and optionally the channel-order flip
+(handedness), as the reference code does. The validation split is **by chunk**: the
+reference's random split over overlapping windows lets validation windows share 255 of 256
+steps with training windows, so its validation loss cannot tell when to stop. Optimisation
+follows the reference (AdamW, decay on >= 2-D weights only, linear warmup then cosine decay to
+``min_lr``, gradient clipping), with early stopping on validation loss and only the best
+checkpoint kept.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import numpy as np
+import torch
+from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
+from torch import nn
+from torch.utils.data import DataLoader, Dataset
+
+from chatemg.recording import N_CHANNELS
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Every knob of a generator's training run (the reference's values where it has them)."""
+
+    max_steps: int = 2000
+    batch_size: int = 64
+    lr: float = 1e-3
+    min_lr: float = 1e-4
+    warmup_steps: int = 100
+    weight_decay: float = 0.1
+    betas: tuple[float, float] = (0.9, 0.99)
+    grad_clip: float = 1.0
+    val_fraction: float = 0.2
+    train_stride: int = 1
+    val_stride: int = 32
+    val_every_steps: int = 200
+    val_batches: int = 40
+    patience: int = 3
+    rotations: int = N_CHANNELS
+    flip: bool = False
+    accelerator: str = "cpu"
+    devices: int | str = 1
+    strategy: str = "auto"
+    precision: str = "32-true"
+    progress_bar: bool = True
+    extra_trainer_args: dict[str, Any] = field(default_factory=dict)
+
+
+class ChunkWindows(Dataset):
+    """Every (chunk, start, rotation, flip) window of the chunks, fetched a batch at a time."""
+
+    def __init__(
+        self, chunks: Sequence[np.ndarray], length: int, stride: int, rotations: int, flip: bool
+    ) -> None:
+        self.length = length
+        self.data = torch.from_numpy(np.concatenate(chunks).astype(np.int64))  # (S, 8)
+        offsets = np.cumsum([0] + [len(c) for c in chunks[:-1]])
+        starts = [
+            offset + np.arange(0, len(c) - length + 1, stride)
+            for offset, c in zip(offsets, chunks, strict=True)
+            if len(c) >= length
+        ]
+        self.starts = torch.from_numpy(np.concatenate(starts) if starts else np.zeros(0, int))
+        self.variants = rotations * (2 if flip else 1)
+        self.rotations = rotations
+        channels = torch.arange(N_CHANNELS)
+        orders = [(channels + r) % N_CHANNELS for r in range(rotations)]
+        if flip:
+            orders += [(channels.flip(0) + r) % N_CHANNELS for r in range(rotations)]
+        # orders[v] lists the source channel of each output channel for variant v
+        self.orders = torch.stack(orders) if orders else torch.zeros(0, N_CHANNELS, dtype=int)
+
+    def __len__(self) -> int:
+        return int(self.starts.numel()) * self.variants
+
+    def __getitems__(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+        index = torch.as_tensor(indices)
+        starts, variants = self.starts[index // self.variants], index % self.variants
+        steps = starts[:, None] + torch.arange(self.length)  # (B, L)
+        windows = self.data[steps]  # (B, L, 8)
+        order = self.orders[variants][:, None, :].expand(-1, self.length, -1)
+        windows = torch.gather(windows, 2, order)
+        return windows[:, :-1], windows[:, 1:, 0]
+
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
+        x, y = self.__getitems__([index])
+        return x[0], y[0]
+
+
+def _identity_collate(batch: Any) -> Any:
+    return batch
+
+
+def split_by_chunk(
+    chunks: Sequence[np.ndarray], val_fraction: float, seed: int
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Whole chunks to training and validation (at least one each when there are two)."""
+    if not chunks:
+        raise ValueError("no training chunks: the selection has no single-intent run long enough")
+    order = np.random.default_rng(seed).permutation(len(chunks))
+    n_val = min(len(chunks) - 1, max(1, round(val_fraction * len(chunks)))) if val_fraction else 0
+    return [chunks[i] for i in order[n_val:]], [chunks[i] for i in order[:n_val]]
+
+
+class ChunkDataModule(L.LightningDataModule):
+    """Training and validation windows from chunks split by chunk (see module doc)."""
+
+    def __init__(
+        self, chunks: Sequence[np.ndarray], block_size: int, config: TrainConfig, seed: int
+    ) -> None:
+        super().__init__()
+        train, val = split_by_chunk(chunks, config.val_fraction, seed)
+        length = block_size + 1
+        self.config, self.seed = config, seed
+        self.train_set = ChunkWindows(
+            train, length, config.train_stride, config.rotations, config.flip
+        )
+        self.val_set = ChunkWindows(val, length, config.val_stride, config.rotations, config.flip)
+        if not len(self.train_set):
+            raise ValueError(f"no training chunk holds {length} samples")
+
+    def train_dataloader(self) -> DataLoader:
+        return DataLoader(
+            self.train_set,
+            batch_size=self.config.batch_size,
+            shuffle=True,
+            collate_fn=_identity_collate,
+            generator=torch.Generator().manual_seed(self.seed),
+        )
+
+    def val_dataloader(self) -> DataLoader:
+        # a fixed random subset, so every evaluation scores the same windows
+        n = min(len(self.val_set), self.config.val_batches * self.config.batch_size)
+        subset = torch.randperm(len(self.val_set), generator=torch.Generator().manual_seed(0))
+        return DataLoader(
+            self.val_set,
+            batch_size=self.config.batch_size,
+            sampler=subset[:n].tolist(),
+            collate_fn=_identity_collate,
+        )
+
+    @property
+    def has_validation(self) -> bool:
+        return len(self.val_set) > 0
+
+
+class GeneratorModule(L.LightningModule):
+    """Any generator network ``model(x, targets) -> (output, loss)`` with ``param_groups``."""
+
+    def __init__(self, model: nn.Module, config: TrainConfig) -> None:
+        super().__init__()
+        self.model, self.config = model, config
+
+    def training_step(self, batch: tuple[torch.Tensor, torch.Tensor], _: int) -> torch.Tensor:
+        _, loss = self.model(*batch)
+        self.log("train_loss", loss, prog_bar=True)
+        return loss
+
+    def validation_step(self, batch: tuple[torch.Tensor, torch.Tensor], _: int) -> None:
+        _, loss = self.model(*batch)
+        self.log("val_loss", loss, prog_bar=True)
+
+    def configure_optimizers(self) -> dict[str, Any]:
+        c = self.config
+        optimizer = torch.optim.AdamW(
+            self.model.param_groups(c.weight_decay), lr=c.lr, betas=c.betas
+        )
+        schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda step: lr_factor(step, c))
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": schedule, "interval": "step"}}
+
+
+def lr_factor(step: int, config: TrainConfig) -> float:
+    """Linear warmup to ``lr``, then cosine decay to ``min_lr`` at ``max_steps``."""
+    if step < config.warmup_steps:
+        return (step + 1) / config.warmup_steps
+    progress = min(
+        1.0, (step - config.warmup_steps) / max(1, config.max_steps - config.warmup_steps)
+    )
+    floor = config.min_lr / config.lr
+    return floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * progress))
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a training run leaves: its best validation loss and the loss history."""
+
+    best_val_loss: float | None
+    val_losses: tuple[float, ...]
+    steps: int
+
+
+class _ValHistory(L.Callback):
+    def __init__(self) -> None:
+        self.losses: list[float] = []
+
+    def on_validation_epoch_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        if not trainer.sanity_checking and "val_loss" in trainer.callback_metrics:
+            self.losses.append(float(trainer.callback_metrics["val_loss"]))
+
+
+def train_generator(
+    model: nn.Module,
+    chunks: Sequence[np.ndarray],
+    config: TrainConfig,
+    seed: int,
+    *,
+    logger: Any = False,
+    work_dir: Path | None = None,
+) -> TrainResult:
+    """Train ``model`` in place on ``chunks``; it ends holding the best validation weights."""
+    L.seed_everything(seed, workers=True, verbose=False)
+    data = ChunkDataModule(chunks, model.config.block_size, config, seed)
+    history = _ValHistory()
+    with tempfile.TemporaryDirectory(dir=work_dir) as tmp:
+        callbacks: list[L.Callback] = [history]
+        checkpoint = None
+        if data.has_validation:
+            checkpoint = ModelCheckpoint(dirpath=tmp, monitor="val_loss", save_top_k=1)
+            callbacks += [checkpoint, EarlyStopping(monitor="val_loss", patience=config.patience)]
+        trainer = L.Trainer(
+            max_steps=config.max_steps,
+            val_check_interval=config.val_every_steps if data.has_validation else None,
+            check_val_every_n_epoch=None,
+            limit_val_batches=1.0 if data.has_validation else 0,
+            num_sanity_val_steps=0,
+            gradient_clip_val=config.grad_clip,
+            accelerator=config.accelerator,
+            devices=config.devices,
+            strategy=config.strategy,
+            precision=config.precision,
+            logger=logger,
+            callbacks=callbacks,
+            enable_checkpointing=checkpoint is not None,
+            enable_progress_bar=config.progress_bar,
+            enable_model_summary=False,
+            deterministic=True,
+            default_root_dir=tmp,
+            **config.extra_trainer_args,
+        )
+        module = GeneratorModule(model, config)
+        trainer.fit(module, datamodule=data)
+        best = None
+        if checkpoint is not None and checkpoint.best_model_path:
+            state = torch.load(checkpoint.best_model_path, map_location="cpu", weights_only=True)
+            module.load_state_dict(state["state_dict"])
+            best = float(checkpoint.best_model_score)
+    model.eval()
+    return TrainResult(best, tuple(history.losses), int(trainer.global_step))

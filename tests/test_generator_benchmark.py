@@ -1,0 +1,27 @@
+"""The generation benchmark runs end to end and ends with one JSON line."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import torch
+
+BENCHMARK = Path(__file__).parents[1] / "benchmarks" / "generation.py"
+
+
+def test_benchmark_prints_its_json_last(capsys):
+    spec = importlib.util.spec_from_file_location("generation_benchmark", BENCHMARK)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    argv = ["--model", "chatemg_tiny", "--batch", "2", "--prompt", "6", "--length", "14"]
+    threads = torch.get_num_threads()
+    try:
+        module.main([*argv, "--repeats", "1", "--threads", "1", "--weight-std", "0.3", "--json"])
+    finally:
+        torch.set_num_threads(threads)  # the benchmark sets it for the whole process
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    expected = {"model", "batch", "naive_samples_per_s", "cached_samples_per_s", "speedup"}
+    assert expected <= result.keys()
+    assert result["model"] == "chatemg_tiny" and result["batch"] == 2
+    assert result["max_abs_logit_diff"] <= 1e-4 and result["samples_identical"]
+    assert result["max_abs_logit"] > 1.0

@@ -1,0 +1,76 @@
+"""fit_or_load trains once, reloads after, and retrains over a corrupt entry."""
+
+import json
+
+import numpy as np
+import pytest
+
+from chatemg.generators.interface import TrainedGenerator
+from chatemg.generators.reuse import fit_or_load, reuse_key
+from chatemg.generators.store import GeneratorStore
+from chatemg.intents import Intent
+
+
+class CountingGenerator(TrainedGenerator):
+    """Learns the chunks' mean; counts how often it was really trained."""
+
+    fits = 0
+
+    def __init__(self, offset: float = 0.0) -> None:
+        self.offset, self.mean = offset, None
+
+    def settings(self):
+        return {"offset": self.offset}
+
+    def fit(self, chunks, seed, logger=False):
+        CountingGenerator.fits += 1
+        self.mean = float(np.mean(np.concatenate(chunks))) + self.offset
+
+    def complete(self, windows, prompt_length, seed):
+        out = windows.copy()
+        out[:, prompt_length:] = round(self.mean)
+        return out
+
+    def save(self, directory):
+        (directory / "mean.json").write_text(json.dumps(self.mean))
+
+    def load(self, directory):
+        self.mean = json.loads((directory / "mean.json").read_text())
+
+
+@pytest.fixture
+def chunks():
+    return [np.full((300, 8), 40, dtype=np.int16), np.full((300, 8), 60, dtype=np.int16)]
+
+
+def test_trains_once_then_loads(tmp_path, chunks):
+    store, CountingGenerator.fits = GeneratorStore(tmp_path), 0
+    first = CountingGenerator()
+    assert fit_or_load(first, chunks, Intent.OPEN, 0, store) is False
+    second = CountingGenerator()
+    assert fit_or_load(second, chunks, Intent.OPEN, 0, store) is True
+    assert CountingGenerator.fits == 1 and second.mean == first.mean == 50.0
+    # another intent, seed or setting is another model
+    assert fit_or_load(CountingGenerator(), chunks, Intent.CLOSE, 0, store) is False
+    assert fit_or_load(CountingGenerator(), chunks, Intent.OPEN, 1, store) is False
+    assert fit_or_load(CountingGenerator(offset=1), chunks, Intent.OPEN, 0, store) is False
+    assert CountingGenerator.fits == 4
+
+
+def test_corrupt_entry_is_retrained_with_a_warning(tmp_path, chunks):
+    store = GeneratorStore(tmp_path)
+    fit_or_load(CountingGenerator(), chunks, Intent.OPEN, 0, store)
+    key = reuse_key(CountingGenerator(), chunks, Intent.OPEN, 0)
+    (store.get(key) / "mean.json").write_text("{not json")
+    CountingGenerator.fits = 0
+    generator = CountingGenerator()
+    with pytest.warns(RuntimeWarning, match="unreadable"):
+        assert fit_or_load(generator, chunks, Intent.OPEN, 0, store) is False
+    assert CountingGenerator.fits == 1 and generator.mean == 50.0
+    assert fit_or_load(CountingGenerator(), chunks, Intent.OPEN, 0, store) is True
+
+
+def test_without_a_store_it_just_fits(chunks):
+    CountingGenerator.fits = 0
+    assert fit_or_load(CountingGenerator(), chunks, Intent.OPEN, 0, None) is False
+    assert CountingGenerator.fits == 1

@@ -1,0 +1,176 @@
+"""Both samplers: the reference semantics, and the cached sampler equal to the naive oracle."""
+
+import pytest
+import torch
+
+from chatemg.generators import (
+    ChatEMG,
+    cache_bytes_per_sample,
+    preset,
+    rotate_channels,
+    sample_cached,
+    sample_naive,
+    sample_next,
+)
+
+P, LENGTH = 12, 40  # a short prompt and completion, so the naive oracle runs in milliseconds
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """Tiny tensors: intra-op threads only add waits, long ones when another process has the
+    other core. Restored afterwards for the rest of the session."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def sharp(model: ChatEMG, std: float = 0.3, seed: int = 0) -> ChatEMG:
+    """Redraw every weight so outputs depend strongly on inputs (init logits are near-flat)."""
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.copy_(torch.randn(p.shape, generator=gen) * std + (p.dim() == 1) * 1.0)
+    return model.eval()
+
+
+def seeded(seed: int = 1) -> torch.Generator:
+    return torch.Generator().manual_seed(seed)
+
+
+@pytest.fixture(params=["linear", "mlp3"])
+def model(request) -> ChatEMG:
+    return sharp(ChatEMG(preset("chatemg_tiny", head=request.param)))
+
+
+@pytest.fixture
+def prompts() -> torch.Tensor:
+    return torch.randint(0, 1000, (3, P, 8), generator=seeded(7))
+
+
+def test_cached_logits_match_the_oracle_at_every_step_and_samples_are_identical(model, prompts):
+    naive, naive_logits = sample_naive(
+        model, prompts, LENGTH, generator=seeded(), return_logits=True
+    )
+    cached, cached_logits = sample_cached(
+        model, prompts, LENGTH, generator=seeded(), return_logits=True
+    )
+    assert naive_logits.shape == cached_logits.shape == (3, LENGTH - P, 8, 1000)
+    assert naive_logits.std(dim=-1).amin() > 1.0  # peaked logits: a wrong cache would show
+    per_step = (naive_logits - cached_logits).abs().amax(dim=(0, 2, 3))
+    assert per_step.amax() <= 1e-4, per_step
+    assert torch.equal(naive, cached)
+
+
+@pytest.mark.parametrize("sampler", [sample_naive, sample_cached])
+def test_channel_c_is_predicted_by_the_rotation_that_puts_c_first(model, prompts, sampler):
+    out, logits = sampler(model, prompts, LENGTH, generator=seeded(), return_logits=True)
+    for s in (0, 9, LENGTH - P - 1):
+        seq = out[:, : P + s]
+        for c in range(8):
+            expected = model(rotate_channels(seq, c))[0][:, -1]  # the full forward pass
+            torch.testing.assert_close(logits[:, s, c], expected, rtol=0, atol=1e-4)
+        assert (logits[:, s, 0] - logits[:, s, 1]).abs().amax() > 1.0  # rotations do differ
+
+
+class NextOfChannel(ChatEMG):
+    """Stub: certain that the next value of channel 0 is ``x[-1, source] + 1``."""
+
+    def __init__(self, source: int) -> None:
+        super().__init__(preset("chatemg_tiny"))
+        self.source = source
+
+    def next_logits(self, idx: torch.Tensor) -> torch.Tensor:
+        nxt = (idx[:, -1, self.source] + 1) % self.config.vocab_size
+        return torch.nn.functional.one_hot(nxt, self.config.vocab_size).float() * 50.0
+
+
+def test_the_naive_rotation_order_is_the_reference_roll():
+    prompts = (100 * torch.arange(8)).expand(2, 4, 8)  # channel c holds 100 c
+    out = sample_naive(NextOfChannel(source=0), prompts, 7, top_k=1)
+    assert out[0, 4:].tolist() == [[100 * c + k for c in range(8)] for k in (1, 2, 3)]
+    # rotation c reads channel (j + c) % 8 at position j, as the reference's roll(-c)
+    out = sample_naive(NextOfChannel(source=1), prompts, 5, top_k=1)
+    assert out[0, 4].tolist() == [100 * ((c + 1) % 8) + 1 for c in range(8)]
+
+
+@pytest.mark.parametrize("sampler", [sample_naive, sample_cached])
+def test_prompts_are_kept_and_values_stay_in_the_vocabulary(model, prompts, sampler):
+    out = sampler(model, prompts, LENGTH, generator=seeded(), n_per_prompt=2)
+    assert out.shape == (6, LENGTH, 8) and out.dtype == torch.long
+    assert torch.equal(out[:, :P], prompts.repeat_interleave(2, dim=0))
+    assert out.min() >= 0 and out.max() < 1000
+
+
+@pytest.mark.parametrize("sampler", [sample_naive, sample_cached])
+def test_the_generator_alone_decides_the_samples(model, prompts, sampler):
+    first = sampler(model, prompts, LENGTH, generator=seeded(1))
+    assert torch.equal(first, sampler(model, prompts, LENGTH, generator=seeded(1)))
+    assert not torch.equal(first, sampler(model, prompts, LENGTH, generator=seeded(2)))
+
+
+@pytest.mark.parametrize(
+    "limits",
+    [{"max_batch": 1}, {"max_batch": 2}, {"max_batch": 4}, {"max_batch": 7}, "bytes"],
+)
+def test_chunked_sampling_equals_unchunked(model, prompts, limits):
+    if limits == "bytes":
+        limits = {"max_cache_bytes": 2 * cache_bytes_per_sample(model.config, LENGTH)}
+    whole, whole_logits = sample_cached(
+        model, prompts, LENGTH, generator=seeded(), n_per_prompt=3, return_logits=True
+    )
+    parts, parts_logits = sample_cached(
+        model, prompts, LENGTH, generator=seeded(), n_per_prompt=3, return_logits=True, **limits
+    )
+    assert torch.equal(whole, parts)
+    torch.testing.assert_close(whole_logits, parts_logits, rtol=0, atol=1e-5)
+
+
+def test_completions_of_one_prompt_equal_repeated_prompts_and_the_oracle(model, prompts):
+    shared = sample_cached(model, prompts, LENGTH, generator=seeded(), n_per_prompt=4)
+    repeated = sample_cached(model, prompts.repeat_interleave(4, 0), LENGTH, generator=seeded())
+    naive = sample_naive(model, prompts, LENGTH, generator=seeded(), n_per_prompt=4)
+    assert torch.equal(shared, repeated) and torch.equal(shared, naive)
+    assert not torch.equal(shared[0], shared[1])  # completions of one prompt differ
+
+
+def test_sampling_turns_dropout_off_and_restores_training_mode(prompts):
+    model = sharp(ChatEMG(preset("chatemg_tiny", dropout=0.5))).train()
+    naive = sample_naive(model, prompts, LENGTH, generator=seeded())
+    cached = sample_cached(model, prompts, LENGTH, generator=seeded())
+    assert torch.equal(naive, cached) and model.training
+
+
+def test_top_k_1_is_greedy(model, prompts):
+    out, logits = sample_cached(model, prompts, LENGTH, top_k=1, return_logits=True)
+    assert torch.equal(out[:, P:], logits.argmax(dim=-1))
+
+
+def test_sample_next_draws_the_tempered_top_k_distribution():
+    logits = torch.randn(1, 1000, generator=seeded(3)) * 3
+    n = 20000
+    uniforms = (torch.arange(n) + 0.5) / n  # an even grid: counts follow the CDF exactly
+    tokens = sample_next(logits.expand(n, -1), uniforms, temperature=0.5, top_k=20)
+    top = torch.topk(logits[0], 20).indices
+    assert set(tokens.tolist()) <= set(top.tolist())
+    expected = torch.zeros(1000)
+    expected[top] = torch.softmax(logits[0, top] / 0.5, dim=0)
+    freq = torch.bincount(tokens, minlength=1000) / n
+    assert (freq - expected).abs().max() <= 2 / n
+
+
+@pytest.mark.parametrize("sampler", [sample_naive, sample_cached])
+def test_bad_arguments_are_refused(model, prompts, sampler):
+    with pytest.raises(ValueError, match="prompt length"):
+        sampler(model, prompts, P)
+    with pytest.raises(ValueError, match="block_size"):
+        sampler(model, prompts, 65)
+    with pytest.raises(ValueError, match="temperature"):
+        sampler(model, prompts, LENGTH, temperature=0.0)
+    with pytest.raises(ValueError, match="prompts must be"):
+        sampler(model, prompts[..., :7], LENGTH)
+    with pytest.raises(ValueError, match=r"tokens in 0\.\.999"):
+        sampler(model, prompts + 500, LENGTH)
+    with pytest.raises(ValueError, match="n_per_prompt"):
+        sampler(model, prompts, LENGTH, n_per_prompt=0)

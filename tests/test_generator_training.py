@@ -1,0 +1,85 @@
+"""Generator training: windows and rotations, the split by chunk, schedule, and learning."""
+
+import numpy as np
+import pytest
+import torch
+
+from chatemg.generators.chatemg import ChatEMGGenerator
+from chatemg.generators.model import preset
+from chatemg.generators.training import ChunkWindows, TrainConfig, lr_factor, split_by_chunk
+
+
+def sawtooth_chunks(n: int, length: int = 120, seed: int = 0) -> list[np.ndarray]:
+    """Predictable chunks: each channel counts up from its own offset."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(length)[:, None]
+    return [((t * 7 + rng.integers(0, 999, size=8)) % 1000).astype(np.int16) for _ in range(n)]
+
+
+def test_windows_targets_and_rotations():
+    chunk = np.tile(np.arange(8, dtype=np.int16), (10, 1)) + 10 * np.arange(10)[:, None]
+    ds = ChunkWindows([chunk], length=4, stride=3, rotations=8, flip=True)
+    assert len(ds) == 3 * 16  # starts 0, 3, 6 x 8 rotations x 2 orders
+    x, y = ds.__getitems__([0, 1, 8])
+    assert x.shape == (3, 3, 8) and y.shape == (3, 3)
+    assert x[0, 0].tolist() == list(range(8))
+    assert x[1, 0].tolist() == [1, 2, 3, 4, 5, 6, 7, 0]  # rotation 1 puts channel 1 first
+    assert x[2, 0].tolist() == [7, 6, 5, 4, 3, 2, 1, 0]  # flipped
+    assert y[0].tolist() == [10, 20, 30]  # channel 0, one step ahead
+
+
+def test_split_is_by_whole_chunk_and_seeded():
+    chunks = sawtooth_chunks(10)
+    train, val = split_by_chunk(chunks, 0.2, seed=0)
+    assert (len(train), len(val)) == (8, 2)
+    ids = lambda part: {id(c) for c in part}  # noqa: E731
+    assert not ids(train) & ids(val) and ids(train) | ids(val) == ids(chunks)
+    assert ids(split_by_chunk(chunks, 0.2, seed=0)[1]) == ids(val)
+    assert len(split_by_chunk(chunks[:1], 0.2, seed=0)[1]) == 0
+    with pytest.raises(ValueError, match="no training chunks"):
+        split_by_chunk([], 0.2, seed=0)
+
+
+def test_warmup_then_cosine_to_min_lr():
+    c = TrainConfig(max_steps=100, warmup_steps=10, lr=1e-3, min_lr=1e-4)
+    assert lr_factor(0, c) == pytest.approx(0.1) and lr_factor(9, c) == pytest.approx(1.0)
+    assert lr_factor(100, c) == pytest.approx(0.1)
+    assert lr_factor(30, c) > lr_factor(60, c) > lr_factor(90, c)
+
+
+def tiny_generator(**train) -> ChatEMGGenerator:
+    config = TrainConfig(
+        max_steps=60,
+        batch_size=16,
+        warmup_steps=5,
+        val_every_steps=20,
+        val_batches=4,
+        rotations=2,
+        progress_bar=False,
+        lr=3e-3,
+        **train,
+    )
+    return ChatEMGGenerator(model=preset("chatemg_tiny"), train=config)
+
+
+def test_training_lowers_validation_loss_and_round_trips(tmp_path):
+    generator = tiny_generator()
+    generator.fit(sawtooth_chunks(6), seed=0)
+    losses = generator.result.val_losses
+    assert len(losses) == 3 and losses[-1] < losses[0]
+    assert generator.result.best_val_loss == pytest.approx(min(losses), rel=1e-5)
+    prompts = np.stack([c[:64] for c in sawtooth_chunks(2, seed=5)])
+    out = generator.complete(prompts, prompt_length=40, seed=0)
+    np.testing.assert_array_equal(out[:, :40], prompts[:, :40])
+    generator.save(tmp_path)
+    reloaded = tiny_generator()
+    reloaded.load(tmp_path)
+    np.testing.assert_array_equal(reloaded.complete(prompts, 40, seed=0), out)
+
+
+def test_same_seed_same_weights():
+    a, b = tiny_generator(), tiny_generator()
+    a.fit(sawtooth_chunks(4), seed=3)
+    b.fit(sawtooth_chunks(4), seed=3)
+    for pa, pb in zip(a.network.parameters(), b.network.parameters(), strict=True):
+        assert torch.equal(pa, pb)
