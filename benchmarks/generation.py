@@ -15,28 +15,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import torch
 
 from chatemg.generators import PRESETS, ChatEMG, preset, sample_cached, sample_naive
-
-
-def _git_sha() -> str | None:
-    try:
-        done = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).parent,
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-    except (OSError, subprocess.CalledProcessError):
-        return None
-    return done.stdout.strip()
+from chatemg.provenance import git_sha
 
 
 def _timed(run: Callable[[], object], device: torch.device) -> tuple[float, object]:
@@ -121,7 +106,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "device": str(device),
         "torch": torch.__version__,
         "torch_threads": torch.get_num_threads(),
-        "git_sha": _git_sha(),
+        "git_sha": git_sha(),
     }
     if args.json:
         print(json.dumps(result))

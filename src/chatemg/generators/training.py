@@ -13,9 +13,11 @@ checkpoint kept.
 
 from __future__ import annotations
 
+import logging
 import math
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,21 +34,26 @@ from chatemg.recording import N_CHANNELS
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Every knob of a generator's training run (the reference's values where it has them)."""
+    """Every knob of a generator's training run.
 
-    max_steps: int = 2000
+    Optimiser values are the reference code's; the step budget and validation cadence are
+    sized for the CPU generator (``conf/generator/chatemg.yaml``); the paper-size config
+    raises them.
+    """
+
+    max_steps: int = 600
     batch_size: int = 64
     lr: float = 1e-3
     min_lr: float = 1e-4
-    warmup_steps: int = 100
+    warmup_steps: int = 50
     weight_decay: float = 0.1
     betas: tuple[float, float] = (0.9, 0.99)
     grad_clip: float = 1.0
     val_fraction: float = 0.2
     train_stride: int = 1
     val_stride: int = 32
-    val_every_steps: int = 200
-    val_batches: int = 40
+    val_every_steps: int = 100
+    val_batches: int = 20
     patience: int = 3
     rotations: int = N_CHANNELS
     flip: bool = False
@@ -56,6 +63,9 @@ class TrainConfig:
     precision: str = "32-true"
     progress_bar: bool = True
     extra_trainer_args: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "betas", tuple(self.betas))  # configs deliver lists
 
 
 class ChunkWindows(Dataset):
@@ -210,6 +220,18 @@ class _ValHistory(L.Callback):
             self.losses.append(float(trainer.callback_metrics["val_loss"]))
 
 
+@contextmanager
+def quiet_lightning() -> Iterator[None]:
+    """Hide Lightning's start-up chatter (device lines, tips); progress bars stay."""
+    log = logging.getLogger("lightning.pytorch")
+    level = log.level
+    log.setLevel(logging.WARNING)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
 def train_generator(
     model: nn.Module,
     chunks: Sequence[np.ndarray],
@@ -223,7 +245,7 @@ def train_generator(
     L.seed_everything(seed, workers=True, verbose=False)
     data = ChunkDataModule(chunks, model.config.block_size, config, seed)
     history = _ValHistory()
-    with tempfile.TemporaryDirectory(dir=work_dir) as tmp:
+    with tempfile.TemporaryDirectory(dir=work_dir) as tmp, quiet_lightning():
         callbacks: list[L.Callback] = [history]
         checkpoint = None
         if data.has_validation:

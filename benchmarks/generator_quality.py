@@ -1,0 +1,125 @@
+"""Train a generator per intent on real training recordings and score it on held-out windows.
+
+For each intent: the generator (a ``conf/generator/<name>.yaml``) is trained on the intent's
+single-intent chunks of the ``--train`` recordings (wall time, steps and the validation-loss
+curve are reported); then real single-intent windows of the ``--heldout`` recordings are
+prompted with their first ``--prompt`` steps and completed, and the NRMSE of the generated part
+(normaliser 999) is reported beside the persistence forecast's (repeat the last prompt step).
+
+    .venv/bin/python benchmarks/generator_quality.py --dataset myoarmband \
+        --root $CHATEMG_DATA_DIR/myoarmband --train condition=training0 \
+        --heldout condition=Test0 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+
+from chatemg.data.registry import read_dataset
+from chatemg.generators.quality import nrmse, persistence_forecast
+from chatemg.intents import INTENTS, Intent
+from chatemg.protocol.windows import WindowSpec, extract_windows, intent_chunks
+from chatemg.provenance import git_sha
+from chatemg.recording import RecordingSet
+
+CONF = Path(__file__).resolve().parents[1] / "conf" / "generator"
+
+
+def _filters(pairs: list[str]) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for pair in pairs:
+        key, _, value = pair.partition("=")
+        out.setdefault(key, []).extend(value.split(","))
+    return out
+
+
+def heldout_windows(
+    recordings: RecordingSet, intent: Intent, n: int, length: int, seed: int
+) -> np.ndarray:
+    """Up to ``n`` real single-intent windows of ``intent``, drawn without replacement."""
+    spec = WindowSpec(length=length, stride=32, single_intent=True)
+    parts = [extract_windows(r, r.motions, spec) for r in recordings]
+    x = np.concatenate([p.x[p.y == intent] for p in parts])
+    pick = np.random.default_rng(seed).permutation(len(x))[:n]
+    return x[np.sort(pick)]
+
+
+def main(argv: list[str] | None = None) -> dict[str, object]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dataset", default="simulated")
+    parser.add_argument("--root", default=None)
+    parser.add_argument("--train", nargs="*", default=["condition=A"], help="key=value[,value]")
+    parser.add_argument("--heldout", nargs="*", default=["condition=B"], help="key=value[,..]")
+    parser.add_argument("--generator", default="chatemg", help="a conf/generator/ name")
+    parser.add_argument("--set", nargs="*", default=[], help="config overrides, a.b=value")
+    parser.add_argument("--intents", default="relax,open,close")
+    parser.add_argument("--windows", type=int, default=200, help="held-out windows per intent")
+    parser.add_argument("--prompt", type=int, default=150)
+    parser.add_argument("--length", type=int, default=256)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+
+    recordings = read_dataset(args.dataset, args.root)
+    train, heldout = (recordings.select(**_filters(f)) for f in (args.train, args.heldout))
+    config = OmegaConf.merge(
+        OmegaConf.load(CONF / f"{args.generator}.yaml"), OmegaConf.from_dotlist(args.set)
+    )
+    intents = [i for i in INTENTS if i.label in args.intents.split(",")]
+    results: dict[str, object] = {}
+    for intent in intents:
+        chunks = [c for r in train for c in intent_chunks(r, intent, args.length + 1)]
+        generator = instantiate(config)
+        start = time.perf_counter()
+        generator.fit(chunks, seed=args.seed)
+        train_seconds = time.perf_counter() - start
+        real = heldout_windows(heldout, intent, args.windows, args.length, args.seed)
+        start = time.perf_counter()
+        synthetic = generator.complete(real, args.prompt, seed=args.seed)
+        sample_seconds = time.perf_counter() - start
+        trained = getattr(generator, "result", None)
+        results[intent.label] = {
+            "chunks": len(chunks),
+            "chunk_samples": int(sum(len(c) for c in chunks)),
+            "train_seconds": round(train_seconds, 1),
+            "steps": trained.steps if trained else 0,
+            "val_losses": [round(v, 4) for v in trained.val_losses] if trained else [],
+            "best_val_loss": trained.best_val_loss if trained else None,
+            "heldout_windows": len(real),
+            "sample_seconds": round(sample_seconds, 1),
+            "nrmse": float(nrmse(real, synthetic, args.prompt).mean()),
+            "nrmse_persistence": float(
+                nrmse(real, persistence_forecast(real, args.prompt), args.prompt).mean()
+            ),
+        }
+        if not args.json:
+            print(intent.label, json.dumps(results[intent.label]))
+    summary = {
+        "dataset": args.dataset,
+        "simulated": recordings.simulated,
+        "train": args.train,
+        "heldout": args.heldout,
+        "generator": args.generator,
+        "overrides": args.set,
+        "threads": torch.get_num_threads(),
+        "git_sha": git_sha(),
+        "intents": results,
+    }
+    if args.json:
+        print(json.dumps(summary))
+    return summary
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,20 @@
+# ChatEMG at the paper's size (preset "chatemg_paper": two branches x 12 blocks, 8 heads,
+# 256 wide, dropout 0.2, ~21.5M parameters), with the reference's channel flip. Meant for a
+# GPU: the trainer picks the accelerator ("auto" uses one where present).
+_target_: chatemg.generators.chatemg.ChatEMGGenerator
+_convert_: all
+model:
+  _target_: chatemg.generators.model.preset
+  name: chatemg_paper
+train:
+  _target_: chatemg.generators.training.TrainConfig
+  max_steps: 20000
+  warmup_steps: 500
+  val_every_steps: 500
+  val_batches: 50
+  patience: 5
+  flip: true
+  accelerator: auto
+temperature: 0.8
+top_k: 200
+max_cache_bytes: 4294967296

@@ -1,0 +1,30 @@
+"""Where a number came from: the code version that produced it.
+
+Every benchmark, run and report records the git commit of the code (with a ``-dirty`` mark
+when the working tree had uncommitted changes), so a number can be traced to the code.
+"""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+_HERE = Path(__file__).resolve().parent
+
+
+def git_sha(where: Path = _HERE) -> str:
+    """The commit checked out at ``where``, ``<sha>-dirty`` if modified, or ``unknown``."""
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=where,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return f"{sha}-dirty" if dirty else sha

@@ -1,0 +1,45 @@
+"""Every generator config instantiates to the interface; the tiny one runs end to end."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+
+from chatemg.generators.interface import IntentGenerator
+from chatemg.generators.model import PRESETS
+
+CONF = Path(__file__).resolve().parents[1] / "conf" / "generator"
+NAMES = sorted(p.stem for p in CONF.glob("*.yaml"))
+
+
+def test_the_expected_generators_exist():
+    expected = {"chatemg", "chatemg_paper", "chatemg_tiny", "jitter", "magnitude_warp"}
+    assert expected | {"time_warp"} <= set(NAMES)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_config_instantiates(name):
+    generator = instantiate(OmegaConf.load(CONF / f"{name}.yaml"))
+    assert isinstance(generator, IntentGenerator)
+
+
+@pytest.mark.parametrize("name", ["chatemg", "chatemg_paper"])
+def test_model_configs_are_the_presets(name):
+    generator = instantiate(OmegaConf.load(CONF / f"{name}.yaml"))
+    assert generator.model == PRESETS[name]
+
+
+def test_tiny_generator_fits_and_keeps_prompts():
+    generator = instantiate(OmegaConf.load(CONF / "chatemg_tiny.yaml"))
+    rng = np.random.default_rng(0)
+    chunks = [rng.integers(10, 60, size=(400, 8)).astype(np.int16) for _ in range(4)]
+    generator.fit(chunks, seed=0)
+    windows = np.stack([chunks[0][:256], chunks[1][:256]])
+    out = generator.complete(windows, 150, seed=0)
+    assert out.shape == (2, 256, 8)
+    np.testing.assert_array_equal(out[:, :150], windows[:, :150])
+    tail_changed = windows.copy()
+    tail_changed[:, 150:] = 999
+    np.testing.assert_array_equal(generator.complete(tail_changed, 150, seed=0), out)
