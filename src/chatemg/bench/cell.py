@@ -1,0 +1,169 @@
+"""One benchmark cell - (scenario, method, generator, classifier) - over all its folds.
+
+For every fold: the generators (synthetic method) are trained on the fold's training
+recordings once per intent, or loaded from the reuse store; the classifier is pre-trained once
+(finetune method); then every intent-inferral recording is split into support and query, a
+classifier is trained by the method and scored on the query windows. The result is one row per
+recording, which is all the statistics and reports need.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from chatemg.bench.methods import Method, train_classifier
+from chatemg.bench.synthesis import Quality, continuation_quality, synthesize
+from chatemg.classifiers.base import IntentClassifier
+from chatemg.generators.interface import IntentGenerator
+from chatemg.generators.reuse import fit_or_load
+from chatemg.generators.store import GeneratorStore
+from chatemg.intents import INTENTS, Intent
+from chatemg.protocol.scenarios import Fold
+from chatemg.protocol.splits import split_support_query
+from chatemg.protocol.windows import Windows, WindowSpec, extract_windows, intent_chunks
+from chatemg.recording import RecordingSet
+
+RESULT_COLUMNS = (
+    "fold", "subject", "session", "condition", "recording", "n_support", "n_synthetic",
+    "n_query", "accuracy",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class CellSpec:
+    """What one cell runs, besides the data and the model factories."""
+
+    method: Method
+    window: WindowSpec = WindowSpec()
+    prompt_length: int = 150
+    n_synthetic: int = 1000
+    pretrain_stride: int = 32
+    nrmse_windows: int = 100
+    nrmse_recordings: int = 3
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.n_synthetic < 0:
+            raise ValueError(f"n_synthetic must be >= 0, got {self.n_synthetic}")
+        if not 0 < self.prompt_length < self.window.length:
+            raise ValueError(
+                f"prompt_length ({self.prompt_length}) must be below the window length"
+                f" ({self.window.length})"
+            )
+
+
+@dataclass
+class CellResult:
+    """Per-recording accuracies and, for the synthetic method, generator quality per intent."""
+
+    recordings: pd.DataFrame
+    quality: dict[str, list[Quality]] = field(default_factory=dict)
+    generators_reused: int = 0
+    generators_trained: int = 0
+    examples: dict[str, Any] = field(default_factory=dict)
+
+
+def run_cell(
+    recordings: RecordingSet,
+    folds: list[Fold],
+    spec: CellSpec,
+    make_classifier: Callable[[], IntentClassifier],
+    make_generator: Callable[[], IntentGenerator] | None = None,
+    store: GeneratorStore | None = None,
+    progress: Callable[[str], None] = lambda _: None,
+) -> CellResult:
+    """Evaluate the cell on every intent-inferral recording of every fold (see module doc)."""
+    result = CellResult(pd.DataFrame(columns=RESULT_COLUMNS))
+    rows = []
+    for fold_index, fold in enumerate(folds):
+        train = recordings.subset(fold.train_ids)
+        generators = pretrained = None
+        if spec.method is Method.SYNTHETIC:
+            if make_generator is None:
+                raise ValueError("the synthetic method needs a generator")
+            generators = dict(_fit_generators(train, fold, spec, make_generator, store, result))
+        if spec.method is Method.FINETUNE:
+            pool = _pretraining_windows(train, spec)
+            pretrained = make_classifier().pretrain(pool.x, pool.y)
+        for rec_index, rec_id in enumerate(fold.infer_ids):
+            recording = recordings[rec_id]
+            split = split_support_query(recording, spec.window)
+            seed = spec.seed + 1000 * fold_index + rec_index
+            synthetic = None
+            if generators is not None:
+                synthetic = synthesize(
+                    recording, generators, spec.n_synthetic, spec.window.length,
+                    spec.prompt_length, seed,
+                )  # fmt: skip
+                if sum(len(q) for q in result.quality.values()) < spec.nrmse_recordings * 3:
+                    _record_quality(recording, generators, spec, seed, result)
+                result.examples.setdefault("synthetic", (recording.id, split, synthetic))
+            classifier = train_classifier(
+                spec.method, make_classifier(), split.support,
+                pretrained=pretrained, synthetic=synthetic,
+            )  # fmt: skip
+            accuracy = float(np.mean(classifier.predict(split.query.x) == split.query.y))
+            rows.append(
+                {
+                    "fold": fold.name,
+                    "subject": recording.subject,
+                    "session": recording.session,
+                    "condition": recording.condition,
+                    "recording": recording.id,
+                    "n_support": len(split.support),
+                    "n_synthetic": len(synthetic) if synthetic is not None else 0,
+                    "n_query": len(split.query),
+                    "accuracy": accuracy,
+                }
+            )
+            progress(f"{fold.name} {recording.id}: accuracy {accuracy:.3f}")
+    result.recordings = pd.DataFrame(rows, columns=RESULT_COLUMNS)
+    return result
+
+
+def _fit_generators(
+    train: RecordingSet,
+    fold: Fold,
+    spec: CellSpec,
+    make_generator: Callable[[], IntentGenerator],
+    store: GeneratorStore | None,
+    result: CellResult,
+) -> Iterator[tuple[Intent, IntentGenerator]]:
+    for intent in INTENTS:
+        chunks = [c for r in train for c in intent_chunks(r, intent, spec.window.length + 1)]
+        if not chunks:
+            raise ValueError(
+                f"fold {fold.name!r}: no {intent.label} chunk of {spec.window.length + 1}"
+                " samples in its training recordings, so no generator can be trained"
+            )
+        generator = make_generator()
+        provenance = {"scenario": fold.scenario, "fold": fold.name, "recordings": fold.train_ids}
+        reused = fit_or_load(generator, chunks, intent, spec.seed, store, provenance)
+        result.generators_reused += reused
+        result.generators_trained += not reused
+        yield intent, generator
+
+
+def _pretraining_windows(train: RecordingSet, spec: CellSpec) -> Windows:
+    pretrain_spec = WindowSpec(spec.window.length, spec.pretrain_stride, spec.window.single_intent)
+    return Windows.concatenate(
+        (extract_windows(r, r.motions, pretrain_spec) for r in train), spec.window.length
+    )
+
+
+def _record_quality(
+    recording, generators: Mapping[Intent, IntentGenerator], spec: CellSpec, seed: int,
+    result: CellResult,
+) -> None:  # fmt: skip
+    for intent, generator in generators.items():
+        quality = continuation_quality(
+            recording, intent, generator, spec.window.length, spec.prompt_length,
+            spec.nrmse_windows, seed,
+        )  # fmt: skip
+        if quality is not None:
+            result.quality.setdefault(intent.label, []).append(quality)

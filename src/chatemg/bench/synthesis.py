@@ -1,0 +1,95 @@
+"""The ChatEMG method's data: synthetic windows prompted from a recording's support set.
+
+Prompts are the first ``prompt_length`` steps of real support windows of one intent (windows
+that hold only that intent, so the prompt and the generator agree on what is being
+continued), drawn with replacement; each intent's generator completes them and the results are
+labelled with that intent. Quality is measured on the query set's real windows the same way
+the paper does (NRMSE of the generated part against the real continuation, beside the
+persistence forecast).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from chatemg.errors import WindowError
+from chatemg.generators.interface import IntentGenerator
+from chatemg.generators.quality import nrmse, persistence_forecast
+from chatemg.intents import Intent
+from chatemg.protocol.splits import query_regions, support_region
+from chatemg.protocol.windows import Windows, WindowSpec, extract_windows
+from chatemg.recording import Recording
+
+
+def single_intent_windows(
+    recording: Recording, intent: Intent, length: int, *, support: bool, stride: int = 1
+) -> np.ndarray:
+    """Windows of ``recording``'s support (or query) set that hold only ``intent``."""
+    regions = [support_region(recording)] if support else list(query_regions(recording))
+    windows = extract_windows(recording, regions, WindowSpec(length, stride, single_intent=True))
+    return windows.x[windows.y == intent]
+
+
+def synthesize(
+    recording: Recording,
+    generators: Mapping[Intent, IntentGenerator],
+    n_per_intent: int,
+    length: int,
+    prompt_length: int,
+    seed: int,
+) -> Windows:
+    """``n_per_intent`` synthetic windows per intent, prompted from the support set."""
+    if n_per_intent < 0:
+        raise ValueError(f"n_synthetic must be >= 0, got {n_per_intent}")
+    rng = np.random.default_rng(seed)
+    parts = []
+    for intent, generator in generators.items():
+        sources = single_intent_windows(recording, intent, length, support=True)
+        if len(sources) == 0:
+            raise WindowError(
+                f"recording {recording.id!r}: its support set has no {length}-sample window of"
+                f" {intent.label} only, so there is nothing to prompt the generator with"
+            )
+        picks = sources[rng.integers(0, len(sources), size=n_per_intent)]
+        x = generator.complete(picks, prompt_length, seed=int(rng.integers(2**31)))
+        parts.append(
+            Windows(x=x, y=np.full(len(x), int(intent), np.int8), ends=np.full(len(x), -1))
+        )
+    return Windows.concatenate(parts, length)
+
+
+@dataclass(frozen=True)
+class Quality:
+    """Mean NRMSE of a generator's continuations and of the persistence forecast."""
+
+    nrmse: float
+    nrmse_persistence: float
+    n_windows: int
+
+
+def continuation_quality(
+    recording: Recording,
+    intent: Intent,
+    generator: IntentGenerator,
+    length: int,
+    prompt_length: int,
+    max_windows: int,
+    seed: int,
+) -> Quality | None:
+    """NRMSE on up to ``max_windows`` real query windows of ``intent`` (None if it has none)."""
+    real = single_intent_windows(recording, intent, length, support=False, stride=length // 4)
+    if len(real) == 0:
+        return None
+    rng = np.random.default_rng(seed)
+    real = real[np.sort(rng.permutation(len(real))[:max_windows])]
+    generated = generator.complete(real, prompt_length, seed=seed)
+    return Quality(
+        nrmse=float(nrmse(real, generated, prompt_length).mean()),
+        nrmse_persistence=float(
+            nrmse(real, persistence_forecast(real, prompt_length), prompt_length).mean()
+        ),
+        n_windows=len(real),
+    )
