@@ -24,7 +24,7 @@ test-all: install lint
 	$(BIN)/pytest -m ''
 
 bench: install
-	$(BIN)/chatemg-data inspect simulated builtin
+	$(BIN)/chatemg-bench
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache .ruff_cache

@@ -16,7 +16,7 @@ NAMES = sorted(p.stem for p in CONF.glob("*.yaml"))
 
 def test_the_expected_generators_exist():
     expected = {"chatemg", "chatemg_paper", "chatemg_tiny", "jitter", "magnitude_warp"}
-    assert expected | {"time_warp"} <= set(NAMES)
+    assert expected | {"time_warp", "variational"} <= set(NAMES)
 
 
 @pytest.mark.parametrize("name", NAMES)

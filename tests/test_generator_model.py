@@ -104,3 +104,33 @@ def test_bad_configs_and_inputs_are_refused(model):
         model(torch.zeros((1, 65, 8), dtype=torch.long))  # longer than block_size 64
     with pytest.raises(ValueError, match="idx must be"):
         model(torch.zeros((1, 5, 7), dtype=torch.long))
+
+
+def test_attention_dropout_defaults_to_dropout_and_the_cpu_preset_turns_it_off():
+    assert PRESETS["chatemg_paper"].attn_dropout is None
+    assert PRESETS["chatemg_paper"].attention_dropout == 0.2  # the reference's, cheap on CUDA
+    fast = PRESETS["chatemg"]
+    assert (fast.dropout, fast.attention_dropout) == (0.2, 0.0)  # CPU SDPA: dropout is slow
+    assert preset("chatemg_tiny", dropout=0.3).attention_dropout == 0.3
+    with pytest.raises(ValueError, match="attn_dropout"):
+        ChatEMGConfig(attn_dropout=1.0)
+
+
+@pytest.mark.parametrize(("attn_dropout", "expected"), [(None, 0.3), (0.1, 0.1), (0.0, 0.0)])
+def test_attention_dropout_reaches_sdpa_in_training_only(monkeypatch, attn_dropout, expected):
+    seen = []
+    sdpa = torch.nn.functional.scaled_dot_product_attention
+
+    def spy(*args, dropout_p=0.0, **kwargs):
+        seen.append(dropout_p)
+        return sdpa(*args, dropout_p=dropout_p, **kwargs)
+
+    monkeypatch.setattr(torch.nn.functional, "scaled_dot_product_attention", spy)
+    net = ChatEMG(preset("chatemg_tiny", dropout=0.3, attn_dropout=attn_dropout))
+    assert {m.p for m in net.modules() if isinstance(m, torch.nn.Dropout)} == {0.3}
+    idx = torch.randint(0, 1000, (1, 5, 8))
+    net.train()(idx)
+    assert seen == [expected] * 4  # 2 branches x 2 blocks
+    seen.clear()
+    net.eval()(idx)
+    assert seen == [0.0] * 4

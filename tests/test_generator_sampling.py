@@ -12,6 +12,7 @@ from chatemg.generators import (
     sample_naive,
     sample_next,
 )
+from chatemg.generators.sampling import CategoricalDraw, Draw, generate_cached, generate_naive
 
 P, LENGTH = 12, 40  # a short prompt and completion, so the naive oracle runs in milliseconds
 
@@ -174,3 +175,24 @@ def test_bad_arguments_are_refused(model, prompts, sampler):
         sampler(model, prompts + 500, LENGTH)
     with pytest.raises(ValueError, match="n_per_prompt"):
         sampler(model, prompts, LENGTH, n_per_prompt=0)
+
+
+class Greedy(Draw):
+    """A plugged-in draw that ignores its noise: the most likely token."""
+
+    def noise(self, n, steps, n_channels, generator, device):
+        return torch.zeros((n, steps, n_channels), device=device)
+
+    def __call__(self, outputs, noise):
+        return outputs.argmax(dim=-1)
+
+
+def test_the_per_step_draw_is_pluggable(model, prompts):
+    naive = generate_naive(model, prompts, LENGTH, Greedy())
+    cached, logits = generate_cached(model, prompts, LENGTH, Greedy(), return_outputs=True)
+    assert torch.equal(naive, cached) and torch.equal(cached[:, P:], logits.argmax(dim=-1))
+    draw = CategoricalDraw(temperature=0.7, top_k=50)
+    assert torch.equal(
+        generate_cached(model, prompts, LENGTH, draw, generator=seeded()),
+        sample_cached(model, prompts, LENGTH, 0.7, 50, generator=seeded()),
+    )

@@ -27,3 +27,11 @@ class ScenarioError(ChatEMGError):
 
 class WindowError(ChatEMGError):
     """Windows cannot be cut as configured (e.g. a support set shorter than one window)."""
+
+
+class ConfigError(ChatEMGError):
+    """A configuration value that cannot work (named by its key)."""
+
+
+class TrackingError(ChatEMGError):
+    """The MLflow tracking store cannot be reached or written."""

@@ -9,6 +9,7 @@ recording, which is all the statistics and reports need.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -19,6 +20,7 @@ import pandas as pd
 from chatemg.bench.methods import Method, train_classifier
 from chatemg.bench.synthesis import Quality, continuation_quality, synthesize
 from chatemg.classifiers.base import IntentClassifier
+from chatemg.errors import ConfigError
 from chatemg.generators.interface import IntentGenerator
 from chatemg.generators.reuse import fit_or_load
 from chatemg.generators.store import GeneratorStore
@@ -49,11 +51,11 @@ class CellSpec:
 
     def __post_init__(self) -> None:
         if self.n_synthetic < 0:
-            raise ValueError(f"n_synthetic must be >= 0, got {self.n_synthetic}")
+            raise ConfigError(f"n_synthetic must be >= 0, got {self.n_synthetic}")
         if not 0 < self.prompt_length < self.window.length:
-            raise ValueError(
-                f"prompt_length ({self.prompt_length}) must be below the window length"
-                f" ({self.window.length})"
+            raise ConfigError(
+                f"prompt_length ({self.prompt_length}) must lie between 0 and window.length"
+                f" ({self.window.length}), exclusive"
             )
 
 
@@ -76,6 +78,7 @@ def run_cell(
     make_generator: Callable[[], IntentGenerator] | None = None,
     store: GeneratorStore | None = None,
     progress: Callable[[str], None] = lambda _: None,
+    logger: Callable[[str], Any] | None = None,
 ) -> CellResult:
     """Evaluate the cell on every intent-inferral recording of every fold (see module doc)."""
     result = CellResult(pd.DataFrame(columns=RESULT_COLUMNS))
@@ -86,7 +89,9 @@ def run_cell(
         if spec.method is Method.SYNTHETIC:
             if make_generator is None:
                 raise ValueError("the synthetic method needs a generator")
-            generators = dict(_fit_generators(train, fold, spec, make_generator, store, result))
+            generators = dict(
+                _fit_generators(train, fold, spec, make_generator, store, result, logger)
+            )
         if spec.method is Method.FINETUNE:
             pool = _pretraining_windows(train, spec)
             pretrained = make_classifier().pretrain(pool.x, pool.y)
@@ -133,6 +138,7 @@ def _fit_generators(
     make_generator: Callable[[], IntentGenerator],
     store: GeneratorStore | None,
     result: CellResult,
+    logger: Callable[[str], Any] | None,
 ) -> Iterator[tuple[Intent, IntentGenerator]]:
     for intent in INTENTS:
         chunks = [c for r in train for c in intent_chunks(r, intent, spec.window.length + 1)]
@@ -143,10 +149,18 @@ def _fit_generators(
             )
         generator = make_generator()
         provenance = {"scenario": fold.scenario, "fold": fold.name, "recordings": fold.train_ids}
-        reused = fit_or_load(generator, chunks, intent, spec.seed, store, provenance)
+        curves = (
+            logger(_metric_prefix(f"generator/{fold.name}/{intent.label}")) if logger else False
+        )
+        reused = fit_or_load(generator, chunks, intent, spec.seed, store, provenance, curves)
         result.generators_reused += reused
         result.generators_trained += not reused
         yield intent, generator
+
+
+def _metric_prefix(text: str) -> str:
+    """MLflow metric names allow letters, digits and ``_ - . space : /`` only."""
+    return re.sub(r"[^\w\-. :/]", "-", text)
 
 
 def _pretraining_windows(train: RecordingSet, spec: CellSpec) -> Windows:

@@ -49,7 +49,9 @@ def check_windows(x: np.ndarray, what: str = "windows") -> np.ndarray:
     if x.ndim != 3 or x.shape[2] != N_CHANNELS:
         raise ValueError(f"{what} must be shaped (N, L, {N_CHANNELS}), got {x.shape}")
     if x.shape[0] == 0 or x.shape[1] == 0:
-        raise ValueError(f"{what} must hold at least one window of at least one step, got {x.shape}")
+        raise ValueError(
+            f"{what} must hold at least one window of at least one step, got {x.shape}"
+        )
     if not (np.issubdtype(x.dtype, np.integer) or np.issubdtype(x.dtype, np.floating)):
         raise ValueError(f"{what} must hold envelope numbers 0..{VALUE_MAX}, got dtype {x.dtype}")
     low, high = x.min(), x.max()

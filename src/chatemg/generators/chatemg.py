@@ -4,11 +4,16 @@ One :class:`ChatEMGGenerator` is one intent's model. ``fit`` trains it on the in
 (:mod:`chatemg.generators.training`); ``complete`` prompts it with the first ``prompt_length``
 steps of real windows and samples the rest with the key-value-cached sampler
 (:func:`chatemg.generators.sampling.sample_cached`, checked against the reference algorithm).
+
+:class:`TwoBranchGenerator` is what it shares with the variational alternative
+(:class:`chatemg.generators.variational.VariationalGenerator`): seeded training, completion,
+save, load and settings; a subclass names its network and its sampler.
 """
 
 from __future__ import annotations
 
 import json
+from abc import abstractmethod
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -18,7 +23,7 @@ import numpy as np
 import torch
 
 from chatemg.generators.interface import TrainedGenerator, check_windows
-from chatemg.generators.model import ChatEMG, ChatEMGConfig, preset
+from chatemg.generators.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone, preset
 from chatemg.generators.sampling import sample_cached
 from chatemg.generators.training import TrainConfig, TrainResult, train_generator
 
@@ -26,8 +31,64 @@ WEIGHTS = "model.pt"
 CONFIG = "config.json"
 
 
+class TwoBranchGenerator(TrainedGenerator):
+    """A generator around one two-branch network; subclasses are dataclasses with the fields
+    ``model`` (the network's config), ``train`` (a :class:`TrainConfig`) and ``device``."""
+
+    model: ChatEMGConfig
+    train: TrainConfig
+    device: str
+
+    def __post_init__(self) -> None:
+        self.network: TwoBranchBackbone | None = None
+        self.result: TrainResult | None = None
+
+    @abstractmethod
+    def _build(self) -> TwoBranchBackbone:
+        """A freshly initialised network for ``self.model``."""
+
+    @abstractmethod
+    def _sample(
+        self, prompts: torch.Tensor, length: int, generator: torch.Generator
+    ) -> torch.Tensor:
+        """Complete ``prompts`` (N, P, 8) on the device to (N, length, 8) tokens."""
+
+    def settings(self) -> dict[str, Any]:
+        """Everything that determines the trained model (part of the reuse key)."""
+        return {"model": asdict(self.model), "train": asdict(self.train)}
+
+    def fit(self, chunks: Sequence[np.ndarray], seed: int, logger: Any = False) -> None:
+        torch.manual_seed(seed)  # the initial weights are part of what the seed fixes
+        network = self._build()
+        self.result = train_generator(network, chunks, self.train, seed, logger=logger)
+        self.network = network.to(self.device).eval()
+
+    def complete(self, windows: np.ndarray, prompt_length: int, seed: int) -> np.ndarray:
+        if self.network is None:
+            raise RuntimeError(f"{type(self).__name__}.complete() before fit() or load()")
+        windows = check_windows(windows, prompt_length)
+        prompts = torch.from_numpy(windows[:, :prompt_length]).to(self.device)
+        out = self._sample(prompts, windows.shape[1], torch.Generator().manual_seed(seed))
+        return out.cpu().numpy().astype(np.int16)
+
+    def save(self, directory: Path) -> None:
+        if self.network is None:
+            raise RuntimeError(f"{type(self).__name__}.save() before fit()")
+        torch.save(self.network.state_dict(), directory / WEIGHTS)
+        result = asdict(self.result) if self.result else None
+        (directory / CONFIG).write_text(json.dumps({"model": asdict(self.model), "result": result}))
+
+    def load(self, directory: Path) -> None:
+        network = self._build()
+        state = torch.load(directory / WEIGHTS, map_location="cpu", weights_only=True)
+        network.load_state_dict(state)
+        saved = json.loads((directory / CONFIG).read_text())
+        self.result = TrainResult(**saved["result"]) if saved["result"] else None
+        self.network = network.to(self.device).eval()
+
+
 @dataclass
-class ChatEMGGenerator(TrainedGenerator):
+class ChatEMGGenerator(TwoBranchGenerator):
     """One intent's ChatEMG model with its training and sampling settings."""
 
     model: ChatEMGConfig = field(default_factory=lambda: preset("chatemg"))
@@ -38,48 +99,19 @@ class ChatEMGGenerator(TrainedGenerator):
     max_cache_bytes: int = 1 << 30
     device: str = "cpu"
 
-    def __post_init__(self) -> None:
-        self.network: ChatEMG | None = None
-        self.result: TrainResult | None = None
+    def _build(self) -> ChatEMG:
+        return ChatEMG(self.model)
 
-    def settings(self) -> dict[str, Any]:
-        """Everything that determines the trained model (part of the reuse key)."""
-        return {"model": asdict(self.model), "train": asdict(self.train)}
-
-    def fit(self, chunks: Sequence[np.ndarray], seed: int, logger: Any = False) -> None:
-        torch.manual_seed(seed)  # the initial weights are part of what the seed fixes
-        network = ChatEMG(self.model)
-        self.result = train_generator(network, chunks, self.train, seed, logger=logger)
-        self.network = network.to(self.device).eval()
-
-    def complete(self, windows: np.ndarray, prompt_length: int, seed: int) -> np.ndarray:
-        if self.network is None:
-            raise RuntimeError("ChatEMGGenerator.complete() before fit() or load()")
-        windows = check_windows(windows, prompt_length)
-        prompts = torch.from_numpy(windows[:, :prompt_length]).to(self.device)
-        out = sample_cached(
+    def _sample(
+        self, prompts: torch.Tensor, length: int, generator: torch.Generator
+    ) -> torch.Tensor:
+        return sample_cached(
             self.network,
             prompts,
-            windows.shape[1],
+            length,
             temperature=self.temperature,
             top_k=self.top_k,
-            generator=torch.Generator().manual_seed(seed),
+            generator=generator,
             max_batch=self.max_batch,
             max_cache_bytes=self.max_cache_bytes,
         )
-        return out.cpu().numpy().astype(np.int16)
-
-    def save(self, directory: Path) -> None:
-        if self.network is None:
-            raise RuntimeError("ChatEMGGenerator.save() before fit()")
-        torch.save(self.network.state_dict(), directory / WEIGHTS)
-        result = asdict(self.result) if self.result else None
-        (directory / CONFIG).write_text(json.dumps({"model": asdict(self.model), "result": result}))
-
-    def load(self, directory: Path) -> None:
-        network = ChatEMG(self.model)
-        state = torch.load(directory / WEIGHTS, map_location="cpu", weights_only=True)
-        network.load_state_dict(state)
-        saved = json.loads((directory / CONFIG).read_text())
-        self.result = TrainResult(**saved["result"]) if saved["result"] else None
-        self.network = network.to(self.device).eval()

@@ -1,4 +1,4 @@
-"""Inference-only ChatEMG with a key-value cache over the channel rotations.
+"""Inference-only two-branch network with a key-value cache over the channel rotations.
 
 Generation needs, for every new step, the model's prediction for each channel in turn as
 channel 0 (rotation ``r`` puts channel ``r`` first). Here each sample becomes ``n_channels``
@@ -19,8 +19,14 @@ A prompt is fed in one pass (causal ``scaled_dot_product_attention``). In its la
 position still computes keys and values for the cache, but only the last position goes on
 through attention and the MLP: its output is the only one generation needs.
 
-The results equal :class:`~chatemg.generators.model.ChatEMG` up to float rounding (tested
-against ``sample_naive`` to 1e-4 in float32). The decoder snapshots the weights: build a new one
+The decoder runs the backbone every two-branch network shares
+(:class:`~chatemg.generators.model.TwoBranchBackbone`) and ends with the model's own final
+projection, :meth:`~chatemg.generators.model.TwoBranchBackbone.readout`: ChatEMG's tied LM head
+(logits over the vocabulary) or the variational model's mean and log-variance. What is done with
+those outputs (the per-step draw) is the sampler's business (:mod:`chatemg.generators.sampling`).
+
+The results equal the model's own forward pass up to float rounding (tested against the naive
+samplers to 1e-4 in float32). The decoder snapshots the backbone's weights: build a new one
 after the model changes.
 """
 
@@ -33,7 +39,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from chatemg.generators.model import Block, ChatEMG, ChatEMGConfig
+from chatemg.generators.model import Block, ChatEMGConfig, TwoBranchBackbone
 
 BRANCHES = 2  # self, context: the leading axis of every stacked weight and activation
 
@@ -98,10 +104,10 @@ class _StackedBlock:
 
 
 class RotationDecoder:
-    """Logits for every rotation of every sample, one new time step at a time."""
+    """The model's outputs for every rotation of every sample, one new time step at a time."""
 
     @torch.inference_mode()
-    def __init__(self, model: ChatEMG) -> None:
+    def __init__(self, model: TwoBranchBackbone) -> None:
         config = model.config
         n, V = config.n_channels, config.vocab_size
         self.config = config
@@ -139,7 +145,8 @@ class RotationDecoder:
         self.b_head = shift @ w
         self.eps_f = ln_self.eps
         self.head_rest = model.head[1:]  # empty for head="linear"; GELU MLP for "mlp3"
-        self.lm_w = model.lm_head.weight  # (V, C)
+        self.readout = model.readout  # the final projection: ChatEMG's tied LM head, or other
+        self.n_outputs = model.n_outputs
         self.gelu_approximate = model.self_branch.h[0].mlp.gelu.approximate
 
     def new_cache(
@@ -171,11 +178,12 @@ class RotationDecoder:
 
     @torch.inference_mode()
     def __call__(self, tokens: torch.Tensor, cache: torch.Tensor, t0: int) -> torch.Tensor:
-        """Feed steps ``tokens`` (S, T, n) at positions ``t0 .. t0 + T - 1``; return logits.
+        """Feed steps ``tokens`` (S, T, n) at positions ``t0 .. t0 + T - 1``; return outputs.
 
         Writes their keys and values into ``cache`` (from :meth:`new_cache` for S samples) and
-        returns the logits (S * n, vocab) at the last position, row ``s * n + r`` predicting
-        channel ``r`` of sample ``s``. Several steps at once (a prompt) only from ``t0 = 0``.
+        returns the model's outputs (S * n, n_outputs) at the last position (ChatEMG: logits),
+        row ``s * n + r`` predicting channel ``r`` of sample ``s``. Several steps at once (a
+        prompt) only from ``t0 = 0``.
         """
         S, T, n = tokens.shape
         if T > 1 and t0 != 0:
@@ -208,4 +216,4 @@ class RotationDecoder:
             x = torch.baddbmm(x, h, blk.w_proj).add_(blk.b_proj)
         x = F.layer_norm(x.view(BRANCHES, R, T, C)[:, :, -1], (C,), eps=self.eps_f)  # (2, R, C)
         z = torch.addmm(self.b_head, x.transpose(0, 1).reshape(R, BRANCHES * C), self.w_head)
-        return F.linear(self.head_rest(z), self.lm_w)  # (R, V)
+        return self.readout(self.head_rest(z))  # (R, n_outputs)

@@ -1,9 +1,10 @@
 """The ChatEMG generator: a two-branch causal transformer over 8-channel EMG tokens.
 
 Read top to bottom like nanoGPT's ``model.py``: attention, MLP, block, one branch, the config,
-the model. Each time step is 8 integers in ``0..999`` (one per electrode). The model predicts
-the next value of channel 0 only; generation gets the other channels by rotating the electrodes
-so each one in turn sits at index 0 (``channels.rotate_channels``, ``sampling``).
+the backbone both generators share, the ChatEMG model. Each time step is 8 integers in
+``0..999`` (one per electrode). The model predicts the next value of channel 0 only; generation
+gets the other channels by rotating the electrodes so each one in turn sits at index 0
+(``channels.rotate_channels``, ``sampling``).
 
 - *self branch*: channel 0's token embedding + a learned position embedding.
 - *context branch*: all 8 channels, each through its own token embedding, summed, + a learned
@@ -14,6 +15,10 @@ so each one in turn sits at index 0 (``channels.rotate_channels``, ``sampling``)
   ``head="linear"`` is the reference code (one bias-free ``Linear(2C, C)``); ``head="mlp3"`` is
   the paper's 3-layer fully connected head, counted as ``Linear(2C, C)``-GELU-``Linear(C, C)``-
   GELU and the tied LM head as the third layer.
+
+:class:`TwoBranchBackbone` is everything up to the head's latent layer; a subclass adds the
+readout (the final projection): :class:`ChatEMG` the tied LM head (logits over the 1000 values),
+the variational alternative (:mod:`chatemg.generators.variational`) a mean and a log-variance.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ class CausalSelfAttention(nn.Module):
         self.c_proj = nn.Linear(config.n_embd, config.n_embd, bias=config.bias)
         self.resid_dropout = nn.Dropout(config.dropout)
         self.n_head = config.n_head
-        self.dropout = config.dropout
+        self.dropout = config.attention_dropout  # on the attention weights, inside SDPA
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         B, T, C = x.size()
@@ -98,7 +103,17 @@ class Branch(nn.Module):
 
 @dataclass(frozen=True)
 class ChatEMGConfig:
-    """Shape of a ChatEMG generator; every field is a hyperparameter worth recording."""
+    """Shape of a ChatEMG generator; every field is a hyperparameter worth recording.
+
+    ``dropout`` applies to the embeddings, the residual branches and the head; ``attn_dropout``
+    to the attention weights (``None``: the same as ``dropout``, as in the reference code). They
+    are separate because of cost, not modelling: on CPU ``F.scaled_dot_product_attention`` with
+    ``dropout_p > 0`` has no fused kernel and falls back to the math path that materialises
+    every (T, T) attention matrix, so a training step of the ``chatemg`` preset at batch 64
+    takes ~4-5x longer (measured on 2 cores: ~3.4 s with attention dropout 0.2, ~0.7 s with 0).
+    The CPU ``chatemg`` preset therefore keeps dropout 0.2 everywhere else and turns attention
+    dropout off; ``chatemg_paper`` keeps the reference's 0.2, which fused CUDA kernels make cheap.
+    """
 
     n_layer: int = 4  # blocks per branch
     n_head: int = 4
@@ -107,6 +122,7 @@ class ChatEMGConfig:
     vocab_size: int = VALUE_MAX + 1  # envelope values 0..999
     n_channels: int = N_CHANNELS
     dropout: float = 0.2
+    attn_dropout: float | None = None  # None: the same as ``dropout``
     bias: bool = True  # biases in the blocks' Linears and LayerNorms, like GPT-2
     head: Literal["linear", "mlp3"] = "linear"
 
@@ -115,13 +131,23 @@ class ChatEMGConfig:
             raise ValueError(f"n_embd ({self.n_embd}) must be a multiple of n_head ({self.n_head})")
         if self.head not in ("linear", "mlp3"):
             raise ValueError(f"head must be 'linear' or 'mlp3', got {self.head!r}")
+        for name in ("dropout", "attn_dropout"):
+            p = getattr(self, name)
+            if p is not None and not 0.0 <= p < 1.0:
+                raise ValueError(f"{name} must lie in [0, 1), got {p}")
+
+    @property
+    def attention_dropout(self) -> float:
+        """The dropout probability on the attention weights (``attn_dropout`` resolved)."""
+        return self.dropout if self.attn_dropout is None else self.attn_dropout
 
 
 PRESETS: dict[str, ChatEMGConfig] = {
     # the paper and reference code: 12 blocks per branch, 8 heads, width 256 (~21.5M parameters)
     "chatemg_paper": ChatEMGConfig(n_layer=12, n_head=8, n_embd=256, dropout=0.2),
-    # the same architecture sized so one intent model trains in minutes on 2 CPU cores
-    "chatemg": ChatEMGConfig(n_layer=4, n_head=4, n_embd=64, dropout=0.2),
+    # the same architecture sized so one intent model trains in minutes on 2 CPU cores; no
+    # attention dropout, whose CPU kernel makes a step ~4-5x slower (ChatEMGConfig docstring)
+    "chatemg": ChatEMGConfig(n_layer=4, n_head=4, n_embd=64, dropout=0.2, attn_dropout=0.0),
     # for tests: every code path, milliseconds per forward pass
     "chatemg_tiny": ChatEMGConfig(n_layer=2, n_head=2, n_embd=16, block_size=64, dropout=0.0),
 }
@@ -134,8 +160,15 @@ def preset(name: str, **overrides: Any) -> ChatEMGConfig:
     return replace(PRESETS[name], **overrides)
 
 
-class ChatEMG(nn.Module):
-    """Next value of channel 0 at every time step, from channel 0 alone and from all channels."""
+class TwoBranchBackbone(nn.Module):
+    """Both branches and the head's latent layer; a subclass adds the readout.
+
+    A subclass defines :meth:`_make_readout` (register the final projection; it runs before the
+    weights are initialised, so every layer gets the same init), :meth:`readout` (latent
+    ``(..., n_embd)`` -> outputs ``(..., n_outputs)``), :attr:`n_outputs` and ``forward``.
+    The cached sampler (:class:`~chatemg.generators.decoder.RotationDecoder`) works for any
+    subclass: it runs the backbone itself and ends with the model's :meth:`readout`.
+    """
 
     def __init__(self, config: ChatEMGConfig) -> None:
         super().__init__()
@@ -149,14 +182,26 @@ class ChatEMG(nn.Module):
         self.self_branch = Branch(config)
         self.context_branch = Branch(config)
         self.head = self._make_head(config)
-        self.lm_head = nn.Linear(C, V, bias=False)
-        self.wte.weight = self.lm_head.weight  # weight tying, as nanoGPT and the reference
+        self._make_readout()
 
         self.apply(self._init_weights)
         # GPT-2: scale the residual projections by 1/sqrt(number of residual additions)
         for name, p in self.named_parameters():
             if name.endswith("c_proj.weight"):
                 nn.init.normal_(p, mean=0.0, std=0.02 / math.sqrt(2 * config.n_layer))
+
+    def _make_readout(self) -> None:
+        """Register the final projection (called by ``__init__`` before weight init)."""
+        raise NotImplementedError
+
+    def readout(self, latent: torch.Tensor) -> torch.Tensor:
+        """The head's output ``(..., n_embd)`` -> the model's outputs ``(..., n_outputs)``."""
+        raise NotImplementedError
+
+    @property
+    def n_outputs(self) -> int:
+        """Numbers the model predicts per step (the size of :meth:`readout`'s last axis)."""
+        raise NotImplementedError
 
     @staticmethod
     def _make_head(config: ChatEMGConfig) -> nn.Sequential:
@@ -183,7 +228,7 @@ class ChatEMG(nn.Module):
             nn.init.normal_(module.weight, mean=0.0, std=0.02)
 
     def num_params(self) -> int:
-        """Number of parameters, the tied embedding counted once."""
+        """Number of parameters, a tied weight counted once."""
         return sum(p.numel() for p in self.parameters())
 
     def features(self, idx: torch.Tensor) -> torch.Tensor:
@@ -198,6 +243,33 @@ class ChatEMG(nn.Module):
         ctx_emb = self.wte_context(idx + self.channel_offsets).sum(dim=2)  # (B, T, C)
         x_context = self.context_branch(ctx_emb)  # (B, T, C)
         return torch.cat((x_self, x_context), dim=2)  # (B, T, 2C)
+
+    def next_output(self, idx: torch.Tensor) -> torch.Tensor:
+        """Outputs (B, n_outputs) at the last step only: what the reference sampler uses."""
+        return self.readout(self.head(self.features(idx)[:, -1]))
+
+    def param_groups(self, weight_decay: float) -> list[dict[str, Any]]:
+        """AdamW groups: decay the >= 2-D weights (matmuls, embeddings), not biases and norms."""
+        params = [p for p in self.parameters() if p.requires_grad]
+        return [
+            {"params": [p for p in params if p.dim() >= 2], "weight_decay": weight_decay},
+            {"params": [p for p in params if p.dim() < 2], "weight_decay": 0.0},
+        ]
+
+
+class ChatEMG(TwoBranchBackbone):
+    """Next value of channel 0 at every time step, from channel 0 alone and from all channels."""
+
+    def _make_readout(self) -> None:
+        self.lm_head = nn.Linear(self.config.n_embd, self.config.vocab_size, bias=False)
+        self.wte.weight = self.lm_head.weight  # weight tying, as nanoGPT and the reference
+
+    def readout(self, latent: torch.Tensor) -> torch.Tensor:
+        return self.lm_head(latent)
+
+    @property
+    def n_outputs(self) -> int:
+        return self.config.vocab_size
 
     def forward(
         self, idx: torch.Tensor, targets: torch.Tensor | None = None
@@ -217,10 +289,5 @@ class ChatEMG(nn.Module):
         """Logits (B, vocab) at the last step only: generation needs no more (as the reference)."""
         return self.lm_head(self.head(self.features(idx)[:, -1]))
 
-    def param_groups(self, weight_decay: float) -> list[dict[str, Any]]:
-        """AdamW groups: decay the >= 2-D weights (matmuls, embeddings), not biases and norms."""
-        params = [p for p in self.parameters() if p.requires_grad]
-        return [
-            {"params": [p for p in params if p.dim() >= 2], "weight_decay": weight_decay},
-            {"params": [p for p in params if p.dim() < 2], "weight_decay": 0.0},
-        ]
+    def next_output(self, idx: torch.Tensor) -> torch.Tensor:
+        return self.next_logits(idx)  # so a subclass overriding next_logits steers the sampler

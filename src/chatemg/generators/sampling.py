@@ -1,31 +1,42 @@
-"""Completing EMG prompts with a ChatEMG generator: the reference algorithm and a fast one.
+"""Completing EMG prompts with a two-branch generator: the reference algorithm and a fast one.
 
-:func:`sample_naive` is the reference code's algorithm and the correctness oracle: for every
+:func:`generate_naive` is the reference code's algorithm and the correctness oracle: for every
 new step, run the model on the whole sequence once per channel rotation (rotation ``r`` puts
-channel ``r`` first and so predicts it), sample the channels' next values, append them as one
-step. :func:`sample_cached` produces the same samples through a key-value cache
+channel ``r`` first and so predicts it), draw the channels' next values, append them as one
+step. :func:`generate_cached` produces the same samples through a key-value cache
 (:class:`~chatemg.generators.decoder.RotationDecoder`): one batched pass over all rotations,
 the prompt prefilled once for all of its completions, then one token per row and step.
 
-Both samplers draw their randomness the same way: one uniform number per (sample, new step,
-channel), drawn up front as one ``(N, steps, n_channels)`` tensor, turned into a token by
-inverse-CDF sampling of the temperature-scaled, top-k-truncated distribution (the distribution
-the reference samples with ``torch.multinomial``). So given the same ``torch.Generator`` their
-outputs are identical wherever their logits agree, and a sample does not depend on how the
-batch is chunked or on which other prompts are in it.
+Both work for any :class:`~chatemg.generators.model.TwoBranchBackbone`; two things are
+pluggable. The *final projection* is the model's own ``readout`` (ChatEMG: the tied LM head ->
+logits; the variational model: a Linear -> mean and log-variance), used by the naive sampler
+through ``model.next_output`` and by the decoder directly. The *per-step draw* is a
+:class:`Draw`: it draws all the randomness of a call up front, one number per (sample, new
+step, channel) as one ``(N, steps, n_channels)`` tensor, and turns a row's outputs and its
+number into a token. :class:`CategoricalDraw` is ChatEMG's (inverse-CDF sampling of the
+temperature-scaled, top-k-truncated distribution the reference samples with
+``torch.multinomial``, from uniforms); the variational model's Gaussian draw lives in
+:mod:`chatemg.generators.variational`. So given the same ``torch.Generator`` both samplers'
+outputs are identical wherever the model's outputs agree, and a sample does not depend on how
+the batch is chunked or on which other prompts are in it.
+
+:func:`sample_naive` and :func:`sample_cached` are the two for ChatEMG with a
+:class:`CategoricalDraw`.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from chatemg.generators.channels import rotate_channels
 from chatemg.generators.decoder import RotationDecoder, cache_bytes_per_sample
-from chatemg.generators.model import ChatEMG
+from chatemg.generators.model import ChatEMG, TwoBranchBackbone
 
 Samples = torch.Tensor | tuple[torch.Tensor, torch.Tensor]
 
@@ -73,8 +84,53 @@ def _draw_uniforms(
     return u.to(device)
 
 
+class Draw(ABC):
+    """The per-step draw: a model's outputs and one random number per row -> tokens."""
+
+    @abstractmethod
+    def noise(
+        self,
+        n: int,
+        steps: int,
+        n_channels: int,
+        generator: torch.Generator | None,
+        device: torch.device,
+    ) -> torch.Tensor:
+        """All the randomness of a sampling call, (n, steps, n_channels), on ``device``; drawn
+        on the generator's device so a CPU generator gives the same draws on any device."""
+
+    @abstractmethod
+    def __call__(self, outputs: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        """Tokens (R,) int64 from the model's outputs (R, n_outputs) and noise (R,)."""
+
+
+@dataclass(frozen=True)
+class CategoricalDraw(Draw):
+    """ChatEMG's draw: :func:`sample_next` from logits, one uniform per row."""
+
+    temperature: float = 0.8
+    top_k: int | None = 200
+
+    def __post_init__(self) -> None:
+        if self.temperature <= 0:
+            raise ValueError(f"temperature must be > 0, got {self.temperature}")
+
+    def noise(
+        self,
+        n: int,
+        steps: int,
+        n_channels: int,
+        generator: torch.Generator | None,
+        device: torch.device,
+    ) -> torch.Tensor:
+        return _draw_uniforms(n, steps, n_channels, generator, device)
+
+    def __call__(self, outputs: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        return sample_next(outputs, noise, self.temperature, self.top_k)
+
+
 def _checked(
-    model: ChatEMG, prompts: torch.Tensor, length: int, temperature: float, n_per_prompt: int
+    model: TwoBranchBackbone, prompts: torch.Tensor, length: int, n_per_prompt: int
 ) -> torch.Tensor:
     """The prompts on the model's device, after checking every argument the samplers share."""
     config = model.config
@@ -87,15 +143,13 @@ def _checked(
             f"need prompt length ({prompts.size(1)}) < length ({length}) <= block_size "
             f"({config.block_size})"
         )
-    if temperature <= 0:
-        raise ValueError(f"temperature must be > 0, got {temperature}")
     if n_per_prompt < 1:
         raise ValueError(f"n_per_prompt must be >= 1, got {n_per_prompt}")
-    return prompts.to(device=model.lm_head.weight.device, dtype=torch.long)
+    return prompts.to(device=model.wte.weight.device, dtype=torch.long)
 
 
 @contextmanager
-def _eval_mode(model: ChatEMG) -> Iterator[None]:
+def _eval_mode(model: TwoBranchBackbone) -> Iterator[None]:
     """Dropout off while sampling; the model's training flag restored afterwards."""
     was_training = model.training
     model.eval()
@@ -106,6 +160,127 @@ def _eval_mode(model: ChatEMG) -> Iterator[None]:
 
 
 @torch.inference_mode()
+def generate_naive(
+    model: TwoBranchBackbone,
+    prompts: torch.Tensor,
+    length: int,
+    draw: Draw,
+    generator: torch.Generator | None = None,
+    return_outputs: bool = False,
+    n_per_prompt: int = 1,
+) -> Samples:
+    """Complete prompts (N, P, n) to (N * n_per_prompt, length, n) tokens, the reference way.
+
+    Completions of prompt ``i`` are rows ``i * n_per_prompt ..``; the first P steps of each are
+    the prompt. With ``return_outputs`` also returns the model outputs every step was drawn
+    from, (N * n_per_prompt, length - P, n, n_outputs), channel ``c`` from rotation ``c``.
+    """
+    prompts = _checked(model, prompts, length, n_per_prompt)
+    N, P, n = prompts.shape
+    total, steps = N * n_per_prompt, length - P
+    noise = draw.noise(total, steps, n, generator, prompts.device)
+    out = torch.empty((total, length, n), dtype=torch.long, device=prompts.device)
+    out[:, :P] = prompts.repeat_interleave(n_per_prompt, dim=0)
+    all_outputs = []
+    with _eval_mode(model):
+        for s in range(steps):
+            seq = out[:, : P + s]
+            rotations = [model.next_output(rotate_channels(seq, r)) for r in range(n)]
+            outputs = torch.stack(rotations, dim=1)  # (total, n, n_outputs)
+            tokens = draw(outputs.view(total * n, -1), noise[:, s].reshape(-1))
+            out[:, P + s] = tokens.view(total, n)
+            if return_outputs:
+                all_outputs.append(outputs)
+    return (out, torch.stack(all_outputs, dim=1)) if return_outputs else out
+
+
+def _complete(
+    decoder: RotationDecoder,
+    cache: torch.Tensor,
+    first_outputs: torch.Tensor,
+    prompt_length: int,
+    out: torch.Tensor,
+    noise: torch.Tensor,
+    outputs_out: torch.Tensor | None,
+    draw: Draw,
+) -> None:
+    """Decode S samples into ``out`` (S, length, n), their prompts already in ``cache``.
+
+    ``first_outputs`` (p * n, K) is the prefill's prediction of the first new step for p
+    prompts, shared by the S / p completions of each prompt (samples prompt-major).
+    """
+    S, length, n = out.shape
+    p = first_outputs.size(0) // n
+    outputs = first_outputs.view(p, 1, -1).expand(p, S // p, -1).reshape(S * n, -1)  # (S * n, K)
+    for s in range(length - prompt_length):
+        if s > 0:
+            t = prompt_length + s - 1
+            outputs = decoder(out[:, t : t + 1], cache, t)  # (S * n, K)
+        if outputs_out is not None:
+            outputs_out[:, s] = outputs.view(S, n, -1)
+        tokens = draw(outputs, noise[:, s].reshape(-1))
+        out[:, prompt_length + s] = tokens.view(S, n)
+
+
+@torch.inference_mode()
+def generate_cached(
+    model: TwoBranchBackbone,
+    prompts: torch.Tensor,
+    length: int,
+    draw: Draw,
+    generator: torch.Generator | None = None,
+    return_outputs: bool = False,
+    n_per_prompt: int = 1,
+    max_batch: int | None = None,
+    max_cache_bytes: int = 1 << 30,
+) -> Samples:
+    """:func:`generate_naive`'s samples (same arguments, same draws), through a key-value cache.
+
+    Samples are decoded in chunks of at most ``max_batch`` samples whose caches fit in
+    ``max_cache_bytes`` (:func:`cache_bytes_per_sample`; the prompt's prefill activations come
+    on top). Prompts are prefilled in groups, once each, however many completions they get.
+    """
+    prompts = _checked(model, prompts, length, n_per_prompt)
+    N, P, n = prompts.shape
+    total, steps = N * n_per_prompt, length - P
+    noise = draw.noise(total, steps, n, generator, prompts.device)
+    out = torch.empty((total, length, n), dtype=torch.long, device=prompts.device)
+    out[:, :P] = prompts.repeat_interleave(n_per_prompt, dim=0)
+    outputs_out = None
+    if return_outputs:
+        shape, dtype = (total, steps, n, model.n_outputs), model.wte.weight.dtype
+        outputs_out = torch.empty(shape, dtype=dtype, device=prompts.device)
+
+    per_sample = cache_bytes_per_sample(model.config, length, model.wte.weight.dtype)
+    chunk = max(1, max_cache_bytes // per_sample)
+    if max_batch is not None:
+        chunk = max(1, min(chunk, max_batch))
+    prompts_per_group = max(1, chunk // n_per_prompt)  # > 1 only if all completions fit
+    completions_per_chunk = min(chunk, n_per_prompt)
+    with _eval_mode(model):
+        decoder = RotationDecoder(model)
+        storage = decoder.new_cache(min(chunk, total), length - 1)  # reused by every chunk
+        for i in range(0, N, prompts_per_group):
+            group = prompts[i : i + prompts_per_group]  # (p, P, n)
+            p = group.size(0)
+            if n_per_prompt == 1:  # prefill straight into the decoding cache
+                prefix = cache = decoder.new_cache(p, length - 1, storage)
+            else:
+                prefix = decoder.new_cache(p, P)
+            first_outputs = decoder(group, prefix, 0)  # (p * n, K)
+            for j in range(0, n_per_prompt, completions_per_chunk):
+                m = min(completions_per_chunk, n_per_prompt - j)
+                if n_per_prompt > 1:
+                    cache = decoder.new_cache(p * m, length - 1, storage)
+                    decoder.copy_prompts(prefix, cache)
+                rows = slice(i * n_per_prompt + j, i * n_per_prompt + j + p * m)
+                chunk_outputs = outputs_out[rows] if outputs_out is not None else None
+                _complete(
+                    decoder, cache, first_outputs, P, out[rows], noise[rows], chunk_outputs, draw
+                )
+    return (out, outputs_out) if outputs_out is not None else out
+
+
 def sample_naive(
     model: ChatEMG,
     prompts: torch.Tensor,
@@ -122,57 +297,11 @@ def sample_naive(
     the prompt. With ``return_logits`` also returns the logits every step was sampled from,
     (N * n_per_prompt, length - P, n, vocab), channel ``c`` from rotation ``c``.
     """
-    prompts = _checked(model, prompts, length, temperature, n_per_prompt)
-    N, P, n = prompts.shape
-    total, steps = N * n_per_prompt, length - P
-    uniforms = _draw_uniforms(total, steps, n, generator, prompts.device)
-    out = torch.empty((total, length, n), dtype=torch.long, device=prompts.device)
-    out[:, :P] = prompts.repeat_interleave(n_per_prompt, dim=0)
-    all_logits = []
-    with _eval_mode(model):
-        for s in range(steps):
-            seq = out[:, : P + s]
-            rotations = [model.next_logits(rotate_channels(seq, r)) for r in range(n)]
-            logits = torch.stack(rotations, dim=1)  # (total, n, V)
-            tokens = sample_next(
-                logits.view(total * n, -1), uniforms[:, s].reshape(-1), temperature, top_k
-            )
-            out[:, P + s] = tokens.view(total, n)
-            if return_logits:
-                all_logits.append(logits)
-    return (out, torch.stack(all_logits, dim=1)) if return_logits else out
+    _checked(model, prompts, length, n_per_prompt)  # argument errors before the draw's
+    draw = CategoricalDraw(temperature, top_k)
+    return generate_naive(model, prompts, length, draw, generator, return_logits, n_per_prompt)
 
 
-def _complete(
-    decoder: RotationDecoder,
-    cache: torch.Tensor,
-    first_logits: torch.Tensor,
-    prompt_length: int,
-    out: torch.Tensor,
-    uniforms: torch.Tensor,
-    logits_out: torch.Tensor | None,
-    temperature: float,
-    top_k: int | None,
-) -> None:
-    """Decode S samples into ``out`` (S, length, n), their prompts already in ``cache``.
-
-    ``first_logits`` (p * n, V) is the prefill's prediction of the first new step for p
-    prompts, shared by the S / p completions of each prompt (samples prompt-major).
-    """
-    S, length, n = out.shape
-    p = first_logits.size(0) // n
-    logits = first_logits.view(p, 1, -1).expand(p, S // p, -1).reshape(S * n, -1)  # (S * n, V)
-    for s in range(length - prompt_length):
-        if s > 0:
-            t = prompt_length + s - 1
-            logits = decoder(out[:, t : t + 1], cache, t)  # (S * n, V)
-        if logits_out is not None:
-            logits_out[:, s] = logits.view(S, n, -1)
-        tokens = sample_next(logits, uniforms[:, s].reshape(-1), temperature, top_k)
-        out[:, prompt_length + s] = tokens.view(S, n)
-
-
-@torch.inference_mode()
 def sample_cached(
     model: ChatEMG,
     prompts: torch.Tensor,
@@ -191,49 +320,16 @@ def sample_cached(
     ``max_cache_bytes`` (:func:`cache_bytes_per_sample`; the prompt's prefill activations come
     on top). Prompts are prefilled in groups, once each, however many completions they get.
     """
-    prompts = _checked(model, prompts, length, temperature, n_per_prompt)
-    N, P, n = prompts.shape
-    total, steps, V = N * n_per_prompt, length - P, model.config.vocab_size
-    uniforms = _draw_uniforms(total, steps, n, generator, prompts.device)
-    out = torch.empty((total, length, n), dtype=torch.long, device=prompts.device)
-    out[:, :P] = prompts.repeat_interleave(n_per_prompt, dim=0)
-    logits_out = None
-    if return_logits:
-        logits_out = torch.empty((total, steps, n, V), device=prompts.device)
-
-    per_sample = cache_bytes_per_sample(model.config, length, model.lm_head.weight.dtype)
-    chunk = max(1, max_cache_bytes // per_sample)
-    if max_batch is not None:
-        chunk = max(1, min(chunk, max_batch))
-    prompts_per_group = max(1, chunk // n_per_prompt)  # > 1 only if all completions fit
-    completions_per_chunk = min(chunk, n_per_prompt)
-    with _eval_mode(model):
-        decoder = RotationDecoder(model)
-        storage = decoder.new_cache(min(chunk, total), length - 1)  # reused by every chunk
-        for i in range(0, N, prompts_per_group):
-            group = prompts[i : i + prompts_per_group]  # (p, P, n)
-            p = group.size(0)
-            if n_per_prompt == 1:  # prefill straight into the decoding cache
-                prefix = cache = decoder.new_cache(p, length - 1, storage)
-            else:
-                prefix = decoder.new_cache(p, P)
-            first_logits = decoder(group, prefix, 0)  # (p * n, V)
-            for j in range(0, n_per_prompt, completions_per_chunk):
-                m = min(completions_per_chunk, n_per_prompt - j)
-                if n_per_prompt > 1:
-                    cache = decoder.new_cache(p * m, length - 1, storage)
-                    decoder.copy_prompts(prefix, cache)
-                rows = slice(i * n_per_prompt + j, i * n_per_prompt + j + p * m)
-                chunk_logits = logits_out[rows] if logits_out is not None else None
-                _complete(
-                    decoder,
-                    cache,
-                    first_logits,
-                    P,
-                    out[rows],
-                    uniforms[rows],
-                    chunk_logits,
-                    temperature,
-                    top_k,
-                )
-    return (out, logits_out) if logits_out is not None else out
+    _checked(model, prompts, length, n_per_prompt)  # argument errors before the draw's
+    draw = CategoricalDraw(temperature, top_k)
+    return generate_cached(
+        model,
+        prompts,
+        length,
+        draw,
+        generator,
+        return_logits,
+        n_per_prompt,
+        max_batch=max_batch,
+        max_cache_bytes=max_cache_bytes,
+    )

@@ -1,0 +1,40 @@
+# chatemg-bench: one job = one benchmark cell (scenario, method, generator, classifier)
+# evaluated over all its folds and intent-inferral recordings; experiment= files pin studies.
+defaults:
+  - data: simulated
+  - scenario: condition
+  - generator: chatemg
+  - classifier: lda
+  - method: synthetic
+  - trainer: cpu
+  - _self_
+  - experiment: default
+
+seed: 0
+window:
+  length: 256
+  stride: 8
+  single_intent: false
+prompt_length: 150
+n_synthetic: 1000
+pretrain_stride: 32
+nrmse_windows: 100
+nrmse_recordings: 3
+
+tracking:
+  uri: ${oc.env:MLFLOW_TRACKING_URI,sqlite:///mlflow.db}
+  experiment: chatemg
+store: ${oc.env:CHATEMG_STORE,.chatemg/generators}
+sweep_id: ${chatemg_sweep_id:}
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}-${sweep_id}
+  sweep:
+    dir: multirun/${sweep_id}
+    subdir: ${hydra.job.num}
+  callbacks:
+    tracking:
+      _target_: chatemg.bench.callbacks.TrackingCallback

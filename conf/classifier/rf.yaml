@@ -1,0 +1,7 @@
+# Random forest on the flattened [-1, 1] window; Fine-tune = the pre-trained forest extended
+# with adapt_trees trees grown on the support set.
+_target_: chatemg.classifiers.forest.RandomForestIntentClassifier
+n_estimators: 100
+adapt_trees: 100
+n_jobs: 1
+seed: ${seed}

@@ -1,0 +1,17 @@
+# Myo Armband Dataset in its original layout; raw 200 Hz int8 -> 100 Hz envelope (data README).
+name: myoarmband
+root: ${oc.env:CHATEMG_DATA_DIR,data}/myoarmband
+options:
+  stitch: true
+  envelope:
+    _target_: chatemg.data.envelope.MyoEnvelope
+    remove_dc: true
+    statistic: mean
+    window: 20
+    decimation: 2
+    phase: 1
+    gain: 11.0
+  filtering:
+    _target_: chatemg.data.envelope.MedianFilter
+    kernel: 9
+    edge: nearest

@@ -1,0 +1,2 @@
+# Train on the support set alone.
+name: self

@@ -1,0 +1,4 @@
+# One GPU for Lightning training and generator sampling.
+accelerator: gpu
+devices: 1
+threads: null

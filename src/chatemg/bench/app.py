@@ -1,0 +1,199 @@
+"""``chatemg-bench``: the benchmark as a Hydra app; one job = one cell, one MLflow run.
+
+A job composes data, scenario, method, generator and classifier (``conf/bench.yaml``), runs
+the cell over every fold and intent-inferral recording (:mod:`chatemg.bench.cell`) and records
+the run: tags (what the cell is, which sweep, simulated or real, git sha), the flattened config
+as params, accuracy metrics per subject, generator NRMSE, the per-recording table and figures.
+A job that fails ends its run FAILED with the error as a tag; in a sweep the other jobs go on.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tempfile
+import time
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import hydra
+import numpy as np
+import torch
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from chatemg.bench.callbacks import sweep_id
+from chatemg.bench.cell import CellResult, CellSpec, run_cell
+from chatemg.bench.figures import samples_figure, tsne_figure
+from chatemg.bench.methods import Method
+from chatemg.bench.stats import summarize_subjects
+from chatemg.bench.tracking import CurveLogger, JobRun, flatten, job_run
+from chatemg.data.registry import read_dataset, scenario_for
+from chatemg.errors import ChatEMGError, ConfigError
+from chatemg.generators.store import GeneratorStore
+from chatemg.protocol.scenarios import make_folds
+from chatemg.protocol.windows import WindowSpec
+from chatemg.provenance import git_sha
+from chatemg.recording import RecordingSet
+
+CONF_DIR = str(Path(__file__).resolve().parents[3] / "conf")
+OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)
+
+
+@cache
+def _load(name: str, root: str | None, options_json: str) -> RecordingSet:
+    """Datasets read once per process: a sequential sweep's jobs share them."""
+    options = instantiate(OmegaConf.create(json.loads(options_json)))
+    return read_dataset(name, root, **options)
+
+
+def data_source(cfg: DictConfig) -> DictConfig:
+    """The data config of this job's scenario (``data=public`` routes per scenario)."""
+    if "by_scenario" not in cfg.data:
+        return cfg.data
+    if cfg.scenario.name not in cfg.data.by_scenario:
+        raise ConfigError(
+            f"data.by_scenario has no dataset for scenario {cfg.scenario.name!r}; it has"
+            f" {', '.join(cfg.data.by_scenario)}"
+        )
+    return cfg.data.by_scenario[cfg.scenario.name]
+
+
+def cell_name(scenario: str, method: str, generator: str, classifier: str) -> str:
+    """``<scenario>/<method>[<generator>]/<classifier>``; only synthetic names a generator."""
+    middle = f"{method}[{generator}]" if method == Method.SYNTHETIC else method
+    return f"{scenario}/{middle}/{classifier}"
+
+
+def _with_trainer(node: DictConfig, trainer: DictConfig) -> DictConfig:
+    """A generator config with the trainer's accelerator and devices in its training block."""
+    if "train" not in node:
+        return node
+    node = node.copy()
+    with open_dict(node):
+        node.train.accelerator = trainer.accelerator
+        node.train.devices = trainer.devices
+    return node
+
+
+def run_job(cfg: DictConfig) -> float | None:
+    """One benchmark cell, tracked; returns its mean accuracy (None if it failed in a sweep)."""
+    hydra_cfg = HydraConfig.get()
+    choices = hydra_cfg.runtime.choices
+    method = Method(cfg.method.name)
+    generator = choices.get("generator", "none") if method is Method.SYNTHETIC else "none"
+    source = data_source(cfg)
+    name = cell_name(cfg.scenario.name, method, generator, choices["classifier"])
+    tags = {
+        "dataset": source.name,
+        "scenario": cfg.scenario.name,
+        "method": method.value,
+        "generator": generator,
+        "classifier": choices["classifier"],
+        "sweep_id": cfg.sweep_id,
+        "simulated": str(source.name == "simulated").lower(),
+        "git_sha": git_sha(),
+        "command": " ".join(sys.argv),
+    }
+    print(f"[start] {name}", flush=True)
+    started = time.perf_counter()
+    try:
+        with job_run(cfg.tracking.uri, cfg.tracking.experiment, name, tags) as run:
+            accuracy = _run_tracked(cfg, source, method, run, name)
+    except Exception as exc:
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"[failed] {name}: {message}", file=sys.stderr, flush=True)
+        if hydra_cfg.mode == RunMode.MULTIRUN:
+            return None
+        if isinstance(exc, ChatEMGError):
+            raise SystemExit(2) from None
+        raise
+    print(f"[done] {name}: accuracy {accuracy:.3f} ({time.perf_counter() - started:.0f} s)")
+    return accuracy
+
+
+def _run_tracked(
+    cfg: DictConfig, source: DictConfig, method: Method, run: JobRun, name: str
+) -> float:
+    if cfg.trainer.threads:
+        torch.set_num_threads(int(cfg.trainer.threads))
+    container = OmegaConf.to_container(cfg, resolve=True)
+    run.log_params(flatten(container))
+    run.log_text(OmegaConf.to_yaml(cfg, resolve=True), "config/config.yaml")
+    run.log_text("\n".join(HydraConfig.get().overrides.task) + "\n", "config/overrides.txt")
+    options = OmegaConf.to_container(source.options, resolve=True)
+    recordings = _load(source.name, source.root, json.dumps(options, sort_keys=True))
+    run.set_tags({"simulated": str(recordings.simulated).lower()})
+    spec_fields = OmegaConf.to_container(cfg.scenario.spec, resolve=True)
+    folds = make_folds(recordings, scenario_for(source.name, cfg.scenario.name, **spec_fields))
+    spec = CellSpec(
+        method=method,
+        window=WindowSpec(cfg.window.length, cfg.window.stride, cfg.window.single_intent),
+        prompt_length=cfg.prompt_length,
+        n_synthetic=cfg.n_synthetic,
+        pretrain_stride=cfg.pretrain_stride,
+        nrmse_windows=cfg.nrmse_windows,
+        nrmse_recordings=cfg.nrmse_recordings,
+        seed=cfg.seed,
+    )
+    generator_cfg = _with_trainer(cfg.generator, cfg.trainer)
+
+    def make_generator() -> Any:
+        return instantiate(generator_cfg)
+
+    result = run_cell(
+        recordings,
+        folds,
+        spec,
+        make_classifier=lambda: instantiate(cfg.classifier),
+        make_generator=make_generator if method is Method.SYNTHETIC else None,
+        store=GeneratorStore(cfg.store),
+        progress=lambda line: print(f"  {name} {line}", flush=True),
+        logger=lambda prefix: CurveLogger(run, prefix),
+    )
+    return _log_result(run, result, spec, name)
+
+
+def _log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> float:
+    table = result.recordings
+    summary = summarize_subjects(table)
+    metrics = {
+        "accuracy": float(table["accuracy"].mean()),
+        "accuracy_std": float(table["accuracy"].std(ddof=0)),
+        "accuracy_subject_average": summary.average,
+        "n_recordings": len(table),
+        "generators_trained": result.generators_trained,
+        "generators_reused": result.generators_reused,
+    }
+    metrics |= {f"accuracy/{subject}": value for subject, value in summary.mean.items()}
+    for intent, values in result.quality.items():
+        metrics[f"nrmse/{intent}"] = float(np.mean([q.nrmse for q in values]))
+        metrics[f"nrmse_persistence/{intent}"] = float(
+            np.mean([q.nrmse_persistence for q in values])
+        )
+    run.log_metrics(metrics)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "recordings.csv"
+        table.to_csv(path, index=False)
+        run.log_artifact(path, "results")
+    if "synthetic" in result.examples:
+        rec_id, split, synthetic = result.examples["synthetic"]
+        title = f"{name} - {rec_id}"
+        run.log_figure(tsne_figure(synthetic, split.query, title, spec.seed), "figures/tsne.png")
+        run.log_figure(
+            samples_figure(split.support, synthetic, spec.prompt_length, title),
+            "figures/samples.png",
+        )
+    return metrics["accuracy"]
+
+
+@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="bench")
+def bench(cfg: DictConfig) -> float | None:
+    return run_job(cfg)
+
+
+def main() -> None:
+    bench()

@@ -1,0 +1,59 @@
+"""Hydra callbacks of ``chatemg-bench``: set a sweep up before its jobs, close it after.
+
+Parallel jobs on one SQLite file race to create its schema and the experiment, so both are
+created once in ``on_multirun_start``, which also fixes the sweep id every job tags its run
+with (through an environment variable, which joblib and SLURM workers inherit). After the
+sweep, failed jobs are counted from the tracking store and make the command exit non-zero.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import uuid
+from datetime import datetime
+from typing import Any
+
+from hydra.experimental.callback import Callback
+from mlflow.tracking import MlflowClient
+from omegaconf import DictConfig
+
+from chatemg.bench.tracking import ensure_experiment
+
+SWEEP_ENV = "CHATEMG_SWEEP_ID"
+
+
+def new_sweep_id() -> str:
+    """Time-ordered and unique, even for two sweeps started in the same second."""
+    return f"{datetime.now():%Y%m%d-%H%M%S}-{uuid.uuid4().hex[:6]}"
+
+
+def sweep_id() -> str:
+    """This process's sweep id: the multirun's (from the environment) or a new one."""
+    if SWEEP_ENV not in os.environ:
+        os.environ[SWEEP_ENV] = new_sweep_id()
+    return os.environ[SWEEP_ENV]
+
+
+class TrackingCallback(Callback):
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        os.environ[SWEEP_ENV] = new_sweep_id()
+        ensure_experiment(config.tracking.uri, config.tracking.experiment)
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        uri, name = config.tracking.uri, config.tracking.experiment
+        client = MlflowClient(tracking_uri=uri)
+        experiment = client.get_experiment_by_name(name)
+        runs = client.search_runs(
+            [experiment.experiment_id],
+            filter_string=f"tags.sweep_id = '{os.environ[SWEEP_ENV]}'",
+            max_results=10000,
+        )
+        failed = [r.info.run_name for r in runs if r.info.status == "FAILED"]
+        print(
+            f"sweep {os.environ[SWEEP_ENV]}: {len(runs) - len(failed)} runs finished,"
+            f" {len(failed)} failed; browse with: mlflow ui --backend-store-uri {uri}"
+        )
+        if failed:
+            print(f"failed: {', '.join(failed)}", file=sys.stderr)
+            sys.exit(1)

@@ -1,0 +1,82 @@
+"""The figures a synthetic job leaves in its run: t-SNE and real-vs-synthetic windows.
+
+t-SNE follows METHOD.md section 8: synthetic windows of every intent and real query windows of
+one recording, each channel's 256-step sequence embedded in 2-D on its own; channels 1 and 2
+are plotted. The sample panel puts a real support window beside synthetic ones per intent, with
+the prompt boundary marked, so a reader sees at once whether the continuations look like EMG.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+from sklearn.manifold import TSNE
+
+from chatemg.intents import INTENTS
+from chatemg.protocol.windows import Windows
+
+COLOURS = {0: "tab:gray", 1: "tab:green", 2: "tab:red"}
+
+
+def _subsample(windows: Windows, per_intent: int, rng: np.random.Generator) -> Windows:
+    keep = np.concatenate(
+        [rng.permutation(np.flatnonzero(windows.y == i))[:per_intent] for i in INTENTS]
+    )
+    keep.sort()
+    return Windows(windows.x[keep], windows.y[keep], windows.ends[keep])
+
+
+def tsne_figure(
+    synthetic: Windows,
+    real: Windows,
+    title: str,
+    seed: int,
+    synthetic_per_intent: int = 300,
+    real_per_intent: int = 100,
+) -> Figure:
+    """Channels 1 and 2: synthetic (dots) and real query windows (crosses) in t-SNE space."""
+    rng = np.random.default_rng(seed)
+    synthetic = _subsample(synthetic, synthetic_per_intent, rng)
+    real = _subsample(real, real_per_intent, rng)
+    figure = Figure(figsize=(10, 4.5))  # no pyplot: no global backend state in a library
+    axes = figure.subplots(1, 2)
+    for channel, ax in enumerate(axes):
+        points = np.concatenate([synthetic.x[:, :, channel], real.x[:, :, channel]]).astype(float)
+        perplexity = float(min(30, max(2, len(points) // 4)))
+        embedded = TSNE(2, perplexity=perplexity, random_state=seed, init="pca").fit_transform(
+            points
+        )
+        n = len(synthetic)
+        for intent in INTENTS:
+            s, r = synthetic.y == intent, real.y == intent
+            colour = COLOURS[int(intent)]
+            ax.scatter(*embedded[:n][s].T, s=6, c=colour, alpha=0.4, label=f"{intent.label} syn")
+            ax.scatter(*embedded[n:][r].T, s=22, c=colour, marker="x", label=f"{intent.label} real")
+        ax.set_title(f"channel {channel + 1}")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    axes[1].legend(fontsize=7, loc="best")
+    figure.suptitle(title)
+    figure.tight_layout()
+    return figure
+
+
+def samples_figure(
+    support: Windows, synthetic: Windows, prompt_length: int, title: str, per_intent: int = 2
+) -> Figure:
+    """Per intent: one real support window and ``per_intent`` synthetic ones (channels 1-8)."""
+    figure = Figure(figsize=(3.2 * (1 + per_intent), 2.4 * len(INTENTS)))
+    axes = figure.subplots(len(INTENTS), 1 + per_intent, sharex=True, squeeze=False)
+    for row, intent in enumerate(INTENTS):
+        real = support.x[support.y == intent][:1]
+        fake = synthetic.x[synthetic.y == intent][:per_intent]
+        for col, (window, kind) in enumerate(
+            [(w, "real") for w in real] + [(w, "synthetic") for w in fake]
+        ):
+            ax = axes[row, col]
+            ax.plot(window, linewidth=0.7)
+            ax.axvline(prompt_length, color="black", linestyle="--", linewidth=0.8)
+            ax.set_title(f"{intent.label}: {kind}", fontsize=9)
+    figure.suptitle(f"{title} (dashed: end of the prompt)")
+    figure.tight_layout()
+    return figure

@@ -1,0 +1,136 @@
+"""MLflow bookkeeping for benchmark jobs: one run per job, ended FINISHED or FAILED.
+
+Everything goes through ``MlflowClient`` with the run id, as Lightning's ``MLFlowLogger``
+does, so the generators' training curves land in the job's own run and no fluent call opens a
+second one. The experiment (and a SQLite database's schema) is created once, before parallel
+jobs start, by :func:`ensure_experiment`; artifacts of a SQLite store live beside the database.
+"""
+
+from __future__ import annotations
+
+import traceback
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from lightning.pytorch.loggers import MLFlowLogger
+from mlflow.entities import Metric, Param, RunTag
+from mlflow.exceptions import MlflowException
+from mlflow.tracking import MlflowClient
+
+from chatemg.errors import TrackingError
+
+MAX_BATCH = 100  # MLflow accepts at most 100 params per log_batch call
+MAX_PARAM_LENGTH = 6000
+
+
+def artifact_root(uri: str) -> str | None:
+    """``<db folder>/mlartifacts`` for a SQLite store, the server's default otherwise."""
+    prefix = "sqlite:///"
+    if uri.startswith(prefix):
+        return str((Path(uri[len(prefix) :]).resolve().parent / "mlartifacts").as_uri())
+    return None
+
+
+def ensure_experiment(uri: str, name: str) -> str:
+    """The id of experiment ``name`` in the store at ``uri``, created if missing."""
+    if uri.startswith(("file:", "./", "/")) or "://" not in uri:
+        raise TrackingError(
+            f"tracking URI {uri!r} is a file store, which MLflow no longer supports; use"
+            " sqlite:///path/to/mlflow.db or http://host:port"
+        )
+    client = MlflowClient(tracking_uri=uri)
+    try:
+        experiment = client.get_experiment_by_name(name)
+        if experiment is not None:
+            return experiment.experiment_id
+        try:
+            return client.create_experiment(name, artifact_location=artifact_root(uri))
+        except MlflowException:  # created meanwhile by a parallel job
+            experiment = client.get_experiment_by_name(name)
+            if experiment is None:
+                raise
+            return experiment.experiment_id
+    except MlflowException as exc:
+        raise TrackingError(f"tracking store {uri} cannot be used: {_first_line(exc)}") from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
+    """Nested config -> ``{"a.b.c": "value"}``, values as MLflow params (strings)."""
+    flat: dict[str, str] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, f"{name}."))
+        else:
+            flat[name] = str(value)[:MAX_PARAM_LENGTH]
+    return flat
+
+
+class JobRun:
+    """A started MLflow run with the few calls a benchmark job needs."""
+
+    def __init__(self, client: MlflowClient, run_id: str, uri: str) -> None:
+        self.client, self.run_id, self.uri = client, run_id, uri
+
+    def log_params(self, params: Mapping[str, str]) -> None:
+        items = [Param(k, v) for k, v in params.items()]
+        for i in range(0, len(items), MAX_BATCH):
+            self.client.log_batch(self.run_id, params=items[i : i + MAX_BATCH])
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int = 0) -> None:
+        items = [Metric(k, float(v), 0, step) for k, v in metrics.items()]
+        for i in range(0, len(items), MAX_BATCH):
+            self.client.log_batch(self.run_id, metrics=items[i : i + MAX_BATCH])
+
+    def set_tags(self, tags: Mapping[str, str]) -> None:
+        self.client.log_batch(self.run_id, tags=[RunTag(k, str(v)) for k, v in tags.items()])
+
+    def log_artifact(self, path: Path, artifact_path: str | None = None) -> None:
+        self.client.log_artifact(self.run_id, str(path), artifact_path)
+
+    def log_text(self, text: str, artifact_file: str) -> None:
+        self.client.log_text(self.run_id, text, artifact_file)
+
+    def log_figure(self, figure: Any, artifact_file: str) -> None:
+        self.client.log_figure(self.run_id, figure, artifact_file)
+
+
+@contextmanager
+def job_run(uri: str, experiment: str, run_name: str, tags: Mapping[str, str]) -> Iterator[JobRun]:
+    """A run that ends FINISHED, or FAILED with an ``error`` tag when the body raises."""
+    experiment_id = ensure_experiment(uri, experiment)
+    client = MlflowClient(tracking_uri=uri)
+    try:
+        run = client.create_run(experiment_id, run_name=run_name, tags=dict(tags))
+    except MlflowException as exc:
+        raise TrackingError(f"tracking store {uri} cannot be used: {_first_line(exc)}") from None
+    job = JobRun(client, run.info.run_id, uri)
+    try:
+        yield job
+    except BaseException as exc:
+        detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+        client.set_tag(job.run_id, "error", detail[:5000])
+        client.set_terminated(job.run_id, "FAILED")
+        raise
+    client.set_terminated(job.run_id, "FINISHED")
+
+
+class CurveLogger(MLFlowLogger):
+    """Lightning's MLflow logger writing into an existing job run, which it never ends.
+
+    The job owns its run's status (FINISHED or FAILED); Lightning's logger would otherwise mark
+    the run FINISHED as soon as the first generator finished training.
+    """
+
+    def __init__(self, run: JobRun, prefix: str) -> None:
+        super().__init__(tracking_uri=run.uri, run_id=run.run_id, prefix=prefix)
+
+    def finalize(self, status: str = "success") -> None:
+        """Nothing to end: see the class doc."""

@@ -1,0 +1,30 @@
+"""Intent classifiers of the benchmark (LDA, random forest, transformer) behind one interface.
+
+Each takes windows ``(N, L, 8)`` of envelope integers ``0..999`` and intents ``0 relax, 1 open,
+2 close``; ``fit`` is *Self*/*ChatEMG* training, ``pretrain`` + ``adapt`` is *Fine-tune*
+(:mod:`chatemg.classifiers.base`).
+"""
+
+from chatemg.classifiers.base import (
+    CLASSES,
+    IntentClassifier,
+    check_labels,
+    check_windows,
+    scale_to_unit,
+)
+from chatemg.classifiers.forest import RandomForestIntentClassifier
+from chatemg.classifiers.linear import LDAClassifier
+from chatemg.classifiers.transformer import FitResult, TransformerClassifier, validation_split
+
+__all__ = [
+    "CLASSES",
+    "FitResult",
+    "IntentClassifier",
+    "LDAClassifier",
+    "RandomForestIntentClassifier",
+    "TransformerClassifier",
+    "check_labels",
+    "check_windows",
+    "scale_to_unit",
+    "validation_split",
+]

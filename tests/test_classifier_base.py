@@ -1,0 +1,161 @@
+"""Intent classifiers: the shared interface, scaling, input checks, accuracy and determinism."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+import torch
+from threadpoolctl import threadpool_limits
+
+from chatemg.classifiers import (
+    CLASSES,
+    IntentClassifier,
+    LDAClassifier,
+    RandomForestIntentClassifier,
+    TransformerClassifier,
+    scale_to_unit,
+)
+
+
+def make_windows(
+    n: int, length: int = 32, seed: int = 0, shift: int = 0, noise: float = 60.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Separable windows: relax low everywhere, open high on channels 0-3, close on 4-7.
+
+    ``shift`` rotates the electrodes (an electrode shift: the class means move).
+    """
+    rng = np.random.default_rng(seed)
+    y = rng.integers(0, 3, n)
+    level = np.full((n, 8), 80.0)
+    level[y == 1, :4] = 500
+    level[y == 2, 4:] = 500
+    level = np.roll(level, shift, axis=1)
+    x = level[:, None, :] + rng.normal(0, noise, (n, length, 8))
+    return np.clip(np.rint(x), 0, 999).astype(np.int16), y.astype(np.int8)
+
+
+def tiny_transformer(**kwargs) -> TransformerClassifier:
+    settings = dict(d_model=16, ffn_hidden=32, mlp_hidden=32, batch_size=32, max_epochs=15)
+    return TransformerClassifier(**(settings | kwargs))
+
+
+def small_forest(**kwargs) -> RandomForestIntentClassifier:
+    return RandomForestIntentClassifier(**({"n_estimators": 20, "adapt_trees": 20} | kwargs))
+
+
+CLASSIFIERS: dict[str, Callable[..., IntentClassifier]] = {
+    "lda": LDAClassifier,
+    "lda_shrinkage": lambda **kw: LDAClassifier(shrinkage="auto", **kw),
+    "rf": small_forest,
+    "transformer": tiny_transformer,
+}
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Shared 2-core machines: BLAS and torch threads oversubscribe and slow down ~10x."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    with threadpool_limits(1):
+        yield
+    torch.set_num_threads(threads)
+
+
+def test_scale_to_unit_known_values():
+    out = scale_to_unit(np.array([0, 999, 333, 666], dtype=np.int16))
+    assert out.dtype == np.float32
+    np.testing.assert_allclose(out, [-1.0, 1.0, -1 / 3, 1 / 3], atol=1e-6)
+
+
+@pytest.mark.parametrize("name", CLASSIFIERS)
+def test_separable_windows_are_classified(name):
+    x, y = make_windows(150, seed=0)
+    xq, yq = make_windows(150, seed=1)
+    classifier = CLASSIFIERS[name]().fit(x, y)
+    predicted = classifier.predict(xq)
+    assert predicted.shape == (150,) and predicted.dtype == np.int64
+    assert np.mean(predicted == yq) >= 0.9  # chance is 1/3
+    proba = classifier.predict_proba(xq)
+    assert proba.shape == (150, 3)
+    np.testing.assert_allclose(proba.sum(axis=1), 1.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", CLASSIFIERS)
+def test_same_seed_same_predictions(name):
+    x, y = make_windows(90, seed=0, noise=250)  # overlapping classes: the model's choices show
+    xq, _ = make_windows(60, seed=1, noise=250)
+    runs = [CLASSIFIERS[name](seed=s).fit(x, y).predict_proba(xq) for s in (0, 0, 1)]
+    np.testing.assert_array_equal(runs[0], runs[1])
+    if name in ("rf", "transformer"):  # the seed reaches the trees' and the weights' draws
+        assert not np.array_equal(runs[0], runs[2])
+
+
+@pytest.mark.parametrize("name", ["lda", "rf"])
+def test_probabilities_cover_every_intent_when_training_lacks_one(name):
+    x, y = make_windows(120, seed=0)
+    keep = y != 1
+    classifier = CLASSIFIERS[name]().fit(x[keep], y[keep])
+    proba = classifier.predict_proba(x)
+    assert proba.shape == (120, 3) and np.all(proba[:, 1] == 0)
+    assert set(classifier.predict(x)) <= {0, 2}
+    assert CLASSES.tolist() == [0, 1, 2]
+
+
+X, Y = make_windows(12, seed=0)
+BAD_INPUTS = {
+    "2-D windows": (X[:, :, 0], Y, "must be shaped \\(N, L, 8\\)"),
+    "7 channels": (X[:, :, :7], Y, "must be shaped \\(N, L, 8\\)"),
+    "no windows": (X[:0], Y[:0], "at least one window"),
+    "already scaled": (scale_to_unit(X), Y, "must lie in 0..999"),
+    "above 999": (X + 1000, Y, "must lie in 0..999"),
+    "label 3": (X, np.where(Y == 2, 3, Y), "intent codes \\[0, 1, 2\\].*got \\[3\\]"),
+    "label -1": (X, np.where(Y == 0, -1, Y), "intent codes .*got \\[-1\\]"),
+    "float labels": (X, Y.astype(float), "must be integer intent codes"),
+    "too few labels": (X, Y[:-1], "must be shaped \\(12,\\) to match the windows"),
+    "one intent": (X, np.zeros(12, dtype=int), "at least two intents"),
+}
+
+
+@pytest.mark.parametrize("name", CLASSIFIERS)
+@pytest.mark.parametrize("case", BAD_INPUTS)
+def test_bad_training_input_raises_value_error(name, case):
+    x, y, message = BAD_INPUTS[case]
+    with pytest.raises(ValueError, match=message):
+        CLASSIFIERS[name]().fit(x, y)
+    with pytest.raises(ValueError, match=message):
+        CLASSIFIERS[name]().pretrain(x, y)
+
+
+@pytest.mark.parametrize("name", CLASSIFIERS)
+def test_misuse_of_a_fitted_classifier_raises(name):
+    x, y = make_windows(60, seed=0)
+    with pytest.raises(RuntimeError, match="before fit"):
+        CLASSIFIERS[name]().predict(x)
+    with pytest.raises(RuntimeError, match="needs pretrain"):
+        CLASSIFIERS[name]().adapt(x, y)
+    classifier = CLASSIFIERS[name](max_epochs=2) if name == "transformer" else CLASSIFIERS[name]()
+    classifier.pretrain(x, y)
+    with pytest.raises(ValueError, match="windows have 16 steps, the classifier was trained on 32"):
+        classifier.predict(x[:, :16])
+    with pytest.raises(ValueError, match="support windows have 16 steps"):
+        classifier.adapt(x[:, :16], y)
+    with pytest.raises(ValueError, match=r"support labels .*got \[7\]"):
+        classifier.adapt(x, np.full(60, 7))
+    classifier.fit(x, y)  # from scratch: the pre-training is gone
+    with pytest.raises(RuntimeError, match="needs pretrain"):
+        classifier.adapt(x, y)
+
+
+def test_constructor_settings_are_checked():
+    with pytest.raises(ValueError, match="mean_weight"):
+        LDAClassifier(mean_weight=1.5)
+    with pytest.raises(ValueError, match="shrinkage"):
+        LDAClassifier(shrinkage=2.0)
+    with pytest.raises(ValueError, match="adapt_trees"):
+        RandomForestIntentClassifier(adapt_trees=0)
+    with pytest.raises(ValueError, match="multiple of n_heads"):
+        TransformerClassifier(d_model=30)
+    with pytest.raises(ValueError, match="val_fraction"):
+        TransformerClassifier(val_fraction=1.0)
