@@ -2,7 +2,9 @@
 
 For each intent: the generator (a ``conf/generator/<name>.yaml``) is trained on the intent's
 single-intent chunks of the ``--train`` recordings (wall time, steps and the validation-loss
-curve are reported); then real single-intent windows of the ``--heldout`` recordings are
+curve are reported; with ``--store`` a model trained before is loaded instead, so sampling
+settings such as ``--set temperature=0.5`` can be compared without retraining); then real
+single-intent windows of the ``--heldout`` recordings are
 prompted with their first ``--prompt`` steps and completed, and the NRMSE of the generated part
 (normaliser 999) is reported beside the persistence forecast's (repeat the last prompt step).
 
@@ -25,6 +27,8 @@ from omegaconf import OmegaConf
 
 from chatemg.data.registry import read_dataset
 from chatemg.generators.quality import nrmse, persistence_forecast
+from chatemg.generators.reuse import fit_or_load
+from chatemg.generators.store import GeneratorStore
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.windows import WindowSpec, extract_windows, intent_chunks
 from chatemg.provenance import git_sha
@@ -66,6 +70,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     parser.add_argument("--length", type=int, default=256)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--store", default=None, help="reuse store: train once, re-sample later")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     if args.threads:
@@ -82,7 +87,8 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         chunks = [c for r in train for c in intent_chunks(r, intent, args.length + 1)]
         generator = instantiate(config)
         start = time.perf_counter()
-        generator.fit(chunks, seed=args.seed)
+        store = GeneratorStore(args.store) if args.store else None
+        reused = fit_or_load(generator, chunks, intent, args.seed, store)
         train_seconds = time.perf_counter() - start
         real = heldout_windows(heldout, intent, args.windows, args.length, args.seed)
         start = time.perf_counter()
@@ -93,6 +99,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
             "chunks": len(chunks),
             "chunk_samples": int(sum(len(c) for c in chunks)),
             "train_seconds": round(train_seconds, 1),
+            "loaded_from_store": reused,
             "steps": trained.steps if trained else 0,
             "val_losses": [round(v, 4) for v in trained.val_losses] if trained else [],
             "best_val_loss": trained.best_val_loss if trained else None,

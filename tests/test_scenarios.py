@@ -75,3 +75,10 @@ def test_public_mapping(shared_data):
     (session,) = make_folds(ciil, scenario_for("ciil", "session"))
     assert_valid(ciil, session)
     assert (len(session.train_ids), len(session.infer_ids)) == (21, 84)
+
+
+def test_held_out_subjects_restrict_inferral_outside_loso(simulated):
+    spec = scenario_for("simulated", "condition", held_out_subjects=["S2", "S3"])
+    (fold,) = make_folds(simulated, spec)
+    assert {simulated[i].subject for i in fold.infer_ids} == {"S2", "S3"}
+    assert {simulated[i].subject for i in fold.train_ids} == {"S1", "S2", "S3"}

@@ -127,7 +127,10 @@ def _run_tracked(
     options = OmegaConf.to_container(source.options, resolve=True)
     recordings = _load(source.name, source.root, json.dumps(options, sort_keys=True))
     run.set_tags({"simulated": str(recordings.simulated).lower()})
-    spec_fields = OmegaConf.to_container(cfg.scenario.spec, resolve=True)
+    # a data source may carry scenario defaults of its own (e.g. which subjects to adapt to)
+    spec_fields = OmegaConf.to_container(
+        OmegaConf.merge(source.get("spec", {}), cfg.scenario.spec), resolve=True
+    )
     folds = make_folds(recordings, scenario_for(source.name, cfg.scenario.name, **spec_fields))
     spec = CellSpec(
         method=method,
@@ -197,3 +200,7 @@ def bench(cfg: DictConfig) -> float | None:
 
 def main() -> None:
     bench()
+
+
+if __name__ == "__main__":
+    main()

@@ -16,13 +16,14 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from tqdm.auto import tqdm
 
 from chatemg.bench.methods import Method, train_classifier
 from chatemg.bench.synthesis import Quality, continuation_quality, synthesize
 from chatemg.classifiers.base import IntentClassifier
 from chatemg.errors import ConfigError
-from chatemg.generators.interface import IntentGenerator
-from chatemg.generators.reuse import fit_or_load
+from chatemg.generators.interface import IntentGenerator, TrainedGenerator
+from chatemg.generators.reuse import fit_or_load, reuse_key
 from chatemg.generators.store import GeneratorStore
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.scenarios import Fold
@@ -83,15 +84,21 @@ def run_cell(
     """Evaluate the cell on every intent-inferral recording of every fold (see module doc)."""
     result = CellResult(pd.DataFrame(columns=RESULT_COLUMNS))
     rows = []
+    generating = tqdm(
+        total=sum(len(f.infer_ids) for f in folds) * len(INTENTS),
+        desc="synthetic windows (recording x intent)",
+        disable=spec.method is not Method.SYNTHETIC or None,  # None: only on a terminal
+        leave=False,
+    )
     for fold_index, fold in enumerate(folds):
         train = recordings.subset(fold.train_ids)
-        generators = pretrained = None
+        generators = pretrained = keys = None
         if spec.method is Method.SYNTHETIC:
             if make_generator is None:
                 raise ValueError("the synthetic method needs a generator")
-            generators = dict(
-                _fit_generators(train, fold, spec, make_generator, store, result, logger)
-            )
+            fitted = list(_fit_generators(train, fold, spec, make_generator, store, result, logger))
+            generators = {intent: generator for intent, generator, _ in fitted}
+            keys = {intent: key for intent, _, key in fitted}
         if spec.method is Method.FINETUNE:
             pool = _pretraining_windows(train, spec)
             pretrained = make_classifier().pretrain(pool.x, pool.y)
@@ -103,10 +110,10 @@ def run_cell(
             if generators is not None:
                 synthetic = synthesize(
                     recording, generators, spec.n_synthetic, spec.window.length,
-                    spec.prompt_length, seed,
+                    spec.prompt_length, seed, store, keys, on_intent=generating.update,
                 )  # fmt: skip
                 if sum(len(q) for q in result.quality.values()) < spec.nrmse_recordings * 3:
-                    _record_quality(recording, generators, spec, seed, result)
+                    _record_quality(recording, generators, keys, spec, seed, store, result)
                 result.examples.setdefault("synthetic", (recording.id, split, synthetic))
             classifier = train_classifier(
                 spec.method, make_classifier(), split.support,
@@ -127,6 +134,7 @@ def run_cell(
                 }
             )
             progress(f"{fold.name} {recording.id}: accuracy {accuracy:.3f}")
+    generating.close()
     result.recordings = pd.DataFrame(rows, columns=RESULT_COLUMNS)
     return result
 
@@ -139,7 +147,7 @@ def _fit_generators(
     store: GeneratorStore | None,
     result: CellResult,
     logger: Callable[[str], Any] | None,
-) -> Iterator[tuple[Intent, IntentGenerator]]:
+) -> Iterator[tuple[Intent, IntentGenerator, str | None]]:
     for intent in INTENTS:
         chunks = [c for r in train for c in intent_chunks(r, intent, spec.window.length + 1)]
         if not chunks:
@@ -155,7 +163,12 @@ def _fit_generators(
         reused = fit_or_load(generator, chunks, intent, spec.seed, store, provenance, curves)
         result.generators_reused += reused
         result.generators_trained += not reused
-        yield intent, generator
+        trained = isinstance(generator, TrainedGenerator)
+        yield (
+            intent,
+            generator,
+            reuse_key(generator, chunks, intent, spec.seed) if trained else None,
+        )
 
 
 def _metric_prefix(text: str) -> str:
@@ -171,13 +184,13 @@ def _pretraining_windows(train: RecordingSet, spec: CellSpec) -> Windows:
 
 
 def _record_quality(
-    recording, generators: Mapping[Intent, IntentGenerator], spec: CellSpec, seed: int,
-    result: CellResult,
+    recording, generators: Mapping[Intent, IntentGenerator], keys: Mapping[Intent, str | None],
+    spec: CellSpec, seed: int, store: GeneratorStore | None, result: CellResult,
 ) -> None:  # fmt: skip
     for intent, generator in generators.items():
         quality = continuation_quality(
             recording, intent, generator, spec.window.length, spec.prompt_length,
-            spec.nrmse_windows, seed,
+            spec.nrmse_windows, seed, store, keys.get(intent),
         )  # fmt: skip
         if quality is not None:
             result.quality.setdefault(intent.label, []).append(quality)

@@ -10,14 +10,16 @@ persistence forecast).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from chatemg.errors import WindowError
 from chatemg.generators.interface import IntentGenerator
 from chatemg.generators.quality import nrmse, persistence_forecast
+from chatemg.generators.store import GeneratorStore, chunks_digest, content_key
 from chatemg.intents import Intent
 from chatemg.protocol.splits import query_regions, support_region
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows
@@ -40,10 +42,19 @@ def synthesize(
     length: int,
     prompt_length: int,
     seed: int,
+    store: GeneratorStore | None = None,
+    keys: Mapping[Intent, str | None] | None = None,
+    on_intent: Callable[[], object] = lambda: None,
 ) -> Windows:
-    """``n_per_intent`` synthetic windows per intent, prompted from the support set."""
+    """``n_per_intent`` synthetic windows per intent, prompted from the support set.
+
+    With a ``store`` and the generators' reuse ``keys``, each intent's windows are generated
+    once per (generator, recording, count, prompt length, seed) and reused by later jobs.
+    """
     if n_per_intent < 0:
         raise ValueError(f"n_synthetic must be >= 0, got {n_per_intent}")
+    if n_per_intent == 0:
+        return Windows.empty(length)
     rng = np.random.default_rng(seed)
     parts = []
     for intent, generator in generators.items():
@@ -54,7 +65,19 @@ def synthesize(
                 f" {intent.label} only, so there is nothing to prompt the generator with"
             )
         picks = sources[rng.integers(0, len(sources), size=n_per_intent)]
-        x = generator.complete(picks, prompt_length, seed=int(rng.integers(2**31)))
+        draw_seed = int(rng.integers(2**31))
+
+        make = partial(generator.complete, picks, prompt_length, seed=draw_seed)
+        key = (keys or {}).get(intent)
+        if store is None or key is None:
+            x = make()
+        else:
+            cache_key = content_key(
+                {"generator": key, "recording": recording.id, "prompts": chunks_digest([picks]),
+                 "prompt_length": prompt_length, "seed": draw_seed}
+            )  # fmt: skip
+            x = store.windows(cache_key, make)
+        on_intent()
         parts.append(
             Windows(x=x, y=np.full(len(x), int(intent), np.int8), ends=np.full(len(x), -1))
         )
@@ -78,14 +101,25 @@ def continuation_quality(
     prompt_length: int,
     max_windows: int,
     seed: int,
+    store: GeneratorStore | None = None,
+    key: str | None = None,
 ) -> Quality | None:
-    """NRMSE on up to ``max_windows`` real query windows of ``intent`` (None if it has none)."""
+    """NRMSE on up to ``max_windows`` real query windows of ``intent`` (None if it has none).
+
+    With a ``store`` and the generator's reuse ``key`` the continuations are made once and
+    shared by every job that scores the same generator on the same recording.
+    """
     real = single_intent_windows(recording, intent, length, support=False, stride=length // 4)
     if len(real) == 0:
         return None
     rng = np.random.default_rng(seed)
     real = real[np.sort(rng.permutation(len(real))[:max_windows])]
-    generated = generator.complete(real, prompt_length, seed=seed)
+    make = partial(generator.complete, real, prompt_length, seed=seed)
+    if store is None or key is None:
+        generated = make()
+    else:
+        identity = {"generator": key, "real": chunks_digest([real]), "prompt": prompt_length}
+        generated = store.windows(content_key({**identity, "seed": seed}), make)
     return Quality(
         nrmse=float(nrmse(real, generated, prompt_length).mean()),
         nrmse_persistence=float(

@@ -28,11 +28,7 @@ weights and continues training all of them on the support windows with ``adapt_l
 
 from __future__ import annotations
 
-import logging
 import tempfile
-import warnings
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -45,6 +41,7 @@ from torch.nn import functional as F
 from torch.utils.data import DataLoader, Dataset
 
 from chatemg.classifiers.base import N_CLASSES, IntentClassifier
+from chatemg.lightning_support import ValLossHistory, quiet_lightning
 from chatemg.recording import N_CHANNELS, VALUE_MAX
 
 
@@ -228,34 +225,6 @@ class FitResult:
     n_val: int
 
 
-class _ValHistory(L.Callback):
-    def __init__(self) -> None:
-        self.losses: list[float] = []
-
-    def on_validation_epoch_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
-        if not trainer.sanity_checking and "val_loss" in trainer.callback_metrics:
-            self.losses.append(float(trainer.callback_metrics["val_loss"]))
-
-
-@contextmanager
-def quiet_lightning() -> Iterator[None]:
-    """Silence Lightning's per-run info lines and its data-loader hints (restored after)."""
-    loggers = [logging.getLogger(name) for name in ("lightning.pytorch", "lightning.fabric")]
-    levels = [logger.level for logger in loggers]
-    for logger in loggers:
-        logger.setLevel(logging.WARNING)
-    try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=".*does not have many workers.*")
-            warnings.filterwarnings("ignore", message=".*no `val_dataloader`.*")
-            # torch 2.13 deprecates a pytree class Lightning 2.6 still checks on every fit
-            warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")
-            yield
-    finally:
-        for logger, level in zip(loggers, levels, strict=True):
-            logger.setLevel(level)
-
-
 # ---- the classifier ----------------------------------------------------------------------------
 @dataclass
 class TransformerClassifier(IntentClassifier):
@@ -368,7 +337,7 @@ class TransformerClassifier(IntentClassifier):
             val_loader = DataLoader(
                 val_set, batch_size=self.predict_batch_size, collate_fn=_identity_collate
             )
-        history = _ValHistory()
+        history = ValLossHistory()
         module = ClassifierModule(network, lr, self.weight_decay, self.betas)
         with quiet_lightning(), tempfile.TemporaryDirectory() as tmp:
             L.seed_everything(self.seed, workers=True, verbose=False)

@@ -73,3 +73,22 @@ class GeneratorStore:
     def discard(self, key: str) -> None:
         """Remove an entry (e.g. one whose files turned out to be unreadable)."""
         shutil.rmtree(self.root / key, ignore_errors=True)
+
+    def windows(self, key: str, make: Callable[[], np.ndarray]) -> np.ndarray:
+        """Synthetic windows stored under ``key``, made (and stored atomically) if missing.
+
+        Every classifier of a sweep trains on the same synthetic windows of a recording; they
+        are generated once and read back by the other jobs.
+        """
+        path = self.root / "windows" / f"{key}.npy"
+        if path.is_file():
+            try:
+                return np.load(path, allow_pickle=False)
+            except (OSError, ValueError):
+                path.unlink(missing_ok=True)  # torn or foreign file: make it again
+        windows = make()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        staging = path.with_name(f".{key}-{uuid.uuid4().hex}.npy")
+        np.save(staging, windows, allow_pickle=False)
+        os.replace(staging, path)
+        return windows

@@ -13,11 +13,9 @@ checkpoint kept.
 
 from __future__ import annotations
 
-import logging
 import math
 import tempfile
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,6 +27,7 @@ from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
+from chatemg.lightning_support import ValLossHistory, quiet_lightning
 from chatemg.recording import N_CHANNELS
 
 
@@ -211,27 +210,6 @@ class TrainResult:
     steps: int
 
 
-class _ValHistory(L.Callback):
-    def __init__(self) -> None:
-        self.losses: list[float] = []
-
-    def on_validation_epoch_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
-        if not trainer.sanity_checking and "val_loss" in trainer.callback_metrics:
-            self.losses.append(float(trainer.callback_metrics["val_loss"]))
-
-
-@contextmanager
-def quiet_lightning() -> Iterator[None]:
-    """Hide Lightning's start-up chatter (device lines, tips); progress bars stay."""
-    log = logging.getLogger("lightning.pytorch")
-    level = log.level
-    log.setLevel(logging.WARNING)
-    try:
-        yield
-    finally:
-        log.setLevel(level)
-
-
 def train_generator(
     model: nn.Module,
     chunks: Sequence[np.ndarray],
@@ -244,7 +222,7 @@ def train_generator(
     """Train ``model`` in place on ``chunks``; it ends holding the best validation weights."""
     L.seed_everything(seed, workers=True, verbose=False)
     data = ChunkDataModule(chunks, model.config.block_size, config, seed)
-    history = _ValHistory()
+    history = ValLossHistory()
     with tempfile.TemporaryDirectory(dir=work_dir) as tmp, quiet_lightning():
         callbacks: list[L.Callback] = [history]
         checkpoint = None

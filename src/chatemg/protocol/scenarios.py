@@ -19,7 +19,12 @@ from chatemg.recording import RecordingSet
 
 @dataclass(frozen=True)
 class ScenarioSpec:
-    """A scenario over one dataset's metadata (see module doc)."""
+    """A scenario over one dataset's metadata (see module doc).
+
+    ``held_out_subjects`` names the subjects adapted to: the folds of a leave-one-subject-out
+    scenario, or, otherwise, the subjects whose ``infer`` recordings are used (all if None);
+    ``max_infer_per_subject`` keeps the first N of each subject's intent-inferral recordings.
+    """
 
     name: str
     train: Mapping[str, Any] = field(default_factory=dict)
@@ -27,6 +32,10 @@ class ScenarioSpec:
     leave_one_subject_out: bool = False
     held_out_subjects: tuple[str, ...] | None = None
     max_infer_per_subject: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.held_out_subjects is not None:  # configs deliver lists
+            object.__setattr__(self, "held_out_subjects", tuple(self.held_out_subjects))
 
 
 @dataclass(frozen=True)
@@ -45,6 +54,8 @@ def make_folds(recordings: RecordingSet, spec: ScenarioSpec) -> list[Fold]:
     train = _select(recordings, spec, "train")
     infer = _select(recordings, spec, "infer")
     if not spec.leave_one_subject_out:
+        if spec.held_out_subjects is not None:
+            infer = infer.select(subject=list(_held_out_subjects(infer, spec)))
         folds = [Fold(spec.name, "all", train.ids, _capped(infer, spec).ids)]
     else:
         subjects = _held_out_subjects(infer, spec)

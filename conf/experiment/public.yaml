@@ -1,0 +1,44 @@
+# @package _global_
+# The public stand-ins under $CHATEMG_DATA_DIR (data=public: condition and subject on
+# myoarmband, session on ciil), all classifiers x self/finetune/synthetic with the chatemg,
+# variational and jitter generators (45 jobs). Cut to fit ~60 minutes on 2 CPU cores (the
+# paper: 1000 synthetic windows per intent, 5 held-out subjects, fully trained generators):
+# 3 subjects adapted to in the condition and session scenarios and 2 in the subject scenario,
+# 2 intent-inferral recordings each, 200 synthetic windows per intent, generators trained
+# for 100 steps of batch 32. Generators are still trained on every training recording.
+defaults:
+  - override /data: public
+
+data:
+  by_scenario:
+    condition:
+      spec:
+        held_out_subjects: [EvaluationDataset/Female0, EvaluationDataset/Male0, EvaluationDataset/Male1]
+    subject:
+      spec:
+        held_out_subjects: [EvaluationDataset/Female0, EvaluationDataset/Male0]
+    session:
+      spec:
+        held_out_subjects: [subject0, subject1, subject2]
+scenario:
+  spec:
+    max_infer_per_subject: 2
+generator:
+  train:
+    max_steps: 100
+    batch_size: 32
+    val_every_steps: 25
+    val_batches: 10
+n_synthetic: 200
+nrmse_windows: 50
+nrmse_recordings: 2
+budget:
+  transformer_epochs: 30
+
+hydra:
+  mode: MULTIRUN
+  sweeper:
+    params:
+      scenario: condition,session,subject
+      classifier: lda,rf,transformer
+      method: self,finetune,synthetic_chatemg,synthetic_variational,synthetic_jitter

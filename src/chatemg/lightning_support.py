@@ -1,0 +1,45 @@
+"""What every Lightning training in chatemg shares: quiet start-up and the validation curve.
+
+Generators and the transformer classifier are trained many times per sweep; Lightning's
+per-run device lines, tips and data-loader hints would bury the one line per job a person
+follows, and each training reports its validation-loss curve the same way.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import lightning as L
+
+
+class ValLossHistory(L.Callback):
+    """The ``val_loss`` of every validation run (sanity checks excluded)."""
+
+    def __init__(self) -> None:
+        self.losses: list[float] = []
+
+    def on_validation_epoch_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        if not trainer.sanity_checking and "val_loss" in trainer.callback_metrics:
+            self.losses.append(float(trainer.callback_metrics["val_loss"]))
+
+
+@contextmanager
+def quiet_lightning() -> Iterator[None]:
+    """Silence Lightning's per-run info lines and data-loader hints; progress bars stay."""
+    loggers = [logging.getLogger(name) for name in ("lightning.pytorch", "lightning.fabric")]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.WARNING)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*does not have many workers.*")
+            warnings.filterwarnings("ignore", message=".*no `val_dataloader`.*")
+            # torch 2.13 deprecates a pytree class Lightning 2.6 still checks on every fit
+            warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")
+            yield
+    finally:
+        for logger, level in zip(loggers, levels, strict=True):
+            logger.setLevel(level)

@@ -1,0 +1,116 @@
+"""chatemg-bench end to end: configs compose, runs land in MLflow, failures are contained.
+
+The app runs in a subprocess (a fresh Hydra and a temporary working folder, SQLite store and
+generator store per test), and everything is checked through MLflow's own API.
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import mlflow
+import pytest
+from hydra import compose, initialize_config_dir
+from mlflow.tracking import MlflowClient
+
+from chatemg.bench.app import CONF_DIR
+
+TINY = ["data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
+GROUPS = ["data", "scenario", "generator", "classifier", "method", "trainer", "experiment"]
+
+
+def options(group: str) -> list[str]:
+    return sorted(p.stem for p in (Path(CONF_DIR) / group).glob("*.yaml"))
+
+
+@pytest.mark.parametrize(
+    "override", [f"{g}={o}" for g in GROUPS for o in options(g)], ids=lambda o: o
+)
+def test_every_config_composes(override):
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        first = ["experiment=single"] if not override.startswith("experiment=") else []
+        cfg = compose("bench", overrides=[*first, override], return_hydra_config=True)
+    assert cfg.method.name in {"self", "finetune", "synthetic"}
+    assert cfg.hydra.runtime.choices["generator"]
+
+
+def bench(tmp_path: Path, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
+    env = {
+        **os.environ,
+        "MLFLOW_TRACKING_URI": f"sqlite:///{tmp_path}/m.db",
+        "CHATEMG_STORE": str(tmp_path / "store"),
+    }
+    env.pop("CHATEMG_SWEEP_ID", None)
+    return subprocess.run(
+        [sys.executable, "-m", "chatemg.bench.app", *args],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip
+
+
+def runs(tmp_path: Path):
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/m.db")
+    return mlflow.search_runs(experiment_names=["chatemg"], output_format="pandas")
+
+
+def test_smoke_experiment_records_nine_complete_runs(tmp_path):
+    result = bench(tmp_path, "experiment=smoke")
+    assert result.returncode == 0, result.stderr[-3000:]
+    table = runs(tmp_path)
+    assert len(table) == 9 and set(table["status"]) == {"FINISHED"}
+    names = set(table["tags.mlflow.runName"])
+    assert "condition/synthetic[chatemg_tiny]/rf" in names and "condition/self/lda" in names
+    assert set(table["tags.simulated"]) == {"true"} and table["tags.sweep_id"].nunique() == 1
+    assert set(table["tags.method"]) == {"self", "finetune", "synthetic"}
+    assert set(table["tags.classifier"]) == {"lda", "rf", "transformer"}
+    assert table["metrics.accuracy"].between(0, 1).all()
+    assert table.filter(like="metrics.accuracy/").notna().all().all()
+    synthetic = table[table["tags.method"] == "synthetic"]
+    assert synthetic["metrics.nrmse/open"].notna().all()
+    assert synthetic["metrics.nrmse_persistence/close"].notna().all()
+    assert (
+        synthetic["metrics.generators_trained"] + synthetic["metrics.generators_reused"] == 3
+    ).all()
+    assert synthetic["metrics.generators_reused"].sum() == 6  # trained once, reused twice
+    client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path}/m.db")
+    run_id = synthetic["run_id"].iloc[0]
+    artifacts = {
+        a.path for d in ("results", "figures", "config") for a in client.list_artifacts(run_id, d)
+    }
+    assert {"results/recordings.csv", "figures/tsne.png", "figures/samples.png"} <= artifacts
+    assert "config/config.yaml" in artifacts
+    params = client.get_run(run_id).data.params
+    assert params["n_synthetic"] == "30" and params["generator.model.name"] == "chatemg_tiny"
+
+
+def test_a_failing_job_ends_failed_while_its_sibling_finishes(tmp_path):
+    result = bench(
+        tmp_path, "-m", "experiment=single", "method=self", "classifier=lda",
+        "n_synthetic=0,-1", *TINY,
+    )  # fmt: skip
+    assert result.returncode == 1
+    assert "n_synthetic must be >= 0" in result.stderr
+    table = runs(tmp_path).set_index("params.n_synthetic")
+    assert table.loc["0", "status"] == "FINISHED"
+    assert table.loc["-1", "status"] == "FAILED"
+    assert "n_synthetic must be >= 0" in table.loc["-1", "tags.error"]
+
+
+def test_bad_input_in_a_single_run_exits_2_in_one_line(tmp_path):
+    result = bench(tmp_path, "experiment=single", "prompt_length=300", *TINY)
+    assert result.returncode == 2
+    assert "prompt_length (300)" in result.stderr and "Traceback" not in result.stderr
+    assert set(runs(tmp_path)["status"]) == {"FAILED"}
+
+
+def test_same_config_and_seed_give_identical_metrics(tmp_path):
+    args = ["experiment=single", "method=synthetic", "generator=chatemg_tiny", "n_synthetic=20",
+            "nrmse_windows=10", "nrmse_recordings=1", *TINY]  # fmt: skip
+    first, second = tmp_path / "a", tmp_path / "b"
+    first.mkdir(), second.mkdir()
+    for folder in (first, second):
+        result = bench(folder, *args)
+        assert result.returncode == 0, result.stderr[-3000:]
+    a, b = (runs(f).iloc[0] for f in (first, second))
+    metrics = [c for c in a.index if c.startswith("metrics.")]
+    assert metrics and all(a[m] == b[m] for m in metrics)
