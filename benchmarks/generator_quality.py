@@ -4,9 +4,9 @@ For each intent: the generator (a ``conf/generator/<name>.yaml``) is trained on 
 single-intent chunks of the ``--train`` recordings (wall time, steps and the validation-loss
 curve are reported; with ``--store`` a model trained before is loaded instead, so sampling
 settings such as ``--set temperature=0.5`` can be compared without retraining); then real
-single-intent windows of the ``--heldout`` recordings are
-prompted with their first ``--prompt`` steps and completed, and the NRMSE of the generated part
-(normaliser 999) is reported beside the persistence forecast's (repeat the last prompt step).
+single-intent windows of the ``--heldout`` recordings are prompted with their first
+``--prompt`` steps and completed, and the NRMSE of the generated part (normaliser 999) is
+reported beside the persistence forecast's (repeat the last prompt step).
 
     .venv/bin/python benchmarks/generator_quality.py --dataset myoarmband \
         --root $CHATEMG_DATA_DIR/myoarmband --train condition=training0 \

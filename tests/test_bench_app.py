@@ -14,7 +14,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from mlflow.tracking import MlflowClient
 
-from chatemg.bench.app import CONF_DIR
+from chatemg.bench.app import CONF_DIR, cell_name, data_source
 
 TINY = ["data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
 GROUPS = ["data", "scenario", "generator", "classifier", "method", "trainer", "experiment"]
@@ -114,3 +114,19 @@ def test_same_config_and_seed_give_identical_metrics(tmp_path):
     a, b = (runs(f).iloc[0] for f in (first, second))
     metrics = [c for c in a.index if c.startswith("metrics.")]
     assert metrics and all(a[m] == b[m] for m in metrics)
+
+
+@pytest.mark.parametrize(
+    ("scenario", "dataset"),
+    [("condition", "myoarmband"), ("session", "ciil"), ("subject", "myoarmband")],
+)
+def test_public_data_routes_each_scenario_to_its_dataset(scenario, dataset):
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        cfg = compose("bench", overrides=["experiment=public", f"scenario={scenario}"])
+    source = data_source(cfg)
+    assert source.name == dataset and source.spec.held_out_subjects
+
+
+def test_cell_names_mention_the_generator_only_for_the_synthetic_method():
+    assert cell_name("subject", "synthetic", "jitter", "rf") == "subject/synthetic[jitter]/rf"
+    assert cell_name("subject", "self", "none", "rf") == "subject/self/rf"

@@ -281,5 +281,5 @@ def test_same_seed_same_weights():
     b.fit(sawtooth_chunks(4), seed=3)
     for pa, pb in zip(a.network.parameters(), b.network.parameters(), strict=True):
         assert torch.equal(pa, pb)
-    with pytest.raises(RuntimeError, match=r"VariationalGenerator\.complete\(\) before fit"):
+    with pytest.raises(RuntimeError, match=r"VariationalGenerator\.generate\(\) before fit"):
         VariationalGenerator().complete(np.zeros((1, 64, 8)), 40, seed=0)

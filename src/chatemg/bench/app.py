@@ -69,13 +69,14 @@ def cell_name(scenario: str, method: str, generator: str, classifier: str) -> st
 
 
 def _with_trainer(node: DictConfig, trainer: DictConfig) -> DictConfig:
-    """A generator config with the trainer's accelerator and devices in its training block."""
+    """A generator config trained and sampled where the trainer says (CPU or one GPU)."""
     if "train" not in node:
         return node
     node = node.copy()
     with open_dict(node):
         node.train.accelerator = trainer.accelerator
         node.train.devices = trainer.devices
+        node.device = "cuda" if trainer.accelerator in ("gpu", "cuda") else "cpu"
     return node
 
 
@@ -85,8 +86,12 @@ def run_job(cfg: DictConfig) -> float | None:
     choices = hydra_cfg.runtime.choices
     method = Method(cfg.method.name)
     generator = choices.get("generator", "none") if method is Method.SYNTHETIC else "none"
-    source = data_source(cfg)
     name = cell_name(cfg.scenario.name, method, generator, choices["classifier"])
+    multirun = hydra_cfg.mode == RunMode.MULTIRUN
+    try:
+        source = data_source(cfg)
+    except ChatEMGError as exc:
+        return _failed(name, exc, multirun)
     tags = {
         "dataset": source.name,
         "scenario": cfg.scenario.name,
@@ -104,15 +109,20 @@ def run_job(cfg: DictConfig) -> float | None:
         with job_run(cfg.tracking.uri, cfg.tracking.experiment, name, tags) as run:
             accuracy = _run_tracked(cfg, source, method, run, name)
     except Exception as exc:
-        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"[failed] {name}: {message}", file=sys.stderr, flush=True)
-        if hydra_cfg.mode == RunMode.MULTIRUN:
-            return None
-        if isinstance(exc, ChatEMGError):
-            raise SystemExit(2) from None
-        raise
+        return _failed(name, exc, multirun)
     print(f"[done] {name}: accuracy {accuracy:.3f} ({time.perf_counter() - started:.0f} s)")
     return accuracy
+
+
+def _failed(name: str, exc: Exception, multirun: bool) -> None:
+    """Report a failed job in one line; in a single run, exit (2 for bad input)."""
+    message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    print(f"[failed] {name}: {message}", file=sys.stderr, flush=True)
+    if multirun:
+        return None  # the sweep goes on; its end counts the FAILED runs
+    if isinstance(exc, ChatEMGError):
+        raise SystemExit(2) from None
+    raise exc
 
 
 def _run_tracked(
@@ -183,12 +193,11 @@ def _log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> f
         table.to_csv(path, index=False)
         run.log_artifact(path, "results")
     if "synthetic" in result.examples:
-        rec_id, split, synthetic = result.examples["synthetic"]
+        rec_id, support, query, synthetic = result.examples["synthetic"]
         title = f"{name} - {rec_id}"
-        run.log_figure(tsne_figure(synthetic, split.query, title, spec.seed), "figures/tsne.png")
+        run.log_figure(tsne_figure(synthetic, query, title, spec.seed), "figures/tsne.png")
         run.log_figure(
-            samples_figure(split.support, synthetic, spec.prompt_length, title),
-            "figures/samples.png",
+            samples_figure(support, synthetic, spec.prompt_length, title), "figures/samples.png"
         )
     return metrics["accuracy"]
 

@@ -19,7 +19,12 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from chatemg.bench.methods import Method, train_classifier
-from chatemg.bench.synthesis import Quality, continuation_quality, synthesize
+from chatemg.bench.synthesis import (
+    Quality,
+    continuation_quality,
+    single_intent_support,
+    synthesize,
+)
 from chatemg.classifiers.base import IntentClassifier
 from chatemg.errors import ConfigError
 from chatemg.generators.interface import IntentGenerator, TrainedGenerator
@@ -114,7 +119,9 @@ def run_cell(
                 )  # fmt: skip
                 if sum(len(q) for q in result.quality.values()) < spec.nrmse_recordings * 3:
                     _record_quality(recording, generators, keys, spec, seed, store, result)
-                result.examples.setdefault("synthetic", (recording.id, split, synthetic))
+                if "synthetic" not in result.examples:
+                    real = single_intent_support(recording, spec.window.length)
+                    result.examples["synthetic"] = (recording.id, real, split.query, synthetic)
             classifier = train_classifier(
                 spec.method, make_classifier(), split.support,
                 pretrained=pretrained, synthetic=synthetic,

@@ -64,7 +64,7 @@ def tsne_figure(
 def samples_figure(
     support: Windows, synthetic: Windows, prompt_length: int, title: str, per_intent: int = 2
 ) -> Figure:
-    """Per intent: one real support window and ``per_intent`` synthetic ones (channels 1-8)."""
+    """Per intent: a real single-intent support window and ``per_intent`` synthetic ones."""
     figure = Figure(figsize=(3.2 * (1 + per_intent), 2.4 * len(INTENTS)))
     axes = figure.subplots(len(INTENTS), 1 + per_intent, sharex=True, squeeze=False)
     for row, intent in enumerate(INTENTS):

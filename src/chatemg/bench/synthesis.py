@@ -20,7 +20,7 @@ from chatemg.errors import WindowError
 from chatemg.generators.interface import IntentGenerator
 from chatemg.generators.quality import nrmse, persistence_forecast
 from chatemg.generators.store import GeneratorStore, chunks_digest, content_key
-from chatemg.intents import Intent
+from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.splits import query_regions, support_region
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows
 from chatemg.recording import Recording
@@ -33,6 +33,15 @@ def single_intent_windows(
     regions = [support_region(recording)] if support else list(query_regions(recording))
     windows = extract_windows(recording, regions, WindowSpec(length, stride, single_intent=True))
     return windows.x[windows.y == intent]
+
+
+def single_intent_support(recording: Recording, length: int) -> Windows:
+    """Every support window that holds one intent only, labelled with it (what prompts are)."""
+    parts = []
+    for intent in INTENTS:
+        x = single_intent_windows(recording, intent, length, support=True)
+        parts.append(Windows(x, np.full(len(x), int(intent), np.int8), np.full(len(x), -1)))
+    return Windows.concatenate(parts, length)
 
 
 def synthesize(

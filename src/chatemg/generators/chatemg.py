@@ -63,13 +63,18 @@ class TwoBranchGenerator(TrainedGenerator):
         self.result = train_generator(network, chunks, self.train, seed, logger=logger)
         self.network = network.to(self.device).eval()
 
-    def complete(self, windows: np.ndarray, prompt_length: int, seed: int) -> np.ndarray:
+    def generate(self, prompts: np.ndarray, length: int, seed: int) -> np.ndarray:
+        """Prompts ``(N, P, 8)`` completed to ``(N, length, 8)`` integer windows."""
         if self.network is None:
-            raise RuntimeError(f"{type(self).__name__}.complete() before fit() or load()")
-        windows = check_windows(windows, prompt_length)
-        prompts = torch.from_numpy(windows[:, :prompt_length]).to(self.device)
-        out = self._sample(prompts, windows.shape[1], torch.Generator().manual_seed(seed))
+            raise RuntimeError(f"{type(self).__name__}.generate() before fit() or load()")
+        tokens = torch.from_numpy(np.asarray(prompts, dtype=np.int64)).to(self.device)
+        out = self._sample(tokens, length, torch.Generator().manual_seed(seed))
         return out.cpu().numpy().astype(np.int16)
+
+    def complete(self, windows: np.ndarray, prompt_length: int, seed: int) -> np.ndarray:
+        """Only the prompt is read: :meth:`generate` on ``windows[:, :prompt_length]``."""
+        windows = check_windows(windows, prompt_length)
+        return self.generate(windows[:, :prompt_length], windows.shape[1], seed)
 
     def save(self, directory: Path) -> None:
         if self.network is None:
