@@ -30,7 +30,7 @@ from chatemg.generators.quality import nrmse, persistence_forecast
 from chatemg.generators.reuse import fit_or_load
 from chatemg.generators.store import GeneratorStore
 from chatemg.intents import INTENTS, Intent
-from chatemg.protocol.windows import WindowSpec, extract_windows, intent_chunks
+from chatemg.protocol.windows import intent_chunks
 from chatemg.provenance import git_sha
 from chatemg.recording import RecordingSet
 
@@ -48,10 +48,17 @@ def _filters(pairs: list[str]) -> dict[str, list[str]]:
 def heldout_windows(
     recordings: RecordingSet, intent: Intent, n: int, length: int, seed: int
 ) -> np.ndarray:
-    """Up to ``n`` real single-intent windows of ``intent``, drawn without replacement."""
-    spec = WindowSpec(length=length, stride=32, single_intent=True)
-    parts = [extract_windows(r, r.motions, spec) for r in recordings]
-    x = np.concatenate([p.x[p.y == intent] for p in parts])
+    """Up to ``n`` real single-intent windows of ``intent``, drawn without replacement.
+
+    Cut from the intent's chunks (whole captures), not from the protocol layout: a stitched
+    public recording splits its rest file in two halves shorter than a window.
+    """
+    chunks = [c for r in recordings for c in intent_chunks(r, intent, length)]
+    if not chunks:
+        raise SystemExit(f"no held-out {intent.label} run of {length} samples")
+    x = np.concatenate(
+        [np.lib.stride_tricks.sliding_window_view(c, length, axis=0)[::32] for c in chunks]
+    ).transpose(0, 2, 1)
     pick = np.random.default_rng(seed).permutation(len(x))[:n]
     return x[np.sort(pick)]
 

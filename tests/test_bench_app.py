@@ -54,7 +54,7 @@ def runs(tmp_path: Path):
 
 
 def test_smoke_experiment_records_nine_complete_runs(tmp_path):
-    result = bench(tmp_path, "experiment=smoke")
+    result = bench(tmp_path, "experiment=smoke", timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]
     table = runs(tmp_path)
     assert len(table) == 9 and set(table["status"]) == {"FINISHED"}

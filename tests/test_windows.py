@@ -95,3 +95,16 @@ def test_split_errors_say_what_is_missing():
         split_support_query(one, WindowSpec(length=8))
     with pytest.raises(WindowError, match="no 64-sample window"):
         split_support_query(rec, WindowSpec(length=64))
+
+
+def test_prompt_sources_need_only_a_single_intent_prompt():
+    from chatemg.bench.synthesis import prompt_sources
+
+    labels = [0] * 12 + [1] * 8 + [0] * 10 + [2] * 10  # relax runs shorter than a window
+    rec = make_recording(labels * 2, [(0, 80)], motions=((0, 40), (40, 80)))
+    relax = prompt_sources(rec, 0, length=16, prompt_length=6)
+    # windows start at 0..24 in the support motion; prompts [s, s+6) all relax: s in 0..6, 20..24
+    assert len(relax) == 7 + 5
+    # the envelope holds each sample's index, so the prompts' samples can be checked directly
+    assert (np.asarray(labels * 2)[relax[:, :6, 0]] == 0).all()
+    assert not (np.asarray(labels * 2)[relax[:, :, 0]] == 0).all()  # tails may leave relax

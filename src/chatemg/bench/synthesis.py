@@ -1,11 +1,11 @@
 """The ChatEMG method's data: synthetic windows prompted from a recording's support set.
 
-Prompts are the first ``prompt_length`` steps of real support windows of one intent (windows
-that hold only that intent, so the prompt and the generator agree on what is being
-continued), drawn with replacement; each intent's generator completes them and the results are
-labelled with that intent. Quality is measured on the query set's real windows the same way
-the paper does (NRMSE of the generated part against the real continuation, beside the
-persistence forecast).
+Prompts are the first ``prompt_length`` steps of real support windows whose prompt part holds
+one intent only (so the prompt and the generator agree on what is being continued), drawn with
+replacement; each intent's generator completes them and the results are labelled with that
+intent. Classic augmentations transform the rest of the same real window. Quality is measured
+on the query set's real windows the same way the paper does (NRMSE of the generated part
+against the real continuation, beside the persistence forecast).
 """
 
 from __future__ import annotations
@@ -33,6 +33,20 @@ def single_intent_windows(
     regions = [support_region(recording)] if support else list(query_regions(recording))
     windows = extract_windows(recording, regions, WindowSpec(length, stride, single_intent=True))
     return windows.x[windows.y == intent]
+
+
+def prompt_sources(
+    recording: Recording, intent: Intent, length: int, prompt_length: int
+) -> np.ndarray:
+    """Support windows whose first ``prompt_length`` steps all carry ``intent``.
+
+    Only the prompt must be of the intent: a stitched public recording's rest pieces (half a
+    file, ~2.5 s) are shorter than a whole window but hold many 150-step relax prompts.
+    """
+    windows = extract_windows(recording, [support_region(recording)], WindowSpec(length, 1))
+    starts = windows.ends - (length - 1)
+    prompt_labels = recording.labels[starts[:, None] + np.arange(prompt_length)]
+    return windows.x[(prompt_labels == intent).all(axis=1)]
 
 
 def single_intent_support(recording: Recording, length: int) -> Windows:
@@ -67,11 +81,12 @@ def synthesize(
     rng = np.random.default_rng(seed)
     parts = []
     for intent, generator in generators.items():
-        sources = single_intent_windows(recording, intent, length, support=True)
+        sources = prompt_sources(recording, intent, length, prompt_length)
         if len(sources) == 0:
             raise WindowError(
-                f"recording {recording.id!r}: its support set has no {length}-sample window of"
-                f" {intent.label} only, so there is nothing to prompt the generator with"
+                f"recording {recording.id!r}: its support set has no {prompt_length}-step run"
+                f" of {intent.label} inside a {length}-sample window, so there is nothing to"
+                " prompt the generator with"
             )
         picks = sources[rng.integers(0, len(sources), size=n_per_intent)]
         draw_seed = int(rng.integers(2**31))
