@@ -30,7 +30,7 @@ from chatemg.generators.quality import nrmse, persistence_forecast
 from chatemg.generators.reuse import fit_or_load
 from chatemg.generators.store import GeneratorStore
 from chatemg.intents import INTENTS, Intent
-from chatemg.protocol.windows import intent_chunks
+from chatemg.protocol.windows import chunk_windows, intent_chunks
 from chatemg.provenance import git_sha
 from chatemg.recording import RecordingSet
 
@@ -56,9 +56,7 @@ def heldout_windows(
     chunks = [c for r in recordings for c in intent_chunks(r, intent, length)]
     if not chunks:
         raise SystemExit(f"no held-out {intent.label} run of {length} samples")
-    x = np.concatenate(
-        [np.lib.stride_tricks.sliding_window_view(c, length, axis=0)[::32] for c in chunks]
-    ).transpose(0, 2, 1)
+    x = chunk_windows(chunks, length, stride=32)
     pick = np.random.default_rng(seed).permutation(len(x))[:n]
     return x[np.sort(pick)]
 

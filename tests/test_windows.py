@@ -6,7 +6,7 @@ import pytest
 from chatemg.errors import WindowError
 from chatemg.intents import Intent
 from chatemg.protocol.splits import split_support_query
-from chatemg.protocol.windows import WindowSpec, extract_windows, intent_chunks
+from chatemg.protocol.windows import WindowSpec, chunk_windows, extract_windows, intent_chunks
 from chatemg.recording import Recording, Segment
 
 
@@ -74,6 +74,24 @@ def test_chunks_stay_inside_one_capture_and_rejoin_split_files():
     np.testing.assert_array_equal(relax[0][:, 0], list(range(5)) + list(range(11, 16)))
     assert intent_chunks(rec, Intent.OPEN, min_length=7) == []
     assert len(intent_chunks(rec, Intent.OPEN, min_length=6)) == 1
+
+
+def test_chunks_restricted_to_regions_keep_only_their_samples():
+    labels = [0] * 20
+    rec = make_recording(labels, [(0, 20)], motions=((0, 8), (8, 20)))
+    (query,) = intent_chunks(rec, Intent.RELAX, min_length=5, regions=[(8, 20)])
+    np.testing.assert_array_equal(query[:, 0], range(8, 20))
+    pieces = intent_chunks(rec, Intent.RELAX, min_length=3, regions=[(0, 4), (12, 15)])
+    assert [p[0, 0] for p in pieces] == [0, 12] and [len(p) for p in pieces] == [4, 3]
+    assert intent_chunks(rec, Intent.RELAX, min_length=5, regions=[(0, 4), (12, 15)]) == []
+
+
+def test_chunk_windows_cut_every_stride_and_skip_short_chunks():
+    chunk = np.tile(np.arange(10, dtype=np.int16)[:, None], (1, 8))
+    x = chunk_windows([chunk, chunk[:3]], length=4, stride=3)
+    assert x.shape == (3, 4, 8)
+    np.testing.assert_array_equal(x[:, 0, 0], [0, 3, 6])
+    assert chunk_windows([chunk[:3]], length=4, stride=1).shape == (0, 4, 8)
 
 
 def test_support_is_the_first_motion_and_query_the_rest():

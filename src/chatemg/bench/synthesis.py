@@ -22,16 +22,20 @@ from chatemg.generators.quality import nrmse, persistence_forecast
 from chatemg.generators.store import GeneratorStore, chunks_digest, content_key
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.splits import query_regions, support_region
-from chatemg.protocol.windows import Windows, WindowSpec, extract_windows
+from chatemg.protocol.windows import (
+    Windows,
+    WindowSpec,
+    chunk_windows,
+    extract_windows,
+    intent_chunks,
+)
 from chatemg.recording import Recording
 
 
-def single_intent_windows(
-    recording: Recording, intent: Intent, length: int, *, support: bool, stride: int = 1
-) -> np.ndarray:
-    """Windows of ``recording``'s support (or query) set that hold only ``intent``."""
-    regions = [support_region(recording)] if support else list(query_regions(recording))
-    windows = extract_windows(recording, regions, WindowSpec(length, stride, single_intent=True))
+def single_intent_windows(recording: Recording, intent: Intent, length: int) -> np.ndarray:
+    """Windows of ``recording``'s support set that hold only ``intent``."""
+    regions = [support_region(recording)]
+    windows = extract_windows(recording, regions, WindowSpec(length, 1, single_intent=True))
     return windows.x[windows.y == intent]
 
 
@@ -53,7 +57,7 @@ def single_intent_support(recording: Recording, length: int) -> Windows:
     """Every support window that holds one intent only, labelled with it (what prompts are)."""
     parts = []
     for intent in INTENTS:
-        x = single_intent_windows(recording, intent, length, support=True)
+        x = single_intent_windows(recording, intent, length)
         parts.append(Windows(x, np.full(len(x), int(intent), np.int8), np.full(len(x), -1)))
     return Windows.concatenate(parts, length)
 
@@ -130,10 +134,13 @@ def continuation_quality(
 ) -> Quality | None:
     """NRMSE on up to ``max_windows`` real query windows of ``intent`` (None if it has none).
 
+    The windows are cut from the query motions' whole captures (:func:`chunk_windows`).
+
     With a ``store`` and the generator's reuse ``key`` the continuations are made once and
     shared by every job that scores the same generator on the same recording.
     """
-    real = single_intent_windows(recording, intent, length, support=False, stride=length // 4)
+    chunks = intent_chunks(recording, intent, length, regions=query_regions(recording))
+    real = chunk_windows(chunks, length, stride=length // 4)
     if len(real) == 0:
         return None
     rng = np.random.default_rng(seed)

@@ -115,23 +115,35 @@ def extract_windows(
 
 
 def intent_chunks(
-    recording: Recording, intent: Intent, min_length: int = MIN_CHUNK_LENGTH
+    recording: Recording,
+    intent: Intent,
+    min_length: int = MIN_CHUNK_LENGTH,
+    regions: Iterable[Interval] | None = None,
 ) -> list[np.ndarray]:
     """Single-intent runs ``(n >= min_length, 8)`` inside one original capture each.
 
     Pieces of one capture that the layout placed apart (the two halves of a rest file around
     an open) are put back together first, so a 5 s rest file yields one 5 s chunk, not two.
+    With ``regions`` only samples inside them count (e.g. the query motions), which is how
+    whole-capture windows are cut from a part of a stitched recording.
     """
+    inside = None
+    if regions is not None:
+        inside = np.zeros(len(recording.labels), dtype=bool)
+        for start, stop in regions:
+            inside[start:stop] = True
     chunks = []
-    for envelope, labels in _captures(recording):
-        for label, start, stop in label_runs(labels):
-            if label == intent and stop - start >= min_length:
-                chunks.append(envelope[start:stop])
+    for index in _capture_indices(recording):
+        for piece in _true_runs(index, inside):
+            labels = recording.labels[piece]
+            for label, start, stop in label_runs(labels):
+                if label == intent and stop - start >= min_length:
+                    chunks.append(recording.envelope[piece[start:stop]])
     return chunks
 
 
-def _captures(recording: Recording) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Each capture's contiguous pieces joined in capture order: ``(envelope, labels)``."""
+def _capture_indices(recording: Recording) -> list[np.ndarray]:
+    """Sample indices of each capture's contiguous pieces, joined in capture order."""
     by_capture = defaultdict(list)
     for segment in recording.segments:
         by_capture[segment.capture].append(segment)
@@ -142,13 +154,38 @@ def _captures(recording: Recording) -> list[tuple[np.ndarray, np.ndarray]]:
         for piece in pieces[1:]:
             previous = run[-1]
             if piece.offset != previous.offset + (previous.stop - previous.start):
-                joined.append(_join(recording, run))
+                joined.append(_indices(run))
                 run = []
             run.append(piece)
-        joined.append(_join(recording, run))
+        joined.append(_indices(run))
     return joined
 
 
-def _join(recording: Recording, pieces: list) -> tuple[np.ndarray, np.ndarray]:
-    index = np.concatenate([np.arange(p.start, p.stop) for p in pieces])
-    return recording.envelope[index], recording.labels[index]
+def _indices(pieces: list) -> np.ndarray:
+    return np.concatenate([np.arange(p.start, p.stop) for p in pieces])
+
+
+def _true_runs(index: np.ndarray, inside: np.ndarray | None) -> list[np.ndarray]:
+    """``index`` split into the runs whose samples are all ``inside`` (all of it if None)."""
+    if inside is None:
+        return [index]
+    keep = inside[index]
+    edges = np.flatnonzero(np.diff(keep.astype(np.int8))) + 1
+    return [run for run in np.split(index, edges) if run.size and inside[run[0]]]
+
+
+def chunk_windows(chunks: Iterable[np.ndarray], length: int, stride: int) -> np.ndarray:
+    """Windows ``(N, length, 8)`` cut every ``stride`` samples from each chunk.
+
+    Generator quality is measured on these: they come from whole captures, so a stitched
+    public recording's rest file (split in two halves shorter than a window) still gives
+    relax windows.
+    """
+    parts = [
+        np.lib.stride_tricks.sliding_window_view(c, length, axis=0)[::stride]
+        for c in chunks
+        if len(c) >= length
+    ]
+    if not parts:
+        return np.zeros((0, length, N_CHANNELS), dtype=np.int16)
+    return np.ascontiguousarray(np.concatenate(parts).transpose(0, 2, 1))
