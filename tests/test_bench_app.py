@@ -130,3 +130,17 @@ def test_public_data_routes_each_scenario_to_its_dataset(scenario, dataset):
 def test_cell_names_mention_the_generator_only_for_the_synthetic_method():
     assert cell_name("subject", "synthetic", "jitter", "rf") == "subject/synthetic[jitter]/rf"
     assert cell_name("subject", "self", "none", "rf") == "subject/self/rf"
+
+
+@pytest.mark.parametrize(
+    ("dataset", "scenario"), [("myoarmband", "condition"), ("ciil", "session")]
+)
+def test_a_job_reads_each_public_layout_through_its_config(tmp_path, request, dataset, scenario):
+    root = request.getfixturevalue(f"{dataset}_root")
+    result = bench(
+        tmp_path, "experiment=single", f"data={dataset}", f"data.root={root}",
+        f"scenario={scenario}", "method=self", "classifier=lda",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    table = runs(tmp_path)
+    assert list(table["status"]) == ["FINISHED"] and list(table["tags.dataset"]) == [dataset]

@@ -46,7 +46,7 @@ OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)
 @cache
 def _load(name: str, root: str | None, options_json: str) -> RecordingSet:
     """Datasets read once per process: a sequential sweep's jobs share them."""
-    options = instantiate(OmegaConf.create(json.loads(options_json)))
+    options = instantiate(OmegaConf.create(json.loads(options_json)), _convert_="partial")
     return read_dataset(name, root, **options)
 
 
@@ -138,9 +138,10 @@ def _run_tracked(
     recordings = _load(source.name, source.root, json.dumps(options, sort_keys=True))
     run.set_tags({"simulated": str(recordings.simulated).lower()})
     # a data source may carry scenario defaults of its own (e.g. which subjects to adapt to)
-    spec_fields = OmegaConf.to_container(
-        OmegaConf.merge(source.get("spec", {}), cfg.scenario.spec), resolve=True
-    )
+    spec_fields = {
+        **OmegaConf.to_container(source.get("spec", {}), resolve=True),
+        **OmegaConf.to_container(cfg.scenario.spec, resolve=True),
+    }
     folds = make_folds(recordings, scenario_for(source.name, cfg.scenario.name, **spec_fields))
     spec = CellSpec(
         method=method,
