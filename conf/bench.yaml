@@ -25,6 +25,9 @@ tracking:
   uri: ${oc.env:MLFLOW_TRACKING_URI,sqlite:///mlflow.db}
   experiment: chatemg
 store: ${oc.env:CHATEMG_STORE,.chatemg/generators}
+# where a multirun writes its report when it ends (chatemg-report rebuilds it from MLflow)
+report:
+  out: reports/${sweep_id}
 sweep_id: ${chatemg_sweep_id:}
 
 hydra:

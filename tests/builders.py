@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -60,3 +63,17 @@ def raw_myo(n: int, intent: Intent, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     scale = {Intent.RELAX: 2.0, Intent.OPEN: 25.0, Intent.CLOSE: 18.0}[intent]
     return np.clip(np.rint(rng.normal(0, scale, size=(n, 8))), -128, 127).astype(np.int16)
+
+
+def run_bench(folder: Path, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
+    """``chatemg-bench`` in a subprocess with its own SQLite and generator store in ``folder``."""
+    env = {
+        **os.environ,
+        "MLFLOW_TRACKING_URI": f"sqlite:///{folder}/m.db",
+        "CHATEMG_STORE": str(folder / "store"),
+    }
+    env.pop("CHATEMG_SWEEP_ID", None)
+    return subprocess.run(
+        [sys.executable, "-m", "chatemg.bench.app", *args],
+        cwd=folder, env=env, capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip

@@ -7,6 +7,7 @@ fixtures write; tests of the shared public data run only where ``CHATEMG_DATA_DI
 from __future__ import annotations
 
 import os
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ import pytest
 
 from chatemg.intents import Intent
 
-from builders import raw_myo
+from builders import envelope_for, protocol_labels, raw_myo, run_bench, write_authors_csv
 
 
 @pytest.fixture
@@ -51,6 +52,16 @@ def ciil_root(tmp_path: Path) -> Path:
 
 
 @pytest.fixture
+def csv_root(tmp_path: Path) -> Path:
+    """A lab's folder of authors'-format CSVs: two patients, one recording each (3 motions)."""
+    root = tmp_path / "patients"
+    labels = protocol_labels()
+    for p, patient in enumerate(("P01", "P02")):
+        write_authors_csv(root / patient / "rec1.csv", labels, envelope_for(labels, seed=p))
+    return root
+
+
+@pytest.fixture
 def shared_data() -> Path:
     """The shared public recordings, or a skip where ``CHATEMG_DATA_DIR`` is unset."""
     value = os.environ.get("CHATEMG_DATA_DIR")
@@ -60,3 +71,10 @@ def shared_data() -> Path:
     if not path.is_dir():
         pytest.fail(f"CHATEMG_DATA_DIR={value} is not a folder")
     return path
+
+
+@pytest.fixture(scope="session")
+def smoke_sweep(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    """The smoke experiment, run once per test session: (its folder, the finished process)."""
+    folder = tmp_path_factory.mktemp("smoke")
+    return folder, run_bench(folder, "experiment=smoke", timeout=900)

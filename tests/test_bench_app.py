@@ -4,17 +4,18 @@ The app runs in a subprocess (a fresh Hydra and a temporary working folder, SQLi
 generator store per test), and everything is checked through MLflow's own API.
 """
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import mlflow
 import pytest
 from hydra import compose, initialize_config_dir
+from hydra.utils import instantiate
 from mlflow.tracking import MlflowClient
 
-from chatemg.bench.app import CONF_DIR, cell_name, data_source
+from chatemg.bench.app import CONF_DIR, cell_name, generator_config
+from chatemg.bench.sources import data_source
+
+from builders import run_bench as bench
 
 TINY = ["data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
 GROUPS = ["data", "scenario", "generator", "classifier", "method", "trainer", "experiment"]
@@ -35,26 +36,13 @@ def test_every_config_composes(override):
     assert cfg.hydra.runtime.choices["generator"]
 
 
-def bench(tmp_path: Path, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
-    env = {
-        **os.environ,
-        "MLFLOW_TRACKING_URI": f"sqlite:///{tmp_path}/m.db",
-        "CHATEMG_STORE": str(tmp_path / "store"),
-    }
-    env.pop("CHATEMG_SWEEP_ID", None)
-    return subprocess.run(
-        [sys.executable, "-m", "chatemg.bench.app", *args],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=timeout,
-    )  # fmt: skip
-
-
 def runs(tmp_path: Path):
     mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/m.db")
     return mlflow.search_runs(experiment_names=["chatemg"], output_format="pandas")
 
 
-def test_smoke_experiment_records_nine_complete_runs(tmp_path):
-    result = bench(tmp_path, "experiment=smoke", timeout=900)
+def test_smoke_experiment_records_nine_complete_runs(smoke_sweep):
+    tmp_path, result = smoke_sweep
     assert result.returncode == 0, result.stderr[-3000:]
     table = runs(tmp_path)
     assert len(table) == 9 and set(table["status"]) == {"FINISHED"}
@@ -144,3 +132,17 @@ def test_a_job_reads_each_public_layout_through_its_config(tmp_path, request, da
     assert result.returncode == 0, result.stderr[-3000:]
     table = runs(tmp_path)
     assert list(table["status"]) == ["FINISHED"] and list(table["tags.dataset"]) == [dataset]
+
+
+@pytest.mark.parametrize(
+    ("method", "max_steps"),
+    [("synthetic_chatemg", 100), ("synthetic_variational", 100), ("synthetic_jitter", None)],
+)
+def test_an_experiments_training_budget_reaches_only_generators_that_train(method, max_steps):
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        cfg = compose("bench", overrides=["experiment=public", f"method={method}"])
+    generator = instantiate(generator_config(cfg))
+    if max_steps is None:
+        assert not hasattr(generator, "train")
+    else:
+        assert generator.train.max_steps == max_steps and generator.train.batch_size == 32

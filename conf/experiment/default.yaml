@@ -16,8 +16,9 @@ scenario:
   spec:
     max_infer_per_subject: 2
     held_out_subjects: [S1, S2]
-generator:
-  train:
+budget:
+  transformer_epochs: 30
+  generator_train:  # applies to the generators that train (not to augmentations)
     max_steps: 40
     batch_size: 32
     warmup_steps: 10
@@ -26,8 +27,6 @@ generator:
 n_synthetic: 50
 nrmse_windows: 20
 nrmse_recordings: 2
-budget:
-  transformer_epochs: 30
 
 hydra:
   mode: MULTIRUN

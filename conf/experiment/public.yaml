@@ -23,8 +23,9 @@ data:
 scenario:
   spec:
     max_infer_per_subject: 2
-generator:
-  train:
+budget:
+  transformer_epochs: 30
+  generator_train:  # applies to the generators that train (not to augmentations)
     max_steps: 100
     batch_size: 32
     val_every_steps: 25
@@ -32,8 +33,8 @@ generator:
 n_synthetic: 200
 nrmse_windows: 50
 nrmse_recordings: 2
-budget:
-  transformer_epochs: 30
+report:
+  out: reports/public
 
 hydra:
   mode: MULTIRUN

@@ -2,4 +2,8 @@
 # (chatemg.data.registry); 'spec' replaces fields of that mapping (ScenarioSpec), e.g.
 # scenario.spec.max_infer_per_subject=3.
 name: subject
+# protocol: keep the first N seconds of each intent's support samples (null: the whole first
+# motion); score on the same recording's later motions (the paper) or on later_recordings
+support_seconds: null
+query: same_recording
 spec: {}

@@ -10,10 +10,10 @@ A job that fails ends its run FAILED with the error as a tag; in a sweep the oth
 from __future__ import annotations
 
 import json
+import shlex
 import sys
 import tempfile
 import time
-from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -26,40 +26,20 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from chatemg.bench.callbacks import sweep_id
-from chatemg.bench.cell import CellResult, CellSpec, run_cell
+from chatemg.bench.cell import CellResult, CellSpec, QueryMode, run_cell
 from chatemg.bench.figures import samples_figure, tsne_figure
 from chatemg.bench.methods import Method
+from chatemg.bench.sources import dataset_names, dataset_tag, job_data
 from chatemg.bench.stats import summarize_subjects
 from chatemg.bench.tracking import CurveLogger, JobRun, flatten, job_run
-from chatemg.data.registry import read_dataset, scenario_for
-from chatemg.errors import ChatEMGError, ConfigError
+from chatemg.errors import ChatEMGError
 from chatemg.generators.store import GeneratorStore
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha
-from chatemg.recording import RecordingSet
 
 CONF_DIR = str(Path(__file__).resolve().parents[3] / "conf")
 OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)
-
-
-@cache
-def _load(name: str, root: str | None, options_json: str) -> RecordingSet:
-    """Datasets read once per process: a sequential sweep's jobs share them."""
-    options = instantiate(OmegaConf.create(json.loads(options_json)), _convert_="partial")
-    return read_dataset(name, root, **options)
-
-
-def data_source(cfg: DictConfig) -> DictConfig:
-    """The data config of this job's scenario (``data=public`` routes per scenario)."""
-    if "by_scenario" not in cfg.data:
-        return cfg.data
-    if cfg.scenario.name not in cfg.data.by_scenario:
-        raise ConfigError(
-            f"data.by_scenario has no dataset for scenario {cfg.scenario.name!r}; it has"
-            f" {', '.join(cfg.data.by_scenario)}"
-        )
-    return cfg.data.by_scenario[cfg.scenario.name]
 
 
 def cell_name(scenario: str, method: str, generator: str, classifier: str) -> str:
@@ -68,15 +48,24 @@ def cell_name(scenario: str, method: str, generator: str, classifier: str) -> st
     return f"{scenario}/{middle}/{classifier}"
 
 
-def _with_trainer(node: DictConfig, trainer: DictConfig) -> DictConfig:
-    """A generator config trained and sampled where the trainer says (CPU or one GPU)."""
+def generator_config(cfg: DictConfig) -> DictConfig:
+    """The job's generator config, trained and sampled where ``trainer`` says (CPU or a GPU).
+
+    An experiment's training budget (``budget.generator_train``: max_steps, batch_size, ...)
+    applies to generators that train; augmentations, which do not, ignore it, so one sweep can
+    hold both.
+    """
+    node = cfg.generator
     if "train" not in node:
         return node
     node = node.copy()
     with open_dict(node):
-        node.train.accelerator = trainer.accelerator
-        node.train.devices = trainer.devices
-        node.device = "cuda" if trainer.accelerator in ("gpu", "cuda") else "cpu"
+        budget = OmegaConf.select(cfg, "budget.generator_train", default=None)
+        if budget is not None:
+            node.train = OmegaConf.merge(node.train, budget)
+        node.train.accelerator = cfg.trainer.accelerator
+        node.train.devices = cfg.trainer.devices
+        node.device = "cuda" if cfg.trainer.accelerator in ("gpu", "cuda") else "cpu"
     return node
 
 
@@ -89,25 +78,29 @@ def run_job(cfg: DictConfig) -> float | None:
     name = cell_name(cfg.scenario.name, method, generator, choices["classifier"])
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
     try:
-        source = data_source(cfg)
+        train_dataset, infer_dataset = dataset_names(cfg, Path(CONF_DIR))
     except ChatEMGError as exc:
         return _failed(name, exc, multirun)
     tags = {
-        "dataset": source.name,
+        "dataset": dataset_tag(train_dataset, infer_dataset),
+        "train_dataset": train_dataset,
+        "infer_dataset": infer_dataset,
         "scenario": cfg.scenario.name,
         "method": method.value,
         "generator": generator,
         "classifier": choices["classifier"],
         "sweep_id": cfg.sweep_id,
-        "simulated": str(source.name == "simulated").lower(),
+        "simulated": str("simulated" in (train_dataset, infer_dataset)).lower(),
         "git_sha": git_sha(),
-        "command": " ".join(sys.argv),
+        "command": shlex.join(["chatemg-bench", *sys.argv[1:]]),
+        # this job's own overrides: what a report uses to tell a sweep's variants apart
+        "overrides": json.dumps(list(hydra_cfg.overrides.task)),
     }
     print(f"[start] {name}", flush=True)
     started = time.perf_counter()
     try:
         with job_run(cfg.tracking.uri, cfg.tracking.experiment, name, tags) as run:
-            accuracy = _run_tracked(cfg, source, method, run, name)
+            accuracy = _run_tracked(cfg, method, run, name)
     except Exception as exc:
         return _failed(name, exc, multirun)
     print(f"[done] {name}: accuracy {accuracy:.3f} ({time.perf_counter() - started:.0f} s)")
@@ -125,24 +118,17 @@ def _failed(name: str, exc: Exception, multirun: bool) -> None:
     raise exc
 
 
-def _run_tracked(
-    cfg: DictConfig, source: DictConfig, method: Method, run: JobRun, name: str
-) -> float:
+def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> float:
     if cfg.trainer.threads:
         torch.set_num_threads(int(cfg.trainer.threads))
     container = OmegaConf.to_container(cfg, resolve=True)
     run.log_params(flatten(container))
     run.log_text(OmegaConf.to_yaml(cfg, resolve=True), "config/config.yaml")
     run.log_text("\n".join(HydraConfig.get().overrides.task) + "\n", "config/overrides.txt")
-    options = OmegaConf.to_container(source.options, resolve=True)
-    recordings = _load(source.name, source.root, json.dumps(options, sort_keys=True))
+    data = job_data(cfg, Path(CONF_DIR))
+    recordings = data.recordings
     run.set_tags({"simulated": str(recordings.simulated).lower()})
-    # a data source may carry scenario defaults of its own (e.g. which subjects to adapt to)
-    spec_fields = {
-        **OmegaConf.to_container(source.get("spec", {}), resolve=True),
-        **OmegaConf.to_container(cfg.scenario.spec, resolve=True),
-    }
-    folds = make_folds(recordings, scenario_for(source.name, cfg.scenario.name, **spec_fields))
+    folds = make_folds(recordings, data.scenario)
     spec = CellSpec(
         method=method,
         window=WindowSpec(cfg.window.length, cfg.window.stride, cfg.window.single_intent),
@@ -152,8 +138,10 @@ def _run_tracked(
         nrmse_windows=cfg.nrmse_windows,
         nrmse_recordings=cfg.nrmse_recordings,
         seed=cfg.seed,
+        support_seconds=cfg.scenario.get("support_seconds"),
+        query=QueryMode(cfg.scenario.get("query", QueryMode.SAME_RECORDING)),
     )
-    generator_cfg = _with_trainer(cfg.generator, cfg.trainer)
+    generator_cfg = generator_config(cfg)
 
     def make_generator() -> Any:
         return instantiate(generator_cfg)

@@ -3,15 +3,18 @@
 Parallel jobs on one SQLite file race to create its schema and the experiment, so both are
 created once in ``on_multirun_start``, which also fixes the sweep id every job tags its run
 with (through an environment variable, which joblib and SLURM workers inherit). After the
-sweep, failed jobs are counted from the tracking store and make the command exit non-zero.
+sweep, failed jobs are counted from the tracking store and make the command exit non-zero,
+and the sweep's report is written from its finished runs (``report.out``).
 """
 
 from __future__ import annotations
 
 import os
+import shlex
 import sys
 import uuid
 from datetime import datetime
+from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
@@ -19,6 +22,9 @@ from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig
 
 from chatemg.bench.tracking import ensure_experiment
+from chatemg.errors import ChatEMGError
+from chatemg.report.build import write_report
+from chatemg.report.sweep import load_sweep
 
 SWEEP_ENV = "CHATEMG_SWEEP_ID"
 
@@ -50,10 +56,27 @@ class TrackingCallback(Callback):
             max_results=10000,
         )
         failed = [r.info.run_name for r in runs if r.info.status == "FAILED"]
-        print(
-            f"sweep {os.environ[SWEEP_ENV]}: {len(runs) - len(failed)} runs finished,"
-            f" {len(failed)} failed; browse with: mlflow ui --backend-store-uri {uri}"
-        )
+        sweep = os.environ[SWEEP_ENV]
+        print(f"sweep {sweep}: {len(runs) - len(failed)} runs finished, {len(failed)} failed")
+        reported = len(runs) > len(failed) and _write_report(config, sweep)
+        print(f"browse the runs with: mlflow ui --backend-store-uri {uri}")
         if failed:
             print(f"failed: {', '.join(failed)}", file=sys.stderr)
+        if failed or not reported:
             sys.exit(1)
+
+
+def _write_report(config: DictConfig, sweep: str) -> bool:
+    """The sweep's report in ``config.report.out``; a report error is one line, not a crash."""
+    uri, name, out = config.tracking.uri, config.tracking.experiment, config.report.out
+    rebuild = shlex.join(
+        ["chatemg-report", "--tracking-uri", uri, "--experiment", name, "--sweep-id", sweep,
+         "--out", str(out)]
+    )  # fmt: skip
+    try:
+        path = write_report(load_sweep(uri, name, sweep), Path(out), rebuild)
+    except ChatEMGError as exc:
+        print(f"chatemg-bench: error: no report written: {exc}", file=sys.stderr)
+        return False
+    print(f"report: {path}")
+    return True

@@ -12,6 +12,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -26,7 +27,7 @@ from chatemg.bench.synthesis import (
     synthesize,
 )
 from chatemg.classifiers.base import IntentClassifier
-from chatemg.errors import ConfigError
+from chatemg.errors import ConfigError, ScenarioError
 from chatemg.generators.interface import IntentGenerator, TrainedGenerator
 from chatemg.generators.reuse import fit_or_load, reuse_key
 from chatemg.generators.store import GeneratorStore
@@ -42,6 +43,19 @@ RESULT_COLUMNS = (
 )  # fmt: skip
 
 
+class QueryMode(StrEnum):
+    """Where a recording's classifier is scored.
+
+    ``same_recording`` (the paper): the motions after the support motion. ``later_recordings``:
+    the later intent-inferral recordings of the same subject and session in the fold - a
+    classifier trained at the start of a session and used afterwards; the session's last
+    recording then has no query and is not scored.
+    """
+
+    SAME_RECORDING = "same_recording"
+    LATER_RECORDINGS = "later_recordings"
+
+
 @dataclass(frozen=True)
 class CellSpec:
     """What one cell runs, besides the data and the model factories."""
@@ -54,8 +68,12 @@ class CellSpec:
     nrmse_windows: int = 100
     nrmse_recordings: int = 3
     seed: int = 0
+    support_seconds: float | None = None
+    query: QueryMode = QueryMode.SAME_RECORDING
 
     def __post_init__(self) -> None:
+        if self.support_seconds is not None and self.support_seconds <= 0:
+            raise ConfigError(f"support_seconds must be > 0, got {self.support_seconds}")
         if self.n_synthetic < 0:
             raise ConfigError(f"n_synthetic must be >= 0, got {self.n_synthetic}")
         if not 0 < self.prompt_length < self.window.length:
@@ -109,24 +127,31 @@ def run_cell(
             pretrained = make_classifier().pretrain(pool.x, pool.y)
         for rec_index, rec_id in enumerate(fold.infer_ids):
             recording = recordings[rec_id]
-            split = split_support_query(recording, spec.window)
+            split = split_support_query(recording, spec.window, spec.support_seconds)
+            query = _query(recordings, fold, rec_id, split.query, spec)
+            if query is None:
+                generating.update(len(INTENTS))
+                continue
             seed = spec.seed + 1000 * fold_index + rec_index
             synthetic = None
             if generators is not None:
                 synthetic = synthesize(
                     recording, generators, spec.n_synthetic, spec.window.length,
                     spec.prompt_length, seed, store, keys, on_intent=generating.update,
+                    support_seconds=spec.support_seconds,
                 )  # fmt: skip
                 if sum(len(q) for q in result.quality.values()) < spec.nrmse_recordings * 3:
                     _record_quality(recording, generators, keys, spec, seed, store, result)
                 if "synthetic" not in result.examples:
-                    real = single_intent_support(recording, spec.window.length)
-                    result.examples["synthetic"] = (recording.id, real, split.query, synthetic)
+                    real = single_intent_support(
+                        recording, spec.window.length, spec.support_seconds
+                    )
+                    result.examples["synthetic"] = (recording.id, real, query, synthetic)
             classifier = train_classifier(
                 spec.method, make_classifier(), split.support,
                 pretrained=pretrained, synthetic=synthetic,
             )  # fmt: skip
-            accuracy = float(np.mean(classifier.predict(split.query.x) == split.query.y))
+            accuracy = float(np.mean(classifier.predict(query.x) == query.y))
             rows.append(
                 {
                     "fold": fold.name,
@@ -136,14 +161,38 @@ def run_cell(
                     "recording": recording.id,
                     "n_support": len(split.support),
                     "n_synthetic": len(synthetic) if synthetic is not None else 0,
-                    "n_query": len(split.query),
+                    "n_query": len(query),
                     "accuracy": accuracy,
                 }
             )
             progress(f"{fold.name} {recording.id}: accuracy {accuracy:.3f}")
     generating.close()
+    if not rows:
+        raise ScenarioError(
+            f"query={spec.query}: no intent-inferral recording has a later recording of its"
+            " subject and session to be scored on; the scenario needs two or more per session"
+        )
     result.recordings = pd.DataFrame(rows, columns=RESULT_COLUMNS)
     return result
+
+
+def _query(
+    recordings: RecordingSet, fold: Fold, rec_id: str, same: Windows, spec: CellSpec
+) -> Windows | None:
+    """The windows a recording's classifier is scored on (None: nothing to score it on)."""
+    if spec.query is QueryMode.SAME_RECORDING:
+        return same
+    this = recordings[rec_id]
+    ids = list(fold.infer_ids)
+    later = [
+        i
+        for i in ids[ids.index(rec_id) + 1 :]
+        if (recordings[i].subject, recordings[i].session) == (this.subject, this.session)
+    ]
+    if not later:
+        return None
+    parts = (extract_windows(recordings[i], recordings[i].motions, spec.window) for i in later)
+    return Windows.concatenate(parts, spec.window.length)
 
 
 def _fit_generators(

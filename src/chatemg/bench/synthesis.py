@@ -21,7 +21,7 @@ from chatemg.generators.interface import IntentGenerator
 from chatemg.generators.quality import nrmse, persistence_forecast
 from chatemg.generators.store import GeneratorStore, chunks_digest, content_key
 from chatemg.intents import INTENTS, Intent
-from chatemg.protocol.splits import query_regions, support_region
+from chatemg.protocol.splits import query_regions, support_regions
 from chatemg.protocol.windows import (
     Windows,
     WindowSpec,
@@ -32,32 +32,41 @@ from chatemg.protocol.windows import (
 from chatemg.recording import Recording
 
 
-def single_intent_windows(recording: Recording, intent: Intent, length: int) -> np.ndarray:
+def single_intent_windows(
+    recording: Recording, intent: Intent, length: int, support_seconds: float | None = None
+) -> np.ndarray:
     """Windows of ``recording``'s support set that hold only ``intent``."""
-    regions = [support_region(recording)]
+    regions = support_regions(recording, support_seconds)
     windows = extract_windows(recording, regions, WindowSpec(length, 1, single_intent=True))
     return windows.x[windows.y == intent]
 
 
 def prompt_sources(
-    recording: Recording, intent: Intent, length: int, prompt_length: int
+    recording: Recording,
+    intent: Intent,
+    length: int,
+    prompt_length: int,
+    support_seconds: float | None = None,
 ) -> np.ndarray:
     """Support windows whose first ``prompt_length`` steps all carry ``intent``.
 
     Only the prompt must be of the intent: a stitched public recording's rest pieces (half a
     file, ~2.5 s) are shorter than a whole window but hold many 150-step relax prompts.
     """
-    windows = extract_windows(recording, [support_region(recording)], WindowSpec(length, 1))
+    regions = support_regions(recording, support_seconds)
+    windows = extract_windows(recording, regions, WindowSpec(length, 1))
     starts = windows.ends - (length - 1)
     prompt_labels = recording.labels[starts[:, None] + np.arange(prompt_length)]
     return windows.x[(prompt_labels == intent).all(axis=1)]
 
 
-def single_intent_support(recording: Recording, length: int) -> Windows:
+def single_intent_support(
+    recording: Recording, length: int, support_seconds: float | None = None
+) -> Windows:
     """Every support window that holds one intent only, labelled with it (what prompts are)."""
     parts = []
     for intent in INTENTS:
-        x = single_intent_windows(recording, intent, length)
+        x = single_intent_windows(recording, intent, length, support_seconds)
         parts.append(Windows(x, np.full(len(x), int(intent), np.int8), np.full(len(x), -1)))
     return Windows.concatenate(parts, length)
 
@@ -72,6 +81,7 @@ def synthesize(
     store: GeneratorStore | None = None,
     keys: Mapping[Intent, str | None] | None = None,
     on_intent: Callable[[], object] = lambda: None,
+    support_seconds: float | None = None,
 ) -> Windows:
     """``n_per_intent`` synthetic windows per intent, prompted from the support set.
 
@@ -85,12 +95,12 @@ def synthesize(
     rng = np.random.default_rng(seed)
     parts = []
     for intent, generator in generators.items():
-        sources = prompt_sources(recording, intent, length, prompt_length)
+        sources = prompt_sources(recording, intent, length, prompt_length, support_seconds)
         if len(sources) == 0:
             raise WindowError(
                 f"recording {recording.id!r}: its support set has no {prompt_length}-step run"
                 f" of {intent.label} inside a {length}-sample window, so there is nothing to"
-                " prompt the generator with"
+                " prompt the generator with (shorten prompt_length or window.length)"
             )
         picks = sources[rng.integers(0, len(sources), size=n_per_intent)]
         draw_seed = int(rng.integers(2**31))

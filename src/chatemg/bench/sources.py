@@ -1,0 +1,151 @@
+"""Which recordings a job reads and how its scenario maps onto them.
+
+Three routes: one dataset (``data=simulated|myoarmband|ciil|chatemg_csv``); ``data=public``,
+which picks the dataset by scenario; and ``scenario=transfer``, which reads the generators'
+training recordings from one data config and the intent-inferral recordings from another
+(each through its own reader, with the same envelope recipe), so a lab can adapt public
+generators to its own patients' CSVs.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from chatemg.data.registry import read_dataset, scenario_for
+from chatemg.errors import ConfigError, ScenarioError
+from chatemg.protocol.scenarios import ScenarioSpec
+from chatemg.recording import RecordingSet
+
+TRANSFER = "transfer"
+
+
+@dataclass(frozen=True)
+class JobData:
+    """A job's recordings, its scenario over them, and the dataset names its run is tagged with."""
+
+    recordings: RecordingSet
+    scenario: ScenarioSpec
+    train_dataset: str
+    infer_dataset: str
+
+    @property
+    def dataset(self) -> str:
+        return dataset_tag(self.train_dataset, self.infer_dataset)
+
+
+def dataset_tag(train: str, infer: str) -> str:
+    """``myoarmband``, or ``myoarmband->chatemg_csv`` for a transfer: what runs are tagged."""
+    return infer if train == infer else f"{train}->{infer}"
+
+
+def data_source(cfg: DictConfig) -> DictConfig:
+    """The data config of this job's scenario (``data=public`` routes per scenario)."""
+    if "by_scenario" not in cfg.data:
+        return cfg.data
+    if cfg.scenario.name not in cfg.data.by_scenario:
+        raise ConfigError(
+            f"data.by_scenario has no dataset for scenario {cfg.scenario.name!r}; it has"
+            f" {', '.join(cfg.data.by_scenario)}"
+        )
+    return cfg.data.by_scenario[cfg.scenario.name]
+
+
+def dataset_names(cfg: DictConfig, conf_dir: Path) -> tuple[str, str]:
+    """(training dataset, intent-inferral dataset) of a job, without reading any data."""
+    if cfg.scenario.name == TRANSFER:
+        train = _named_source(cfg, "train", conf_dir).name
+        return train, _named_source(cfg, "infer", conf_dir).name
+    name = data_source(cfg).name
+    return name, name
+
+
+def job_data(cfg: DictConfig, conf_dir: Path) -> JobData:
+    """Read the job's recordings and build its scenario spec (see module doc)."""
+    spec_fields = OmegaConf.to_container(cfg.scenario.spec, resolve=True)
+    if cfg.scenario.name == TRANSFER:
+        return _transfer(cfg, conf_dir, spec_fields)
+    source = data_source(cfg)
+    recordings = _read(source)
+    # a data source may carry scenario defaults of its own (e.g. which subjects to adapt to)
+    fields = {**OmegaConf.to_container(source.get("spec", {}), resolve=True), **spec_fields}
+    scenario = scenario_for(source.name, cfg.scenario.name, **fields)
+    return JobData(recordings, scenario, source.name, source.name)
+
+
+def _transfer(cfg: DictConfig, conf_dir: Path, spec_fields: dict[str, Any]) -> JobData:
+    sets = {}
+    for role in ("train", "infer"):
+        source = _named_source(cfg, role, conf_dir)
+        chosen = _read(source)
+        node = cfg.scenario.get(f"{role}_filter")
+        filters = OmegaConf.to_container(node, resolve=True) if node else {}
+        try:
+            chosen = chosen.select(**filters)
+        except KeyError as exc:
+            raise ScenarioError(f"scenario.{role}_filter: {exc.args[0]}") from None
+        if not len(chosen):
+            raise ScenarioError(
+                f"scenario.{role}_filter={filters} selects no recording of {source.name}"
+            )
+        sets[role] = (source.name, chosen)
+    (train_name, train), (infer_name, infer) = sets["train"], sets["infer"]
+    clash = set(train.ids) & set(infer.ids)
+    if clash:
+        raise ScenarioError(
+            f"scenario=transfer: {len(clash)} recording id(s) appear in both datasets, e.g."
+            f" {sorted(clash)[0]!r}; point data.train_root and data.infer_root at different data"
+        )
+    if train.simulated != infer.simulated:
+        raise ScenarioError(
+            "scenario=transfer: one dataset is simulated and the other real; chatemg never mixes"
+            " them in one job"
+        )
+    recordings = RecordingSet([*train, *infer])
+    scenario = ScenarioSpec(
+        TRANSFER,
+        train={"id": list(train.ids)},
+        infer={"id": list(infer.ids)},
+        **spec_fields,
+    )
+    return JobData(recordings, scenario, train_name, infer_name)
+
+
+def _named_source(cfg: DictConfig, role: str, conf_dir: Path) -> DictConfig:
+    """``conf/data/<scenario.<role>_data>.yaml`` with ``data.<role>_root`` as its root."""
+    name = cfg.scenario.get(f"{role}_data")
+    path = conf_dir / "data" / f"{name}.yaml"
+    choices = sorted(p.stem for p in (conf_dir / "data").glob("*.yaml"))
+    if not name or not path.is_file() or name in ("public", TRANSFER):
+        raise ConfigError(
+            f"scenario.{role}_data={name!r} is not a data config; use one of"
+            f" {', '.join(c for c in choices if c not in ('public', TRANSFER))}"
+        )
+    source = OmegaConf.load(path)
+    root = cfg.data.get(f"{role}_root")
+    if root is not None:
+        source.root = root
+    return source
+
+
+def _read(source: DictConfig) -> RecordingSet:
+    if OmegaConf.is_missing(source, "root"):
+        raise ConfigError(
+            f"data {source.name!r} has no root folder: set data.root=PATH"
+            " (data.train_root / data.infer_root with scenario=transfer)"
+        )
+    options = OmegaConf.to_container(source.get("options", {}), resolve=True)
+    return _load(source.name, source.root, json.dumps(options, sort_keys=True))
+
+
+@cache
+def _load(name: str, root: str | None, options_json: str) -> RecordingSet:
+    """Datasets read once per process: a sequential sweep's jobs share them."""
+    options = instantiate(OmegaConf.create(json.loads(options_json)), _convert_="partial")
+    return read_dataset(name, root, **options)

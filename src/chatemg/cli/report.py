@@ -1,0 +1,53 @@
+"""``chatemg-report``: rebuild a sweep's tables and figures from MLflow, never by hand.
+
+Reads the sweep's FINISHED runs (default: the latest sweep of the experiment) from the same
+tracking store the benchmark wrote to and writes ``report.md``, ``report.html``,
+``tables/<scenario>.tex``, ``figures/`` and ``report.json`` into ``--out`` (default
+``reports/<sweep_id>``). Bad input (unknown experiment or sweep, no finished run, a run
+without its results) is one line and exit status 2, and leaves an existing report untouched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+from pathlib import Path
+
+from chatemg.cli.common import run_command
+from chatemg.report.build import write_report
+from chatemg.report.sweep import load_sweep
+
+DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="chatemg-report", description=__doc__.splitlines()[0])
+    p.add_argument(
+        "--tracking-uri",
+        default=os.environ.get("MLFLOW_TRACKING_URI", DEFAULT_TRACKING_URI),
+        help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db)",
+    )
+    p.add_argument("--experiment", default="chatemg", help="MLflow experiment (default chatemg)")
+    p.add_argument("--sweep-id", default=None, help="sweep to report (default: the latest)")
+    p.add_argument("--out", type=Path, default=None, help="folder (default reports/<sweep_id>)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    command = shlex.join(["chatemg-report", *(sys.argv[1:] if argv is None else argv)])
+
+    def body() -> None:
+        sweep = load_sweep(args.tracking_uri, args.experiment, args.sweep_id)
+        out = args.out or Path("reports") / sweep.sweep_id
+        path = write_report(sweep, out, command)
+        print(f"report: {path}")
+        print(f"browse the runs with: mlflow ui --backend-store-uri {args.tracking_uri}")
+
+    return run_command("chatemg-report", body)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,218 @@
+"""Write a sweep's report folder: Markdown, HTML, LaTeX tables, figures, numbers, provenance.
+
+The folder is built beside its destination and renamed into place only when complete, so a
+failure (bad runs, a full disk) never leaves a half-written report nor replaces a good one.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from pathlib import Path
+
+from chatemg.report.document import (
+    Block,
+    Code,
+    Heading,
+    Image,
+    Paragraph,
+    Table,
+    to_html,
+    to_latex,
+    to_markdown,
+)
+from chatemg.report.plots import accuracy_figure, nrmse_figure, save
+from chatemg.report.sweep import Sweep, download_figure
+from chatemg.report.tables import (
+    AccuracyTable,
+    Cell,
+    NrmseRow,
+    accuracy_tables,
+    method_label,
+    nrmse_grid,
+    nrmse_rows,
+    slug,
+)
+
+RUN_FIGURES = (
+    ("figures/tsne.png", "t-SNE of channels 1 and 2: synthetic windows and real query windows"),
+    ("figures/samples.png", "real support windows beside synthetic ones (dashed: prompt end)"),
+)
+
+
+def write_report(sweep: Sweep, out: Path, command: str) -> Path:
+    """Build the report of ``sweep`` and move it to ``out`` (replacing an older one there)."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.building-", dir=out.parent))
+    try:
+        _build(sweep, staging, command)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    if out.exists():
+        retired = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+        out.rename(retired / out.name)
+        staging.rename(out)
+        shutil.rmtree(retired, ignore_errors=True)
+    else:
+        staging.rename(out)
+    return out / "report.md"
+
+
+def title_of(sweep: Sweep) -> str:
+    kinds = sweep.simulated
+    data = (
+        "SIMULATED data" if kinds == {True}
+        else "real data" if kinds == {False}
+        else "simulated and real data (never in one table)"
+    )  # fmt: skip
+    return f"chatemg report: sweep {sweep.sweep_id} ({data})"
+
+
+def _build(sweep: Sweep, folder: Path, command: str) -> None:
+    tables = accuracy_tables(sweep)
+    nrmse = nrmse_rows(sweep)
+    title = title_of(sweep)
+    blocks: list[Block] = [Heading(title, 1), Paragraph(_summary(sweep))]
+    blocks += _accuracy_section(tables, folder)
+    blocks += _nrmse_section(nrmse, folder)
+    blocks += _run_figures_section(sweep, folder)
+    blocks += _provenance_section(sweep, command)
+    (folder / "report.md").write_text(to_markdown(blocks), encoding="utf-8")
+    (folder / "report.html").write_text(to_html(blocks, folder, title), encoding="utf-8")
+    numbers = _numbers(sweep, tables, nrmse, command)
+    (folder / "report.json").write_text(json.dumps(numbers, indent=1) + "\n", encoding="utf-8")
+
+
+def _summary(sweep: Sweep) -> str:
+    datasets = ", ".join(sorted(set(sweep.runs["dataset"])))
+    text = (
+        f"{len(sweep.runs)} finished MLflow runs of experiment `{sweep.experiment}` on"
+        f" {datasets}. Every number below is recomputed from those runs' per-recording results"
+        " (`results/recordings.csv`) and metrics; nothing is typed by hand."
+    )
+    if sweep.failed:
+        text += (
+            f" Not included ({len(sweep.failed)} runs did not finish): {', '.join(sweep.failed)}."
+        )
+    return text
+
+
+def _table_stem(table: AccuracyTable, tables: list[AccuracyTable]) -> str:
+    shared = sum(t.scenario == table.scenario for t in tables) > 1
+    return table.key if shared else table.scenario
+
+
+def _accuracy_section(tables: list[AccuracyTable], folder: Path) -> list[Block]:
+    blocks: list[Block] = [Heading("Query accuracy")]
+    (folder / "tables").mkdir()
+    for table in tables:
+        blocks.append(Heading(table.title, 3))
+        header, body = table.header(), table.grid()
+        blocks.append(Table(header, body, table.legend()))
+        stem = _table_stem(table, tables)
+        caption = f"{table.title}. {table.legend()}"
+        latex = to_latex(header, body, caption, f"tab:{stem}")
+        (folder / "tables" / f"{stem}.tex").write_text(latex, encoding="utf-8")
+    png = save(accuracy_figure(tables), folder / "figures", "accuracy")
+    blocks.append(Image(png.relative_to(folder), "Query accuracy per scenario and method"))
+    return blocks
+
+
+def _nrmse_section(rows: list[NrmseRow], folder: Path) -> list[Block]:
+    if not rows:
+        return []
+    header, body = nrmse_grid(rows)
+    caption = (
+        "NRMSE of the generated steps (prompt 150 -> window end) against the real continuation,"
+        " generator / persistence forecast (repeat the last prompt step); bold = the generator"
+        " beats persistence."
+    )
+    png = save(nrmse_figure(rows), folder / "figures", "nrmse")
+    return [
+        Heading("Synthetic data quality (NRMSE)"),
+        Table(header, body, caption),
+        Image(png.relative_to(folder), "NRMSE per intent, each generator beside persistence"),
+    ]
+
+
+def _run_figures_section(sweep: Sweep, folder: Path) -> list[Block]:
+    """The t-SNE and sample panels of one synthetic run per (dataset, scenario, generator)."""
+    synthetic = sweep.runs[sweep.runs["method"] == "synthetic"].sort_values("run_name")
+    blocks: list[Block] = []
+    keys = ["dataset", "scenario", "variant", "generator"]
+    for (dataset, scenario, variant, generator), group in synthetic.groupby(keys, sort=True):
+        run = group.iloc[0]
+        for artifact, what in RUN_FIGURES:
+            name = "-".join(filter(None, [scenario, dataset, slug(variant), generator]))
+            path = download_figure(
+                sweep, run["run_id"], artifact, folder / "figures" / "runs" / name
+            )
+            if path is not None:
+                where = f"{scenario} on {dataset}" + (f" ({variant})" if variant else "")
+                caption = (
+                    f"{where}, {method_label('synthetic', generator)}: {what}"
+                    f" (run {run['run_name']})"
+                )
+                blocks.append(Image(path.relative_to(folder), caption))
+    return [Heading("Synthetic windows (from the runs' artifacts)"), *blocks] if blocks else []
+
+
+def _provenance_section(sweep: Sweep, command: str) -> list[Block]:
+    shas = ", ".join(sorted(set(sweep.runs["git_sha"])))
+    commands = "\n".join(f"  {c}" for c in sorted(set(sweep.runs["command"])) if c)
+    lines = [
+        f"tracking URI : {sweep.tracking_uri}",
+        f"experiment   : {sweep.experiment}",
+        f"sweep id     : {sweep.sweep_id}",
+        f"git sha      : {shas}",
+        f"datasets     : {', '.join(sorted(set(sweep.runs['dataset'])))}",
+        f"simulated    : {', '.join(str(s).lower() for s in sorted(sweep.simulated))}",
+        f"report       : {command}",
+        f"benchmark    :\n{commands}",
+    ]
+    runs = [[Cell(r.run_name), Cell(r.run_id), Cell("FINISHED")] for r in sweep.runs.itertuples()]
+    runs += [[Cell(name), Cell("–"), Cell("not included")] for name in sweep.failed]
+    return [
+        Heading("Provenance"),
+        Code("\n".join(lines)),
+        Table(["Run", "MLflow run id", "Status"], runs),
+    ]
+
+
+def _numbers(
+    sweep: Sweep, tables: list[AccuracyTable], nrmse: list[NrmseRow], command: str
+) -> dict[str, object]:
+    """The report's numbers unrounded, for scripts and for checking against MLflow."""
+    return {
+        "title": title_of(sweep),
+        "tracking_uri": sweep.tracking_uri,
+        "experiment": sweep.experiment,
+        "sweep_id": sweep.sweep_id,
+        "command": command,
+        "tables": [
+            {
+                "dataset": t.dataset,
+                "scenario": t.scenario,
+                "variant": t.variant,
+                "simulated": t.simulated,
+                "subjects": list(t.subjects),
+                "rows": [
+                    {
+                        "classifier": r.classifier,
+                        "method": r.method,
+                        "run_id": r.run_id,
+                        "subject_mean": r.subject_mean,
+                        "subject_std": r.subject_std,
+                        "average": r.average,
+                        "p_values": r.p_values,
+                    }
+                    for r in t.rows
+                ],
+            }
+            for t in tables
+        ],
+        "nrmse": [vars(row) for row in nrmse],
+    }

@@ -1,0 +1,160 @@
+"""A sweep's results as MLflow recorded them: its FINISHED runs and their per-recording rows.
+
+Reports never read anything but the tracking store: the runs' tags say what each cell is, the
+``results/recordings.csv`` artifact holds one accuracy per intent-inferral recording, and the
+metrics hold the generators' NRMSE. Everything a report shows is derived from this object.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+from mlflow.artifacts import download_artifacts
+from mlflow.exceptions import MlflowException
+from mlflow.tracking import MlflowClient
+
+from chatemg.errors import ChatEMGError
+
+RESULTS_ARTIFACT = "results/recordings.csv"
+CELL_TAGS = ("dataset", "scenario", "method", "generator", "classifier")
+#: Overrides that choose the cell itself; any other override that differs between a sweep's
+#: runs (a support budget, a temperature) makes a *variant*, reported in tables of its own.
+CELL_OVERRIDES = ("data", "scenario", "method", "generator", "classifier", "experiment")
+
+
+class ReportError(ChatEMGError):
+    """The runs a report was asked for cannot make a report (named, with the reason)."""
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """One sweep's FINISHED runs (one row each) and their per-recording results."""
+
+    tracking_uri: str
+    experiment: str
+    sweep_id: str
+    runs: pd.DataFrame  # run_id, run_name, CELL_TAGS, simulated, git_sha, command, metrics.*
+    recordings: pd.DataFrame  # run_id, CELL_TAGS, subject, recording, accuracy, ...
+    failed: tuple[str, ...]  # "<run name> (<status>)" of the sweep's runs that did not finish
+
+    @property
+    def simulated(self) -> set[bool]:
+        return set(self.runs["simulated"])
+
+
+def load_sweep(tracking_uri: str, experiment: str, sweep_id: str | None = None) -> Sweep:
+    """The sweep ``sweep_id`` of ``experiment`` (default: the most recently started one)."""
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # one line per run
+    client = MlflowClient(tracking_uri=tracking_uri)
+    try:
+        found = client.get_experiment_by_name(experiment)
+    except MlflowException as exc:
+        raise ReportError(f"tracking store {tracking_uri} cannot be read: {_line(exc)}") from None
+    if found is None:
+        names = sorted(e.name for e in client.search_experiments())
+        raise ReportError(
+            f"experiment {experiment!r} does not exist in {tracking_uri}"
+            f" (it has: {', '.join(names) or 'none'})"
+        )
+    every = client.search_runs([found.experiment_id], max_results=50000)
+    sweep_id = sweep_id or _latest_sweep(every, experiment, tracking_uri)
+    runs = [r for r in every if r.data.tags.get("sweep_id") == sweep_id]
+    if not runs:
+        raise ReportError(f"experiment {experiment!r} has no sweep {sweep_id!r}")
+    finished = [r for r in runs if r.info.status == "FINISHED"]
+    if not finished:
+        raise ReportError(
+            f"sweep {sweep_id!r} has no FINISHED run ({len(runs)} run(s), none finished)"
+        )
+    table = pd.DataFrame([_run_row(r) for r in finished])
+    table["variant"] = variants([r.data.tags.get("overrides", "[]") for r in finished])
+    table = table.sort_values(["variant", "run_name"])
+    results = pd.concat([_recordings(r, tracking_uri) for r in finished], ignore_index=True)
+    results = results.merge(table[["run_id", "variant"]], on="run_id")
+    failed = tuple(
+        sorted(f"{r.info.run_name} ({r.info.status})" for r in runs if r.info.status != "FINISHED")
+    )
+    return Sweep(tracking_uri, experiment, sweep_id, table.reset_index(drop=True), results, failed)
+
+
+def variants(overrides: list[str]) -> list[str]:
+    """Per run, ``key=value`` of its non-cell overrides whose values vary across the runs."""
+    parsed = []
+    for text in overrides:
+        pairs = {}
+        for item in json.loads(text):
+            key, _, value = item.partition("=")
+            key = key.lstrip("+~")
+            if key.split(".")[0] not in CELL_OVERRIDES or "." in key:
+                pairs[key] = value
+        parsed.append(pairs)
+    keys = sorted({k for pairs in parsed for k in pairs})
+    varying = [k for k in keys if len({pairs.get(k) for pairs in parsed}) > 1]
+    return [", ".join(f"{k}={pairs.get(k, 'default')}" for k in varying) for pairs in parsed]
+
+
+def _latest_sweep(runs: list, experiment: str, tracking_uri: str) -> str:
+    tagged = [r for r in runs if r.data.tags.get("sweep_id")]
+    if not tagged:
+        raise ReportError(f"experiment {experiment!r} in {tracking_uri} has no sweep's runs")
+    return max(tagged, key=lambda r: r.info.start_time).data.tags["sweep_id"]
+
+
+def _run_row(run) -> dict[str, object]:
+    tags = run.data.tags
+    return {
+        "run_id": run.info.run_id,
+        "run_name": run.info.run_name,
+        **{tag: tags.get(tag, "") for tag in CELL_TAGS},
+        "simulated": tags.get("simulated") == "true",
+        "git_sha": tags.get("git_sha", "unknown"),
+        "command": tags.get("command", ""),
+        **{f"metrics.{k}": v for k, v in run.data.metrics.items()},
+    }
+
+
+def _recordings(run, tracking_uri: str) -> pd.DataFrame:
+    """The run's ``results/recordings.csv``, with the run's cell tags on every row."""
+    with tempfile.TemporaryDirectory() as folder:
+        try:
+            path = download_artifacts(
+                run_id=run.info.run_id,
+                artifact_path=RESULTS_ARTIFACT,
+                dst_path=folder,
+                tracking_uri=tracking_uri,
+            )
+            table = pd.read_csv(path, dtype={"subject": str, "session": str, "condition": str})
+        except (MlflowException, OSError) as exc:
+            raise ReportError(
+                f"run {run.info.run_name!r} ({run.info.run_id}) has no readable"
+                f" {RESULTS_ARTIFACT}: {_line(exc)}"
+            ) from None
+    if table.empty or "accuracy" not in table:
+        raise ReportError(
+            f"run {run.info.run_name!r} ({run.info.run_id}): {RESULTS_ARTIFACT} has no accuracies"
+        )
+    row = _run_row(run)
+    return table.assign(run_id=run.info.run_id, **{t: row[t] for t in CELL_TAGS})
+
+
+def download_figure(sweep: Sweep, run_id: str, artifact: str, folder: Path) -> Path | None:
+    """A figure artifact of one run copied into ``folder`` (None if the run has none)."""
+    try:
+        return Path(
+            download_artifacts(
+                run_id=run_id, artifact_path=artifact, dst_path=str(folder),
+                tracking_uri=sweep.tracking_uri,
+            )
+        )  # fmt: skip
+    except (MlflowException, OSError):
+        return None
+
+
+def _line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__

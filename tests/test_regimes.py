@@ -1,0 +1,121 @@
+"""Regimes with headroom: support budgets, later-recording queries, transfer between datasets."""
+
+import mlflow
+import numpy as np
+import pandas as pd
+import pytest
+from mlflow.tracking import MlflowClient
+
+from chatemg.bench.cell import CellSpec, QueryMode, run_cell
+from chatemg.bench.methods import Method
+from chatemg.classifiers.linear import LDAClassifier
+from chatemg.data.registry import scenario_for
+from chatemg.data.simulated import SimulatorConfig, simulate
+from chatemg.errors import ConfigError, ScenarioError, WindowError
+from chatemg.intents import INTENTS
+from chatemg.protocol.scenarios import make_folds
+from chatemg.protocol.splits import minimum_support_seconds, split_support_query, support_regions
+from chatemg.protocol.windows import WindowSpec, extract_windows
+from chatemg.recording import SAMPLE_RATE_HZ
+
+from builders import run_bench
+
+
+@pytest.fixture(scope="module")
+def recordings():
+    return simulate(SimulatorConfig(n_subjects=2, recordings_per_condition=2))
+
+
+def test_a_budget_keeps_the_first_seconds_of_each_intent(recordings):
+    recording = recordings[recordings.ids[0]]
+    regions = support_regions(recording, support_seconds=3.0)
+    start, stop = recording.motions[0]
+    for intent in INTENTS:
+        taken = sum(int((recording.labels[a:b] == intent).sum()) for a, b in regions)
+        assert taken == 3 * SAMPLE_RATE_HZ
+    assert all(start <= a < b <= stop for a, b in regions)
+    for a, b in regions:  # each piece holds one intent
+        assert len(set(recording.labels[a:b])) == 1
+
+
+@pytest.mark.parametrize("seconds", [1.0, 1.3, 2.0])
+def test_support_window_counts_follow_the_budget(recordings, seconds):
+    recording = recordings[recordings.ids[0]]
+    spec = WindowSpec(length=64, stride=8)
+    split = split_support_query(recording, spec, support_seconds=seconds)
+    budget = round(seconds * SAMPLE_RATE_HZ)
+    per_intent = (budget - spec.length) // spec.stride + 1  # one contiguous piece per intent
+    assert [int((split.support.y == i).sum()) for i in INTENTS] == [per_intent] * 3
+
+
+def test_a_budget_shorter_than_a_window_names_the_minimum(recordings):
+    recording = recordings[recordings.ids[0]]
+    minimum = minimum_support_seconds(recording, 256)
+    assert minimum == pytest.approx(2.56)
+    with pytest.raises(WindowError, match=r"the minimum is support_seconds=2\.56"):
+        split_support_query(recording, WindowSpec(256), support_seconds=1.3)
+    split = split_support_query(recording, WindowSpec(256), support_seconds=minimum)
+    assert [int((split.support.y == i).sum()) for i in INTENTS] == [1, 1, 1]
+    with pytest.raises(ConfigError, match="support_seconds must be > 0"):
+        CellSpec(method=Method.SELF, support_seconds=0)
+
+
+def _cell(recordings, **spec_fields):
+    folds = make_folds(recordings, scenario_for("simulated", "condition"))
+    spec = CellSpec(Method.SELF, WindowSpec(64, 8), prompt_length=38, **spec_fields)
+    return run_cell(recordings, folds, spec, make_classifier=LDAClassifier)
+
+
+def test_later_recordings_score_on_the_subjects_next_recordings(recordings):
+    same = _cell(recordings).recordings
+    later = _cell(recordings, query=QueryMode.LATER_RECORDINGS).recordings
+    assert len(same) == 8 and len(later) == 4  # a session's last recording has no later one
+    infer = recordings.select(condition="B")
+    for row in later.itertuples():
+        first, second = infer.select(subject=row.subject, session=row.session).ids
+        assert row.recording == first
+        following = recordings[second]
+        windows = extract_windows(following, following.motions, WindowSpec(64, 8))
+        assert row.n_query == len(windows)
+    assert np.isfinite(later["accuracy"]).all()
+
+
+def test_later_recordings_needs_two_recordings_per_session():
+    one_each = simulate(SimulatorConfig(n_subjects=2, recordings_per_condition=1))
+    with pytest.raises(ScenarioError, match="two or more per session"):
+        _cell(one_each, query=QueryMode.LATER_RECORDINGS)
+
+
+def test_transfer_trains_on_one_dataset_and_adapts_to_a_csv_folder(
+    tmp_path, myoarmband_root, csv_root
+):
+    result = run_bench(
+        tmp_path, "experiment=single", "scenario=transfer", "scenario.train_data=myoarmband",
+        "scenario.infer_data=chatemg_csv", f"data.train_root={myoarmband_root}",
+        f"data.infer_root={csv_root}", "method=finetune", "classifier=lda",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/m.db")
+    (run,) = (row for _, row in mlflow.search_runs(experiment_names=["chatemg"]).iterrows())
+    assert run["status"] == "FINISHED"
+    assert run["tags.dataset"] == "myoarmband->chatemg_csv"
+    assert (run["tags.train_dataset"], run["tags.infer_dataset"]) == ("myoarmband", "chatemg_csv")
+    client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path}/m.db")
+    path = client.download_artifacts(run["run_id"], "results/recordings.csv", str(tmp_path))
+    assert sorted(pd.read_csv(path)["subject"]) == ["P01", "P02"]
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("scenario.train_data=nope", "scenario.train_data='nope' is not a data config"),
+        ("scenario.infer_filter={subject: P09}", "selects no recording of chatemg_csv"),
+    ],
+)
+def test_transfer_bad_input_is_one_line(tmp_path, myoarmband_root, csv_root, override, message):
+    result = run_bench(
+        tmp_path, "experiment=single", "scenario=transfer", f"data.train_root={myoarmband_root}",
+        f"data.infer_root={csv_root}", "method=self", "classifier=lda", override,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert message in result.stderr and "Traceback" not in result.stderr
