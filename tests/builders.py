@@ -65,12 +65,15 @@ def raw_myo(n: int, intent: Intent, seed: int) -> np.ndarray:
     return np.clip(np.rint(rng.normal(0, scale, size=(n, 8))), -128, 127).astype(np.int16)
 
 
-def run_bench(folder: Path, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
+def run_bench(
+    folder: Path, *args: str, timeout: int = 600, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
     """``chatemg-bench`` in a subprocess with its own SQLite and generator store in ``folder``."""
     env = {
         **os.environ,
         "MLFLOW_TRACKING_URI": f"sqlite:///{folder}/m.db",
         "CHATEMG_STORE": str(folder / "store"),
+        **(env or {}),
     }
     env.pop("CHATEMG_SWEEP_ID", None)
     return subprocess.run(

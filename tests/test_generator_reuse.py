@@ -22,7 +22,7 @@ class CountingGenerator(TrainedGenerator):
     def settings(self):
         return {"offset": self.offset}
 
-    def fit(self, chunks, seed, logger=False):
+    def fit(self, chunks, seed, logger=False, checkpoint_dir=None):
         CountingGenerator.fits += 1
         self.mean = float(np.mean(np.concatenate(chunks))) + self.offset
 

@@ -185,7 +185,7 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
     for stem in ("accuracy", "nrmse"):
         assert (out / "figures" / f"{stem}.png").stat().st_size > 10_000
         assert (out / "figures" / f"{stem}.pdf").is_file()
-    assert list(out.glob("figures/runs/*/figures/tsne.png"))
+    assert list(out.glob("figures/runs/*/tsne.png"))
     markdown = (out / "report.md").read_text()
     rows = _markdown_rows(markdown, "| Classifier | Method |")
     assert len(rows) == 9 and len({(r[0], r[1]) for r in rows}) == 9

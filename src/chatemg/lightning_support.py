@@ -39,6 +39,9 @@ def quiet_lightning() -> Iterator[None]:
             warnings.filterwarnings("ignore", message=".*no `val_dataloader`.*")
             # torch 2.13 deprecates a pytree class Lightning 2.6 still checks on every fit
             warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")
+            # resuming an interrupted generator training: its own folder, mid-epoch on purpose
+            warnings.filterwarnings("ignore", message=".*exists and is not empty.*")
+            warnings.filterwarnings("ignore", message=".*dataloader is not resumable.*")
             yield
     finally:
         for logger, level in zip(loggers, levels, strict=True):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import shlex
+import signal
 import sys
 import tempfile
 import time
@@ -155,7 +156,10 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
         store=GeneratorStore(cfg.store),
         progress=lambda line: print(f"  {name} {line}", flush=True),
         logger=lambda prefix: CurveLogger(run, prefix),
+        generator_config=OmegaConf.to_container(generator_cfg, resolve=True),
     )
+    if result.generator_keys:  # what chatemg-adapt --run-id loads from the store
+        run.set_tags({"generators": json.dumps(result.generator_keys)})
     return _log_result(run, result, spec, name)
 
 
@@ -196,7 +200,16 @@ def bench(cfg: DictConfig) -> float | None:
     return run_job(cfg)
 
 
+class Terminated(BaseException):
+    """SIGTERM (a scheduler's time limit, ``kill``): the job's run ends FAILED, then we exit."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated(f"terminated by signal {signal.Signals(signum).name}")
+
+
 def main() -> None:
+    signal.signal(signal.SIGTERM, _terminate)
     bench()
 
 

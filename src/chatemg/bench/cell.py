@@ -92,6 +92,7 @@ class CellResult:
     generators_reused: int = 0
     generators_trained: int = 0
     examples: dict[str, Any] = field(default_factory=dict)
+    generator_keys: dict[str, dict[str, str]] = field(default_factory=dict)  # fold -> intent
 
 
 def run_cell(
@@ -103,8 +104,13 @@ def run_cell(
     store: GeneratorStore | None = None,
     progress: Callable[[str], None] = lambda _: None,
     logger: Callable[[str], Any] | None = None,
+    generator_config: Mapping[str, Any] | None = None,
 ) -> CellResult:
-    """Evaluate the cell on every intent-inferral recording of every fold (see module doc)."""
+    """Evaluate the cell on every intent-inferral recording of every fold (see module doc).
+
+    ``generator_config`` (the generator's config, e.g. Hydra's) is stored with each trained
+    generator, so that ``chatemg-adapt`` can rebuild it from the store alone.
+    """
     result = CellResult(pd.DataFrame(columns=RESULT_COLUMNS))
     rows = []
     generating = tqdm(
@@ -119,9 +125,16 @@ def run_cell(
         if spec.method is Method.SYNTHETIC:
             if make_generator is None:
                 raise ValueError("the synthetic method needs a generator")
-            fitted = list(_fit_generators(train, fold, spec, make_generator, store, result, logger))
+            fitted = list(
+                _fit_generators(
+                    train, fold, spec, make_generator, store, result, logger, generator_config
+                )
+            )
             generators = {intent: generator for intent, generator, _ in fitted}
             keys = {intent: key for intent, _, key in fitted}
+            result.generator_keys[fold.name] = {
+                intent.label: key for intent, key in keys.items() if key is not None
+            }
         if spec.method is Method.FINETUNE:
             pool = _pretraining_windows(train, spec)
             pretrained = make_classifier().pretrain(pool.x, pool.y)
@@ -203,6 +216,7 @@ def _fit_generators(
     store: GeneratorStore | None,
     result: CellResult,
     logger: Callable[[str], Any] | None,
+    config: Mapping[str, Any] | None,
 ) -> Iterator[tuple[Intent, IntentGenerator, str | None]]:
     for intent in INTENTS:
         chunks = [c for r in train for c in intent_chunks(r, intent, spec.window.length + 1)]
@@ -212,7 +226,12 @@ def _fit_generators(
                 " samples in its training recordings, so no generator can be trained"
             )
         generator = make_generator()
-        provenance = {"scenario": fold.scenario, "fold": fold.name, "recordings": fold.train_ids}
+        provenance = {
+            "scenario": fold.scenario,
+            "fold": fold.name,
+            "recordings": fold.train_ids,
+            "config": dict(config or {}),
+        }
         curves = (
             logger(_metric_prefix(f"generator/{fold.name}/{intent.label}")) if logger else False
         )

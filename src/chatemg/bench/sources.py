@@ -74,7 +74,8 @@ def job_data(cfg: DictConfig, conf_dir: Path) -> JobData:
     source = data_source(cfg)
     recordings = _read(source)
     # a data source may carry scenario defaults of its own (e.g. which subjects to adapt to)
-    fields = {**OmegaConf.to_container(source.get("spec", {}), resolve=True), **spec_fields}
+    defaults = source.get("spec")
+    fields = {**(OmegaConf.to_container(defaults, resolve=True) if defaults else {}), **spec_fields}
     scenario = scenario_for(source.name, cfg.scenario.name, **fields)
     return JobData(recordings, scenario, source.name, source.name)
 

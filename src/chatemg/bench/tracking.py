@@ -9,6 +9,8 @@ jobs start, by :func:`ensure_experiment`; artifacts of a SQLite store live besid
 from __future__ import annotations
 
 import traceback
+import urllib.error
+import urllib.request
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -33,6 +35,22 @@ def artifact_root(uri: str) -> str | None:
     return None
 
 
+def check_reachable(uri: str, timeout: float = 5.0) -> None:
+    """Fail in seconds, not after MLflow's minutes of retries, when a server is not there."""
+    if not uri.startswith(("http://", "https://")):
+        return
+    try:
+        urllib.request.urlopen(f"{uri.rstrip('/')}/health", timeout=timeout).close()
+    except urllib.error.HTTPError:
+        return  # something answered: MLflow itself reports what is wrong with it
+    except (urllib.error.URLError, OSError) as exc:
+        reason = getattr(exc, "reason", exc)
+        raise TrackingError(
+            f"tracking server {uri} is unreachable ({reason}); start it (mlflow server"
+            " --host ... --port ...) or point MLFLOW_TRACKING_URI elsewhere"
+        ) from None
+
+
 def ensure_experiment(uri: str, name: str) -> str:
     """The id of experiment ``name`` in the store at ``uri``, created if missing."""
     if uri.startswith(("file:", "./", "/")) or "://" not in uri:
@@ -40,6 +58,7 @@ def ensure_experiment(uri: str, name: str) -> str:
             f"tracking URI {uri!r} is a file store, which MLflow no longer supports; use"
             " sqlite:///path/to/mlflow.db or http://host:port"
         )
+    check_reachable(uri)
     client = MlflowClient(tracking_uri=uri)
     try:
         experiment = client.get_experiment_by_name(name)

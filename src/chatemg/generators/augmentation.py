@@ -13,6 +13,7 @@ from __future__ import annotations
 from abc import abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,7 +38,13 @@ def _ramp(steps: int, length: int) -> np.ndarray:
 
 
 class _Augmentation(IntentGenerator):
-    def fit(self, chunks: Sequence[np.ndarray], seed: int, logger: Any = False) -> None:
+    def fit(
+        self,
+        chunks: Sequence[np.ndarray],
+        seed: int,
+        logger: Any = False,
+        checkpoint_dir: Path | None = None,
+    ) -> None:
         if not chunks:
             raise ValueError("an augmentation still needs the intent's chunks to exist")
 

@@ -57,10 +57,18 @@ class TwoBranchGenerator(TrainedGenerator):
         """Everything that determines the trained model (part of the reuse key)."""
         return {"model": asdict(self.model), "train": asdict(self.train)}
 
-    def fit(self, chunks: Sequence[np.ndarray], seed: int, logger: Any = False) -> None:
+    def fit(
+        self,
+        chunks: Sequence[np.ndarray],
+        seed: int,
+        logger: Any = False,
+        checkpoint_dir: Path | None = None,
+    ) -> None:
         torch.manual_seed(seed)  # the initial weights are part of what the seed fixes
         network = self._build()
-        self.result = train_generator(network, chunks, self.train, seed, logger=logger)
+        self.result = train_generator(
+            network, chunks, self.train, seed, logger=logger, checkpoint_dir=checkpoint_dir
+        )
         self.network = network.to(self.device).eval()
 
     def generate(self, prompts: np.ndarray, length: int, seed: int) -> np.ndarray:

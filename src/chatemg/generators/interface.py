@@ -24,11 +24,18 @@ class IntentGenerator(ABC):
     """Makes synthetic windows of one intent (the paper trains one model per intent)."""
 
     @abstractmethod
-    def fit(self, chunks: Sequence[np.ndarray], seed: int, logger: Any = False) -> None:
+    def fit(
+        self,
+        chunks: Sequence[np.ndarray],
+        seed: int,
+        logger: Any = False,
+        checkpoint_dir: Path | None = None,
+    ) -> None:
         """Learn from single-intent chunks ``(n_i >= window + 1, 8)`` of training recordings.
 
         ``logger`` is a Lightning logger for generators trained with Lightning (their curves
-        then land in the benchmark's MLflow run); others ignore it.
+        then land in the benchmark's MLflow run); ``checkpoint_dir`` keeps their training
+        checkpoints so that an interrupted fit resumes. Others ignore both.
         """
 
     @abstractmethod

@@ -3,20 +3,29 @@
 The benchmark calls :func:`fit_or_load` for every intent of every fold; the first job that
 needs a model trains and stores it, every later job (other classifiers, other methods, a rerun
 of the sweep) loads it. An entry that cannot be loaded (a corrupt or foreign file) is reported,
-discarded and retrained rather than crashing the job.
+discarded and retrained rather than crashing the job; a training that was killed resumes from
+its last checkpoint (kept under the store's ``.training/<key>/``) when the job runs again.
 """
 
 from __future__ import annotations
 
+import json
 import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from hydra.utils import instantiate
 
+from chatemg.errors import ChatEMGError
 from chatemg.generators.interface import IntentGenerator, TrainedGenerator
-from chatemg.generators.store import GeneratorStore, chunks_digest, content_key
+from chatemg.generators.store import META, GeneratorStore, chunks_digest, content_key
 from chatemg.intents import Intent
+
+
+class GeneratorStoreError(ChatEMGError):
+    """A stored generator that cannot be found or rebuilt (named by its folder)."""
+
 
 #: Bumped when the stored files' format changes, so old entries are not misread.
 STORE_FORMAT = 1
@@ -52,20 +61,42 @@ def fit_or_load(
         generator.fit(chunks, seed, logger)
         return False
     key = reuse_key(generator, chunks, intent, seed)
-    folder = store.get(key)
-    if folder is not None:
-        try:
-            generator.load(folder)
-            return True
-        except Exception as exc:  # any unreadable entry is retrained, never trusted
-            warnings.warn(
-                f"{folder}: stored generator unreadable ({type(exc).__name__}: {exc});"
-                " retraining it",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            store.discard(key)
-    generator.fit(chunks, seed, logger)
-    meta = {"key": key, "intent": intent.label, "seed": seed, "settings": generator.settings()}
-    store.put(key, {**meta, **(provenance or {})}, generator.save)
+    with store.training_lock(key):  # a parallel job training the same model: wait for it
+        folder = store.get(key)
+        if folder is not None:
+            try:
+                generator.load(folder)
+                return True
+            except Exception as exc:  # any unreadable entry is retrained, never trusted
+                warnings.warn(
+                    f"{folder}: stored generator unreadable ({type(exc).__name__}: {exc});"
+                    " retraining it",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+                store.discard(key)
+        generator.fit(chunks, seed, logger, checkpoint_dir=store.checkpoints(key))
+        meta = {"key": key, "intent": intent.label, "seed": seed, "settings": generator.settings()}
+        store.put(key, {**meta, **(provenance or {})}, generator.save)
+        store.finish_training(key)
     return False
+
+
+def load_stored(store: GeneratorStore, key: str) -> IntentGenerator:
+    """The generator stored under ``key``, rebuilt from the config kept beside its weights."""
+    folder = store.get(key)
+    if folder is None:
+        raise GeneratorStoreError(f"{store.root}: no stored generator {key!r}")
+    meta = json.loads((folder / META).read_text())
+    config = meta.get("config")
+    if not config:
+        raise GeneratorStoreError(
+            f"{folder}: stored without its config (an older chatemg made it); rerun the"
+            " benchmark job that trained it to store it again"
+        )
+    generator = instantiate(config)
+    try:
+        generator.load(folder)
+    except Exception as exc:
+        raise GeneratorStoreError(f"{folder}: unreadable ({type(exc).__name__}: {exc})") from None
+    return generator

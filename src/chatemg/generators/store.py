@@ -10,12 +10,14 @@ half-written model, even when parallel jobs train the same key at once.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
 import shutil
 import uuid
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +40,9 @@ def content_key(payload: Mapping[str, Any]) -> str:
     """A stable hash of a JSON-able mapping (keys sorted, so order never matters)."""
     text = json.dumps(payload, sort_keys=True, default=str, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+TRAINING = ".training"  # interrupted trainings' checkpoints, never served as entries
 
 
 class GeneratorStore:
@@ -70,6 +75,32 @@ class GeneratorStore:
                 shutil.rmtree(staging, ignore_errors=True)
         return self.root / key
 
+    def checkpoints(self, key: str) -> Path:
+        """Where the training of entry ``key`` keeps its checkpoints until the entry is put."""
+        folder = self.root / TRAINING / key
+        folder.mkdir(parents=True, exist_ok=True)
+        return folder
+
+    @contextmanager
+    def training_lock(self, key: str) -> Iterator[None]:
+        """Held while entry ``key`` is made, so parallel jobs never make it twice.
+
+        A second job asking for the same model waits, then finds it stored. (POSIX file
+        locks: reliable on one machine; on a cluster, give each node its own store or use a
+        file system with working ``flock``.)
+        """
+        (self.root / TRAINING).mkdir(parents=True, exist_ok=True)
+        with open(self.root / TRAINING / f"{key}.lock", "w") as handle:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(handle, fcntl.LOCK_UN)
+
+    def finish_training(self, key: str) -> None:
+        """Drop the checkpoints of ``key`` once its entry is stored."""
+        shutil.rmtree(self.root / TRAINING / key, ignore_errors=True)
+
     def discard(self, key: str) -> None:
         """Remove an entry (e.g. one whose files turned out to be unreadable)."""
         shutil.rmtree(self.root / key, ignore_errors=True)
@@ -81,14 +112,15 @@ class GeneratorStore:
         are generated once and read back by the other jobs.
         """
         path = self.root / "windows" / f"{key}.npy"
-        if path.is_file():
-            try:
-                return np.load(path, allow_pickle=False)
-            except (OSError, ValueError):
-                path.unlink(missing_ok=True)  # torn or foreign file: make it again
-        windows = make()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        staging = path.with_name(f".{key}-{uuid.uuid4().hex}.npy")
-        np.save(staging, windows, allow_pickle=False)
-        os.replace(staging, path)
+        with self.training_lock(f"windows-{key}"):  # parallel jobs make them once
+            if path.is_file():
+                try:
+                    return np.load(path, allow_pickle=False)
+                except (OSError, ValueError):
+                    path.unlink(missing_ok=True)  # torn or foreign file: make it again
+            windows = make()
+            path.parent.mkdir(parents=True, exist_ok=True)
+            staging = path.with_name(f".{key}-{uuid.uuid4().hex}.npy")
+            np.save(staging, windows, allow_pickle=False)
+            os.replace(staging, path)
         return windows

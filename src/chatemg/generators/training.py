@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import tempfile
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -208,6 +209,7 @@ class TrainResult:
     best_val_loss: float | None
     val_losses: tuple[float, ...]
     steps: int
+    resumed_from_step: int | None = None  # where an interrupted run was picked up, if it was
 
 
 def train_generator(
@@ -218,16 +220,27 @@ def train_generator(
     *,
     logger: Any = False,
     work_dir: Path | None = None,
+    checkpoint_dir: Path | None = None,
 ) -> TrainResult:
-    """Train ``model`` in place on ``chunks``; it ends holding the best validation weights."""
+    """Train ``model`` in place on ``chunks``; it ends holding the best validation weights.
+
+    With a ``checkpoint_dir``, the best and the last checkpoint of every validation are kept
+    there, and a run that finds a ``last.ckpt`` left by an interrupted one resumes from it
+    (weights, optimiser, schedule and step; the data order restarts, so a resumed run is not
+    bit-identical to an uninterrupted one). An unreadable ``last.ckpt`` (killed mid-write) is
+    reported and training starts over.
+    """
     L.seed_everything(seed, workers=True, verbose=False)
     data = ChunkDataModule(chunks, model.config.block_size, config, seed)
     history = ValLossHistory()
     with tempfile.TemporaryDirectory(dir=work_dir) as tmp, quiet_lightning():
+        root = Path(checkpoint_dir) if checkpoint_dir is not None else Path(tmp)
         callbacks: list[L.Callback] = [history]
         checkpoint = None
         if data.has_validation:
-            checkpoint = ModelCheckpoint(dirpath=tmp, monitor="val_loss", save_top_k=1)
+            checkpoint = ModelCheckpoint(
+                dirpath=root, monitor="val_loss", save_top_k=1, save_last=checkpoint_dir is not None
+            )
             callbacks += [checkpoint, EarlyStopping(monitor="val_loss", patience=config.patience)]
         trainer = L.Trainer(
             max_steps=config.max_steps,
@@ -250,11 +263,29 @@ def train_generator(
             **config.extra_trainer_args,
         )
         module = GeneratorModule(model, config)
-        trainer.fit(module, datamodule=data)
+        resume, resumed_from = _resumable(root / "last.ckpt") if checkpoint_dir else (None, None)
+        trainer.fit(module, datamodule=data, ckpt_path=resume)
         best = None
         if checkpoint is not None and checkpoint.best_model_path:
             state = torch.load(checkpoint.best_model_path, map_location="cpu", weights_only=True)
             module.load_state_dict(state["state_dict"])
             best = float(checkpoint.best_model_score)
     model.eval()
-    return TrainResult(best, tuple(history.losses), int(trainer.global_step))
+    return TrainResult(best, tuple(history.losses), int(trainer.global_step), resumed_from)
+
+
+def _resumable(last: Path) -> tuple[str | None, int | None]:
+    """``(path, step)`` of a readable checkpoint left by an interrupted run, else Nones."""
+    if not last.is_file():
+        return None, None
+    try:
+        state = torch.load(last, map_location="cpu", weights_only=False)
+        return str(last), int(state["global_step"])
+    except Exception as exc:  # a checkpoint cut short by the kill: start over
+        warnings.warn(
+            f"{last}: unreadable checkpoint ({type(exc).__name__}); training starts over",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        last.unlink(missing_ok=True)
+        return None, None

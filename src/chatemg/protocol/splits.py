@@ -66,22 +66,16 @@ def query_regions(recording: Recording) -> tuple[Interval, ...]:
     return recording.motions[1:]
 
 
-def split_support_query(
+def support_windows(
     recording: Recording, spec: WindowSpec = WindowSpec(), support_seconds: float | None = None
-) -> SupportQuery:
-    """Support and query windows, or a :class:`WindowError` saying why there are none.
+) -> Windows:
+    """The support set's windows, or a :class:`WindowError` naming the intents it lacks.
 
     The support set must hold a window of every intent: a classifier cannot learn an intent
     it has never seen, and a generator cannot be prompted with it.
     """
-    if recording.n_motions < 2:
-        raise WindowError(
-            f"recording {recording.id!r} has {recording.n_motions} motion(s): the protocol needs"
-            " a second motion for the query set"
-        )
     regions = support_regions(recording, support_seconds)
     support = extract_windows(recording, regions, spec)
-    query = extract_windows(recording, query_regions(recording), spec)
     missing = [i.label for i in INTENTS if not (support.y == i).any()]
     if missing and support_seconds is not None:
         raise WindowError(_budget_problem(recording, spec, support_seconds, missing))
@@ -91,6 +85,20 @@ def split_support_query(
             f"recording {recording.id!r}: its support set (samples {start}..{stop}) has no"
             f" {spec.length}-sample window of intent(s) {', '.join(missing)}"
         )
+    return support
+
+
+def split_support_query(
+    recording: Recording, spec: WindowSpec = WindowSpec(), support_seconds: float | None = None
+) -> SupportQuery:
+    """Support and query windows, or a :class:`WindowError` saying why there are none."""
+    if recording.n_motions < 2:
+        raise WindowError(
+            f"recording {recording.id!r} has {recording.n_motions} motion(s): the protocol needs"
+            " a second motion for the query set"
+        )
+    support = support_windows(recording, spec, support_seconds)
+    query = extract_windows(recording, query_regions(recording), spec)
     if len(query) == 0:
         raise WindowError(
             f"recording {recording.id!r}: its query set has no {spec.length}-sample window"

@@ -18,7 +18,8 @@ from mlflow.artifacts import download_artifacts
 from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 
-from chatemg.errors import ChatEMGError
+from chatemg.bench.tracking import check_reachable
+from chatemg.errors import ChatEMGError, TrackingError
 
 RESULTS_ARTIFACT = "results/recordings.csv"
 CELL_TAGS = ("dataset", "scenario", "method", "generator", "classifier")
@@ -50,6 +51,10 @@ class Sweep:
 def load_sweep(tracking_uri: str, experiment: str, sweep_id: str | None = None) -> Sweep:
     """The sweep ``sweep_id`` of ``experiment`` (default: the most recently started one)."""
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # one line per run
+    try:
+        check_reachable(tracking_uri)
+    except TrackingError as exc:
+        raise ReportError(str(exc)) from None
     client = MlflowClient(tracking_uri=tracking_uri)
     try:
         found = client.get_experiment_by_name(experiment)

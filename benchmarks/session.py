@@ -1,0 +1,132 @@
+"""Time the one-session protocol: load, generate, train and first prediction, per classifier.
+
+For each classifier, ``chatemg-adapt``'s work on one simulated recording (support = its first
+motion, ``--n-synthetic`` windows per intent from the CPU generator) is timed stage by stage,
+then the bundle's first streamed prediction. Generators are freshly initialised: sampling
+and training costs do not depend on what the weights learned. ``scaling`` times the
+generation of one intent for several ``n_synthetic`` and prompt lengths. The paper-size
+generator runs where a GPU is present (or with ``--paper`` on CPU, slowly).
+
+    .venv/bin/python benchmarks/session.py --json
+    .venv/bin/python benchmarks/session.py --scaling-n 100,1000 --scaling-prompt 50,150 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import torch
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+
+from chatemg.bench.synthesis import synthesize
+from chatemg.data.simulated import SimulatorConfig, simulate
+from chatemg.generators.chatemg import ChatEMGGenerator
+from chatemg.intents import INTENTS, Intent
+from chatemg.provenance import git_sha
+from chatemg.session.adapt import AdaptSettings, adapt
+from chatemg.session.stream import replay
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def untrained_generator(name: str, device: str) -> ChatEMGGenerator:
+    """A generator config from conf/generator with freshly initialised weights."""
+    generator = instantiate(OmegaConf.load(CONF / "generator" / f"{name}.yaml"))
+    generator.device = device
+    torch.manual_seed(0)
+    generator.network = generator._build().to(device).eval()
+    return generator
+
+
+def classifier_factory(name: str, seed: int):
+    root = OmegaConf.create(
+        {"seed": seed, "trainer": {"accelerator": "cpu", "devices": 1},
+         "classifier": OmegaConf.load(CONF / "classifier" / f"{name}.yaml")}
+    )  # fmt: skip
+    return lambda: instantiate(root.classifier)
+
+
+def time_adapt(recording, generator_name: str, device: str, classifier: str, n: int, seed: int):
+    """Stage seconds of one adaptation (load = building the generators) and first prediction."""
+    started = time.perf_counter()
+    generators = {i: untrained_generator(generator_name, device) for i in INTENTS}
+    load = time.perf_counter() - started
+    bundle = adapt(
+        recording, generators, classifier_factory(classifier, seed),
+        AdaptSettings(classifier, n_synthetic=n, seed=seed),
+    )  # fmt: skip
+    stages = {"load": load, **bundle.summary["seconds"]}
+    started = time.perf_counter()
+    first = replay(bundle, recording.envelope[: bundle.window_length])
+    stages["first_prediction"] = time.perf_counter() - started
+    stages["first_prediction_latency"] = float(first.predictions["latency_ms"].iloc[0]) / 1000
+    return stages
+
+
+def time_generation(recording, device: str, n: int, prompt_length: int, seed: int) -> float:
+    generator = untrained_generator("chatemg", device)
+    started = time.perf_counter()
+    synthesize(recording, {Intent.OPEN: generator}, n, 256, prompt_length, seed)
+    return time.perf_counter() - started
+
+
+def main(argv: list[str] | None = None) -> dict[str, object]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--classifiers", default="lda,rf,transformer")
+    parser.add_argument("--n-synthetic", type=int, default=1000)
+    parser.add_argument("--scaling-n", default="100,1000,5000")
+    parser.add_argument("--scaling-prompt", default="50,100,150")
+    parser.add_argument("--paper", action="store_true", help="paper-size generator on CPU too")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", action="store_true", help="print one JSON object last")
+    args = parser.parse_args(argv)
+
+    device = "cuda" if torch.cuda.is_available() else "cpu"
+    recording = simulate(SimulatorConfig(n_subjects=1, recordings_per_condition=1))[0]
+    generators = {"chatemg": "cpu"}
+    if device == "cuda" or args.paper:
+        generators["chatemg_paper"] = device
+    stage_seconds: dict[str, dict[str, dict[str, float]]] = {}
+    for generator, where in generators.items():
+        stage_seconds[generator] = {}
+        for classifier in args.classifiers.split(","):
+            stages = time_adapt(
+                recording, generator, where, classifier, args.n_synthetic, args.seed
+            )
+            stage_seconds[generator][classifier] = stages
+            print(f"{generator} on {where}, {classifier}: " + ", ".join(
+                f"{k} {v:.2f} s" for k, v in stages.items()), flush=True)  # fmt: skip
+    adapt_seconds = {
+        c: s["load"] + s["support"] + s["generate"] + s["train"]
+        for c, s in stage_seconds["chatemg"].items()
+    }
+    scaling = {"n_synthetic": {}, "prompt_length": {}}
+    for n in (int(v) for v in args.scaling_n.split(",")):
+        scaling["n_synthetic"][n] = time_generation(recording, "cpu", n, 150, args.seed)
+        print(f"generate {n} windows (one intent, prompt 150): {scaling['n_synthetic'][n]:.1f} s")
+    for p in (int(v) for v in args.scaling_prompt.split(",")):
+        scaling["prompt_length"][p] = time_generation(recording, "cpu", 100, p, args.seed)
+        print(f"generate 100 windows (one intent, prompt {p}): {scaling['prompt_length'][p]:.1f} s")
+    result = {
+        "benchmark": "session",
+        "git_sha": git_sha(),
+        "device": device,
+        "threads": torch.get_num_threads(),
+        "load_average": os.getloadavg(),
+        "n_synthetic": args.n_synthetic,
+        "adapt_seconds": adapt_seconds,
+        "stage_seconds": stage_seconds,
+        "scaling": scaling,
+    }
+    if args.json:
+        print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()

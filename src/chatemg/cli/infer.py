@@ -1,0 +1,62 @@
+"""``chatemg-infer``: replay a recording through a bundle as a 100 Hz stream.
+
+Predicts an intent from the last window every ``--every`` steps, applies the orthosis rule
+(open opens, close closes, relax holds), writes one CSV row per prediction and prints the
+accuracy against the recording's labels (when it has them) and the latency per prediction.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from chatemg.cli.common import run_command
+from chatemg.cli.recording_args import add_recording_arguments, read_recording
+from chatemg.session.bundle import Bundle
+from chatemg.session.stream import replay
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="chatemg-infer", description=__doc__.splitlines()[0])
+    p.add_argument("bundle", type=Path, help="a folder written by chatemg-adapt")
+    add_recording_arguments(p)
+    p.add_argument("--every", type=int, default=1, help="predict every N steps (default 1)")
+    p.add_argument("--out", type=Path, default=Path("predictions.csv"), help="CSV to write")
+    p.add_argument("--json", action="store_true", help="print one JSON summary line")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+
+    def body() -> None:
+        bundle = Bundle.load(args.bundle)
+        recording = read_recording(args)
+        result = replay(bundle, recording.envelope, recording.labels, args.every)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        result.predictions.to_csv(args.out, index=False)
+        summary = {
+            "recording": recording.id,
+            "predictions": len(result.predictions),
+            "accuracy": result.accuracy,
+            "latency_ms": result.latency_ms(),
+            "out": str(args.out),
+        }
+        if args.json:
+            print(json.dumps(summary))
+        else:
+            accuracy = "n/a" if result.accuracy is None else f"{result.accuracy:.3f}"
+            latency = result.latency_ms()
+            print(
+                f"{recording.id}: {len(result.predictions)} predictions, accuracy {accuracy},"
+                f" latency median {latency['median']:.2f} ms (p95 {latency['p95']:.2f} ms);"
+                f" wrote {args.out}"
+            )
+
+    return run_command("chatemg-infer", body)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

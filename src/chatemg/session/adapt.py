@@ -1,0 +1,78 @@
+"""The one-session protocol's adaptation step: one motion in, a classifier bundle out.
+
+The new recording's first open-relax-close motion (optionally only its first
+``support_seconds`` of each intent) is the support set; each intent's generator completes
+``n_synthetic`` prompts drawn from it; the classifier is trained on support + synthetic
+windows. Every stage is timed, because the point is that this fits in a hospital session.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from chatemg.bench.synthesis import synthesize
+from chatemg.classifiers.base import IntentClassifier
+from chatemg.generators.interface import IntentGenerator
+from chatemg.intents import Intent
+from chatemg.protocol.splits import support_windows
+from chatemg.protocol.windows import Windows, WindowSpec
+from chatemg.recording import Recording
+from chatemg.session.bundle import Bundle
+
+
+@dataclass(frozen=True)
+class AdaptSettings:
+    classifier_name: str
+    n_synthetic: int = 1000
+    window: WindowSpec = WindowSpec()
+    prompt_length: int = 150
+    support_seconds: float | None = None
+    seed: int = 0
+
+
+def adapt(
+    recording: Recording,
+    generators: Mapping[Intent, IntentGenerator],
+    make_classifier: Callable[[], IntentClassifier],
+    settings: AdaptSettings,
+    generator_provenance: Mapping[str, Any] | None = None,
+) -> Bundle:
+    """Train a bundle for ``recording`` (see module doc); its summary holds the timings."""
+    seconds: dict[str, float] = {}
+    started = time.perf_counter()
+    support = support_windows(recording, settings.window, settings.support_seconds)
+    seconds["support"] = time.perf_counter() - started
+
+    started = time.perf_counter()
+    synthetic = synthesize(
+        recording, generators, settings.n_synthetic, settings.window.length,
+        settings.prompt_length, settings.seed, support_seconds=settings.support_seconds,
+    )  # fmt: skip
+    seconds["generate"] = time.perf_counter() - started
+
+    started = time.perf_counter()
+    training = Windows.concatenate([support, synthetic], settings.window.length)
+    classifier = make_classifier().fit(training.x, training.y)
+    seconds["train"] = time.perf_counter() - started
+
+    return Bundle(
+        classifier=classifier,
+        classifier_name=settings.classifier_name,
+        window_length=settings.window.length,
+        preprocessing=dict(recording.meta.get("conversion", {})),
+        generators=dict(generator_provenance or {}),
+        summary={
+            "recording": recording.id,
+            "subject": recording.subject,
+            "support_windows": len(support),
+            "synthetic_windows": len(synthetic),
+            "n_synthetic_per_intent": settings.n_synthetic,
+            "support_seconds": settings.support_seconds,
+            "prompt_length": settings.prompt_length,
+            "seed": settings.seed,
+            "seconds": seconds,
+        },
+    )

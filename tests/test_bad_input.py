@@ -1,0 +1,114 @@
+"""The bad-input catalogue of chatemg-bench: one case per input, each a user can act on.
+
+Every case runs the real command in a subprocess and must exit with status 2, say what is
+wrong in one line naming the file or config key, print no traceback, and leave no MLflow run
+RUNNING. (Readers' bad files are catalogued beside their readers: test_chatemg_csv,
+test_myoarmband, test_ciil; the report's in test_report.)
+"""
+
+import socket
+from pathlib import Path
+
+import mlflow
+import pytest
+
+from builders import envelope_for, protocol_labels, run_bench, write_authors_csv
+
+TINY = ["experiment=single", "data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def short_relax_folder(root: Path) -> Path:
+    """Two patients whose first motions hold no 256-step stretch of relax."""
+    labels = protocol_labels(relax_first=1.0, relax=1.0)
+    for patient in ("P01", "P02"):
+        write_authors_csv(root / patient / "rec1.csv", labels, envelope_for(labels))
+    return root
+
+
+CASES = {
+    "unknown-dataset": (
+        [*TINY, "method=self", "data.name=nope"], "unknown dataset 'nope'",
+    ),
+    "missing-data-root": (
+        ["experiment=single", "data=myoarmband", "data.root=/nonexistent/myo", "method=self"],
+        "/nonexistent/myo",
+    ),
+    "scenario-selects-nothing": (
+        [*TINY, "method=self", "+scenario.spec.held_out_subjects=[S99]"],
+        "held-out subject(s) ['S99'] have no intent-inferral recording",
+    ),
+    "negative-n-synthetic": ([*TINY, "n_synthetic=-1"], "n_synthetic must be >= 0"),
+    "prompt-as-long-as-the-window": (
+        [*TINY, "prompt_length=256"], "prompt_length (256) must lie between 0 and window.length",
+    ),
+    "support-budget-under-a-window": (
+        [*TINY, "method=self", "scenario.support_seconds=1.0"],
+        "the minimum is support_seconds=2.56",
+    ),
+    "unknown-transfer-dataset": (
+        ["experiment=single", "scenario=transfer", "scenario.train_data=nope", "method=self"],
+        "scenario.train_data='nope' is not a data config",
+    ),
+}  # fmt: skip
+
+
+def check_bad_input(result, tmp_path: Path, message: str) -> None:
+    assert result.returncode == 2, result.stderr[-2000:]
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if message in line]
+    assert len(lines) == 1, result.stderr[-2000:]
+    db = tmp_path / "m.db"
+    if db.exists():
+        mlflow.set_tracking_uri(f"sqlite:///{db}")
+        runs = mlflow.search_runs(search_all_experiments=True)
+        assert "RUNNING" not in set(runs.get("status", []))
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_config(tmp_path, case):
+    args, message = CASES[case]
+    check_bad_input(run_bench(tmp_path, *args), tmp_path, message)
+
+
+def test_a_support_set_missing_an_intent(tmp_path):
+    root = short_relax_folder(tmp_path / "patients")
+    result = run_bench(
+        tmp_path, "experiment=single", "data=chatemg_csv", f"data.root={root}",
+        "scenario=subject", "method=self", "window.single_intent=true",
+    )  # fmt: skip
+    check_bad_input(result, tmp_path, "has no 256-sample window of intent(s) relax")
+
+
+@pytest.mark.parametrize(
+    ("uri", "message"),
+    [
+        (f"http://127.0.0.1:{free_port()}", "is unreachable"),
+        ("./mlruns", "is a file store"),
+    ],
+    ids=["unreachable-server", "file-store"],
+)
+def test_bad_tracking_uri(tmp_path, uri, message):
+    result = run_bench(tmp_path, *TINY, "method=self", env={"MLFLOW_TRACKING_URI": uri})
+    check_bad_input(result, tmp_path, message)
+
+
+def test_a_corrupt_generator_in_the_store_is_retrained(tmp_path):
+    args = [*TINY, "method=synthetic", "generator=chatemg_tiny", "n_synthetic=10",
+            "nrmse_windows=5", "nrmse_recordings=1"]  # fmt: skip
+    assert run_bench(tmp_path, *args).returncode == 0
+    weights = sorted((tmp_path / "store").glob("*/model.pt"))
+    assert len(weights) == 3
+    weights[0].write_bytes(b"not a checkpoint")
+    result = run_bench(tmp_path, *args)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "stored generator unreadable" in result.stderr and "retraining it" in result.stderr
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/m.db")
+    runs = mlflow.search_runs(experiment_names=["chatemg"])
+    assert list(runs["status"]) == ["FINISHED", "FINISHED"]
+    assert sorted(runs["metrics.generators_trained"]) == [1, 3]

@@ -1,0 +1,92 @@
+"""A generator training killed mid-way resumes from its last checkpoint when run again.
+
+The first training runs in a child process that is SIGKILLed (no clean-up of any kind) once
+its first checkpoint exists; the same fit_or_load call is then made here, and must pick the
+checkpoint up, finish, store the model and drop the checkpoints.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from chatemg.generators.chatemg import ChatEMGGenerator
+from chatemg.generators.model import preset
+from chatemg.generators.reuse import fit_or_load, reuse_key
+from chatemg.generators.store import TRAINING, GeneratorStore
+from chatemg.generators.training import TrainConfig
+from chatemg.intents import Intent
+
+TRAIN = dict(
+    max_steps=400, batch_size=8, warmup_steps=5, val_every_steps=5, val_batches=1, patience=1000,
+    progress_bar=False,
+)  # fmt: skip
+
+CHILD = """
+import sys
+import numpy as np
+from chatemg.generators.chatemg import ChatEMGGenerator
+from chatemg.generators.model import preset
+from chatemg.generators.reuse import fit_or_load
+from chatemg.generators.store import GeneratorStore
+from chatemg.generators.training import TrainConfig
+from chatemg.intents import Intent
+rngs = [np.random.default_rng(i) for i in range(4)]
+chunks = [rng.integers(10, 60, size=(300, 8)).astype(np.int16) for rng in rngs]
+generator = ChatEMGGenerator(model=preset("chatemg_tiny"), train=TrainConfig(**{train!r}))
+fit_or_load(generator, chunks, Intent.OPEN, 0, GeneratorStore(sys.argv[1]))
+"""
+
+
+def chunks() -> list[np.ndarray]:
+    return [
+        np.random.default_rng(i).integers(10, 60, size=(300, 8)).astype(np.int16) for i in range(4)
+    ]
+
+
+def make_generator() -> ChatEMGGenerator:
+    return ChatEMGGenerator(model=preset("chatemg_tiny"), train=TrainConfig(**TRAIN))
+
+
+@pytest.mark.slow
+def test_a_killed_training_resumes_from_its_checkpoint(tmp_path):
+    store = GeneratorStore(tmp_path / "store")
+    key = reuse_key(make_generator(), chunks(), Intent.OPEN, 0)
+    last = tmp_path / "store" / TRAINING / key / "last.ckpt"
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD.format(train=TRAIN), str(tmp_path / "store")],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    deadline = time.monotonic() + 240
+    while not last.is_file() and child.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)  # let it get further than the first checkpoint
+    assert child.poll() is None, child.stderr.read().decode()[-2000:]
+    os.kill(child.pid, signal.SIGKILL)
+    child.wait()
+    assert store.get(key) is None  # the killed run stored no model
+
+    generator = make_generator()
+    reused = fit_or_load(generator, chunks(), Intent.OPEN, 0, store)
+    assert not reused
+    assert (
+        generator.result.resumed_from_step is not None and generator.result.resumed_from_step >= 5
+    )
+    assert generator.result.steps == TRAIN["max_steps"]
+    assert store.get(key) is not None and not (tmp_path / "store" / TRAINING / key).exists()
+
+
+def test_an_unreadable_last_checkpoint_restarts_the_training(tmp_path):
+    store = GeneratorStore(tmp_path / "store")
+    short = {**TRAIN, "max_steps": 10}
+    generator = ChatEMGGenerator(model=preset("chatemg_tiny"), train=TrainConfig(**short))
+    key = reuse_key(generator, chunks(), Intent.OPEN, 0)
+    (store.checkpoints(key) / "last.ckpt").write_bytes(b"cut short by a kill")
+    with pytest.warns(RuntimeWarning, match="unreadable checkpoint"):
+        fit_or_load(generator, chunks(), Intent.OPEN, 0, store)
+    assert generator.result.resumed_from_step is None and generator.result.steps == 10
+    assert store.get(key) is not None

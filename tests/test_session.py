@@ -1,0 +1,133 @@
+"""The one-session protocol: chatemg-adapt -> bundle -> chatemg-infer, and their pieces."""
+
+import json
+import subprocess
+import sys
+
+import mlflow
+import numpy as np
+import pytest
+
+from chatemg.classifiers.linear import LDAClassifier
+from chatemg.cli.adapt import main as adapt_main
+from chatemg.cli.infer import main as infer_main
+from chatemg.intents import Intent
+from chatemg.session.bundle import Bundle, BundleError
+from chatemg.session.stream import orthosis_state, replay
+
+from builders import envelope_for, protocol_labels, run_bench
+
+TINY = ["experiment=single", "data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    """A synthetic benchmark job with tiny generators in its store: (folder, run id)."""
+    folder = tmp_path_factory.mktemp("bench")
+    result = run_bench(
+        folder, *TINY, "method=synthetic", "generator=chatemg_tiny", "n_synthetic=10",
+        "nrmse_windows=5", "nrmse_recordings=1", f"store={folder / 'store'}",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    mlflow.set_tracking_uri(f"sqlite:///{folder}/m.db")
+    (run_id,) = mlflow.search_runs(experiment_names=["chatemg"])["run_id"]
+    return folder, run_id
+
+
+@pytest.fixture
+def bundle(tmp_path):
+    labels = protocol_labels()
+    envelope = envelope_for(labels).astype(np.int16)
+    rng = np.random.default_rng(0)
+    starts = rng.integers(0, len(labels) - 64, 300)
+    x = np.stack([envelope[s : s + 64] for s in starts])
+    y = labels[starts + 63]
+    classifier = LDAClassifier().fit(x, y)
+    return Bundle(classifier, "lda", 64, {"recipe": "test"}), envelope, labels
+
+
+def test_the_orthosis_rule():
+    assert orthosis_state(Intent.CLOSE, Intent.RELAX) == Intent.CLOSE
+    assert orthosis_state(Intent.CLOSE, Intent.OPEN) == Intent.OPEN
+    assert orthosis_state(Intent.OPEN, Intent.CLOSE) == Intent.CLOSE
+    assert orthosis_state(Intent.RELAX, Intent.RELAX) == Intent.RELAX
+
+
+def test_streaming_predictions_equal_batch_predictions(bundle):
+    bundle, envelope, labels = bundle
+    result = replay(bundle, envelope, labels, every=5)
+    steps = result.predictions["step"].to_numpy()
+    windows = np.stack([envelope[s - 63 : s + 1] for s in steps])
+    np.testing.assert_array_equal(result.predictions["intent"], bundle.predict(windows))
+    assert steps[0] == 63 and np.all(np.diff(steps) == 5)
+    states, state = [], Intent.RELAX
+    for intent in result.predictions["intent"]:
+        state = orthosis_state(state, Intent(intent))
+        states.append(int(state))
+    assert list(result.predictions["state"]) == states
+    assert 0 <= result.accuracy <= 1 and result.latency_ms()["median"] > 0
+
+
+def test_a_bundle_round_trips_into_a_fresh_process(bundle, tmp_path):
+    bundle, envelope, _ = bundle
+    bundle.save(tmp_path / "b")
+    windows = np.stack([envelope[s : s + 64] for s in range(0, 3000, 97)])
+    np.save(tmp_path / "w.npy", windows)
+    script = (
+        "import sys, numpy as np\n"
+        "from chatemg.session.bundle import Bundle\n"
+        "b = Bundle.load(sys.argv[1])\n"
+        "print(','.join(map(str, b.predict(np.load(sys.argv[2])))))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", script, str(tmp_path / "b"), str(tmp_path / "w.npy")],
+        capture_output=True, text=True, check=True,
+    ).stdout.strip()  # fmt: skip
+    assert out == ",".join(map(str, bundle.predict(windows)))
+    loaded = Bundle.load(tmp_path / "b")
+    assert loaded.window_length == 64 and loaded.labels == {0: "relax", 1: "open", 2: "close"}
+
+
+@pytest.mark.parametrize(
+    ("envelope", "message"),
+    [
+        (np.zeros((500, 6), dtype=np.int16), "must have 8 channels"),
+        (np.zeros((30, 8), dtype=np.int16), "fewer than one window of 64"),
+    ],
+    ids=["wrong-channel-count", "too-short"],
+)
+def test_streams_a_bundle_cannot_take(bundle, envelope, message):
+    with pytest.raises(BundleError, match=message):
+        replay(bundle[0], envelope)
+
+
+def test_adapt_then_infer_end_to_end(trained_run, csv_root, tmp_path, capsys):
+    folder, run_id = trained_run
+    recording = csv_root / "P01" / "rec1.csv"
+    args = [str(recording), "--run-id", run_id, "--tracking-uri", f"sqlite:///{folder}/m.db",
+            "--n-synthetic", "20", "--out", str(tmp_path / "bundle")]  # fmt: skip
+    assert adapt_main(args) == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    assert "60 synthetic windows" in printed and "generate" in printed
+    meta = json.loads((tmp_path / "bundle" / "bundle.json").read_text())
+    assert meta["summary"]["synthetic_windows"] == 60 and meta["generators"]["run_id"] == run_id
+    assert set(meta["summary"]["seconds"]) == {"load", "support", "generate", "train", "total"}
+    mlflow.set_tracking_uri(f"sqlite:///{folder}/m.db")
+    adapt_runs = mlflow.search_runs(experiment_names=["chatemg-adapt"])
+    assert list(adapt_runs["status"]) == ["FINISHED"]
+
+    out = tmp_path / "pred.csv"
+    assert infer_main([str(tmp_path / "bundle"), str(recording), "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["predictions"] > 1000 and 0 <= summary["accuracy"] <= 1
+    assert out.is_file()
+
+
+def test_adapt_bad_input_is_one_line(trained_run, tmp_path, capsys):
+    folder, run_id = trained_run
+    code = adapt_main([str(tmp_path / "missing.csv"), "--run-id", run_id, "--tracking-uri",
+                       f"sqlite:///{folder}/m.db", "--out", str(tmp_path / "b")])  # fmt: skip
+    assert code == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("chatemg-adapt: error:") and "missing.csv" in error
+    assert not (tmp_path / "b").exists()
