@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install test test-all bench lint clean
+.PHONY: install test test-slow test-all bench lint clean
 
 install: $(STAMP)
 
@@ -19,6 +19,9 @@ lint: install
 
 test: install lint
 	$(BIN)/pytest
+
+test-slow: install
+	$(BIN)/pytest -m slow
 
 test-all: install lint
 	$(BIN)/pytest -m ''

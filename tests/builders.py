@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -80,3 +81,10 @@ def run_bench(
         [sys.executable, "-m", "chatemg.bench.app", *args],
         cwd=folder, env=env, capture_output=True, text=True, timeout=timeout,
     )  # fmt: skip
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 nothing listens on (for servers the tests start or miss)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

@@ -6,21 +6,14 @@ RUNNING. (Readers' bad files are catalogued beside their readers: test_chatemg_c
 test_myoarmband, test_ciil; the report's in test_report.)
 """
 
-import socket
 from pathlib import Path
 
 import mlflow
 import pytest
 
-from builders import envelope_for, protocol_labels, run_bench, write_authors_csv
+from builders import envelope_for, free_port, protocol_labels, run_bench, write_authors_csv
 
 TINY = ["experiment=single", "data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def short_relax_folder(root: Path) -> Path:

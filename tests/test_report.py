@@ -25,6 +25,7 @@ def log_run(
     method: str, classifier: str, accuracies: dict[str, list[float]],
     generator: str = "none", scenario: str = "condition", dataset: str = "simulated",
     status: str = "FINISHED", results: bool = True, overrides: tuple[str, ...] = (),
+    extra_tags: dict[str, str] | None = None, metrics: dict[str, float] | None = None,
 ) -> str:  # fmt: skip
     """A run shaped like a benchmark job's, with its per-recording results."""
     tags = {
@@ -33,6 +34,7 @@ def log_run(
         "simulated": str(dataset == "simulated").lower(), "git_sha": "abc123",
         "command": "chatemg-bench -m something",
         "overrides": json.dumps([f"method={method}", f"classifier={classifier}", *overrides]),
+        **(extra_tags or {}),
     }  # fmt: skip
     middle = f"{method}[{generator}]" if method == "synthetic" else method
     run = client.create_run(experiment_id, run_name=f"{scenario}/{middle}/{classifier}", tags=tags)
@@ -45,6 +47,8 @@ def log_run(
         path = tmp_path / "recordings.csv"
         pd.DataFrame(rows).to_csv(path, index=False)
         client.log_artifact(run.info.run_id, str(path), "results")
+    for key, value in (metrics or {}).items():
+        client.log_metric(run.info.run_id, key, value)
     client.set_terminated(run.info.run_id, status)
     return run.info.run_id
 
@@ -200,7 +204,7 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
     # the multirun wrote the same report itself when it ended
     (sweep_folder,) = (folder / "reports").iterdir()
     assert (sweep_folder / "report.md").is_file()
-    assert f"report: reports/{sweep_folder.name}/report.md" in result.stdout
+    assert f"report: {(sweep_folder / 'report.md').resolve()}" in result.stdout
 
 
 def test_smoke_report_numbers_match_the_runs(smoke_sweep, tmp_path):
@@ -235,3 +239,54 @@ def test_smoke_report_numbers_match_the_runs(smoke_sweep, tmp_path):
     assert checked == 6  # Self and Fine-tune for each of the 3 classifiers
     assert np.isfinite([r["average"] for r in rows]).all()
     assert re.search(r"sweep id\s+: \S+", (tmp_path / "r" / "report.md").read_text())
+
+
+def test_an_ablation_sweep_reports_each_knob_against_self(store, tmp_path):
+    uri, client, experiment = store
+    runs = [("reference", "self", "self", SELF), ("temperature", "1.0", "synthetic", SYNTHETIC)]
+    runs.append(("temperature", "0.6", "synthetic", {"A": [0.4, 0.5], "B": [0.6, 0.65]}))
+    for knob, value, method, accuracies in runs:
+        values = {"nrmse/open": 0.2, "nrmse/close": 0.4, "nrmse_persistence/open": 0.3}
+        values["nrmse_persistence/close"] = 0.5
+        nrmse = {} if method == "self" else {"metrics": values}
+        log_run(
+            client, experiment, "s1", tmp_path, method=method, classifier="lda",
+            generator="chatemg" if method == "synthetic" else "none", accuracies=accuracies,
+            overrides=(f"+ablation={knob}_{value}",),
+            extra_tags={"ablation_knob": knob, "ablation_value": value}, **nrmse,
+        )  # fmt: skip
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", uri, "--out", str(out)]) == 0
+    points = json.loads((out / "report.json").read_text())["ablation"]
+    assert [(p["knob"], p["value"]) for p in points] == [
+        ("reference", "self"), ("temperature", "0.6"), ("temperature", "1.0"),
+    ]  # fmt: skip
+    pooled_self = [a for values in SELF.values() for a in values]
+    pooled = [a for values in SYNTHETIC.values() for a in values]
+    expected = stats.ranksums(pooled, pooled_self, alternative="greater").pvalue
+    assert points[0]["p_over_self"] is None and points[0]["nrmse"] is None
+    assert points[2]["p_over_self"] == pytest.approx(expected, rel=1e-12)
+    assert points[2]["accuracy"] == pytest.approx(np.mean(pooled))
+    assert points[2]["nrmse"] == pytest.approx(0.3)
+    assert (out / "figures" / "ablation.png").stat().st_size > 10_000
+    markdown = (out / "report.md").read_text()
+    assert "## Design choices (ablation)" in markdown
+    assert f"| temperature | 1.0 | 85.0 ± 7.9 | **{format_p(expected)}** | 0.300 |" in markdown
+
+
+def test_a_relative_out_folder_holds_the_runs_figures(store, tmp_path, monkeypatch):
+    uri, client, experiment = store
+    run_id = log_run(
+        client, experiment, "s1", tmp_path, method="synthetic", generator="chatemg",
+        classifier="lda", accuracies=SYNTHETIC,
+    )  # fmt: skip
+    figure = tmp_path / "tsne.png"
+    figure.write_bytes(b"\x89PNG\r\n\x1a\n")
+    client.log_artifact(run_id, str(figure), "figures")
+    monkeypatch.chdir(tmp_path)
+    assert report_main(["--tracking-uri", uri, "--out", "reports/r"]) == 0
+    (copied,) = (tmp_path / "reports" / "r" / "figures" / "runs").glob("*/tsne.png")
+    assert (
+        str(copied.relative_to(tmp_path / "reports" / "r"))
+        in (tmp_path / "reports" / "r" / "report.md").read_text()
+    )

@@ -3,7 +3,6 @@
 The two end-to-end tests are slow-marked: each runs the smoke experiment (9 jobs).
 """
 
-import socket
 import subprocess
 import sys
 import time
@@ -16,7 +15,7 @@ from mlflow.tracking import MlflowClient
 
 from chatemg.bench.app import CONF_DIR
 
-from builders import run_bench
+from builders import free_port, run_bench
 
 
 @pytest.mark.parametrize(
@@ -56,12 +55,6 @@ def test_two_parallel_workers_on_one_sqlite_store(tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     assert "database is locked" not in result.stderr
     check_smoke_runs(f"sqlite:///{tmp_path}/m.db")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.mark.slow

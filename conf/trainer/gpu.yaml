@@ -1,4 +1,5 @@
 # One GPU for Lightning training and generator sampling.
 accelerator: gpu
 devices: 1
+strategy: auto
 threads: null

@@ -16,7 +16,11 @@ import lightning as L
 
 
 class ValLossHistory(L.Callback):
-    """The ``val_loss`` of every validation run (sanity checks excluded)."""
+    """The ``val_loss`` of every validation run (sanity checks excluded).
+
+    The history travels in checkpoints (``state_dict``), so a resumed run keeps its earlier
+    losses and a spawned DDP run, whose callbacks live in worker processes, can be read back.
+    """
 
     def __init__(self) -> None:
         self.losses: list[float] = []
@@ -24,6 +28,12 @@ class ValLossHistory(L.Callback):
     def on_validation_epoch_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
         if not trainer.sanity_checking and "val_loss" in trainer.callback_metrics:
             self.losses.append(float(trainer.callback_metrics["val_loss"]))
+
+    def state_dict(self) -> dict[str, list[float]]:
+        return {"losses": list(self.losses)}
+
+    def load_state_dict(self, state_dict: dict[str, list[float]]) -> None:
+        self.losses = list(state_dict["losses"])
 
 
 @contextmanager

@@ -66,6 +66,7 @@ def generator_config(cfg: DictConfig) -> DictConfig:
             node.train = OmegaConf.merge(node.train, budget)
         node.train.accelerator = cfg.trainer.accelerator
         node.train.devices = cfg.trainer.devices
+        node.train.strategy = cfg.trainer.strategy
         node.device = "cuda" if cfg.trainer.accelerator in ("gpu", "cuda") else "cpu"
     return node
 
@@ -77,6 +78,9 @@ def run_job(cfg: DictConfig) -> float | None:
     method = Method(cfg.method.name)
     generator = choices.get("generator", "none") if method is Method.SYNTHETIC else "none"
     name = cell_name(cfg.scenario.name, method, generator, choices["classifier"])
+    ablation = cfg.get("ablation")  # set by conf/ablation/<knob>_<value>.yaml
+    if ablation is not None:
+        name += f" ({ablation.knob}={ablation.value})"
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
     try:
         train_dataset, infer_dataset = dataset_names(cfg, Path(CONF_DIR))
@@ -97,6 +101,8 @@ def run_job(cfg: DictConfig) -> float | None:
         # this job's own overrides: what a report uses to tell a sweep's variants apart
         "overrides": json.dumps(list(hydra_cfg.overrides.task)),
     }
+    if ablation is not None:  # which design choice this run varies, for the report's figure
+        tags |= {"ablation_knob": str(ablation.knob), "ablation_value": str(ablation.value)}
     print(f"[start] {name}", flush=True)
     started = time.perf_counter()
     try:

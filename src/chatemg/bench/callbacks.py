@@ -78,5 +78,12 @@ def _write_report(config: DictConfig, sweep: str) -> bool:
     except ChatEMGError as exc:
         print(f"chatemg-bench: error: no report written: {exc}", file=sys.stderr)
         return False
+    except Exception as exc:  # a report bug must not pass as a finished sweep with a report
+        print(
+            f"chatemg-bench: error: no report written ({type(exc).__name__}: {exc});"
+            f" the runs are in MLflow, rebuild with: {rebuild}",
+            file=sys.stderr,
+        )
+        return False
     print(f"report: {path}")
     return True

@@ -70,13 +70,21 @@ def samples_figure(
     for row, intent in enumerate(INTENTS):
         real = support.x[support.y == intent][:1]
         fake = synthetic.x[synthetic.y == intent][:per_intent]
-        for col, (window, kind) in enumerate(
-            [(w, "real") for w in real] + [(w, "synthetic") for w in fake]
-        ):
+        panels = [(w, "real") for w in real] or [(None, "real")]
+        for col, (window, kind) in enumerate(panels + [(w, "synthetic") for w in fake]):
             ax = axes[row, col]
+            ax.set_title(f"{intent.label}: {kind}", fontsize=9)
+            if window is None:  # stitched support: prompts need fewer steps than a window
+                ax.text(0.5, 0.5, f"no {intent.label}-only window\nof {support.x.shape[1]} steps"
+                        " in the support set", ha="center", va="center", fontsize=8,
+                        transform=ax.transAxes)  # fmt: skip
+                ax.set_yticks([])
+                continue
             ax.plot(window, linewidth=0.7)
             ax.axvline(prompt_length, color="black", linestyle="--", linewidth=0.8)
-            ax.set_title(f"{intent.label}: {kind}", fontsize=9)
+        axes[row, 0].set_ylabel("envelope (bins)", fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("time step (10 ms)", fontsize=8)
     figure.suptitle(f"{title} (dashed: end of the prompt)")
     figure.tight_layout()
     return figure

@@ -265,13 +265,29 @@ def train_generator(
         module = GeneratorModule(model, config)
         resume, resumed_from = _resumable(root / "last.ckpt") if checkpoint_dir else (None, None)
         trainer.fit(module, datamodule=data, ckpt_path=resume)
-        best = None
+        best, losses, steps = None, list(history.losses), int(trainer.global_step)
         if checkpoint is not None and checkpoint.best_model_path:
-            state = torch.load(checkpoint.best_model_path, map_location="cpu", weights_only=True)
+            state = torch.load(checkpoint.best_model_path, map_location="cpu", weights_only=False)
             module.load_state_dict(state["state_dict"])
-            best = float(checkpoint.best_model_score)
+            best, spawned = _best_score(checkpoint, state), _history(state)
+            if not losses and spawned:  # a spawned (DDP) run: its callbacks lived in workers
+                losses, steps = spawned, max(steps, int(state["global_step"]))
     model.eval()
-    return TrainResult(best, tuple(history.losses), int(trainer.global_step), resumed_from)
+    return TrainResult(best, tuple(losses), steps, resumed_from)
+
+
+def _best_score(checkpoint: ModelCheckpoint, state: dict[str, Any]) -> float:
+    """The best ``val_loss``: the callback's own, or, after a spawned run, the checkpoint's."""
+    if checkpoint.best_model_score is not None:
+        return float(checkpoint.best_model_score)
+    saved = next(v for k, v in state["callbacks"].items() if k.startswith("ModelCheckpoint"))
+    return float(saved["best_model_score"])
+
+
+def _history(state: dict[str, Any]) -> list[float]:
+    return next(
+        (v["losses"] for k, v in state.get("callbacks", {}).items() if k == "ValLossHistory"), []
+    )
 
 
 def _resumable(last: Path) -> tuple[str | None, int | None]:

@@ -11,6 +11,9 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import pandas as pd
+
+from chatemg.report.ablation import AblationPoint, ablation_grid, ablation_points
 from chatemg.report.document import (
     Block,
     Code,
@@ -22,8 +25,8 @@ from chatemg.report.document import (
     to_latex,
     to_markdown,
 )
-from chatemg.report.plots import accuracy_figure, nrmse_figure, save
-from chatemg.report.sweep import Sweep, download_figure
+from chatemg.report.plots import ablation_figure, accuracy_figure, nrmse_figure, save
+from chatemg.report.sweep import SETTINGS, Sweep, download_figure
 from chatemg.report.tables import (
     AccuracyTable,
     Cell,
@@ -43,7 +46,7 @@ RUN_FIGURES = (
 
 def write_report(sweep: Sweep, out: Path, command: str) -> Path:
     """Build the report of ``sweep`` and move it to ``out`` (replacing an older one there)."""
-    out = Path(out)
+    out = Path(out).resolve()  # artifacts download to absolute paths; keep them comparable
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.building-", dir=out.parent))
     try:
@@ -78,11 +81,15 @@ def _build(sweep: Sweep, folder: Path, command: str) -> None:
     blocks: list[Block] = [Heading(title, 1), Paragraph(_summary(sweep))]
     blocks += _accuracy_section(tables, folder)
     blocks += _nrmse_section(nrmse, folder)
+    ablation = ablation_points(sweep)
+    blocks += _ablation_section(ablation, folder)
     blocks += _run_figures_section(sweep, folder)
+    blocks += _settings_section(sweep)
     blocks += _provenance_section(sweep, command)
     (folder / "report.md").write_text(to_markdown(blocks), encoding="utf-8")
     (folder / "report.html").write_text(to_html(blocks, folder, title), encoding="utf-8")
     numbers = _numbers(sweep, tables, nrmse, command)
+    numbers["ablation"] = [vars(point) for point in ablation]
     (folder / "report.json").write_text(json.dumps(numbers, indent=1) + "\n", encoding="utf-8")
 
 
@@ -128,13 +135,33 @@ def _nrmse_section(rows: list[NrmseRow], folder: Path) -> list[Block]:
     caption = (
         "NRMSE of the generated steps (prompt 150 -> window end) against the real continuation,"
         " generator / persistence forecast (repeat the last prompt step); bold = the generator"
-        " beats persistence."
+        " beats persistence. Augmentations (jitter, warps) perturb the whole real window, its"
+        " continuation included: their NRMSE measures how far they stray from the real data,"
+        " not how well they forecast it."
     )
     png = save(nrmse_figure(rows), folder / "figures", "nrmse")
     return [
         Heading("Synthetic data quality (NRMSE)"),
         Table(header, body, caption),
         Image(png.relative_to(folder), "NRMSE per intent, each generator beside persistence"),
+    ]
+
+
+def _ablation_section(points: list[AblationPoint], folder: Path) -> list[Block]:
+    if not points:
+        return []
+    header, body = ablation_grid(points)
+    caption = (
+        "One design choice at a time (every other setting the sweep's baseline). Accuracy ="
+        " mean ± std over intent-inferral recordings (%); p (> Self) = one-sided Wilcoxon"
+        " rank-sum p-value that the row's per-recording accuracies exceed Self's with the same"
+        " classifier (bold < 0.05); NRMSE = mean over intents of the generated steps."
+    )
+    png = save(ablation_figure(points), folder / "figures", "ablation")
+    return [
+        Heading("Design choices (ablation)"),
+        Table(header, body, caption),
+        Image(png.relative_to(folder), "Accuracy and NRMSE against each design choice"),
     ]
 
 
@@ -160,6 +187,27 @@ def _run_figures_section(sweep: Sweep, folder: Path) -> list[Block]:
     return [Heading("Synthetic windows (from the runs' artifacts)"), *blocks] if blocks else []
 
 
+def _settings_section(sweep: Sweep) -> list[Block]:
+    """The protocol settings of the runs, and how far the sweep's generators were trained."""
+    rows = []
+    for key in SETTINGS:
+        values = sorted({str(v) for v in sweep.runs[f"params.{key}"] if v != ""})
+        if values:
+            rows.append([Cell(key), Cell(", ".join(values))])
+    for generator, runs in sweep.runs.groupby("generator", sort=True):
+        losses = runs.filter(regex=r"^metrics\.generator/.*val_loss$").stack().dropna()
+        if len(losses):
+            text = f"{losses.mean():.2f} (min {losses.min():.2f}, {len(losses)} models)"
+            rows.append([Cell(f"{generator}: final validation loss"), Cell(text)])
+    caption = (
+        "Settings of this sweep's runs (all values seen). The paper: 1000 synthetic windows per"
+        " intent, prompts of 150 steps in windows of 256, 5 held-out subjects, generators"
+        " trained to convergence. Validation loss: cross-entropy over 1000 bins (ln 1000 ="
+        " 6.91 for a uniform guess) or the variational loss, at the end of each training."
+    )
+    return [Heading("Settings"), Table(["Setting", "Value"], rows, caption)] if rows else []
+
+
 def _provenance_section(sweep: Sweep, command: str) -> list[Block]:
     shas = ", ".join(sorted(set(sweep.runs["git_sha"])))
     commands = "\n".join(f"  {c}" for c in sorted(set(sweep.runs["command"])) if c)
@@ -170,6 +218,7 @@ def _provenance_section(sweep: Sweep, command: str) -> list[Block]:
         f"git sha      : {shas}",
         f"datasets     : {', '.join(sorted(set(sweep.runs['dataset'])))}",
         f"simulated    : {', '.join(str(s).lower() for s in sorted(sweep.simulated))}",
+        f"wall time    : {_wall_minutes(sweep)} (first run's start to last run's end)",
         f"report       : {command}",
         f"benchmark    :\n{commands}",
     ]
@@ -180,6 +229,11 @@ def _provenance_section(sweep: Sweep, command: str) -> list[Block]:
         Code("\n".join(lines)),
         Table(["Run", "MLflow run id", "Status"], runs),
     ]
+
+
+def _wall_minutes(sweep: Sweep) -> str:
+    span = (sweep.runs["end_ms"].max() - sweep.runs["start_ms"].min()) / 60_000
+    return f"{span:.1f} min" if pd.notna(span) else "unknown"
 
 
 def _numbers(

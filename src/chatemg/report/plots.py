@@ -1,4 +1,5 @@
-"""The report's own figures, drawn from its tables: accuracy per method and NRMSE per intent.
+"""The report's own figures, drawn from its tables: accuracy per method, NRMSE per intent, and
+accuracy and NRMSE against each design choice of an ablation sweep.
 
 Saved as PNG (Markdown, HTML) and PDF (papers). Drawn on bare ``matplotlib.figure.Figure``
 objects: no pyplot, so no global backend state when a sweep writes its report.
@@ -12,8 +13,11 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from chatemg.intents import INTENTS
+from chatemg.report.ablation import REFERENCE, AblationPoint
 from chatemg.report.tables import (
+    BASELINE_LABELS,
     CLASSIFIER_LABELS,
+    GENERATOR_LABELS,
     AccuracyTable,
     NrmseRow,
     method_label,
@@ -24,7 +28,7 @@ def accuracy_figure(tables: list[AccuracyTable]) -> Figure:
     """One panel per table: bars = average over subjects, error bars = std of subject means."""
     figure, axes = _panels(len(tables))
     methods = list(dict.fromkeys(r.method for t in tables for r in t.rows))
-    colours = {m: f"C{i}" for i, m in enumerate(methods)}
+    colours = {m: method_colour(m) for m in methods}
     for ax, table in zip(axes, tables, strict=False):
         classifiers = list(dict.fromkeys(r.classifier for r in table.rows))
         width = 0.8 / len(methods)
@@ -81,7 +85,7 @@ def nrmse_figure(rows: list[NrmseRow]) -> Figure:
             xs = [i - 0.4 + width * (j + 0.5) for i in range(len(INTENTS))]
             heights = [values.get(intent.label, np.nan) for intent in INTENTS]
             hatch = "//" if name == "persistence" else None
-            colour = "lightgray" if name == "persistence" else f"C{j}"
+            colour = "lightgray" if name == "persistence" else method_colour(name)
             ax.bar(xs, heights, width, color=colour, hatch=hatch, edgecolor="black", label=name)
         ax.set_xticks(range(len(INTENTS)))
         ax.set_xticklabels([intent.label for intent in INTENTS])
@@ -92,6 +96,66 @@ def nrmse_figure(rows: list[NrmseRow]) -> Figure:
     figure.suptitle("NRMSE of continuations of real query prompts (lower is better)", fontsize=10)
     figure.tight_layout()
     return figure
+
+
+def ablation_figure(points: list[AblationPoint]) -> Figure:
+    """One panel per knob: accuracy per value and classifier (error bars: std over
+    recordings), the references as horizontal lines (Self dashed, jitter dotted), and the
+    NRMSE of each value as grey bars on a right-hand axis."""
+    knobs = [k for k in dict.fromkeys(p.knob for p in points) if k != REFERENCE]
+    classifiers = list(dict.fromkeys(p.classifier for p in points))
+    colours = {c: f"C{i}" for i, c in enumerate(classifiers)}
+    references = {(p.value, p.classifier): p.accuracy for p in points if p.knob == REFERENCE}
+    figure, axes = _panels(len(knobs), per_row=4)
+    for ax, knob in zip(axes, knobs, strict=True):
+        values = list(dict.fromkeys(p.value for p in points if p.knob == knob))
+        nrmse_axis = ax.twinx()
+        nrmse = [
+            next((p.nrmse for p in points if (p.knob, p.value) == (knob, v) and p.nrmse), np.nan)
+            for v in values
+        ]
+        nrmse_axis.bar(range(len(values)), nrmse, 0.5, color="lightgray", zorder=0)
+        nrmse_axis.set_ylabel("NRMSE (bars)", color="gray")
+        ax.set_zorder(nrmse_axis.get_zorder() + 1)
+        ax.patch.set_visible(False)
+        for classifier in classifiers:
+            mine = {p.value: p for p in points if p.knob == knob and p.classifier == classifier}
+            xs = [i for i, v in enumerate(values) if v in mine]
+            label = CLASSIFIER_LABELS.get(classifier, classifier)
+            ax.errorbar(
+                xs, [100 * mine[values[i]].accuracy for i in xs],
+                yerr=[100 * mine[values[i]].accuracy_std for i in xs],
+                marker="o", capsize=3, color=colours[classifier], label=f"{label} synthetic",
+            )  # fmt: skip
+            for reference, style in (("self", "--"), ("jitter", ":")):
+                if (reference, classifier) in references:
+                    ax.axhline(
+                        100 * references[(reference, classifier)], linestyle=style,
+                        color=colours[classifier], linewidth=1, label=f"{label} {reference}",
+                    )  # fmt: skip
+        ax.set_xticks(range(len(values)))
+        ax.set_xticklabels(values)
+        ax.set_xlabel(knob)
+        ax.set_ylabel("query accuracy (%)")
+        ax.set_title(knob, fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+    handles = {}
+    for ax in axes:
+        handles.update(zip(*reversed(ax.get_legend_handles_labels()), strict=True))
+    figure.legend(list(handles.values()), list(handles), loc="lower center", ncol=6, fontsize=9)
+    figure.suptitle(
+        "Generator design choices: query accuracy (lines; dashed Self, dotted jitter)\n"
+        "and NRMSE of the synthetic continuations (grey bars)",
+        fontsize=10,
+    )
+    figure.tight_layout(rect=(0, 0.6 / figure.get_figheight(), 1, 1))
+    return figure
+
+
+def method_colour(label: str) -> str:
+    """One colour per method label in every figure (Self blue, ChatEMG green, ...)."""
+    order = [BASELINE_LABELS["self"], BASELINE_LABELS["finetune"], *GENERATOR_LABELS.values()]
+    return f"C{order.index(label) % 10}" if label in order else "black"
 
 
 def _panels(n: int, per_row: int = 3) -> tuple[Figure, list]:

@@ -22,6 +22,13 @@ from chatemg.bench.tracking import check_reachable
 from chatemg.errors import ChatEMGError, TrackingError
 
 RESULTS_ARTIFACT = "results/recordings.csv"
+#: The protocol settings a report states, because experiments cut them to fit a machine
+#: (the paper: 1000 synthetic windows per intent, prompts of 150 in windows of 256).
+SETTINGS = (
+    "n_synthetic", "prompt_length", "window.length", "window.stride", "scenario.support_seconds",
+    "scenario.query", "scenario.spec.max_infer_per_subject", "budget.generator_train.max_steps",
+    "budget.generator_train.batch_size", "budget.transformer_epochs", "seed",
+)  # fmt: skip
 CELL_TAGS = ("dataset", "scenario", "method", "generator", "classifier")
 #: Overrides that choose the cell itself; any other override that differs between a sweep's
 #: runs (a support budget, a temperature) makes a *variant*, reported in tables of its own.
@@ -119,6 +126,11 @@ def _run_row(run) -> dict[str, object]:
         "simulated": tags.get("simulated") == "true",
         "git_sha": tags.get("git_sha", "unknown"),
         "command": tags.get("command", ""),
+        "start_ms": run.info.start_time,
+        "end_ms": run.info.end_time,
+        "ablation_knob": tags.get("ablation_knob", ""),
+        "ablation_value": tags.get("ablation_value", ""),
+        **{f"params.{k}": run.data.params.get(k, "") for k in SETTINGS},
         **{f"metrics.{k}": v for k, v in run.data.metrics.items()},
     }
 

@@ -23,14 +23,14 @@ from chatemg.report.sweep import Sweep
 SIGNIFICANCE = 0.05
 CLASSIFIER_ORDER = ("lda", "rf", "transformer")
 CLASSIFIER_LABELS = {"lda": "LDA", "rf": "RF", "transformer": "Transformer"}
-GENERATOR_LABELS = {
+GENERATOR_LABELS = {  # also the row order of tables and the colour order of figures
     "chatemg": "ChatEMG",
-    "chatemg_paper": "ChatEMG (paper size)",
-    "chatemg_tiny": "ChatEMG (tiny)",
     "variational": "Variational",
     "jitter": "Jitter",
     "magnitude_warp": "Magnitude warp",
     "time_warp": "Time warp",
+    "chatemg_paper": "ChatEMG (paper size)",
+    "chatemg_tiny": "ChatEMG (tiny)",
 }
 BASELINE_LABELS = {"self": "Self", "finetune": "Fine-tune"}
 
