@@ -24,6 +24,7 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from chatemg.bench.synthesis import synthesize
+from chatemg.cli.adapt import classifier_config
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.intents import INTENTS, Intent
@@ -44,11 +45,8 @@ def untrained_generator(name: str, device: str) -> ChatEMGGenerator:
 
 
 def classifier_factory(name: str, seed: int):
-    root = OmegaConf.create(
-        {"seed": seed, "trainer": {"accelerator": "cpu", "devices": 1},
-         "classifier": OmegaConf.load(CONF / "classifier" / f"{name}.yaml")}
-    )  # fmt: skip
-    return lambda: instantiate(root.classifier)
+    config = classifier_config(name, seed)
+    return lambda: instantiate(config)
 
 
 def time_adapt(recording, generator_name: str, device: str, classifier: str, n: int, seed: int):

@@ -18,7 +18,7 @@ from pathlib import Path
 from hydra.utils import instantiate
 from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from chatemg.bench.app import CONF_DIR
 from chatemg.bench.tracking import check_reachable, job_run
@@ -57,6 +57,19 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def classifier_config(name: str, seed: int) -> DictConfig:
+    """``conf/classifier/<name>.yaml`` resolved outside Hydra, ready to instantiate.
+
+    The classifier configs take ``seed`` and ``trainer`` from the benchmark's root config, so
+    they are loaded under a minimal root holding both (CPU training).
+    """
+    path = Path(CONF_DIR) / "classifier" / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"--classifier {name!r}: no {path}")
+    root = {"seed": seed, "trainer": {"accelerator": "cpu", "devices": 1}}
+    return OmegaConf.create({**root, "classifier": OmegaConf.load(path)}).classifier
+
+
 def _generator_keys(args: argparse.Namespace) -> tuple[dict[str, str], str | None]:
     """Store keys per intent, and the store the run used (None for --generator-keys)."""
     if args.generator_keys:
@@ -90,14 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         store = GeneratorStore(args.store or run_store or os.environ.get("CHATEMG_STORE", ""))
         generators = {i: load_stored(store, keys[i.label]) for i in INTENTS}
         recording = read_recording(args)
-        classifier_conf = Path(CONF_DIR) / "classifier" / f"{args.classifier}.yaml"
-        if not classifier_conf.is_file():
-            raise ConfigError(f"--classifier {args.classifier!r}: no {classifier_conf}")
-        # the classifier configs take seed and trainer from the benchmark's root config
-        classifier_cfg = OmegaConf.create(
-            {"seed": args.seed, "trainer": {"accelerator": "cpu", "devices": 1},
-             "classifier": OmegaConf.load(classifier_conf)}
-        ).classifier  # fmt: skip
+        classifier_cfg = classifier_config(args.classifier, args.seed)
         load_seconds = time.perf_counter() - started
         settings = AdaptSettings(
             classifier_name=args.classifier,

@@ -12,6 +12,7 @@ import tempfile
 from pathlib import Path
 
 import pandas as pd
+from matplotlib.figure import Figure
 
 from chatemg.report.ablation import AblationPoint, ablation_grid, ablation_points
 from chatemg.report.document import (
@@ -139,12 +140,10 @@ def _nrmse_section(rows: list[NrmseRow], folder: Path) -> list[Block]:
         " continuation included: their NRMSE measures how far they stray from the real data,"
         " not how well they forecast it."
     )
-    png = save(nrmse_figure(rows), folder / "figures", "nrmse")
-    return [
-        Heading("Synthetic data quality (NRMSE)"),
-        Table(header, body, caption),
-        Image(png.relative_to(folder), "NRMSE per intent, each generator beside persistence"),
-    ]
+    return _table_and_figure(
+        "Synthetic data quality (NRMSE)", Table(header, body, caption), nrmse_figure(rows),
+        folder, "nrmse", "NRMSE per intent, each generator beside persistence",
+    )  # fmt: skip
 
 
 def _ablation_section(points: list[AblationPoint], folder: Path) -> list[Block]:
@@ -157,12 +156,18 @@ def _ablation_section(points: list[AblationPoint], folder: Path) -> list[Block]:
         " rank-sum p-value that the row's per-recording accuracies exceed Self's with the same"
         " classifier (bold < 0.05); NRMSE = mean over intents of the generated steps."
     )
-    png = save(ablation_figure(points), folder / "figures", "ablation")
-    return [
-        Heading("Design choices (ablation)"),
-        Table(header, body, caption),
-        Image(png.relative_to(folder), "Accuracy and NRMSE against each design choice"),
-    ]
+    return _table_and_figure(
+        "Design choices (ablation)", Table(header, body, caption), ablation_figure(points),
+        folder, "ablation", "Accuracy and NRMSE against each design choice",
+    )  # fmt: skip
+
+
+def _table_and_figure(
+    heading: str, table: Table, figure: Figure, folder: Path, stem: str, alt: str
+) -> list[Block]:
+    """A section of one table and its figure (saved as figures/<stem>.png and .pdf)."""
+    png = save(figure, folder / "figures", stem)
+    return [Heading(heading), table, Image(png.relative_to(folder), alt)]
 
 
 def _run_figures_section(sweep: Sweep, folder: Path) -> list[Block]:
