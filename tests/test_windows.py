@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from chatemg.errors import WindowError
-from chatemg.intents import Intent
+from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.splits import split_support_query
 from chatemg.protocol.windows import WindowSpec, chunk_windows, extract_windows, intent_chunks
 from chatemg.recording import Recording, Segment
@@ -126,3 +126,32 @@ def test_prompt_sources_need_only_a_single_intent_prompt():
     # the envelope holds each sample's index, so the prompts' samples can be checked directly
     assert (np.asarray(labels * 2)[relax[:, :6, 0]] == 0).all()
     assert not (np.asarray(labels * 2)[relax[:, :, 0]] == 0).all()  # tails may leave relax
+
+
+class _EchoGenerator:
+    """Returns its windows unchanged: shows which real windows a generator is handed."""
+
+    reads_continuation = False
+
+    def complete(self, windows, prompt_length, seed):
+        return windows
+
+
+def test_augmentations_are_labelled_by_the_real_continuation_they_keep():
+    from chatemg.bench.synthesis import synthesize
+    from chatemg.generators.augmentation import Jitter
+
+    labels = np.asarray(([0] * 12 + [1] * 8 + [0] * 10 + [2] * 20) * 2)
+    rec = make_recording(labels, [(0, 100)], motions=((0, 50), (50, 100)))
+    identity_jitter = Jitter(sigma=0.0, scale_sigma=0.0)  # keeps the real continuation as is
+    by_generator = {}
+    for name, generator in {"jitter": identity_jitter, "model": _EchoGenerator()}.items():
+        out = synthesize(rec, {i: generator for i in INTENTS}, 30, 16, 6, seed=0)
+        by_generator[name] = out
+        assert np.bincount(out.y, minlength=3).tolist() == [30, 30, 30]
+    jitter, model = by_generator["jitter"], by_generator["model"]
+    # the sample index is the envelope: an augmented window's last real sample has its label
+    np.testing.assert_array_equal(labels[jitter.x[:, -1, 0]], jitter.y)
+    # a model generator sees only the prompt, which is all of its intent; its tails may leave it
+    assert (labels[model.x[:, :6, 0]] == model.y[:, None]).all()
+    assert (labels[model.x[:, -1, 0]] != model.y).any()

@@ -6,16 +6,20 @@
 # jitter): 72 jobs. Windows of 64 steps with 38-step prompts everywhere (a 1.3 s budget holds
 # no 256-step window), so only the budget changes between tables. Cut to fit ~60 minutes on
 # 2 CPU cores: 3 subjects x 3 trials, 300 synthetic windows per intent, generators trained for
-# 300 steps of batch 32 (trained once, shared by every job of the sweep).
+# 300 steps of batch 32 (trained once, shared by every job of the sweep). Two joblib workers
+# of one torch thread each, as experiment=public.
 defaults:
   - override /data: ciil
   - override /scenario: session
   - override /generator: chatemg
+  - override /hydra/launcher: joblib
 
 window:
   length: 64
   stride: 4
 prompt_length: 38
+trainer:
+  threads: 1  # per worker: 2 workers x 1 thread = the 2 cores
 scenario:
   spec:
     held_out_subjects: [subject0, subject1, subject2]
@@ -35,6 +39,8 @@ report:
 
 hydra:
   mode: MULTIRUN
+  launcher:
+    n_jobs: 2
   sweeper:
     params:
       scenario.support_seconds: 1.3,2.6,null

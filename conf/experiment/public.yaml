@@ -4,10 +4,15 @@
 # variational and jitter generators (45 jobs). Cut to fit ~60 minutes on 2 CPU cores (the
 # paper: 1000 synthetic windows per intent, 5 held-out subjects, fully trained generators):
 # 3 subjects adapted to in the condition and session scenarios and 2 in the subject scenario,
-# 2 intent-inferral recordings each, 200 synthetic windows per intent, generators trained
-# for 100 steps of batch 32. Generators are still trained on every training recording.
+# 2 intent-inferral recordings each, 100 synthetic windows per intent, NRMSE on 20 query
+# windows per intent, generators trained for 100 steps of batch 32. Generators are still
+# trained on every training recording. Sampling costs ~0.12 s per window on 2 cores whether
+# one process uses both or two use one each, but the classifiers, windowing and logging are
+# mostly single-threaded: two joblib workers of one torch thread each keep both cores busy.
+# (200 windows per intent, one worker of two threads: 79 minutes here.)
 defaults:
   - override /data: public
+  - override /hydra/launcher: joblib
 
 data:
   by_scenario:
@@ -30,14 +35,18 @@ budget:
     batch_size: 32
     val_every_steps: 25
     val_batches: 10
-n_synthetic: 200
-nrmse_windows: 50
+trainer:
+  threads: 1  # per worker: 2 workers x 1 thread = the 2 cores
+n_synthetic: 100
+nrmse_windows: 20
 nrmse_recordings: 2
 report:
   out: reports/public
 
 hydra:
   mode: MULTIRUN
+  launcher:
+    n_jobs: 2
   sweeper:
     params:
       scenario: condition,session,subject

@@ -3,7 +3,10 @@
 Prompts are the first ``prompt_length`` steps of real support windows whose prompt part holds
 one intent only (so the prompt and the generator agree on what is being continued), drawn with
 replacement; each intent's generator completes them and the results are labelled with that
-intent. Classic augmentations transform the rest of the same real window. Quality is measured
+intent. Classic augmentations transform the rest of the same real window, so their sources are
+the support windows *labelled* with the intent the way the classifier's real support windows
+are (by their last sample): a window whose real continuation runs into the next intent keeps
+the label that continuation earned, never the prompt's. Quality is measured
 on the query set's real windows the same way the paper does (NRMSE of the generated part
 against the real continuation, beside the persistence forecast).
 """
@@ -60,6 +63,44 @@ def prompt_sources(
     return windows.x[(prompt_labels == intent).all(axis=1)]
 
 
+def augmentation_sources(
+    recording: Recording, intent: Intent, length: int, support_seconds: float | None = None
+) -> np.ndarray:
+    """Support windows labelled ``intent`` by their last sample, as the Self baseline sees them.
+
+    An augmentation keeps and perturbs a real window's continuation, so the window's label must
+    describe that continuation. Sourcing augmentations from :func:`prompt_sources` instead gave
+    relax windows whose continuations were open or close (a stitched support set has no whole
+    relax window) labelled relax - label noise that made jitter look far worse than it is.
+    """
+    regions = support_regions(recording, support_seconds)
+    windows = extract_windows(recording, regions, WindowSpec(length, 1))
+    return windows.x[windows.y == intent]
+
+
+def _sources(
+    recording: Recording,
+    intent: Intent,
+    generator: IntentGenerator,
+    length: int,
+    prompt_length: int,
+    support_seconds: float | None,
+) -> np.ndarray:
+    """The real windows ``generator`` completes for ``intent``; an error if there are none."""
+    if generator.reads_continuation:
+        sources = augmentation_sources(recording, intent, length, support_seconds)
+        missing = f"{length}-sample window labelled {intent.label}"
+    else:
+        sources = prompt_sources(recording, intent, length, prompt_length, support_seconds)
+        missing = f"{prompt_length}-step run of {intent.label} inside a {length}-sample window"
+    if len(sources) == 0:
+        raise WindowError(
+            f"recording {recording.id!r}: its support set has no {missing}, so there is nothing"
+            " to prompt the generator with (shorten prompt_length or window.length)"
+        )
+    return sources
+
+
 def single_intent_support(
     recording: Recording, length: int, support_seconds: float | None = None
 ) -> Windows:
@@ -95,13 +136,7 @@ def synthesize(
     rng = np.random.default_rng(seed)
     parts = []
     for intent, generator in generators.items():
-        sources = prompt_sources(recording, intent, length, prompt_length, support_seconds)
-        if len(sources) == 0:
-            raise WindowError(
-                f"recording {recording.id!r}: its support set has no {prompt_length}-step run"
-                f" of {intent.label} inside a {length}-sample window, so there is nothing to"
-                " prompt the generator with (shorten prompt_length or window.length)"
-            )
+        sources = _sources(recording, intent, generator, length, prompt_length, support_seconds)
         picks = sources[rng.integers(0, len(sources), size=n_per_intent)]
         draw_seed = int(rng.integers(2**31))
 

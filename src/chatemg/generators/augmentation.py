@@ -38,6 +38,8 @@ def _ramp(steps: int, length: int) -> np.ndarray:
 
 
 class _Augmentation(IntentGenerator):
+    reads_continuation = True
+
     def fit(
         self,
         chunks: Sequence[np.ndarray],

@@ -23,6 +23,10 @@ from chatemg.recording import N_CHANNELS, VALUE_MAX
 class IntentGenerator(ABC):
     """Makes synthetic windows of one intent (the paper trains one model per intent)."""
 
+    #: Whether :meth:`complete` reads the windows past the prompt (augmentations do): the
+    #: benchmark then feeds it windows whose label describes that real continuation.
+    reads_continuation: bool = False
+
     @abstractmethod
     def fit(
         self,

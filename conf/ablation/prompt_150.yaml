@@ -1,7 +1,0 @@
-# @package _global_
-# Ablation of experiment=ablation: prompt = 150 steps of prompt; every other setting is the
-# experiment's baseline. The run is tagged ablation_knob / ablation_value for the report.
-ablation:
-  knob: prompt
-  value: "150"
-prompt_length: 150
