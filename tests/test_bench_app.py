@@ -11,6 +11,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 from mlflow.tracking import MlflowClient
+from omegaconf import OmegaConf
 
 from chatemg.bench.app import CONF_DIR, cell_name, generator_config
 from chatemg.bench.sources import data_source
@@ -146,3 +147,37 @@ def test_an_experiments_training_budget_reaches_only_generators_that_train(metho
         assert not hasattr(generator, "train")
     else:
         assert generator.train.max_steps == max_steps and generator.train.batch_size == 32
+
+
+@pytest.mark.parametrize(
+    ("method", "block_size"),
+    [("synthetic_chatemg", 64), ("synthetic_jitter", None)],
+)
+def test_an_experiments_generator_block_size_reaches_only_model_generators(method, block_size):
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        cfg = compose("bench", overrides=["experiment=headroom", f"method={method}"])
+    generator = instantiate(generator_config(cfg))
+    if block_size is None:
+        assert not hasattr(generator, "model")
+    else:
+        assert generator.model.block_size == block_size
+
+
+def swept_generator_methods() -> list[tuple[str, str]]:
+    """(experiment, method) for every synthetic_<generator> method an experiment sweeps."""
+    pairs = []
+    for path in sorted((Path(CONF_DIR) / "experiment").glob("*.yaml")):
+        params = OmegaConf.load(path).get("hydra", {}).get("sweeper", {}).get("params", {})
+        methods = str(params.get("method", "")).split(",")
+        pairs += [(path.stem, m.strip()) for m in methods if m.strip().startswith("synthetic_")]
+    return pairs
+
+
+@pytest.mark.parametrize(("experiment", "method"), swept_generator_methods())
+def test_a_swept_generator_method_gets_the_generator_it_names(experiment, method):
+    """An experiment's own generator default must not beat the method's (headroom's once did)."""
+    generator_name = method.removeprefix("synthetic_")
+    expected = OmegaConf.load(Path(CONF_DIR) / "generator" / f"{generator_name}.yaml")
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        cfg = compose("bench", overrides=[f"experiment={experiment}", f"method={method}"])
+    assert cfg.generator._target_ == expected._target_

@@ -8,9 +8,10 @@
 # jitter. Each knob's runs are tagged ablation_knob / ablation_value, and the report draws
 # accuracy and NRMSE against each knob. Cut to fit about an hour on 2 CPU cores: 3 subjects
 # (first trial = support, two later trials = queries), LDA and RF, baseline n_synthetic 100,
-# generators trained for 300 steps of batch 32 as in experiment=headroom (each distinct training
-# config once; sampling knobs reuse the baseline generators, and a store shared with headroom
-# reuses its generators). Two joblib workers of one torch thread each, as experiment=public.
+# generators trained on 64-step contexts for 300 steps of batch 32 as in experiment=headroom
+# (each distinct training config once; sampling knobs reuse the baseline generators, and a
+# store shared with headroom reuses its generators). Two joblib workers of one torch thread
+# each, as experiment=public.
 defaults:
   - override /data: ciil
   - override /scenario: session
@@ -35,6 +36,7 @@ nrmse_windows: 30
 nrmse_recordings: 2
 budget:
   transformer_epochs: 30
+  generator_block_size: 64  # model generators learn the 64-step contexts they complete
   generator_train:  # applies to the generators that train (not to augmentations)
     max_steps: 300
     batch_size: 32

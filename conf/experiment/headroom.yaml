@@ -5,13 +5,12 @@
 # session's later recordings, x the three classifiers x self / finetune / synthetic (ChatEMG,
 # jitter): 72 jobs. Windows of 64 steps with 38-step prompts everywhere (a 1.3 s budget holds
 # no 256-step window), so only the budget changes between tables. Cut to fit ~60 minutes on
-# 2 CPU cores: 3 subjects x 3 trials, 300 synthetic windows per intent, generators trained for
-# 300 steps of batch 32 (trained once, shared by every job of the sweep). Two joblib workers
-# of one torch thread each, as experiment=public.
+# 2 CPU cores: 3 subjects x 3 trials, 300 synthetic windows per intent, generators trained on
+# 64-step contexts for 300 steps of batch 32 (trained once, shared by every job of the sweep).
+# Two joblib workers of one torch thread each, as experiment=public.
 defaults:
   - override /data: ciil
   - override /scenario: session
-  - override /generator: chatemg
   - override /hydra/launcher: joblib
 
 window:
@@ -29,6 +28,7 @@ nrmse_windows: 50
 nrmse_recordings: 3
 budget:
   transformer_epochs: 30
+  generator_block_size: 64  # model generators learn the 64-step contexts they complete
   generator_train:  # applies to the generators that train (not to augmentations)
     max_steps: 300
     batch_size: 32

@@ -54,7 +54,8 @@ def generator_config(cfg: DictConfig) -> DictConfig:
 
     An experiment's training budget (``budget.generator_train``: max_steps, batch_size, ...)
     applies to generators that train; augmentations, which do not, ignore it, so one sweep can
-    hold both.
+    hold both. ``budget.generator_block_size`` sets the context a model generator learns: an
+    experiment of short windows need not pay for 256-step training sequences it never samples.
     """
     node = cfg.generator
     if "train" not in node:
@@ -64,6 +65,9 @@ def generator_config(cfg: DictConfig) -> DictConfig:
         budget = OmegaConf.select(cfg, "budget.generator_train", default=None)
         if budget is not None:
             node.train = OmegaConf.merge(node.train, budget)
+        block_size = OmegaConf.select(cfg, "budget.generator_block_size", default=None)
+        if block_size is not None:
+            node.model.block_size = int(block_size)
         node.train.accelerator = cfg.trainer.accelerator
         node.train.devices = cfg.trainer.devices
         node.train.strategy = cfg.trainer.strategy
