@@ -290,3 +290,11 @@ def test_a_relative_out_folder_holds_the_runs_figures(store, tmp_path, monkeypat
         str(copied.relative_to(tmp_path / "reports" / "r"))
         in (tmp_path / "reports" / "r" / "report.md").read_text()
     )
+
+
+def test_a_variant_becomes_one_short_title_line_per_override():
+    from chatemg.report.plots import _variant_lines
+
+    variant = "scenario.query=later_recordings, scenario.support_seconds=1.3"
+    assert _variant_lines(variant) == "\nquery=later_recordings\nsupport_seconds=1.3"
+    assert _variant_lines("") == ""

@@ -50,8 +50,9 @@ def accuracy_figure(tables: list[AccuracyTable]) -> Figure:
         ax.set_ylim(0, 100)
         ax.set_ylabel("query accuracy (%)")
         kind = "simulated" if table.simulated else "real"
-        variant = f"\n{table.variant}" if table.variant else ""
-        ax.set_title(f"{table.scenario} ({table.dataset}, {kind}){variant}", fontsize=9)
+        ax.set_title(
+            f"{table.scenario} ({table.dataset}, {kind}){_variant_lines(table.variant)}", fontsize=9
+        )
         ax.grid(axis="y", alpha=0.3)
     legend = {}
     for ax in axes:
@@ -90,7 +91,7 @@ def nrmse_figure(rows: list[NrmseRow]) -> Figure:
         ax.set_xticks(range(len(INTENTS)))
         ax.set_xticklabels([intent.label for intent in INTENTS])
         ax.set_ylabel("NRMSE of the generated steps")
-        ax.set_title(f"{scenario} ({dataset})" + (f"\n{variant}" if variant else ""), fontsize=9)
+        ax.set_title(f"{scenario} ({dataset}){_variant_lines(variant)}", fontsize=9)
         ax.grid(axis="y", alpha=0.3)
         ax.legend(fontsize=8)
     figure.suptitle("NRMSE of continuations of real query prompts (lower is better)", fontsize=10)
@@ -175,3 +176,16 @@ def save(figure: Figure, folder: Path, stem: str) -> Path:
     figure.savefig(folder / f"{stem}.png", dpi=120)
     figure.savefig(folder / f"{stem}.pdf")
     return folder / f"{stem}.png"
+
+
+def _variant_lines(variant: str) -> str:
+    """A variant ("scenario.query=..., scenario.support_seconds=...") as short title lines.
+
+    Panels sit side by side: one override per line, without the group prefix, keeps their
+    titles from running into each other.
+    """
+    lines = []
+    for override in filter(None, (part.strip() for part in variant.split(","))):
+        key, _, value = override.partition("=")
+        lines.append(f"\n{key.split('.')[-1]}={value}")
+    return "".join(lines)

@@ -27,8 +27,8 @@ RESULTS_ARTIFACT = "results/recordings.csv"
 SETTINGS = (
     "n_synthetic", "nrmse_windows", "prompt_length", "window.length", "window.stride",
     "scenario.support_seconds", "scenario.query", "scenario.spec.max_infer_per_subject",
-    "budget.generator_train.max_steps", "budget.generator_train.batch_size",
-    "budget.transformer_epochs", "trainer.threads", "seed",
+    "budget.generator_block_size", "budget.generator_train.max_steps",
+    "budget.generator_train.batch_size", "budget.transformer_epochs", "trainer.threads", "seed",
 )  # fmt: skip
 CELL_TAGS = ("dataset", "scenario", "method", "generator", "classifier")
 #: Overrides that choose the cell itself; any other override that differs between a sweep's
