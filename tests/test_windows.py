@@ -155,3 +155,37 @@ def test_augmentations_are_labelled_by_the_real_continuation_they_keep():
     # a model generator sees only the prompt, which is all of its intent; its tails may leave it
     assert (labels[model.x[:, :6, 0]] == model.y[:, None]).all()
     assert (labels[model.x[:, -1, 0]] != model.y).any()
+
+
+class _ShiftingGenerator(_EchoGenerator):
+    """Adds ``shift`` to the generated steps: a sampling setting with the same weights."""
+
+    def __init__(self, shift: int) -> None:
+        self.shift = shift
+
+    def sampling_settings(self):
+        return {"shift": self.shift}
+
+    def complete(self, windows, prompt_length, seed):
+        out = windows.copy()
+        out[:, prompt_length:] += self.shift
+        return out
+
+
+def test_stored_synthetic_windows_are_keyed_by_the_sampling_settings(tmp_path):
+    """A temperature ablation reuses trained weights (one reuse key), not another's windows."""
+    from chatemg.bench.synthesis import synthesize
+    from chatemg.generators.store import GeneratorStore
+
+    labels = np.asarray(([0] * 12 + [1] * 8 + [0] * 10 + [2] * 20) * 2)
+    rec = make_recording(labels, [(0, 100)], motions=((0, 50), (50, 100)))
+    store = GeneratorStore(tmp_path / "store")
+    keys = dict.fromkeys(INTENTS, "same-trained-weights")
+
+    def draw(shift):
+        generators = dict.fromkeys(INTENTS, _ShiftingGenerator(shift))
+        return synthesize(rec, generators, 5, 16, 6, seed=0, store=store, keys=keys).x
+
+    base, shifted = draw(0), draw(100)
+    np.testing.assert_array_equal(shifted[:, 6:], base[:, 6:] + 100)
+    np.testing.assert_array_equal(draw(0), base)  # the same settings read the stored windows

@@ -127,7 +127,8 @@ def synthesize(
     """``n_per_intent`` synthetic windows per intent, prompted from the support set.
 
     With a ``store`` and the generators' reuse ``keys``, each intent's windows are generated
-    once per (generator, recording, count, prompt length, seed) and reused by later jobs.
+    once per (generator, sampling settings, recording, prompts, prompt length, seed) and reused
+    by later jobs.
     """
     if n_per_intent < 0:
         raise ValueError(f"n_synthetic must be >= 0, got {n_per_intent}")
@@ -146,7 +147,8 @@ def synthesize(
             x = make()
         else:
             cache_key = content_key(
-                {"generator": key, "recording": recording.id, "prompts": chunks_digest([picks]),
+                {"generator": key, "sampling": generator.sampling_settings(),
+                 "recording": recording.id, "prompts": chunks_digest([picks]),
                  "prompt_length": prompt_length, "seed": draw_seed}
             )  # fmt: skip
             x = store.windows(cache_key, make)
@@ -194,7 +196,10 @@ def continuation_quality(
     if store is None or key is None:
         generated = make()
     else:
-        identity = {"generator": key, "real": chunks_digest([real]), "prompt": prompt_length}
+        identity = {
+            "generator": key, "sampling": generator.sampling_settings(),
+            "real": chunks_digest([real]), "prompt": prompt_length,
+        }  # fmt: skip
         generated = store.windows(content_key({**identity, "seed": seed}), make)
     return Quality(
         nrmse=float(nrmse(real, generated, prompt_length).mean()),

@@ -115,6 +115,9 @@ class ChatEMGGenerator(TwoBranchGenerator):
     def _build(self) -> ChatEMG:
         return ChatEMG(self.model)
 
+    def sampling_settings(self) -> dict[str, Any]:
+        return {"temperature": self.temperature, "top_k": self.top_k}
+
     def _sample(
         self, prompts: torch.Tensor, length: int, generator: torch.Generator
     ) -> torch.Tensor:

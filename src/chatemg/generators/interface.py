@@ -46,6 +46,14 @@ class IntentGenerator(ABC):
     def complete(self, windows: np.ndarray, prompt_length: int, seed: int) -> np.ndarray:
         """Windows ``(N, L, 8)`` whose first ``prompt_length`` steps equal the input's."""
 
+    def sampling_settings(self) -> dict[str, Any]:
+        """What changes :meth:`complete`'s output besides the weights, prompts and seed.
+
+        Stored synthetic windows are keyed by it: a temperature ablation reuses the trained
+        weights, never the windows another temperature drew.
+        """
+        return {}
+
 
 class TrainedGenerator(IntentGenerator):
     """A generator with learned weights, which the reuse store saves and loads."""

@@ -214,6 +214,9 @@ class VariationalGenerator(TwoBranchGenerator):
     def _build(self) -> VariationalEMG:
         return VariationalEMG(self.model)
 
+    def sampling_settings(self) -> dict[str, Any]:
+        return {"temperature": self.temperature}
+
     def _sample(
         self, prompts: torch.Tensor, length: int, generator: torch.Generator
     ) -> torch.Tensor:
