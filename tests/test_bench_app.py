@@ -135,14 +135,19 @@ def test_a_job_reads_each_public_layout_through_its_config(tmp_path, request, da
     assert list(table["status"]) == ["FINISHED"] and list(table["tags.dataset"]) == [dataset]
 
 
+def job_generator(experiment: str, method: str):
+    """The generator a job of ``experiment`` with ``method`` builds (budgets applied)."""
+    with initialize_config_dir(CONF_DIR, version_base="1.3"):
+        cfg = compose("bench", overrides=[f"experiment={experiment}", f"method={method}"])
+    return instantiate(generator_config(cfg))
+
+
 @pytest.mark.parametrize(
     ("method", "max_steps"),
     [("synthetic_chatemg", 100), ("synthetic_variational", 100), ("synthetic_jitter", None)],
 )
 def test_an_experiments_training_budget_reaches_only_generators_that_train(method, max_steps):
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        cfg = compose("bench", overrides=["experiment=public", f"method={method}"])
-    generator = instantiate(generator_config(cfg))
+    generator = job_generator("public", method)
     if max_steps is None:
         assert not hasattr(generator, "train")
     else:
@@ -154,9 +159,7 @@ def test_an_experiments_training_budget_reaches_only_generators_that_train(metho
     [("synthetic_chatemg", 64), ("synthetic_jitter", None)],
 )
 def test_an_experiments_generator_block_size_reaches_only_model_generators(method, block_size):
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        cfg = compose("bench", overrides=["experiment=headroom", f"method={method}"])
-    generator = instantiate(generator_config(cfg))
+    generator = job_generator("headroom", method)
     if block_size is None:
         assert not hasattr(generator, "model")
     else:

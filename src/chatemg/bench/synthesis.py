@@ -39,8 +39,7 @@ def single_intent_windows(
     recording: Recording, intent: Intent, length: int, support_seconds: float | None = None
 ) -> np.ndarray:
     """Windows of ``recording``'s support set that hold only ``intent``."""
-    regions = support_regions(recording, support_seconds)
-    windows = extract_windows(recording, regions, WindowSpec(length, 1, single_intent=True))
+    windows = _support_windows(recording, length, support_seconds, single_intent=True)
     return windows.x[windows.y == intent]
 
 
@@ -56,8 +55,7 @@ def prompt_sources(
     Only the prompt must be of the intent: a stitched public recording's rest pieces (half a
     file, ~2.5 s) are shorter than a whole window but hold many 150-step relax prompts.
     """
-    regions = support_regions(recording, support_seconds)
-    windows = extract_windows(recording, regions, WindowSpec(length, 1))
+    windows = _support_windows(recording, length, support_seconds)
     starts = windows.ends - (length - 1)
     prompt_labels = recording.labels[starts[:, None] + np.arange(prompt_length)]
     return windows.x[(prompt_labels == intent).all(axis=1)]
@@ -73,9 +71,19 @@ def augmentation_sources(
     relax windows whose continuations were open or close (a stitched support set has no whole
     relax window) labelled relax - label noise that made jitter look far worse than it is.
     """
-    regions = support_regions(recording, support_seconds)
-    windows = extract_windows(recording, regions, WindowSpec(length, 1))
+    windows = _support_windows(recording, length, support_seconds)
     return windows.x[windows.y == intent]
+
+
+def _support_windows(
+    recording: Recording,
+    length: int,
+    support_seconds: float | None,
+    single_intent: bool = False,
+) -> Windows:
+    """Every support window at stride 1, labelled by its last sample: what sources are cut from."""
+    regions = support_regions(recording, support_seconds)
+    return extract_windows(recording, regions, WindowSpec(length, 1, single_intent=single_intent))
 
 
 def _sources(
