@@ -18,13 +18,13 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
+from chatemg.config import group_option
 from chatemg.data.registry import read_dataset
 from chatemg.generators.quality import nrmse, persistence_forecast
 from chatemg.generators.reuse import fit_or_load
@@ -33,8 +33,6 @@ from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.windows import chunk_windows, intent_chunks
 from chatemg.provenance import git_sha
 from chatemg.recording import RecordingSet
-
-CONF = Path(__file__).resolve().parents[1] / "conf" / "generator"
 
 
 def _filters(pairs: list[str]) -> dict[str, list[str]]:
@@ -84,7 +82,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     recordings = read_dataset(args.dataset, args.root)
     train, heldout = (recordings.select(**_filters(f)) for f in (args.train, args.heldout))
     config = OmegaConf.merge(
-        OmegaConf.load(CONF / f"{args.generator}.yaml"), OmegaConf.from_dotlist(args.set)
+        group_option("generator", args.generator), OmegaConf.from_dotlist(args.set)
     )
     intents = [i for i in INTENTS if i.label in args.intents.split(",")]
     results: dict[str, object] = {}

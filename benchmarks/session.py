@@ -17,27 +17,24 @@ import argparse
 import json
 import os
 import time
-from pathlib import Path
 
 import torch
 from hydra.utils import instantiate
-from omegaconf import OmegaConf
 
-from chatemg.bench.synthesis import synthesize
 from chatemg.cli.adapt import classifier_config
+from chatemg.config import group_option
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.intents import INTENTS, Intent
 from chatemg.provenance import git_sha
 from chatemg.session.adapt import AdaptSettings, adapt
 from chatemg.session.stream import replay
-
-CONF = Path(__file__).resolve().parents[1] / "conf"
+from chatemg.synthesis import synthesize
 
 
 def untrained_generator(name: str, device: str) -> ChatEMGGenerator:
-    """A generator config from conf/generator with freshly initialised weights."""
-    generator = instantiate(OmegaConf.load(CONF / "generator" / f"{name}.yaml"))
+    """A packaged generator config with freshly initialised weights."""
+    generator = instantiate(group_option("generator", name))
     generator.device = device
     torch.manual_seed(0)
     generator.network = generator._build().to(device).eval()

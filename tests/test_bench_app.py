@@ -8,13 +8,12 @@ from pathlib import Path
 
 import mlflow
 import pytest
-from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 from mlflow.tracking import MlflowClient
-from omegaconf import OmegaConf
 
-from chatemg.bench.app import CONF_DIR, cell_name, generator_config
+from chatemg.bench.app import cell_name, generator_config
 from chatemg.bench.sources import data_source
+from chatemg.config import compose_job, group_option, group_options
 
 from builders import run_bench as bench
 
@@ -22,17 +21,12 @@ TINY = ["data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
 GROUPS = ["data", "scenario", "generator", "classifier", "method", "trainer", "experiment"]
 
 
-def options(group: str) -> list[str]:
-    return sorted(p.stem for p in (Path(CONF_DIR) / group).glob("*.yaml"))
-
-
 @pytest.mark.parametrize(
-    "override", [f"{g}={o}" for g in GROUPS for o in options(g)], ids=lambda o: o
+    "override", [f"{g}={o}" for g in GROUPS for o in group_options(g)], ids=lambda o: o
 )
 def test_every_config_composes(override):
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        first = ["experiment=single"] if not override.startswith("experiment=") else []
-        cfg = compose("bench", overrides=[*first, override], return_hydra_config=True)
+    first = ["experiment=single"] if not override.startswith("experiment=") else []
+    cfg = compose_job([*first, override], with_hydra=True)
     assert cfg.method.name in {"self", "finetune", "synthetic"}
     assert cfg.hydra.runtime.choices["generator"]
 
@@ -110,8 +104,7 @@ def test_same_config_and_seed_give_identical_metrics(tmp_path):
     [("condition", "myoarmband"), ("session", "ciil"), ("subject", "myoarmband")],
 )
 def test_public_data_routes_each_scenario_to_its_dataset(scenario, dataset):
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        cfg = compose("bench", overrides=["experiment=public", f"scenario={scenario}"])
+    cfg = compose_job(["experiment=public", f"scenario={scenario}"])
     source = data_source(cfg)
     assert source.name == dataset and source.spec.held_out_subjects
 
@@ -137,8 +130,7 @@ def test_a_job_reads_each_public_layout_through_its_config(tmp_path, request, da
 
 def job_generator(experiment: str, method: str):
     """The generator a job of ``experiment`` with ``method`` builds (budgets applied)."""
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        cfg = compose("bench", overrides=[f"experiment={experiment}", f"method={method}"])
+    cfg = compose_job([f"experiment={experiment}", f"method={method}"])
     return instantiate(generator_config(cfg))
 
 
@@ -169,10 +161,10 @@ def test_an_experiments_generator_block_size_reaches_only_model_generators(metho
 def swept_generator_methods() -> list[tuple[str, str]]:
     """(experiment, method) for every synthetic_<generator> method an experiment sweeps."""
     pairs = []
-    for path in sorted((Path(CONF_DIR) / "experiment").glob("*.yaml")):
-        params = OmegaConf.load(path).get("hydra", {}).get("sweeper", {}).get("params", {})
-        methods = str(params.get("method", "")).split(",")
-        pairs += [(path.stem, m.strip()) for m in methods if m.strip().startswith("synthetic_")]
+    for experiment in group_options("experiment"):
+        params = compose_job([f"experiment={experiment}"], with_hydra=True).hydra.sweeper.params
+        methods = str((params or {}).get("method", "")).split(",")
+        pairs += [(experiment, m.strip()) for m in methods if m.strip().startswith("synthetic_")]
     return pairs
 
 
@@ -180,7 +172,6 @@ def swept_generator_methods() -> list[tuple[str, str]]:
 def test_a_swept_generator_method_gets_the_generator_it_names(experiment, method):
     """An experiment's own generator default must not beat the method's (headroom's once did)."""
     generator_name = method.removeprefix("synthetic_")
-    expected = OmegaConf.load(Path(CONF_DIR) / "generator" / f"{generator_name}.yaml")
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        cfg = compose("bench", overrides=[f"experiment={experiment}", f"method={method}"])
+    expected = group_option("generator", generator_name)
+    cfg = compose_job([f"experiment={experiment}", f"method={method}"])
     assert cfg.generator._target_ == expected._target_

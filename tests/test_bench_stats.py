@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from chatemg.bench.stats import ranksum_greater, summarize_subjects
+from chatemg.stats import ranksum_greater, summarize_subjects
 
 
 def test_subject_means_stds_and_average():

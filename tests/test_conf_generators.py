@@ -1,17 +1,14 @@
 """Every generator config instantiates to the interface; the tiny one runs end to end."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from hydra.utils import instantiate
-from omegaconf import OmegaConf
 
+from chatemg.config import group_option, group_options
 from chatemg.generators.interface import IntentGenerator
 from chatemg.generators.model import PRESETS
 
-CONF = Path(__file__).resolve().parents[1] / "conf" / "generator"
-NAMES = sorted(p.stem for p in CONF.glob("*.yaml"))
+NAMES = group_options("generator")
 
 
 def test_the_expected_generators_exist():
@@ -21,18 +18,18 @@ def test_the_expected_generators_exist():
 
 @pytest.mark.parametrize("name", NAMES)
 def test_config_instantiates(name):
-    generator = instantiate(OmegaConf.load(CONF / f"{name}.yaml"))
+    generator = instantiate(group_option("generator", name))
     assert isinstance(generator, IntentGenerator)
 
 
 @pytest.mark.parametrize("name", ["chatemg", "chatemg_paper"])
 def test_model_configs_are_the_presets(name):
-    generator = instantiate(OmegaConf.load(CONF / f"{name}.yaml"))
+    generator = instantiate(group_option("generator", name))
     assert generator.model == PRESETS[name]
 
 
 def test_tiny_generator_fits_and_keeps_prompts():
-    generator = instantiate(OmegaConf.load(CONF / "chatemg_tiny.yaml"))
+    generator = instantiate(group_option("generator", "chatemg_tiny"))
     rng = np.random.default_rng(0)
     chunks = [rng.integers(10, 60, size=(400, 8)).astype(np.int16) for _ in range(4)]
     generator.fit(chunks, seed=0)

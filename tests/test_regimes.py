@@ -1,19 +1,16 @@
 """Regimes with headroom: support budgets, later-recording queries, transfer between datasets."""
 
-from pathlib import Path
-
 import mlflow
 import numpy as np
 import pandas as pd
 import pytest
-from hydra import compose, initialize_config_dir
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from mlflow.tracking import MlflowClient
 
-from chatemg.bench.app import CONF_DIR
 from chatemg.bench.cell import CellSpec, QueryMode, run_cell
 from chatemg.bench.methods import Method
 from chatemg.classifiers.linear import LDAClassifier
+from chatemg.config import compose_job, group_options
 from chatemg.data.registry import scenario_for
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.errors import ConfigError, ScenarioError, WindowError
@@ -127,14 +124,13 @@ def test_transfer_bad_input_is_one_line(tmp_path, myoarmband_root, csv_root, ove
 
 
 def ablation_options() -> list[str]:
-    return sorted(p.stem for p in (Path(CONF_DIR) / "ablation").glob("*.yaml"))
+    return group_options("ablation")
 
 
 @pytest.mark.parametrize("option", ablation_options())
 def test_each_ablation_sets_the_knob_it_names(option):
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        base = compose("bench", overrides=["experiment=ablation"])
-        cfg = compose("bench", overrides=["experiment=ablation", f"+ablation={option}"])
+    base = compose_job(["experiment=ablation"])
+    cfg = compose_job(["experiment=ablation", f"+ablation={option}"])
     assert f"{cfg.ablation.knob}_{cfg.ablation.value}" == option
     changed = {
         key
@@ -147,8 +143,7 @@ def test_each_ablation_sets_the_knob_it_names(option):
 
 
 def test_the_ablation_sweep_lists_every_ablation_option():
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        cfg = compose("bench", overrides=["experiment=ablation"], return_hydra_config=True)
+    cfg = compose_job(["experiment=ablation"], with_hydra=True)
     text = cfg.hydra.sweeper.params["+ablation"]
     (override,) = OverridesParser.create().parse_overrides([f"+ablation={text}"])
     assert sorted(override.sweep_string_iterator()) == ablation_options()

@@ -10,10 +10,9 @@ import urllib.request
 
 import mlflow
 import pytest
-from hydra import compose, initialize_config_dir
 from mlflow.tracking import MlflowClient
 
-from chatemg.bench.app import CONF_DIR
+from chatemg.config import compose_job
 
 from builders import free_port, run_bench
 
@@ -26,11 +25,7 @@ from builders import free_port, run_bench
     ],
 )
 def test_launchers_compose(launcher, target):
-    with initialize_config_dir(CONF_DIR, version_base="1.3"):
-        cfg = compose(
-            "bench", overrides=["experiment=smoke", f"hydra/launcher={launcher}"],
-            return_hydra_config=True,
-        )  # fmt: skip
+    cfg = compose_job(["experiment=smoke", f"hydra/launcher={launcher}"], with_hydra=True)
     assert cfg.hydra.launcher._target_ == target
 
 

@@ -116,7 +116,7 @@ def test_split_errors_say_what_is_missing():
 
 
 def test_prompt_sources_need_only_a_single_intent_prompt():
-    from chatemg.bench.synthesis import prompt_sources
+    from chatemg.synthesis import prompt_sources
 
     labels = [0] * 12 + [1] * 8 + [0] * 10 + [2] * 10  # relax runs shorter than a window
     rec = make_recording(labels * 2, [(0, 80)], motions=((0, 40), (40, 80)))
@@ -138,8 +138,8 @@ class _EchoGenerator:
 
 
 def test_augmentations_are_labelled_by_the_real_continuation_they_keep():
-    from chatemg.bench.synthesis import synthesize
     from chatemg.generators.augmentation import Jitter
+    from chatemg.synthesis import synthesize
 
     labels = np.asarray(([0] * 12 + [1] * 8 + [0] * 10 + [2] * 20) * 2)
     rec = make_recording(labels, [(0, 100)], motions=((0, 50), (50, 100)))
@@ -174,8 +174,8 @@ class _ShiftingGenerator(_EchoGenerator):
 
 def test_stored_synthetic_windows_are_keyed_by_the_sampling_settings(tmp_path):
     """A temperature ablation reuses trained weights (one reuse key), not another's windows."""
-    from chatemg.bench.synthesis import synthesize
     from chatemg.generators.store import GeneratorStore
+    from chatemg.synthesis import synthesize
 
     labels = np.asarray(([0] * 12 + [1] * 8 + [0] * 10 + [2] * 20) * 2)
     rec = make_recording(labels, [(0, 100)], motions=((0, 50), (50, 100)))

@@ -1,6 +1,6 @@
 """``chatemg-bench``: the benchmark as a Hydra app; one job = one cell, one MLflow run.
 
-A job composes data, scenario, method, generator and classifier (``conf/bench.yaml``), runs
+A job composes data, scenario, method, generator and classifier (``chatemg/conf/bench.yaml``), runs
 the cell over every fold and intent-inferral recording (:mod:`chatemg.bench.cell`) and records
 the run: tags (what the cell is, which sweep, simulated or real, git sha), the flattened config
 as params, accuracy metrics per subject, generator NRMSE, the per-recording table and figures.
@@ -31,15 +31,15 @@ from chatemg.bench.cell import CellResult, CellSpec, QueryMode, run_cell
 from chatemg.bench.figures import samples_figure, tsne_figure
 from chatemg.bench.methods import Method
 from chatemg.bench.sources import dataset_names, dataset_tag, job_data
-from chatemg.bench.stats import summarize_subjects
-from chatemg.bench.tracking import CurveLogger, JobRun, flatten, job_run
+from chatemg.config import CONFIG_PATH
 from chatemg.errors import ChatEMGError
 from chatemg.generators.store import GeneratorStore
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha
+from chatemg.stats import summarize_subjects
+from chatemg.tracking import CurveLogger, JobRun, flatten, job_run
 
-CONF_DIR = str(Path(__file__).resolve().parents[3] / "conf")
 OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)
 
 
@@ -87,7 +87,7 @@ def run_job(cfg: DictConfig) -> float | None:
         name += f" ({ablation.knob}={ablation.value})"
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
     try:
-        train_dataset, infer_dataset = dataset_names(cfg, Path(CONF_DIR))
+        train_dataset, infer_dataset = dataset_names(cfg)
     except ChatEMGError as exc:
         return _failed(name, exc, multirun)
     tags = {
@@ -136,7 +136,7 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
     run.log_params(flatten(container))
     run.log_text(OmegaConf.to_yaml(cfg, resolve=True), "config/config.yaml")
     run.log_text("\n".join(HydraConfig.get().overrides.task) + "\n", "config/overrides.txt")
-    data = job_data(cfg, Path(CONF_DIR))
+    data = job_data(cfg)
     recordings = data.recordings
     run.set_tags({"simulated": str(recordings.simulated).lower()})
     folds = make_folds(recordings, data.scenario)
@@ -205,7 +205,7 @@ def _log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> f
     return metrics["accuracy"]
 
 
-@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="bench")
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="bench")
 def bench(cfg: DictConfig) -> float | None:
     return run_job(cfg)
 

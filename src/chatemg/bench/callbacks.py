@@ -21,10 +21,10 @@ from hydra.experimental.callback import Callback
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig
 
-from chatemg.bench.tracking import ensure_experiment
 from chatemg.errors import ChatEMGError
 from chatemg.report.build import write_report
 from chatemg.report.sweep import load_sweep
+from chatemg.tracking import ensure_experiment
 
 SWEEP_ENV = "CHATEMG_SWEEP_ID"
 

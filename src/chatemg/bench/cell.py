@@ -20,12 +20,6 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from chatemg.bench.methods import Method, train_classifier
-from chatemg.bench.synthesis import (
-    Quality,
-    continuation_quality,
-    single_intent_support,
-    synthesize,
-)
 from chatemg.classifiers.base import IntentClassifier
 from chatemg.errors import ConfigError, ScenarioError
 from chatemg.generators.interface import IntentGenerator, TrainedGenerator
@@ -36,6 +30,12 @@ from chatemg.protocol.scenarios import Fold
 from chatemg.protocol.splits import split_support_query
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows, intent_chunks
 from chatemg.recording import RecordingSet
+from chatemg.synthesis import (
+    Quality,
+    continuation_quality,
+    single_intent_support,
+    synthesize,
+)
 
 RESULT_COLUMNS = (
     "fold", "subject", "session", "condition", "recording", "n_support", "n_synthetic",

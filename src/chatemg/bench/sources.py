@@ -12,12 +12,12 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from functools import cache
-from pathlib import Path
 from typing import Any
 
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from chatemg.config import group_option, group_options
 from chatemg.data.registry import read_dataset, scenario_for
 from chatemg.errors import ConfigError, ScenarioError
 from chatemg.protocol.scenarios import ScenarioSpec
@@ -57,20 +57,20 @@ def data_source(cfg: DictConfig) -> DictConfig:
     return cfg.data.by_scenario[cfg.scenario.name]
 
 
-def dataset_names(cfg: DictConfig, conf_dir: Path) -> tuple[str, str]:
+def dataset_names(cfg: DictConfig) -> tuple[str, str]:
     """(training dataset, intent-inferral dataset) of a job, without reading any data."""
     if cfg.scenario.name == TRANSFER:
-        train = _named_source(cfg, "train", conf_dir).name
-        return train, _named_source(cfg, "infer", conf_dir).name
+        train = _named_source(cfg, "train").name
+        return train, _named_source(cfg, "infer").name
     name = data_source(cfg).name
     return name, name
 
 
-def job_data(cfg: DictConfig, conf_dir: Path) -> JobData:
+def job_data(cfg: DictConfig) -> JobData:
     """Read the job's recordings and build its scenario spec (see module doc)."""
     spec_fields = OmegaConf.to_container(cfg.scenario.spec, resolve=True)
     if cfg.scenario.name == TRANSFER:
-        return _transfer(cfg, conf_dir, spec_fields)
+        return _transfer(cfg, spec_fields)
     source = data_source(cfg)
     recordings = _read(source)
     # a data source may carry scenario defaults of its own (e.g. which subjects to adapt to)
@@ -80,10 +80,10 @@ def job_data(cfg: DictConfig, conf_dir: Path) -> JobData:
     return JobData(recordings, scenario, source.name, source.name)
 
 
-def _transfer(cfg: DictConfig, conf_dir: Path, spec_fields: dict[str, Any]) -> JobData:
+def _transfer(cfg: DictConfig, spec_fields: dict[str, Any]) -> JobData:
     sets = {}
     for role in ("train", "infer"):
-        source = _named_source(cfg, role, conf_dir)
+        source = _named_source(cfg, role)
         chosen = _read(source)
         node = cfg.scenario.get(f"{role}_filter")
         filters = OmegaConf.to_container(node, resolve=True) if node else {}
@@ -118,17 +118,15 @@ def _transfer(cfg: DictConfig, conf_dir: Path, spec_fields: dict[str, Any]) -> J
     return JobData(recordings, scenario, train_name, infer_name)
 
 
-def _named_source(cfg: DictConfig, role: str, conf_dir: Path) -> DictConfig:
-    """``conf/data/<scenario.<role>_data>.yaml`` with ``data.<role>_root`` as its root."""
+def _named_source(cfg: DictConfig, role: str) -> DictConfig:
+    """Data option ``<scenario.<role>_data>`` with ``data.<role>_root`` as its root."""
     name = cfg.scenario.get(f"{role}_data")
-    path = conf_dir / "data" / f"{name}.yaml"
-    choices = sorted(p.stem for p in (conf_dir / "data").glob("*.yaml"))
-    if not name or not path.is_file() or name in ("public", TRANSFER):
+    choices = [c for c in group_options("data") if c not in ("public", TRANSFER)]
+    if name not in choices:
         raise ConfigError(
-            f"scenario.{role}_data={name!r} is not a data config; use one of"
-            f" {', '.join(c for c in choices if c not in ('public', TRANSFER))}"
+            f"scenario.{role}_data={name!r} is not a data config; use one of {', '.join(choices)}"
         )
-    source = OmegaConf.load(path)
+    source = group_option("data", name)
     root = cfg.data.get(f"{role}_root")
     if root is not None:
         source.root = root

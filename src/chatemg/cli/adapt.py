@@ -20,10 +20,9 @@ from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
-from chatemg.bench.app import CONF_DIR
-from chatemg.bench.tracking import check_reachable, job_run
 from chatemg.cli.common import run_command
 from chatemg.cli.recording_args import add_recording_arguments, read_recording
+from chatemg.config import group_option
 from chatemg.errors import ChatEMGError, ConfigError
 from chatemg.generators.reuse import load_stored
 from chatemg.generators.store import GeneratorStore
@@ -31,6 +30,7 @@ from chatemg.intents import INTENTS
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha
 from chatemg.session.adapt import AdaptSettings, adapt
+from chatemg.tracking import check_reachable, job_run
 
 DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
 
@@ -58,16 +58,17 @@ def parser() -> argparse.ArgumentParser:
 
 
 def classifier_config(name: str, seed: int) -> DictConfig:
-    """``conf/classifier/<name>.yaml`` resolved outside Hydra, ready to instantiate.
+    """Classifier option ``name`` resolved outside Hydra, ready to instantiate.
 
     The classifier configs take ``seed`` and ``trainer`` from the benchmark's root config, so
     they are loaded under a minimal root holding both (CPU training).
     """
-    path = Path(CONF_DIR) / "classifier" / f"{name}.yaml"
-    if not path.is_file():
-        raise ConfigError(f"--classifier {name!r}: no {path}")
+    try:
+        classifier = group_option("classifier", name)
+    except ConfigError as exc:
+        raise ConfigError(f"--classifier: {exc}") from None
     root = {"seed": seed, "trainer": {"accelerator": "cpu", "devices": 1}}
-    return OmegaConf.create({**root, "classifier": OmegaConf.load(path)}).classifier
+    return OmegaConf.create({**root, "classifier": classifier}).classifier
 
 
 def _generator_keys(args: argparse.Namespace) -> tuple[dict[str, str], str | None]:

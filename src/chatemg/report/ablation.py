@@ -14,10 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from chatemg.bench.stats import ranksum_greater
 from chatemg.intents import INTENTS
 from chatemg.report.sweep import Sweep
 from chatemg.report.tables import CLASSIFIER_LABELS, SIGNIFICANCE, Cell, format_p
+from chatemg.stats import ranksum_greater
 
 REFERENCE = "reference"
 

@@ -18,8 +18,8 @@ from mlflow.artifacts import download_artifacts
 from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 
-from chatemg.bench.tracking import check_reachable
 from chatemg.errors import ChatEMGError, TrackingError
+from chatemg.tracking import check_reachable
 
 RESULTS_ARTIFACT = "results/recordings.csv"
 #: The protocol settings a report states, because experiments cut them to fit a machine

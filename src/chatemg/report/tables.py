@@ -4,7 +4,7 @@ One accuracy table per (dataset, scenario) - simulated and real data never share
 with rows classifier x method (each synthetic generator its own row), columns the subjects'
 mean +- std over their recordings, the average over subjects, and for every synthetic
 generator the one-sided Wilcoxon rank-sum p-value that its per-recording accuracies exceed the
-row's (:func:`chatemg.bench.stats.ranksum_greater`, recordings pooled over subjects). A table
+row's (:func:`chatemg.stats.ranksum_greater`, recordings pooled over subjects). A table
 is a grid of :class:`Cell` so that Markdown, HTML and LaTeX render the same numbers.
 """
 
@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from chatemg.bench.stats import ranksum_greater, summarize_subjects
 from chatemg.intents import INTENTS
 from chatemg.report.sweep import Sweep
+from chatemg.stats import ranksum_greater, summarize_subjects
 
 SIGNIFICANCE = 0.05
 CLASSIFIER_ORDER = ("lda", "rf", "transformer")

@@ -13,7 +13,6 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from chatemg.bench.synthesis import synthesize
 from chatemg.classifiers.base import IntentClassifier
 from chatemg.generators.interface import IntentGenerator
 from chatemg.intents import Intent
@@ -21,6 +20,7 @@ from chatemg.protocol.splits import support_windows
 from chatemg.protocol.windows import Windows, WindowSpec
 from chatemg.recording import Recording
 from chatemg.session.bundle import Bundle
+from chatemg.synthesis import synthesize
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,61 @@
+"""The packaged Hydra configs (``chatemg/conf``), for the app and for commands outside it.
+
+The configs ship inside the package, so a non-editable install has them; nothing reads a
+YAML file by its path. ``chatemg-bench`` finds them as ``pkg://chatemg.conf``; commands that
+need one option of a group (``chatemg-adapt``'s classifier, a transfer job's second data
+source, the benchmarks' generators) compose it with Hydra here, so defaults lists and package
+headers apply exactly as in a job.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+from hydra import compose, initialize_config_module
+from hydra.core.global_hydra import GlobalHydra
+from omegaconf import DictConfig
+
+from chatemg.errors import ConfigError
+
+CONFIG_MODULE = "chatemg.conf"
+CONFIG_PATH = f"pkg://{CONFIG_MODULE}"
+PRIMARY_CONFIG = "bench"
+
+
+@contextmanager
+def _hydra() -> Iterator[GlobalHydra]:
+    """The running app's Hydra (inside a job), or one initialised on the packaged configs."""
+    instance = GlobalHydra.instance()
+    if instance.is_initialized():
+        yield instance
+        return
+    with initialize_config_module(CONFIG_MODULE, version_base="1.3"):
+        yield GlobalHydra.instance()
+
+
+def group_options(group: str) -> list[str]:
+    """The options of a config group (``data`` -> ``[chatemg_csv, ciil, ...]``), sorted."""
+    with _hydra() as instance:
+        return sorted(instance.config_loader().get_group_options(group))
+
+
+def group_option(group: str, name: str) -> DictConfig:
+    """``<group>/<name>`` as Hydra composes it, unresolved (its interpolations need a root).
+
+    Raises :class:`ConfigError` naming the group's options when ``name`` is not one of them.
+    """
+    with _hydra() as instance:
+        options = sorted(instance.config_loader().get_group_options(group))
+        if name not in options:
+            raise ConfigError(f"{group}={name!r} is not a config; use one of {', '.join(options)}")
+        return compose(config_name=f"{group}/{name}")[group]  # Hydra's default package
+
+
+def compose_job(overrides: list[str], with_hydra: bool = False) -> DictConfig:
+    """The benchmark's root config with ``overrides``, as ``chatemg-bench`` would compose it.
+
+    ``with_hydra`` keeps the ``hydra`` node (runtime choices, the sweeper's parameters).
+    """
+    with _hydra():
+        return compose(PRIMARY_CONFIG, overrides=overrides, return_hydra_config=with_hydra)
