@@ -16,15 +16,17 @@ $(STAMP): pyproject.toml
 
 lint: install
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
+# --durations keeps the slowest tests in sight: the default suite must stay under 3 minutes
 test: install lint
-	$(BIN)/pytest
+	$(BIN)/pytest --durations=15
 
 test-slow: install
-	$(BIN)/pytest -m slow
+	$(BIN)/pytest -m slow --durations=10
 
 test-all: install lint
-	$(BIN)/pytest -m ''
+	$(BIN)/pytest -m '' --durations=15
 
 bench: install
 	$(BIN)/chatemg-bench

@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+import logging
 import os
 import socket
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import torch
 
 from chatemg.intents import Intent
 
@@ -66,21 +71,74 @@ def raw_myo(n: int, intent: Intent, seed: int) -> np.ndarray:
     return np.clip(np.rint(rng.normal(0, scale, size=(n, 8))), -128, 127).astype(np.int16)
 
 
-def run_bench(
-    folder: Path, *args: str, timeout: int = 600, env: dict[str, str] | None = None
-) -> subprocess.CompletedProcess:
-    """``chatemg-bench`` in a subprocess with its own SQLite and generator store in ``folder``."""
-    env = {
-        **os.environ,
+def bench_env(folder: Path, env: dict[str, str] | None = None) -> dict[str, str]:
+    """The variables a test's ``chatemg-bench`` sees: its own SQLite and store in ``folder``."""
+    return {
         "MLFLOW_TRACKING_URI": f"sqlite:///{folder}/m.db",
         "CHATEMG_STORE": str(folder / "store"),
         **(env or {}),
     }
-    env.pop("CHATEMG_SWEEP_ID", None)
+
+
+def run_bench(
+    folder: Path, *args: str, timeout: int = 600, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """``chatemg-bench`` in a subprocess (the command's real exit path) run in ``folder``.
+
+    For contract tests of what a user's shell sees (exit status, one line, no traceback) and
+    for tests that kill or time the process; every other test runs the app in-process.
+    """
+    full = {**os.environ, **bench_env(folder, env)}
+    full.pop("CHATEMG_SWEEP_ID", None)
     return subprocess.run(
         [sys.executable, "-m", "chatemg.bench.app", *args],
-        cwd=folder, env=env, capture_output=True, text=True, timeout=timeout,
+        cwd=folder, env=full, capture_output=True, text=True, timeout=timeout,
     )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class BenchResult:
+    """What an in-process ``chatemg-bench`` left: exit status and its console output."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def bench(folder: Path, *args: str, env: dict[str, str] | None = None) -> BenchResult:
+    """``chatemg-bench`` in this process, through Hydra's real entry point, run in ``folder``.
+
+    The same path as the command (config composition, callbacks, the multirun's report) without
+    a new interpreter importing torch, Lightning, MLflow and Hydra again. The working folder,
+    environment, torch threads and Hydra's global state are restored afterwards.
+    """
+    from hydra.core.global_hydra import GlobalHydra
+
+    from chatemg.bench import app
+
+    saved_env, saved_cwd, saved_argv = dict(os.environ), Path.cwd(), sys.argv
+    threads = torch.get_num_threads()
+    out, err = io.StringIO(), io.StringIO()
+    GlobalHydra.instance().clear()
+    os.environ.update(bench_env(folder, env))
+    os.environ.pop("CHATEMG_SWEEP_ID", None)
+    os.chdir(folder)
+    sys.argv = ["chatemg-bench", *args]
+    code = 0
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            app.bench()
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        sys.argv = saved_argv
+        os.chdir(saved_cwd)
+        os.environ.clear()
+        os.environ.update(saved_env)
+        torch.set_num_threads(threads)
+        GlobalHydra.instance().clear()
+        logging.getLogger().handlers.clear()  # Hydra's job handlers wrote to our buffers
+    return BenchResult(code, out.getvalue(), err.getvalue())
 
 
 def free_port() -> int:

@@ -7,7 +7,6 @@ fixtures write; tests of the shared public data run only where ``CHATEMG_DATA_DI
 from __future__ import annotations
 
 import os
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,7 @@ import pytest
 
 from chatemg.intents import Intent
 
-from builders import envelope_for, protocol_labels, raw_myo, run_bench, write_authors_csv
+from builders import BenchResult, bench, envelope_for, protocol_labels, raw_myo, write_authors_csv
 
 
 @pytest.fixture
@@ -74,7 +73,11 @@ def shared_data() -> Path:
 
 
 @pytest.fixture(scope="session")
-def smoke_sweep(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
-    """The smoke experiment, run once per test session: (its folder, the finished process)."""
+def smoke_sweep(tmp_path_factory) -> tuple[Path, BenchResult]:
+    """The smoke experiment, run once per test session in-process: (its folder, its result).
+
+    Every test that needs finished runs, trained generators or a report reads this one sweep
+    (and must not change its store).
+    """
     folder = tmp_path_factory.mktemp("smoke")
-    return folder, run_bench(folder, "experiment=smoke", timeout=900)
+    return folder, bench(folder, "experiment=smoke")

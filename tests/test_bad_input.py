@@ -1,9 +1,10 @@
 """The bad-input catalogue of chatemg-bench: one case per input, each a user can act on.
 
-Every case runs the real command in a subprocess and must exit with status 2, say what is
-wrong in one line naming the file or config key, print no traceback, and leave no MLflow run
-RUNNING. (Readers' bad files are catalogued beside their readers: test_chatemg_csv,
-test_myoarmband, test_ciil; the report's in test_report.)
+Every case runs the app through its Hydra entry point (in-process) and must exit with status
+2, say what is wrong in one line naming the file or config key, print no traceback, and leave
+no MLflow run RUNNING; one contract test checks the same in the shell, in a subprocess.
+(Readers' bad files are catalogued beside their readers: test_chatemg_csv, test_myoarmband,
+test_ciil; the report's in test_report.)
 """
 
 from pathlib import Path
@@ -11,7 +12,7 @@ from pathlib import Path
 import mlflow
 import pytest
 
-from builders import envelope_for, free_port, protocol_labels, run_bench, write_authors_csv
+from builders import bench, envelope_for, free_port, protocol_labels, run_bench, write_authors_csv
 
 TINY = ["experiment=single", "data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
 
@@ -66,12 +67,20 @@ def check_bad_input(result, tmp_path: Path, message: str) -> None:
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_bad_config(tmp_path, case):
     args, message = CASES[case]
-    check_bad_input(run_bench(tmp_path, *args), tmp_path, message)
+    check_bad_input(bench(tmp_path, *args), tmp_path, message)
+
+
+def test_the_shell_sees_exit_2_one_line_and_no_traceback(tmp_path):
+    """The contract, as a user's shell sees it: the real process, its status and stderr."""
+    args, message = CASES["missing-data-root"]
+    result = run_bench(tmp_path, *args)
+    check_bad_input(result, tmp_path, message)
+    assert result.stderr.strip().splitlines()[-1].startswith("[failed]")
 
 
 def test_a_support_set_missing_an_intent(tmp_path):
     root = short_relax_folder(tmp_path / "patients")
-    result = run_bench(
+    result = bench(
         tmp_path, "experiment=single", "data=chatemg_csv", f"data.root={root}",
         "scenario=subject", "method=self", "window.single_intent=true",
     )  # fmt: skip
@@ -87,20 +96,20 @@ def test_a_support_set_missing_an_intent(tmp_path):
     ids=["unreachable-server", "file-store"],
 )
 def test_bad_tracking_uri(tmp_path, uri, message):
-    result = run_bench(tmp_path, *TINY, "method=self", env={"MLFLOW_TRACKING_URI": uri})
+    result = bench(tmp_path, *TINY, "method=self", env={"MLFLOW_TRACKING_URI": uri})
     check_bad_input(result, tmp_path, message)
 
 
 def test_a_corrupt_generator_in_the_store_is_retrained(tmp_path):
     args = [*TINY, "method=synthetic", "generator=chatemg_tiny", "n_synthetic=10",
             "nrmse_windows=5", "nrmse_recordings=1"]  # fmt: skip
-    assert run_bench(tmp_path, *args).returncode == 0
+    assert bench(tmp_path, *args).returncode == 0
     weights = sorted((tmp_path / "store").glob("*/model.pt"))
     assert len(weights) == 3
     weights[0].write_bytes(b"not a checkpoint")
-    result = run_bench(tmp_path, *args)
+    with pytest.warns(RuntimeWarning, match="stored generator unreadable"):
+        result = bench(tmp_path, *args)
     assert result.returncode == 0, result.stderr[-2000:]
-    assert "stored generator unreadable" in result.stderr and "retraining it" in result.stderr
     mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/m.db")
     runs = mlflow.search_runs(experiment_names=["chatemg"])
     assert list(runs["status"]) == ["FINISHED", "FINISHED"]

@@ -1,9 +1,14 @@
 """chatemg-bench end to end: configs compose, runs land in MLflow, failures are contained.
 
-The app runs in a subprocess (a fresh Hydra and a temporary working folder, SQLite store and
-generator store per test), and everything is checked through MLflow's own API.
+The app runs in-process through Hydra's entry point (a temporary working folder, SQLite store
+and generator store per test), and everything is checked through MLflow's own API.
 """
 
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import mlflow
@@ -15,8 +20,9 @@ from chatemg.bench.app import cell_name, generator_config
 from chatemg.bench.sources import data_source
 from chatemg.config import compose_job, group_option, group_options
 
-from builders import run_bench as bench
+from builders import bench, bench_env
 
+RF_SELF_FLOOR = 0.7  # measured 0.87 on the smoke sweep (chance 1/3)
 TINY = ["data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
 GROUPS = ["data", "scenario", "generator", "classifier", "method", "trainer", "experiment"]
 
@@ -64,6 +70,54 @@ def test_smoke_experiment_records_nine_complete_runs(smoke_sweep):
     assert "config/config.yaml" in artifacts
     params = client.get_run(run_id).data.params
     assert params["n_synthetic"] == "30" and params["generator.model.name"] == "chatemg_tiny"
+
+
+def test_a_strong_cell_is_well_above_chance_on_the_simulator(smoke_sweep):
+    """RF on the support set alone separates the simulator's intents: a label or window
+    misalignment anywhere in the protocol would drop it to chance (1/3)."""
+    tmp_path, result = smoke_sweep
+    assert result.returncode == 0, result.stderr[-3000:]
+    table = runs(tmp_path).set_index("tags.mlflow.runName")
+    assert table.loc["condition/self/rf", "metrics.accuracy"] > RF_SELF_FLOOR
+    for subject in table.filter(like="metrics.accuracy/").columns:
+        assert table.loc["condition/self/rf", subject] > RF_SELF_FLOOR - 0.1, subject
+
+
+def test_a_job_failing_after_its_generators_trained_ends_failed(tmp_path, monkeypatch):
+    def broken(*args, **kwargs):
+        raise RuntimeError("classifier exploded")
+
+    monkeypatch.setattr("chatemg.bench.cell.train_classifier", broken)
+    result = bench(
+        tmp_path, *TINY, "method=synthetic", "generator=chatemg_tiny", "n_synthetic=4",
+        "nrmse_windows=2", "nrmse_recordings=1",
+    )  # fmt: skip
+    assert result.returncode == 1
+    (run,) = runs(tmp_path).to_dict("records")
+    assert run["status"] == "FAILED" and "classifier exploded" in run["tags.error"]
+    assert len(list((tmp_path / "store").glob("*/model.pt"))) == 3  # trained, kept for reuse
+
+
+@pytest.mark.slow
+def test_sigterm_ends_the_run_failed(tmp_path):
+    """A scheduler's time limit (SIGTERM) mid-training: the run ends FAILED, the job exits."""
+    env = {**os.environ, **bench_env(tmp_path)}
+    child = subprocess.Popen(
+        [sys.executable, "-m", "chatemg.bench.app", *TINY, "method=synthetic",
+         "generator=chatemg_tiny", "generator.train.max_steps=100000",
+         "generator.train.patience=100000"],
+        cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    for line in child.stdout:
+        if "[start]" in line:
+            break
+    time.sleep(5)  # into generator training
+    child.send_signal(signal.SIGTERM)
+    output = child.communicate(timeout=120)[0]
+    assert child.returncode != 0, output[-2000:]
+    (run,) = runs(tmp_path).to_dict("records")
+    assert run["status"] == "FAILED"
+    assert "terminated by signal SIGTERM" in run["tags.error"]
 
 
 def test_a_failing_job_ends_failed_while_its_sibling_finishes(tmp_path):

@@ -43,9 +43,9 @@ def test_rms_statistic_and_clipping():
 
 
 def test_invalid_recipe_parameters_are_rejected():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="statistic must be 'mean' or 'rms', got 'median'"):
         MyoEnvelope(statistic="median")
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="0 <= phase < decimation"):
         MyoEnvelope(decimation=2, phase=2)
 
 
@@ -69,5 +69,5 @@ def test_median_filter_zero_edges_match_scipy_medfilt():
 def test_median_filter_clips_before_filtering():
     x = np.full((9, 8), 1500)
     np.testing.assert_array_equal(MedianFilter(9)(x), 999)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="positive odd integer, got 8"):
         MedianFilter(8)

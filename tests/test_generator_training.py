@@ -1,5 +1,7 @@
 """Generator training: windows and rotations, the split by chunk, schedule, and learning."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -83,3 +85,13 @@ def test_same_seed_same_weights():
     b.fit(sawtooth_chunks(4), seed=3)
     for pa, pb in zip(a.network.parameters(), b.network.parameters(), strict=True):
         assert torch.equal(pa, pb)
+
+
+def test_early_stopping_ends_training_when_validation_stops_improving():
+    """With a zero learning rate nothing improves: training stops after ``patience`` checks."""
+    generator = tiny_generator(max_steps=400, patience=2, min_lr=0.0)
+    generator.train = dataclasses.replace(generator.train, lr=0.0)
+    generator.fit(sawtooth_chunks(6), seed=0)
+    result = generator.result
+    assert len(result.val_losses) == 3  # the first check, then `patience` without improvement
+    assert result.steps == 3 * generator.train.val_every_steps < generator.train.max_steps

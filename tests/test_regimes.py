@@ -20,7 +20,7 @@ from chatemg.protocol.splits import minimum_support_seconds, split_support_query
 from chatemg.protocol.windows import WindowSpec, extract_windows
 from chatemg.recording import SAMPLE_RATE_HZ
 
-from builders import run_bench
+from builders import bench
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,7 @@ def test_later_recordings_needs_two_recordings_per_session():
 def test_transfer_trains_on_one_dataset_and_adapts_to_a_csv_folder(
     tmp_path, myoarmband_root, csv_root
 ):
-    result = run_bench(
+    result = bench(
         tmp_path, "experiment=single", "scenario=transfer", "scenario.train_data=myoarmband",
         "scenario.infer_data=chatemg_csv", f"data.train_root={myoarmband_root}",
         f"data.infer_root={csv_root}", "method=finetune", "classifier=lda",
@@ -115,7 +115,7 @@ def test_transfer_trains_on_one_dataset_and_adapts_to_a_csv_folder(
     ],
 )
 def test_transfer_bad_input_is_one_line(tmp_path, myoarmband_root, csv_root, override, message):
-    result = run_bench(
+    result = bench(
         tmp_path, "experiment=single", "scenario=transfer", f"data.train_root={myoarmband_root}",
         f"data.infer_root={csv_root}", "method=self", "classifier=lda", override,
     )  # fmt: skip

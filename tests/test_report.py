@@ -4,6 +4,7 @@ The smoke sweep (run once per session) checks the whole path from a real benchma
 hand-made tracking stores check the statistics and every bad input quickly.
 """
 
+import contextlib
 import json
 import math
 import re
@@ -16,59 +17,71 @@ from mlflow.artifacts import download_artifacts
 from mlflow.tracking import MlflowClient
 from scipy import stats
 
+from chatemg.bench.app import job_name, job_tags, log_result
+from chatemg.bench.callbacks import SWEEP_ENV
+from chatemg.bench.cell import CellResult, CellSpec
+from chatemg.bench.methods import Method
 from chatemg.cli.report import main as report_main
+from chatemg.config import compose_job
 from chatemg.report.tables import format_p
+from chatemg.synthesis import Quality
+from chatemg.tracking import job_run
 
 
-def log_run(
-    client: MlflowClient, experiment_id: str, sweep_id: str, tmp_path: Path, *,
-    method: str, classifier: str, accuracies: dict[str, list[float]],
-    generator: str = "none", scenario: str = "condition", dataset: str = "simulated",
-    status: str = "FINISHED", results: bool = True, overrides: tuple[str, ...] = (),
-    extra_tags: dict[str, str] | None = None, metrics: dict[str, float] | None = None,
-) -> str:  # fmt: skip
-    """A run shaped like a benchmark job's, with its per-recording results."""
-    tags = {
-        "dataset": dataset, "scenario": scenario, "method": method, "generator": generator,
-        "classifier": classifier, "sweep_id": sweep_id,
-        "simulated": str(dataset == "simulated").lower(), "git_sha": "abc123",
-        "command": "chatemg-bench -m something",
-        "overrides": json.dumps([f"method={method}", f"classifier={classifier}", *overrides]),
-        **(extra_tags or {}),
-    }  # fmt: skip
-    middle = f"{method}[{generator}]" if method == "synthetic" else method
-    run = client.create_run(experiment_id, run_name=f"{scenario}/{middle}/{classifier}", tags=tags)
-    if results:
+@pytest.fixture
+def store(tmp_path):
+    return f"sqlite:///{tmp_path}/m.db"
+
+
+@pytest.fixture
+def log_run(store, tmp_path, monkeypatch):
+    """Log a run with the app's own code (its name, tags, metrics and results table) from
+    chosen per-recording accuracies, so a drift between app and report fails these tests."""
+
+    def log(
+        sweep_id: str, *, method: str, classifier: str, accuracies: dict[str, list[float]],
+        generator: str = "chatemg", scenario: str = "condition", dataset: str = "simulated",
+        status: str = "FINISHED", results: bool = True, overrides: tuple[str, ...] = (),
+        nrmse: dict[str, tuple[float, float]] | None = None,
+    ) -> str:  # fmt: skip
+        monkeypatch.setenv(SWEEP_ENV, sweep_id)
+        chosen = [f"method={method}", f"classifier={classifier}", f"scenario={scenario}"]
+        chosen += [f"data={dataset}", *overrides]
+        chosen += [f"generator={generator}"] if method == "synthetic" else []
+        cfg = compose_job(["experiment=single", *chosen], with_hydra=True)
+        choices = cfg.hydra.runtime.choices
+        name = job_name(cfg, choices)
         rows = [
             {"subject": s, "recording": f"{s}/r{i}", "accuracy": a}
             for s, values in accuracies.items()
             for i, a in enumerate(values)
         ]
-        path = tmp_path / "recordings.csv"
-        pd.DataFrame(rows).to_csv(path, index=False)
-        client.log_artifact(run.info.run_id, str(path), "results")
-    for key, value in (metrics or {}).items():
-        client.log_metric(run.info.run_id, key, value)
-    client.set_terminated(run.info.run_id, status)
-    return run.info.run_id
+        quality = {
+            intent: [Quality(pair[0], pair[1], 10)] for intent, pair in (nrmse or {}).items()
+        }
+        result = CellResult(pd.DataFrame(rows), quality)
+        with (
+            contextlib.suppress(RuntimeError),
+            job_run(store, "chatemg", name, job_tags(cfg, choices, chosen)) as run,
+        ):
+            if results:
+                log_result(run, result, CellSpec(Method(cfg.method.name)), name)
+            if status != "FINISHED":
+                raise RuntimeError("the job failed")
+        return run.run_id
 
-
-@pytest.fixture
-def store(tmp_path):
-    uri = f"sqlite:///{tmp_path}/m.db"
-    client = MlflowClient(tracking_uri=uri)
-    return uri, client, client.create_experiment("chatemg")
+    return log
 
 
 SELF = {"A": [0.5, 0.6], "B": [0.55, 0.7]}
 SYNTHETIC = {"A": [0.8, 0.9], "B": [0.75, 0.95]}
 
 
-def test_p_values_and_subject_means_are_recomputed_from_the_runs(store, tmp_path):
-    uri, client, experiment = store
-    log_run(client, experiment, "s1", tmp_path, method="self", classifier="lda", accuracies=SELF)
+def test_p_values_and_subject_means_are_recomputed_from_the_runs(log_run, store, tmp_path):
+    uri = store
+    log_run("s1", method="self", classifier="lda", accuracies=SELF)
     log_run(
-        client, experiment, "s1", tmp_path, method="synthetic", generator="chatemg",
+        "s1", method="synthetic", generator="chatemg",
         classifier="lda", accuracies=SYNTHETIC,
     )  # fmt: skip
     assert report_main(["--tracking-uri", uri, "--out", str(tmp_path / "r")]) == 0
@@ -89,11 +102,11 @@ def test_p_values_and_subject_means_are_recomputed_from_the_runs(store, tmp_path
     assert "| LDA | ChatEMG | 85.0 ± 5.0 | 85.0 ± 10.0 | **85.0** | – |" in markdown
 
 
-def test_simulated_and_real_runs_never_share_a_table(store, tmp_path):
-    uri, client, experiment = store
+def test_simulated_and_real_runs_never_share_a_table(log_run, store, tmp_path):
+    uri = store
     for dataset in ("simulated", "myoarmband"):
         log_run(
-            client, experiment, "s1", tmp_path, method="self", classifier="rf",
+            "s1", method="self", classifier="rf",
             accuracies=SELF, dataset=dataset,
         )  # fmt: skip
     assert report_main(["--tracking-uri", uri, "--out", str(tmp_path / "r")]) == 0
@@ -107,14 +120,14 @@ def test_simulated_and_real_runs_never_share_a_table(store, tmp_path):
     assert tables == ["condition-myoarmband.tex", "condition-simulated.tex"]
 
 
-def test_runs_differing_in_other_overrides_get_tables_of_their_own(store, tmp_path):
-    uri, client, experiment = store
+def test_runs_differing_in_other_overrides_get_tables_of_their_own(log_run, store, tmp_path):
+    uri = store
     for seconds in ("1.3", "null"):
         for method in ("self", "synthetic"):
             log_run(
-                client, experiment, "s1", tmp_path, method=method, classifier="lda",
+                "s1", method=method, classifier="lda",
                 generator="jitter" if method == "synthetic" else "none", accuracies=SELF,
-                overrides=(f"scenario.support_seconds={seconds}", "data.root=/same"),
+                overrides=(f"scenario.support_seconds={seconds}", "seed=3"),
             )  # fmt: skip
     assert report_main(["--tracking-uri", uri, "--out", str(tmp_path / "r")]) == 0
     numbers = json.loads((tmp_path / "r" / "report.json").read_text())
@@ -130,10 +143,10 @@ def test_runs_differing_in_other_overrides_get_tables_of_their_own(store, tmp_pa
     ]
 
 
-def test_the_latest_sweep_is_the_default(store, tmp_path):
-    uri, client, experiment = store
-    log_run(client, experiment, "old", tmp_path, method="self", classifier="lda", accuracies=SELF)
-    log_run(client, experiment, "new", tmp_path, method="self", classifier="rf", accuracies=SELF)
+def test_the_latest_sweep_is_the_default(log_run, store, tmp_path):
+    uri = store
+    log_run("old", method="self", classifier="lda", accuracies=SELF)
+    log_run("new", method="self", classifier="rf", accuracies=SELF)
     assert report_main(["--tracking-uri", uri, "--out", str(tmp_path / "r")]) == 0
     assert json.loads((tmp_path / "r" / "report.json").read_text())["sweep_id"] == "new"
 
@@ -149,16 +162,17 @@ def test_the_latest_sweep_is_the_default(store, tmp_path):
     ids=["unknown-experiment", "unknown-sweep", "no-finished-run", "no-results"],
 )
 def test_bad_input_is_one_line_exit_2_and_keeps_the_old_report(
-    store, tmp_path, capsys, args, finished, results, message
+    log_run, store, tmp_path, capsys, args, finished, results, message
 ):
-    uri, client, experiment = store
+    uri = store
     log_run(
-        client, experiment, "s1", tmp_path, method="self", classifier="lda", accuracies=SELF,
+        "s1", method="self", classifier="lda", accuracies=SELF,
         status="FINISHED" if finished else "FAILED", results=results,
     )  # fmt: skip
     out = tmp_path / "r"
     out.mkdir()
     (out / "report.md").write_text("the previous report\n")
+    capsys.readouterr()  # what logging the runs printed (MLflow creating its database)
     assert report_main(["--tracking-uri", uri, "--out", str(out), *args]) == 2
     error = capsys.readouterr().err.strip()
     assert error.startswith("chatemg-report: error:") and message in error
@@ -184,12 +198,11 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
     uri = f"sqlite:///{folder}/m.db"
     out = folder / "report"
     assert report_main(["--tracking-uri", uri, "--out", str(out)]) == 0
-    for name in ("report.md", "report.html", "report.json", "tables/condition.tex"):
+    for name in ("report.md", "report.json", "tables/condition.tex"):
         assert (out / name).is_file(), name
     for stem in ("accuracy", "nrmse"):
         assert (out / "figures" / f"{stem}.png").stat().st_size > 10_000
-        assert (out / "figures" / f"{stem}.pdf").is_file()
-    assert list(out.glob("figures/runs/*/tsne.png"))
+    assert not list(out.rglob("*.html")) and not list(out.rglob("*.pdf"))
     markdown = (out / "report.md").read_text()
     rows = _markdown_rows(markdown, "| Classifier | Method |")
     assert len(rows) == 9 and len({(r[0], r[1]) for r in rows}) == 9
@@ -197,8 +210,6 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
         average, p = float(row[-2]), row[-1]
         assert 0 <= average <= 100
         assert row[1] == "ChatEMG (tiny)" or math.isfinite(float(p))
-    html = (out / "report.html").read_text()
-    assert "data:image/png;base64," in html and 'src="figures/' not in html
     assert "\\toprule" in (out / "tables" / "condition.tex").read_text()
 
     # the multirun wrote the same report itself when it ended
@@ -241,19 +252,15 @@ def test_smoke_report_numbers_match_the_runs(smoke_sweep, tmp_path):
     assert re.search(r"sweep id\s+: \S+", (tmp_path / "r" / "report.md").read_text())
 
 
-def test_an_ablation_sweep_reports_each_knob_against_self(store, tmp_path):
-    uri, client, experiment = store
+def test_an_ablation_sweep_reports_each_knob_against_self(log_run, store, tmp_path):
+    uri = store
     runs = [("reference", "self", "self", SELF), ("temperature", "1.0", "synthetic", SYNTHETIC)]
     runs.append(("temperature", "0.6", "synthetic", {"A": [0.4, 0.5], "B": [0.6, 0.65]}))
     for knob, value, method, accuracies in runs:
-        values = {"nrmse/open": 0.2, "nrmse/close": 0.4, "nrmse_persistence/open": 0.3}
-        values["nrmse_persistence/close"] = 0.5
-        nrmse = {} if method == "self" else {"metrics": values}
+        nrmse = None if method == "self" else {"open": (0.2, 0.3), "close": (0.4, 0.5)}
         log_run(
-            client, experiment, "s1", tmp_path, method=method, classifier="lda",
-            generator="chatemg" if method == "synthetic" else "none", accuracies=accuracies,
-            overrides=(f"+ablation={knob}_{value}",),
-            extra_tags={"ablation_knob": knob, "ablation_value": value}, **nrmse,
+            "s1", method=method, classifier="lda", accuracies=accuracies,
+            overrides=(f"+ablation={knob}_{value}",), nrmse=nrmse,
         )  # fmt: skip
     out = tmp_path / "r"
     assert report_main(["--tracking-uri", uri, "--out", str(out)]) == 0
@@ -274,22 +281,59 @@ def test_an_ablation_sweep_reports_each_knob_against_self(store, tmp_path):
     assert f"| temperature | 1.0 | 85.0 ± 7.9 | **{format_p(expected)}** | 0.300 |" in markdown
 
 
-def test_a_relative_out_folder_holds_the_runs_figures(store, tmp_path, monkeypatch):
-    uri, client, experiment = store
-    run_id = log_run(
-        client, experiment, "s1", tmp_path, method="synthetic", generator="chatemg",
-        classifier="lda", accuracies=SYNTHETIC,
-    )  # fmt: skip
+def synthetic_run_with_a_panel(log_run, store, tmp_path) -> str:
+    run_id = log_run("s1", method="synthetic", classifier="lda", accuracies=SYNTHETIC)
     figure = tmp_path / "tsne.png"
     figure.write_bytes(b"\x89PNG\r\n\x1a\n")
-    client.log_artifact(run_id, str(figure), "figures")
+    MlflowClient(tracking_uri=store).log_artifact(run_id, str(figure), "figures")
+    return run_id
+
+
+def test_a_report_folder_is_lean_portable_and_names_the_panels_runs(
+    log_run, store, tmp_path, monkeypatch
+):
+    run_id = synthetic_run_with_a_panel(log_run, store, tmp_path)
     monkeypatch.chdir(tmp_path)
-    assert report_main(["--tracking-uri", uri, "--out", "reports/r"]) == 0
-    (copied,) = (tmp_path / "reports" / "r" / "figures" / "runs").glob("*/tsne.png")
+    assert report_main(["--tracking-uri", store, "--out", "reports/r"]) == 0
+    out = tmp_path / "reports" / "r"
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert files == [
+        "figures/accuracy.png", "report.json", "report.md", "tables/condition.tex",
+    ]  # fmt: skip
+    markdown = (out / "report.md").read_text()
+    assert run_id in markdown and "figures/tsne.png" in markdown
+    assert "tracking URI : sqlite:///m.db" in markdown  # relative to the launch folder
+    assert str(tmp_path) not in markdown + (out / "report.json").read_text()
+    rebuild = json.loads((out / "report.json").read_text())["command"]
     assert (
-        str(copied.relative_to(tmp_path / "reports" / "r"))
-        in (tmp_path / "reports" / "r" / "report.md").read_text()
+        rebuild == "chatemg-report --tracking-uri sqlite:///m.db --experiment chatemg"
+        " --sweep-id s1 --out reports/r"
     )
+    assert json.loads((out / "report.json").read_text())["report_run_id"] is None
+
+
+def test_html_and_run_panels_go_to_a_report_run_in_mlflow(log_run, store, tmp_path):
+    synthetic_run_with_a_panel(log_run, store, tmp_path)
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", store, "--out", str(out), "--html", "--run-figures"]) == 0
+    assert not list(out.rglob("*.html")) and not (out / "figures" / "runs").exists()
+    client = MlflowClient(tracking_uri=store)
+    (report_run,) = client.search_runs(
+        [client.get_experiment_by_name("chatemg").experiment_id], "tags.report_of = 's1'"
+    )
+    assert report_run.info.status == "FINISHED"
+    assert report_run.info.run_id in (out / "report.md").read_text()
+    assert json.loads((out / "report.json").read_text())["report_run_id"] == report_run.info.run_id
+    html = Path(
+        client.download_artifacts(report_run.info.run_id, "report/report.html", str(tmp_path))
+    )
+    assert "data:image/png;base64," in html.read_text()
+    panels = client.list_artifacts(report_run.info.run_id, "report/figures/runs")
+    assert len(panels) == 1
+    # the report run is not one of the sweep's runs: a rebuilt report holds the same table
+    assert report_main(["--tracking-uri", store, "--out", str(tmp_path / "again")]) == 0
+    (table,) = json.loads((tmp_path / "again" / "report.json").read_text())["tables"]
+    assert len(table["rows"]) == 1
 
 
 def test_a_variant_becomes_one_short_title_line_per_override():

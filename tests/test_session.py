@@ -15,22 +15,19 @@ from chatemg.intents import Intent
 from chatemg.session.bundle import Bundle, BundleError
 from chatemg.session.stream import orthosis_state, replay
 
-from builders import envelope_for, protocol_labels, run_bench
-
-TINY = ["experiment=single", "data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
+from builders import envelope_for, protocol_labels
 
 
 @pytest.fixture(scope="module")
-def trained_run(tmp_path_factory):
-    """A synthetic benchmark job with tiny generators in its store: (folder, run id)."""
-    folder = tmp_path_factory.mktemp("bench")
-    result = run_bench(
-        folder, *TINY, "method=synthetic", "generator=chatemg_tiny", "n_synthetic=10",
-        "nrmse_windows=5", "nrmse_recordings=1", f"store={folder / 'store'}",
-    )  # fmt: skip
+def trained_run(smoke_sweep):
+    """The smoke sweep's synthetic LDA job, whose tiny generators are in its store."""
+    folder, result = smoke_sweep
     assert result.returncode == 0, result.stderr[-3000:]
     mlflow.set_tracking_uri(f"sqlite:///{folder}/m.db")
-    (run_id,) = mlflow.search_runs(experiment_names=["chatemg"])["run_id"]
+    runs = mlflow.search_runs(
+        experiment_names=["chatemg"], filter_string="tags.mlflow.runName LIKE '%synthetic%/lda'"
+    )
+    (run_id,) = runs["run_id"]
     return folder, run_id
 
 

@@ -8,6 +8,7 @@ jobs start, by :func:`ensure_experiment`; artifacts of a SQLite store live besid
 
 from __future__ import annotations
 
+import os
 import traceback
 import urllib.error
 import urllib.request
@@ -33,6 +34,19 @@ def artifact_root(uri: str) -> str | None:
     if uri.startswith(prefix):
         return str((Path(uri[len(prefix) :]).resolve().parent / "mlartifacts").as_uri())
     return None
+
+
+def portable_uri(uri: str, base: Path | None = None) -> str:
+    """``uri`` as another person can use it: a SQLite file relative to ``base`` (default: the
+    current folder, where the command was launched), a server URL unchanged.
+
+    Reports and rebuild commands are committed and read elsewhere; an absolute database path
+    names a home or machine folder nobody else has.
+    """
+    prefix = "sqlite:///"
+    if not uri.startswith(prefix) or not Path(uri[len(prefix) :]).is_absolute():
+        return uri
+    return prefix + os.path.relpath(uri[len(prefix) :], base or Path.cwd())
 
 
 def check_reachable(uri: str, timeout: float = 5.0) -> None:

@@ -10,11 +10,13 @@ A job that fails ends its run FAILED with the error as a tag; in a sweep the oth
 from __future__ import annotations
 
 import json
+import logging
 import shlex
 import signal
 import sys
 import tempfile
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +42,7 @@ from chatemg.provenance import git_sha
 from chatemg.stats import summarize_subjects
 from chatemg.tracking import CurveLogger, JobRun, flatten, job_run
 
+log = logging.getLogger(__name__)  # Hydra sends it to the console and to each job's log file
 OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)
 
 
@@ -75,46 +78,61 @@ def generator_config(cfg: DictConfig) -> DictConfig:
     return node
 
 
-def run_job(cfg: DictConfig) -> float | None:
-    """One benchmark cell, tracked; returns its mean accuracy (None if it failed in a sweep)."""
-    hydra_cfg = HydraConfig.get()
-    choices = hydra_cfg.runtime.choices
+def job_name(cfg: DictConfig, choices: Mapping[str, Any]) -> str:
+    """The job's MLflow run name: its cell, and the ablation point it varies if any."""
     method = Method(cfg.method.name)
     generator = choices.get("generator", "none") if method is Method.SYNTHETIC else "none"
     name = cell_name(cfg.scenario.name, method, generator, choices["classifier"])
     ablation = cfg.get("ablation")  # set by conf/ablation/<knob>_<value>.yaml
-    if ablation is not None:
-        name += f" ({ablation.knob}={ablation.value})"
-    multirun = hydra_cfg.mode == RunMode.MULTIRUN
-    try:
-        train_dataset, infer_dataset = dataset_names(cfg)
-    except ChatEMGError as exc:
-        return _failed(name, exc, multirun)
+    return name if ablation is None else f"{name} ({ablation.knob}={ablation.value})"
+
+
+def job_tags(cfg: DictConfig, choices: Mapping[str, Any], overrides: list[str]) -> dict[str, str]:
+    """The tags a job's run carries: what reports read to tell cells, sweeps and variants apart.
+
+    Raises :class:`ChatEMGError` when the data config names no dataset it can read.
+    """
+    method = Method(cfg.method.name)
+    train_dataset, infer_dataset = dataset_names(cfg)
     tags = {
         "dataset": dataset_tag(train_dataset, infer_dataset),
         "train_dataset": train_dataset,
         "infer_dataset": infer_dataset,
         "scenario": cfg.scenario.name,
         "method": method.value,
-        "generator": generator,
+        "generator": choices.get("generator", "none") if method is Method.SYNTHETIC else "none",
         "classifier": choices["classifier"],
         "sweep_id": cfg.sweep_id,
         "simulated": str("simulated" in (train_dataset, infer_dataset)).lower(),
         "git_sha": git_sha(),
         "command": shlex.join(["chatemg-bench", *sys.argv[1:]]),
         # this job's own overrides: what a report uses to tell a sweep's variants apart
-        "overrides": json.dumps(list(hydra_cfg.overrides.task)),
+        "overrides": json.dumps(list(overrides)),
     }
+    ablation = cfg.get("ablation")
     if ablation is not None:  # which design choice this run varies, for the report's figure
         tags |= {"ablation_knob": str(ablation.knob), "ablation_value": str(ablation.value)}
-    print(f"[start] {name}", flush=True)
+    return tags
+
+
+def run_job(cfg: DictConfig) -> float | None:
+    """One benchmark cell, tracked; returns its mean accuracy (None if it failed in a sweep)."""
+    hydra_cfg = HydraConfig.get()
+    choices = hydra_cfg.runtime.choices
+    name = job_name(cfg, choices)
+    multirun = hydra_cfg.mode == RunMode.MULTIRUN
+    try:
+        tags = job_tags(cfg, choices, list(hydra_cfg.overrides.task))
+    except ChatEMGError as exc:
+        return _failed(name, exc, multirun)
+    log.info("[start] %s", name)
     started = time.perf_counter()
     try:
         with job_run(cfg.tracking.uri, cfg.tracking.experiment, name, tags) as run:
-            accuracy = _run_tracked(cfg, method, run, name)
+            accuracy = _run_tracked(cfg, Method(cfg.method.name), run, name)
     except Exception as exc:
         return _failed(name, exc, multirun)
-    print(f"[done] {name}: accuracy {accuracy:.3f} ({time.perf_counter() - started:.0f} s)")
+    log.info("[done] %s: accuracy %.3f (%.0f s)", name, accuracy, time.perf_counter() - started)
     return accuracy
 
 
@@ -164,16 +182,17 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
         make_classifier=lambda: instantiate(cfg.classifier),
         make_generator=make_generator if method is Method.SYNTHETIC else None,
         store=GeneratorStore(cfg.store),
-        progress=lambda line: print(f"  {name} {line}", flush=True),
+        progress=lambda line: log.info("  %s %s", name, line),
         logger=lambda prefix: CurveLogger(run, prefix),
         generator_config=OmegaConf.to_container(generator_cfg, resolve=True),
     )
     if result.generator_keys:  # what chatemg-adapt --run-id loads from the store
         run.set_tags({"generators": json.dumps(result.generator_keys)})
-    return _log_result(run, result, spec, name)
+    return log_result(run, result, spec, name)
 
 
-def _log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> float:
+def log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> float:
+    """Log a finished cell: its metrics, per-recording table and figures; its accuracy."""
     table = result.recordings
     summary = summarize_subjects(table)
     metrics = {

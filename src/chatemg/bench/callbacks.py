@@ -10,7 +10,6 @@ and the sweep's report is written from its finished runs (``report.out``).
 from __future__ import annotations
 
 import os
-import shlex
 import sys
 import uuid
 from datetime import datetime
@@ -22,8 +21,6 @@ from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig
 
 from chatemg.errors import ChatEMGError
-from chatemg.report.build import write_report
-from chatemg.report.sweep import load_sweep
 from chatemg.tracking import ensure_experiment
 
 SWEEP_ENV = "CHATEMG_SWEEP_ID"
@@ -67,14 +64,19 @@ class TrackingCallback(Callback):
 
 
 def _write_report(config: DictConfig, sweep: str) -> bool:
-    """The sweep's report in ``config.report.out``; a report error is one line, not a crash."""
-    uri, name, out = config.tracking.uri, config.tracking.experiment, config.report.out
-    rebuild = shlex.join(
-        ["chatemg-report", "--tracking-uri", uri, "--experiment", name, "--sweep-id", sweep,
-         "--out", str(out)]
-    )  # fmt: skip
+    """The sweep's report in ``config.report.out``; a report error is one line, not a crash.
+
+    The report stack (pandas tables, matplotlib) is imported here, when a sweep ends, not by
+    every job that imports the app.
+    """
+    from chatemg.report.build import rebuild_command, write_report
+    from chatemg.report.sweep import load_sweep
+
+    uri, name, out = config.tracking.uri, config.tracking.experiment, Path(config.report.out)
+    rebuild = rebuild_command(uri, name, sweep, out)
     try:
-        path = write_report(load_sweep(uri, name, sweep), Path(out), rebuild)
+        extras = {"html": config.report.html, "run_figures": config.report.run_figures}
+        path = write_report(load_sweep(uri, name, sweep), out, **extras)
     except ChatEMGError as exc:
         print(f"chatemg-bench: error: no report written: {exc}", file=sys.stderr)
         return False

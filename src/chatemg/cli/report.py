@@ -1,17 +1,18 @@
 """``chatemg-report``: rebuild a sweep's tables and figures from MLflow, never by hand.
 
 Reads the sweep's FINISHED runs (default: the latest sweep of the experiment) from the same
-tracking store the benchmark wrote to and writes ``report.md``, ``report.html``,
-``tables/<scenario>.tex``, ``figures/`` and ``report.json`` into ``--out`` (default
-``reports/<sweep_id>``). Bad input (unknown experiment or sweep, no finished run, a run
-without its results) is one line and exit status 2, and leaves an existing report untouched.
+tracking store the benchmark wrote to and writes ``report.md``, ``report.json``,
+``tables/<scenario>.tex`` and the summary figures (PNG) into ``--out`` (default
+``reports/<sweep_id>``): a folder small enough to commit. ``--html`` and ``--run-figures``
+log the one-file HTML report and the per-run panels to MLflow, as a report run. Bad input
+(unknown experiment or sweep, no finished run, a run without its results) is one line and
+exit status 2, and leaves an existing report untouched.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import shlex
 import sys
 from pathlib import Path
 
@@ -32,17 +33,23 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--experiment", default="chatemg", help="MLflow experiment (default chatemg)")
     p.add_argument("--sweep-id", default=None, help="sweep to report (default: the latest)")
     p.add_argument("--out", type=Path, default=None, help="folder (default reports/<sweep_id>)")
+    p.add_argument(
+        "--html", action="store_true", help="also log the one-file HTML report to MLflow"
+    )
+    p.add_argument(
+        "--run-figures", action="store_true",
+        help="also log the per-run t-SNE and sample panels to MLflow (one report run)",
+    )  # fmt: skip
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    command = shlex.join(["chatemg-report", *(sys.argv[1:] if argv is None else argv)])
 
     def body() -> None:
         sweep = load_sweep(args.tracking_uri, args.experiment, args.sweep_id)
         out = args.out or Path("reports") / sweep.sweep_id
-        path = write_report(sweep, out, command)
+        path = write_report(sweep, out, html=args.html, run_figures=args.run_figures)
         print(f"report: {path}")
         print(f"browse the runs with: mlflow ui --backend-store-uri {args.tracking_uri}")
 

@@ -28,6 +28,8 @@ store: ${oc.env:CHATEMG_STORE,.chatemg/generators}
 # where a multirun writes its report when it ends (chatemg-report rebuilds it from MLflow)
 report:
   out: reports/${sweep_id}
+  html: false         # true: also log the one-file HTML report to MLflow (a report run)
+  run_figures: false  # true: also log the per-run t-SNE and sample panels there
 sweep_id: ${chatemg_sweep_id:}
 
 hydra:

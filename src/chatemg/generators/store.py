@@ -10,7 +10,6 @@ half-written model, even when parallel jobs train the same key at once.
 
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import json
 import os
@@ -22,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from filelock import FileLock
 
 META = "meta.json"
 
@@ -85,17 +85,13 @@ class GeneratorStore:
     def training_lock(self, key: str) -> Iterator[None]:
         """Held while entry ``key`` is made, so parallel jobs never make it twice.
 
-        A second job asking for the same model waits, then finds it stored. (POSIX file
-        locks: reliable on one machine; on a cluster, give each node its own store or use a
-        file system with working ``flock``.)
+        A second job asking for the same model waits, then finds it stored. (``filelock``:
+        OS locks on every platform, released when the holder dies; on a cluster, give each
+        node its own store or use a file system whose locks work across nodes.)
         """
         (self.root / TRAINING).mkdir(parents=True, exist_ok=True)
-        with open(self.root / TRAINING / f"{key}.lock", "w") as handle:
-            fcntl.flock(handle, fcntl.LOCK_EX)
-            try:
-                yield
-            finally:
-                fcntl.flock(handle, fcntl.LOCK_UN)
+        with FileLock(self.root / TRAINING / f"{key}.lock"):
+            yield
 
     def finish_training(self, key: str) -> None:
         """Drop the checkpoints of ``key`` once its entry is stored."""

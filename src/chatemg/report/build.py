@@ -1,12 +1,19 @@
-"""Write a sweep's report folder: Markdown, HTML, LaTeX tables, figures, numbers, provenance.
+"""Write a sweep's report folder: Markdown, LaTeX tables, summary figures, numbers, provenance.
 
-The folder is built beside its destination and renamed into place only when complete, so a
-failure (bad runs, a full disk) never leaves a half-written report nor replaces a good one.
+The folder is what a repository commits, so it stays small: ``report.md``, ``report.json``,
+``tables/*.tex`` and the summary figures as PNG. The self-contained HTML and the per-run
+t-SNE and sample panels (megabytes, and already artifacts of their runs) are built only on
+request and logged to MLflow as artifacts of a *report run* in the sweep's experiment, which
+the Markdown names. The folder is built beside its destination and renamed into place only
+when complete, so a failure (bad runs, a full disk, a tracking error) never leaves a
+half-written report nor replaces a good one.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shlex
 import shutil
 import tempfile
 from pathlib import Path
@@ -22,36 +29,35 @@ from chatemg.report.document import (
     Image,
     Paragraph,
     Table,
-    to_html,
     to_latex,
     to_markdown,
 )
+from chatemg.report.extras import RUN_FIGURES, PanelRun, panel_runs, publish_extras
 from chatemg.report.plots import ablation_figure, accuracy_figure, nrmse_figure, save
-from chatemg.report.sweep import SETTINGS, Sweep, download_figure
+from chatemg.report.sweep import SETTINGS, Sweep
 from chatemg.report.tables import (
     AccuracyTable,
     Cell,
     NrmseRow,
     accuracy_tables,
-    method_label,
     nrmse_grid,
     nrmse_rows,
-    slug,
 )
-
-RUN_FIGURES = (
-    ("figures/tsne.png", "t-SNE of channels 1 and 2: synthetic windows and real query windows"),
-    ("figures/samples.png", "real support windows beside synthetic ones (dashed: prompt end)"),
-)
+from chatemg.tracking import portable_uri
 
 
-def write_report(sweep: Sweep, out: Path, command: str) -> Path:
-    """Build the report of ``sweep`` and move it to ``out`` (replacing an older one there)."""
-    out = Path(out).resolve()  # artifacts download to absolute paths; keep them comparable
+def write_report(sweep: Sweep, out: Path, html: bool = False, run_figures: bool = False) -> Path:
+    """Build the report of ``sweep`` and move it to ``out`` (replacing an older one there).
+
+    ``html`` and ``run_figures`` also build the one-file HTML report and the per-run panels
+    and log them to MLflow (see the module doc); the folder itself never holds them.
+    """
+    command = rebuild_command(sweep.tracking_uri, sweep.experiment, sweep.sweep_id, out)
+    out = Path(out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.building-", dir=out.parent))
     try:
-        _build(sweep, staging, command)
+        _build(sweep, staging, command, html, run_figures)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
@@ -65,6 +71,15 @@ def write_report(sweep: Sweep, out: Path, command: str) -> Path:
     return out / "report.md"
 
 
+def rebuild_command(tracking_uri: str, experiment: str, sweep_id: str, out: Path) -> str:
+    """The ``chatemg-report`` call that rebuilds a report, with no machine path in it."""
+    folder = os.path.relpath(Path(out).resolve(), Path.cwd())
+    return shlex.join(
+        ["chatemg-report", "--tracking-uri", portable_uri(tracking_uri), "--experiment",
+         experiment, "--sweep-id", sweep_id, "--out", folder]
+    )  # fmt: skip
+
+
 def title_of(sweep: Sweep) -> str:
     kinds = sweep.simulated
     data = (
@@ -75,7 +90,7 @@ def title_of(sweep: Sweep) -> str:
     return f"chatemg report: sweep {sweep.sweep_id} ({data})"
 
 
-def _build(sweep: Sweep, folder: Path, command: str) -> None:
+def _build(sweep: Sweep, folder: Path, command: str, html: bool, run_figures: bool) -> None:
     tables = accuracy_tables(sweep)
     nrmse = nrmse_rows(sweep)
     title = title_of(sweep)
@@ -84,12 +99,16 @@ def _build(sweep: Sweep, folder: Path, command: str) -> None:
     blocks += _nrmse_section(nrmse, folder)
     ablation = ablation_points(sweep)
     blocks += _ablation_section(ablation, folder)
-    blocks += _run_figures_section(sweep, folder)
+    panels = panel_runs(sweep)
+    report_run = None
+    if html or run_figures:
+        report_run = publish_extras(sweep, blocks, folder, panels, title, command, html)
+    blocks += _panels_section(panels, report_run)
     blocks += _settings_section(sweep)
     blocks += _provenance_section(sweep, command)
     (folder / "report.md").write_text(to_markdown(blocks), encoding="utf-8")
-    (folder / "report.html").write_text(to_html(blocks, folder, title), encoding="utf-8")
     numbers = _numbers(sweep, tables, nrmse, command)
+    numbers["report_run_id"] = report_run
     numbers["ablation"] = [vars(point) for point in ablation]
     (folder / "report.json").write_text(json.dumps(numbers, indent=1) + "\n", encoding="utf-8")
 
@@ -170,26 +189,34 @@ def _table_and_figure(
     return [Heading(heading), table, Image(png.relative_to(folder), alt)]
 
 
-def _run_figures_section(sweep: Sweep, folder: Path) -> list[Block]:
-    """The t-SNE and sample panels of one synthetic run per (dataset, scenario, generator)."""
-    synthetic = sweep.runs[sweep.runs["method"] == "synthetic"].sort_values("run_name")
-    blocks: list[Block] = []
-    keys = ["dataset", "scenario", "variant", "generator"]
-    for (dataset, scenario, variant, generator), group in synthetic.groupby(keys, sort=True):
-        run = group.iloc[0]
-        for artifact, what in RUN_FIGURES:
-            name = "-".join(filter(None, [scenario, dataset, slug(variant), generator]))
-            path = download_figure(
-                sweep, run["run_id"], artifact, folder / "figures" / "runs" / name
-            )
-            if path is not None:
-                where = f"{scenario} on {dataset}" + (f" ({variant})" if variant else "")
-                caption = (
-                    f"{where}, {method_label('synthetic', generator)}: {what}"
-                    f" (run {run['run_name']})"
-                )
-                blocks.append(Image(path.relative_to(folder), caption))
-    return [Heading("Synthetic windows (from the runs' artifacts)"), *blocks] if blocks else []
+def _panels_section(panels: list[PanelRun], report_run: str | None) -> list[Block]:
+    """Where the t-SNE and sample panels are: artifacts of the runs named here."""
+    if not panels:
+        return []
+    rows = [
+        [
+            Cell(p.where),
+            Cell(p.run_name),
+            Cell(p.run_id),
+            Cell(", ".join(a for a, _ in RUN_FIGURES)),
+        ]
+        for p in panels
+    ]
+    caption = (
+        "Per-run panels (t-SNE of synthetic and real query windows; support beside synthetic"
+        " windows) are MLflow artifacts of these runs, not part of this folder."
+    )
+    if report_run:
+        caption += (
+            f" The one-file HTML report with every panel embedded is an artifact of report run"
+            f" {report_run}."
+        )
+    else:
+        caption += " `chatemg-report --html --run-figures` logs them all in one report run."
+    return [
+        Heading("Synthetic windows"),
+        Table(["Cell", "Run", "MLflow run id", "Artifacts"], rows, caption),
+    ]
 
 
 def _settings_section(sweep: Sweep) -> list[Block]:
@@ -217,7 +244,7 @@ def _provenance_section(sweep: Sweep, command: str) -> list[Block]:
     shas = ", ".join(sorted(set(sweep.runs["git_sha"])))
     commands = "\n".join(f"  {c}" for c in sorted(set(sweep.runs["command"])) if c)
     lines = [
-        f"tracking URI : {sweep.tracking_uri}",
+        f"tracking URI : {portable_uri(sweep.tracking_uri)} (relative to the launch folder)",
         f"experiment   : {sweep.experiment}",
         f"sweep id     : {sweep.sweep_id}",
         f"git sha      : {shas}",
@@ -247,7 +274,7 @@ def _numbers(
     """The report's numbers unrounded, for scripts and for checking against MLflow."""
     return {
         "title": title_of(sweep),
-        "tracking_uri": sweep.tracking_uri,
+        "tracking_uri": portable_uri(sweep.tracking_uri),
         "experiment": sweep.experiment,
         "sweep_id": sweep.sweep_id,
         "command": command,

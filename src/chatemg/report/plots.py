@@ -171,10 +171,9 @@ def _panels(n: int, per_row: int = 3) -> tuple[Figure, list]:
 
 
 def save(figure: Figure, folder: Path, stem: str) -> Path:
-    """``<stem>.png`` and ``<stem>.pdf`` in ``folder``; returns the PNG's path."""
+    """``<stem>.png`` in ``folder`` (a summary figure a repository can afford); its path."""
     folder.mkdir(parents=True, exist_ok=True)
     figure.savefig(folder / f"{stem}.png", dpi=120)
-    figure.savefig(folder / f"{stem}.pdf")
     return folder / f"{stem}.png"
 
 

@@ -74,9 +74,11 @@ def load_sweep(tracking_uri: str, experiment: str, sweep_id: str | None = None) 
             f"experiment {experiment!r} does not exist in {tracking_uri}"
             f" (it has: {', '.join(names) or 'none'})"
         )
-    every = client.search_runs([found.experiment_id], max_results=50000)
-    sweep_id = sweep_id or _latest_sweep(every, experiment, tracking_uri)
-    runs = [r for r in every if r.data.tags.get("sweep_id") == sweep_id]
+    if sweep_id is not None and "'" in sweep_id:
+        raise ReportError(f"sweep id {sweep_id!r} holds a quote; sweep ids never do")
+    ids = [found.experiment_id]
+    sweep_id = sweep_id or _latest_sweep(client, ids, experiment, tracking_uri)
+    runs = client.search_runs(ids, f"tags.sweep_id = '{sweep_id}'", max_results=50000)
     if not runs:
         raise ReportError(f"experiment {experiment!r} has no sweep {sweep_id!r}")
     finished = [r for r in runs if r.info.status == "FINISHED"]
@@ -111,11 +113,14 @@ def variants(overrides: list[str]) -> list[str]:
     return [", ".join(f"{k}={pairs.get(k, 'default')}" for k in varying) for pairs in parsed]
 
 
-def _latest_sweep(runs: list, experiment: str, tracking_uri: str) -> str:
-    tagged = [r for r in runs if r.data.tags.get("sweep_id")]
-    if not tagged:
-        raise ReportError(f"experiment {experiment!r} in {tracking_uri} has no sweep's runs")
-    return max(tagged, key=lambda r: r.info.start_time).data.tags["sweep_id"]
+def _latest_sweep(client: MlflowClient, ids: list[str], experiment: str, uri: str) -> str:
+    """The sweep id of the most recently started run that has one."""
+    latest = client.search_runs(
+        ids, "tags.sweep_id LIKE '%'", order_by=["attributes.start_time DESC"], max_results=1
+    )
+    if not latest:
+        raise ReportError(f"experiment {experiment!r} in {uri} has no sweep's runs")
+    return latest[0].data.tags["sweep_id"]
 
 
 def _run_row(run) -> dict[str, object]:
