@@ -80,6 +80,37 @@ def test_mean_adaptive_lda_takes_covariance_from_both_and_means_from_support():
     assert self_only < 0.9 <= adapted  # the pre-training covariance is what support lacks
 
 
+def shifted_recording(n: int = 0, seed: int = 0, offset: float = 0.0, per_class: int = 0):
+    """Open = channels 0-3 up, close = 4-7 up; ``offset`` moves a whole recording along that
+    same direction (0-3 up, 4-7 down), as a subject's or a session's level differs."""
+    rng = np.random.default_rng(seed)
+    y = np.repeat(np.arange(3), per_class) if per_class else rng.integers(0, 3, n)
+    level = np.full((len(y), 8), 450.0)
+    level[y == 1, :4] += 30
+    level[y == 2, 4:] += 30
+    level[:, :4] += offset
+    level[:, 4:] -= offset
+    x = level[:, None, :] + rng.normal(0, 20, (len(y), 16, 8))
+    return np.clip(np.rint(x), 0, 999).astype(np.int16), y
+
+
+@pytest.mark.parametrize("shrinkage", [None, "auto"])
+def test_finetune_lda_centres_each_pretraining_recording_on_its_own_class_means(shrinkage):
+    # four pre-training recordings far apart along the open-close direction: pooled centring
+    # sees that spread as within-class variance and drowns the class shift in it
+    parts = [
+        shifted_recording(200, seed, offset) for seed, offset in enumerate((-150, 150, -100, 100))
+    ]
+    x = np.concatenate([p[0] for p in parts])
+    y = np.concatenate([p[1] for p in parts])
+    groups = np.repeat([f"rec{i}" for i in range(4)], 200)
+    support = shifted_recording(seed=5, offset=40, per_class=4)
+    query = shifted_recording(600, seed=6, offset=40)
+    per_recording = LDAClassifier(shrinkage=shrinkage).pretrain(x, y, groups).adapt(*support)
+    pooled = LDAClassifier(shrinkage=shrinkage).pretrain(x, y).adapt(*support)
+    assert accuracy(per_recording, *query) >= 0.95 and accuracy(pooled, *query) < 0.8
+
+
 def test_adapted_lda_means_are_the_support_means(domains):
     from chatemg.classifiers.base import flatten_scaled
 

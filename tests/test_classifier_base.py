@@ -128,6 +128,31 @@ def test_bad_training_input_raises_value_error(name, case):
         CLASSIFIERS[name]().pretrain(x, y)
 
 
+def test_pretraining_groups_must_match_the_windows():
+    with pytest.raises(ValueError, match="pre-training groups must be shaped \\(12,\\)"):
+        LDAClassifier().pretrain(X, Y, groups=np.zeros(11))
+
+
+def near_rank_windows(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Weakly separated intents on 16 x 8 = 128 features, noise far above the class shift."""
+    rng = np.random.default_rng(seed)
+    y = rng.integers(0, 3, n)
+    level = np.full((n, 8), 450.0)
+    level[y == 1, :4] += 25
+    level[y == 2, 4:] += 25
+    x = level[:, None, :] + rng.normal(0, 40, (n, 16, 8))
+    return np.clip(np.rint(x), 0, 999).astype(np.int16), y
+
+
+def test_shrinkage_lda_beats_svd_lda_when_windows_are_as_many_as_features():
+    # 128 training windows for 128 features: the unregularised covariance is barely invertible
+    # and the svd solver's discriminant fits the noise (the peak of its error curve)
+    train, (xq, yq) = near_rank_windows(128, seed=1), near_rank_windows(600, seed=2)
+    svd = np.mean(LDAClassifier(shrinkage=None).fit(*train).predict(xq) == yq)
+    shrunk = np.mean(LDAClassifier(shrinkage="auto").fit(*train).predict(xq) == yq)
+    assert svd < 0.7 and shrunk > 0.9, (svd, shrunk)
+
+
 @pytest.mark.parametrize("name", CLASSIFIERS)
 def test_misuse_of_a_fitted_classifier_raises(name):
     x, y = make_windows(60, seed=0)

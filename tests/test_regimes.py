@@ -1,5 +1,7 @@
 """Regimes with headroom: support budgets, later-recording queries, transfer between datasets."""
 
+from typing import ClassVar
+
 import mlflow
 import numpy as np
 import pandas as pd
@@ -80,6 +82,29 @@ def test_later_recordings_score_on_the_subjects_next_recordings(recordings):
         windows = extract_windows(following, following.motions, WindowSpec(64, 8))
         assert row.n_query == len(windows)
     assert np.isfinite(later["accuracy"]).all()
+
+
+class GroupSpy(LDAClassifier):
+    """LDA that keeps the ``groups`` its ``pretrain`` was given."""
+
+    seen: ClassVar[list] = []
+
+    def _pretrain(self, x, y, groups):
+        GroupSpy.seen.append(groups)
+        super()._pretrain(x, y, groups)
+
+
+def test_finetune_pretrains_with_each_window_grouped_by_its_recording(recordings):
+    folds = make_folds(recordings, scenario_for("simulated", "condition"))[:1]
+    spec = CellSpec(Method.FINETUNE, WindowSpec(64, 8), prompt_length=38, pretrain_stride=32)
+    GroupSpy.seen = []
+    run_cell(recordings, folds, spec, make_classifier=GroupSpy)
+    (groups,) = GroupSpy.seen
+    pool = WindowSpec(64, 32)
+    counts = [
+        len(extract_windows(r, r.motions, pool)) for r in recordings.subset(folds[0].train_ids)
+    ]
+    assert len(counts) > 1 and np.bincount(groups).tolist() == counts
 
 
 def test_later_recordings_needs_two_recordings_per_session():

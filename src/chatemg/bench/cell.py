@@ -136,8 +136,8 @@ def run_cell(
                 intent.label: key for intent, key in keys.items() if key is not None
             }
         if spec.method is Method.FINETUNE:
-            pool = _pretraining_windows(train, spec)
-            pretrained = make_classifier().pretrain(pool.x, pool.y)
+            pool, groups = _pretraining_windows(train, spec)
+            pretrained = make_classifier().pretrain(pool.x, pool.y, groups)
         for rec_index, rec_id in enumerate(fold.infer_ids):
             recording = recordings[rec_id]
             split = split_support_query(recording, spec.window, spec.support_seconds)
@@ -251,11 +251,12 @@ def _metric_prefix(text: str) -> str:
     return re.sub(r"[^\w\-. :/]", "-", text)
 
 
-def _pretraining_windows(train: RecordingSet, spec: CellSpec) -> Windows:
+def _pretraining_windows(train: RecordingSet, spec: CellSpec) -> tuple[Windows, np.ndarray]:
+    """The fold's pre-training windows and each one's recording index (its group)."""
     pretrain_spec = WindowSpec(spec.window.length, spec.pretrain_stride, spec.window.single_intent)
-    return Windows.concatenate(
-        (extract_windows(r, r.motions, pretrain_spec) for r in train), spec.window.length
-    )
+    parts = [extract_windows(r, r.motions, pretrain_spec) for r in train]
+    groups = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
+    return Windows.concatenate(parts, spec.window.length), groups
 
 
 def _record_quality(

@@ -10,8 +10,11 @@ A classifier maps windows ``(N, L, 8)`` of envelope integers ``0..999`` to inten
   "adapt" means differs per classifier (LDA and random forests have no gradient fine-tuning);
   each subclass documents its definition and why.
 
-``adapt`` always starts from the pre-trained state, never from an earlier adaptation, so one
-``pretrain`` serves every recording of a fold. ``fit`` discards any pre-training.
+``pretrain`` takes each window's pre-training recording (``groups``) besides its intent, for a
+classifier whose adaptation treats the recordings apart (LDA centres each one on its own class
+means); the others ignore it. ``adapt`` always starts from the pre-trained state, never from
+an earlier adaptation, so one ``pretrain`` serves every recording of a fold. ``fit`` discards
+any pre-training.
 
 Public methods validate their inputs here (one clear ``ValueError`` per problem) and hand
 subclasses clean arrays: windows as given (any integer or float dtype, values in ``0..999``)
@@ -89,7 +92,8 @@ class IntentClassifier(ABC):
     """A window classifier with *Self*-style ``fit`` and *Fine-tune*-style ``pretrain``/``adapt``.
 
     Subclasses set ``seed`` (an ``int``; same data and seed give identical predictions on CPU)
-    and implement ``_fit``, ``_pretrain``, ``_adapt`` and ``_predict_proba`` on validated input.
+    and implement ``_fit``, ``_pretrain``, ``_adapt`` and ``_predict_proba`` on validated input;
+    ``_pretrain`` gets ``groups`` as an ``(N,)`` array (all zeros when none were given).
     """
 
     seed: int
@@ -107,10 +111,23 @@ class IntentClassifier(ABC):
         self.window_length_ = x.shape[1]
         return self
 
-    def pretrain(self, x: np.ndarray, y: np.ndarray) -> Self:
-        """Train from scratch on the pre-training windows; the model then predicts as is."""
+    def pretrain(self, x: np.ndarray, y: np.ndarray, groups: np.ndarray | None = None) -> Self:
+        """Train from scratch on the pre-training windows; the model then predicts as is.
+
+        ``groups`` (N,) names each window's recording (any hashable labels; ``None``: one
+        recording), so that adaptation can tell between-recording shifts from within-class
+        spread.
+        """
         x, y = self._training_set(x, y, "pre-training")
-        self._pretrain(x, y)
+        if groups is None:
+            groups = np.zeros(len(y), dtype=np.int64)
+        groups = np.asarray(groups)
+        if groups.shape != y.shape:
+            raise ValueError(
+                f"pre-training groups must be shaped ({len(y)},) to match the windows,"
+                f" got {groups.shape}"
+            )
+        self._pretrain(x, y, groups)
         self.window_length_ = self.pretrained_length_ = x.shape[1]
         return self
 
@@ -142,7 +159,7 @@ class IntentClassifier(ABC):
     def _fit(self, x: np.ndarray, y: np.ndarray) -> None: ...
 
     @abstractmethod
-    def _pretrain(self, x: np.ndarray, y: np.ndarray) -> None: ...
+    def _pretrain(self, x: np.ndarray, y: np.ndarray, groups: np.ndarray) -> None: ...
 
     @abstractmethod
     def _adapt(self, x: np.ndarray, y: np.ndarray) -> None: ...

@@ -59,8 +59,8 @@ class RandomForestIntentClassifier(IntentClassifier):
     def _fit(self, x: np.ndarray, y: np.ndarray) -> None:
         self.forests_ = [self._forest(self.n_estimators, self.seed, x, y)]
 
-    def _pretrain(self, x: np.ndarray, y: np.ndarray) -> None:
-        self._fit(x, y)
+    def _pretrain(self, x: np.ndarray, y: np.ndarray, groups: np.ndarray) -> None:
+        self._fit(x, y)  # one model over all recordings: groups play no part
 
     def _adapt(self, x: np.ndarray, y: np.ndarray) -> None:
         # a random stream of their own, so the support trees do not replay the first trees' draws

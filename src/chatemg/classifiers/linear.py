@@ -1,9 +1,15 @@
 """Linear discriminant analysis on the flattened window (the paper's LDA baseline).
 
 The window is rescaled to ``[-1, 1]`` and flattened to one ``L * 8`` vector (2048 for the paper's
-256-step windows), then classified by scikit-learn's ``LinearDiscriminantAnalysis`` with its
-default ``svd`` solver, as in the paper; ``shrinkage`` switches to the ``lsqr`` solver with
-Ledoit-Wolf (``"auto"``) or fixed shrinkage. Features are ``float32`` (half the memory of
+256-step windows), then classified by scikit-learn's ``LinearDiscriminantAnalysis``. Two
+solvers: ``shrinkage=None`` is scikit-learn's default ``svd`` solver without regularisation, as
+in the paper (``classifier=lda_svd``); ``"auto"`` (``classifier=lda``, the benchmark's default)
+or a fixed float uses ``lsqr`` with Ledoit-Wolf / fixed shrinkage of the within-class
+covariance, as myoelectric LDA is used in practice. Unregularised LDA on 2048 features is at
+its worst when the training set holds about as many windows as features (the covariance is
+barely invertible and the discriminant fits noise), which is where Fine-tune's pool and the
+synthetic method's support + synthetic sets sit; shrinkage removes that peak, so comparisons
+between the methods do not hinge on the solver. Features are ``float32`` (half the memory of
 float64 on 20k x 2048 pre-training sets; scikit-learn's LDA keeps the dtype).
 
 *Fine-tune* for LDA (there is no gradient to follow): **mean-adaptive LDA**. A recording differs
@@ -11,7 +17,9 @@ from the pre-training recordings mostly by where the class means sit (electrode 
 session or subject move and rescale the envelope), while a 2048-dimensional within-class
 covariance cannot be estimated from ~200 support windows. So ``adapt`` keeps the pooled
 within-class covariance of pre-training *and* support windows - each window centred on the mean
-of its own source and class, so the shift between the sources does not inflate it - and takes
+of its own recording and class (every pre-training recording, as ``pretrain``'s ``groups`` name
+them, and the support set), so the shifts between recordings and subjects do not inflate it -
+and takes
 the class means and priors from the support set. ``mean_weight`` (``alpha``) blends them,
 ``mean_k = (1 - alpha) * pretrain_mean_k + alpha * support_mean_k`` (likewise the priors), in
 the spirit of the covariate-shift adaptation of LDA class means in myoelectric control
@@ -19,10 +27,10 @@ the spirit of the covariate-shift adaptation of LDA class means in myoelectric c
 set alone. A class missing from the support set keeps its pre-training mean and prior.
 
 It is implemented without touching scikit-learn's internals: every window is re-centred,
-``x - mean(source, class) + target_mean(class)``, and an ordinary LDA (same solver) is fitted on
+``x - mean(recording, class) + target_mean(class)``, and an ordinary LDA (same solver) is fitted on
 these windows with the target priors; its class means are then exactly the target means and its
-within-class scatter exactly the pooled one. ``pretrain`` therefore keeps the pre-training
-windows (as given, e.g. int16: 80 MB for 20k windows of 256 x 8).
+within-class scatter exactly the pooled per-recording one. ``pretrain`` therefore keeps the
+pre-training windows (as given, e.g. int16: 80 MB for 20k windows of 256 x 8) and their groups.
 """
 
 from __future__ import annotations
@@ -45,8 +53,9 @@ from chatemg.classifiers.base import (
 class LDAClassifier(IntentClassifier):
     """scikit-learn LDA on the flattened scaled window; mean-adaptive *Fine-tune*.
 
-    ``shrinkage`` ``None`` uses the ``svd`` solver (scikit-learn's default, the paper's);
-    a float in ``[0, 1]`` or ``"auto"`` uses ``lsqr`` with that shrinkage. ``mean_weight`` is
+    ``shrinkage`` ``None`` uses the unregularised ``svd`` solver (scikit-learn's default, the
+    paper's); a float in ``[0, 1]`` or ``"auto"`` (Ledoit-Wolf) uses ``lsqr`` with that
+    shrinkage. ``mean_weight`` is
     the share of the support set in the adapted class means and priors (see module doc).
     ``seed`` is accepted for the common interface; LDA has no randomness.
     """
@@ -67,6 +76,7 @@ class LDAClassifier(IntentClassifier):
         self.model_: LinearDiscriminantAnalysis | None = None
         self._pre_x: np.ndarray | None = None
         self._pre_y: np.ndarray | None = None
+        self._pre_groups: np.ndarray | None = None
 
     def _estimator(self, priors: np.ndarray | None = None) -> LinearDiscriminantAnalysis:
         if self.shrinkage is None:
@@ -74,16 +84,19 @@ class LDAClassifier(IntentClassifier):
         return LinearDiscriminantAnalysis(solver="lsqr", shrinkage=self.shrinkage, priors=priors)
 
     def _fit(self, x: np.ndarray, y: np.ndarray) -> None:
-        self._pre_x = self._pre_y = None
+        self._pre_x = self._pre_y = self._pre_groups = None
         self.model_ = self._estimator().fit(flatten_scaled(x), y)
 
-    def _pretrain(self, x: np.ndarray, y: np.ndarray) -> None:
+    def _pretrain(self, x: np.ndarray, y: np.ndarray, groups: np.ndarray) -> None:
         self._fit(x, y)
-        self._pre_x, self._pre_y = x, y
+        self._pre_x, self._pre_y, self._pre_groups = x, y, groups
 
     def _adapt(self, x: np.ndarray, y: np.ndarray) -> None:
-        sources = [(flatten_scaled(self._pre_x), self._pre_y), (flatten_scaled(x), y)]
-        (pre_means, pre_priors), (sup_means, sup_priors) = (_class_stats(*s) for s in sources)
+        pre, sup = flatten_scaled(self._pre_x), flatten_scaled(x)
+        (pre_means, pre_priors), (sup_means, sup_priors) = (
+            _class_stats(pre, self._pre_y),
+            _class_stats(sup, y),
+        )
         alpha = self.mean_weight
         target_means, priors = pre_means.copy(), pre_priors.copy()
         for k in range(N_CLASSES):
@@ -94,17 +107,25 @@ class LDAClassifier(IntentClassifier):
             else:
                 target_means[k] = (1 - alpha) * pre_means[k] + alpha * sup_means[k]
                 priors[k] = (1 - alpha) * pre_priors[k] + alpha * sup_priors[k]
-        # re-centre every window on the target mean of its class (see module doc)
-        for (features, labels), means in zip(sources, (pre_means, sup_means), strict=True):
-            for k in np.unique(labels):
-                features[labels == k] += target_means[k] - means[k]
-        features = np.concatenate([f for f, _ in sources])
-        labels = np.concatenate([lab for _, lab in sources])
+        _recentre(pre, self._pre_y, self._pre_groups, target_means)
+        _recentre(sup, y, np.zeros(len(y)), target_means)
+        features, labels = np.concatenate([pre, sup]), np.concatenate([self._pre_y, y])
         present = np.unique(labels)  # the estimator's classes_, in order
         self.model_ = self._estimator(priors[present] / priors[present].sum()).fit(features, labels)
 
     def _predict_proba(self, x: np.ndarray) -> np.ndarray:
         return expand_proba(self.model_.predict_proba(flatten_scaled(x)), self.model_.classes_)
+
+
+def _recentre(
+    features: np.ndarray, labels: np.ndarray, groups: np.ndarray, target_means: np.ndarray
+) -> None:
+    """In place: each (recording, class) block of windows moved onto the class's target mean."""
+    for group in np.unique(groups):
+        in_group = groups == group
+        for k in np.unique(labels[in_group]):
+            rows = in_group & (labels == k)
+            features[rows] += target_means[k] - features[rows].mean(axis=0)
 
 
 def _class_stats(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -284,8 +284,8 @@ class TransformerClassifier(IntentClassifier):
         self.result_ = self._train(network, x, y, self.lr, self.max_epochs, self.patience)
         self.network_ = network
 
-    def _pretrain(self, x: np.ndarray, y: np.ndarray) -> None:
-        self._fit(x, y)
+    def _pretrain(self, x: np.ndarray, y: np.ndarray, groups: np.ndarray) -> None:
+        self._fit(x, y)  # one model over all recordings: groups play no part
         self._pretrained_state = {
             k: v.detach().cpu().clone() for k, v in self.network_.state_dict().items()
         }

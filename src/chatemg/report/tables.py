@@ -21,8 +21,13 @@ from chatemg.report.sweep import Sweep
 from chatemg.stats import ranksum_greater, summarize_subjects
 
 SIGNIFICANCE = 0.05
-CLASSIFIER_ORDER = ("lda", "rf", "transformer")
-CLASSIFIER_LABELS = {"lda": "LDA", "rf": "RF", "transformer": "Transformer"}
+CLASSIFIER_ORDER = ("lda", "lda_svd", "rf", "transformer")
+CLASSIFIER_LABELS = {
+    "lda": "LDA",  # Ledoit-Wolf shrinkage
+    "lda_svd": "LDA (SVD)",  # the paper's, unregularised
+    "rf": "RF",
+    "transformer": "Transformer",
+}
 GENERATOR_LABELS = {  # also the row order of tables and the colour order of figures
     "chatemg": "ChatEMG",
     "variational": "Variational",
