@@ -5,7 +5,16 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from chatemg.stats import ranksum_greater, summarize_subjects
+from chatemg.stats import (
+    bootstrap_mean_ci,
+    combine,
+    holm,
+    paired_comparison,
+    ranksum_greater,
+    signed_rank_greater,
+    stouffer,
+    summarize_subjects,
+)
 
 
 def test_subject_means_stds_and_average():
@@ -31,3 +40,76 @@ def test_ranksum_is_one_sided_greater():
     assert p == pytest.approx(stats.ranksums(better, worse, alternative="greater").pvalue)
     with pytest.raises(ValueError):
         ranksum_greater(better, np.array([]))
+
+
+def test_signed_rank_exact_p_by_hand():
+    # |d| ranks 5 2 1 3 4 6, only rank 1 negative: W+ = 20 of 21; sign patterns with W+ >= 20
+    # are "all positive" (21) and "only rank 1 negative" (20): 2 of 2**6
+    d = np.array([0.05, 0.02, -0.01, 0.03, 0.04, 0.06])
+    assert signed_rank_greater(d) == pytest.approx(2 / 64)
+    # ties share mid-ranks, zeros drop out: d = +1, +1, -1, 0 -> ranks 2 2 2, W+ = 4 of 6;
+    # W+ >= 4 for 4 of the 8 patterns (+++, ++-, +-+, -++)
+    assert signed_rank_greater(np.array([1.0, 1.0, -1.0, 0.0])) == pytest.approx(4 / 8)
+    assert signed_rank_greater(-d) == pytest.approx(1.0 - 1 / 64)  # W+ >= 1: all but W+ = 0
+    assert signed_rank_greater(np.zeros(5)) == 1.0
+    with pytest.raises(ValueError, match="finite differences"):
+        signed_rank_greater(np.array([0.1, np.nan]))
+
+
+def test_signed_rank_matches_scipy_exact_and_monte_carlo_beyond():
+    rng = np.random.default_rng(3)
+    small, large = rng.normal(0.3, 1, 12), rng.normal(0.3, 1, 30)
+    exact = stats.wilcoxon(small, alternative="greater", method="exact").pvalue
+    assert signed_rank_greater(small) == pytest.approx(exact, abs=1e-12)
+    normal = stats.wilcoxon(large, alternative="greater", method="approx").pvalue
+    assert signed_rank_greater(large, seed=1) == pytest.approx(normal, abs=0.01)
+    assert signed_rank_greater(large, seed=1) == signed_rank_greater(large, seed=1)
+
+
+def test_holm_by_hand():
+    # sorted 0.005, 0.01, 0.03, 0.04 times 4, 3, 2, 1 = 0.02, 0.03, 0.06, 0.04 -> running max
+    adjusted = holm(np.array([0.01, 0.04, 0.03, 0.005]))
+    np.testing.assert_allclose(adjusted, [0.03, 0.06, 0.06, 0.02])
+    np.testing.assert_allclose(holm(np.array([0.5, 0.9])), [1.0, 1.0])  # capped at 1
+    assert holm(np.array([])).size == 0
+
+
+def test_bootstrap_interval_covers_the_true_mean():
+    rng = np.random.default_rng(0)
+    covered = 0
+    for seed in range(200):
+        sample = rng.normal(0.05, 0.03, 30)
+        low, high = bootstrap_mean_ci(sample, seed=seed, n_resamples=2000)
+        assert low < sample.mean() < high
+        covered += low <= 0.05 <= high
+    assert 0.88 <= covered / 200 <= 0.99  # nominal 95 %
+    assert bootstrap_mean_ci(sample, seed=4) == bootstrap_mean_ci(sample, seed=4)
+
+
+def test_paired_comparison_of_known_accuracies():
+    baseline = np.array([0.60, 0.70, 0.80, 0.65, 0.75])
+    synthetic = baseline + np.array([0.05, 0.02, 0.04, 0.01, 0.03])
+    result = paired_comparison(synthetic, baseline)
+    assert result.n == 5 and result.mean_difference == pytest.approx(0.03)
+    assert result.effect_size == pytest.approx(0.03 / np.std([5, 2, 4, 1, 3], ddof=1) * 100)
+    assert result.p_signed_rank == pytest.approx(1 / 32)  # all five positive
+    assert 0.01 <= result.ci_low < 0.03 < result.ci_high <= 0.05
+    with pytest.raises(ValueError, match="two equal non-empty vectors"):
+        paired_comparison(synthetic, baseline[:4])
+
+
+def test_stouffer_by_hand_and_combination():
+    # z = 1.6449 (p 0.05) and 0 (p 0.5), weights sqrt(4), sqrt(9):
+    # Z = (2 * 1.6449 + 0) / sqrt(4 + 9) = 0.9124 -> p = 0.1808
+    assert stouffer(np.array([0.05, 0.5]), np.array([4, 9])) == pytest.approx(0.1808, abs=1e-3)
+    assert stouffer(np.array([1.0, 1e-20]), np.array([1, 1])) == pytest.approx(0.5, abs=1e-5)
+    a, b = np.array([0.01, 0.03, 0.02]), np.array([0.05, 0.04])
+    combined = combine([a, b], [0.125, 0.25])
+    assert (combined.n, combined.k) == (5, 2)
+    assert combined.mean_difference == pytest.approx(0.03)  # over all five recordings
+    assert combined.ci_low <= 0.03 <= combined.ci_high
+    effects = [a.mean() / a.std(ddof=1), b.mean() / b.std(ddof=1)]
+    weights = np.sqrt([3, 2])
+    assert combined.effect_size == pytest.approx(np.dot(weights, effects) / weights.sum())
+    with pytest.raises(ValueError, match="one n per p-value"):
+        stouffer(np.array([0.1]), np.array([3, 4]))
