@@ -79,14 +79,64 @@ def test_p_values_and_subject_means_are_recomputed_from_the_runs(store, tmp_path
     pooled_synthetic = [a for values in SYNTHETIC.values() for a in values]
     expected = stats.ranksums(pooled_synthetic, pooled_self, alternative="greater").pvalue
     assert expected < 0.05
-    assert by_method["Self"]["p_values"] == {"ChatEMG": pytest.approx(expected, rel=1e-12)}
-    assert by_method["ChatEMG"]["p_values"] == {}
+    (comparison,) = by_method["Self"]["comparisons"].values()
+    assert list(by_method["Self"]["comparisons"]) == ["ChatEMG"]
+    assert comparison["p_ranksum"] == pytest.approx(expected, rel=1e-12)
+    # paired by recording: differences 0.3 0.3 0.2 0.25, all four positive -> exact p 1/16;
+    # one comparison in the table, so Holm leaves it as it is
+    differences = np.array([0.3, 0.3, 0.2, 0.25])
+    assert comparison["n"] == 4 and comparison["mean_difference"] == pytest.approx(0.2625)
+    assert comparison["p_signed_rank"] == comparison["p_holm"] == pytest.approx(1 / 16)
+    assert comparison["effect_size"] == pytest.approx(0.2625 / differences.std(ddof=1))
+    assert 0.2 - 1e-9 <= comparison["ci_low"] < 0.2625 < comparison["ci_high"] <= 0.3 + 1e-9
+    assert by_method["ChatEMG"]["comparisons"] == {}
     assert by_method["Self"]["subject_mean"]["B"] == pytest.approx(0.625)
     assert by_method["ChatEMG"]["average"] == pytest.approx((0.85 + 0.85) / 2)
+    (combined,) = numbers["combined"]
+    assert (combined["classifier"], combined["synthetic"], combined["baseline"]) == (
+        "lda", "ChatEMG", "Self",
+    )  # fmt: skip
+    assert combined["p_stouffer"] == pytest.approx(1 / 16)  # one table: its own p
     markdown = (tmp_path / "r" / "report.md").read_text()
     assert "SIMULATED" in markdown.splitlines()[0]
-    assert f"| LDA | Self | 55.0 ± 5.0 | 62.5 ± 7.5 | 58.8 | **{format_p(expected)}** |" in markdown
-    assert "| LDA | ChatEMG | 85.0 ± 5.0 | 85.0 ± 10.0 | **85.0** | – |" in markdown
+    row = f"| LDA | Self | 55.0 ± 5.0 | 62.5 ± 7.5 | 58.8 | 0.062 | **{format_p(expected)}** |"
+    assert row in markdown
+    assert "| LDA | ChatEMG | 85.0 ± 5.0 | 85.0 ± 10.0 | **85.0** | – | – |" in markdown
+    assert "| LDA | ChatEMG | Self | 4 | **+26.2 [" in markdown
+    assert (tmp_path / "r" / "figures" / "forest.png").stat().st_size > 10_000
+
+
+def test_holm_runs_over_a_tables_comparisons_and_stouffer_over_its_scenarios(store, tmp_path):
+    from chatemg.stats import holm, stouffer
+
+    uri, client, experiment = store
+    jitter = {"A": [0.6, 0.5], "B": [0.6, 0.72]}
+    for scenario in ("condition", "session"):
+        for method, generator, accuracies in (
+            ("self", "none", SELF), ("synthetic", "chatemg", SYNTHETIC),
+            ("synthetic", "jitter", jitter),
+        ):  # fmt: skip
+            log_run(
+                client, experiment, "s1", tmp_path, method=method, classifier="lda",
+                generator=generator, accuracies=accuracies, scenario=scenario,
+            )  # fmt: skip
+    assert report_main(["--tracking-uri", uri, "--out", str(tmp_path / "r")]) == 0
+    numbers = json.loads((tmp_path / "r" / "report.json").read_text())
+    assert [t["scenario"] for t in numbers["tables"]] == ["condition", "session"]
+    table = numbers["tables"][0]
+    found = [c for row in table["rows"] for c in row["comparisons"].values()]
+    assert len(found) == 4  # ChatEMG and Jitter over Self, each over the other
+    raw = np.array([c["p_signed_rank"] for c in found])
+    np.testing.assert_allclose([c["p_holm"] for c in found], holm(raw))
+    assert sorted({c["p_holm"] for c in found} - {1.0}) != []  # not all capped: it can fail
+    (combined,) = (
+        c for c in numbers["combined"] if (c["synthetic"], c["baseline"]) == ("ChatEMG", "Self")
+    )
+    per_table = combined["per_table"]
+    assert sorted(per_table) == ["condition/simulated", "session/simulated"]
+    p = [per_table[k]["p_signed_rank"] for k in sorted(per_table)]
+    assert combined["p_stouffer"] == pytest.approx(stouffer(np.array(p), np.array([4, 4])))
+    assert combined["n"] == 8 and combined["k"] == 2
 
 
 def test_simulated_and_real_runs_never_share_a_table(store, tmp_path):
@@ -229,12 +279,18 @@ def test_smoke_report_numbers_match_the_runs(smoke_sweep, tmp_path):
         metrics = client.get_run(row["run_id"]).data.metrics
         for subject, mean in row["subject_mean"].items():
             assert mean == pytest.approx(metrics[f"accuracy/{subject}"], abs=1e-12)
-        for name, p in row["p_values"].items():
+        for name, comparison in row["comparisons"].items():
             assert name == "ChatEMG (tiny)"
-            mine = accuracies(row["run_id"])["accuracy"]
-            theirs = accuracies(synthetic[row["classifier"]]["run_id"])["accuracy"]
+            mine = accuracies(row["run_id"]).set_index(["fold", "recording"])["accuracy"]
+            theirs = accuracies(synthetic[row["classifier"]]["run_id"])
+            theirs = theirs.set_index(["fold", "recording"])["accuracy"]
             expected = stats.ranksums(theirs, mine, alternative="greater").pvalue
-            assert p == pytest.approx(expected, rel=1e-12)
+            assert comparison["p_ranksum"] == pytest.approx(expected, rel=1e-12)
+            difference = (theirs - mine).dropna()
+            assert comparison["n"] == len(difference) == len(mine)
+            assert comparison["mean_difference"] == pytest.approx(difference.mean(), abs=1e-12)
+            assert comparison["ci_low"] <= comparison["mean_difference"] <= comparison["ci_high"]
+            assert comparison["p_signed_rank"] <= comparison["p_holm"] <= 1
             checked += 1
     assert checked == 6  # Self and Fine-tune for each of the 3 classifiers
     assert np.isfinite([r["average"] for r in rows]).all()

@@ -26,13 +26,22 @@ from chatemg.report.document import (
     to_latex,
     to_markdown,
 )
-from chatemg.report.plots import ablation_figure, accuracy_figure, nrmse_figure, save
+from chatemg.report.plots import (
+    ablation_figure,
+    accuracy_figure,
+    forest_figure,
+    nrmse_figure,
+    save,
+)
 from chatemg.report.sweep import SETTINGS, Sweep, download_figure
 from chatemg.report.tables import (
     AccuracyTable,
     Cell,
+    CombinedRow,
     NrmseRow,
     accuracy_tables,
+    combined_comparisons,
+    combined_grid,
     method_label,
     nrmse_grid,
     nrmse_rows,
@@ -77,10 +86,12 @@ def title_of(sweep: Sweep) -> str:
 
 def _build(sweep: Sweep, folder: Path, command: str) -> None:
     tables = accuracy_tables(sweep)
+    combined = combined_comparisons(tables)
     nrmse = nrmse_rows(sweep)
     title = title_of(sweep)
     blocks: list[Block] = [Heading(title, 1), Paragraph(_summary(sweep))]
     blocks += _accuracy_section(tables, folder)
+    blocks += _combined_section(combined, folder)
     blocks += _nrmse_section(nrmse, folder)
     ablation = ablation_points(sweep)
     blocks += _ablation_section(ablation, folder)
@@ -90,6 +101,7 @@ def _build(sweep: Sweep, folder: Path, command: str) -> None:
     (folder / "report.md").write_text(to_markdown(blocks), encoding="utf-8")
     (folder / "report.html").write_text(to_html(blocks, folder, title), encoding="utf-8")
     numbers = _numbers(sweep, tables, nrmse, command)
+    numbers["combined"] = [row.numbers() for row in combined]
     numbers["ablation"] = [vars(point) for point in ablation]
     (folder / "report.json").write_text(json.dumps(numbers, indent=1) + "\n", encoding="utf-8")
 
@@ -124,8 +136,46 @@ def _accuracy_section(tables: list[AccuracyTable], folder: Path) -> list[Block]:
         caption = f"{table.title}. {table.legend()}"
         latex = to_latex(header, body, caption, f"tab:{stem}")
         (folder / "tables" / f"{stem}.tex").write_text(latex, encoding="utf-8")
-    png = save(accuracy_figure(tables), folder / "figures", "accuracy")
-    blocks.append(Image(png.relative_to(folder), "Query accuracy per scenario and method"))
+        header, body = table.comparison_grid()
+        if body:
+            blocks.append(Table(header, body, COMPARISON_CAPTION))
+    for metric, what in (("accuracy", ""), ("accuracy_pure", " (single-intent query windows)")):
+        shown = [t for t in tables if t.metric == metric]
+        if shown:
+            png = save(accuracy_figure(shown), folder / "figures", metric.replace("_", "-"))
+            alt = f"Query accuracy per scenario and method{what}"
+            blocks.append(Image(png.relative_to(folder), alt))
+    return blocks
+
+
+COMPARISON_CAPTION = (
+    "Paired comparisons of the table: Δ = mean over the recordings both methods were scored on"
+    " of (synthetic - baseline) accuracy, percentage points, with its 95 % percentile-bootstrap"
+    " interval (bold: above 0); effect d_z = mean / std of those differences; p signed-rank ="
+    " one-sided Wilcoxon signed-rank (exact sign flips up to 16 recordings); p Holm = the same,"
+    " Holm-adjusted over the table's comparisons (bold < 0.05); p rank-sum = the paper's test"
+    " (unpaired, one-sided, uncorrected)."
+)
+
+
+def _combined_section(rows: list[CombinedRow], folder: Path) -> list[Block]:
+    """Each comparison combined over the sweep's scenarios and datasets, and its forest plot."""
+    if not rows:
+        return []
+    header, body = combined_grid(rows)
+    caption = (
+        "Each comparison over the tables (scenarios, datasets) of one variant and metric: Δ ="
+        " mean difference over all their recordings with a stratified-bootstrap 95 % interval"
+        " (bold: above 0), effect = sqrt(n)-weighted mean of the tables' d_z, p Stouffer ="
+        " the tables' one-sided signed-rank p-values combined with weights sqrt(recordings),"
+        " p Holm = Holm over the comparisons of one variant and metric (bold < 0.05)."
+    )
+    blocks: list[Block] = [Heading("Comparisons combined over scenarios and datasets")]
+    blocks.append(Table(header, body, caption))
+    for metric in dict.fromkeys(r.metric for r in rows):
+        stem = "forest" if metric == "accuracy" else f"forest-{metric.replace('_', '-')}"
+        png = save(forest_figure([r for r in rows if r.metric == metric]), folder / "figures", stem)
+        blocks.append(Image(png.relative_to(folder), f"Forest plot of the comparisons ({metric})"))
     return blocks
 
 
@@ -258,6 +308,7 @@ def _numbers(
                 "variant": t.variant,
                 "simulated": t.simulated,
                 "subjects": list(t.subjects),
+                "metric": t.metric,
                 "rows": [
                     {
                         "classifier": r.classifier,
@@ -266,7 +317,7 @@ def _numbers(
                         "subject_mean": r.subject_mean,
                         "subject_std": r.subject_std,
                         "average": r.average,
-                        "p_values": r.p_values,
+                        "comparisons": {k: c.numbers() for k, c in r.comparisons.items()},
                     }
                     for r in t.rows
                 ],

@@ -1,5 +1,6 @@
-"""The report's own figures, drawn from its tables: accuracy per method, NRMSE per intent, and
-accuracy and NRMSE against each design choice of an ablation sweep.
+"""The report's own figures, drawn from its tables: accuracy per method, NRMSE per intent,
+accuracy and NRMSE against each design choice of an ablation sweep, and the forest plot of the
+paired comparisons.
 
 Saved as PNG (Markdown, HTML) and PDF (papers). Drawn on bare ``matplotlib.figure.Figure``
 objects: no pyplot, so no global backend state when a sweep writes its report.
@@ -19,9 +20,11 @@ from chatemg.report.tables import (
     CLASSIFIER_LABELS,
     GENERATOR_LABELS,
     AccuracyTable,
+    CombinedRow,
     NrmseRow,
     method_label,
 )
+from chatemg.stats import CombinedComparison, PairedComparison
 
 
 def accuracy_figure(tables: list[AccuracyTable]) -> Figure:
@@ -151,6 +154,73 @@ def ablation_figure(points: list[AblationPoint]) -> Figure:
     )
     figure.tight_layout(rect=(0, 0.6 / figure.get_figheight(), 1, 1))
     return figure
+
+
+def forest_figure(rows: list[CombinedRow]) -> Figure:
+    """The paired comparisons as a forest plot (MOABB's meta-analysis plot, per comparison).
+
+    One panel per (variant, synthetic method), one line per (classifier, baseline): the mean
+    difference in accuracy (synthetic - baseline, percentage points) and its 95 % bootstrap
+    interval in each table (one marker per scenario/dataset) and combined over them (black
+    diamond; the line's label carries its Holm-adjusted Stouffer p-value).
+    """
+    panels = list(dict.fromkeys((r.simulated, r.variant, r.synthetic) for r in rows))
+    places = list(dict.fromkeys(where for r in rows for where in r.per_table))
+    markers = "osv^<>Dph*"
+    step = 1 / (len(places) + 2)  # a line's height, shared by its tables and the combination
+    figure, axes = _panels(len(panels), per_row=2)
+    for ax, (simulated, variant, synthetic) in zip(axes, panels, strict=True):
+        mine = [
+            r
+            for r in rows
+            if (r.simulated, r.variant, r.synthetic) == (simulated, variant, synthetic)
+        ]
+        for y, row in enumerate(mine):
+            for j, where in enumerate(places):
+                c = row.per_table.get(where)
+                if c is not None:
+                    ax.errorbar(
+                        100 * c.mean_difference, y + (j + 1) * step, xerr=_interval(c),
+                        fmt=markers[j % len(markers)], color=f"C{j % 10}", capsize=2,
+                        markersize=4, label=where,
+                    )  # fmt: skip
+            c = row.combined
+            ax.errorbar(
+                100 * c.mean_difference, y + (len(places) + 1) * step, xerr=_interval(c),
+                fmt="D", color="black", capsize=3, markersize=6, label="combined",
+            )  # fmt: skip
+        ax.set_yticks([y + 0.5 for y in range(len(mine))])
+        ax.set_yticklabels(
+            [
+                f"{CLASSIFIER_LABELS.get(r.classifier, r.classifier)} vs {r.baseline}"
+                f"\n(p Holm {r.p_holm:.2g})"
+                for r in mine
+            ],
+            fontsize=8,
+        )
+        ax.set_ylim(len(mine), 0)
+        for y in range(1, len(mine)):
+            ax.axhline(y, color="lightgray", linewidth=0.5)
+        ax.axvline(0, color="gray", linewidth=1)
+        ax.set_xlabel(f"{synthetic} - baseline: query accuracy (pp), 95 % CI")
+        kind = "SIMULATED" if simulated else "real"
+        ax.set_title(f"{synthetic} ({kind} data){_variant_lines(variant)}", fontsize=9)
+        ax.grid(axis="x", alpha=0.3)
+    handles = {}
+    for ax in axes:
+        handles.update(zip(*reversed(ax.get_legend_handles_labels()), strict=True))
+    figure.legend(list(handles.values()), list(handles), loc="lower center", ncol=6, fontsize=8)
+    figure.suptitle(
+        "Paired comparisons per scenario/dataset and combined (Stouffer, weights sqrt(n))",
+        fontsize=10,
+    )
+    figure.tight_layout(rect=(0, 0.6 / figure.get_figheight(), 1, 1))
+    return figure
+
+
+def _interval(c: PairedComparison | CombinedComparison) -> list[list[float]]:
+    """A comparison's 95 % interval as errorbar's ``xerr`` (percentage points either side)."""
+    return [[100 * (c.mean_difference - c.ci_low)], [100 * (c.ci_high - c.mean_difference)]]
 
 
 def method_colour(label: str) -> str:

@@ -1,11 +1,15 @@
 """The paper's tables, computed from a sweep: accuracy per subject and method, and NRMSE.
 
-One accuracy table per (dataset, scenario) - simulated and real data never share a table -
-with rows classifier x method (each synthetic generator its own row), columns the subjects'
-mean +- std over their recordings, the average over subjects, and for every synthetic
-generator the one-sided Wilcoxon rank-sum p-value that its per-recording accuracies exceed the
-row's (:func:`chatemg.stats.ranksum_greater`, recordings pooled over subjects). A table
-is a grid of :class:`Cell` so that Markdown, HTML and LaTeX render the same numbers.
+One accuracy table per (dataset, scenario, variant, metric) - simulated and real data never
+share a table - with rows classifier x method (each synthetic generator its own row), columns
+the subjects' mean +- std over their recordings and the average over subjects. For every
+synthetic generator X and every other row of the same classifier the table compares X with the
+row *paired* over the recordings both were scored on (:func:`chatemg.stats.paired_comparison`:
+mean difference with its bootstrap 95 % interval, standardised effect, one-sided signed-rank
+p-value), Holm-corrected over all the table's comparisons; the paper's own test, the unpaired
+one-sided rank-sum (:func:`chatemg.stats.ranksum_greater`), stays beside it, labelled as the
+paper's. A table is a grid of :class:`Cell` so that Markdown, HTML and LaTeX render the same
+numbers.
 """
 
 from __future__ import annotations
@@ -18,9 +22,25 @@ import pandas as pd
 
 from chatemg.intents import INTENTS
 from chatemg.report.sweep import Sweep
-from chatemg.stats import ranksum_greater, summarize_subjects
+from chatemg.stats import (
+    CombinedComparison,
+    PairedComparison,
+    combine,
+    holm,
+    paired_comparison,
+    ranksum_greater,
+    summarize_subjects,
+)
 
 SIGNIFICANCE = 0.05
+#: Seed of every bootstrap interval and Monte Carlo signed-rank test of a report.
+STATS_SEED = 0
+#: Per-recording metrics a table can show: the paper's (every query window) and the one on
+#: single-intent query windows only.
+METRICS = {
+    "accuracy": "all query windows",
+    "accuracy_pure": "single-intent query windows",
+}
 CLASSIFIER_ORDER = ("lda", "lda_svd", "rf", "transformer")
 CLASSIFIER_LABELS = {
     "lda": "LDA",  # Ledoit-Wolf shrinkage
@@ -64,8 +84,22 @@ class AccuracyRow:
     subject_mean: dict[str, float]
     subject_std: dict[str, float]
     average: float
-    accuracies: np.ndarray  # per intent-inferral recording, pooled over subjects
-    p_values: dict[str, float]  # synthetic method label -> p that it beats this row
+    accuracies: pd.Series  # per intent-inferral recording, indexed by pairing_keys
+    comparisons: dict[str, Comparison]  # synthetic method label -> it against this row
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """A synthetic method against one row of its table (same classifier)."""
+
+    paired: PairedComparison
+    p_holm: float  # the paired p-value, Holm-adjusted over the table's comparisons
+    p_ranksum: float  # the paper's unpaired rank-sum test
+    differences: np.ndarray  # per paired recording, synthetic - row
+
+    def numbers(self) -> dict[str, float | int | None]:
+        """The report.json fields (NaN effect as null)."""
+        return json_fields(vars(self.paired) | {"p_holm": self.p_holm, "p_ranksum": self.p_ranksum})
 
 
 @dataclass(frozen=True)
@@ -77,16 +111,19 @@ class AccuracyTable:
     subjects: tuple[str, ...]
     synthetic_methods: tuple[str, ...]
     rows: tuple[AccuracyRow, ...]
+    metric: str = "accuracy"
 
     @property
     def key(self) -> str:
-        return "-".join(filter(None, [self.scenario, self.dataset, slug(self.variant)]))
+        pure = "pure" if self.metric == "accuracy_pure" else ""
+        return "-".join(filter(None, [self.scenario, self.dataset, slug(self.variant), pure]))
 
     @property
     def title(self) -> str:
         kind = "SIMULATED" if self.simulated else "real"
         variant = f"; {self.variant}" if self.variant else ""
-        return f"{self.scenario} adaptation: {self.dataset} ({kind} data{variant})"
+        what = "" if self.metric == "accuracy" else f", {METRICS[self.metric]}"
+        return f"{self.scenario} adaptation: {self.dataset} ({kind} data{variant}){what}"
 
     def best_rows(self) -> set[tuple[str, str]]:
         """(classifier, method) of the best average of each classifier."""
@@ -101,7 +138,11 @@ class AccuracyTable:
         return ["Classifier", "Method", *subjects, "Average", *self.p_headers()]
 
     def p_headers(self) -> list[str]:
-        return [f"p ({name} >)" for name in self.synthetic_methods]
+        return [
+            header
+            for name in self.synthetic_methods
+            for header in (f"p Holm ({name} >)", f"p rank-sum, paper ({name} >)")
+        ]
 
     def grid(self, percent: bool = True) -> list[list[Cell]]:
         """The table body: accuracy mean +- std (percent), p-values bold below 0.05."""
@@ -119,19 +160,62 @@ class AccuracyTable:
             is_best = (row.classifier, row.method) in best
             cells.append(Cell(f"{row.average * scale:.1f}", bold=is_best))
             for name in self.synthetic_methods:
-                p = row.p_values.get(name)
-                cells.append(Cell("–") if p is None else Cell(format_p(p), bold=p < SIGNIFICANCE))
+                comparison = row.comparisons.get(name)
+                if comparison is None:
+                    cells += [Cell("–"), Cell("–")]
+                    continue
+                for p in (comparison.p_holm, comparison.p_ranksum):
+                    cells.append(Cell(format_p(p), bold=p < SIGNIFICANCE))
             body.append(cells)
         return body
 
     def legend(self) -> str:
         names = ", ".join(f"S{i + 1} = {s}" for i, s in enumerate(self.subjects))
         return (
-            f"Query accuracy (%) per intent-inferral subject, mean ± std over its recordings;"
-            f" Average = mean over subjects, bold = best of each classifier. p (X >) ="
-            f" one-sided Wilcoxon rank-sum p-value that method X's per-recording accuracies"
-            f" exceed the row's (bold < {SIGNIFICANCE}). {names}."
+            f"Query accuracy (%) on {METRICS[self.metric]} ({self.metric}) per"
+            f" intent-inferral subject, mean ± std over its recordings; Average = mean over"
+            f" subjects, bold = best of each classifier. p Holm (X >) = one-sided Wilcoxon"
+            f" signed-rank p-value that method X beats the row on the same recordings,"
+            f" Holm-adjusted over the table's comparisons; p rank-sum, paper (X >) = the"
+            f" paper's test, the unpaired one-sided rank-sum over the pooled recordings,"
+            f" uncorrected (bold < {SIGNIFICANCE}). {names}."
         )
+
+    def comparison_grid(self, percent: bool = True) -> tuple[list[str], list[list[Cell]]]:
+        """Every comparison of the table: effect, interval and the three p-values."""
+        scale = 100.0 if percent else 1.0
+        header = [
+            "Classifier", "Synthetic", "Baseline", "n", "Δ mean [95 % CI]", "Effect (d_z)",
+            "p signed-rank", "p Holm", "p rank-sum (paper)",
+        ]  # fmt: skip
+        body = []
+        for row in self.rows:
+            for name, c in row.comparisons.items():
+                paired = c.paired
+                interval = (
+                    f"{paired.mean_difference * scale:+.1f}"
+                    f" [{paired.ci_low * scale:+.1f}, {paired.ci_high * scale:+.1f}]"
+                )
+                effect = "–" if np.isnan(paired.effect_size) else f"{paired.effect_size:+.2f}"
+                body.append(
+                    [
+                        Cell(CLASSIFIER_LABELS.get(row.classifier, row.classifier)),
+                        Cell(name),
+                        Cell(row.method),
+                        Cell(str(paired.n)),
+                        Cell(interval, bold=paired.ci_low > 0),
+                        Cell(effect),
+                        Cell(format_p(paired.p_signed_rank)),
+                        Cell(format_p(c.p_holm), bold=c.p_holm < SIGNIFICANCE),
+                        Cell(format_p(c.p_ranksum)),
+                    ]
+                )
+        return header, body
+
+
+def json_fields(fields: dict[str, object]) -> dict[str, object]:
+    """Numbers for report.json: NaN (an undefined effect size) becomes null, not invalid JSON."""
+    return {k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in fields.items()}
 
 
 def slug(text: str) -> str:
@@ -145,39 +229,69 @@ def format_p(p: float) -> str:
 
 
 def accuracy_tables(sweep: Sweep) -> list[AccuracyTable]:
-    """One table per (dataset, scenario, variant) of the sweep, in a stable order."""
+    """One table per (dataset, scenario, variant, metric) of the sweep, in a stable order.
+
+    ``accuracy_pure`` tables exist where the runs recorded it (older runs did not).
+    """
     tables = []
     keys = ["dataset", "scenario", "variant"]
     for (dataset, scenario, variant), runs in sweep.runs.groupby(keys, sort=True):
-        tables.append(_table(sweep, dataset, scenario, variant, runs))
+        for metric in METRICS:
+            results = sweep.recordings[sweep.recordings["run_id"].isin(runs["run_id"])]
+            if metric in results and results[metric].notna().any():
+                tables.append(_table(sweep, dataset, scenario, variant, runs, metric))
     return tables
 
 
+def pairing_keys(results: pd.DataFrame) -> list[str]:
+    """The columns naming one scored recording: its fold (where recorded) and its id."""
+    return [c for c in ("fold", "recording") if c in results and results[c].notna().all()]
+
+
 def _table(
-    sweep: Sweep, dataset: str, scenario: str, variant: str, runs: pd.DataFrame
+    sweep: Sweep, dataset: str, scenario: str, variant: str, runs: pd.DataFrame, metric: str
 ) -> AccuracyTable:
-    results = sweep.recordings
+    results = sweep.recordings[sweep.recordings["run_id"].isin(runs["run_id"])]
+    keys = pairing_keys(results)
     runs = runs.assign(
         label=[method_label(m, g) for m, g in zip(runs["method"], runs["generator"], strict=True)],
         order=[_row_order(r) for r in runs.itertuples()],
     ).sort_values("order")
     synthetic = tuple(dict.fromkeys(runs.loc[runs["method"] == "synthetic", "label"]))
-    accuracies = {
-        run.run_id: results.loc[results["run_id"] == run.run_id, ["subject", "accuracy"]]
-        for run in runs.itertuples()
-    }
-    subjects = tuple(sorted({s for table in accuracies.values() for s in table["subject"]}))
-    rows = []
+    scored = {}
     for run in runs.itertuples():
-        summary = summarize_subjects(accuracies[run.run_id])
-        pooled = accuracies[run.run_id]["accuracy"].to_numpy(float)
-        p_values = {}
+        mine = results.loc[results["run_id"] == run.run_id].dropna(subset=[metric])
+        scored[run.run_id] = mine.rename(columns={metric: "accuracy"})
+    subjects = tuple(sorted({s for table in scored.values() for s in table["subject"]}))
+    pending = []  # (run, summary, accuracies, {label: (paired, ranksum, differences)})
+    for run in runs.itertuples():
+        if scored[run.run_id].empty:
+            continue
+        summary = summarize_subjects(scored[run.run_id][["subject", "accuracy"]])
+        accuracies = scored[run.run_id].set_index(keys)["accuracy"]
+        found = {}
         for other in runs.itertuples():
             same_classifier = other.classifier == run.classifier
             if same_classifier and other.label in synthetic and other.label != run.label:
-                p_values[other.label] = ranksum_greater(
-                    accuracies[other.run_id]["accuracy"].to_numpy(float), pooled
+                theirs = scored[other.run_id].set_index(keys)["accuracy"]
+                both = pd.concat([theirs, accuracies], axis=1, join="inner").to_numpy(float)
+                if len(both) == 0:
+                    continue
+                found[other.label] = (
+                    paired_comparison(both[:, 0], both[:, 1], STATS_SEED),
+                    ranksum_greater(theirs.to_numpy(float), accuracies.to_numpy(float)),
+                    both[:, 0] - both[:, 1],
                 )
+        pending.append((run, summary, accuracies, found))
+    adjusted = iter(
+        holm(np.array([c[0].p_signed_rank for *_, found in pending for c in found.values()]))
+    )
+    rows = []
+    for run, summary, accuracies, found in pending:
+        comparisons = {
+            label: Comparison(paired, float(next(adjusted)), ranksum, differences)
+            for label, (paired, ranksum, differences) in found.items()
+        }
         rows.append(
             AccuracyRow(
                 classifier=run.classifier,
@@ -187,12 +301,111 @@ def _table(
                 subject_mean=summary.mean,
                 subject_std=summary.std,
                 average=summary.average,
-                accuracies=pooled,
-                p_values=p_values,
+                accuracies=accuracies,
+                comparisons=comparisons,
             )
         )
     simulated = bool(runs["simulated"].iloc[0])
-    return AccuracyTable(dataset, scenario, variant, simulated, subjects, synthetic, tuple(rows))
+    return AccuracyTable(
+        dataset, scenario, variant, simulated, subjects, synthetic, tuple(rows), metric
+    )
+
+
+@dataclass(frozen=True)
+class CombinedRow:
+    """One comparison (classifier, synthetic method, baseline) over a sweep's scenarios and
+    datasets: the per-table effects and their Stouffer / stratified-bootstrap combination."""
+
+    simulated: bool
+    variant: str
+    metric: str
+    classifier: str
+    synthetic: str
+    baseline: str
+    per_table: dict[str, PairedComparison]  # "scenario/dataset" -> that table's comparison
+    combined: CombinedComparison
+    p_holm: float  # Holm over the combined comparisons of one (simulated, variant, metric)
+
+    def numbers(self) -> dict[str, object]:
+        return {
+            "simulated": self.simulated,
+            "variant": self.variant,
+            "metric": self.metric,
+            "classifier": self.classifier,
+            "synthetic": self.synthetic,
+            "baseline": self.baseline,
+            "per_table": {k: json_fields(vars(v)) for k, v in self.per_table.items()},
+            **json_fields(vars(self.combined)),
+            "p_holm": self.p_holm,
+        }
+
+
+def combined_comparisons(tables: list[AccuracyTable]) -> list[CombinedRow]:
+    """Each comparison combined over the tables of one (simulated, variant, metric).
+
+    Simulated and real tables never combine; neither do variants (a support budget is another
+    experiment) nor the two metrics. Holm then corrects over each family's combined p-values.
+    """
+    groups: dict[tuple, dict[str, Comparison]] = {}
+    for table in tables:
+        where = f"{table.scenario}/{table.dataset}"
+        for row in table.rows:
+            for name, comparison in row.comparisons.items():
+                key = (table.simulated, table.variant, table.metric, row.classifier, name,
+                       row.method)  # fmt: skip
+                groups.setdefault(key, {})[where] = comparison
+    rows = []
+    for key, found in groups.items():
+        samples = [c.differences for c in found.values()]
+        p_values = [c.paired.p_signed_rank for c in found.values()]
+        combined = combine(samples, p_values, STATS_SEED)
+        per_table = {where: c.paired for where, c in found.items()}
+        rows.append((key, per_table, combined))
+    families: dict[tuple, list[int]] = {}
+    for index, (key, _, _) in enumerate(rows):
+        families.setdefault(key[:3], []).append(index)
+    adjusted = np.empty(len(rows))
+    for members in families.values():
+        adjusted[members] = holm(np.array([rows[i][2].p_stouffer for i in members]))
+    return [
+        CombinedRow(*key, per_table, combined, float(p))
+        for (key, per_table, combined), p in zip(rows, adjusted, strict=True)
+    ]
+
+
+def combined_grid(
+    rows: list[CombinedRow], percent: bool = True
+) -> tuple[list[str], list[list[Cell]]]:
+    """Header and body of the combined-comparison table."""
+    scale = 100.0 if percent else 1.0
+    header = [
+        "Variant", "Metric", "Classifier", "Synthetic", "Baseline", "Tables", "n",
+        "Δ mean [95 % CI]", "Effect (d_z)", "p Stouffer", "p Holm",
+    ]  # fmt: skip
+    body = []
+    for row in rows:
+        c = row.combined
+        effect = "–" if np.isnan(c.effect_size) else f"{c.effect_size:+.2f}"
+        body.append(
+            [
+                Cell(row.variant or "–"),
+                Cell(row.metric),
+                Cell(CLASSIFIER_LABELS.get(row.classifier, row.classifier)),
+                Cell(row.synthetic),
+                Cell(row.baseline),
+                Cell(str(c.k)),
+                Cell(str(c.n)),
+                Cell(
+                    f"{c.mean_difference * scale:+.1f} [{c.ci_low * scale:+.1f},"
+                    f" {c.ci_high * scale:+.1f}]",
+                    bold=c.ci_low > 0,
+                ),
+                Cell(effect),
+                Cell(format_p(c.p_stouffer)),
+                Cell(format_p(row.p_holm), bold=row.p_holm < SIGNIFICANCE),
+            ]
+        )
+    return header, body
 
 
 def _row_order(run) -> tuple[int, int, str]:
