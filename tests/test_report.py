@@ -321,13 +321,19 @@ def test_an_ablation_sweep_reports_each_knob_against_self(store, tmp_path):
     pooled = [a for values in SYNTHETIC.values() for a in values]
     expected = stats.ranksums(pooled, pooled_self, alternative="greater").pvalue
     assert points[0]["p_over_self"] is None and points[0]["nrmse"] is None
-    assert points[2]["p_over_self"] == pytest.approx(expected, rel=1e-12)
+    assert points[2]["p_ranksum"] == pytest.approx(expected, rel=1e-12)
+    # paired over the recordings: temperature 1.0 gains on all four (exact p 1/16), 0.6 loses
+    # on three (-0.1 -0.1 +0.05 -0.05: W+ = 1.5, p 15/16); Holm over the two: 2/16 and 15/16
+    assert points[2]["p_signed_rank"] == pytest.approx(1 / 16)
+    assert points[2]["p_over_self"] == pytest.approx(2 / 16)
+    assert points[1]["p_over_self"] == pytest.approx(15 / 16)
+    assert points[2]["mean_difference"] == pytest.approx(0.2625)
     assert points[2]["accuracy"] == pytest.approx(np.mean(pooled))
     assert points[2]["nrmse"] == pytest.approx(0.3)
     assert (out / "figures" / "ablation.png").stat().st_size > 10_000
     markdown = (out / "report.md").read_text()
     assert "## Design choices (ablation)" in markdown
-    assert f"| temperature | 1.0 | 85.0 ± 7.9 | **{format_p(expected)}** | 0.300 |" in markdown
+    assert f"| temperature | 1.0 | 85.0 ± 7.9 | {format_p(2 / 16)} | 0.300 |" in markdown
 
 
 def test_a_relative_out_folder_holds_the_runs_figures(store, tmp_path, monkeypatch):

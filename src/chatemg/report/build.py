@@ -121,8 +121,10 @@ def _summary(sweep: Sweep) -> str:
 
 
 def _table_stem(table: AccuracyTable, tables: list[AccuracyTable]) -> str:
-    shared = sum(t.scenario == table.scenario for t in tables) > 1
-    return table.key if shared else table.scenario
+    """``<scenario>[-pure]`` when one table per scenario and metric, else the table's key."""
+    shared = sum((t.scenario, t.metric) == (table.scenario, table.metric) for t in tables) > 1
+    pure = "-pure" if table.metric == "accuracy_pure" else ""
+    return table.key if shared else f"{table.scenario}{pure}"
 
 
 def _accuracy_section(tables: list[AccuracyTable], folder: Path) -> list[Block]:
@@ -202,9 +204,11 @@ def _ablation_section(points: list[AblationPoint], folder: Path) -> list[Block]:
     header, body = ablation_grid(points)
     caption = (
         "One design choice at a time (every other setting the sweep's baseline). Accuracy ="
-        " mean ± std over intent-inferral recordings (%); p (> Self) = one-sided Wilcoxon"
-        " rank-sum p-value that the row's per-recording accuracies exceed Self's with the same"
-        " classifier (bold < 0.05); NRMSE = mean over intents of the generated steps."
+        " mean ± std over intent-inferral recordings (%); p Holm (> Self) = one-sided Wilcoxon"
+        " signed-rank p-value that the row beats Self with the same classifier on the same"
+        " recordings, Holm-adjusted over the table's rows (bold < 0.05; report.json also"
+        " holds the unadjusted p, the paper's rank-sum p, the mean difference and its 95 %"
+        " bootstrap interval); NRMSE = mean over intents of the generated steps."
     )
     return _table_and_figure(
         "Design choices (ablation)", Table(header, body, caption), ablation_figure(points),
