@@ -22,9 +22,9 @@ def test_reads_from_the_clone_or_from_electrode_shift(ciil_root):
 
 def test_rep_layout(ciil_root):
     rec = read_ciil(ciil_root)[1]
-    # 600 raw rows at 200 Hz -> 300 samples per file; rest halves of 150
+    # 600 raw rows at 200 Hz -> 300 samples per file, laid out whole: open, rest, close
     assert rec.motions == ((0, 900), (900, 1800))
-    assert rec.segments[1].capture == "R_0_C_1.csv"
+    assert [s.capture for s in rec.segments[:3]] == ["R_0_C_1.csv", "R_0_C_2.csv", "R_0_C_0.csv"]
 
 
 def test_wrong_column_count_and_non_numeric(ciil_root):

@@ -36,8 +36,11 @@ def test_inspect_json_schema(myoarmband_root):
         "n_samples",
         "n_motions",
         "samples_per_intent",
+        "pure_windows",
     }
     assert set(first["samples_per_intent"]) == {"relax", "open", "close"}
+    # 500-sample files laid out whole, 2 motions: 31 single-intent windows per file and intent
+    assert first["pure_windows"] == {"relax": 62, "open": 62, "close": 62}
 
 
 def test_folds_lists_each_fold(ciil_root):

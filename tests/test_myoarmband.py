@@ -1,5 +1,7 @@
 """The Myo Armband Dataset reader, on a fixture in its layout and on the shared recordings."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -36,19 +38,26 @@ def test_pretraining_part_reads_alongside(myoarmband_root):
 def test_stitched_cycles_are_motions_in_the_papers_order(myoarmband_root):
     rec = read_myoarmband(myoarmband_root)[0]
     assert rec.n_motions == 2 and rec.meta["stitched"] is True
-    # 1000 raw samples at 200 Hz -> 500 envelope samples per file
+    assert rec.meta["motion_order"] == "open -> relax -> close"
+    # 1000 raw samples at 200 Hz -> 500 envelope samples per file, each file laid out whole
     start, stop = rec.motions[0]
-    assert (start, stop) == (0, 250 + 500 + 250 + 500)
-    runs = [int(v) for v in rec.labels[[0, 250, 750, 1000]]]
-    assert runs == [Intent.RELAX, Intent.OPEN, Intent.RELAX, Intent.CLOSE]
+    assert (start, stop) == (0, 500 + 500 + 500)
+    runs = [int(v) for v in rec.labels[[0, 500, 1000]]]
+    assert runs == [Intent.OPEN, Intent.RELAX, Intent.CLOSE]
     assert rec.spans == rec.motions
-    assert [s.capture for s in rec.segments[:4]] == [
-        "classe_0.dat",
-        "classe_6.dat",
-        "classe_0.dat",
-        "classe_5.dat",
-    ]
+    assert [s.capture for s in rec.segments[:3]] == ["classe_6.dat", "classe_0.dat", "classe_5.dat"]
     assert rec.meta["conversion"]["envelope"]["gain"] == 11.0
+
+
+def test_every_intent_has_single_intent_windows_and_no_sample_repeats(myoarmband_root):
+    from chatemg.protocol.windows import WindowSpec, extract_windows
+
+    rec = read_myoarmband(myoarmband_root)[0]
+    pure = extract_windows(rec, rec.motions, WindowSpec(256, 8, single_intent=True))
+    # per 500-sample file (245 window starts inside it at stride 8): 31 pure windows, 2 motions
+    assert np.bincount(pure.y, minlength=3).tolist() == [62, 62, 62]
+    used = sorted((s.capture, s.offset, s.stop - s.start) for s in rec.segments)
+    assert len(used) == len(set(used)) and all(offset == 0 for _, offset, _ in used)
 
 
 def test_unstitched_layout_forbids_windows_across_files(myoarmband_root):
@@ -56,7 +65,7 @@ def test_unstitched_layout_forbids_windows_across_files(myoarmband_root):
     assert rec.spans == tuple((s.start, s.stop) for s in rec.segments)
 
 
-def test_rest_halves_rejoin_into_one_generator_chunk(myoarmband_root):
+def test_each_rest_file_is_one_generator_chunk(myoarmband_root):
     rec = read_myoarmband(myoarmband_root)[0]
     relax = intent_chunks(rec, Intent.RELAX)
     assert [len(c) for c in relax] == [500, 500]  # one whole rest file per cycle
@@ -91,6 +100,19 @@ def test_missing_and_empty_roots(tmp_path):
         read_myoarmband(tmp_path / "missing")
     with pytest.raises(DataError, match="Myo Armband layout"):
         read_myoarmband(tmp_path)
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("dataset", ["myoarmband", "ciil"])
+def test_every_shared_recording_has_pure_windows_of_every_intent(shared_data, dataset, capsys):
+    from chatemg.cli.data import main
+
+    assert main(["inspect", dataset, str(shared_data / dataset), "--json"]) == 0
+    recordings = json.loads(capsys.readouterr().out)["recordings"]
+    assert len(recordings) > 50
+    for row in recordings:
+        assert set(row["pure_windows"]) == {"relax", "open", "close"}
+        assert min(row["pure_windows"].values()) > 0, row
 
 
 @pytest.mark.realdata

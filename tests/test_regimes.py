@@ -82,6 +82,22 @@ def test_later_recordings_score_on_the_subjects_next_recordings(recordings):
         windows = extract_windows(following, following.motions, WindowSpec(64, 8))
         assert row.n_query == len(windows)
     assert np.isfinite(later["accuracy"]).all()
+    assert (later["n_query_pure"] > 0).all() and (later["n_query_pure"] < later["n_query"]).all()
+    assert later["accuracy_pure"].between(0, 1).all()
+
+
+def test_pure_accuracy_is_scored_on_the_single_intent_query_windows(recordings):
+    scored = _cell(recordings).recordings
+    for row in scored.itertuples():
+        recording = recordings[row.recording]
+        split = split_support_query(recording, WindowSpec(64, 8))
+        pure = extract_windows(
+            recording, recording.motions[1:], WindowSpec(64, 8, single_intent=True)
+        )
+        assert row.n_query == len(split.query) and row.n_query_pure == len(pure) > 0
+        # Self's LDA is deterministic: train it again and score it on the pure windows alone
+        classifier = LDAClassifier().fit(split.support.x, split.support.y)
+        assert row.accuracy_pure == np.mean(classifier.predict(pure.x) == pure.y)
 
 
 class GroupSpy(LDAClassifier):

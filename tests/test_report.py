@@ -26,6 +26,7 @@ def log_run(
     generator: str = "none", scenario: str = "condition", dataset: str = "simulated",
     status: str = "FINISHED", results: bool = True, overrides: tuple[str, ...] = (),
     extra_tags: dict[str, str] | None = None, metrics: dict[str, float] | None = None,
+    pure: dict[str, list[float]] | None = None,
 ) -> str:  # fmt: skip
     """A run shaped like a benchmark job's, with its per-recording results."""
     tags = {
@@ -41,6 +42,7 @@ def log_run(
     if results:
         rows = [
             {"subject": s, "recording": f"{s}/r{i}", "accuracy": a}
+            | ({"accuracy_pure": pure[s][i]} if pure else {})
             for s, values in accuracies.items()
             for i, a in enumerate(values)
         ]
@@ -137,6 +139,37 @@ def test_holm_runs_over_a_tables_comparisons_and_stouffer_over_its_scenarios(sto
     p = [per_table[k]["p_signed_rank"] for k in sorted(per_table)]
     assert combined["p_stouffer"] == pytest.approx(stouffer(np.array(p), np.array([4, 4])))
     assert combined["n"] == 8 and combined["k"] == 2
+
+
+def test_pure_accuracy_gets_tables_and_comparisons_of_its_own(store, tmp_path):
+    uri, client, experiment = store
+    self_pure = {"A": [0.7, 0.8], "B": [0.75, 0.9]}
+    synthetic_pure = {"A": [0.9, 0.95], "B": [0.7, 1.0]}
+    for method, accuracies, pure in (
+        ("self", SELF, self_pure),
+        ("synthetic", SYNTHETIC, synthetic_pure),
+    ):
+        log_run(
+            client, experiment, "s1", tmp_path, method=method, classifier="lda",
+            generator="chatemg" if method == "synthetic" else "none", accuracies=accuracies,
+            pure=pure,
+        )  # fmt: skip
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", uri, "--out", str(out)]) == 0
+    numbers = json.loads((out / "report.json").read_text())
+    assert [t["metric"] for t in numbers["tables"]] == ["accuracy", "accuracy_pure"]
+    pure_table = numbers["tables"][1]
+    by_method = {row["method"]: row for row in pure_table["rows"]}
+    assert by_method["Self"]["subject_mean"] == pytest.approx({"A": 0.75, "B": 0.825})
+    (comparison,) = by_method["Self"]["comparisons"].values()
+    # differences 0.2 0.15 -0.05 0.1: ranks 4 3 1 2, W+ = 9 of 10 -> 2 of 16 patterns
+    assert comparison["mean_difference"] == pytest.approx(0.1)
+    assert comparison["p_signed_rank"] == pytest.approx(2 / 16)
+    assert {c["metric"] for c in numbers["combined"]} == {"accuracy", "accuracy_pure"}
+    for name in ("tables/condition.tex", "tables/condition-pure.tex", "figures/accuracy-pure.png"):
+        assert (out / name).is_file(), name
+    assert (out / "figures" / "forest-accuracy-pure.png").is_file()
+    assert "single-intent query windows" in (out / "report.md").read_text()
 
 
 def test_simulated_and_real_runs_never_share_a_table(store, tmp_path):

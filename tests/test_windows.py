@@ -6,7 +6,13 @@ import pytest
 from chatemg.errors import WindowError
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.splits import split_support_query
-from chatemg.protocol.windows import WindowSpec, chunk_windows, extract_windows, intent_chunks
+from chatemg.protocol.windows import (
+    WindowSpec,
+    chunk_windows,
+    extract_windows,
+    intent_chunks,
+    single_intent_mask,
+)
 from chatemg.recording import Recording, Segment
 
 
@@ -47,6 +53,16 @@ def test_single_intent_option_drops_mixed_windows():
         len(set(x)) == 1
         for x in np.asarray([0] * 10 + [1] * 10)[w.ends[:, None] - np.arange(5)[::-1]]
     )
+
+
+def test_single_intent_mask_marks_the_windows_the_single_intent_option_keeps():
+    rec = make_recording([0] * 10 + [1] * 4 + [2] * 10, [(0, 24)])
+    every = extract_windows(rec, [(0, 24)], WindowSpec(length=5, stride=1))
+    pure = extract_windows(rec, [(0, 24)], WindowSpec(length=5, stride=1, single_intent=True))
+    mask = single_intent_mask(rec, every)
+    np.testing.assert_array_equal(every.ends[mask], pure.ends)
+    assert mask.sum() == 6 + 0 + 6  # the 4-sample open run holds no 5-sample window
+    assert single_intent_mask(rec, extract_windows(rec, [(0, 3)], WindowSpec(5))).size == 0
 
 
 def test_windows_never_cross_a_span_edge_nor_leave_the_region():

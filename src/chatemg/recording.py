@@ -45,9 +45,8 @@ class Segment(NamedTuple):
     """A contiguous piece of the recording that comes from one capture (one file).
 
     ``start``/``stop`` index the recording; ``capture`` names the source capture and
-    ``offset`` is where this piece begins inside it. A file placed in two pieces (the rest file
-    split around an open, in a stitched motion) is two segments of one capture, which is how
-    generator training reassembles it whole.
+    ``offset`` is where this piece begins inside it. A file placed in several pieces is several
+    segments of one capture, which is how generator training reassembles it whole.
     """
 
     start: int

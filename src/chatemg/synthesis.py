@@ -52,8 +52,8 @@ def prompt_sources(
 ) -> np.ndarray:
     """Support windows whose first ``prompt_length`` steps all carry ``intent``.
 
-    Only the prompt must be of the intent: a stitched public recording's rest pieces (half a
-    file, ~2.5 s) are shorter than a whole window but hold many 150-step relax prompts.
+    Only the prompt must be of the intent: a window that ends just after a change of intent
+    still holds a prompt of the intent before the change.
     """
     windows = _support_windows(recording, length, support_seconds)
     starts = windows.ends - (length - 1)
@@ -68,8 +68,8 @@ def augmentation_sources(
 
     An augmentation keeps and perturbs a real window's continuation, so the window's label must
     describe that continuation. Sourcing augmentations from :func:`prompt_sources` instead gave
-    relax windows whose continuations were open or close (a stitched support set has no whole
-    relax window) labelled relax - label noise that made jitter look far worse than it is.
+    relax windows whose continuations were open or close labelled relax - label noise that made
+    jitter look far worse than it is.
     """
     windows = _support_windows(recording, length, support_seconds)
     return windows.x[windows.y == intent]

@@ -185,6 +185,8 @@ def _log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> f
         "generators_reused": result.generators_reused,
     }
     metrics |= {f"accuracy/{subject}": value for subject, value in summary.mean.items()}
+    if table["accuracy_pure"].notna().any():  # mean over the recordings with pure windows
+        metrics["accuracy_pure"] = float(table["accuracy_pure"].mean())
     for intent, values in result.quality.items():
         metrics[f"nrmse/{intent}"] = float(np.mean([q.nrmse for q in values]))
         metrics[f"nrmse_persistence/{intent}"] = float(

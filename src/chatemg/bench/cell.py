@@ -4,7 +4,10 @@ For every fold: the generators (synthetic method) are trained on the fold's trai
 recordings once per intent, or loaded from the reuse store; the classifier is pre-trained once
 (finetune method); then every intent-inferral recording is split into support and query, a
 classifier is trained by the method and scored on the query windows. The result is one row per
-recording, which is all the statistics and reports need.
+recording, which is all the statistics and reports need: ``accuracy`` over every query window
+(the paper's number) and ``accuracy_pure`` over the single-intent ones (NaN if it has none), so
+that a method trained on single-intent windows (synthetic ones all are) is also read on the
+windows that match them.
 """
 
 from __future__ import annotations
@@ -28,7 +31,13 @@ from chatemg.generators.store import GeneratorStore
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.scenarios import Fold
 from chatemg.protocol.splits import split_support_query
-from chatemg.protocol.windows import Windows, WindowSpec, extract_windows, intent_chunks
+from chatemg.protocol.windows import (
+    Windows,
+    WindowSpec,
+    extract_windows,
+    intent_chunks,
+    single_intent_mask,
+)
 from chatemg.recording import RecordingSet
 from chatemg.synthesis import (
     Quality,
@@ -39,7 +48,7 @@ from chatemg.synthesis import (
 
 RESULT_COLUMNS = (
     "fold", "subject", "session", "condition", "recording", "n_support", "n_synthetic",
-    "n_query", "accuracy",
+    "n_query", "accuracy", "n_query_pure", "accuracy_pure",
 )  # fmt: skip
 
 
@@ -141,7 +150,7 @@ def run_cell(
         for rec_index, rec_id in enumerate(fold.infer_ids):
             recording = recordings[rec_id]
             split = split_support_query(recording, spec.window, spec.support_seconds)
-            query = _query(recordings, fold, rec_id, split.query, spec)
+            query, pure = _query(recordings, fold, rec_id, split.query, spec)
             if query is None:
                 generating.update(len(INTENTS))
                 continue
@@ -164,7 +173,8 @@ def run_cell(
                 spec.method, make_classifier(), split.support,
                 pretrained=pretrained, synthetic=synthetic,
             )  # fmt: skip
-            accuracy = float(np.mean(classifier.predict(query.x) == query.y))
+            correct = classifier.predict(query.x) == query.y
+            accuracy = float(np.mean(correct))
             rows.append(
                 {
                     "fold": fold.name,
@@ -176,6 +186,8 @@ def run_cell(
                     "n_synthetic": len(synthetic) if synthetic is not None else 0,
                     "n_query": len(query),
                     "accuracy": accuracy,
+                    "n_query_pure": int(pure.sum()),
+                    "accuracy_pure": float(np.mean(correct[pure])) if pure.any() else np.nan,
                 }
             )
             progress(f"{fold.name} {recording.id}: accuracy {accuracy:.3f}")
@@ -191,21 +203,23 @@ def run_cell(
 
 def _query(
     recordings: RecordingSet, fold: Fold, rec_id: str, same: Windows, spec: CellSpec
-) -> Windows | None:
-    """The windows a recording's classifier is scored on (None: nothing to score it on)."""
-    if spec.query is QueryMode.SAME_RECORDING:
-        return same
+) -> tuple[Windows | None, np.ndarray]:
+    """The windows a recording's classifier is scored on (None: nothing to score it on), and
+    which of them hold a single intent."""
     this = recordings[rec_id]
+    if spec.query is QueryMode.SAME_RECORDING:
+        return same, single_intent_mask(this, same)
     ids = list(fold.infer_ids)
     later = [
-        i
+        recordings[i]
         for i in ids[ids.index(rec_id) + 1 :]
         if (recordings[i].subject, recordings[i].session) == (this.subject, this.session)
     ]
     if not later:
-        return None
-    parts = (extract_windows(recordings[i], recordings[i].motions, spec.window) for i in later)
-    return Windows.concatenate(parts, spec.window.length)
+        return None, np.zeros(0, dtype=bool)
+    parts = [extract_windows(r, r.motions, spec.window) for r in later]
+    pure = np.concatenate([single_intent_mask(r, p) for r, p in zip(later, parts, strict=True)])
+    return Windows.concatenate(parts, spec.window.length), pure
 
 
 def _fit_generators(

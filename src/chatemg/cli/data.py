@@ -1,7 +1,8 @@
 """``chatemg-data``: what a user runs first on their data.
 
 ``inspect`` lists what chatemg sees in a dataset - one line (or JSON object) per recording
-with its metadata, motions and samples per intent - so a wrong layout, a missing label or an
+with its metadata, motions, samples per intent and single-intent ("pure") windows per intent
+(256 steps, stride 8, inside its motions) - so a wrong layout, a missing label or an
 unexpected metadata value shows up before any benchmark runs. ``folds`` shows which
 recordings each fold of a scenario trains on and infers on.
 """
@@ -16,7 +17,9 @@ from collections.abc import Sequence
 from chatemg.cli.common import run_command
 from chatemg.data.registry import DATASETS, read_dataset, scenario_for
 from chatemg.errors import ChatEMGError
+from chatemg.intents import INTENTS
 from chatemg.protocol.scenarios import make_folds
+from chatemg.protocol.windows import Windows, WindowSpec, extract_windows
 from chatemg.recording import RecordingSet
 
 PROG = "chatemg-data"
@@ -52,9 +55,18 @@ def inspect_rows(recordings: RecordingSet) -> list[dict[str, object]]:
             "n_samples": r.n_samples,
             "n_motions": r.n_motions,
             "samples_per_intent": r.samples_per_intent(),
+            "pure_windows": _per_intent(extract_windows(r, r.motions, PURE_WINDOWS)),
         }
         for r in recordings
     ]
+
+
+#: The windows ``inspect`` counts as pure: the protocol's, holding a single intent.
+PURE_WINDOWS = WindowSpec(length=256, stride=8, single_intent=True)
+
+
+def _per_intent(windows: Windows) -> dict[str, int]:
+    return {intent.label: int((windows.y == intent).sum()) for intent in INTENTS}
 
 
 def _print_inspect(recordings: RecordingSet, as_json: bool) -> None:
@@ -62,7 +74,10 @@ def _print_inspect(recordings: RecordingSet, as_json: bool) -> None:
     if as_json:
         print(json.dumps({"simulated": recordings.simulated, "recordings": rows}))
         return
-    header = ("id", "subject", "session", "condition", "samples", "motions", "relax/open/close")
+    header = (
+        "id", "subject", "session", "condition", "samples", "motions", "relax/open/close",
+        "pure windows",
+    )  # fmt: skip
     lines = [header] + [
         (
             str(r["id"]),
@@ -72,6 +87,7 @@ def _print_inspect(recordings: RecordingSet, as_json: bool) -> None:
             str(r["n_samples"]),
             str(r["n_motions"]),
             "/".join(str(v) for v in r["samples_per_intent"].values()),
+            "/".join(str(v) for v in r["pure_windows"].values()),
         )
         for r in rows
     ]

@@ -2,10 +2,20 @@
 
 Public Myo datasets store every gesture repetition as its own file, so they hold no
 transitions, yet the paper's accuracies include the hard windows that end just after the intent
-changed. A *stitched* motion places one cycle's files in the paper's order - relax (first half
-of the rest file), open, relax (second half), close - and lets windows cross the joints inside
-that motion, never the gap to another motion. Unstitched, the same layout is kept but each piece
-is a span of its own, so no window crosses any joint.
+changed. A *stitched* motion places one cycle's files whole in the paper's order - open, relax
+(the whole rest file), close - and lets windows cross the joints inside that motion, never the
+gap to another motion. Unstitched, the same layout is kept but each file is a span of its own,
+so no window crosses any joint.
+
+Why whole files: a 256-step window holds one intent only if that intent's run is at least 256
+samples long. The rest file is 5 s (Myo Armband, 500 samples at 100 Hz) or 3 s (CIIL, ~300);
+split in two halves around the open (the earlier layout) neither half held a single-intent
+relax window, so every real relax window was mixed while the generators' synthetic ones are
+all pure. Whole, the rest segment is as long as the authors' (4-5 s) and holds pure relax
+windows; each sample still appears once, and the motion keeps both kinds of transition
+(active -> relax, relax -> active). Of a motion's windows about 40 % (Myo) / 46 % (CIIL) end in
+relax, closer to the authors' recording (55 % of its samples relax) than the split layout's
+~20 %.
 """
 
 from __future__ import annotations
@@ -18,13 +28,8 @@ import numpy as np
 from chatemg.intents import Intent
 from chatemg.recording import Interval, Recording, Segment
 
-#: The order of one stitched motion: (intent, which part of its capture).
-MOTION_ORDER: tuple[tuple[Intent, str], ...] = (
-    (Intent.RELAX, "first_half"),
-    (Intent.OPEN, "whole"),
-    (Intent.RELAX, "second_half"),
-    (Intent.CLOSE, "whole"),
-)
+#: The order of one stitched motion; each intent's capture is laid out whole.
+MOTION_ORDER: tuple[Intent, ...] = (Intent.OPEN, Intent.RELAX, Intent.CLOSE)
 
 
 @dataclass(frozen=True)
@@ -48,7 +53,7 @@ class MotionLayout:
     @staticmethod
     def description(stitched: bool) -> dict[str, object]:
         """Metadata that records how the layout was made."""
-        order = " -> ".join(f"{intent.label}[{part}]" for intent, part in MOTION_ORDER)
+        order = " -> ".join(intent.label for intent in MOTION_ORDER)
         return {"stitched": stitched, "motion_order": order}
 
 
@@ -62,16 +67,12 @@ def lay_out_motions(cycles: Sequence[Mapping[Intent, Capture]], stitch: bool) ->
     position = 0
     for cycle in cycles:
         motion_start = position
-        for intent, part in MOTION_ORDER:
+        for intent in MOTION_ORDER:
             capture = cycle[intent]
-            half = capture.envelope.shape[0] // 2
-            offset, stop = {"first_half": (0, half), "second_half": (half, None)}.get(
-                part, (0, None)
-            )
-            piece = capture.envelope[offset:stop]
+            piece = capture.envelope
             if piece.shape[0] == 0:
                 continue
-            segments.append(Segment(position, position + len(piece), capture.name, offset))
+            segments.append(Segment(position, position + len(piece), capture.name, 0))
             if not stitch:
                 spans.append((position, position + len(piece)))
             pieces.append(piece)

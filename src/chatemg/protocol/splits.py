@@ -31,8 +31,8 @@ def support_regions(
 ) -> tuple[Interval, ...]:
     """Samples of the first motion, or its first ``support_seconds`` of each intent.
 
-    An intent's samples in the motion may come in pieces (a stitched rest file is split in
-    two halves around the open); the budget runs through them in time order.
+    An intent's samples in the motion may come in pieces (an authors' motion has relax on both
+    sides of its movements); the budget runs through them in time order.
     """
     if support_seconds is None:
         return (recording.motions[0],)

@@ -114,6 +114,15 @@ def extract_windows(
     return Windows.concatenate(parts, spec.length)
 
 
+def single_intent_mask(recording: Recording, windows: Windows) -> np.ndarray:
+    """Which of ``recording``'s ``windows`` hold one intent only (every sample its label's)."""
+    if len(windows) == 0:
+        return np.zeros(0, dtype=bool)
+    length = windows.x.shape[1]
+    steps = windows.ends[:, None] - np.arange(length)[::-1]
+    return (recording.labels[steps] == windows.y[:, None]).all(axis=1)
+
+
 def intent_chunks(
     recording: Recording,
     intent: Intent,
@@ -122,8 +131,8 @@ def intent_chunks(
 ) -> list[np.ndarray]:
     """Single-intent runs ``(n >= min_length, 8)`` inside one original capture each.
 
-    Pieces of one capture that the layout placed apart (the two halves of a rest file around
-    an open) are put back together first, so a 5 s rest file yields one 5 s chunk, not two.
+    Pieces of one capture that a layout placed apart are put back together first, so a 5 s
+    capture yields one 5 s chunk, however it was cut.
     With ``regions`` only samples inside them count (e.g. the query motions), which is how
     whole-capture windows are cut from a part of a stitched recording.
     """
@@ -177,9 +186,8 @@ def _true_runs(index: np.ndarray, inside: np.ndarray | None) -> list[np.ndarray]
 def chunk_windows(chunks: Iterable[np.ndarray], length: int, stride: int) -> np.ndarray:
     """Windows ``(N, length, 8)`` cut every ``stride`` samples from each chunk.
 
-    Generator quality is measured on these: they come from whole captures, so a stitched
-    public recording's rest file (split in two halves shorter than a window) still gives
-    relax windows.
+    Generator quality is measured on these: they come from whole captures, never across the
+    joints of a stitched motion.
     """
     parts = [
         np.lib.stride_tricks.sliding_window_view(c, length, axis=0)[::stride]

@@ -260,8 +260,8 @@ def _table(
     synthetic = tuple(dict.fromkeys(runs.loc[runs["method"] == "synthetic", "label"]))
     scored = {}
     for run in runs.itertuples():
-        mine = results.loc[results["run_id"] == run.run_id].dropna(subset=[metric])
-        scored[run.run_id] = mine.rename(columns={metric: "accuracy"})
+        mine = results.loc[results["run_id"] == run.run_id, ["subject", *keys, metric]]
+        scored[run.run_id] = mine.dropna(subset=[metric]).rename(columns={metric: "accuracy"})
     subjects = tuple(sorted({s for table in scored.values() for s in table["subject"]}))
     pending = []  # (run, summary, accuracies, {label: (paired, ranksum, differences)})
     for run in runs.itertuples():
