@@ -43,6 +43,7 @@ def log_run(store, tmp_path, monkeypatch):
         generator: str = "chatemg", scenario: str = "condition", dataset: str = "simulated",
         status: str = "FINISHED", results: bool = True, overrides: tuple[str, ...] = (),
         nrmse: dict[str, tuple[float, float]] | None = None,
+        pure: dict[str, list[float]] | None = None,
     ) -> str:  # fmt: skip
         monkeypatch.setenv(SWEEP_ENV, sweep_id)
         chosen = [f"method={method}", f"classifier={classifier}", f"scenario={scenario}"]
@@ -53,6 +54,7 @@ def log_run(store, tmp_path, monkeypatch):
         name = job_name(cfg, choices)
         rows = [
             {"subject": s, "recording": f"{s}/r{i}", "accuracy": a}
+            | {"accuracy_pure": pure[s][i] if pure else float("nan")}  # as run_cell writes it
             for s, values in accuracies.items()
             for i, a in enumerate(values)
         ]
@@ -92,14 +94,95 @@ def test_p_values_and_subject_means_are_recomputed_from_the_runs(log_run, store,
     pooled_synthetic = [a for values in SYNTHETIC.values() for a in values]
     expected = stats.ranksums(pooled_synthetic, pooled_self, alternative="greater").pvalue
     assert expected < 0.05
-    assert by_method["Self"]["p_values"] == {"ChatEMG": pytest.approx(expected, rel=1e-12)}
-    assert by_method["ChatEMG"]["p_values"] == {}
+    (comparison,) = by_method["Self"]["comparisons"].values()
+    assert list(by_method["Self"]["comparisons"]) == ["ChatEMG"]
+    assert comparison["p_ranksum"] == pytest.approx(expected, rel=1e-12)
+    # paired by recording: differences 0.3 0.3 0.2 0.25, all four positive -> exact p 1/16;
+    # one comparison in the table, so Holm leaves it as it is
+    differences = np.array([0.3, 0.3, 0.2, 0.25])
+    assert comparison["n"] == 4 and comparison["mean_difference"] == pytest.approx(0.2625)
+    assert comparison["p_signed_rank"] == comparison["p_holm"] == pytest.approx(1 / 16)
+    assert comparison["effect_size"] == pytest.approx(0.2625 / differences.std(ddof=1))
+    assert 0.2 - 1e-9 <= comparison["ci_low"] < 0.2625 < comparison["ci_high"] <= 0.3 + 1e-9
+    assert by_method["ChatEMG"]["comparisons"] == {}
     assert by_method["Self"]["subject_mean"]["B"] == pytest.approx(0.625)
     assert by_method["ChatEMG"]["average"] == pytest.approx((0.85 + 0.85) / 2)
+    (combined,) = numbers["combined"]
+    assert (combined["classifier"], combined["synthetic"], combined["baseline"]) == (
+        "lda", "ChatEMG", "Self",
+    )  # fmt: skip
+    assert combined["p_stouffer"] == pytest.approx(1 / 16)  # one table: its own p
     markdown = (tmp_path / "r" / "report.md").read_text()
     assert "SIMULATED" in markdown.splitlines()[0]
-    assert f"| LDA | Self | 55.0 ± 5.0 | 62.5 ± 7.5 | 58.8 | **{format_p(expected)}** |" in markdown
-    assert "| LDA | ChatEMG | 85.0 ± 5.0 | 85.0 ± 10.0 | **85.0** | – |" in markdown
+    row = f"| LDA | Self | 55.0 ± 5.0 | 62.5 ± 7.5 | 58.8 | 0.062 | **{format_p(expected)}** |"
+    assert row in markdown
+    assert "| LDA | ChatEMG | 85.0 ± 5.0 | 85.0 ± 10.0 | **85.0** | – | – |" in markdown
+    assert "| LDA | ChatEMG | Self | 4 | **+26.2 [" in markdown
+    assert (tmp_path / "r" / "figures" / "forest.png").stat().st_size > 10_000
+
+
+def test_holm_runs_over_a_tables_comparisons_and_stouffer_over_its_scenarios(
+    log_run, store, tmp_path
+):
+    from chatemg.stats import holm, stouffer
+
+    uri = store
+    jitter = {"A": [0.6, 0.5], "B": [0.6, 0.72]}
+    for scenario in ("condition", "session"):
+        for method, generator, accuracies in (
+            ("self", "none", SELF), ("synthetic", "chatemg", SYNTHETIC),
+            ("synthetic", "jitter", jitter),
+        ):  # fmt: skip
+            log_run("s1", method=method, classifier="lda",
+                generator=generator, accuracies=accuracies, scenario=scenario,
+            )  # fmt: skip
+    assert report_main(["--tracking-uri", uri, "--out", str(tmp_path / "r")]) == 0
+    numbers = json.loads((tmp_path / "r" / "report.json").read_text())
+    assert [t["scenario"] for t in numbers["tables"]] == ["condition", "session"]
+    table = numbers["tables"][0]
+    found = [c for row in table["rows"] for c in row["comparisons"].values()]
+    assert len(found) == 4  # ChatEMG and Jitter over Self, each over the other
+    raw = np.array([c["p_signed_rank"] for c in found])
+    np.testing.assert_allclose([c["p_holm"] for c in found], holm(raw))
+    assert sorted({c["p_holm"] for c in found} - {1.0}) != []  # not all capped: it can fail
+    (combined,) = (
+        c for c in numbers["combined"] if (c["synthetic"], c["baseline"]) == ("ChatEMG", "Self")
+    )
+    per_table = combined["per_table"]
+    assert sorted(per_table) == ["condition/simulated", "session/simulated"]
+    p = [per_table[k]["p_signed_rank"] for k in sorted(per_table)]
+    assert combined["p_stouffer"] == pytest.approx(stouffer(np.array(p), np.array([4, 4])))
+    assert combined["n"] == 8 and combined["k"] == 2
+
+
+def test_pure_accuracy_gets_tables_and_comparisons_of_its_own(log_run, store, tmp_path):
+    uri = store
+    self_pure = {"A": [0.7, 0.8], "B": [0.75, 0.9]}
+    synthetic_pure = {"A": [0.9, 0.95], "B": [0.7, 1.0]}
+    for method, accuracies, pure in (
+        ("self", SELF, self_pure),
+        ("synthetic", SYNTHETIC, synthetic_pure),
+    ):
+        log_run("s1", method=method, classifier="lda",
+            generator="chatemg" if method == "synthetic" else "none", accuracies=accuracies,
+            pure=pure,
+        )  # fmt: skip
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", uri, "--out", str(out)]) == 0
+    numbers = json.loads((out / "report.json").read_text())
+    assert [t["metric"] for t in numbers["tables"]] == ["accuracy", "accuracy_pure"]
+    pure_table = numbers["tables"][1]
+    by_method = {row["method"]: row for row in pure_table["rows"]}
+    assert by_method["Self"]["subject_mean"] == pytest.approx({"A": 0.75, "B": 0.825})
+    (comparison,) = by_method["Self"]["comparisons"].values()
+    # differences 0.2 0.15 -0.05 0.1: ranks 4 3 1 2, W+ = 9 of 10 -> 2 of 16 patterns
+    assert comparison["mean_difference"] == pytest.approx(0.1)
+    assert comparison["p_signed_rank"] == pytest.approx(2 / 16)
+    assert {c["metric"] for c in numbers["combined"]} == {"accuracy", "accuracy_pure"}
+    for name in ("tables/condition.tex", "tables/condition-pure.tex", "figures/accuracy-pure.png"):
+        assert (out / name).is_file(), name
+    assert (out / "figures" / "forest-accuracy-pure.png").is_file()
+    assert "single-intent query windows" in (out / "report.md").read_text()
 
 
 def test_simulated_and_real_runs_never_share_a_table(log_run, store, tmp_path):
@@ -240,12 +323,18 @@ def test_smoke_report_numbers_match_the_runs(smoke_sweep, tmp_path):
         metrics = client.get_run(row["run_id"]).data.metrics
         for subject, mean in row["subject_mean"].items():
             assert mean == pytest.approx(metrics[f"accuracy/{subject}"], abs=1e-12)
-        for name, p in row["p_values"].items():
+        for name, comparison in row["comparisons"].items():
             assert name == "ChatEMG (tiny)"
-            mine = accuracies(row["run_id"])["accuracy"]
-            theirs = accuracies(synthetic[row["classifier"]]["run_id"])["accuracy"]
+            mine = accuracies(row["run_id"]).set_index(["fold", "recording"])["accuracy"]
+            theirs = accuracies(synthetic[row["classifier"]]["run_id"])
+            theirs = theirs.set_index(["fold", "recording"])["accuracy"]
             expected = stats.ranksums(theirs, mine, alternative="greater").pvalue
-            assert p == pytest.approx(expected, rel=1e-12)
+            assert comparison["p_ranksum"] == pytest.approx(expected, rel=1e-12)
+            difference = (theirs - mine).dropna()
+            assert comparison["n"] == len(difference) == len(mine)
+            assert comparison["mean_difference"] == pytest.approx(difference.mean(), abs=1e-12)
+            assert comparison["ci_low"] <= comparison["mean_difference"] <= comparison["ci_high"]
+            assert comparison["p_signed_rank"] <= comparison["p_holm"] <= 1
             checked += 1
     assert checked == 6  # Self and Fine-tune for each of the 3 classifiers
     assert np.isfinite([r["average"] for r in rows]).all()
@@ -272,13 +361,19 @@ def test_an_ablation_sweep_reports_each_knob_against_self(log_run, store, tmp_pa
     pooled = [a for values in SYNTHETIC.values() for a in values]
     expected = stats.ranksums(pooled, pooled_self, alternative="greater").pvalue
     assert points[0]["p_over_self"] is None and points[0]["nrmse"] is None
-    assert points[2]["p_over_self"] == pytest.approx(expected, rel=1e-12)
+    assert points[2]["p_ranksum"] == pytest.approx(expected, rel=1e-12)
+    # paired over the recordings: temperature 1.0 gains on all four (exact p 1/16), 0.6 loses
+    # on three (-0.1 -0.1 +0.05 -0.05: W+ = 1.5, p 15/16); Holm over the two: 2/16 and 15/16
+    assert points[2]["p_signed_rank"] == pytest.approx(1 / 16)
+    assert points[2]["p_over_self"] == pytest.approx(2 / 16)
+    assert points[1]["p_over_self"] == pytest.approx(15 / 16)
+    assert points[2]["mean_difference"] == pytest.approx(0.2625)
     assert points[2]["accuracy"] == pytest.approx(np.mean(pooled))
     assert points[2]["nrmse"] == pytest.approx(0.3)
     assert (out / "figures" / "ablation.png").stat().st_size > 10_000
     markdown = (out / "report.md").read_text()
     assert "## Design choices (ablation)" in markdown
-    assert f"| temperature | 1.0 | 85.0 ± 7.9 | **{format_p(expected)}** | 0.300 |" in markdown
+    assert f"| temperature | 1.0 | 85.0 ± 7.9 | {format_p(2 / 16)} | 0.300 |" in markdown
 
 
 def synthetic_run_with_a_panel(log_run, store, tmp_path) -> str:

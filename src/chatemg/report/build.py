@@ -33,13 +33,22 @@ from chatemg.report.document import (
     to_markdown,
 )
 from chatemg.report.extras import RUN_FIGURES, PanelRun, panel_runs, publish_extras
-from chatemg.report.plots import ablation_figure, accuracy_figure, nrmse_figure, save
+from chatemg.report.plots import (
+    ablation_figure,
+    accuracy_figure,
+    forest_figure,
+    nrmse_figure,
+    save,
+)
 from chatemg.report.sweep import SETTINGS, Sweep
 from chatemg.report.tables import (
     AccuracyTable,
     Cell,
+    CombinedRow,
     NrmseRow,
     accuracy_tables,
+    combined_comparisons,
+    combined_grid,
     nrmse_grid,
     nrmse_rows,
 )
@@ -92,10 +101,12 @@ def title_of(sweep: Sweep) -> str:
 
 def _build(sweep: Sweep, folder: Path, command: str, html: bool, run_figures: bool) -> None:
     tables = accuracy_tables(sweep)
+    combined = combined_comparisons(tables)
     nrmse = nrmse_rows(sweep)
     title = title_of(sweep)
     blocks: list[Block] = [Heading(title, 1), Paragraph(_summary(sweep))]
     blocks += _accuracy_section(tables, folder)
+    blocks += _combined_section(combined, folder)
     blocks += _nrmse_section(nrmse, folder)
     ablation = ablation_points(sweep)
     blocks += _ablation_section(ablation, folder)
@@ -109,6 +120,7 @@ def _build(sweep: Sweep, folder: Path, command: str, html: bool, run_figures: bo
     (folder / "report.md").write_text(to_markdown(blocks), encoding="utf-8")
     numbers = _numbers(sweep, tables, nrmse, command)
     numbers["report_run_id"] = report_run
+    numbers["combined"] = [row.numbers() for row in combined]
     numbers["ablation"] = [vars(point) for point in ablation]
     (folder / "report.json").write_text(json.dumps(numbers, indent=1) + "\n", encoding="utf-8")
 
@@ -128,8 +140,10 @@ def _summary(sweep: Sweep) -> str:
 
 
 def _table_stem(table: AccuracyTable, tables: list[AccuracyTable]) -> str:
-    shared = sum(t.scenario == table.scenario for t in tables) > 1
-    return table.key if shared else table.scenario
+    """``<scenario>[-pure]`` when one table per scenario and metric, else the table's key."""
+    shared = sum((t.scenario, t.metric) == (table.scenario, table.metric) for t in tables) > 1
+    pure = "-pure" if table.metric == "accuracy_pure" else ""
+    return table.key if shared else f"{table.scenario}{pure}"
 
 
 def _accuracy_section(tables: list[AccuracyTable], folder: Path) -> list[Block]:
@@ -143,8 +157,46 @@ def _accuracy_section(tables: list[AccuracyTable], folder: Path) -> list[Block]:
         caption = f"{table.title}. {table.legend()}"
         latex = to_latex(header, body, caption, f"tab:{stem}")
         (folder / "tables" / f"{stem}.tex").write_text(latex, encoding="utf-8")
-    png = save(accuracy_figure(tables), folder / "figures", "accuracy")
-    blocks.append(Image(png.relative_to(folder), "Query accuracy per scenario and method"))
+        header, body = table.comparison_grid()
+        if body:
+            blocks.append(Table(header, body, COMPARISON_CAPTION))
+    for metric, what in (("accuracy", ""), ("accuracy_pure", " (single-intent query windows)")):
+        shown = [t for t in tables if t.metric == metric]
+        if shown:
+            png = save(accuracy_figure(shown), folder / "figures", metric.replace("_", "-"))
+            alt = f"Query accuracy per scenario and method{what}"
+            blocks.append(Image(png.relative_to(folder), alt))
+    return blocks
+
+
+COMPARISON_CAPTION = (
+    "Paired comparisons of the table: Δ = mean over the recordings both methods were scored on"
+    " of (synthetic - baseline) accuracy, percentage points, with its 95 % percentile-bootstrap"
+    " interval (bold: above 0); effect d_z = mean / std of those differences; p signed-rank ="
+    " one-sided Wilcoxon signed-rank (exact sign flips up to 16 recordings); p Holm = the same,"
+    " Holm-adjusted over the table's comparisons (bold < 0.05); p rank-sum = the paper's test"
+    " (unpaired, one-sided, uncorrected)."
+)
+
+
+def _combined_section(rows: list[CombinedRow], folder: Path) -> list[Block]:
+    """Each comparison combined over the sweep's scenarios and datasets, and its forest plot."""
+    if not rows:
+        return []
+    header, body = combined_grid(rows)
+    caption = (
+        "Each comparison over the tables (scenarios, datasets) of one variant and metric: Δ ="
+        " mean difference over all their recordings with a stratified-bootstrap 95 % interval"
+        " (bold: above 0), effect = sqrt(n)-weighted mean of the tables' d_z, p Stouffer ="
+        " the tables' one-sided signed-rank p-values combined with weights sqrt(recordings),"
+        " p Holm = Holm over the comparisons of one variant and metric (bold < 0.05)."
+    )
+    blocks: list[Block] = [Heading("Comparisons combined over scenarios and datasets")]
+    blocks.append(Table(header, body, caption))
+    for metric in dict.fromkeys(r.metric for r in rows):
+        stem = "forest" if metric == "accuracy" else f"forest-{metric.replace('_', '-')}"
+        png = save(forest_figure([r for r in rows if r.metric == metric]), folder / "figures", stem)
+        blocks.append(Image(png.relative_to(folder), f"Forest plot of the comparisons ({metric})"))
     return blocks
 
 
@@ -171,9 +223,11 @@ def _ablation_section(points: list[AblationPoint], folder: Path) -> list[Block]:
     header, body = ablation_grid(points)
     caption = (
         "One design choice at a time (every other setting the sweep's baseline). Accuracy ="
-        " mean ± std over intent-inferral recordings (%); p (> Self) = one-sided Wilcoxon"
-        " rank-sum p-value that the row's per-recording accuracies exceed Self's with the same"
-        " classifier (bold < 0.05); NRMSE = mean over intents of the generated steps."
+        " mean ± std over intent-inferral recordings (%); p Holm (> Self) = one-sided Wilcoxon"
+        " signed-rank p-value that the row beats Self with the same classifier on the same"
+        " recordings, Holm-adjusted over the table's rows (bold < 0.05; report.json also"
+        " holds the unadjusted p, the paper's rank-sum p, the mean difference and its 95 %"
+        " bootstrap interval); NRMSE = mean over intents of the generated steps."
     )
     return _table_and_figure(
         "Design choices (ablation)", Table(header, body, caption), ablation_figure(points),
@@ -285,6 +339,7 @@ def _numbers(
                 "variant": t.variant,
                 "simulated": t.simulated,
                 "subjects": list(t.subjects),
+                "metric": t.metric,
                 "rows": [
                     {
                         "classifier": r.classifier,
@@ -293,7 +348,7 @@ def _numbers(
                         "subject_mean": r.subject_mean,
                         "subject_std": r.subject_std,
                         "average": r.average,
-                        "p_values": r.p_values,
+                        "comparisons": {k: c.numbers() for k, c in r.comparisons.items()},
                     }
                     for r in t.rows
                 ],
