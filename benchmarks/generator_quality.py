@@ -3,10 +3,18 @@
 For each intent: the generator (a ``conf/generator/<name>.yaml``) is trained on the intent's
 single-intent chunks of the ``--train`` recordings (wall time, steps and the validation-loss
 curve are reported; with ``--store`` a model trained before is loaded instead, so sampling
-settings such as ``--set temperature=0.5`` can be compared without retraining); then real
-single-intent windows of the ``--heldout`` recordings are prompted with their first
-``--prompt`` steps and completed, and the NRMSE of the generated part (normaliser 999) is
-reported beside the persistence forecast's (repeat the last prompt step).
+settings such as ``--set temperature=0.5`` can be compared without retraining); then it is
+scored on real single-intent windows of the ``--heldout`` recordings
+(:mod:`chatemg.generators.scores`):
+
+- ``nll``: teacher-forced cross-entropy per value on ``--nll-windows`` held-out windows,
+  beside ``nll_floor``, the "last value + one-step-change histogram" predictor fitted on the
+  training chunks, on the same windows;
+- ``energy_score`` of ``--samples`` completions of each of ``--windows`` prompts (the first
+  ``--prompt`` steps), beside persistence (repeat the last prompt step), random walks of real
+  one-step changes and the nearest training windows' continuations;
+- ``nrmse`` of the first completion (normaliser 999) beside persistence's: the paper's
+  number, which a perfect sampler cannot push below persistence on held segments.
 
     .venv/bin/python benchmarks/generator_quality.py --dataset myoarmband \
         --root $CHATEMG_DATA_DIR/myoarmband --train condition=training0 \
@@ -26,8 +34,8 @@ from omegaconf import OmegaConf
 
 from chatemg.config import group_option
 from chatemg.data.registry import read_dataset
-from chatemg.generators.quality import nrmse, persistence_forecast
 from chatemg.generators.reuse import fit_or_load
+from chatemg.generators.scores import continuation_scores, step_change_floor
 from chatemg.generators.store import GeneratorStore
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.windows import chunk_windows, intent_chunks
@@ -35,16 +43,8 @@ from chatemg.provenance import git_sha
 from chatemg.recording import RecordingSet
 
 
-def _filters(pairs: list[str]) -> dict[str, list[str]]:
-    out: dict[str, list[str]] = {}
-    for pair in pairs:
-        key, _, value = pair.partition("=")
-        out.setdefault(key, []).extend(value.split(","))
-    return out
-
-
 def heldout_windows(
-    recordings: RecordingSet, intent: Intent, n: int, length: int, seed: int
+    recordings: RecordingSet, intent: Intent, n: int, length: int, seed: int, stride: int = 32
 ) -> np.ndarray:
     """Up to ``n`` real single-intent windows of ``intent``, drawn without replacement.
 
@@ -54,9 +54,20 @@ def heldout_windows(
     chunks = [c for r in recordings for c in intent_chunks(r, intent, length)]
     if not chunks:
         raise SystemExit(f"no held-out {intent.label} run of {length} samples")
-    x = chunk_windows(chunks, length, stride=32)
+    x = chunk_windows(chunks, length, stride=stride)
     pick = np.random.default_rng(seed).permutation(len(x))[:n]
     return x[np.sort(pick)]
+
+
+def nll_scores(
+    generator: object, train_chunks: list[np.ndarray], windows: np.ndarray
+) -> dict[str, float | None]:
+    """The generator's teacher-forced loss (None if it has no likelihood) beside the floor."""
+    score = getattr(generator, "nll", None)
+    return {
+        "nll": score(windows) if score is not None else None,
+        "nll_floor": step_change_floor(train_chunks).nll(windows),
+    }
 
 
 def main(argv: list[str] | None = None) -> dict[str, object]:
@@ -68,7 +79,9 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     parser.add_argument("--generator", default="chatemg", help="a conf/generator/ name")
     parser.add_argument("--set", nargs="*", default=[], help="config overrides, a.b=value")
     parser.add_argument("--intents", default="relax,open,close")
-    parser.add_argument("--windows", type=int, default=200, help="held-out windows per intent")
+    parser.add_argument("--windows", type=int, default=40, help="held-out prompts per intent")
+    parser.add_argument("--samples", type=int, default=8, help="completions per prompt")
+    parser.add_argument("--nll-windows", type=int, default=64, help="teacher-forced windows")
     parser.add_argument("--prompt", type=int, default=150)
     parser.add_argument("--length", type=int, default=256)
     parser.add_argument("--seed", type=int, default=0)
@@ -80,10 +93,10 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         torch.set_num_threads(args.threads)
 
     recordings = read_dataset(args.dataset, args.root)
-    train, heldout = (recordings.select(**_filters(f)) for f in (args.train, args.heldout))
-    config = OmegaConf.merge(
-        group_option("generator", args.generator), OmegaConf.from_dotlist(args.set)
-    )
+    train, heldout = recordings.select_pairs(args.train), recordings.select_pairs(args.heldout)
+    config = group_option("generator", args.generator)
+    OmegaConf.set_struct(config, False)  # overrides may name fields the YAML leaves at defaults
+    config = OmegaConf.merge(config, OmegaConf.from_dotlist(args.set))
     intents = [i for i in INTENTS if i.label in args.intents.split(",")]
     results: dict[str, object] = {}
     for intent in intents:
@@ -95,8 +108,14 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         train_seconds = time.perf_counter() - start
         real = heldout_windows(heldout, intent, args.windows, args.length, args.seed)
         start = time.perf_counter()
-        synthetic = generator.complete(real, args.prompt, seed=args.seed)
+        repeated = np.repeat(real, args.samples, axis=0)  # each prompt m times in a row
+        synthetic = generator.complete(repeated, args.prompt, seed=args.seed)
+        samples = synthetic.reshape(len(real), args.samples, *real.shape[1:])
         sample_seconds = time.perf_counter() - start
+        block = getattr(getattr(generator, "model", None), "block_size", args.length)
+        teacher = heldout_windows(
+            heldout, intent, args.nll_windows, block + 1, args.seed, stride=block + 1
+        )
         trained = getattr(generator, "result", None)
         results[intent.label] = {
             "chunks": len(chunks),
@@ -107,11 +126,12 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
             "val_losses": [round(v, 4) for v in trained.val_losses] if trained else [],
             "best_val_loss": trained.best_val_loss if trained else None,
             "heldout_windows": len(real),
+            "samples_per_prompt": args.samples,
+            "prompt_length": args.prompt,
+            "nll_windows": len(teacher),
             "sample_seconds": round(sample_seconds, 1),
-            "nrmse": float(nrmse(real, synthetic, args.prompt).mean()),
-            "nrmse_persistence": float(
-                nrmse(real, persistence_forecast(real, args.prompt), args.prompt).mean()
-            ),
+            **nll_scores(generator, chunks, teacher),
+            **continuation_scores(real, samples, args.prompt, chunks, args.seed),
         }
         if not args.json:
             print(intent.label, json.dumps(results[intent.label]))

@@ -201,6 +201,16 @@ class RecordingSet(Sequence[Recording]):
             [r.describe() for r in self._recordings], columns=None if self else DESCRIPTION
         )
 
+    def select_pairs(self, pairs: Sequence[str]) -> RecordingSet:
+        """:meth:`select` from command-line pairs ``["session=1", "subject=a,b"]``."""
+        filters: dict[str, list[str]] = {}
+        for pair in pairs:
+            key, sep, value = pair.partition("=")
+            if not sep:
+                raise ValueError(f"selection {pair!r} is not key=value[,value...]")
+            filters.setdefault(key, []).extend(value.split(","))
+        return self.select(**filters)
+
     def select(self, **filters: Any) -> RecordingSet:
         """Recordings whose description matches every filter.
 

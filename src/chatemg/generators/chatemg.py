@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from torch.nn import functional as F
 
 from chatemg.generators.interface import TrainedGenerator, check_windows
 from chatemg.generators.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone, preset
@@ -117,6 +118,38 @@ class ChatEMGGenerator(TwoBranchGenerator):
 
     def sampling_settings(self) -> dict[str, Any]:
         return {"temperature": self.temperature, "top_k": self.top_k}
+
+    @torch.no_grad()
+    def nll(self, windows: np.ndarray, batch_size: int = 64) -> float:
+        """Teacher-forced cross-entropy (nats) per predicted value on real windows.
+
+        ``windows`` is ``(N, L <= block_size + 1, 8)``; every channel takes its turn at index 0
+        (the rotations generation uses), and every step after the first is predicted from the
+        steps before it: the same targets as
+        :meth:`~chatemg.generators.scores.StepChangeFloor.nll` on the same windows.
+        """
+        if self.network is None:
+            raise RuntimeError(f"{type(self).__name__}.nll() before fit() or load()")
+        x = torch.from_numpy(np.asarray(windows, dtype=np.int64))
+        if x.ndim != 3 or not 1 < x.shape[1] <= self.model.block_size + 1:
+            raise ValueError(
+                f"windows must be (N, 2..{self.model.block_size + 1}, 8), got {tuple(x.shape)}"
+            )
+        channels = torch.arange(x.shape[2])
+        total, count = 0.0, 0
+        self.network.eval()
+        for r in range(x.shape[2]):
+            rotated = x[:, :, (channels + r) % x.shape[2]]
+            for part in rotated.to(self.device).split(batch_size):
+                logits, _ = self.network(part[:, :-1])
+                total += float(
+                    F.cross_entropy(
+                        logits.reshape(-1, logits.size(-1)), part[:, 1:, 0].reshape(-1),
+                        reduction="sum",
+                    )
+                )  # fmt: skip
+                count += part[:, 1:, 0].numel()
+        return total / count
 
     def _sample(
         self, prompts: torch.Tensor, length: int, generator: torch.Generator

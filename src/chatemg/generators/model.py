@@ -125,12 +125,18 @@ class ChatEMGConfig:
     attn_dropout: float | None = None  # None: the same as ``dropout``
     bias: bool = True  # biases in the blocks' Linears and LayerNorms, like GPT-2
     head: Literal["linear", "mlp3"] = "linear"
+    # "learned": random value embeddings (the reference); "smooth": see smooth_value_features
+    value_embedding: Literal["learned", "smooth"] = "learned"
 
     def __post_init__(self) -> None:
         if self.n_embd % self.n_head != 0:
             raise ValueError(f"n_embd ({self.n_embd}) must be a multiple of n_head ({self.n_head})")
         if self.head not in ("linear", "mlp3"):
             raise ValueError(f"head must be 'linear' or 'mlp3', got {self.head!r}")
+        if self.value_embedding not in ("learned", "smooth"):
+            raise ValueError(
+                f"value_embedding must be 'learned' or 'smooth', got {self.value_embedding!r}"
+            )
         for name in ("dropout", "attn_dropout"):
             p = getattr(self, name)
             if p is not None and not 0.0 <= p < 1.0:
@@ -151,6 +157,25 @@ PRESETS: dict[str, ChatEMGConfig] = {
     # for tests: every code path, milliseconds per forward pass
     "chatemg_tiny": ChatEMGConfig(n_layer=2, n_head=2, n_embd=16, block_size=64, dropout=0.0),
 }
+
+
+def smooth_value_features(n_values: int, dim: int) -> torch.Tensor:
+    """``(n_values, dim)`` cosines and sines of the value at geometrically spaced frequencies.
+
+    Values are 1000 unordered classes to a randomly initialised embedding: nothing tells the
+    model that 53 is near 54, and rarely seen rows stay random. With these rows the dot
+    product of two values' embeddings is ``sum_k cos(w_k (u - v))``, a kernel that peaks at
+    ``u = v`` and falls with ``|u - v|`` (frequencies from one cycle over the range to one
+    radian per value), so a tied LM head that passes the current value's embedding through
+    scores the values near it highest: "the next value is near this one" is where training
+    starts instead of what it must first discover.
+    """
+    pairs = dim // 2
+    omega = torch.logspace(math.log10(math.pi / n_values), 0.0, pairs)
+    angle = torch.arange(n_values, dtype=torch.float32)[:, None] * omega[None]
+    features = torch.zeros(n_values, dim)
+    features[:, 0 : 2 * pairs : 2], features[:, 1 : 2 * pairs : 2] = angle.cos(), angle.sin()
+    return features
 
 
 def preset(name: str, **overrides: Any) -> ChatEMGConfig:
@@ -189,6 +214,27 @@ class TwoBranchBackbone(nn.Module):
         for name, p in self.named_parameters():
             if name.endswith("c_proj.weight"):
                 nn.init.normal_(p, mean=0.0, std=0.02 / math.sqrt(2 * config.n_layer))
+        if config.value_embedding == "smooth":
+            self._init_smooth_values()
+
+    #: The current value's logit at init with smooth values (``_init_smooth_values``), in
+    #: nats above the mean logit: a peaked but not certain first guess.
+    SMOOTH_PEAK_LOGIT = 11.0
+
+    @torch.no_grad()
+    def _init_smooth_values(self) -> None:
+        """Every value table starts as :func:`smooth_value_features`; a linear head starts by
+        passing the self branch through (a scaled identity), so with a tied LM head the
+        untrained model already predicts values near the current one."""
+        C, V = self.config.n_embd, self.config.vocab_size
+        features = smooth_value_features(V, C)
+        self.wte.weight.copy_(features)
+        self.wte_context.weight.copy_(features.repeat(self.config.n_channels, 1))
+        if self.config.head == "linear":
+            latent = self.head[0].weight  # (C, 2C): [self branch | context branch]
+            # LayerNorm makes the branch output ~ sqrt(2) x the features, whose dot product
+            # with themselves is C / 2: this scale puts the peak at SMOOTH_PEAK_LOGIT
+            latent[:, :C] = math.sqrt(2) * self.SMOOTH_PEAK_LOGIT / C * torch.eye(C)
 
     def _make_readout(self) -> None:
         """Register the final projection (called by ``__init__`` before weight init)."""

@@ -1,0 +1,195 @@
+"""Proper scores for generators and the simple baselines any reader understands.
+
+NRMSE of one sampled continuation (:mod:`chatemg.generators.quality`) carries the variance of
+both the sample and the real continuation, so a perfect sampler scores about sqrt(2) times a
+point forecast at the conditional mean and cannot "beat persistence". The scores here can be
+minimised by the true distribution:
+
+- :func:`step_change_floor` fits the "last value + one-step-change histogram" predictor on
+  training chunks; :meth:`StepChangeFloor.nll` is its cross-entropy per predicted value, the
+  number a next-value model's teacher-forced loss must go below to have learned anything past
+  "the next value is near the current one".
+- :func:`energy_score` (Gneiting & Raftery 2007) of ``m`` completions per prompt, a proper
+  scoring rule for multivariate forecasts: ``E||G - R|| - 1/2 E||G - G'||``. A point forecast
+  has no second term, so its score is its plain distance.
+- Baseline samplers on the same prompts: :func:`random_walk` (real one-step changes of the
+  training chunks added to the last prompt step) and :func:`nearest_continuations` (the real
+  continuations of the training windows whose prompts are closest). Persistence is
+  :func:`chatemg.generators.quality.persistence_forecast`.
+
+Every function is plain numpy and works on windows ``(N, T, 8)`` of integers ``0..999``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from chatemg.generators.quality import nrmse, persistence_forecast
+from chatemg.protocol.windows import chunk_windows
+from chatemg.recording import VALUE_MAX
+
+N_VALUES = VALUE_MAX + 1
+
+
+def _changes(chunks: Sequence[np.ndarray]) -> np.ndarray:
+    """Every one-step change ``x[t + 1] - x[t]`` of the chunks, rows of all channels."""
+    parts = [np.diff(np.asarray(c, dtype=np.int64), axis=0) for c in chunks if len(c) > 1]
+    if not parts:
+        raise ValueError("no chunk of two or more samples to take one-step changes from")
+    return np.concatenate(parts)
+
+
+@dataclass(frozen=True)
+class StepChangeFloor:
+    """``p(next = v | last = u)`` from a histogram of one-step changes, truncated to 0..999.
+
+    ``table[u, v]`` holds ``log p(v | u)``. Add-``alpha`` smoothing over every change
+    ``-999..999`` keeps a change never seen in training at a finite (large) loss.
+    """
+
+    table: np.ndarray  # (1000, 1000) log-probabilities
+
+    def nll(self, chunks: Sequence[np.ndarray]) -> float:
+        """Cross-entropy (nats) per predicted value: every step after the first, all channels."""
+        total, count = 0.0, 0
+        for chunk in chunks:
+            x = np.asarray(chunk, dtype=np.int64)
+            if len(x) < 2:
+                continue
+            total -= float(self.table[x[:-1], x[1:]].sum())
+            count += x[1:].size
+        if not count:
+            raise ValueError("no chunk of two or more samples to score")
+        return total / count
+
+
+def step_change_floor(chunks: Sequence[np.ndarray], alpha: float = 1.0) -> StepChangeFloor:
+    """The floor predictor fitted on ``chunks`` (all channels pooled, as rotations pool them)."""
+    if alpha <= 0:
+        raise ValueError(f"alpha must be > 0 so unseen changes keep a finite loss, got {alpha}")
+    deltas = _changes(chunks).ravel()
+    counts = np.bincount(deltas + VALUE_MAX, minlength=2 * VALUE_MAX + 1) + alpha
+    values = np.arange(N_VALUES)
+    weights = counts[values[None, :] - values[:, None] + VALUE_MAX]  # (u, v): count of v - u
+    table = np.log(weights) - np.log(weights.sum(axis=1, keepdims=True))
+    return StepChangeFloor(table)
+
+
+def energy_score(real: np.ndarray, samples: np.ndarray, prompt_length: int) -> np.ndarray:
+    """Energy score per prompt ``(N,)``, on the generated steps, all channels, values / 999.
+
+    ``real`` is ``(N, T, C)``; ``samples`` is ``(N, m, T, C)`` (``m`` completions of each
+    prompt; ``m = 1`` is a point forecast). The second term uses the unbiased pair mean
+    ``1 / (m (m - 1)) sum_{i != j}``. Lower is better; the true distribution minimises it.
+    """
+    real = np.asarray(real, dtype=np.float64)
+    samples = np.asarray(samples, dtype=np.float64)
+    if real.ndim != 3 or samples.ndim != 4 or samples.shape[:1] + samples.shape[2:] != real.shape:
+        raise ValueError(
+            f"real must be (N, T, C) and samples (N, m, T, C) alike, got {real.shape} and"
+            f" {samples.shape}"
+        )
+    if not 0 <= prompt_length < real.shape[1]:
+        raise ValueError(f"prompt_length {prompt_length} leaves no generated steps")
+    r = real[:, prompt_length:].reshape(len(real), -1) / VALUE_MAX
+    g = samples[:, :, prompt_length:].reshape(*samples.shape[:2], -1) / VALUE_MAX
+    accuracy = np.linalg.norm(g - r[:, None], axis=2).mean(axis=1)
+    m = g.shape[1]
+    if m == 1:
+        return accuracy
+    pairs = np.linalg.norm(g[:, :, None] - g[:, None], axis=3).sum(axis=(1, 2)) / (m * (m - 1))
+    return accuracy - 0.5 * pairs
+
+
+def random_walk(
+    windows: np.ndarray,
+    prompt_length: int,
+    chunks: Sequence[np.ndarray],
+    m: int,
+    seed: int,
+) -> np.ndarray:
+    """``m`` random walks per window ``(N, m, T, C)``: the prompt, then real one-step changes.
+
+    Each step adds an 8-channel change row drawn at random from the training chunks (so the
+    channels move together as they do in real data) to the previous step, clipped to 0..999.
+    """
+    windows = np.asarray(windows, dtype=np.int64)
+    changes = _changes(chunks)
+    n, length = windows.shape[:2]
+    steps = length - prompt_length
+    rng = np.random.default_rng(seed)
+    drawn = changes[rng.integers(0, len(changes), size=(n, m, steps))]  # (N, m, steps, C)
+    out = np.repeat(windows[:, None], m, axis=1)
+    level = out[:, :, prompt_length - 1]
+    for t in range(steps):
+        level = np.clip(level + drawn[:, :, t], 0, VALUE_MAX)
+        out[:, :, prompt_length + t] = level
+    return out
+
+
+def nearest_continuations(
+    windows: np.ndarray,
+    prompt_length: int,
+    chunks: Sequence[np.ndarray],
+    m: int,
+    stride: int = 4,
+) -> np.ndarray:
+    """The ``m`` training windows whose prompts are closest, as samples ``(N, m, T, C)``.
+
+    Training windows are cut from ``chunks`` every ``stride`` samples; each held-out prompt
+    keeps its own first ``prompt_length`` steps and takes the real continuations of the ``m``
+    training windows nearest to it (Euclidean over the prompt's steps and channels): an analog
+    ensemble, the sampler a generator that merely memorised its training data would be.
+    """
+    windows = np.asarray(windows, dtype=np.int64)
+    length = windows.shape[1]
+    library = chunk_windows(chunks, length, stride).astype(np.float64)
+    if len(library) < m:
+        raise ValueError(f"{len(library)} training windows of {length} steps, fewer than m={m}")
+    keys = library[:, :prompt_length].reshape(len(library), -1)
+    queries = windows[:, :prompt_length].reshape(len(windows), -1).astype(np.float64)
+    distances = (queries**2).sum(1)[:, None] - 2 * queries @ keys.T + (keys**2).sum(1)[None]
+    nearest = np.argsort(distances, axis=1, kind="stable")[:, :m]  # (N, m)
+    out = np.repeat(windows[:, None], m, axis=1)
+    out[:, :, prompt_length:] = library[nearest][:, :, prompt_length:].astype(np.int64)
+    return out
+
+
+def continuation_scores(
+    real: np.ndarray,
+    samples: np.ndarray,
+    prompt_length: int,
+    train_chunks: Sequence[np.ndarray],
+    seed: int,
+) -> dict[str, float]:
+    """A generator's ``samples`` ``(N, m, T, C)`` of ``real`` windows, beside the baselines.
+
+    Means over prompts of the energy score of the samples, of persistence, of ``m`` random
+    walks and of the ``m`` nearest training continuations (the last two from
+    ``train_chunks``, the generator's training data), and the NRMSE of the first sample and
+    of persistence (the paper's number: it cannot rank a sampler above a point forecast near
+    the conditional mean, see the module doc).
+    """
+    m = samples.shape[1]
+    persistence = persistence_forecast(real, prompt_length)
+    return {
+        "energy_score": float(energy_score(real, samples, prompt_length).mean()),
+        "energy_score_persistence": float(
+            energy_score(real, persistence[:, None], prompt_length).mean()
+        ),
+        "energy_score_random_walk": float(
+            energy_score(
+                real, random_walk(real, prompt_length, train_chunks, m, seed), prompt_length
+            ).mean()
+        ),
+        "energy_score_nearest": float(
+            energy_score(
+                real, nearest_continuations(real, prompt_length, train_chunks, m), prompt_length
+            ).mean()
+        ),
+        "nrmse": float(nrmse(real, samples[:, 0], prompt_length).mean()),
+        "nrmse_persistence": float(nrmse(real, persistence, prompt_length).mean()),
+    }

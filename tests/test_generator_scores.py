@@ -1,0 +1,103 @@
+"""Proper scores and their baselines on arrays whose answers are known by hand."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from chatemg.generators.chatemg import ChatEMGGenerator
+from chatemg.generators.model import ChatEMG, preset, smooth_value_features
+from chatemg.generators.scores import (
+    energy_score,
+    nearest_continuations,
+    random_walk,
+    step_change_floor,
+)
+
+
+def test_energy_score_of_a_point_forecast_is_its_distance_over_the_generated_steps():
+    real = np.zeros((1, 4, 2))
+    forecast = real.copy()
+    forecast[0, 2:] = 999.0  # 2 generated steps x 2 channels, each off by the whole range
+    forecast[0, :2] = 500.0  # the prompt is not scored
+    assert energy_score(real, forecast[:, None], prompt_length=2) == pytest.approx([2.0])
+
+
+def test_two_identical_samples_score_as_one_point_forecast():
+    rng = np.random.default_rng(0)
+    real, guess = rng.integers(0, 1000, (2, 3, 10, 8))
+    one = energy_score(real, guess[:, None], 4)
+    two = energy_score(real, np.stack([guess, guess], axis=1), 4)
+    np.testing.assert_allclose(two, one)
+
+
+def test_spread_that_covers_the_truth_scores_better_than_a_wrong_point():
+    real = np.full((1, 2, 1), 500.0)
+    point = np.full((1, 1, 2, 1), 600.0)
+    spread = np.stack([np.full((2, 1), 400.0), np.full((2, 1), 600.0)])[None]
+    # point: |100|/999; spread: 100/999 - 0.5 * 200/999 = 0
+    assert energy_score(real, point, 1)[0] == pytest.approx(100 / 999)
+    assert energy_score(real, spread, 1)[0] == pytest.approx(0.0)
+
+
+def test_energy_score_rejects_mismatched_shapes():
+    with pytest.raises(ValueError, match="samples"):
+        energy_score(np.zeros((2, 5, 8)), np.zeros((2, 3, 4, 8)), 2)
+
+
+def test_floor_learns_the_one_step_changes_and_keeps_unseen_ones_finite():
+    ramp = np.repeat(np.arange(100, 400)[:, None], 8, axis=1)  # every change is +1
+    floor = step_change_floor([ramp], alpha=1e-6)
+    assert floor.nll([ramp]) == pytest.approx(0.0, abs=1e-3)
+    backwards = ramp[::-1].copy()  # every change is -1: never seen, large but finite
+    assert 10.0 < floor.nll([backwards]) < math.inf
+
+
+def test_floor_of_a_coin_flip_walk_is_log_two():
+    rng = np.random.default_rng(0)
+    steps = rng.choice([-1, 1], size=(20000, 8))
+    walk = 500 + np.cumsum(steps, axis=0)
+    floor = step_change_floor([walk], alpha=1e-6)
+    assert floor.nll([walk]) == pytest.approx(math.log(2), abs=0.01)
+
+
+def test_random_walk_keeps_the_prompt_and_steps_by_real_changes():
+    chunk = np.repeat((np.arange(50) * 3)[:, None], 8, axis=1)  # every change is +3
+    windows = np.full((2, 10, 8), 200)
+    walks = random_walk(windows, 4, [chunk], m=3, seed=0)
+    assert walks.shape == (2, 3, 10, 8)
+    np.testing.assert_array_equal(walks[:, :, :4], 200)
+    np.testing.assert_array_equal(np.diff(walks[:, :, 3:], axis=2), 3)
+
+
+def test_nearest_continuations_are_the_real_continuations_of_the_closest_prompts():
+    rng = np.random.default_rng(0)
+    chunk = rng.integers(0, 1000, (200, 8))
+    query = chunk[40:60].copy()
+    query[10:] = 0  # the continuation to be guessed
+    out = nearest_continuations(query[None], 10, [chunk], m=1, stride=1)
+    np.testing.assert_array_equal(out[0, 0, :10], query[:10])
+    np.testing.assert_array_equal(out[0, 0, 10:], chunk[50:60])
+
+
+def test_smooth_value_features_make_near_values_more_alike_than_far_ones():
+    features = smooth_value_features(1000, 64)
+    kernel = features @ features[500]
+    assert kernel[500] > kernel[501] > kernel[510] > kernel[600]
+    assert kernel.argmax() == 500
+
+
+def test_smooth_values_start_a_model_near_the_floor_a_random_one_far_above_it():
+    rng = np.random.default_rng(0)
+    walk = np.clip(500 + np.cumsum(rng.integers(-2, 3, (2000, 8)), axis=0), 0, 999)
+    windows = np.stack([walk[i : i + 65] for i in range(0, 1900, 65)])
+    floor = step_change_floor([walk]).nll(windows)
+    scores = {}
+    for kind in ("learned", "smooth"):
+        torch.manual_seed(0)
+        generator = ChatEMGGenerator(model=preset("chatemg_tiny", value_embedding=kind))
+        generator.network = ChatEMG(generator.model).eval()
+        scores[kind] = generator.nll(windows)
+    assert scores["learned"] == pytest.approx(math.log(1000), abs=0.05)
+    assert scores["smooth"] < floor + 2.0 < scores["learned"]
