@@ -51,6 +51,12 @@ def test_smoke_experiment_records_nine_complete_runs(smoke_sweep):
     synthetic = table[table["tags.method"] == "synthetic"]
     assert synthetic["metrics.nrmse/open"].notna().all()
     assert synthetic["metrics.nrmse_persistence/close"].notna().all()
+    for metric in ("nll", "nll_floor", "energy", "energy_persistence", "energy_random_walk",
+                   "energy_nearest", "discriminative"):  # fmt: skip
+        assert synthetic[f"metrics.{metric}/relax"].notna().all(), metric
+    assert (synthetic["metrics.energy/open"] > 0).all()
+    assert synthetic["metrics.tstr"].between(0, 1).all()
+    assert synthetic["metrics.discriminative/close"].between(0, 0.5).all()
     assert (
         synthetic["metrics.generators_trained"] + synthetic["metrics.generators_reused"] == 3
     ).all()

@@ -186,7 +186,7 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
     assert report_main(["--tracking-uri", uri, "--out", str(out)]) == 0
     for name in ("report.md", "report.html", "report.json", "tables/condition.tex"):
         assert (out / name).is_file(), name
-    for stem in ("accuracy", "nrmse"):
+    for stem in ("accuracy", "quality"):
         assert (out / "figures" / f"{stem}.png").stat().st_size > 10_000
         assert (out / "figures" / f"{stem}.pdf").is_file()
     assert list(out.glob("figures/runs/*/tsne.png"))

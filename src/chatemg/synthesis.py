@@ -7,13 +7,14 @@ intent. Classic augmentations transform the rest of the same real window, so the
 the support windows *labelled* with the intent the way the classifier's real support windows
 are (by their last sample): a window whose real continuation runs into the next intent keeps
 the label that continuation earned, never the prompt's. Quality is measured
-on the query set's real windows the same way the paper does (NRMSE of the generated part
-against the real continuation, beside the persistence forecast).
+on the query set's real windows: the paper's NRMSE of the generated part against the real
+continuation beside the persistence forecast, and the proper scores of
+:mod:`chatemg.generators.scores` beside their baselines.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 
@@ -21,7 +22,11 @@ import numpy as np
 
 from chatemg.errors import WindowError
 from chatemg.generators.interface import IntentGenerator
-from chatemg.generators.quality import nrmse, persistence_forecast
+from chatemg.generators.scores import (
+    continuation_scores,
+    discriminative_score,
+    step_change_floor,
+)
 from chatemg.generators.store import GeneratorStore, chunks_digest, content_key
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.splits import query_regions, support_regions
@@ -169,10 +174,23 @@ def synthesize(
 
 @dataclass(frozen=True)
 class Quality:
-    """Mean NRMSE of a generator's continuations and of the persistence forecast."""
+    """A generator's scores on one recording's query windows of one intent, with baselines.
+
+    See :mod:`chatemg.generators.scores`: ``nll`` (None for a generator without a likelihood)
+    beside the step-change ``nll_floor``; energy scores of ``samples`` completions per prompt
+    beside persistence, random walks and nearest training continuations; the paper's NRMSE of
+    one completion; and the discriminative score of real against synthetic continuations.
+    """
 
     nrmse: float
     nrmse_persistence: float
+    energy_score: float
+    energy_score_persistence: float
+    energy_score_random_walk: float
+    energy_score_nearest: float
+    nll: float | None
+    nll_floor: float
+    discriminative: float
     n_windows: int
 
 
@@ -180,16 +198,20 @@ def continuation_quality(
     recording: Recording,
     intent: Intent,
     generator: IntentGenerator,
+    train_chunks: Sequence[np.ndarray],
     length: int,
     prompt_length: int,
     max_windows: int,
     seed: int,
+    samples: int = 8,
     store: GeneratorStore | None = None,
     key: str | None = None,
 ) -> Quality | None:
-    """NRMSE on up to ``max_windows`` real query windows of ``intent`` (None if it has none).
+    """Scores on up to ``max_windows`` real query windows of ``intent`` (None if it has none).
 
-    The windows are cut from the query motions' whole captures (:func:`chunk_windows`).
+    The windows are cut from the query motions' whole captures (:func:`chunk_windows`); each
+    prompt is completed ``samples`` times. ``train_chunks`` are the generator's training
+    chunks, which the baselines and the floor are fitted on.
 
     With a ``store`` and the generator's reuse ``key`` the continuations are made once and
     shared by every job that scores the same generator on the same recording.
@@ -200,19 +222,31 @@ def continuation_quality(
         return None
     rng = np.random.default_rng(seed)
     real = real[np.sort(rng.permutation(len(real))[:max_windows])]
-    make = partial(generator.complete, real, prompt_length, seed=seed)
+    make = partial(generator.complete, np.repeat(real, samples, axis=0), prompt_length, seed=seed)
     if store is None or key is None:
         generated = make()
     else:
         identity = {
             "generator": key, "sampling": generator.sampling_settings(),
-            "real": chunks_digest([real]), "prompt": prompt_length,
+            "real": chunks_digest([real]), "prompt": prompt_length, "samples": samples,
         }  # fmt: skip
         generated = store.windows(content_key({**identity, "seed": seed}), make)
+    drawn = generated.reshape(len(real), samples, *real.shape[1:])
+    scores = continuation_scores(real, drawn, prompt_length, train_chunks, seed)
+    block = getattr(getattr(generator, "model", None), "block_size", length) + 1
+    teacher = chunk_windows(chunks, block, stride=block)[:max_windows]
+    if len(teacher) == 0:  # no query run long enough: score the floor on what there is
+        teacher = real
+    nll = getattr(generator, "nll", None)
+    discriminative = (
+        discriminative_score(real, drawn[:, 0], prompt_length, seed)
+        if len(real) >= 4
+        else float("nan")
+    )
     return Quality(
-        nrmse=float(nrmse(real, generated, prompt_length).mean()),
-        nrmse_persistence=float(
-            nrmse(real, persistence_forecast(real, prompt_length), prompt_length).mean()
-        ),
+        **scores,
+        nll=nll(teacher) if nll is not None else None,
+        nll_floor=step_change_floor(train_chunks).nll(teacher),
+        discriminative=discriminative,
         n_windows=len(real),
     )

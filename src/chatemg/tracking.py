@@ -23,6 +23,16 @@ from mlflow.tracking import MlflowClient
 
 from chatemg.errors import TrackingError
 
+#: What a synthetic job logs per intent as ``<metric>/<intent>``: each field of
+#: :class:`chatemg.synthesis.Quality` and its metric name (the report reads them back).
+QUALITY_METRICS = {
+    "nll": "nll", "nll_floor": "nll_floor", "energy_score": "energy",
+    "energy_score_persistence": "energy_persistence",
+    "energy_score_random_walk": "energy_random_walk", "energy_score_nearest": "energy_nearest",
+    "nrmse": "nrmse", "nrmse_persistence": "nrmse_persistence",
+    "discriminative": "discriminative",
+}  # fmt: skip
+
 MAX_BATCH = 100  # MLflow accepts at most 100 params per log_batch call
 MAX_PARAM_LENGTH = 6000
 

@@ -38,7 +38,8 @@ from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha
 from chatemg.stats import summarize_subjects
-from chatemg.tracking import CurveLogger, JobRun, flatten, job_run
+from chatemg.synthesis import Quality
+from chatemg.tracking import QUALITY_METRICS, CurveLogger, JobRun, flatten, job_run
 
 OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)
 
@@ -148,6 +149,7 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
         pretrain_stride=cfg.pretrain_stride,
         nrmse_windows=cfg.nrmse_windows,
         nrmse_recordings=cfg.nrmse_recordings,
+        quality_samples=cfg.quality_samples,
         seed=cfg.seed,
         support_seconds=cfg.scenario.get("support_seconds"),
         query=QueryMode(cfg.scenario.get("query", QueryMode.SAME_RECORDING)),
@@ -173,6 +175,17 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
     return _log_result(run, result, spec, name)
 
 
+def quality_metrics(intent: str, values: list[Quality]) -> dict[str, float]:
+    """``<metric>/<intent>``: each quality field's mean over the scored recordings."""
+    out = {}
+    for field_name, metric in QUALITY_METRICS.items():
+        numbers = [getattr(q, field_name) for q in values]
+        numbers = [v for v in numbers if v is not None and np.isfinite(v)]
+        if numbers:
+            out[f"{metric}/{intent}"] = float(np.mean(numbers))
+    return out
+
+
 def _log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> float:
     table = result.recordings
     summary = summarize_subjects(table)
@@ -186,10 +199,9 @@ def _log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> f
     }
     metrics |= {f"accuracy/{subject}": value for subject, value in summary.mean.items()}
     for intent, values in result.quality.items():
-        metrics[f"nrmse/{intent}"] = float(np.mean([q.nrmse for q in values]))
-        metrics[f"nrmse_persistence/{intent}"] = float(
-            np.mean([q.nrmse_persistence for q in values])
-        )
+        metrics |= quality_metrics(intent, values)
+    if result.tstr:
+        metrics["tstr"] = float(np.mean(result.tstr))
     run.log_metrics(metrics)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "recordings.csv"

@@ -3,8 +3,11 @@
 For every fold: the generators (synthetic method) are trained on the fold's training
 recordings once per intent, or loaded from the reuse store; the classifier is pre-trained once
 (finetune method); then every intent-inferral recording is split into support and query, a
-classifier is trained by the method and scored on the query windows. The result is one row per
-recording, which is all the statistics and reports need.
+classifier is trained by the method and scored on the query windows. For the synthetic method,
+the first ``nrmse_recordings`` recordings also score the generators
+(:func:`~chatemg.synthesis.continuation_quality`) and train-on-synthetic-test-on-real: a
+classifier trained on the recording's synthetic windows alone, scored on its query windows.
+The result is one row per recording, which is all the statistics and reports need.
 """
 
 from __future__ import annotations
@@ -67,6 +70,7 @@ class CellSpec:
     pretrain_stride: int = 32
     nrmse_windows: int = 100
     nrmse_recordings: int = 3
+    quality_samples: int = 8  # completions per quality prompt (the energy score needs >= 2)
     seed: int = 0
     support_seconds: float | None = None
     query: QueryMode = QueryMode.SAME_RECORDING
@@ -74,6 +78,8 @@ class CellSpec:
     def __post_init__(self) -> None:
         if self.support_seconds is not None and self.support_seconds <= 0:
             raise ConfigError(f"support_seconds must be > 0, got {self.support_seconds}")
+        if self.quality_samples < 1:
+            raise ConfigError(f"quality_samples must be >= 1, got {self.quality_samples}")
         if self.n_synthetic < 0:
             raise ConfigError(f"n_synthetic must be >= 0, got {self.n_synthetic}")
         if not 0 < self.prompt_length < self.window.length:
@@ -89,6 +95,7 @@ class CellResult:
 
     recordings: pd.DataFrame
     quality: dict[str, list[Quality]] = field(default_factory=dict)
+    tstr: list[float] = field(default_factory=list)  # per scored recording (see run_cell)
     generators_reused: int = 0
     generators_trained: int = 0
     examples: dict[str, Any] = field(default_factory=dict)
@@ -130,8 +137,9 @@ def run_cell(
                     train, fold, spec, make_generator, store, result, logger, generator_config
                 )
             )
-            generators = {intent: generator for intent, generator, _ in fitted}
-            keys = {intent: key for intent, _, key in fitted}
+            generators = {intent: generator for intent, generator, _, _ in fitted}
+            keys = {intent: key for intent, _, key, _ in fitted}
+            train_chunks = {intent: chunks for intent, _, _, chunks in fitted}
             result.generator_keys[fold.name] = {
                 intent.label: key for intent, key in keys.items() if key is not None
             }
@@ -153,8 +161,12 @@ def run_cell(
                     spec.prompt_length, seed, store, keys, on_intent=generating.update,
                     support_seconds=spec.support_seconds,
                 )  # fmt: skip
-                if sum(len(q) for q in result.quality.values()) < spec.nrmse_recordings * 3:
-                    _record_quality(recording, generators, keys, spec, seed, store, result)
+                if len(result.tstr) < spec.nrmse_recordings:
+                    _record_quality(
+                        recording, generators, keys, train_chunks, spec, seed, store, result
+                    )
+                    tstr = train_classifier(Method.SELF, make_classifier(), synthetic)
+                    result.tstr.append(float(np.mean(tstr.predict(query.x) == query.y)))
                 if "synthetic" not in result.examples:
                     real = single_intent_support(
                         recording, spec.window.length, spec.support_seconds
@@ -217,7 +229,7 @@ def _fit_generators(
     result: CellResult,
     logger: Callable[[str], Any] | None,
     config: Mapping[str, Any] | None,
-) -> Iterator[tuple[Intent, IntentGenerator, str | None]]:
+) -> Iterator[tuple[Intent, IntentGenerator, str | None, list[np.ndarray]]]:
     for intent in INTENTS:
         chunks = [c for r in train for c in intent_chunks(r, intent, spec.window.length + 1)]
         if not chunks:
@@ -243,6 +255,7 @@ def _fit_generators(
             intent,
             generator,
             reuse_key(generator, chunks, intent, spec.seed) if trained else None,
+            chunks,
         )
 
 
@@ -260,12 +273,14 @@ def _pretraining_windows(train: RecordingSet, spec: CellSpec) -> Windows:
 
 def _record_quality(
     recording, generators: Mapping[Intent, IntentGenerator], keys: Mapping[Intent, str | None],
-    spec: CellSpec, seed: int, store: GeneratorStore | None, result: CellResult,
+    train_chunks: Mapping[Intent, list[np.ndarray]], spec: CellSpec, seed: int,
+    store: GeneratorStore | None, result: CellResult,
 ) -> None:  # fmt: skip
     for intent, generator in generators.items():
         quality = continuation_quality(
-            recording, intent, generator, spec.window.length, spec.prompt_length,
-            spec.nrmse_windows, seed, store, keys.get(intent),
+            recording, intent, generator, train_chunks[intent], spec.window.length,
+            spec.prompt_length, spec.nrmse_windows, seed, spec.quality_samples, store,
+            keys.get(intent),
         )  # fmt: skip
         if quality is not None:
             result.quality.setdefault(intent.label, []).append(quality)

@@ -20,6 +20,7 @@ n_synthetic: 1000
 pretrain_stride: 32
 nrmse_windows: 100
 nrmse_recordings: 3
+quality_samples: 8  # completions per quality prompt: the energy score compares them
 
 tracking:
   uri: ${oc.env:MLFLOW_TRACKING_URI,sqlite:///mlflow.db}

@@ -26,6 +26,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from sklearn.linear_model import LogisticRegression
+from sklearn.model_selection import train_test_split
+from sklearn.pipeline import make_pipeline
+from sklearn.preprocessing import StandardScaler
 
 from chatemg.generators.quality import nrmse, persistence_forecast
 from chatemg.protocol.windows import chunk_windows
@@ -193,3 +197,38 @@ def continuation_scores(
         "nrmse": float(nrmse(real, samples[:, 0], prompt_length).mean()),
         "nrmse_persistence": float(nrmse(real, persistence, prompt_length).mean()),
     }
+
+
+def _summary_features(windows: np.ndarray, prompt_length: int) -> np.ndarray:
+    """Per channel: mean, standard deviation and mean absolute one-step change of the
+    generated steps - level, spread and smoothness, what an eye tells real from noise by."""
+    x = np.asarray(windows, dtype=np.float64)[:, prompt_length:] / VALUE_MAX
+    return np.concatenate(
+        [x.mean(axis=1), x.std(axis=1), np.abs(np.diff(x, axis=1)).mean(axis=1)], axis=1
+    )
+
+
+def discriminative_score(
+    real: np.ndarray, synthetic: np.ndarray, prompt_length: int, seed: int
+) -> float:
+    """``|0.5 - accuracy|`` of a classifier telling real from synthetic windows, held out.
+
+    A logistic regression on :func:`_summary_features` of the generated steps, trained on half
+    of each set (stratified) and scored on the other half: 0 when it cannot tell them apart,
+    0.5 when it always can (TimeGAN's discriminative score, with a fixed simple classifier so
+    scores compare across generators).
+    """
+    if min(len(real), len(synthetic)) < 4:
+        raise ValueError(
+            f"need >= 4 real and synthetic windows, got {len(real)} and {len(synthetic)}"
+        )
+    x = np.concatenate(
+        [_summary_features(real, prompt_length), _summary_features(synthetic, prompt_length)]
+    )
+    y = np.r_[np.zeros(len(real)), np.ones(len(synthetic))]
+    x_fit, x_test, y_fit, y_test = train_test_split(
+        x, y, test_size=0.5, stratify=y, random_state=seed
+    )
+    model = make_pipeline(StandardScaler(), LogisticRegression(max_iter=1000))
+    accuracy = float((model.fit(x_fit, y_fit).predict(x_test) == y_test).mean())
+    return abs(0.5 - accuracy)

@@ -26,16 +26,16 @@ from chatemg.report.document import (
     to_latex,
     to_markdown,
 )
-from chatemg.report.plots import ablation_figure, accuracy_figure, nrmse_figure, save
+from chatemg.report.plots import ablation_figure, accuracy_figure, quality_figure, save
 from chatemg.report.sweep import SETTINGS, Sweep, download_figure
 from chatemg.report.tables import (
     AccuracyTable,
     Cell,
-    NrmseRow,
+    QualityRow,
     accuracy_tables,
     method_label,
-    nrmse_grid,
-    nrmse_rows,
+    quality_grid,
+    quality_rows,
     slug,
 )
 
@@ -77,11 +77,11 @@ def title_of(sweep: Sweep) -> str:
 
 def _build(sweep: Sweep, folder: Path, command: str) -> None:
     tables = accuracy_tables(sweep)
-    nrmse = nrmse_rows(sweep)
+    quality = quality_rows(sweep)
     title = title_of(sweep)
     blocks: list[Block] = [Heading(title, 1), Paragraph(_summary(sweep))]
     blocks += _accuracy_section(tables, folder)
-    blocks += _nrmse_section(nrmse, folder)
+    blocks += _quality_section(quality, folder)
     ablation = ablation_points(sweep)
     blocks += _ablation_section(ablation, folder)
     blocks += _run_figures_section(sweep, folder)
@@ -89,7 +89,7 @@ def _build(sweep: Sweep, folder: Path, command: str) -> None:
     blocks += _provenance_section(sweep, command)
     (folder / "report.md").write_text(to_markdown(blocks), encoding="utf-8")
     (folder / "report.html").write_text(to_html(blocks, folder, title), encoding="utf-8")
-    numbers = _numbers(sweep, tables, nrmse, command)
+    numbers = _numbers(sweep, tables, quality, command)
     numbers["ablation"] = [vars(point) for point in ablation]
     (folder / "report.json").write_text(json.dumps(numbers, indent=1) + "\n", encoding="utf-8")
 
@@ -129,20 +129,31 @@ def _accuracy_section(tables: list[AccuracyTable], folder: Path) -> list[Block]:
     return blocks
 
 
-def _nrmse_section(rows: list[NrmseRow], folder: Path) -> list[Block]:
+def _quality_section(rows: list[QualityRow], folder: Path) -> list[Block]:
     if not rows:
         return []
-    header, body = nrmse_grid(rows)
+    header, body = quality_grid(rows)
     caption = (
-        "NRMSE of the generated steps (prompt 150 -> window end) against the real continuation,"
-        " generator / persistence forecast (repeat the last prompt step); bold = the generator"
-        " beats persistence. Augmentations (jitter, warps) perturb the whole real window, its"
-        " continuation included: their NRMSE measures how far they stray from the real data,"
-        " not how well they forecast it."
+        "Generator quality on real query windows of each intent, prompted with their first"
+        " `prompt_length` steps (the Settings list the value). NLL: teacher-forced"
+        " cross-entropy per value (nats) beside the floor, a 'last value + histogram of one-step"
+        " changes' predictor fitted on the generator's training chunks (bold = below it)."
+        " Energy: energy score (Gneiting & Raftery 2007) of `quality_samples` completions per"
+        " prompt, generated steps, all channels, values / 999, a proper score that the true"
+        " distribution minimises; beside persistence (repeat the last prompt step), random"
+        " walks of real one-step changes and the nearest training windows' continuations (bold"
+        " = below persistence and the random walk). NRMSE: the paper's number, of one"
+        " completion: it carries the variance of the sample and of the real continuation, so"
+        " even a perfect sampler scores about sqrt(2) x a point forecast at the conditional"
+        " mean and need not beat persistence. Discr.: |0.5 - held-out accuracy| of a logistic"
+        " regression telling real from synthetic continuations (0 = indistinguishable). TSTR:"
+        " query accuracy (%) of the run's classifier trained on synthetic windows only."
+        " Augmentations perturb the real continuation: their scores measure how far they"
+        " stray from the real data, not forecasts."
     )
     return _table_and_figure(
-        "Synthetic data quality (NRMSE)", Table(header, body, caption), nrmse_figure(rows),
-        folder, "nrmse", "NRMSE per intent, each generator beside persistence",
+        "Synthetic data quality", Table(header, body, caption), quality_figure(rows),
+        folder, "quality", "Energy score per intent, each generator beside the baselines",
     )  # fmt: skip
 
 
@@ -242,7 +253,7 @@ def _wall_minutes(sweep: Sweep) -> str:
 
 
 def _numbers(
-    sweep: Sweep, tables: list[AccuracyTable], nrmse: list[NrmseRow], command: str
+    sweep: Sweep, tables: list[AccuracyTable], quality: list[QualityRow], command: str
 ) -> dict[str, object]:
     """The report's numbers unrounded, for scripts and for checking against MLflow."""
     return {
@@ -273,5 +284,5 @@ def _numbers(
             }
             for t in tables
         ],
-        "nrmse": [vars(row) for row in nrmse],
+        "quality": [vars(row) for row in quality],
     }

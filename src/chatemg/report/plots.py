@@ -19,7 +19,7 @@ from chatemg.report.tables import (
     CLASSIFIER_LABELS,
     GENERATOR_LABELS,
     AccuracyTable,
-    NrmseRow,
+    QualityRow,
     method_label,
 )
 
@@ -71,30 +71,37 @@ def accuracy_figure(tables: list[AccuracyTable]) -> Figure:
     return figure
 
 
-def nrmse_figure(rows: list[NrmseRow]) -> Figure:
-    """One panel per (dataset, scenario): each generator's NRMSE per intent and persistence's."""
+def quality_figure(rows: list[QualityRow]) -> Figure:
+    """One panel per (dataset, scenario): each generator's energy score per intent beside the
+    three baselines (persistence, random walk, nearest training continuation)."""
     panels = list(dict.fromkeys((r.dataset, r.scenario, r.variant) for r in rows))
     figure, axes = _panels(len(panels))
+    baselines = (
+        ("persistence", "energy_persistence", "//"),
+        ("random walk", "energy_random_walk", ".."),
+        ("nearest", "energy_nearest", "xx"),
+    )
     for ax, (dataset, scenario, variant) in zip(axes, panels, strict=False):
         group = [
             r for r in rows if (r.dataset, r.scenario, r.variant) == (dataset, scenario, variant)
         ]
-        series = [(method_label("synthetic", r.generator), r.nrmse) for r in group]
-        series.append(("persistence", group[0].persistence))
+        series = [(method_label("synthetic", r.generator), r, "energy", None) for r in group]
+        series += [(name, group[0], metric, hatch) for name, metric, hatch in baselines]
         width = 0.8 / len(series)
-        for j, (name, values) in enumerate(series):
+        for j, (name, row, metric, hatch) in enumerate(series):
             xs = [i - 0.4 + width * (j + 0.5) for i in range(len(INTENTS))]
-            heights = [values.get(intent.label, np.nan) for intent in INTENTS]
-            hatch = "//" if name == "persistence" else None
-            colour = "lightgray" if name == "persistence" else method_colour(name)
+            heights = [row.get(metric, intent.label) for intent in INTENTS]
+            colour = "lightgray" if hatch else method_colour(name)
             ax.bar(xs, heights, width, color=colour, hatch=hatch, edgecolor="black", label=name)
         ax.set_xticks(range(len(INTENTS)))
         ax.set_xticklabels([intent.label for intent in INTENTS])
-        ax.set_ylabel("NRMSE of the generated steps")
+        ax.set_ylabel("energy score of the generated steps")
         ax.set_title(f"{scenario} ({dataset}){_variant_lines(variant)}", fontsize=9)
         ax.grid(axis="y", alpha=0.3)
-        ax.legend(fontsize=8)
-    figure.suptitle("NRMSE of continuations of real query prompts (lower is better)", fontsize=10)
+        ax.legend(fontsize=7)
+    figure.suptitle(
+        "Energy score of completions of real query prompts (lower is better)", fontsize=10
+    )
     figure.tight_layout()
     return figure
 

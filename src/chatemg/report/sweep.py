@@ -25,9 +25,10 @@ RESULTS_ARTIFACT = "results/recordings.csv"
 #: The protocol settings a report states, because experiments cut them to fit a machine
 #: (the paper: 1000 synthetic windows per intent, prompts of 150 in windows of 256).
 SETTINGS = (
-    "n_synthetic", "nrmse_windows", "prompt_length", "window.length", "window.stride",
-    "scenario.support_seconds", "scenario.query", "scenario.spec.max_infer_per_subject",
-    "budget.generator_block_size", "budget.generator_train.max_steps",
+    "n_synthetic", "nrmse_windows", "quality_samples", "prompt_length", "window.length",
+    "window.stride", "scenario.support_seconds", "scenario.query",
+    "scenario.spec.max_infer_per_subject", "budget.generator_block_size",
+    "budget.generator_train.max_steps",
     "budget.generator_train.batch_size", "budget.transformer_epochs", "trainer.threads", "seed",
 )  # fmt: skip
 CELL_TAGS = ("dataset", "scenario", "method", "generator", "classifier")

@@ -19,6 +19,7 @@ import pandas as pd
 from chatemg.intents import INTENTS
 from chatemg.report.sweep import Sweep
 from chatemg.stats import ranksum_greater, summarize_subjects
+from chatemg.tracking import QUALITY_METRICS
 
 SIGNIFICANCE = 0.05
 CLASSIFIER_ORDER = ("lda", "rf", "transformer")
@@ -201,57 +202,89 @@ def _row_order(run) -> tuple[int, int, str]:
 
 
 @dataclass(frozen=True)
-class NrmseRow:
-    """One generator's NRMSE per intent in one scenario, beside the persistence forecast."""
+class QualityRow:
+    """One generator's quality per intent in one scenario, its baselines beside it.
+
+    ``values[metric][intent]`` for the metrics of
+    :data:`chatemg.tracking.QUALITY_METRICS` the run logged;
+    ``tstr`` the train-on-synthetic, test-on-real accuracy (None if not logged).
+    """
 
     dataset: str
     scenario: str
     variant: str
     generator: str
     run_id: str
-    nrmse: dict[str, float]
-    persistence: dict[str, float]
+    values: dict[str, dict[str, float]]
+    tstr: float | None
+
+    def get(self, metric: str, intent: str) -> float:
+        """The value, NaN when the run did not log it."""
+        return self.values.get(metric, {}).get(intent, float("nan"))
 
 
-def nrmse_rows(sweep: Sweep) -> list[NrmseRow]:
+def quality_rows(sweep: Sweep) -> list[QualityRow]:
     """Per (dataset, scenario, variant, generator): the metrics of its first synthetic run.
 
     Every classifier of a sweep scores the same cached generator on the same windows, so the
-    synthetic runs of one generator carry the same NRMSE; the row names the run it came from.
+    synthetic runs of one generator carry the same quality; the row names the run it came
+    from. (TSTR depends on the classifier; the first run's classifier is the row's.)
     """
     runs = sweep.runs[sweep.runs["method"] == "synthetic"].sort_values("run_name")
     rows = []
     keys = ["dataset", "scenario", "variant", "generator"]
     for (dataset, scenario, variant, generator), group in runs.groupby(keys, sort=True):
         run = group.iloc[0]
-        values, persistence = {}, {}
-        for intent in INTENTS:
-            key = f"metrics.nrmse/{intent.label}"
-            if key in run and pd.notna(run[key]):
-                values[intent.label] = float(run[key])
-                persistence[intent.label] = float(run[f"metrics.nrmse_persistence/{intent.label}"])
+        values: dict[str, dict[str, float]] = {}
+        for metric in QUALITY_METRICS.values():
+            for intent in INTENTS:
+                key = f"metrics.{metric}/{intent.label}"
+                if key in run and pd.notna(run[key]):
+                    values.setdefault(metric, {})[intent.label] = float(run[key])
+        tstr = run.get("metrics.tstr")
         if values:
             rows.append(
-                NrmseRow(dataset, scenario, variant, generator, run["run_id"], values, persistence)
-            )
+                QualityRow(
+                    dataset, scenario, variant, generator, run["run_id"], values,
+                    float(tstr) if tstr is not None and pd.notna(tstr) else None,
+                )
+            )  # fmt: skip
     return rows
 
 
-def nrmse_grid(rows: list[NrmseRow]) -> tuple[list[str], list[list[Cell]]]:
-    """Header and body of the NRMSE table: generator / persistence per intent."""
-    header = ["Dataset", "Scenario", "Generator", *(i.label for i in INTENTS)]
+#: (column, metric, baselines it is compared with: bold when below every one of them)
+QUALITY_COLUMNS = (
+    ("NLL", "nll", ("nll_floor",)),
+    ("NLL floor", "nll_floor", ()),
+    ("Energy", "energy", ("energy_persistence", "energy_random_walk")),
+    ("E persist.", "energy_persistence", ()),
+    ("E walk", "energy_random_walk", ()),
+    ("E nearest", "energy_nearest", ()),
+    ("NRMSE", "nrmse", ()),
+    ("NRMSE persist.", "nrmse_persistence", ()),
+    ("Discr.", "discriminative", ()),
+)
+
+
+def quality_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
+    """Header and body of the quality table: one line per (generator, intent)."""
+    header = ["Dataset", "Scenario", "Generator", "Intent", *(c[0] for c in QUALITY_COLUMNS)]
+    header.append("TSTR")
     body = []
     for row in rows:
-        cells = [
-            Cell(row.dataset),
-            Cell(row.scenario),
-            Cell(method_label("synthetic", row.generator)),
-        ]
         for intent in INTENTS:
-            if intent.label in row.nrmse:
-                value, base = row.nrmse[intent.label], row.persistence[intent.label]
-                cells.append(Cell(f"{value:.4f} / {base:.4f}", bold=value < base))
-            else:
-                cells.append(Cell("–"))
-        body.append(cells)
+            if not any(intent.label in v for v in row.values.values()):
+                continue
+            cells = [
+                Cell(row.dataset),
+                Cell(row.scenario),
+                Cell(method_label("synthetic", row.generator)),
+                Cell(intent.label),
+            ]
+            for _, metric, baselines in QUALITY_COLUMNS:
+                value = row.get(metric, intent.label)
+                beats = bool(baselines) and all(value < row.get(b, intent.label) for b in baselines)
+                cells.append(Cell("–" if np.isnan(value) else f"{value:.3f}", bold=beats))
+            cells.append(Cell("–" if row.tstr is None else f"{100 * row.tstr:.1f}"))
+            body.append(cells)
     return header, body

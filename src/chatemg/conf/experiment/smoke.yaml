@@ -14,6 +14,7 @@ data:
 n_synthetic: 30
 nrmse_windows: 20
 nrmse_recordings: 1
+quality_samples: 2
 budget:
   transformer_epochs: 5
 
