@@ -1,14 +1,20 @@
 """fit_or_load trains once, reloads after, and retrains over a corrupt entry."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from chatemg.bench.cell import CellSpec, run_cell
+from chatemg.bench.methods import Method
+from chatemg.classifiers.linear import LDAClassifier
+from chatemg.data.registry import read_dataset, scenario_for
 from chatemg.generators.interface import TrainedGenerator
 from chatemg.generators.reuse import fit_or_load, reuse_key
 from chatemg.generators.store import GeneratorStore
 from chatemg.intents import Intent
+from chatemg.protocol.scenarios import make_folds
 
 
 class CountingGenerator(TrainedGenerator):
@@ -74,3 +80,18 @@ def test_without_a_store_it_just_fits(chunks):
     CountingGenerator.fits = 0
     assert fit_or_load(CountingGenerator(), chunks, Intent.OPEN, 0, None) is False
     assert CountingGenerator.fits == 1
+
+
+def test_a_shared_pool_trains_once_for_every_fold_and_the_next_experiment_reuses_it(tmp_path):
+    recordings = read_dataset("simulated", n_subjects=3, recordings_per_condition=1)
+    subject = scenario_for("simulated", "subject", held_out_subjects=("S1", "S2"))
+    folds = make_folds(recordings, replace(subject, max_infer_per_subject=1))
+    store = GeneratorStore(tmp_path)
+    spec = CellSpec(Method.SYNTHETIC, n_synthetic=5, nrmse_windows=4, nrmse_recordings=1,
+                    quality_samples=2)  # fmt: skip
+    CountingGenerator.fits = 0
+    first = run_cell(recordings, folds, spec, LDAClassifier, CountingGenerator, store)
+    assert (first.generators_trained, first.generators_reused) == (3, 3)
+    again = run_cell(recordings, folds, spec, LDAClassifier, CountingGenerator, store)
+    assert (again.generators_trained, again.generators_reused) == (0, 6)
+    assert CountingGenerator.fits == 3

@@ -1,10 +1,12 @@
 """Scenario selection: who trains the generators, who is new, and the checks on every fold."""
 
+from dataclasses import replace
+
 import pytest
 
 from chatemg.data.registry import read_dataset, scenario_for
 from chatemg.errors import ScenarioError
-from chatemg.protocol.scenarios import ScenarioSpec, make_folds
+from chatemg.protocol.scenarios import ScenarioSpec, check_fold, make_folds
 
 
 @pytest.fixture(scope="module")
@@ -82,3 +84,29 @@ def test_held_out_subjects_restrict_inferral_outside_loso(simulated):
     (fold,) = make_folds(simulated, spec)
     assert {simulated[i].subject for i in fold.infer_ids} == {"S2", "S3"}
     assert {simulated[i].subject for i in fold.train_ids} == {"S1", "S2", "S3"}
+
+
+def test_a_shared_pool_serves_every_subject_fold_without_the_evaluated_subjects(simulated):
+    spec = scenario_for("simulated", "subject", held_out_subjects=("S1", "S2"))
+    folds = make_folds(simulated, spec)
+    assert len(folds) == 2 and folds[0].pool_ids == folds[1].pool_ids
+    assert {simulated[i].subject for i in folds[0].pool_ids} == {"S3"}
+    per_fold = make_folds(simulated, replace(spec, generator_pool="per_fold"))
+    assert {simulated[i].subject for i in per_fold[0].pool_ids} == {"S2", "S3"}
+    assert per_fold[0].pool_ids == per_fold[0].train_ids
+
+
+def test_every_subject_evaluated_leaves_no_shared_pool_so_folds_train_their_own(simulated):
+    folds = make_folds(simulated, scenario_for("simulated", "subject"))
+    for fold in folds:
+        assert fold.pool_ids == fold.train_ids
+
+
+def test_the_fold_check_refuses_a_shared_pool_holding_an_evaluated_subject(simulated):
+    spec = scenario_for("simulated", "subject", held_out_subjects=("S1", "S2"))
+    fold = make_folds(simulated, spec)[0]  # S1's fold; S2 is evaluated by the other
+    leaky = replace(fold, generator_ids=fold.train_ids)  # S2 and S3: S2 is evaluated
+    with pytest.raises(ScenarioError, match="shared generator pool holds evaluated subject 'S2'"):
+        check_fold(simulated, spec, leaky, {"S1", "S2"})
+    with pytest.raises(ScenarioError, match="generator_pool must be one of"):
+        replace(spec, generator_pool="everyone")

@@ -1,10 +1,12 @@
 """One benchmark cell - (scenario, method, generator, classifier) - over all its folds.
 
-For every fold: the generators (synthetic method) are trained on the fold's training
-recordings once per intent, or loaded from the reuse store; the classifier is pre-trained once
-(finetune method); then every intent-inferral recording is split into support and query, a
-classifier is trained by the method and scored on the query windows. For the synthetic method,
-the first ``nrmse_recordings`` recordings also score the generators
+For every fold: the generators (synthetic method) are trained on the fold's generator pool
+(``Fold.pool_ids``: shared by all folds of a scenario unless ``generator_pool=per_fold``) once
+per intent, or loaded from the reuse store, which is keyed by the pool's content, so the other
+folds and other experiments with the same pool and config load them; the classifier is
+pre-trained once (finetune method); then every intent-inferral recording is split into support
+and query, a classifier is trained by the method and scored on the query windows. For the
+synthetic method, the first ``nrmse_recordings`` recordings also score the generators
 (:func:`~chatemg.synthesis.continuation_quality`) and train-on-synthetic-test-on-real: a
 classifier trained on the recording's synthetic windows alone, scored on its query windows.
 The result is one row per recording, which is all the statistics and reports need.
@@ -127,14 +129,14 @@ def run_cell(
         leave=False,
     )
     for fold_index, fold in enumerate(folds):
-        train = recordings.subset(fold.train_ids)
         generators = pretrained = keys = None
         if spec.method is Method.SYNTHETIC:
             if make_generator is None:
                 raise ValueError("the synthetic method needs a generator")
+            pool = recordings.subset(fold.pool_ids)
             fitted = list(
                 _fit_generators(
-                    train, fold, spec, make_generator, store, result, logger, generator_config
+                    pool, fold, spec, make_generator, store, result, logger, generator_config
                 )
             )
             generators = {intent: generator for intent, generator, _, _ in fitted}
@@ -144,8 +146,8 @@ def run_cell(
                 intent.label: key for intent, key in keys.items() if key is not None
             }
         if spec.method is Method.FINETUNE:
-            pool = _pretraining_windows(train, spec)
-            pretrained = make_classifier().pretrain(pool.x, pool.y)
+            windows = _pretraining_windows(recordings.subset(fold.train_ids), spec)
+            pretrained = make_classifier().pretrain(windows.x, windows.y)
         for rec_index, rec_id in enumerate(fold.infer_ids):
             recording = recordings[rec_id]
             split = split_support_query(recording, spec.window, spec.support_seconds)
@@ -241,7 +243,7 @@ def _fit_generators(
         provenance = {
             "scenario": fold.scenario,
             "fold": fold.name,
-            "recordings": fold.train_ids,
+            "recordings": fold.pool_ids,
             "config": dict(config or {}),
         }
         curves = (

@@ -46,6 +46,9 @@ class TrainConfig:
     lr: float = 1e-3
     min_lr: float = 1e-4
     warmup_steps: int = 50
+    # when set, the warmup is this fraction of max_steps (warmup_steps is then ignored), so a
+    # budget that cuts max_steps does not leave most of its steps warming up
+    warmup_fraction: float | None = None
     weight_decay: float = 0.1
     betas: tuple[float, float] = (0.9, 0.99)
     grad_clip: float = 1.0
@@ -66,6 +69,15 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "betas", tuple(self.betas))  # configs deliver lists
+        if self.warmup_fraction is not None and not 0 <= self.warmup_fraction < 1:
+            raise ValueError(f"warmup_fraction must lie in [0, 1), got {self.warmup_fraction}")
+
+    @property
+    def warmup(self) -> int:
+        """Warmup steps: ``warmup_fraction`` of ``max_steps`` when set, else ``warmup_steps``."""
+        if self.warmup_fraction is None:
+            return self.warmup_steps
+        return max(1, round(self.warmup_fraction * self.max_steps))
 
 
 class ChunkWindows(Dataset):
@@ -193,11 +205,10 @@ class GeneratorModule(L.LightningModule):
 
 def lr_factor(step: int, config: TrainConfig) -> float:
     """Linear warmup to ``lr``, then cosine decay to ``min_lr`` at ``max_steps``."""
-    if step < config.warmup_steps:
-        return (step + 1) / config.warmup_steps
-    progress = min(
-        1.0, (step - config.warmup_steps) / max(1, config.max_steps - config.warmup_steps)
-    )
+    warmup = config.warmup
+    if step < warmup:
+        return (step + 1) / warmup
+    progress = min(1.0, (step - warmup) / max(1, config.max_steps - warmup))
     floor = config.min_lr / config.lr
     return floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * progress))
 

@@ -5,6 +5,15 @@ training recordings, also Fine-tune's pre-training data) and ``infer`` (the inte
 recordings, each split into support and query) - and optionally leave-one-subject-out folds.
 Every fold is checked: no recording is in both sets, and a held-out subject is never in its
 fold's training pool.
+
+The generators' training pool of a fold is ``Fold.generator_ids``. With
+``generator_pool="per_fold"`` it is the fold's training recordings (a leave-one-subject-out
+fold trains its own generators on everyone but its subject). With ``"shared"`` (the default)
+it is the training recordings of every subject no fold evaluates: the folds' generator
+training data then differ in nothing, so one set of generators serves them all, and the check
+proves that no evaluated subject's recording is in that pool. A scenario that evaluates every
+subject has no such pool and trains per fold; without subject folds both are the one fold's
+training recordings.
 """
 
 from __future__ import annotations
@@ -15,6 +24,8 @@ from typing import Any
 
 from chatemg.errors import ScenarioError
 from chatemg.recording import RecordingSet
+
+POOLS = ("shared", "per_fold")
 
 
 @dataclass(frozen=True)
@@ -32,10 +43,16 @@ class ScenarioSpec:
     leave_one_subject_out: bool = False
     held_out_subjects: tuple[str, ...] | None = None
     max_infer_per_subject: int | None = None
+    generator_pool: str = "shared"  # or "per_fold" (see module doc)
 
     def __post_init__(self) -> None:
         if self.held_out_subjects is not None:  # configs deliver lists
             object.__setattr__(self, "held_out_subjects", tuple(self.held_out_subjects))
+        if self.generator_pool not in POOLS:
+            raise ScenarioError(
+                f"scenario {self.name!r}: generator_pool must be one of {', '.join(POOLS)},"
+                f" got {self.generator_pool!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -47,6 +64,12 @@ class Fold:
     train_ids: tuple[str, ...]
     infer_ids: tuple[str, ...]
     held_out_subject: str | None = None
+    generator_ids: tuple[str, ...] = ()  # the generators' pool; () = train_ids
+
+    @property
+    def pool_ids(self) -> tuple[str, ...]:
+        """The recordings the fold's generators train on (see module doc)."""
+        return self.generator_ids or self.train_ids
 
 
 def make_folds(recordings: RecordingSet, spec: ScenarioSpec) -> list[Fold]:
@@ -59,6 +82,7 @@ def make_folds(recordings: RecordingSet, spec: ScenarioSpec) -> list[Fold]:
         folds = [Fold(spec.name, "all", train.ids, _capped(infer, spec).ids)]
     else:
         subjects = _held_out_subjects(infer, spec)
+        shared = tuple(r.id for r in train if r.subject not in subjects)
         folds = [
             Fold(
                 spec.name,
@@ -66,11 +90,13 @@ def make_folds(recordings: RecordingSet, spec: ScenarioSpec) -> list[Fold]:
                 tuple(r.id for r in train if r.subject != subject),
                 _capped(infer.select(subject=subject), spec).ids,
                 held_out_subject=subject,
+                generator_ids=shared if spec.generator_pool == "shared" else (),
             )
             for subject in subjects
         ]
+    evaluated = {f.held_out_subject for f in folds if f.held_out_subject is not None}
     for fold in folds:
-        _check(recordings, spec, fold)
+        check_fold(recordings, spec, fold, evaluated)
     return folds
 
 
@@ -118,9 +144,12 @@ def _capped(infer: RecordingSet, spec: ScenarioSpec) -> RecordingSet:
     return infer.subset(ids)
 
 
-def _check(recordings: RecordingSet, spec: ScenarioSpec, fold: Fold) -> None:
+def check_fold(
+    recordings: RecordingSet, spec: ScenarioSpec, fold: Fold, evaluated: set[str]
+) -> None:
+    """A fold's partition is sound; ``evaluated`` are the subjects some fold adapts to."""
     where = f"scenario {spec.name!r}, fold {fold.name!r}"
-    if not fold.train_ids:
+    if not fold.train_ids or not fold.pool_ids:
         raise ScenarioError(f"{where}: no generator-training recording is left")
     if not fold.infer_ids:
         raise ScenarioError(f"{where}: no intent-inferral recording")
@@ -134,6 +163,11 @@ def _check(recordings: RecordingSet, spec: ScenarioSpec, fold: Fold) -> None:
         recordings[i].subject == fold.held_out_subject for i in fold.train_ids
     ):
         raise ScenarioError(f"{where}: the held-out subject is in the training pool")
+    leaked = sorted({recordings[i].subject for i in fold.pool_ids} & evaluated)
+    if fold.generator_ids and leaked:
+        raise ScenarioError(
+            f"{where}: the shared generator pool holds evaluated subject {leaked[0]!r}"
+        )
     single = [i for i in fold.infer_ids if recordings[i].n_motions < 2]
     if single:
         raise ScenarioError(

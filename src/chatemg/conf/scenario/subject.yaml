@@ -6,4 +6,6 @@ name: subject
 # motion); score on the same recording's later motions (the paper) or on later_recordings
 support_seconds: null
 query: same_recording
+# spec.generator_pool: shared (one set of generators for all folds, trained on the subjects no
+# fold evaluates) or per_fold (each fold trains its own on everyone but its subject)
 spec: {}
