@@ -134,3 +134,19 @@ def test_attention_dropout_reaches_sdpa_in_training_only(monkeypatch, attn_dropo
     seen.clear()
     net.eval()(idx)
     assert seen == [0.0] * 4
+
+
+def test_the_intent_embedding_changes_the_logits_and_folds_into_a_plain_model():
+    torch.manual_seed(0)
+    conditioned = sharp(ChatEMG(preset("chatemg_tiny", n_intents=3)))
+    idx = torch.randint(0, 1000, (2, 12, 8))
+    relax, _ = conditioned(idx, intent=torch.tensor([0, 0]))
+    close, _ = conditioned(idx, intent=torch.tensor([2, 2]))
+    assert not torch.allclose(relax, close, atol=1e-3)
+    plain = conditioned.for_intent(2)
+    assert plain.config.n_intents == 0 and not hasattr(plain, "wie")
+    torch.testing.assert_close(plain(idx)[0], close)
+    with pytest.raises(ValueError, match="needs the intent of each sequence"):
+        conditioned(idx)
+    with pytest.raises(ValueError, match="needs an intent-conditioned model"):
+        plain.for_intent(0)

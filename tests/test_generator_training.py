@@ -47,6 +47,14 @@ def test_warmup_then_cosine_to_min_lr():
     assert lr_factor(30, c) > lr_factor(60, c) > lr_factor(90, c)
 
 
+def test_a_warmup_fraction_scales_with_the_step_budget():
+    short = TrainConfig(max_steps=100, warmup_steps=50, warmup_fraction=0.05)
+    assert short.warmup == 5 and lr_factor(4, short) == pytest.approx(1.0)
+    assert TrainConfig(max_steps=1000, warmup_fraction=0.05).warmup == 50
+    with pytest.raises(ValueError, match="warmup_fraction must lie in"):
+        TrainConfig(warmup_fraction=1.0)
+
+
 def tiny_generator(**train) -> ChatEMGGenerator:
     config = TrainConfig(
         max_steps=60,

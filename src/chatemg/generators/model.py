@@ -127,6 +127,8 @@ class ChatEMGConfig:
     head: Literal["linear", "mlp3"] = "linear"
     # "learned": random value embeddings (the reference); "smooth": see smooth_value_features
     value_embedding: Literal["learned", "smooth"] = "learned"
+    # > 0: one model for that many intents, an intent embedding added to both branches' inputs
+    n_intents: int = 0
 
     def __post_init__(self) -> None:
         if self.n_embd % self.n_head != 0:
@@ -207,6 +209,8 @@ class TwoBranchBackbone(nn.Module):
         self.self_branch = Branch(config)
         self.context_branch = Branch(config)
         self.head = self._make_head(config)
+        if config.n_intents:
+            self.wie = nn.Embedding(config.n_intents, C)  # added to both branches' inputs
         self._make_readout()
 
         self.apply(self._init_weights)
@@ -277,18 +281,44 @@ class TwoBranchBackbone(nn.Module):
         """Number of parameters, a tied weight counted once."""
         return sum(p.numel() for p in self.parameters())
 
-    def features(self, idx: torch.Tensor) -> torch.Tensor:
-        """``idx`` (B, T, n_channels) int64 -> concatenated branch outputs (B, T, 2 * n_embd)."""
+    def features(self, idx: torch.Tensor, intent: torch.Tensor | None = None) -> torch.Tensor:
+        """``idx`` (B, T, n_channels) int64 -> concatenated branch outputs (B, T, 2 * n_embd).
+
+        An intent-conditioned model (``n_intents > 0``) needs ``intent`` (B,) int64.
+        """
         _, steps, n_ch = idx.size()
         if n_ch != self.config.n_channels or steps > self.config.block_size:
             raise ValueError(
                 f"idx must be (B, T <= {self.config.block_size}, {self.config.n_channels}), "
                 f"got {tuple(idx.shape)}"
             )
-        x_self = self.self_branch(self.wte(idx[:, :, 0]))  # (B, T, C)
+        self_emb = self.wte(idx[:, :, 0])  # (B, T, C)
         ctx_emb = self.wte_context(idx + self.channel_offsets).sum(dim=2)  # (B, T, C)
-        x_context = self.context_branch(ctx_emb)  # (B, T, C)
+        if self.config.n_intents:
+            if intent is None:
+                raise ValueError("an intent-conditioned model needs the intent of each sequence")
+            condition = self.wie(intent)[:, None]  # (B, 1, C): the same at every step
+            self_emb, ctx_emb = self_emb + condition, ctx_emb + condition
+        x_self = self.self_branch(self_emb)
+        x_context = self.context_branch(ctx_emb)
         return torch.cat((x_self, x_context), dim=2)  # (B, T, 2C)
+
+    def for_intent(self, intent: int) -> TwoBranchBackbone:
+        """An unconditioned copy of a conditioned model that always generates ``intent``.
+
+        The intent embedding is added at every step, as the position embeddings are, so
+        folding it into both branches' position tables gives the same network without the
+        intent input: what the cached sampler and the per-intent benchmark interface take.
+        """
+        if not self.config.n_intents:
+            raise ValueError("for_intent() needs an intent-conditioned model (n_intents > 0)")
+        plain = type(self)(replace(self.config, n_intents=0))
+        state = {k: v for k, v in self.state_dict().items() if not k.startswith("wie.")}
+        shift = self.wie.weight[intent].detach()
+        for branch in ("self_branch", "context_branch"):
+            state[f"{branch}.wpe.weight"] = state[f"{branch}.wpe.weight"] + shift
+        plain.load_state_dict(state)
+        return plain.train(self.training)
 
     def next_output(self, idx: torch.Tensor) -> torch.Tensor:
         """Outputs (B, n_outputs) at the last step only: what the reference sampler uses."""
@@ -318,14 +348,17 @@ class ChatEMG(TwoBranchBackbone):
         return self.config.vocab_size
 
     def forward(
-        self, idx: torch.Tensor, targets: torch.Tensor | None = None
+        self,
+        idx: torch.Tensor,
+        targets: torch.Tensor | None = None,
+        intent: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Logits (B, T, vocab) for the next channel-0 value at every step; loss if targets.
 
         ``targets`` (B, T) holds channel 0 shifted by one step; the loss is the cross-entropy
-        averaged over all B * T positions.
+        averaged over all B * T positions. ``intent`` (B,): see :meth:`features`.
         """
-        logits = self.lm_head(self.head(self.features(idx)))  # (B, T, V)
+        logits = self.lm_head(self.head(self.features(idx, intent)))  # (B, T, V)
         if targets is None:
             return logits, None
         loss = F.cross_entropy(logits.view(-1, logits.size(-1)), targets.reshape(-1))
