@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from chatemg.bench.figures import learning_curves_figure
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.model import preset
 from chatemg.generators.training import ChunkWindows, TrainConfig, lr_factor, split_by_chunk
@@ -76,6 +77,11 @@ def test_training_lowers_validation_loss_and_round_trips(tmp_path):
     losses = generator.result.val_losses
     assert len(losses) == 3 and losses[-1] < losses[0]
     assert generator.result.best_val_loss == pytest.approx(min(losses), rel=1e-5)
+    assert 0 < generator.result.val_floor < losses[0] and generator.result.val_every_steps == 20
+    figure = learning_curves_figure({"relax": generator.result}, "tiny")
+    (line, floor) = figure.axes[0].get_lines()
+    np.testing.assert_array_equal(line.get_xdata(), [20, 40, 60])
+    assert floor.get_ydata()[0] == pytest.approx(generator.result.val_floor)
     prompts = np.stack([c[:64] for c in sawtooth_chunks(2, seed=5)])
     out = generator.complete(prompts, prompt_length=40, seed=0)
     np.testing.assert_array_equal(out[:, :40], prompts[:, :40])

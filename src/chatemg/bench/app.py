@@ -28,7 +28,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from chatemg.bench.callbacks import sweep_id
 from chatemg.bench.cell import CellResult, CellSpec, QueryMode, run_cell
-from chatemg.bench.figures import samples_figure, tsne_figure
+from chatemg.bench.figures import learning_curves_figure, samples_figure, tsne_figure
 from chatemg.bench.methods import Method
 from chatemg.bench.sources import dataset_names, dataset_tag, job_data
 from chatemg.config import CONFIG_PATH
@@ -214,6 +214,9 @@ def _log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> f
         run.log_figure(
             samples_figure(support, synthetic, spec.prompt_length, title), "figures/samples.png"
         )
+    if result.curves:
+        figure = learning_curves_figure(result.curves, f"{name}: generators' validation loss")
+        run.log_figure(figure, "figures/learning_curves.png")
     return metrics["accuracy"]
 
 

@@ -30,6 +30,7 @@ from chatemg.errors import ConfigError, ScenarioError
 from chatemg.generators.interface import IntentGenerator, TrainedGenerator
 from chatemg.generators.reuse import fit_or_load, reuse_key
 from chatemg.generators.store import GeneratorStore
+from chatemg.generators.training import TrainResult
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.scenarios import Fold
 from chatemg.protocol.splits import split_support_query
@@ -102,6 +103,7 @@ class CellResult:
     generators_trained: int = 0
     examples: dict[str, Any] = field(default_factory=dict)
     generator_keys: dict[str, dict[str, str]] = field(default_factory=dict)  # fold -> intent
+    curves: dict[str, TrainResult] = field(default_factory=dict)  # "<fold> <intent>" -> result
 
 
 def run_cell(
@@ -252,6 +254,10 @@ def _fit_generators(
         reused = fit_or_load(generator, chunks, intent, spec.seed, store, provenance, curves)
         result.generators_reused += reused
         result.generators_trained += not reused
+        trained_result = getattr(generator, "result", None)
+        fresh = trained_result not in result.curves.values()  # a shared pool's model: once
+        if isinstance(trained_result, TrainResult) and trained_result.val_losses and fresh:
+            result.curves[f"{fold.name} {intent.label}"] = trained_result
         trained = isinstance(generator, TrainedGenerator)
         yield (
             intent,

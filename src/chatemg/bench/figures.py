@@ -1,4 +1,5 @@
-"""The figures a synthetic job leaves in its run: t-SNE and real-vs-synthetic windows.
+"""The figures a synthetic job leaves in its run: t-SNE, real-vs-synthetic windows and the
+generators' learning curves.
 
 t-SNE follows METHOD.md section 8: synthetic windows of every intent and real query windows of
 one recording, each channel's 256-step sequence embedded in 2-D on its own; channels 1 and 2
@@ -12,10 +13,12 @@ import numpy as np
 from matplotlib.figure import Figure
 from sklearn.manifold import TSNE
 
+from chatemg.generators.training import TrainResult
 from chatemg.intents import INTENTS
 from chatemg.protocol.windows import Windows
 
 COLOURS = {0: "tab:gray", 1: "tab:green", 2: "tab:red"}
+CURVE_COLOURS = ("tab:gray", "tab:green", "tab:red", "tab:blue", "tab:orange", "tab:purple")
 
 
 def _subsample(windows: Windows, per_intent: int, rng: np.random.Generator) -> Windows:
@@ -86,5 +89,29 @@ def samples_figure(
     for ax in axes[-1]:
         ax.set_xlabel("time step (10 ms)", fontsize=8)
     figure.suptitle(f"{title} (dashed: end of the prompt)")
+    figure.tight_layout()
+    return figure
+
+
+def learning_curves_figure(curves: dict[str, TrainResult], title: str) -> Figure:
+    """Validation loss per step of each trained generator, its step-change floor dashed.
+
+    The floor (:func:`chatemg.generators.scores.step_change_floor` fitted on the training
+    split, scored on the validation chunks) is what "the next value is near this one" alone
+    achieves: a curve above it has not learned more than that.
+    """
+    figure = Figure(figsize=(6.5, 3.8))
+    ax = figure.subplots()
+    for (name, result), colour in zip(curves.items(), CURVE_COLOURS, strict=False):
+        every = result.val_every_steps or 1
+        steps = every * np.arange(1, len(result.val_losses) + 1)
+        ax.plot(steps, result.val_losses, marker="o", color=colour, label=f"{name} val loss")
+        if result.val_floor is not None:
+            ax.axhline(result.val_floor, color=colour, ls="--", lw=1, label=f"{name} floor")
+    ax.set_xlabel("optimizer step")
+    ax.set_ylabel("cross-entropy per value (nats)")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
     figure.tight_layout()
     return figure

@@ -28,6 +28,7 @@ from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
+from chatemg.generators.scores import step_change_floor
 from chatemg.lightning_support import ValLossHistory, quiet_lightning
 from chatemg.recording import N_CHANNELS
 
@@ -144,6 +145,7 @@ class ChunkDataModule(L.LightningDataModule):
     ) -> None:
         super().__init__()
         train, val = split_by_chunk(chunks, config.val_fraction, seed)
+        self.train_chunks, self.val_chunks = train, val
         length = block_size + 1
         self.config, self.seed = config, seed
         self.train_set = ChunkWindows(
@@ -221,6 +223,10 @@ class TrainResult:
     val_losses: tuple[float, ...]
     steps: int
     resumed_from_step: int | None = None  # where an interrupted run was picked up, if it was
+    # the step-change floor (chatemg.generators.scores) fitted on the training split and
+    # scored on the validation chunks: the line a validation curve must go below
+    val_floor: float | None = None
+    val_every_steps: int | None = None  # the steps between the validation losses
 
 
 def train_generator(
@@ -284,7 +290,10 @@ def train_generator(
             if not losses and spawned:  # a spawned (DDP) run: its callbacks lived in workers
                 losses, steps = spawned, max(steps, int(state["global_step"]))
     model.eval()
-    return TrainResult(best, tuple(losses), steps, resumed_from)
+    floor = (
+        step_change_floor(data.train_chunks).nll(data.val_chunks) if data.has_validation else None
+    )
+    return TrainResult(best, tuple(losses), steps, resumed_from, floor, config.val_every_steps)
 
 
 def _best_score(checkpoint: ModelCheckpoint, state: dict[str, Any]) -> float:

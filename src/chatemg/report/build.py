@@ -42,6 +42,10 @@ from chatemg.report.tables import (
 RUN_FIGURES = (
     ("figures/tsne.png", "t-SNE of channels 1 and 2: synthetic windows and real query windows"),
     ("figures/samples.png", "real support windows beside synthetic ones (dashed: prompt end)"),
+    (
+        "figures/learning_curves.png",
+        "the generators' validation loss per step, each beside its step-change floor (dashed)",
+    ),
 )
 
 
