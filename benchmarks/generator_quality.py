@@ -1,10 +1,11 @@
 """Train a generator per intent on real training recordings and score it on held-out windows.
 
-For each intent: the generator (a ``conf/generator/<name>.yaml``) is trained on the intent's
-single-intent chunks of the ``--train`` recordings (wall time, steps and the validation-loss
-curve are reported; with ``--store`` a model trained before is loaded instead, so sampling
-settings such as ``--set temperature=0.5`` can be compared without retraining); then it is
-scored on real single-intent windows of the ``--heldout`` recordings
+For each intent: the generator (a ``conf/generator/<name>.yaml``, with the training budget of
+``--experiment``, ``public`` by default, as that experiment's jobs get it) is trained on the
+intent's single-intent chunks of the ``--train`` recordings (wall time, steps and the
+validation-loss curve are reported; with ``--store`` a model trained before is loaded
+instead, so sampling settings such as ``--set temperature=0.5`` can be compared without
+retraining); then it is scored on real single-intent windows of the ``--heldout`` recordings
 (:mod:`chatemg.generators.scores`):
 
 - ``nll``: teacher-forced cross-entropy per value on ``--nll-windows`` held-out windows,
@@ -32,7 +33,8 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
-from chatemg.config import group_option
+from chatemg.bench.app import generator_config
+from chatemg.config import compose_job
 from chatemg.data.registry import read_dataset
 from chatemg.generators.reuse import fit_or_load
 from chatemg.generators.scores import continuation_scores, step_change_floor
@@ -77,6 +79,9 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     parser.add_argument("--train", nargs="*", default=["condition=A"], help="key=value[,value]")
     parser.add_argument("--heldout", nargs="*", default=["condition=B"], help="key=value[,..]")
     parser.add_argument("--generator", default="chatemg", help="a conf/generator/ name")
+    parser.add_argument(
+        "--experiment", default="public", help="whose budget.generator_train trains the model"
+    )
     parser.add_argument("--set", nargs="*", default=[], help="config overrides, a.b=value")
     parser.add_argument("--intents", default="relax,open,close")
     parser.add_argument("--windows", type=int, default=40, help="held-out prompts per intent")
@@ -94,7 +99,8 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
 
     recordings = read_dataset(args.dataset, args.root)
     train, heldout = recordings.select_pairs(args.train), recordings.select_pairs(args.heldout)
-    config = group_option("generator", args.generator)
+    job = compose_job([f"experiment={args.experiment}", f"generator={args.generator}"])
+    config = generator_config(job)  # with the experiment's training budget, as its jobs
     OmegaConf.set_struct(config, False)  # overrides may name fields the YAML leaves at defaults
     config = OmegaConf.merge(config, OmegaConf.from_dotlist(args.set))
     intents = [i for i in INTENTS if i.label in args.intents.split(",")]
@@ -141,6 +147,8 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "train": args.train,
         "heldout": args.heldout,
         "generator": args.generator,
+        "experiment": args.experiment,
+        "train_config": OmegaConf.to_container(config.train, resolve=True),
         "overrides": args.set,
         "threads": torch.get_num_threads(),
         "git_sha": git_sha(),
