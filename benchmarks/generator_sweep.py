@@ -6,7 +6,7 @@ intent's model on the ``--train`` recordings and is scored by its cross-entropy 
 ``--windows`` held-out windows of the ``--heldout`` recordings, beside the step-change floor
 (:mod:`chatemg.generators.scores`) on the same windows. One JSON line per variant. This is
 how the CPU recipe's learning rate, warmup, dropout and batch size were chosen
-(``benchmarks/README.md``)::
+(``benchmarks/generator_sweep.md``)::
 
     nice -n 10 .venv/bin/python benchmarks/generator_sweep.py --dataset ciil \\
         --root $CHATEMG_DATA_DIR/ciil --train session=1 --heldout session=2 --intent close \\

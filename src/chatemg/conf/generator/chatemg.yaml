@@ -1,6 +1,6 @@
 # ChatEMG, CPU-sized: the paper's architecture (two branches, tied single-linear head) at
 # 4 blocks x 4 heads x 64 wide (~1.0M parameters, preset "chatemg"), with the recipe that
-# converges in a CPU budget (the sweep in benchmarks/README.md, CIIL session 1 -> 2): value
+# converges in a CPU budget (the sweep in benchmarks/generator_sweep.md, CIIL session 1 -> 2): value
 # embeddings initialised smooth in the value (model.value_embedding=smooth; "learned" is the
 # reference and an ablation point), no dropout (it slowed learning in a few hundred steps),
 # peak learning rate 1e-2 (1e-3 and 3e-3 did no better), 2.5% of the steps warming up, and
