@@ -298,3 +298,33 @@ def test_a_variant_becomes_one_short_title_line_per_override():
     variant = "scenario.query=later_recordings, scenario.support_seconds=1.3"
     assert _variant_lines(variant) == "\nquery=later_recordings\nsupport_seconds=1.3"
     assert _variant_lines("") == ""
+
+
+def test_the_quality_table_bolds_what_beats_its_baselines(store, tmp_path):
+    uri, client, experiment = store
+    log_run(client, experiment, "s1", tmp_path, method="self", classifier="lda", accuracies=SELF)
+    quality = {
+        "nll/open": 2.0, "nll_floor/open": 2.5, "energy/open": 0.30,
+        "energy_persistence/open": 0.40, "energy_random_walk/open": 0.35,
+        "energy_nearest/open": 0.25, "nrmse/open": 0.05, "nrmse_persistence/open": 0.04,
+        "discriminative/open": 0.1, "nll/close": 3.0, "nll_floor/close": 2.7,
+        "energy/close": 0.5, "energy_persistence/close": 0.45,
+        "energy_random_walk/close": 0.6, "tstr": 0.62,
+    }  # fmt: skip
+    log_run(
+        client, experiment, "s1", tmp_path, method="synthetic", classifier="lda",
+        generator="chatemg", accuracies=SYNTHETIC, metrics=quality,
+    )  # fmt: skip
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", uri, "--out", str(out)]) == 0
+    markdown = (out / "report.md").read_text()
+    rows = _markdown_rows(markdown, "| Dataset | Scenario | Generator | Intent | NLL |")
+    by_intent = {row[3]: row for row in rows}
+    assert set(by_intent) == {"open", "close"}
+    assert by_intent["open"][4:10] == ["2.000", "2.500", "0.300", "0.400", "0.350", "0.250"]
+    assert by_intent["open"][-1] == "62.0" and by_intent["close"][9] == "–"
+    assert "| open | **2.000** | 2.500 | **0.300** | 0.400 |" in markdown
+    assert "| close | 3.000 | 2.700 | 0.500 | 0.450 |" in markdown  # neither beats its baseline
+    assert (out / "figures" / "quality.png").stat().st_size > 10_000
+    numbers = json.loads((out / "report.json").read_text())["quality"]
+    assert numbers[0]["values"]["energy_nearest"] == {"open": 0.25}
