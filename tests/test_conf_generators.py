@@ -6,7 +6,7 @@ from hydra.utils import instantiate
 
 from chatemg.config import group_option, group_options
 from chatemg.generators.interface import IntentGenerator
-from chatemg.generators.model import PRESETS
+from chatemg.generators.model import PRESETS, preset
 
 NAMES = group_options("generator")
 
@@ -22,10 +22,12 @@ def test_config_instantiates(name):
     assert isinstance(generator, IntentGenerator)
 
 
-@pytest.mark.parametrize("name", ["chatemg", "chatemg_paper"])
-def test_model_configs_are_the_presets(name):
-    generator = instantiate(group_option("generator", name))
-    assert generator.model == PRESETS[name]
+def test_model_configs_are_the_presets():
+    paper = instantiate(group_option("generator", "chatemg_paper"))
+    assert paper.model == PRESETS["chatemg_paper"]  # the reference recipe, untouched
+    cpu = instantiate(group_option("generator", "chatemg"))
+    assert cpu.model == preset("chatemg", value_embedding="smooth", dropout=0.0)
+    assert (cpu.train.lr, cpu.train.batch_size, cpu.train.warmup_fraction) == (1e-2, 8, 0.025)
 
 
 def test_tiny_generator_fits_and_keeps_prompts():
