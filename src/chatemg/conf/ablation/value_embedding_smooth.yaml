@@ -1,0 +1,10 @@
+# @package _global_
+# Ablation of experiment=ablation: value_embedding = smooth (smooth: value tables start as
+# cosines of the value, the recipe's; learned: random, the reference's); every other setting
+# is the experiment's baseline. The run is tagged ablation_knob / ablation_value for the report.
+ablation:
+  knob: value_embedding
+  value: "smooth"
+generator:
+  model:
+    value_embedding: smooth
