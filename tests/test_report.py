@@ -5,6 +5,7 @@ hand-made tracking stores check the statistics and every bad input quickly.
 """
 
 import contextlib
+import dataclasses
 import json
 import math
 import re
@@ -25,12 +26,28 @@ from chatemg.cli.report import main as report_main
 from chatemg.config import compose_job
 from chatemg.report.tables import format_p
 from chatemg.synthesis import Quality
-from chatemg.tracking import job_run
+from chatemg.tracking import QUALITY_METRICS, job_run
 
 
 @pytest.fixture
 def store(tmp_path):
     return f"sqlite:///{tmp_path}/m.db"
+
+
+def generator_quality(metrics: dict[str, float]) -> tuple[dict[str, list[Quality]], list[float]]:
+    """``{"nll/open": 2.0, "tstr": 0.6, ...}`` (the metrics a job logs) as the cell's results."""
+    field_of = {metric: name for name, metric in QUALITY_METRICS.items()}
+    by_intent: dict[str, dict[str, float]] = {}
+    for key, value in metrics.items():
+        if key != "tstr":
+            metric, intent = key.split("/")
+            by_intent.setdefault(intent, {})[field_of[metric]] = value
+    names = [f.name for f in dataclasses.fields(Quality) if f.name != "n_windows"]
+    quality = {
+        intent: [Quality(**{n: values.get(n, math.nan) for n in names}, n_windows=10)]
+        for intent, values in by_intent.items()
+    }
+    return quality, [metrics["tstr"]] if "tstr" in metrics else []
 
 
 @pytest.fixture
@@ -42,7 +59,7 @@ def log_run(store, tmp_path, monkeypatch):
         sweep_id: str, *, method: str, classifier: str, accuracies: dict[str, list[float]],
         generator: str = "chatemg", scenario: str = "condition", dataset: str = "simulated",
         status: str = "FINISHED", results: bool = True, overrides: tuple[str, ...] = (),
-        nrmse: dict[str, tuple[float, float]] | None = None,
+        metrics: dict[str, float] | None = None,
         pure: dict[str, list[float]] | None = None,
     ) -> str:  # fmt: skip
         monkeypatch.setenv(SWEEP_ENV, sweep_id)
@@ -58,10 +75,8 @@ def log_run(store, tmp_path, monkeypatch):
             for s, values in accuracies.items()
             for i, a in enumerate(values)
         ]
-        quality = {
-            intent: [Quality(pair[0], pair[1], 10)] for intent, pair in (nrmse or {}).items()
-        }
-        result = CellResult(pd.DataFrame(rows), quality)
+        quality, tstr = generator_quality(metrics or {})
+        result = CellResult(pd.DataFrame(rows), quality, tstr)
         with (
             contextlib.suppress(RuntimeError),
             job_run(store, "chatemg", name, job_tags(cfg, choices, chosen)) as run,
@@ -283,7 +298,7 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
     assert report_main(["--tracking-uri", uri, "--out", str(out)]) == 0
     for name in ("report.md", "report.json", "tables/condition.tex"):
         assert (out / name).is_file(), name
-    for stem in ("accuracy", "nrmse"):
+    for stem in ("accuracy", "quality"):
         assert (out / "figures" / f"{stem}.png").stat().st_size > 10_000
     assert not list(out.rglob("*.html")) and not list(out.rglob("*.pdf"))
     markdown = (out / "report.md").read_text()
@@ -346,10 +361,12 @@ def test_an_ablation_sweep_reports_each_knob_against_self(log_run, store, tmp_pa
     runs = [("reference", "self", "self", SELF), ("temperature", "1.0", "synthetic", SYNTHETIC)]
     runs.append(("temperature", "0.6", "synthetic", {"A": [0.4, 0.5], "B": [0.6, 0.65]}))
     for knob, value, method, accuracies in runs:
-        nrmse = None if method == "self" else {"open": (0.2, 0.3), "close": (0.4, 0.5)}
+        nrmse = {"nrmse/open": 0.2, "nrmse_persistence/open": 0.3, "nrmse/close": 0.4}
+        nrmse["nrmse_persistence/close"] = 0.5
         log_run(
             "s1", method=method, classifier="lda", accuracies=accuracies,
-            overrides=(f"+ablation={knob}_{value}",), nrmse=nrmse,
+            overrides=(f"+ablation={knob}_{value}",),
+            metrics=None if method == "self" else nrmse,
         )  # fmt: skip
     out = tmp_path / "r"
     assert report_main(["--tracking-uri", uri, "--out", str(out)]) == 0
@@ -437,3 +454,33 @@ def test_a_variant_becomes_one_short_title_line_per_override():
     variant = "scenario.query=later_recordings, scenario.support_seconds=1.3"
     assert _variant_lines(variant) == "\nquery=later_recordings\nsupport_seconds=1.3"
     assert _variant_lines("") == ""
+
+
+def test_the_quality_table_bolds_what_beats_its_baselines(log_run, store, tmp_path):
+    uri = store
+    log_run("s1", method="self", classifier="lda", accuracies=SELF)
+    quality = {
+        "nll/open": 2.0, "nll_floor/open": 2.5, "energy/open": 0.30,
+        "energy_persistence/open": 0.40, "energy_random_walk/open": 0.35,
+        "energy_nearest/open": 0.25, "nrmse/open": 0.05, "nrmse_persistence/open": 0.04,
+        "discriminative/open": 0.1, "nll/close": 3.0, "nll_floor/close": 2.7,
+        "energy/close": 0.5, "energy_persistence/close": 0.45,
+        "energy_random_walk/close": 0.6, "tstr": 0.62,
+    }  # fmt: skip
+    log_run(
+        "s1", method="synthetic", classifier="lda", generator="chatemg",
+        accuracies=SYNTHETIC, metrics=quality,
+    )  # fmt: skip
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", uri, "--out", str(out)]) == 0
+    markdown = (out / "report.md").read_text()
+    rows = _markdown_rows(markdown, "| Dataset | Scenario | Generator | Intent | NLL |")
+    by_intent = {row[3]: row for row in rows}
+    assert set(by_intent) == {"open", "close"}
+    assert by_intent["open"][4:10] == ["2.000", "2.500", "0.300", "0.400", "0.350", "0.250"]
+    assert by_intent["open"][-1] == "62.0" and by_intent["close"][9] == "–"
+    assert "| open | **2.000** | 2.500 | **0.300** | 0.400 |" in markdown
+    assert "| close | 3.000 | 2.700 | 0.500 | 0.450 |" in markdown  # neither beats its baseline
+    assert (out / "figures" / "quality.png").stat().st_size > 10_000
+    numbers = json.loads((out / "report.json").read_text())["quality"]
+    assert numbers[0]["values"]["energy_nearest"] == {"open": 0.25}

@@ -30,7 +30,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from chatemg.bench.callbacks import sweep_id
 from chatemg.bench.cell import CellResult, CellSpec, QueryMode, run_cell
-from chatemg.bench.figures import samples_figure, tsne_figure
+from chatemg.bench.figures import learning_curves_figure, samples_figure, tsne_figure
 from chatemg.bench.methods import Method
 from chatemg.bench.sources import dataset_names, dataset_tag, job_data
 from chatemg.config import CONFIG_PATH
@@ -40,7 +40,8 @@ from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha
 from chatemg.stats import summarize_subjects
-from chatemg.tracking import CurveLogger, JobRun, flatten, job_run
+from chatemg.synthesis import Quality
+from chatemg.tracking import QUALITY_METRICS, CurveLogger, JobRun, flatten, job_run
 
 log = logging.getLogger(__name__)  # Hydra sends it to the console and to each job's log file
 OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)
@@ -166,6 +167,7 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
         pretrain_stride=cfg.pretrain_stride,
         nrmse_windows=cfg.nrmse_windows,
         nrmse_recordings=cfg.nrmse_recordings,
+        quality_samples=cfg.quality_samples,
         seed=cfg.seed,
         support_seconds=cfg.scenario.get("support_seconds"),
         query=QueryMode(cfg.scenario.get("query", QueryMode.SAME_RECORDING)),
@@ -191,6 +193,17 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
     return log_result(run, result, spec, name)
 
 
+def quality_metrics(intent: str, values: list[Quality]) -> dict[str, float]:
+    """``<metric>/<intent>``: each quality field's mean over the scored recordings."""
+    out = {}
+    for field_name, metric in QUALITY_METRICS.items():
+        numbers = [getattr(q, field_name) for q in values]
+        numbers = [v for v in numbers if v is not None and np.isfinite(v)]
+        if numbers:
+            out[f"{metric}/{intent}"] = float(np.mean(numbers))
+    return out
+
+
 def log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> float:
     """Log a finished cell: its metrics, per-recording table and figures; its accuracy."""
     table = result.recordings
@@ -207,10 +220,9 @@ def log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> fl
     if table["accuracy_pure"].notna().any():  # mean over the recordings with pure windows
         metrics["accuracy_pure"] = float(table["accuracy_pure"].mean())
     for intent, values in result.quality.items():
-        metrics[f"nrmse/{intent}"] = float(np.mean([q.nrmse for q in values]))
-        metrics[f"nrmse_persistence/{intent}"] = float(
-            np.mean([q.nrmse_persistence for q in values])
-        )
+        metrics |= quality_metrics(intent, values)
+    if result.tstr:
+        metrics["tstr"] = float(np.mean(result.tstr))
     run.log_metrics(metrics)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "recordings.csv"
@@ -223,6 +235,9 @@ def log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> fl
         run.log_figure(
             samples_figure(support, synthetic, spec.prompt_length, title), "figures/samples.png"
         )
+    if result.curves:
+        figure = learning_curves_figure(result.curves, f"{name}: generators' validation loss")
+        run.log_figure(figure, "figures/learning_curves.png")
     return metrics["accuracy"]
 
 

@@ -28,6 +28,7 @@ from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
+from chatemg.generators.scores import step_change_floor
 from chatemg.lightning_support import ValLossHistory, quiet_lightning
 from chatemg.recording import N_CHANNELS
 
@@ -46,6 +47,9 @@ class TrainConfig:
     lr: float = 1e-3
     min_lr: float = 1e-4
     warmup_steps: int = 50
+    # when set, the warmup is this fraction of max_steps (warmup_steps is then ignored), so a
+    # budget that cuts max_steps does not leave most of its steps warming up
+    warmup_fraction: float | None = None
     weight_decay: float = 0.1
     betas: tuple[float, float] = (0.9, 0.99)
     grad_clip: float = 1.0
@@ -66,6 +70,15 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "betas", tuple(self.betas))  # configs deliver lists
+        if self.warmup_fraction is not None and not 0 <= self.warmup_fraction < 1:
+            raise ValueError(f"warmup_fraction must lie in [0, 1), got {self.warmup_fraction}")
+
+    @property
+    def warmup(self) -> int:
+        """Warmup steps: ``warmup_fraction`` of ``max_steps`` when set, else ``warmup_steps``."""
+        if self.warmup_fraction is None:
+            return self.warmup_steps
+        return max(1, round(self.warmup_fraction * self.max_steps))
 
 
 class ChunkWindows(Dataset):
@@ -132,6 +145,7 @@ class ChunkDataModule(L.LightningDataModule):
     ) -> None:
         super().__init__()
         train, val = split_by_chunk(chunks, config.val_fraction, seed)
+        self.train_chunks, self.val_chunks = train, val
         length = block_size + 1
         self.config, self.seed = config, seed
         self.train_set = ChunkWindows(
@@ -193,11 +207,10 @@ class GeneratorModule(L.LightningModule):
 
 def lr_factor(step: int, config: TrainConfig) -> float:
     """Linear warmup to ``lr``, then cosine decay to ``min_lr`` at ``max_steps``."""
-    if step < config.warmup_steps:
-        return (step + 1) / config.warmup_steps
-    progress = min(
-        1.0, (step - config.warmup_steps) / max(1, config.max_steps - config.warmup_steps)
-    )
+    warmup = config.warmup
+    if step < warmup:
+        return (step + 1) / warmup
+    progress = min(1.0, (step - warmup) / max(1, config.max_steps - warmup))
     floor = config.min_lr / config.lr
     return floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * progress))
 
@@ -210,6 +223,10 @@ class TrainResult:
     val_losses: tuple[float, ...]
     steps: int
     resumed_from_step: int | None = None  # where an interrupted run was picked up, if it was
+    # the step-change floor (chatemg.generators.scores) fitted on the training split and
+    # scored on the validation chunks: the line a validation curve must go below
+    val_floor: float | None = None
+    val_every_steps: int | None = None  # the steps between the validation losses
 
 
 def train_generator(
@@ -273,7 +290,10 @@ def train_generator(
             if not losses and spawned:  # a spawned (DDP) run: its callbacks lived in workers
                 losses, steps = spawned, max(steps, int(state["global_step"]))
     model.eval()
-    return TrainResult(best, tuple(losses), steps, resumed_from)
+    floor = (
+        step_change_floor(data.train_chunks).nll(data.val_chunks) if data.has_validation else None
+    )
+    return TrainResult(best, tuple(losses), steps, resumed_from, floor, config.val_every_steps)
 
 
 def _best_score(checkpoint: ModelCheckpoint, state: dict[str, Any]) -> float:
