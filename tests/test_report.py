@@ -105,6 +105,7 @@ def test_p_values_and_subject_means_are_recomputed_from_the_runs(store, tmp_path
     assert row in markdown
     assert "| LDA | ChatEMG | 85.0 ± 5.0 | 85.0 ± 10.0 | **85.0** | – | – |" in markdown
     assert "| LDA | ChatEMG | Self | 4 | **+26.2 [" in markdown
+    assert "| adapted to: condition on simulated | 2 subjects, 4 recordings |" in markdown
     assert (tmp_path / "r" / "figures" / "forest.png").stat().st_size > 10_000
 
 

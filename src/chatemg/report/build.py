@@ -253,13 +253,20 @@ def _settings_section(sweep: Sweep) -> list[Block]:
         values = sorted({str(v) for v in sweep.runs[f"params.{key}"] if v != ""})
         if values:
             rows.append([Cell(key), Cell(", ".join(values))])
+    adapted = sweep.recordings.groupby(["scenario", "dataset"], sort=True)
+    for (scenario, dataset), results in adapted:
+        text = (
+            f"{results['subject'].nunique()} subjects, {results['recording'].nunique()} recordings"
+        )
+        rows.append([Cell(f"adapted to: {scenario} on {dataset}"), Cell(text)])
     for generator, runs in sweep.runs.groupby("generator", sort=True):
         losses = runs.filter(regex=r"^metrics\.generator/.*val_loss$").stack().dropna()
         if len(losses):
             text = f"{losses.mean():.2f} (min {losses.min():.2f}, {len(losses)} models)"
             rows.append([Cell(f"{generator}: final validation loss"), Cell(text)])
     caption = (
-        "Settings of this sweep's runs (all values seen). The paper: 1000 synthetic windows per"
+        "Settings of this sweep's runs (all values seen); adapted to = the intent-inferral"
+        " subjects and recordings scored per scenario. The paper: 1000 synthetic windows per"
         " intent, prompts of 150 steps in windows of 256, 5 held-out subjects, generators"
         " trained to convergence. Validation loss: cross-entropy over 1000 bins (ln 1000 ="
         " 6.91 for a uniform guess) or the variational loss, at the end of each training."

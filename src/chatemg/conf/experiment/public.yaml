@@ -1,15 +1,20 @@
 # @package _global_
 # The public stand-ins under $CHATEMG_DATA_DIR (data=public: condition and subject on
 # myoarmband, session on ciil), all classifiers x self/finetune/synthetic with the chatemg,
-# variational and jitter generators (45 jobs). Cut to fit ~60 minutes on 2 CPU cores (the
-# paper: 1000 synthetic windows per intent, 5 held-out subjects, fully trained generators):
-# 3 subjects adapted to in the condition and session scenarios and 2 in the subject scenario,
-# 2 intent-inferral recordings each, 100 synthetic windows per intent, NRMSE on 20 query
-# windows per intent, generators trained for 100 steps of batch 32. Generators are still
-# trained on every training recording. Sampling costs ~0.12 s per window on 2 cores whether
-# one process uses both or two use one each, but the classifiers, windowing and logging are
-# mostly single-threaded: two joblib workers of one torch thread each keep both cores busy.
-# (200 windows per intent, one worker of two threads: 79 minutes here.)
+# variational and jitter generators (45 jobs). 8 subjects adapted to in every scenario (of 18
+# myoarmband / 21 ciil; the paper: 5 held-out subjects), 2 intent-inferral recordings each, so
+# every table pairs 16 recordings: with 36 comparisons in a table, fewer could never pass Holm's
+# correction (8 paired recordings: smallest one-sided signed-rank p 1/256, x 36 > 0.05).
+# Cut to fit a CPU budget (the paper: 1000 synthetic windows per intent, fully trained
+# generators): 100 synthetic windows per intent, NRMSE on 20 query windows per intent,
+# generators trained for 100 steps of batch 32; generators still train on every training
+# recording. Sampling is the cost that grows with subjects: 48 recordings x 3 intents x 100
+# windows x 2 sampling generators = 28 800 windows (3x the 3/3/2-subject sweep's, which took
+# 55.9 min at ~0.12 s per window); it fits ~60 min only with the faster decoder and the
+# generators shared across folds - otherwise cut n_synthetic=50 or
+# scenario.spec.max_infer_per_subject=1 (the latter costs the tables their power, see above).
+# Two joblib workers of one torch thread each keep both cores busy (the classifiers,
+# windowing and logging are mostly single-threaded).
 defaults:
   - override /data: public
   - override /hydra/launcher: joblib
@@ -18,13 +23,21 @@ data:
   by_scenario:
     condition:
       spec:
-        held_out_subjects: [EvaluationDataset/Female0, EvaluationDataset/Male0, EvaluationDataset/Male1]
+        held_out_subjects: &myo_subjects
+          - EvaluationDataset/Female0
+          - EvaluationDataset/Female1
+          - EvaluationDataset/Male0
+          - EvaluationDataset/Male1
+          - EvaluationDataset/Male2
+          - EvaluationDataset/Male3
+          - EvaluationDataset/Male4
+          - EvaluationDataset/Male5
     subject:
       spec:
-        held_out_subjects: [EvaluationDataset/Female0, EvaluationDataset/Male0]
+        held_out_subjects: *myo_subjects
     session:
       spec:
-        held_out_subjects: [subject0, subject1, subject2]
+        held_out_subjects: [subject0, subject1, subject2, subject3, subject4, subject5, subject6, subject7]
 scenario:
   spec:
     max_infer_per_subject: 2
