@@ -184,3 +184,22 @@ def test_constructor_settings_are_checked():
         TransformerClassifier(d_model=30)
     with pytest.raises(ValueError, match="val_fraction"):
         TransformerClassifier(val_fraction=1.0)
+
+
+@pytest.mark.parametrize("shrinkage", ["auto", 0.3])
+def test_cholesky_shrinkage_lda_is_scikit_learns_lsqr_lda(shrinkage):
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+
+    from chatemg.classifiers.shrinkage import ShrinkageLDA
+
+    x, y = near_rank_windows(120, seed=3)
+    xq, _ = near_rank_windows(50, seed=4)
+    features, query = scale_to_unit(x).reshape(120, -1), scale_to_unit(xq).reshape(50, -1)
+    priors = np.array([0.5, 0.3, 0.2])
+    ours = ShrinkageLDA(shrinkage, priors).fit(features, y)
+    theirs = LinearDiscriminantAnalysis(solver="lsqr", shrinkage=shrinkage, priors=priors)
+    theirs.fit(features, y)
+    np.testing.assert_allclose(ours.predict_proba(query), theirs.predict_proba(query), atol=1e-5)
+    np.testing.assert_allclose(ours.means_, theirs.means_, atol=1e-6)
+    with pytest.raises(ValueError, match="pooled covariance is singular"):
+        ShrinkageLDA(0.0).fit(features, y)  # 120 windows, 128 features, no shrinkage

@@ -4,13 +4,14 @@ The window is rescaled to ``[-1, 1]`` and flattened to one ``L * 8`` vector (204
 256-step windows), then classified by scikit-learn's ``LinearDiscriminantAnalysis``. Two
 solvers: ``shrinkage=None`` is scikit-learn's default ``svd`` solver without regularisation, as
 in the paper (``classifier=lda_svd``); ``"auto"`` (``classifier=lda``, the benchmark's default)
-or a fixed float uses ``lsqr`` with Ledoit-Wolf / fixed shrinkage of the within-class
-covariance, as myoelectric LDA is used in practice. Unregularised LDA on 2048 features is at
-its worst when the training set holds about as many windows as features (the covariance is
-barely invertible and the discriminant fits noise), which is where Fine-tune's pool and the
-synthetic method's support + synthetic sets sit; shrinkage removes that peak, so comparisons
-between the methods do not hinge on the solver. Features are ``float32`` (half the memory of
-float64 on 20k x 2048 pre-training sets; scikit-learn's LDA keeps the dtype).
+or a fixed float is scikit-learn's ``lsqr`` LDA with Ledoit-Wolf / fixed shrinkage of the
+within-class covariance, as myoelectric LDA is used in practice, solved by Cholesky
+(:mod:`chatemg.classifiers.shrinkage`: the same model, ~10x faster on 2048 features).
+Unregularised LDA on 2048 features is at its worst when the training set holds about as many
+windows as features (the covariance is barely invertible and the discriminant fits noise),
+which is where Fine-tune's pool and the synthetic method's support + synthetic sets sit;
+shrinkage removes that peak, so comparisons between the methods do not hinge on the solver.
+Features are ``float32`` (half the memory of float64 on 20k x 2048 pre-training sets).
 
 *Fine-tune* for LDA (there is no gradient to follow): **mean-adaptive LDA**. A recording differs
 from the pre-training recordings mostly by where the class means sit (electrode shift, a new
@@ -47,6 +48,7 @@ from chatemg.classifiers.base import (
     expand_proba,
     flatten_scaled,
 )
+from chatemg.classifiers.shrinkage import ShrinkageLDA
 
 
 @dataclass
@@ -54,8 +56,8 @@ class LDAClassifier(IntentClassifier):
     """scikit-learn LDA on the flattened scaled window; mean-adaptive *Fine-tune*.
 
     ``shrinkage`` ``None`` uses the unregularised ``svd`` solver (scikit-learn's default, the
-    paper's); a float in ``[0, 1]`` or ``"auto"`` (Ledoit-Wolf) uses ``lsqr`` with that
-    shrinkage. ``mean_weight`` is
+    paper's); a float in ``(0, 1]`` or ``"auto"`` (Ledoit-Wolf) is the ``lsqr`` model with
+    that shrinkage (:class:`~chatemg.classifiers.shrinkage.ShrinkageLDA`). ``mean_weight`` is
     the share of the support set in the adapted class means and priors (see module doc).
     ``seed`` is accepted for the common interface; LDA has no randomness.
     """
@@ -73,15 +75,17 @@ class LDAClassifier(IntentClassifier):
         )
         if not shrinkage_ok:
             raise ValueError(f"shrinkage must be None, 'auto' or in [0, 1], got {self.shrinkage}")
-        self.model_: LinearDiscriminantAnalysis | None = None
+        self.model_: LinearDiscriminantAnalysis | ShrinkageLDA | None = None
         self._pre_x: np.ndarray | None = None
         self._pre_y: np.ndarray | None = None
         self._pre_groups: np.ndarray | None = None
 
-    def _estimator(self, priors: np.ndarray | None = None) -> LinearDiscriminantAnalysis:
+    def _estimator(
+        self, priors: np.ndarray | None = None
+    ) -> LinearDiscriminantAnalysis | ShrinkageLDA:
         if self.shrinkage is None:
             return LinearDiscriminantAnalysis(solver="svd", priors=priors)
-        return LinearDiscriminantAnalysis(solver="lsqr", shrinkage=self.shrinkage, priors=priors)
+        return ShrinkageLDA(self.shrinkage, priors)
 
     def _fit(self, x: np.ndarray, y: np.ndarray) -> None:
         self._pre_x = self._pre_y = self._pre_groups = None
