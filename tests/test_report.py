@@ -5,7 +5,6 @@ hand-made tracking stores check the statistics and every bad input quickly.
 """
 
 import json
-import math
 import re
 from pathlib import Path
 
@@ -277,10 +276,13 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
     markdown = (out / "report.md").read_text()
     rows = _markdown_rows(markdown, "| Classifier | Method |")
     assert len(rows) == 9 and len({(r[0], r[1]) for r in rows}) == 9
-    for row in rows:
-        average, p = float(row[-2]), row[-1]
+    for row in rows:  # ..., Average, p Holm (ChatEMG (tiny) >), p rank-sum, paper (...)
+        average, p_holm, p_ranksum = float(row[-3]), row[-2], row[-1]
         assert 0 <= average <= 100
-        assert row[1] == "ChatEMG (tiny)" or math.isfinite(float(p))
+        if row[1] != "ChatEMG (tiny)":
+            assert 0 < float(p_ranksum) <= 1 and 0 < float(p_holm) <= 1
+    assert (out / "tables" / "condition-pure.tex").is_file()  # accuracy_pure has its table
+    assert (out / "figures" / "forest.png").stat().st_size > 10_000
     html = (out / "report.html").read_text()
     assert "data:image/png;base64," in html and 'src="figures/' not in html
     assert "\\toprule" in (out / "tables" / "condition.tex").read_text()
@@ -296,7 +298,9 @@ def test_smoke_report_numbers_match_the_runs(smoke_sweep, tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     uri = f"sqlite:///{folder}/m.db"
     assert report_main(["--tracking-uri", uri, "--out", str(tmp_path / "r")]) == 0
-    (table,) = json.loads((tmp_path / "r" / "report.json").read_text())["tables"]
+    tables = json.loads((tmp_path / "r" / "report.json").read_text())["tables"]
+    assert [t["metric"] for t in tables] == ["accuracy", "accuracy_pure"]
+    table = tables[0]
     client = MlflowClient(tracking_uri=uri)
 
     def accuracies(run_id: str) -> pd.DataFrame:
