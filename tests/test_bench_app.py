@@ -196,14 +196,14 @@ def job_generator(experiment: str, method: str):
 
 @pytest.mark.parametrize(
     ("method", "max_steps"),
-    [("synthetic_chatemg", 100), ("synthetic_variational", 100), ("synthetic_jitter", None)],
+    [("synthetic_chatemg", 400), ("synthetic_variational", 400), ("synthetic_jitter", None)],
 )
 def test_an_experiments_training_budget_reaches_only_generators_that_train(method, max_steps):
     generator = job_generator("public", method)
     if max_steps is None:
         assert not hasattr(generator, "train")
     else:
-        assert generator.train.max_steps == max_steps and generator.train.batch_size == 32
+        assert generator.train.max_steps == max_steps and generator.train.batch_size == 8
 
 
 @pytest.mark.parametrize(
