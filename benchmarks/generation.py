@@ -1,10 +1,22 @@
-"""Time the cached sampler against the naive reference on the same model, prompts and machine.
+"""Time the cached sampler against the naive oracle and against the machine's own limits.
 
-Both samplers complete the same random prompts with the same random draws; the cached one must
-reproduce the naive one's logits (max abs difference reported) and samples. Weights are a
-random initialisation: the cost of sampling does not depend on training. The machine's load
-average before and after is reported: another process on a shared core slows multi-threaded
-small ops by up to 10x, so compare runs with similar loads (or use ``--threads 1``).
+In one run, on one model, one set of random prompts and one machine:
+
+- the *hardware*: memory read bandwidth (summing a buffer far larger than the caches) and the
+  dense float32 matmul rate, at the same thread count as the samplers;
+- the *oracle*: the naive recompute sampler on ``--naive-prompts x --naive-completions``
+  windows; the cached sampler must reproduce its logits (``max_abs_logit_diff``) and samples
+  on the same windows, shared prompts included;
+- the cached sampler at a *realistic grouping* (``--prompts`` prompts x ``--completions``
+  completions each, what the benchmark app and ``chatemg-adapt`` ask for) and at ``--batch``
+  prompts with one completion each: ``windows_per_s``, the ``roofline_windows_per_s`` that the
+  analytic bytes and FLOPs per window (:mod:`chatemg.generators.cost`) allow at the measured
+  bandwidth and matmul rate, ``efficiency`` = achieved / roofline, and ``speedup`` over the
+  oracle per window.
+
+Weights are a random initialisation: the cost of sampling does not depend on training. The
+machine's load average before and after is reported: another process on a shared core slows
+multi-threaded small ops by up to 10x, so compare runs with similar loads (or ``--threads 1``).
 
     .venv/bin/python benchmarks/generation.py --json
     .venv/bin/python benchmarks/generation.py --model chatemg_paper --device cuda --json
@@ -21,29 +33,60 @@ from collections.abc import Callable
 import torch
 
 from chatemg.generators import PRESETS, ChatEMG, preset, sample_cached, sample_naive
+from chatemg.generators.cost import Grouping, roofline_windows_per_s, window_bytes, window_flops
+from chatemg.generators.sampling import ChunkPlan, memory_budget
 from chatemg.provenance import git_sha
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
 
 
 def _timed(run: Callable[[], object], device: torch.device) -> tuple[float, object]:
     """Seconds for one call of ``run`` (synchronising a GPU), and what it returned."""
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
+    _sync(device)
     start = time.perf_counter()
     result = run()
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
+    _sync(device)
     return time.perf_counter() - start, result
+
+
+def _best(run: Callable[[], object], device: torch.device, repeats: int) -> float:
+    return min(_timed(run, device)[0] for _ in range(repeats))
+
+
+def read_bandwidth(device: torch.device, repeats: int = 5) -> float:
+    """Bytes per second read by summing a float32 buffer of 256 MiB (CPU; 2 GiB on a GPU),
+    far past any processor cache."""
+    n = (512 if device.type == "cuda" else 64) << 20
+    x = torch.ones(n, device=device)
+    seconds = _best(lambda: x.sum(), device, repeats)
+    return n * x.element_size() / seconds
+
+
+def matmul_rate(device: torch.device, repeats: int = 5) -> float:
+    """FLOP/s of a dense float32 square matmul (1024 on CPU, 8192 on a GPU)."""
+    n = 8192 if device.type == "cuda" else 1024
+    a, b = torch.randn(n, n, device=device), torch.randn(n, n, device=device)
+    seconds = _best(lambda: a @ b, device, repeats)
+    return 2 * n**3 / seconds
 
 
 def main(argv: list[str] | None = None) -> dict[str, object]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", choices=sorted(PRESETS), default="chatemg")
-    parser.add_argument("--batch", type=int, default=8, help="prompts completed at once")
+    parser.add_argument("--prompts", type=int, default=16, help="realistic grouping: prompts")
+    parser.add_argument("--completions", type=int, default=16, help="... completions each")
+    parser.add_argument("--batch", type=int, default=8, help="prompts, one completion each")
+    parser.add_argument("--naive-prompts", type=int, default=2, help="oracle run: prompts")
+    parser.add_argument("--naive-completions", type=int, default=4, help="... completions each")
     parser.add_argument("--prompt", type=int, default=150, help="prompt length (steps)")
     parser.add_argument("--length", type=int, default=256, help="completed length (steps)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
-    parser.add_argument("--repeats", type=int, default=3, help="cached runs; the best is kept")
+    parser.add_argument("--repeats", type=int, default=2, help="cached runs; the best is kept")
+    parser.add_argument("--max-cache-bytes", type=int, default=1 << 30)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--weight-std",
@@ -67,35 +110,98 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
                 if p.dim() >= 2:
                     p.normal_(0.0, args.weight_std)
     model = model.to(device).eval()
-    prompts = torch.randint(0, config.vocab_size, (args.batch, args.prompt, config.n_channels))
+
+    def prompts(n: int) -> torch.Tensor:
+        shape = (n, args.prompt, config.n_channels)
+        return torch.randint(0, config.vocab_size, shape, generator=draws())
 
     def draws() -> torch.Generator:
         return torch.Generator().manual_seed(args.seed)
 
-    def naive() -> object:
-        return sample_naive(model, prompts, args.length, generator=draws(), return_logits=True)
-
-    def cached(return_logits: bool = False) -> object:
+    def cached(grouping: Grouping, return_logits: bool = False) -> object:
         return sample_cached(
-            model, prompts, args.length, generator=draws(), return_logits=return_logits
-        )
+            model, prompts(grouping.prompts), args.length, generator=draws(),
+            return_logits=return_logits, n_per_prompt=grouping.completions,
+            max_cache_bytes=args.max_cache_bytes,
+        )  # fmt: skip
 
     load_before = os.getloadavg()[0]
-    _, (cached_tokens, cached_logits) = _timed(lambda: cached(return_logits=True), device)
-    cached_s = min(_timed(cached, device)[0] for _ in range(args.repeats))
+    hardware = [(read_bandwidth(device), matmul_rate(device))]
+    oracle = Grouping(args.naive_prompts, args.naive_completions)
+
+    def naive() -> object:
+        return sample_naive(
+            model, prompts(oracle.prompts), args.length, generator=draws(),
+            return_logits=True, n_per_prompt=oracle.completions,
+        )  # fmt: skip
+
     naive_s, (naive_tokens, naive_logits) = _timed(naive, device)
+    cached_tokens, cached_logits = cached(oracle, return_logits=True)
+    naive_windows_per_s = oracle.windows / naive_s
+
+    measured: dict[str, dict[str, object]] = {}
+    groupings = {"realistic": Grouping(args.prompts, args.completions)}
+    groupings["batch"] = Grouping(args.batch, 1)
+    for name, grouping in groupings.items():
+        cached(grouping)  # warm-up: page faults, allocator, kernels
+        seconds = _best(lambda g=grouping: cached(g), device, args.repeats)
+        measured[name] = {"grouping": grouping, "seconds": seconds}
+    hardware.append((read_bandwidth(device), matmul_rate(device)))
+    bandwidth = max(b for b, _ in hardware)
+    flop_rate = max(f for _, f in hardware)
+
+    budget = memory_budget(device, args.max_cache_bytes)
+    for entry in measured.values():
+        grouping: Grouping = entry["grouping"]
+        plan = ChunkPlan.fit(
+            config, args.prompt, args.length, grouping.completions, model.n_outputs, budget
+        )
+        chunk = min(plan.prompts, grouping.prompts) * plan.completions
+        decoded = Grouping(grouping.prompts, grouping.completions, plan.completions)
+        nbytes = window_bytes(config, args.prompt, args.length, decoded, chunk)
+        flops = window_flops(config, args.prompt, args.length, decoded)
+        roofline = roofline_windows_per_s(nbytes, flops, bandwidth, flop_rate)
+        achieved = grouping.windows / entry["seconds"]
+        entry.update(
+            windows_per_s=achieved,
+            roofline_windows_per_s=roofline,
+            efficiency=achieved / roofline,
+            speedup=achieved / naive_windows_per_s,
+            bytes_per_window=nbytes,
+            flops_per_window=flops,
+            bound="memory" if nbytes / bandwidth >= flops / flop_rate else "compute",
+            chunk=f"{min(plan.prompts, grouping.prompts)} prompts x {plan.completions} completions",
+        )
+    realistic, batch = measured["realistic"], measured["batch"]
 
     result: dict[str, object] = {
         "model": args.model,
         "params": model.num_params(),
-        "batch": args.batch,
         "prompt": args.prompt,
         "length": args.length,
+        "cache_dtype": "float32",
+        "grouping": f"{args.prompts} prompts x {args.completions} completions",
+        "windows_per_s": round(realistic["windows_per_s"], 2),
+        "roofline_windows_per_s": round(realistic["roofline_windows_per_s"], 2),
+        "efficiency": round(realistic["efficiency"], 3),
+        "speedup": round(realistic["speedup"], 1),
+        "bound": realistic["bound"],
+        "bytes_per_window": round(realistic["bytes_per_window"]),
+        "flops_per_window": round(realistic["flops_per_window"]),
+        "chunk": realistic["chunk"],
+        "batch": args.batch,
+        "windows_per_s_batch": round(batch["windows_per_s"], 2),
+        "roofline_windows_per_s_batch": round(batch["roofline_windows_per_s"], 2),
+        "efficiency_batch": round(batch["efficiency"], 3),
+        "speedup_batch": round(batch["speedup"], 1),
+        "bound_batch": batch["bound"],
+        "bytes_per_window_batch": round(batch["bytes_per_window"]),
+        "read_bandwidth_GBps": round(bandwidth / 1e9, 2),
+        "matmul_GFLOPps": round(flop_rate / 1e9, 1),
+        "hardware_spread": "best of the measurements before and after the samplers",
+        "naive_grouping": f"{oracle.prompts} prompts x {oracle.completions} completions",
         "naive_s": round(naive_s, 3),
-        "cached_s": round(cached_s, 4),
-        "naive_samples_per_s": round(args.batch / naive_s, 3),
-        "cached_samples_per_s": round(args.batch / cached_s, 2),
-        "speedup": round(naive_s / cached_s, 1),
+        "naive_windows_per_s": round(naive_windows_per_s, 4),
         "max_abs_logit_diff": float((naive_logits - cached_logits).abs().max()),
         "max_abs_logit": float(naive_logits.abs().max()),
         "samples_identical": bool(torch.equal(naive_tokens, cached_tokens)),
@@ -112,7 +218,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         print(json.dumps(result))
     else:
         for key, value in result.items():
-            print(f"{key:>22}: {value}")
+            print(f"{key:>30}: {value}")
     return result
 
 

@@ -14,14 +14,21 @@ def test_benchmark_prints_its_json_last(capsys):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     argv = ["--model", "chatemg_tiny", "--batch", "2", "--prompt", "6", "--length", "14"]
+    argv += ["--prompts", "2", "--completions", "3", "--naive-prompts", "2"]
     threads = torch.get_num_threads()
     try:
         module.main([*argv, "--repeats", "1", "--threads", "1", "--weight-std", "0.3", "--json"])
     finally:
         torch.set_num_threads(threads)  # the benchmark sets it for the whole process
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    expected = {"model", "batch", "naive_samples_per_s", "cached_samples_per_s", "speedup"}
-    assert expected <= result.keys()
+    expected = {"windows_per_s", "roofline_windows_per_s", "efficiency", "speedup"}
+    assert expected | {"windows_per_s_batch", "efficiency_batch", "naive_windows_per_s"} <= set(
+        result
+    )
     assert result["model"] == "chatemg_tiny" and result["batch"] == 2
+    assert result["grouping"] == "2 prompts x 3 completions"
+    assert result["read_bandwidth_GBps"] > 0 and result["matmul_GFLOPps"] > 0
+    # sharing the prompt's keys and values moves fewer bytes per window than one completion each
+    assert result["bytes_per_window"] < result["bytes_per_window_batch"]
     assert result["max_abs_logit_diff"] <= 1e-4 and result["samples_identical"]
     assert result["max_abs_logit"] > 1.0

@@ -196,3 +196,17 @@ def test_the_per_step_draw_is_pluggable(model, prompts):
         generate_cached(model, prompts, LENGTH, draw, generator=seeded()),
         sample_cached(model, prompts, LENGTH, 0.7, 50, generator=seeded()),
     )
+
+
+def test_a_generator_completes_a_window_n_times_as_it_completes_n_copies(model):
+    import numpy as np
+
+    from chatemg.generators.chatemg import ChatEMGGenerator
+
+    generator = ChatEMGGenerator(model=model.config)
+    generator.network = model
+    windows = np.random.default_rng(0).integers(0, 1000, (2, LENGTH, 8))
+    grouped = generator.complete_grouped(windows, P, seed=3, n_per_window=3)
+    repeated = generator.complete(np.repeat(windows, 3, axis=0), P, seed=3)
+    np.testing.assert_array_equal(grouped, repeated)
+    assert not np.array_equal(grouped[0], grouped[1])

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from chatemg.errors import WindowError
+from chatemg.generators.interface import IntentGenerator
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.splits import split_support_query
 from chatemg.protocol.windows import WindowSpec, chunk_windows, extract_windows, intent_chunks
@@ -128,10 +129,11 @@ def test_prompt_sources_need_only_a_single_intent_prompt():
     assert not (np.asarray(labels * 2)[relax[:, :, 0]] == 0).all()  # tails may leave relax
 
 
-class _EchoGenerator:
+class _EchoGenerator(IntentGenerator):
     """Returns its windows unchanged: shows which real windows a generator is handed."""
 
-    reads_continuation = False
+    def fit(self, chunks, seed, logger=False, checkpoint_dir=None):
+        pass
 
     def complete(self, windows, prompt_length, seed):
         return windows
@@ -189,3 +191,28 @@ def test_stored_synthetic_windows_are_keyed_by_the_sampling_settings(tmp_path):
     base, shifted = draw(0), draw(100)
     np.testing.assert_array_equal(shifted[:, 6:], base[:, 6:] + 100)
     np.testing.assert_array_equal(draw(0), base)  # the same settings read the stored windows
+
+
+class _GroupingEcho(_EchoGenerator):
+    """An echo that asks for several completions of each drawn prompt."""
+
+    completions_per_prompt = 4
+
+
+def test_synthesize_completes_each_drawn_prompt_completions_per_prompt_times():
+    from chatemg.synthesis import prompt_sources, synthesize
+
+    labels = np.asarray(([0] * 12 + [1] * 8 + [0] * 10 + [2] * 20) * 2)
+    rec = make_recording(labels, [(0, 100)], motions=((0, 50), (50, 100)))
+    out = synthesize(rec, dict.fromkeys(INTENTS, _GroupingEcho()), 10, 16, 6, seed=0)
+    assert np.bincount(out.y, minlength=3).tolist() == [10, 10, 10]
+    for intent in INTENTS:  # 3 drawn prompts, 4 completions each, the first 10 kept
+        x = out.x[out.y == intent]
+        groups = [x[i : i + 4] for i in range(0, 10, 4)]
+        assert all((g == g[0]).all() for g in groups)  # the echo repeats its prompt's window
+        assert len(x) == 10
+    # one completion per prompt: n independent draws, the random stream of ungrouped sampling
+    ungrouped = synthesize(rec, dict.fromkeys(INTENTS, _EchoGenerator()), 3, 16, 6, seed=0)
+    sources = prompt_sources(rec, INTENTS[0], 16, 6)
+    picks = np.random.default_rng(0).integers(0, len(sources), size=3)
+    np.testing.assert_array_equal(ungrouped.x[ungrouped.y == INTENTS[0]], sources[picks])

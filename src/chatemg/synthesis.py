@@ -120,6 +120,26 @@ def single_intent_support(
     return Windows.concatenate(parts, length)
 
 
+def _group_size(generator: IntentGenerator, n_per_intent: int) -> int:
+    """Completions per drawn prompt: the generator's ``completions_per_prompt``, at most n."""
+    group = generator.completions_per_prompt
+    if not isinstance(group, int) or group < 1:
+        raise ValueError(f"completions_per_prompt must be an integer >= 1, got {group!r}")
+    return min(group, n_per_intent)
+
+
+def _complete_picks(
+    generator: IntentGenerator,
+    picks: np.ndarray,
+    prompt_length: int,
+    seed: int,
+    group: int,
+    n: int,
+) -> np.ndarray:
+    """The first ``n`` of ``group`` completions of each picked window."""
+    return generator.complete_grouped(picks, prompt_length, seed, group)[:n]
+
+
 def synthesize(
     recording: Recording,
     generators: Mapping[Intent, IntentGenerator],
@@ -134,6 +154,11 @@ def synthesize(
 ) -> Windows:
     """``n_per_intent`` synthetic windows per intent, prompted from the support set.
 
+    Each intent's generator completes every drawn prompt ``completions_per_prompt`` times
+    (:class:`~chatemg.generators.interface.IntentGenerator`), so ``ceil(n / that)`` prompts
+    are drawn: a model-based generator then computes and reads each prompt's keys and values
+    once for all its completions. Augmentations keep one completion per draw.
+
     With a ``store`` and the generators' reuse ``keys``, each intent's windows are generated
     once per (generator, sampling settings, recording, prompts, prompt length, seed) and reused
     by later jobs.
@@ -146,10 +171,13 @@ def synthesize(
     parts = []
     for intent, generator in generators.items():
         sources = _sources(recording, intent, generator, length, prompt_length, support_seconds)
-        picks = sources[rng.integers(0, len(sources), size=n_per_intent)]
+        group = _group_size(generator, n_per_intent)
+        picks = sources[rng.integers(0, len(sources), size=-(-n_per_intent // group))]
         draw_seed = int(rng.integers(2**31))
 
-        make = partial(generator.complete, picks, prompt_length, seed=draw_seed)
+        make = partial(
+            _complete_picks, generator, picks, prompt_length, draw_seed, group, n_per_intent
+        )
         key = (keys or {}).get(intent)
         if store is None or key is None:
             x = make()
@@ -157,7 +185,8 @@ def synthesize(
             cache_key = content_key(
                 {"generator": key, "sampling": generator.sampling_settings(),
                  "recording": recording.id, "prompts": chunks_digest([picks]),
-                 "prompt_length": prompt_length, "seed": draw_seed}
+                 "prompt_length": prompt_length, "seed": draw_seed,
+                 "completions_per_prompt": group}
             )  # fmt: skip
             x = store.windows(cache_key, make)
         on_intent()

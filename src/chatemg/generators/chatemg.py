@@ -49,9 +49,10 @@ class TwoBranchGenerator(TrainedGenerator):
 
     @abstractmethod
     def _sample(
-        self, prompts: torch.Tensor, length: int, generator: torch.Generator
+        self, prompts: torch.Tensor, length: int, generator: torch.Generator, n_per_prompt: int
     ) -> torch.Tensor:
-        """Complete ``prompts`` (N, P, 8) on the device to (N, length, 8) tokens."""
+        """Complete ``prompts`` (N, P, 8) on the device ``n_per_prompt`` times each to
+        (N * n_per_prompt, length, 8) tokens, prompt-major."""
 
     def settings(self) -> dict[str, Any]:
         """Everything that determines the trained model (part of the reuse key)."""
@@ -71,18 +72,27 @@ class TwoBranchGenerator(TrainedGenerator):
         )
         self.network = network.to(self.device).eval()
 
-    def generate(self, prompts: np.ndarray, length: int, seed: int) -> np.ndarray:
-        """Prompts ``(N, P, 8)`` completed to ``(N, length, 8)`` integer windows."""
+    def generate(
+        self, prompts: np.ndarray, length: int, seed: int, n_per_prompt: int = 1
+    ) -> np.ndarray:
+        """Prompts ``(N, P, 8)`` completed ``n_per_prompt`` times each to ``(N * n_per_prompt,
+        length, 8)`` integer windows, prompt-major; the same windows as ``n_per_prompt``
+        repeats of each prompt, computed faster (each prompt's keys and values shared)."""
         if self.network is None:
             raise RuntimeError(f"{type(self).__name__}.generate() before fit() or load()")
         tokens = torch.from_numpy(np.asarray(prompts, dtype=np.int64)).to(self.device)
-        out = self._sample(tokens, length, torch.Generator().manual_seed(seed))
+        out = self._sample(tokens, length, torch.Generator().manual_seed(seed), n_per_prompt)
         return out.cpu().numpy().astype(np.int16)
 
     def complete(self, windows: np.ndarray, prompt_length: int, seed: int) -> np.ndarray:
         """Only the prompt is read: :meth:`generate` on ``windows[:, :prompt_length]``."""
+        return self.complete_grouped(windows, prompt_length, seed, 1)
+
+    def complete_grouped(
+        self, windows: np.ndarray, prompt_length: int, seed: int, n_per_window: int
+    ) -> np.ndarray:
         windows = check_windows(windows, prompt_length)
-        return self.generate(windows[:, :prompt_length], windows.shape[1], seed)
+        return self.generate(windows[:, :prompt_length], windows.shape[1], seed, n_per_window)
 
     def save(self, directory: Path) -> None:
         if self.network is None:
@@ -110,6 +120,7 @@ class ChatEMGGenerator(TwoBranchGenerator):
     top_k: int | None = 200
     max_batch: int | None = None
     max_cache_bytes: int = 1 << 30
+    completions_per_prompt: int = 16
     device: str = "cpu"
 
     def _build(self) -> ChatEMG:
@@ -119,7 +130,7 @@ class ChatEMGGenerator(TwoBranchGenerator):
         return {"temperature": self.temperature, "top_k": self.top_k}
 
     def _sample(
-        self, prompts: torch.Tensor, length: int, generator: torch.Generator
+        self, prompts: torch.Tensor, length: int, generator: torch.Generator, n_per_prompt: int
     ) -> torch.Tensor:
         return sample_cached(
             self.network,
@@ -128,6 +139,7 @@ class ChatEMGGenerator(TwoBranchGenerator):
             temperature=self.temperature,
             top_k=self.top_k,
             generator=generator,
+            n_per_prompt=n_per_prompt,
             max_batch=self.max_batch,
             max_cache_bytes=self.max_cache_bytes,
         )

@@ -39,18 +39,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from chatemg.generators.model import Block, ChatEMGConfig, TwoBranchBackbone
-
-BRANCHES = 2  # self, context: the leading axis of every stacked weight and activation
-
-
-def cache_bytes_per_sample(
-    config: ChatEMGConfig, length: int, dtype: torch.dtype = torch.float32
-) -> int:
-    """Bytes of key-value cache one sample needs to be completed to ``length`` steps."""
-    itemsize = torch.empty((), dtype=dtype).element_size()
-    per_row = config.n_layer * 2 * BRANCHES * (length - 1) * config.n_embd * itemsize
-    return per_row * config.n_channels
+from chatemg.generators.cost import BRANCHES
+from chatemg.generators.model import Block, TwoBranchBackbone
 
 
 def _folded(ln: nn.LayerNorm, linear: nn.Linear) -> tuple[torch.Tensor, torch.Tensor]:
@@ -149,71 +139,132 @@ class RotationDecoder:
         self.n_outputs = model.n_outputs
         self.gelu_approximate = model.self_branch.h[0].mlp.gelu.approximate
 
-    def new_cache(
-        self, n_samples: int, length: int, storage: torch.Tensor | None = None
-    ) -> torch.Tensor:
-        """Uninitialised keys and values for ``n_samples`` samples and ``length`` positions.
-
-        Carved from the front of ``storage`` (an earlier, at least as large cache) when given,
-        so that chunk after chunk reuses one allocation instead of faulting in fresh pages.
-        """
-        c = self.config
-        rows = n_samples * c.n_channels
-        shape = (c.n_layer, 2, BRANCHES, rows, c.n_head, length, c.n_embd // c.n_head)
+    def _carve(self, shape: tuple[int, ...], storage: torch.Tensor | None) -> torch.Tensor:
+        """An uninitialised tensor of ``shape``, from the front of ``storage`` when given, so
+        that chunk after chunk reuses one allocation instead of faulting in fresh pages."""
         if storage is not None:
             return storage.view(-1)[: math.prod(shape)].view(shape)
         return torch.empty(shape, dtype=self.table.dtype, device=self.table.device)
 
-    def copy_prompts(self, prefix: torch.Tensor, cache: torch.Tensor) -> None:
-        """Start every completion in ``cache`` from its prompt's positions in ``prefix``.
+    def new_prefix(
+        self, n_prompts: int, prompt_length: int, storage: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Keys and values of ``n_prompts`` prompts, stored once however many completions
+        each gets: (n_layer, 2, BRANCHES, n_prompts, n_channels, n_head, prompt_length, hs)."""
+        c = self.config
+        shape = (c.n_layer, 2, BRANCHES, n_prompts, c.n_channels, c.n_head, prompt_length)
+        return self._carve((*shape, c.n_embd // c.n_head), storage)
 
-        ``prefix`` holds p prompts, ``cache`` m completions of each, prompt-major (sample
-        ``i * m + j``): one broadcast copy, the prompt computed once for all m.
-        """
-        L, _, _, rows, nh, P, hs = prefix.shape
+    def new_suffix(
+        self,
+        n_prompts: int,
+        n_completions: int,
+        positions: int,
+        storage: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """Keys and values of the generated positions of ``n_completions`` completions of each
+        of ``n_prompts`` prompts: (n_layer, 2, BRANCHES, p, n_channels, n_head, m, positions,
+        hs); the completion axis sits next to the positions so that one prompt's completions
+        are one batch of the shared-prefix attention."""
+        c = self.config
+        shape = (c.n_layer, 2, BRANCHES, n_prompts, c.n_channels, c.n_head, n_completions)
+        return self._carve((*shape, max(1, positions), c.n_embd // c.n_head), storage)
+
+    def _embed(self, tokens: torch.Tensor) -> torch.Tensor:
+        """Both branches' token sums of ``tokens`` (a, b, n): (2 * a * n * b, C), rows
+        ordered (branch, a, rotation, b)."""
         n = self.config.n_channels
-        p, m = rows // n, cache.size(3) // rows
-        grouped = cache.view(L, 2, BRANCHES, p, m, n, nh, cache.size(-2), hs)
-        grouped[..., :P, :] = prefix.view(L, 2, BRANCHES, p, 1, n, nh, P, hs)
+        bags = tokens[..., self.bag_channel].mul_(self.bag_keep).add_(self.bag_offset)
+        bags = bags.permute(2, 0, 3, 1, 4).reshape(-1, n)  # (a, b, 2, r, j) -> (2, a, r, b, j)
+        return F.embedding_bag(bags, self.table, mode="sum")
+
+    def _finish_block(self, blk: _StackedBlock, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """Everything after attention: output projection, residual, MLP, residual."""
+        C = self.config.n_embd
+        x = torch.baddbmm(x, y, blk.w_o).add_(blk.b_o)
+        h = torch.baddbmm(blk.b_fc, F.layer_norm(x, (C,), eps=blk.eps), blk.w_fc)
+        h = F.gelu(h, approximate=self.gelu_approximate)  # (2, rows, 4C)
+        return torch.baddbmm(x, h, blk.w_proj).add_(blk.b_proj)
+
+    def _head(self, x: torch.Tensor) -> torch.Tensor:
+        """Both branches' last hidden states (2, R, C) -> the model's outputs (R, n_outputs)."""
+        R, C = x.size(1), self.config.n_embd
+        x = F.layer_norm(x, (C,), eps=self.eps_f)
+        z = torch.addmm(self.b_head, x.transpose(0, 1).reshape(R, BRANCHES * C), self.w_head)
+        return self.readout(self.head_rest(z))
 
     @torch.inference_mode()
-    def __call__(self, tokens: torch.Tensor, cache: torch.Tensor, t0: int) -> torch.Tensor:
-        """Feed steps ``tokens`` (S, T, n) at positions ``t0 .. t0 + T - 1``; return outputs.
+    def prefill(self, prompts: torch.Tensor, prefix: torch.Tensor) -> torch.Tensor:
+        """Feed whole prompts (p, P, n) in one pass; their keys and values go into ``prefix``
+        (:meth:`new_prefix`). Returns the outputs (p * n, n_outputs) predicting step P, row
+        ``i * n + r`` for channel ``r`` of prompt ``i``.
 
-        Writes their keys and values into ``cache`` (from :meth:`new_cache` for S samples) and
-        returns the model's outputs (S * n, n_outputs) at the last position (ChatEMG: logits),
-        row ``s * n + r`` predicting channel ``r`` of sample ``s``. Several steps at once (a
-        prompt) only from ``t0 = 0``.
+        In the last layer every position still computes keys and values for the cache, but
+        only the last position goes on through attention and the MLP.
         """
-        S, T, n = tokens.shape
-        if T > 1 and t0 != 0:
-            raise ValueError("several steps at once only from position 0 (the prompt)")
+        S, T, n = prompts.shape
         R, C, nh = S * n, self.config.n_embd, self.n_head
-        hs, t1 = C // nh, t0 + T
-        bags = tokens[:, :, self.bag_channel].mul_(self.bag_keep).add_(self.bag_offset)
-        bags = bags.permute(2, 0, 3, 1, 4).reshape(-1, n)  # (2 * R * T, n) rows of the table
-        x = F.embedding_bag(bags, self.table, mode="sum").view(BRANCHES, R, T, C)
-        x = (x + self.wpe[:, :, t0:t1]).view(BRANCHES, R * T, C)
-        for blk, kv in zip(self.blocks, cache, strict=True):  # kv (2, 2, R, nh, Tmax, hs)
+        hs = C // nh
+        x = self._embed(prompts).view(BRANCHES, R, T, C)
+        x = (x + self.wpe[:, :, :T]).view(BRANCHES, R * T, C)
+        for blk, kv in zip(self.blocks, prefix, strict=True):  # kv (2, 2, p, n, nh, P, hs)
             h = F.layer_norm(x, (C,), eps=blk.eps)
             qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv)  # (2, R * T, 3C)
             q = qkv[..., :C].view(BRANCHES * R, T, nh, hs).transpose(1, 2)  # (2R, nh, T, hs)
-            kv[..., t0:t1, :] = (
+            kv.view(2, BRANCHES, R, nh, T, hs)[:] = (
                 qkv[..., C:].view(BRANCHES, R, T, 2, nh, hs).permute(3, 0, 1, 4, 2, 5)
             )
-            k = kv[0].view(BRANCHES * R, nh, -1, hs)[:, :, :t1]  # (2R, nh, t1, hs)
-            v = kv[1].view(BRANCHES * R, nh, -1, hs)[:, :, :t1]  # (2R, nh, t1, hs)
-            if T > 1 and blk is self.blocks[-1]:  # past the cache only the last step counts
-                q, x, T = q[:, :, -1:], x.view(BRANCHES, R, T, C)[:, :, -1], 1
-            if T == 1:  # one query a row: two batched mat-vecs beat SDPA's CPU flash kernel
+            k = kv[0].view(BRANCHES * R, nh, T, hs)
+            v = kv[1].view(BRANCHES * R, nh, T, hs)
+            if blk is self.blocks[-1]:  # past the cache only the last step counts
+                q, x = q[:, :, -1:], x.view(BRANCHES, R, T, C)[:, :, -1]
                 y = torch.matmul(torch.matmul(q, k.transpose(2, 3)).softmax(dim=-1), v)
             else:
                 y = F.scaled_dot_product_attention(q, k, v, is_causal=True, scale=1.0)
-            y = y.transpose(1, 2).reshape(BRANCHES, R * T, C)
-            x = torch.baddbmm(x, y, blk.w_o).add_(blk.b_o)
-            h = torch.baddbmm(blk.b_fc, F.layer_norm(x, (C,), eps=blk.eps), blk.w_fc)
-            h = F.gelu(h, approximate=self.gelu_approximate)  # (2, R * T, 4C)
-            x = torch.baddbmm(x, h, blk.w_proj).add_(blk.b_proj)
-        x = F.layer_norm(x.view(BRANCHES, R, T, C)[:, :, -1], (C,), eps=self.eps_f)  # (2, R, C)
-        z = torch.addmm(self.b_head, x.transpose(0, 1).reshape(R, BRANCHES * C), self.w_head)
-        return self.readout(self.head_rest(z))  # (R, n_outputs)
+            y = y.transpose(1, 2).reshape(BRANCHES, -1, C)
+            x = self._finish_block(blk, x, y)
+        return self._head(x)  # (R, n_outputs)
+
+    @torch.inference_mode()
+    def step(
+        self, tokens: torch.Tensor, t: int, prefix: torch.Tensor, suffix: torch.Tensor
+    ) -> torch.Tensor:
+        """Feed one step ``tokens`` (p, m, n) at position ``t`` for m completions of each of p
+        prompts; return the outputs (p * m * n, n_outputs) predicting step ``t + 1``, row
+        ``(i * m + j) * n + r`` for channel ``r`` of completion ``j`` of prompt ``i``.
+
+        ``prefix`` (:meth:`new_prefix`) holds the p prompts, ``suffix`` (:meth:`new_suffix`)
+        the completions' positions before ``t``; this step's keys and values are written into
+        it. Shared-prefix attention: each head's scores against a prompt's keys are one
+        (m, hs) x (hs, P) product for all m completions, so the prompt is read once per step,
+        not once per completion; the scores against each completion's own positions join
+        them before one softmax, so the result is exactly single-sequence attention.
+        """
+        p, m, n = tokens.shape
+        R, C, nh = p * n * m, self.config.n_embd, self.n_head
+        hs, P = C // nh, prefix.size(-2)
+        i = t - P  # this step's index among the generated positions
+        G = BRANCHES * p * n * nh  # attention batches: one per (branch, prompt, rotation, head)
+        x = self._embed(tokens).view(BRANCHES, R, C)  # rows (p, n, m)
+        x = x.add_(self.wpe[:, :, t])
+        for blk, kv_p, kv_s in zip(self.blocks, prefix, suffix, strict=True):
+            h = F.layer_norm(x, (C,), eps=blk.eps)
+            qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv).view(BRANCHES, p, n, m, 3, nh, hs)
+            q = qkv[..., 0, :, :].transpose(3, 4).reshape(G, m, hs)
+            kv_s[..., i, :] = qkv[..., 1:, :, :].permute(4, 0, 1, 2, 5, 3, 6)
+            k_s = kv_s[0].view(G * m, -1, hs)[:, : i + 1]  # (G * m, i + 1, hs)
+            v_s = kv_s[1].view(G * m, -1, hs)[:, : i + 1]
+            v_p = kv_p[1].view(G, P, hs)
+            scores = torch.cat(
+                [
+                    torch.matmul(q, kv_p[0].view(G, P, hs).transpose(1, 2)),  # (G, m, P)
+                    torch.matmul(q.view(G * m, 1, hs), k_s.transpose(1, 2)).view(G, m, i + 1),
+                ],
+                dim=-1,
+            ).softmax(dim=-1)  # (G, m, P + i + 1)
+            y = torch.matmul(scores[..., :P], v_p).view(G * m, 1, hs)
+            y = torch.baddbmm(y, scores[..., P:].reshape(G * m, 1, i + 1), v_s)
+            y = y.view(BRANCHES, p, n, nh, m, hs).transpose(3, 4).reshape(BRANCHES, R, C)
+            x = self._finish_block(blk, x, y)
+        x = x.view(BRANCHES, p, n, m, C).transpose(2, 3).reshape(BRANCHES, R, C)
+        return self._head(x)  # rows (p, m, n)

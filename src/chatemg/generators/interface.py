@@ -27,6 +27,12 @@ class IntentGenerator(ABC):
     #: benchmark then feeds it windows whose label describes that real continuation.
     reads_continuation: bool = False
 
+    #: Completions :func:`chatemg.synthesis.synthesize` asks for per drawn prompt. Model-based
+    #: generators complete one prompt many times for little more than once (its keys and
+    #: values are computed and read once for all), so they ask for more; 1 keeps every
+    #: synthetic window's source an independent draw.
+    completions_per_prompt: int = 1
+
     @abstractmethod
     def fit(
         self,
@@ -45,6 +51,14 @@ class IntentGenerator(ABC):
     @abstractmethod
     def complete(self, windows: np.ndarray, prompt_length: int, seed: int) -> np.ndarray:
         """Windows ``(N, L, 8)`` whose first ``prompt_length`` steps equal the input's."""
+
+    def complete_grouped(
+        self, windows: np.ndarray, prompt_length: int, seed: int, n_per_window: int
+    ) -> np.ndarray:
+        """``n_per_window`` completions of each window, window-major (window ``i``'s are rows
+        ``i * n_per_window ..``): :meth:`complete` on the repeated windows, which a generator
+        may compute faster but must not change."""
+        return self.complete(np.repeat(windows, n_per_window, axis=0), prompt_length, seed)
 
     def sampling_settings(self) -> dict[str, Any]:
         """What changes :meth:`complete`'s output besides the weights, prompts and seed.

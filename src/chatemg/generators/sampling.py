@@ -26,6 +26,8 @@ the batch is chunked or on which other prompts are in it.
 
 from __future__ import annotations
 
+import math
+import os
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -35,8 +37,9 @@ import numpy as np
 import torch
 
 from chatemg.generators.channels import rotate_channels
-from chatemg.generators.decoder import RotationDecoder, cache_bytes_per_sample
-from chatemg.generators.model import ChatEMG, TwoBranchBackbone
+from chatemg.generators.cost import kv_bytes_per_position
+from chatemg.generators.decoder import RotationDecoder
+from chatemg.generators.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone
 
 Samples = torch.Tensor | tuple[torch.Tensor, torch.Tensor]
 
@@ -194,32 +197,78 @@ def generate_naive(
     return (out, torch.stack(all_outputs, dim=1)) if return_outputs else out
 
 
+def memory_budget(device: torch.device, cap: int) -> int:
+    """Bytes a sampling call may hold at once: ``cap``, or less where the device has less
+    free: half the free GPU memory, a quarter of the free physical memory on CPU (shared
+    machines: other processes may want the rest)."""
+    if device.type == "cuda":
+        free = torch.cuda.mem_get_info(device)[0] // 2
+    else:
+        free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 4
+    return max(1, min(cap, free))
+
+
+@dataclass(frozen=True)
+class ChunkPlan:
+    """Chunks of a sampling call: ``prompts`` prompts with ``completions`` completions each
+    decoded at once; more than one prompt only when all of a prompt's completions fit."""
+
+    prompts: int
+    completions: int
+
+    @classmethod
+    def fit(
+        cls,
+        config: ChatEMGConfig,
+        prompt_length: int,
+        length: int,
+        n_per_prompt: int,
+        n_outputs: int,
+        budget: int,
+        max_batch: int | None = None,
+    ) -> ChunkPlan:
+        """The largest chunk whose caches and per-step activations fit in ``budget`` bytes
+        (at least one completion of one prompt) and that holds at most ``max_batch`` samples.
+        """
+        pos = kv_bytes_per_position(config)
+        n, nh = config.n_channels, config.n_head
+        per_prompt = prompt_length * pos + 2 * n * prompt_length * 8 * config.n_embd * 4
+        per_completion = (length - 1 - prompt_length) * pos + 4 * (
+            3 * 2 * n * nh * length + 4 * n * n_outputs + 2 * n * 12 * config.n_embd
+        )
+        limit = math.inf if max_batch is None else max_batch
+        whole = per_prompt + n_per_prompt * per_completion
+        if whole <= budget and n_per_prompt <= limit:
+            return cls(int(max(1, min(budget // whole, limit // n_per_prompt))), n_per_prompt)
+        fits = (budget - per_prompt) // per_completion
+        return cls(1, int(max(1, min(fits, limit, n_per_prompt))))
+
+
 def _complete(
     decoder: RotationDecoder,
-    cache: torch.Tensor,
+    prefix: torch.Tensor,
+    suffix: torch.Tensor,
     first_outputs: torch.Tensor,
-    prompt_length: int,
     out: torch.Tensor,
     noise: torch.Tensor,
     outputs_out: torch.Tensor | None,
     draw: Draw,
 ) -> None:
-    """Decode S samples into ``out`` (S, length, n), their prompts already in ``cache``.
-
-    ``first_outputs`` (p * n, K) is the prefill's prediction of the first new step for p
-    prompts, shared by the S / p completions of each prompt (samples prompt-major).
-    """
+    """Decode p * m samples into ``out`` (p * m, length, n), prompt-major, whose p prompts
+    are in ``prefix``; ``first_outputs`` (p * n, K) is the prefill's prediction of the first
+    new step, shared by each prompt's m completions."""
     S, length, n = out.shape
-    p = first_outputs.size(0) // n
-    outputs = first_outputs.view(p, 1, -1).expand(p, S // p, -1).reshape(S * n, -1)  # (S * n, K)
-    for s in range(length - prompt_length):
+    p, P = prefix.size(3), prefix.size(-2)
+    m = S // p
+    outputs = first_outputs.view(p, 1, -1).expand(p, m, -1).reshape(S * n, -1)  # (S * n, K)
+    for s in range(length - P):
         if s > 0:
-            t = prompt_length + s - 1
-            outputs = decoder(out[:, t : t + 1], cache, t)  # (S * n, K)
+            t = P + s - 1
+            outputs = decoder.step(out[:, t].view(p, m, n), t, prefix, suffix)  # (S * n, K)
         if outputs_out is not None:
             outputs_out[:, s] = outputs.view(S, n, -1)
         tokens = draw(outputs, noise[:, s].reshape(-1))
-        out[:, prompt_length + s] = tokens.view(S, n)
+        out[:, P + s] = tokens.view(S, n)
 
 
 @torch.inference_mode()
@@ -236,9 +285,10 @@ def generate_cached(
 ) -> Samples:
     """:func:`generate_naive`'s samples (same arguments, same draws), through a key-value cache.
 
-    Samples are decoded in chunks of at most ``max_batch`` samples whose caches fit in
-    ``max_cache_bytes`` (:func:`cache_bytes_per_sample`; the prompt's prefill activations come
-    on top). Prompts are prefilled in groups, once each, however many completions they get.
+    Each prompt is prefilled once and its keys and values stored once for all of its
+    completions (shared-prefix attention, :meth:`RotationDecoder.step`). Samples are decoded
+    in chunks (:class:`ChunkPlan`) of at most ``max_batch`` samples whose caches and
+    activations fit in :func:`memory_budget` (``max_cache_bytes`` at most).
     """
     prompts = _checked(model, prompts, length, n_per_prompt)
     N, P, n = prompts.shape
@@ -251,33 +301,27 @@ def generate_cached(
         shape, dtype = (total, steps, n, model.n_outputs), model.wte.weight.dtype
         outputs_out = torch.empty(shape, dtype=dtype, device=prompts.device)
 
-    per_sample = cache_bytes_per_sample(model.config, length, model.wte.weight.dtype)
-    chunk = max(1, max_cache_bytes // per_sample)
-    if max_batch is not None:
-        chunk = max(1, min(chunk, max_batch))
-    prompts_per_group = max(1, chunk // n_per_prompt)  # > 1 only if all completions fit
-    completions_per_chunk = min(chunk, n_per_prompt)
+    budget = memory_budget(prompts.device, max_cache_bytes)
+    plan = ChunkPlan.fit(model.config, P, length, n_per_prompt, model.n_outputs, budget, max_batch)
     with _eval_mode(model):
         decoder = RotationDecoder(model)
-        storage = decoder.new_cache(min(chunk, total), length - 1)  # reused by every chunk
-        for i in range(0, N, prompts_per_group):
-            group = prompts[i : i + prompts_per_group]  # (p, P, n)
+        p_max = min(plan.prompts, N)
+        prefix_storage = decoder.new_prefix(p_max, P)  # reused by every chunk
+        suffix_storage = decoder.new_suffix(p_max, plan.completions, length - 1 - P)
+        for i in range(0, N, plan.prompts):
+            group = prompts[i : i + plan.prompts]  # (p, P, n)
             p = group.size(0)
-            if n_per_prompt == 1:  # prefill straight into the decoding cache
-                prefix = cache = decoder.new_cache(p, length - 1, storage)
-            else:
-                prefix = decoder.new_cache(p, P)
-            first_outputs = decoder(group, prefix, 0)  # (p * n, K)
-            for j in range(0, n_per_prompt, completions_per_chunk):
-                m = min(completions_per_chunk, n_per_prompt - j)
-                if n_per_prompt > 1:
-                    cache = decoder.new_cache(p * m, length - 1, storage)
-                    decoder.copy_prompts(prefix, cache)
+            prefix = decoder.new_prefix(p, P, prefix_storage)
+            first_outputs = decoder.prefill(group, prefix)  # (p * n, K)
+            for j in range(0, n_per_prompt, plan.completions):
+                m = min(plan.completions, n_per_prompt - j)
+                suffix = decoder.new_suffix(p, m, length - 1 - P, suffix_storage)
                 rows = slice(i * n_per_prompt + j, i * n_per_prompt + j + p * m)
                 chunk_outputs = outputs_out[rows] if outputs_out is not None else None
                 _complete(
-                    decoder, cache, first_outputs, P, out[rows], noise[rows], chunk_outputs, draw
-                )
+                    decoder, prefix, suffix, first_outputs, out[rows], noise[rows],
+                    chunk_outputs, draw,
+                )  # fmt: skip
     return (out, outputs_out) if outputs_out is not None else out
 
 
@@ -316,9 +360,9 @@ def sample_cached(
 ) -> Samples:
     """:func:`sample_naive`'s samples (same arguments, same draws), through a key-value cache.
 
-    Samples are decoded in chunks of at most ``max_batch`` samples whose caches fit in
-    ``max_cache_bytes`` (:func:`cache_bytes_per_sample`; the prompt's prefill activations come
-    on top). Prompts are prefilled in groups, once each, however many completions they get.
+    Each prompt is prefilled and its keys and values stored once for all of its completions;
+    chunks hold at most ``max_batch`` samples and fit in ``max_cache_bytes``
+    (:func:`generate_cached`).
     """
     _checked(model, prompts, length, n_per_prompt)  # argument errors before the draw's
     draw = CategoricalDraw(temperature, top_k)

@@ -209,6 +209,7 @@ class VariationalGenerator(TwoBranchGenerator):
     temperature: float = 1.0
     max_batch: int | None = None
     max_cache_bytes: int = 1 << 30
+    completions_per_prompt: int = 16
     device: str = "cpu"
 
     def _build(self) -> VariationalEMG:
@@ -218,7 +219,7 @@ class VariationalGenerator(TwoBranchGenerator):
         return {"temperature": self.temperature}
 
     def _sample(
-        self, prompts: torch.Tensor, length: int, generator: torch.Generator
+        self, prompts: torch.Tensor, length: int, generator: torch.Generator, n_per_prompt: int
     ) -> torch.Tensor:
         return sample_variational_cached(
             self.network,
@@ -226,6 +227,7 @@ class VariationalGenerator(TwoBranchGenerator):
             length,
             temperature=self.temperature,
             generator=generator,
+            n_per_prompt=n_per_prompt,
             max_batch=self.max_batch,
             max_cache_bytes=self.max_cache_bytes,
         )
