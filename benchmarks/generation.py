@@ -154,9 +154,10 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     for entry in measured.values():
         grouping: Grouping = entry["grouping"]
         plan = ChunkPlan.fit(
-            config, args.prompt, args.length, grouping.completions, model.n_outputs, budget
-        )
-        chunk = min(plan.prompts, grouping.prompts) * plan.completions
+            config, args.prompt, args.length, grouping.prompts, grouping.completions,
+            model.n_outputs, budget,
+        )  # fmt: skip
+        chunk = plan.prompts * plan.completions
         decoded = Grouping(grouping.prompts, grouping.completions, plan.completions)
         nbytes = window_bytes(config, args.prompt, args.length, decoded, chunk)
         flops = window_flops(config, args.prompt, args.length, decoded)
@@ -170,7 +171,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
             bytes_per_window=nbytes,
             flops_per_window=flops,
             bound="memory" if nbytes / bandwidth >= flops / flop_rate else "compute",
-            chunk=f"{min(plan.prompts, grouping.prompts)} prompts x {plan.completions} completions",
+            chunk=f"{plan.prompts} prompts x {plan.completions} completions",
         )
     realistic, batch = measured["realistic"], measured["batch"]
 

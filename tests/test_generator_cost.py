@@ -1,5 +1,7 @@
 """The analytic bytes and FLOPs per generated window, against a count done by hand."""
 
+from dataclasses import replace
+
 import pytest
 
 from chatemg.generators.cost import (
@@ -27,6 +29,11 @@ def test_flops_per_window_match_a_hand_count():
     # 3*2 + 3*2 = 12 MACs -> 120 FLOPs; head 28 FLOPs per rotation.
     decode = 4 * 120 + 2 * 28  # = 536
     assert window_flops(TINY, P, LENGTH, Grouping(1, 2)) == prefill / 2 + decode == 836
+    # two heads of width 1: the prefill is unchanged; decoding multiplies a block-diagonal
+    # (2 x 2) query with the own position's keys, 2 * 2 MACs for q . k and 2 * 2 for w v,
+    # 4 MACs more per row than one head
+    two_heads = replace(TINY, n_head=2)
+    assert window_flops(two_heads, P, LENGTH, Grouping(1, 2)) == 836 + 4 * 2 * 4 == 868
 
 
 def test_bytes_per_window_match_a_hand_count():
@@ -49,6 +56,9 @@ def test_bytes_per_window_match_a_hand_count():
     assert alone == expected + position
     assert cache_bytes_per_sample(TINY, LENGTH) == 3 * position
     assert window_bytes(TINY, P, LENGTH, Grouping(1, 2), 2, cache_itemsize=2) < expected
+    # two heads: twice the scores (3 keys x 2 branches x 2 rotations x 2 heads), 12 floats more
+    two_heads = replace(TINY, n_head=2)
+    assert window_bytes(two_heads, P, LENGTH, Grouping(1, 2), 2) == expected + 2 * 12 * 4 == 900
 
 
 def test_the_roofline_is_the_slower_of_moving_bytes_and_doing_arithmetic():

@@ -9,7 +9,8 @@ Arithmetic (:func:`window_flops`) counts the multiply-adds of the matmuls and of
 2 FLOPs each; norms, activations, softmax, embedding sums and the draw are left out (about 1%
 for the CPU preset). Per row (one branch of one rotation of one sample) and layer a position
 costs ``24 C^2`` in its four Linears (``C x 3C``, ``C x C``, ``C x 4C``, ``4C x C``) and
-``4 C`` per key it attends to (``q . k`` and ``w v`` over all heads). Every step, each of the
+``4 C`` per key it attends to (``q . k`` and ``w v`` over all heads; ``n_head`` times that for
+the keys of a completion's own positions, see :func:`decode_flops`). Every step, each of the
 ``n`` rotations goes through the head (``2C x C``, plus ``C x C`` for ``mlp3``) and the readout
 (``C x n_outputs``). The prompt is prefilled once per prompt (its last layer takes only the last
 position past the keys and values) and that cost is split over the prompt's completions.
@@ -93,11 +94,16 @@ def prefill_flops(config: ChatEMGConfig, prompt_length: int, n_outputs: int) -> 
 
 
 def decode_flops(config: ChatEMGConfig, prompt_length: int, length: int, n_outputs: int) -> int:
-    """FLOPs of the decoding steps of one completion (positions P .. length - 2)."""
-    C, L, n = config.n_embd, config.n_layer, config.n_channels
-    keys = sum(t + 1 for t in range(prompt_length, length - 1))
-    steps = length - 1 - prompt_length
-    per_row = L * (steps * 24 * C * C + 4 * C * keys)
+    """FLOPs of the decoding steps of one completion (positions P .. length - 2).
+
+    A key of the prompt costs ``4 C``; a key of the completion's own positions ``4 C n_head``:
+    the decoder multiplies a block-diagonal query with all heads' keys at once
+    (:meth:`~chatemg.generators.decoder.RotationDecoder.step`).
+    """
+    C, L, n, P = config.n_embd, config.n_layer, config.n_channels, prompt_length
+    steps = length - 1 - P
+    own_keys = sum(t + 1 - P for t in range(P, length - 1))
+    per_row = L * (steps * 24 * C * C + 4 * C * (steps * P + config.n_head * own_keys))
     return BRANCHES * n * per_row + n * steps * head_flops(config, n_outputs)
 
 

@@ -2,15 +2,22 @@
 
 Generation needs, for every new step, the model's prediction for each channel in turn as
 channel 0 (rotation ``r`` puts channel ``r`` first). Here each sample becomes ``n_channels``
-rows (row ``s * n_channels + r`` is sample ``s`` seen through rotation ``r``), all rows of both
-branches run in one batched pass, and a preallocated cache holds every row's keys and values,
-so a new step costs one token per row instead of the whole sequence.
+rows, all rows of both branches run in one batched pass, and preallocated caches hold every
+row's keys and values, written in place, so a new step costs one token per row instead of the
+whole sequence.
 
-A decoding step costs a fixed ~100 small tensor ops plus reading the whole cache once (the
-single-query attention is memory-bound), so the weights are rearranged once, when the decoder
-is built, to make every op count:
+A decoding step is bound by memory traffic: single-query attention reads every cached key and
+value once per step (:mod:`chatemg.generators.cost` counts the bytes). Completions of one
+prompt share the prompt's keys and values, so those are computed once (:meth:`prefill`),
+stored once (:meth:`new_prefix`) and read once per step for all the completions decoded
+together (:meth:`step`); only each completion's generated positions are its own
+(:meth:`new_suffix`). At 16 completions per prompt this cuts the bytes per window ~3x for the
+CPU preset (150-step prompts completed to 256).
+
+The weights are rearranged once, when the decoder is built, to make every op count:
 
 - both branches' weights are stacked on a leading axis of 2, so one ``baddbmm`` serves both;
+- the query, key and value projections are one fused matmul;
 - each LayerNorm's scale and shift are folded into the Linear that follows it, and the
   attention's ``1 / sqrt(head size)`` into the query projection;
 - the 1 + n_channels token tables become one table, read with one ``embedding_bag`` per step.
@@ -93,6 +100,17 @@ class _StackedBlock:
         )
 
 
+@dataclass(frozen=True)
+class Suffix:
+    """Keys and values of the generated positions, one row per (branch, prompt, rotation,
+    completion): ``kv`` (n_layer, 2, rows, C * positions) holds each row's keys transposed,
+    (C, positions), and its values as (positions, C); ``queries`` (rows, n_head, C) is the
+    block-diagonal query buffer whose off-diagonal zeros every step keeps."""
+
+    kv: torch.Tensor
+    queries: torch.Tensor
+
+
 class RotationDecoder:
     """The model's outputs for every rotation of every sample, one new time step at a time."""
 
@@ -161,14 +179,14 @@ class RotationDecoder:
         n_completions: int,
         positions: int,
         storage: torch.Tensor | None = None,
-    ) -> torch.Tensor:
+    ) -> Suffix:
         """Keys and values of the generated positions of ``n_completions`` completions of each
-        of ``n_prompts`` prompts: (n_layer, 2, BRANCHES, p, n_channels, n_head, m, positions,
-        hs); the completion axis sits next to the positions so that one prompt's completions
-        are one batch of the shared-prefix attention."""
+        of ``n_prompts`` prompts (:class:`Suffix`); ``storage``: an earlier suffix's ``kv``."""
         c = self.config
-        shape = (c.n_layer, 2, BRANCHES, n_prompts, c.n_channels, c.n_head, n_completions)
-        return self._carve((*shape, max(1, positions), c.n_embd // c.n_head), storage)
+        rows = BRANCHES * n_prompts * c.n_channels * n_completions
+        shape = (c.n_layer, 2, rows, c.n_embd * max(1, positions))
+        queries = torch.zeros((rows, c.n_head, c.n_embd), dtype=self.table.dtype)
+        return Suffix(self._carve(shape, storage), queries.to(self.table.device))
 
     def _embed(self, tokens: torch.Tensor) -> torch.Tensor:
         """Both branches' token sums of ``tokens`` (a, b, n): (2 * a * n * b, C), rows
@@ -227,7 +245,7 @@ class RotationDecoder:
 
     @torch.inference_mode()
     def step(
-        self, tokens: torch.Tensor, t: int, prefix: torch.Tensor, suffix: torch.Tensor
+        self, tokens: torch.Tensor, t: int, prefix: torch.Tensor, suffix: Suffix
     ) -> torch.Tensor:
         """Feed one step ``tokens`` (p, m, n) at position ``t`` for m completions of each of p
         prompts; return the outputs (p * m * n, n_outputs) predicting step ``t + 1``, row
@@ -237,34 +255,44 @@ class RotationDecoder:
         the completions' positions before ``t``; this step's keys and values are written into
         it. Shared-prefix attention: each head's scores against a prompt's keys are one
         (m, hs) x (hs, P) product for all m completions, so the prompt is read once per step,
-        not once per completion; the scores against each completion's own positions join
-        them before one softmax, so the result is exactly single-sequence attention.
+        not once per completion. Against its own positions each row's heads are one product
+        of a block-diagonal query (n_head, C) with the transposed keys (C, positions): n_head
+        times the arithmetic of per-head products, but a quarter of the tiny matmuls (on CPU
+        their count, not their size, sets the time). Both sets of scores join before one
+        softmax, so the result is exactly single-sequence attention.
         """
         p, m, n = tokens.shape
         R, C, nh = p * n * m, self.config.n_embd, self.n_head
         hs, P = C // nh, prefix.size(-2)
         i = t - P  # this step's index among the generated positions
-        G = BRANCHES * p * n * nh  # attention batches: one per (branch, prompt, rotation, head)
+        G, B = BRANCHES * p * n, BRANCHES * R  # (branch, prompt, rotation) and all rows
         x = self._embed(tokens).view(BRANCHES, R, C)  # rows (p, n, m)
         x = x.add_(self.wpe[:, :, t])
-        for blk, kv_p, kv_s in zip(self.blocks, prefix, suffix, strict=True):
+        q_blocks = suffix.queries.view(B, nh, nh, hs).diagonal(dim1=1, dim2=2)  # (B, hs, nh)
+        for blk, kv_p, kv_s in zip(self.blocks, prefix, suffix.kv, strict=True):
             h = F.layer_norm(x, (C,), eps=blk.eps)
-            qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv).view(BRANCHES, p, n, m, 3, nh, hs)
-            q = qkv[..., 0, :, :].transpose(3, 4).reshape(G, m, hs)
-            kv_s[..., i, :] = qkv[..., 1:, :, :].permute(4, 0, 1, 2, 5, 3, 6)
-            k_s = kv_s[0].view(G * m, -1, hs)[:, : i + 1]  # (G * m, i + 1, hs)
-            v_s = kv_s[1].view(G * m, -1, hs)[:, : i + 1]
-            v_p = kv_p[1].view(G, P, hs)
+            qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv).view(B, 3, C)
+            keys_t = kv_s[0].view(B, C, -1)  # (B, C, positions): transposed
+            values = kv_s[1].view(B, -1, C)  # (B, positions, C)
+            keys_t[:, :, i] = qkv[:, 1]
+            values[:, i] = qkv[:, 2]
+            q = qkv[:, 0].view(G, m, nh, hs)
+            q_blocks.copy_(q.view(B, nh, hs).transpose(1, 2))
+            prompt_scores = torch.matmul(  # (G * nh, m, P)
+                q.transpose(1, 2).reshape(G * nh, m, hs), kv_p[0].view(G * nh, P, hs).mT
+            )
+            own_scores = torch.matmul(suffix.queries, keys_t[:, :, : i + 1])  # (B, nh, i + 1)
             scores = torch.cat(
-                [
-                    torch.matmul(q, kv_p[0].view(G, P, hs).transpose(1, 2)),  # (G, m, P)
-                    torch.matmul(q.view(G * m, 1, hs), k_s.transpose(1, 2)).view(G, m, i + 1),
-                ],
+                [prompt_scores.view(G, nh, m, P), own_scores.view(G, m, nh, i + 1).transpose(1, 2)],
                 dim=-1,
-            ).softmax(dim=-1)  # (G, m, P + i + 1)
-            y = torch.matmul(scores[..., :P], v_p).view(G * m, 1, hs)
-            y = torch.baddbmm(y, scores[..., P:].reshape(G * m, 1, i + 1), v_s)
-            y = y.view(BRANCHES, p, n, nh, m, hs).transpose(3, 4).reshape(BRANCHES, R, C)
-            x = self._finish_block(blk, x, y)
+            ).softmax(dim=-1)  # (G, nh, m, P + i + 1)
+            y = torch.matmul(scores[..., :P].reshape(G * nh, m, P), kv_p[1].view(G * nh, P, hs))
+            own = scores[..., P:].transpose(1, 2).reshape(B, nh, i + 1)
+            y_own = torch.matmul(own, values[:, : i + 1]).view(B, nh, nh, hs)  # (B, nh, C)
+            y = torch.add(
+                y_own.diagonal(dim1=1, dim2=2).transpose(1, 2).view(G, m, nh, hs),
+                y.view(G, nh, m, hs).transpose(1, 2),
+            )
+            x = self._finish_block(blk, x, y.view(BRANCHES, R, C))
         x = x.view(BRANCHES, p, n, m, C).transpose(2, 3).reshape(BRANCHES, R, C)
         return self._head(x)  # rows (p, m, n)

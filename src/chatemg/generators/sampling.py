@@ -38,7 +38,7 @@ import torch
 
 from chatemg.generators.channels import rotate_channels
 from chatemg.generators.cost import kv_bytes_per_position
-from chatemg.generators.decoder import RotationDecoder
+from chatemg.generators.decoder import RotationDecoder, Suffix
 from chatemg.generators.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone
 
 Samples = torch.Tensor | tuple[torch.Tensor, torch.Tensor]
@@ -70,7 +70,7 @@ def sample_next(
     """
     logits = logits / temperature
     if top_k is not None and top_k < logits.size(-1):
-        logits = logits.masked_fill(logits < kth_largest(logits, top_k), float("-inf"))
+        logits.masked_fill_(logits < kth_largest(logits, top_k), float("-inf"))
     cdf = torch.softmax(logits, dim=-1).cumsum_(dim=-1)  # (R, V)
     target = uniforms[:, None] * cdf[:, -1:]
     tokens = torch.searchsorted(cdf, target, right=True)[:, 0]
@@ -222,14 +222,15 @@ class ChunkPlan:
         config: ChatEMGConfig,
         prompt_length: int,
         length: int,
+        n_prompts: int,
         n_per_prompt: int,
         n_outputs: int,
         budget: int,
         max_batch: int | None = None,
     ) -> ChunkPlan:
-        """The largest chunk whose caches and per-step activations fit in ``budget`` bytes
-        (at least one completion of one prompt) and that holds at most ``max_batch`` samples.
-        """
+        """The fewest, evenly sized chunks whose caches and per-step activations fit in
+        ``budget`` bytes (at least one completion of one prompt) and that hold at most
+        ``max_batch`` samples each."""
         pos = kv_bytes_per_position(config)
         n, nh = config.n_channels, config.n_head
         per_prompt = prompt_length * pos + 2 * n * prompt_length * 8 * config.n_embd * 4
@@ -239,15 +240,22 @@ class ChunkPlan:
         limit = math.inf if max_batch is None else max_batch
         whole = per_prompt + n_per_prompt * per_completion
         if whole <= budget and n_per_prompt <= limit:
-            return cls(int(max(1, min(budget // whole, limit // n_per_prompt))), n_per_prompt)
+            prompts = int(max(1, min(budget // whole, limit // n_per_prompt, n_prompts)))
+            return cls(_even(n_prompts, prompts), n_per_prompt)
         fits = (budget - per_prompt) // per_completion
-        return cls(1, int(max(1, min(fits, limit, n_per_prompt))))
+        return cls(1, _even(n_per_prompt, int(max(1, min(fits, limit, n_per_prompt)))))
+
+
+def _even(total: int, most: int) -> int:
+    """The size of the fewest equal-as-can-be parts of ``total`` of at most ``most`` each."""
+    parts = -(-total // most)
+    return -(-total // parts)
 
 
 def _complete(
     decoder: RotationDecoder,
     prefix: torch.Tensor,
-    suffix: torch.Tensor,
+    suffix: Suffix,
     first_outputs: torch.Tensor,
     out: torch.Tensor,
     noise: torch.Tensor,
@@ -302,12 +310,13 @@ def generate_cached(
         outputs_out = torch.empty(shape, dtype=dtype, device=prompts.device)
 
     budget = memory_budget(prompts.device, max_cache_bytes)
-    plan = ChunkPlan.fit(model.config, P, length, n_per_prompt, model.n_outputs, budget, max_batch)
+    plan = ChunkPlan.fit(
+        model.config, P, length, N, n_per_prompt, model.n_outputs, budget, max_batch
+    )
     with _eval_mode(model):
         decoder = RotationDecoder(model)
-        p_max = min(plan.prompts, N)
-        prefix_storage = decoder.new_prefix(p_max, P)  # reused by every chunk
-        suffix_storage = decoder.new_suffix(p_max, plan.completions, length - 1 - P)
+        prefix_storage = decoder.new_prefix(plan.prompts, P)  # reused by every chunk
+        suffix_storage = decoder.new_suffix(plan.prompts, plan.completions, length - 1 - P)
         for i in range(0, N, plan.prompts):
             group = prompts[i : i + plan.prompts]  # (p, P, n)
             p = group.size(0)
@@ -315,7 +324,7 @@ def generate_cached(
             first_outputs = decoder.prefill(group, prefix)  # (p * n, K)
             for j in range(0, n_per_prompt, plan.completions):
                 m = min(plan.completions, n_per_prompt - j)
-                suffix = decoder.new_suffix(p, m, length - 1 - P, suffix_storage)
+                suffix = decoder.new_suffix(p, m, length - 1 - P, suffix_storage.kv)
                 rows = slice(i * n_per_prompt + j, i * n_per_prompt + j + p * m)
                 chunk_outputs = outputs_out[rows] if outputs_out is not None else None
                 _complete(
