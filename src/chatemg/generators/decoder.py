@@ -185,8 +185,10 @@ class RotationDecoder:
         c = self.config
         rows = BRANCHES * n_prompts * c.n_channels * n_completions
         shape = (c.n_layer, 2, rows, c.n_embd * max(1, positions))
-        queries = torch.zeros((rows, c.n_head, c.n_embd), dtype=self.table.dtype)
-        return Suffix(self._carve(shape, storage), queries.to(self.table.device))
+        queries = torch.zeros(
+            (rows, c.n_head, c.n_embd), dtype=self.table.dtype, device=self.table.device
+        )
+        return Suffix(self._carve(shape, storage), queries)
 
     def _embed(self, tokens: torch.Tensor) -> torch.Tensor:
         """Both branches' token sums of ``tokens`` (a, b, n): (2 * a * n * b, C), rows
