@@ -2,15 +2,22 @@
 
 Generation needs, for every new step, the model's prediction for each channel in turn as
 channel 0 (rotation ``r`` puts channel ``r`` first). Here each sample becomes ``n_channels``
-rows (row ``s * n_channels + r`` is sample ``s`` seen through rotation ``r``), all rows of both
-branches run in one batched pass, and a preallocated cache holds every row's keys and values,
-so a new step costs one token per row instead of the whole sequence.
+rows, all rows of both branches run in one batched pass, and preallocated caches hold every
+row's keys and values, written in place, so a new step costs one token per row instead of the
+whole sequence.
 
-A decoding step costs a fixed ~100 small tensor ops plus reading the whole cache once (the
-single-query attention is memory-bound), so the weights are rearranged once, when the decoder
-is built, to make every op count:
+A decoding step is bound by memory traffic: single-query attention reads every cached key and
+value once per step (:mod:`chatemg.generators.cost` counts the bytes). Completions of one
+prompt share the prompt's keys and values, so those are computed once (:meth:`prefill`),
+stored once (:meth:`new_prefix`) and read once per step for all the completions decoded
+together (:meth:`step`); only each completion's generated positions are its own
+(:meth:`new_suffix`). At 16 completions per prompt this cuts the bytes per window ~3x for the
+CPU preset (150-step prompts completed to 256).
+
+The weights are rearranged once, when the decoder is built, to make every op count:
 
 - both branches' weights are stacked on a leading axis of 2, so one ``baddbmm`` serves both;
+- the query, key and value projections are one fused matmul;
 - each LayerNorm's scale and shift are folded into the Linear that follows it, and the
   attention's ``1 / sqrt(head size)`` into the query projection;
 - the 1 + n_channels token tables become one table, read with one ``embedding_bag`` per step.
@@ -39,18 +46,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from chatemg.generators.model import Block, ChatEMGConfig, TwoBranchBackbone
-
-BRANCHES = 2  # self, context: the leading axis of every stacked weight and activation
-
-
-def cache_bytes_per_sample(
-    config: ChatEMGConfig, length: int, dtype: torch.dtype = torch.float32
-) -> int:
-    """Bytes of key-value cache one sample needs to be completed to ``length`` steps."""
-    itemsize = torch.empty((), dtype=dtype).element_size()
-    per_row = config.n_layer * 2 * BRANCHES * (length - 1) * config.n_embd * itemsize
-    return per_row * config.n_channels
+from chatemg.generators.cost import BRANCHES
+from chatemg.generators.model import Block, TwoBranchBackbone
 
 
 def _folded(ln: nn.LayerNorm, linear: nn.Linear) -> tuple[torch.Tensor, torch.Tensor]:
@@ -103,6 +100,17 @@ class _StackedBlock:
         )
 
 
+@dataclass(frozen=True)
+class Suffix:
+    """Keys and values of the generated positions, one row per (branch, prompt, rotation,
+    completion): ``kv`` (n_layer, 2, rows, C * positions) holds each row's keys transposed,
+    (C, positions), and its values as (positions, C); ``queries`` (rows, n_head, C) is the
+    block-diagonal query buffer whose off-diagonal zeros every step keeps."""
+
+    kv: torch.Tensor
+    queries: torch.Tensor
+
+
 class RotationDecoder:
     """The model's outputs for every rotation of every sample, one new time step at a time."""
 
@@ -149,71 +157,144 @@ class RotationDecoder:
         self.n_outputs = model.n_outputs
         self.gelu_approximate = model.self_branch.h[0].mlp.gelu.approximate
 
-    def new_cache(
-        self, n_samples: int, length: int, storage: torch.Tensor | None = None
-    ) -> torch.Tensor:
-        """Uninitialised keys and values for ``n_samples`` samples and ``length`` positions.
-
-        Carved from the front of ``storage`` (an earlier, at least as large cache) when given,
-        so that chunk after chunk reuses one allocation instead of faulting in fresh pages.
-        """
-        c = self.config
-        rows = n_samples * c.n_channels
-        shape = (c.n_layer, 2, BRANCHES, rows, c.n_head, length, c.n_embd // c.n_head)
+    def _carve(self, shape: tuple[int, ...], storage: torch.Tensor | None) -> torch.Tensor:
+        """An uninitialised tensor of ``shape``, from the front of ``storage`` when given, so
+        that chunk after chunk reuses one allocation instead of faulting in fresh pages."""
         if storage is not None:
             return storage.view(-1)[: math.prod(shape)].view(shape)
         return torch.empty(shape, dtype=self.table.dtype, device=self.table.device)
 
-    def copy_prompts(self, prefix: torch.Tensor, cache: torch.Tensor) -> None:
-        """Start every completion in ``cache`` from its prompt's positions in ``prefix``.
+    def new_prefix(
+        self, n_prompts: int, prompt_length: int, storage: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Keys and values of ``n_prompts`` prompts, stored once however many completions
+        each gets: (n_layer, 2, BRANCHES, n_prompts, n_channels, n_head, prompt_length, hs)."""
+        c = self.config
+        shape = (c.n_layer, 2, BRANCHES, n_prompts, c.n_channels, c.n_head, prompt_length)
+        return self._carve((*shape, c.n_embd // c.n_head), storage)
 
-        ``prefix`` holds p prompts, ``cache`` m completions of each, prompt-major (sample
-        ``i * m + j``): one broadcast copy, the prompt computed once for all m.
-        """
-        L, _, _, rows, nh, P, hs = prefix.shape
+    def new_suffix(
+        self,
+        n_prompts: int,
+        n_completions: int,
+        positions: int,
+        storage: torch.Tensor | None = None,
+    ) -> Suffix:
+        """Keys and values of the generated positions of ``n_completions`` completions of each
+        of ``n_prompts`` prompts (:class:`Suffix`); ``storage``: an earlier suffix's ``kv``."""
+        c = self.config
+        rows = BRANCHES * n_prompts * c.n_channels * n_completions
+        shape = (c.n_layer, 2, rows, c.n_embd * max(1, positions))
+        queries = torch.zeros(
+            (rows, c.n_head, c.n_embd), dtype=self.table.dtype, device=self.table.device
+        )
+        return Suffix(self._carve(shape, storage), queries)
+
+    def _embed(self, tokens: torch.Tensor) -> torch.Tensor:
+        """Both branches' token sums of ``tokens`` (a, b, n): (2 * a * n * b, C), rows
+        ordered (branch, a, rotation, b)."""
         n = self.config.n_channels
-        p, m = rows // n, cache.size(3) // rows
-        grouped = cache.view(L, 2, BRANCHES, p, m, n, nh, cache.size(-2), hs)
-        grouped[..., :P, :] = prefix.view(L, 2, BRANCHES, p, 1, n, nh, P, hs)
+        bags = tokens[..., self.bag_channel].mul_(self.bag_keep).add_(self.bag_offset)
+        bags = bags.permute(2, 0, 3, 1, 4).reshape(-1, n)  # (a, b, 2, r, j) -> (2, a, r, b, j)
+        return F.embedding_bag(bags, self.table, mode="sum")
+
+    def _finish_block(self, blk: _StackedBlock, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """Everything after attention: output projection, residual, MLP, residual."""
+        C = self.config.n_embd
+        x = torch.baddbmm(x, y, blk.w_o).add_(blk.b_o)
+        h = torch.baddbmm(blk.b_fc, F.layer_norm(x, (C,), eps=blk.eps), blk.w_fc)
+        h = F.gelu(h, approximate=self.gelu_approximate)  # (2, rows, 4C)
+        return torch.baddbmm(x, h, blk.w_proj).add_(blk.b_proj)
+
+    def _head(self, x: torch.Tensor) -> torch.Tensor:
+        """Both branches' last hidden states (2, R, C) -> the model's outputs (R, n_outputs)."""
+        R, C = x.size(1), self.config.n_embd
+        x = F.layer_norm(x, (C,), eps=self.eps_f)
+        z = torch.addmm(self.b_head, x.transpose(0, 1).reshape(R, BRANCHES * C), self.w_head)
+        return self.readout(self.head_rest(z))
 
     @torch.inference_mode()
-    def __call__(self, tokens: torch.Tensor, cache: torch.Tensor, t0: int) -> torch.Tensor:
-        """Feed steps ``tokens`` (S, T, n) at positions ``t0 .. t0 + T - 1``; return outputs.
+    def prefill(self, prompts: torch.Tensor, prefix: torch.Tensor) -> torch.Tensor:
+        """Feed whole prompts (p, P, n) in one pass; their keys and values go into ``prefix``
+        (:meth:`new_prefix`). Returns the outputs (p * n, n_outputs) predicting step P, row
+        ``i * n + r`` for channel ``r`` of prompt ``i``.
 
-        Writes their keys and values into ``cache`` (from :meth:`new_cache` for S samples) and
-        returns the model's outputs (S * n, n_outputs) at the last position (ChatEMG: logits),
-        row ``s * n + r`` predicting channel ``r`` of sample ``s``. Several steps at once (a
-        prompt) only from ``t0 = 0``.
+        In the last layer every position still computes keys and values for the cache, but
+        only the last position goes on through attention and the MLP.
         """
-        S, T, n = tokens.shape
-        if T > 1 and t0 != 0:
-            raise ValueError("several steps at once only from position 0 (the prompt)")
+        S, T, n = prompts.shape
         R, C, nh = S * n, self.config.n_embd, self.n_head
-        hs, t1 = C // nh, t0 + T
-        bags = tokens[:, :, self.bag_channel].mul_(self.bag_keep).add_(self.bag_offset)
-        bags = bags.permute(2, 0, 3, 1, 4).reshape(-1, n)  # (2 * R * T, n) rows of the table
-        x = F.embedding_bag(bags, self.table, mode="sum").view(BRANCHES, R, T, C)
-        x = (x + self.wpe[:, :, t0:t1]).view(BRANCHES, R * T, C)
-        for blk, kv in zip(self.blocks, cache, strict=True):  # kv (2, 2, R, nh, Tmax, hs)
+        hs = C // nh
+        x = self._embed(prompts).view(BRANCHES, R, T, C)
+        x = (x + self.wpe[:, :, :T]).view(BRANCHES, R * T, C)
+        for blk, kv in zip(self.blocks, prefix, strict=True):  # kv (2, 2, p, n, nh, P, hs)
             h = F.layer_norm(x, (C,), eps=blk.eps)
             qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv)  # (2, R * T, 3C)
             q = qkv[..., :C].view(BRANCHES * R, T, nh, hs).transpose(1, 2)  # (2R, nh, T, hs)
-            kv[..., t0:t1, :] = (
+            kv.view(2, BRANCHES, R, nh, T, hs)[:] = (
                 qkv[..., C:].view(BRANCHES, R, T, 2, nh, hs).permute(3, 0, 1, 4, 2, 5)
             )
-            k = kv[0].view(BRANCHES * R, nh, -1, hs)[:, :, :t1]  # (2R, nh, t1, hs)
-            v = kv[1].view(BRANCHES * R, nh, -1, hs)[:, :, :t1]  # (2R, nh, t1, hs)
-            if T > 1 and blk is self.blocks[-1]:  # past the cache only the last step counts
-                q, x, T = q[:, :, -1:], x.view(BRANCHES, R, T, C)[:, :, -1], 1
-            if T == 1:  # one query a row: two batched mat-vecs beat SDPA's CPU flash kernel
+            k = kv[0].view(BRANCHES * R, nh, T, hs)
+            v = kv[1].view(BRANCHES * R, nh, T, hs)
+            if blk is self.blocks[-1]:  # past the cache only the last step counts
+                q, x = q[:, :, -1:], x.view(BRANCHES, R, T, C)[:, :, -1]
                 y = torch.matmul(torch.matmul(q, k.transpose(2, 3)).softmax(dim=-1), v)
             else:
                 y = F.scaled_dot_product_attention(q, k, v, is_causal=True, scale=1.0)
-            y = y.transpose(1, 2).reshape(BRANCHES, R * T, C)
-            x = torch.baddbmm(x, y, blk.w_o).add_(blk.b_o)
-            h = torch.baddbmm(blk.b_fc, F.layer_norm(x, (C,), eps=blk.eps), blk.w_fc)
-            h = F.gelu(h, approximate=self.gelu_approximate)  # (2, R * T, 4C)
-            x = torch.baddbmm(x, h, blk.w_proj).add_(blk.b_proj)
-        x = F.layer_norm(x.view(BRANCHES, R, T, C)[:, :, -1], (C,), eps=self.eps_f)  # (2, R, C)
-        z = torch.addmm(self.b_head, x.transpose(0, 1).reshape(R, BRANCHES * C), self.w_head)
-        return self.readout(self.head_rest(z))  # (R, n_outputs)
+            y = y.transpose(1, 2).reshape(BRANCHES, -1, C)
+            x = self._finish_block(blk, x, y)
+        return self._head(x)  # (R, n_outputs)
+
+    @torch.inference_mode()
+    def step(
+        self, tokens: torch.Tensor, t: int, prefix: torch.Tensor, suffix: Suffix
+    ) -> torch.Tensor:
+        """Feed one step ``tokens`` (p, m, n) at position ``t`` for m completions of each of p
+        prompts; return the outputs (p * m * n, n_outputs) predicting step ``t + 1``, row
+        ``(i * m + j) * n + r`` for channel ``r`` of completion ``j`` of prompt ``i``.
+
+        ``prefix`` (:meth:`new_prefix`) holds the p prompts, ``suffix`` (:meth:`new_suffix`)
+        the completions' positions before ``t``; this step's keys and values are written into
+        it. Shared-prefix attention: each head's scores against a prompt's keys are one
+        (m, hs) x (hs, P) product for all m completions, so the prompt is read once per step,
+        not once per completion. Against its own positions each row's heads are one product
+        of a block-diagonal query (n_head, C) with the transposed keys (C, positions): n_head
+        times the arithmetic of per-head products, but a quarter of the tiny matmuls (on CPU
+        their count, not their size, sets the time). Both sets of scores join before one
+        softmax, so the result is exactly single-sequence attention.
+        """
+        p, m, n = tokens.shape
+        R, C, nh = p * n * m, self.config.n_embd, self.n_head
+        hs, P = C // nh, prefix.size(-2)
+        i = t - P  # this step's index among the generated positions
+        G, B = BRANCHES * p * n, BRANCHES * R  # (branch, prompt, rotation) and all rows
+        x = self._embed(tokens).view(BRANCHES, R, C)  # rows (p, n, m)
+        x = x.add_(self.wpe[:, :, t])
+        q_blocks = suffix.queries.view(B, nh, nh, hs).diagonal(dim1=1, dim2=2)  # (B, hs, nh)
+        for blk, kv_p, kv_s in zip(self.blocks, prefix, suffix.kv, strict=True):
+            h = F.layer_norm(x, (C,), eps=blk.eps)
+            qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv).view(B, 3, C)
+            keys_t = kv_s[0].view(B, C, -1)  # (B, C, positions): transposed
+            values = kv_s[1].view(B, -1, C)  # (B, positions, C)
+            keys_t[:, :, i] = qkv[:, 1]
+            values[:, i] = qkv[:, 2]
+            q = qkv[:, 0].view(G, m, nh, hs)
+            q_blocks.copy_(q.view(B, nh, hs).transpose(1, 2))
+            prompt_scores = torch.matmul(  # (G * nh, m, P)
+                q.transpose(1, 2).reshape(G * nh, m, hs), kv_p[0].view(G * nh, P, hs).mT
+            )
+            own_scores = torch.matmul(suffix.queries, keys_t[:, :, : i + 1])  # (B, nh, i + 1)
+            scores = torch.cat(
+                [prompt_scores.view(G, nh, m, P), own_scores.view(G, m, nh, i + 1).transpose(1, 2)],
+                dim=-1,
+            ).softmax(dim=-1)  # (G, nh, m, P + i + 1)
+            y = torch.matmul(scores[..., :P].reshape(G * nh, m, P), kv_p[1].view(G * nh, P, hs))
+            own = scores[..., P:].transpose(1, 2).reshape(B, nh, i + 1)
+            y_own = torch.matmul(own, values[:, : i + 1]).view(B, nh, nh, hs)  # (B, nh, C)
+            y = torch.add(
+                y_own.diagonal(dim1=1, dim2=2).transpose(1, 2).view(G, m, nh, hs),
+                y.view(G, nh, m, hs).transpose(1, 2),
+            )
+            x = self._finish_block(blk, x, y.view(BRANCHES, R, C))
+        x = x.view(BRANCHES, p, n, m, C).transpose(2, 3).reshape(BRANCHES, R, C)
+        return self._head(x)  # rows (p, m, n)
