@@ -12,7 +12,15 @@ from pathlib import Path
 import mlflow
 import pytest
 
-from builders import bench, envelope_for, free_port, protocol_labels, run_bench, write_authors_csv
+from builders import (
+    SHORT_WINDOWS,
+    bench,
+    envelope_for,
+    free_port,
+    protocol_labels,
+    run_bench,
+    write_authors_csv,
+)
 
 TINY = ["experiment=single", "data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
 
@@ -101,7 +109,7 @@ def test_bad_tracking_uri(tmp_path, uri, message):
 
 
 def test_a_corrupt_generator_in_the_store_is_retrained(tmp_path):
-    args = [*TINY, "method=synthetic", "generator=chatemg_tiny", "n_synthetic=10",
+    args = [*TINY, *SHORT_WINDOWS, "method=synthetic", "generator=chatemg_tiny", "n_synthetic=10",
             "nrmse_windows=5", "nrmse_recordings=1"]  # fmt: skip
     assert bench(tmp_path, *args).returncode == 0
     weights = sorted((tmp_path / "store").glob("*/model.pt"))

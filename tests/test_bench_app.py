@@ -20,7 +20,7 @@ from chatemg.bench.app import cell_name, generator_config
 from chatemg.bench.sources import data_source
 from chatemg.config import compose_job, group_option, group_options
 
-from builders import bench, bench_env
+from builders import SHORT_WINDOWS, bench, bench_env
 
 RF_SELF_FLOOR = 0.7  # measured 0.87 on the smoke sweep (chance 1/3)
 TINY = ["data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
@@ -95,7 +95,8 @@ def test_a_job_failing_after_its_generators_trained_ends_failed(tmp_path, monkey
 
     monkeypatch.setattr("chatemg.bench.cell.train_classifier", broken)
     result = bench(
-        tmp_path, *TINY, "method=synthetic", "generator=chatemg_tiny", "n_synthetic=4",
+        tmp_path, *TINY, *SHORT_WINDOWS, "method=synthetic", "generator=chatemg_tiny",
+        "n_synthetic=4",
         "nrmse_windows=2", "nrmse_recordings=1",
     )  # fmt: skip
     assert result.returncode == 1
@@ -147,7 +148,8 @@ def test_bad_input_in_a_single_run_exits_2_in_one_line(tmp_path):
 
 
 def test_same_config_and_seed_give_identical_metrics(tmp_path):
-    args = ["experiment=single", "method=synthetic", "generator=chatemg_tiny", "n_synthetic=20",
+    args = ["experiment=single", *SHORT_WINDOWS, "method=synthetic", "generator=chatemg_tiny",
+            "n_synthetic=20",
             "nrmse_windows=10", "nrmse_recordings=1", *TINY]  # fmt: skip
     first, second = tmp_path / "a", tmp_path / "b"
     first.mkdir(), second.mkdir()

@@ -102,7 +102,8 @@ def test_adapt_then_infer_end_to_end(trained_run, csv_root, tmp_path, capsys):
     folder, run_id = trained_run
     recording = csv_root / "P01" / "rec1.csv"
     args = [str(recording), "--run-id", run_id, "--tracking-uri", f"sqlite:///{folder}/m.db",
-            "--n-synthetic", "20", "--out", str(tmp_path / "bundle")]  # fmt: skip
+            "--n-synthetic", "20", "--window-length", "64", "--prompt-length", "38",
+            "--out", str(tmp_path / "bundle")]  # fmt: skip
     assert adapt_main(args) == 0, capsys.readouterr().err
     printed = capsys.readouterr().out
     assert "60 synthetic windows" in printed and "generate" in printed

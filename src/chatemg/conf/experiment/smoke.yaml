@@ -1,7 +1,10 @@
 # @package _global_
 # The smallest study that exercises everything: simulator (3 subjects, one recording per
 # condition), the condition scenario, a tiny generator, 30 synthetic windows per intent,
-# all classifiers x methods (9 jobs). Used by the tests; under 3 minutes on 2 cores.
+# all classifiers x methods (9 jobs). Used by the tests, so it is cut to run in about a
+# minute on 2 cores: 64-step windows, prompts and generator contexts (training a model on
+# 256-step contexts was most of its time), 2 completions per quality prompt, 3 transformer
+# epochs. The paper's 256/150 windows are what every other experiment runs.
 defaults:
   - override /data: simulated
   - override /scenario: condition
@@ -11,12 +14,16 @@ data:
   options:
     n_subjects: 3
     recordings_per_condition: 1
+window:
+  length: 64
+prompt_length: 38
 n_synthetic: 30
-nrmse_windows: 20
+nrmse_windows: 10
 nrmse_recordings: 1
 quality_samples: 2
 budget:
-  transformer_epochs: 5
+  transformer_epochs: 3
+  generator_block_size: 64
 
 hydra:
   mode: MULTIRUN
