@@ -18,9 +18,10 @@ lint: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-# --durations keeps the slowest tests in sight: the default suite must stay under 3 minutes
+# two pytest-xdist workers (the 2 cores); --durations keeps the slowest tests in sight: the
+# default suite must stay under 3 minutes
 test: install lint
-	$(BIN)/pytest --durations=15
+	$(BIN)/pytest -n 2 --durations=15
 
 test-slow: install
 	$(BIN)/pytest -m slow --durations=10

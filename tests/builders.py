@@ -21,7 +21,7 @@ from chatemg.intents import Intent
 RATE = 100
 #: Overrides that make a synthetic test job cheap without skipping a stage: 64-step windows,
 #: prompts and training contexts (a tiny model's training at 256 steps dominates a test job).
-SHORT_WINDOWS = ("window.length=64", "prompt_length=38", "budget.generator_block_size=64")
+SHORT_WINDOWS = ("window.length=64", "prompt_length=38", "++budget.generator_block_size=64")
 
 
 def protocol_labels(

@@ -6,11 +6,14 @@ fixtures write; tests of the shared public data run only where ``CHATEMG_DATA_DI
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from filelock import FileLock
 
 from chatemg.intents import Intent
 
@@ -73,11 +76,19 @@ def shared_data() -> Path:
 
 
 @pytest.fixture(scope="session")
-def smoke_sweep(tmp_path_factory) -> tuple[Path, BenchResult]:
+def smoke_sweep(tmp_path_factory, worker_id) -> tuple[Path, BenchResult]:
     """The smoke experiment, run once per test session in-process: (its folder, its result).
 
     Every test that needs finished runs, trained generators or a report reads this one sweep
-    (and must not change its store).
+    (and must not change its store). Under pytest-xdist the first worker to ask runs it and the
+    others wait on a file lock and read the same folder and result.
     """
-    folder = tmp_path_factory.mktemp("smoke")
-    return folder, bench(folder, "experiment=smoke")
+    base = tmp_path_factory.getbasetemp()
+    root = base if worker_id == "master" else base.parent
+    folder, done = root / "smoke", root / "smoke.json"
+    with FileLock(root / "smoke.lock"):
+        if not done.is_file():
+            folder.mkdir(exist_ok=True)
+            result = bench(folder, "experiment=smoke")
+            done.write_text(json.dumps(dataclasses.asdict(result)))
+    return folder, BenchResult(**json.loads(done.read_text()))

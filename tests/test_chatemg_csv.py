@@ -149,7 +149,10 @@ def test_cli_inspect_json(recording_csv):
     result = _inspect("chatemg_csv", str(path.parent.parent), "--json")
     assert result.returncode == 0, result.stderr
     data = json.loads(result.stdout)
-    assert data["recordings"] == [
+    (recording,) = data["recordings"]
+    pure = recording.pop("pure_windows")  # counted against the layout in test_windows
+    assert set(pure) == {"relax", "open", "close"} and min(pure.values()) > 0
+    assert [recording] == [
         {
             "id": "P1/rec1",
             "subject": "P1",

@@ -179,7 +179,7 @@ def test_each_ablation_sets_the_knob_it_names(option):
         if cfg[key] != base[key]
     }
     baseline_values = {"rotation_on", "flip_off", "temperature_0.8", "top_k_200"}
-    baseline_values |= {"prompt_38", "n_synthetic_100", "size_cpu"}
+    baseline_values |= {"prompt_38", "n_synthetic_100", "size_cpu", "value_embedding_smooth"}
     assert bool(changed) == (option not in baseline_values), changed
 
 
