@@ -13,11 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from filelock import FileLock
 
 from chatemg.intents import Intent
 
 from builders import BenchResult, bench, envelope_for, protocol_labels, raw_myo, write_authors_csv
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    torch.set_num_threads(1)  # one thread per xdist worker: two workers share the two cores
 
 
 @pytest.fixture

@@ -95,8 +95,8 @@ def test_a_job_failing_after_its_generators_trained_ends_failed(tmp_path, monkey
 
     monkeypatch.setattr("chatemg.bench.cell.train_classifier", broken)
     result = bench(
-        tmp_path, *TINY, *SHORT_WINDOWS, "method=synthetic", "generator=chatemg_tiny",
-        "n_synthetic=4",
+        tmp_path, "experiment=single", *TINY, *SHORT_WINDOWS, "method=synthetic",
+        "generator=chatemg_tiny", "n_synthetic=4",
         "nrmse_windows=2", "nrmse_recordings=1",
     )  # fmt: skip
     assert result.returncode == 1
@@ -110,7 +110,7 @@ def test_sigterm_ends_the_run_failed(tmp_path):
     """A scheduler's time limit (SIGTERM) mid-training: the run ends FAILED, the job exits."""
     env = {**os.environ, **bench_env(tmp_path)}
     child = subprocess.Popen(
-        [sys.executable, "-m", "chatemg.bench.app", *TINY, "method=synthetic",
+        [sys.executable, "-m", "chatemg.bench.app", "experiment=single", *TINY, "method=synthetic",
          "generator=chatemg_tiny", "generator.train.max_steps=100000",
          "generator.train.patience=100000"],
         cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
