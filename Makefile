@@ -18,8 +18,8 @@ lint: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-# two pytest-xdist workers (the 2 cores); --durations keeps the slowest tests in sight: the
-# default suite must stay under 3 minutes
+# two pytest-xdist workers (the 2 cores); --durations keeps the slowest tests in sight (the
+# goal for the default suite is 3 minutes on 2 cores)
 test: install lint
 	$(BIN)/pytest -n 2 --durations=15
 
