@@ -22,7 +22,7 @@ from chatemg.config import compose_job, group_option, group_options
 
 from builders import SHORT_WINDOWS, bench, bench_env
 
-RF_SELF_FLOOR = 0.7  # measured 0.87 on the smoke sweep (chance 1/3)
+RF_SELF_FLOOR = 0.7  # measured 0.842 on the smoke sweep (chance 1/3)
 TINY = ["data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
 GROUPS = ["data", "scenario", "generator", "classifier", "method", "trainer", "experiment"]
 
