@@ -29,6 +29,7 @@ import json
 import os
 import time
 from collections.abc import Callable
+from typing import Any
 
 import torch
 
@@ -71,6 +72,14 @@ def matmul_rate(device: torch.device, repeats: int = 5) -> float:
     a, b = torch.randn(n, n, device=device), torch.randn(n, n, device=device)
     seconds = _best(lambda: a @ b, device, repeats)
     return 2 * n**3 / seconds
+
+
+def _rates(entry: dict[str, Any], suffix: str = "") -> dict[str, object]:
+    """One grouping's measured and roofline rates, rounded, keys ending in ``suffix``."""
+    digits = {"windows_per_s": 2, "roofline_windows_per_s": 2, "efficiency": 3, "speedup": 1}
+    digits |= {"bytes_per_window": None, "flops_per_window": None}
+    rates: dict[str, object] = {f"{k}{suffix}": round(entry[k], d) for k, d in digits.items()}
+    return rates | {f"bound{suffix}": entry["bound"], f"chunk{suffix}": entry["chunk"]}
 
 
 def main(argv: list[str] | None = None) -> dict[str, object]:
@@ -182,21 +191,9 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "length": args.length,
         "cache_dtype": "float32",
         "grouping": f"{args.prompts} prompts x {args.completions} completions",
-        "windows_per_s": round(realistic["windows_per_s"], 2),
-        "roofline_windows_per_s": round(realistic["roofline_windows_per_s"], 2),
-        "efficiency": round(realistic["efficiency"], 3),
-        "speedup": round(realistic["speedup"], 1),
-        "bound": realistic["bound"],
-        "bytes_per_window": round(realistic["bytes_per_window"]),
-        "flops_per_window": round(realistic["flops_per_window"]),
-        "chunk": realistic["chunk"],
+        **_rates(realistic),
         "batch": args.batch,
-        "windows_per_s_batch": round(batch["windows_per_s"], 2),
-        "roofline_windows_per_s_batch": round(batch["roofline_windows_per_s"], 2),
-        "efficiency_batch": round(batch["efficiency"], 3),
-        "speedup_batch": round(batch["speedup"], 1),
-        "bound_batch": batch["bound"],
-        "bytes_per_window_batch": round(batch["bytes_per_window"]),
+        **_rates(batch, "_batch"),
         "read_bandwidth_GBps": round(bandwidth / 1e9, 2),
         "matmul_GFLOPps": round(flop_rate / 1e9, 1),
         "hardware_spread": "best of the measurements before and after the samplers",

@@ -9,6 +9,7 @@ objects: no pyplot, so no global backend state when a sweep writes its report.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -150,10 +151,7 @@ def ablation_figure(points: list[AblationPoint]) -> Figure:
         ax.set_ylabel("query accuracy (%)")
         ax.set_title(knob, fontsize=9)
         ax.grid(axis="y", alpha=0.3)
-    handles = {}
-    for ax in axes:
-        handles.update(zip(*reversed(ax.get_legend_handles_labels()), strict=True))
-    figure.legend(list(handles.values()), list(handles), loc="lower center", ncol=6, fontsize=9)
+    _panel_legend(figure, axes, fontsize=9)
     figure.suptitle(
         "Generator design choices: query accuracy (lines; dashed Self, dotted jitter)\n"
         "and NRMSE of the synthetic continuations (grey bars)",
@@ -213,10 +211,7 @@ def forest_figure(rows: list[CombinedRow]) -> Figure:
         kind = "SIMULATED" if simulated else "real"
         ax.set_title(f"{synthetic} ({kind} data){_variant_lines(variant)}", fontsize=9)
         ax.grid(axis="x", alpha=0.3)
-    handles = {}
-    for ax in axes:
-        handles.update(zip(*reversed(ax.get_legend_handles_labels()), strict=True))
-    figure.legend(list(handles.values()), list(handles), loc="lower center", ncol=6, fontsize=8)
+    _panel_legend(figure, axes, fontsize=8)
     figure.suptitle(
         "Paired comparisons per scenario/dataset and combined (Stouffer, weights sqrt(n))",
         fontsize=10,
@@ -245,6 +240,16 @@ def _panels(n: int, per_row: int = 3) -> tuple[Figure, list]:
     for ax in axes[n:]:
         ax.set_visible(False)
     return figure, list(axes[:n])
+
+
+def _panel_legend(figure: Figure, axes: Any, fontsize: int) -> None:
+    """One legend below all panels, each label once (panels share their series)."""
+    handles = {}
+    for ax in axes:
+        handles.update(zip(*reversed(ax.get_legend_handles_labels()), strict=True))
+    figure.legend(
+        list(handles.values()), list(handles), loc="lower center", ncol=6, fontsize=fontsize
+    )
 
 
 def save(figure: Figure, folder: Path, stem: str) -> Path:
