@@ -118,7 +118,12 @@ def test_sigterm_ends_the_run_failed(tmp_path):
     for line in child.stdout:
         if "[start]" in line:
             break
-    time.sleep(5)  # into generator training
+    deadline = time.monotonic() + 300
+    # the job's run has logged its config (so it exists; the store is not read while the job
+    # creates its schema): it then trains its generators
+    while time.monotonic() < deadline and not list(tmp_path.glob("mlartifacts/**/config")):
+        time.sleep(1)
+    time.sleep(2)
     child.send_signal(signal.SIGTERM)
     output = child.communicate(timeout=120)[0]
     assert child.returncode != 0, output[-2000:]
