@@ -6,14 +6,14 @@
 # every table pairs 16 recordings: with 36 comparisons in a table, fewer could never pass Holm's
 # correction (8 paired recordings: smallest one-sided signed-rank p 1/256, x 36 > 0.05).
 # Cut to fit a CPU budget (the paper: 1000 synthetic windows per intent, fully trained
-# generators): 100 synthetic windows per intent, generator quality on 20 query windows per
+# generators): 50 synthetic windows per intent, generator quality on 20 query windows per
 # intent (8 completions each for the energy score), generators trained for 400 steps of batch
 # 8, one set per scenario (generator_pool=shared); generators still train on every training
 # recording the scenario's pool holds. Sampling is the cost that grows with subjects: 48
-# recordings x 3 intents x 100 windows x 2 sampling generators = 28 800 windows (3x the
-# 3/3/2-subject sweep's, which took 55.9 min at ~0.12 s per window); it fits ~60 min only with
-# the faster decoder and the shared generators - otherwise cut n_synthetic=50 or
-# scenario.spec.max_infer_per_subject=1 (the latter costs the tables their power, see above).
+# recordings x 3 intents x 50 windows x 2 sampling generators = 14 400 windows. Measured at
+# 100 windows per intent (28 800 windows): ~1.5 min of sampling per recording and generator on
+# a shared 2-core machine, a projected ~2 h sweep, hence 50; scenario.spec.max_infer_per_subject=1
+# would halve it again but costs the tables their power (see above).
 # Two joblib workers of one torch thread each keep both cores busy (the classifiers,
 # windowing and logging are mostly single-threaded).
 defaults:
@@ -51,7 +51,7 @@ budget:
     val_batches: 10
 trainer:
   threads: 1  # per worker: 2 workers x 1 thread = the 2 cores
-n_synthetic: 100
+n_synthetic: 50
 nrmse_windows: 20
 nrmse_recordings: 2
 report:
