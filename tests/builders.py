@@ -9,6 +9,9 @@ import os
 import socket
 import subprocess
 import sys
+import time
+import urllib.request
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -93,6 +96,7 @@ def run_bench(
     """
     full = {**os.environ, **bench_env(folder, env)}
     full.pop("CHATEMG_SWEEP_ID", None)
+    full.pop("CHATEMG_PARENT_RUN_ID", None)
     return subprocess.run(
         [sys.executable, "-m", "chatemg.bench.app", *args],
         cwd=folder, env=full, capture_output=True, text=True, timeout=timeout,
@@ -125,6 +129,7 @@ def bench(folder: Path, *args: str, env: dict[str, str] | None = None) -> BenchR
     GlobalHydra.instance().clear()
     os.environ.update(bench_env(folder, env))
     os.environ.pop("CHATEMG_SWEEP_ID", None)
+    os.environ.pop("CHATEMG_PARENT_RUN_ID", None)
     os.chdir(folder)
     sys.argv = ["chatemg-bench", *args]
     code = 0
@@ -149,3 +154,31 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def mlflow_server(folder: Path) -> Iterator[str]:
+    """A real ``mlflow server`` on the loopback, proxying artifacts into ``folder/artifacts``
+    (clients need no shared file system): its URI, for the block."""
+    port = free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port),
+         "--backend-store-uri", f"sqlite:///{folder}/server.db",
+         "--artifacts-destination", str(folder / "artifacts"), "--workers", "1"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    uri = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                urllib.request.urlopen(f"{uri}/health", timeout=2).close()
+                break
+            except OSError:
+                if server.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError(server.stderr.read().decode()[-2000:]) from None
+                time.sleep(0.5)
+        yield uri
+    finally:
+        server.terminate()
+        server.wait(timeout=30)

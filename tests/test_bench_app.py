@@ -38,8 +38,10 @@ def test_every_config_composes(override):
 
 
 def runs(tmp_path: Path):
+    """The job runs of the store in ``tmp_path`` (a sweep's parent run carries no sweep_id)."""
     mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/m.db")
-    return mlflow.search_runs(experiment_names=["chatemg"], output_format="pandas")
+    table = mlflow.search_runs(experiment_names=["chatemg"], output_format="pandas")
+    return table[table["tags.sweep_id"].notna()] if "tags.sweep_id" in table else table
 
 
 def test_smoke_experiment_records_nine_complete_runs(smoke_sweep):

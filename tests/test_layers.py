@@ -1,9 +1,9 @@
 """Layers point one way: what a package may import, read from the source's import statements.
 
-The base (``stats``, ``tracking``, ``synthesis``, ``config``, data, protocol, generators,
-classifiers) knows nothing of the benchmark app, the reports or the commands; reports and the
-one-session protocol stand on the base, not on the benchmark's internals; and the multirun
-callback, loaded by every job, imports the report stack only when it writes a report.
+The base (``stats``, ``tracking``, ``mlflow_models``, ``synthesis``, ``config``, data, protocol,
+generators, classifiers) knows nothing of the benchmark app, the reports or the commands;
+reports and the one-session protocol stand on the base, not on the benchmark's internals; and
+the multirun callback, loaded by every job, imports the report stack only when it writes one.
 """
 
 import ast
@@ -13,7 +13,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "chatemg"
 BASE = ["stats.py", "tracking.py", "synthesis.py", "config.py", "data", "protocol"]
-BASE += ["generators", "classifiers", "recording.py", "intents.py", "errors.py"]
+BASE += ["generators", "classifiers", "recording.py", "intents.py", "errors.py", "mlflow_models.py"]
 UPPER = ("chatemg.bench", "chatemg.report", "chatemg.session", "chatemg.cli")
 RULES = [(part, UPPER) for part in BASE]
 RULES += [("report", ("chatemg.bench", "chatemg.session", "chatemg.cli"))]

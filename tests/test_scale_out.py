@@ -1,20 +1,22 @@
 """Scale-out: launchers compose, parallel jobs share one SQLite store, a real tracking server.
 
-The two end-to-end tests are slow-marked: each runs the smoke experiment (9 jobs).
+The end-to-end tests are slow-marked: each runs the smoke experiment (9 jobs).
 """
 
-import subprocess
-import sys
-import time
-import urllib.request
+import json
+import shutil
 
 import mlflow
 import pytest
 from mlflow.tracking import MlflowClient
 
+from chatemg.cli.adapt import main as adapt_main
+from chatemg.cli.infer import main as infer_main
 from chatemg.config import compose_job
 
-from builders import free_port, run_bench
+from builders import mlflow_server, run_bench
+
+INTENTS = ("relax", "open", "close")
 
 
 @pytest.mark.parametrize(
@@ -31,7 +33,7 @@ def test_launchers_compose(launcher, target):
 
 def check_smoke_runs(uri: str) -> None:
     mlflow.set_tracking_uri(uri)
-    runs = mlflow.search_runs(experiment_names=["chatemg"])
+    runs = mlflow.search_runs(experiment_names=["chatemg"], filter_string="tags.sweep_id LIKE '%'")
     assert len(runs) == 9 and set(runs["status"]) == {"FINISHED"}
     assert runs["tags.sweep_id"].nunique() == 1
     client = MlflowClient(tracking_uri=uri)
@@ -53,31 +55,55 @@ def test_two_parallel_workers_on_one_sqlite_store(tmp_path):
 
 
 @pytest.mark.slow
-def test_the_smoke_experiment_against_a_real_mlflow_server(tmp_path):
-    port = free_port()
-    server = subprocess.Popen(
-        [sys.executable, "-m", "mlflow", "server", "--host", "127.0.0.1", "--port", str(port),
-         "--backend-store-uri", f"sqlite:///{tmp_path}/server.db",
-         "--artifacts-destination", str(tmp_path / "artifacts"), "--workers", "1"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )  # fmt: skip
-    uri = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            try:
-                urllib.request.urlopen(f"{uri}/health", timeout=2).close()
-                break
-            except OSError:
-                assert server.poll() is None, server.stderr.read().decode()[-2000:]
-                time.sleep(0.5)
-        result = run_bench(
-            tmp_path, "experiment=smoke", env={"MLFLOW_TRACKING_URI": uri}, timeout=1200
-        )
+def test_train_on_one_machine_adapt_and_infer_on_another_through_the_server(
+    tmp_path, monkeypatch, capsys
+):
+    """The two-machine workflow: the smoke sweep against a real server with one store; the
+    store deleted; from another folder with an empty store, adapt by run id and by registered
+    models, then infer the bundle by its model URI on another recording."""
+    lab = tmp_path / "lab"
+    lab.mkdir()
+    with mlflow_server(tmp_path) as uri:
+        result = run_bench(lab, "experiment=smoke", env={"MLFLOW_TRACKING_URI": uri}, timeout=1200)
         assert result.returncode == 0, result.stderr[-3000:]
         check_smoke_runs(uri)
         assert list((tmp_path / "artifacts").rglob("recordings.csv"))  # stored by the server
-        assert not (tmp_path / "mlartifacts").exists()
-    finally:
-        server.terminate()
-        server.wait(timeout=30)
+        assert not (lab / "mlartifacts").exists()
+        client = MlflowClient(tracking_uri=uri)
+        registered = {m.name for m in mlflow.search_registered_models()}
+        generators = {f"chatemg-simulated-condition-all-chatemg_tiny-{i}" for i in INTENTS}
+        assert generators <= registered
+        shutil.rmtree(lab / "store")
+
+        clinic = tmp_path / "clinic"
+        clinic.mkdir()
+        monkeypatch.chdir(clinic)
+        monkeypatch.setenv("CHATEMG_STORE", str(clinic / "cache"))
+        runs = mlflow.search_runs(
+            experiment_names=["chatemg"], filter_string="tags.method = 'synthetic'"
+        )
+        common = ["--dataset", "simulated", "--tracking-uri", uri, "--n-synthetic", "10",
+                  "--window-length", "64", "--prompt-length", "38"]  # fmt: skip
+        by_run = ["S1/session1/B/rec1", "--run-id", runs["run_id"].iloc[0], "--out", "b1"]
+        assert adapt_main([*by_run, *common]) == 0, capsys.readouterr().err
+        keys = {p.name for p in (clinic / "cache").iterdir() if (p / "meta.json").is_file()}
+        assert len(keys) == 3  # fetched from the server, checked, cached
+        assert not (lab / "store").exists()
+        shutil.rmtree(clinic / "cache")
+        models = ",".join(f"{i}=models:/chatemg-simulated-condition-all-chatemg_tiny-{i}/1"
+                          for i in INTENTS)  # fmt: skip
+        by_model = ["S1/session1/B/rec1", "--generators", models, "--out", "b2"]
+        assert adapt_main([*by_model, *common]) == 0, capsys.readouterr().err
+        printed = capsys.readouterr().out
+        bundle_uri = next(w for w in printed.split() if w.startswith("models:/chatemg-bundle"))
+        assert len(list((clinic / "cache").iterdir())) == 3
+        shutil.rmtree(clinic / "b2")
+        infer = [bundle_uri, "S2/session1/B/rec1", "--dataset", "simulated",
+                 "--tracking-uri", uri, "--json", "--out", "pred.csv"]  # fmt: skip
+        assert infer_main(infer) == 0, capsys.readouterr().err
+        summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert summary["recording"] == "S2/session1/B/rec1" and summary["predictions"] > 100
+        adapt_runs = client.search_runs(
+            [client.get_experiment_by_name("chatemg-adapt").experiment_id]
+        )
+        assert {r.info.status for r in adapt_runs} == {"FINISHED"} and len(adapt_runs) == 2

@@ -4,25 +4,31 @@ Everything goes through ``MlflowClient`` with the run id, as Lightning's ``MLFlo
 does, so the generators' training curves land in the job's own run and no fluent call opens a
 second one. The experiment (and a SQLite database's schema) is created once, before parallel
 jobs start, by :func:`ensure_experiment`; artifacts of a SQLite store live beside the database.
+
+What the MLflow UI reads is set the standard way: the experiment's kind (so it opens on the
+training runs, not the GenAI overview), the source tags (``mlflow.source.*``), a sweep's
+parent run (``mlflow.parentRunId``) and the data each job used (:meth:`JobRun.log_datasets`).
 """
 
 from __future__ import annotations
 
+import getpass
 import os
 import traceback
 import urllib.error
 import urllib.request
 from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
 from lightning.pytorch.loggers import MLFlowLogger
-from mlflow.entities import Metric, Param, RunTag
+from mlflow.entities import Dataset, DatasetInput, InputTag, Metric, Param, RunTag
 from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 
 from chatemg.errors import TrackingError
+from chatemg.provenance import git_sha
 
 #: What a synthetic job logs per intent as ``<metric>/<intent>``: each field of
 #: :class:`chatemg.synthesis.Quality` and its metric name (the report reads them back).
@@ -33,6 +39,11 @@ QUALITY_METRICS = {
     "nrmse": "nrmse", "nrmse_persistence": "nrmse_persistence",
     "discriminative": "discriminative",
 }  # fmt: skip
+
+#: The experiment tag the MLflow UI reads to pick its view (3.x: training runs, not GenAI).
+EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
+PARENT_TAG = "mlflow.parentRunId"
+DATA_CONTEXT_TAG = "mlflow.data.context"  # "training" / "evaluation", as mlflow.log_input sets
 
 MAX_BATCH = 100  # MLflow accepts at most 100 params per log_batch call
 MAX_PARAM_LENGTH = 6000
@@ -86,20 +97,35 @@ def ensure_experiment(uri: str, name: str) -> str:
     client = MlflowClient(tracking_uri=uri)
     try:
         experiment = client.get_experiment_by_name(name)
-        if experiment is not None:
-            return experiment.experiment_id
-        try:
-            return client.create_experiment(name, artifact_location=artifact_root(uri))
-        except MlflowException:  # created meanwhile by a parallel job
+        if experiment is None:
+            with suppress(MlflowException):  # raised when a parallel job created it meanwhile
+                client.create_experiment(name, artifact_location=artifact_root(uri))
             experiment = client.get_experiment_by_name(name)
             if experiment is None:
-                raise
-            return experiment.experiment_id
+                raise MlflowException(f"experiment {name!r} could not be created")
+        kind, value = EXPERIMENT_KIND
+        if kind not in experiment.tags:
+            client.set_experiment_tag(experiment.experiment_id, kind, value)
+        return experiment.experiment_id
     except MlflowException as exc:
-        raise TrackingError(f"tracking store {uri} cannot be used: {_first_line(exc)}") from None
+        raise TrackingError(f"tracking store {uri} cannot be used: {first_line(exc)}") from None
 
 
-def _first_line(exc: BaseException) -> str:
+def source_tags(entry_point: str) -> dict[str, str]:
+    """MLflow's standard source tags (the UI's Source and Version columns) for a command.
+
+    The commit is the checked-out one; whether the tree was dirty stays in our ``git_sha``.
+    """
+    tags = {"mlflow.source.name": entry_point, "mlflow.source.type": "LOCAL"}
+    tags["mlflow.user"] = getpass.getuser()
+    sha = git_sha()
+    if sha != "unknown":
+        tags["mlflow.source.git.commit"] = sha.removesuffix("-dirty")
+    return tags
+
+
+def first_line(exc: BaseException) -> str:
+    """An exception as one line: MLflow's messages run to tracebacks and JSON bodies."""
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
 
@@ -144,25 +170,41 @@ class JobRun:
     def log_figure(self, figure: Any, artifact_file: str) -> None:
         self.client.log_figure(self.run_id, figure, artifact_file)
 
+    def log_datasets(self, datasets: Mapping[str, Dataset]) -> None:
+        """Log datasets as the run's inputs, each under its context (``training``, ...)."""
+        inputs = [
+            DatasetInput(dataset, [InputTag(DATA_CONTEXT_TAG, context)])
+            for context, dataset in datasets.items()
+        ]
+        self.client.log_inputs(self.run_id, datasets=inputs)
 
-@contextmanager
-def job_run(uri: str, experiment: str, run_name: str, tags: Mapping[str, str]) -> Iterator[JobRun]:
-    """A run that ends FINISHED, or FAILED with an ``error`` tag when the body raises."""
+    def end(self, status: str) -> None:
+        self.client.set_terminated(self.run_id, status)
+
+
+def start_run(uri: str, experiment: str, run_name: str, tags: Mapping[str, str]) -> JobRun:
+    """A new run of ``experiment``; the caller ends it (:meth:`JobRun.end`)."""
     experiment_id = ensure_experiment(uri, experiment)
     client = MlflowClient(tracking_uri=uri)
     try:
         run = client.create_run(experiment_id, run_name=run_name, tags=dict(tags))
     except MlflowException as exc:
-        raise TrackingError(f"tracking store {uri} cannot be used: {_first_line(exc)}") from None
-    job = JobRun(client, run.info.run_id, uri)
+        raise TrackingError(f"tracking store {uri} cannot be used: {first_line(exc)}") from None
+    return JobRun(client, run.info.run_id, uri)
+
+
+@contextmanager
+def job_run(uri: str, experiment: str, run_name: str, tags: Mapping[str, str]) -> Iterator[JobRun]:
+    """A run that ends FINISHED, or FAILED with an ``error`` tag when the body raises."""
+    job = start_run(uri, experiment, run_name, tags)
     try:
         yield job
     except BaseException as exc:
         detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
-        client.set_tag(job.run_id, "error", detail[:5000])
-        client.set_terminated(job.run_id, "FAILED")
+        job.client.set_tag(job.run_id, "error", detail[:5000])
+        job.end("FAILED")
         raise
-    client.set_terminated(job.run_id, "FINISHED")
+    job.end("FINISHED")
 
 
 class CurveLogger(MLFlowLogger):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import shlex
 import signal
 import sys
@@ -28,20 +29,29 @@ from hydra.types import RunMode
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from chatemg.bench.callbacks import sweep_id
+from chatemg.bench.callbacks import PARENT_ENV, sweep_id
 from chatemg.bench.cell import CellResult, CellSpec, QueryMode, run_cell
 from chatemg.bench.figures import learning_curves_figure, samples_figure, tsne_figure
 from chatemg.bench.methods import Method
 from chatemg.bench.sources import dataset_names, dataset_tag, job_data
 from chatemg.config import CONFIG_PATH
 from chatemg.errors import ChatEMGError
+from chatemg.generators.registry import ModelRegistry
 from chatemg.generators.store import GeneratorStore
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha
 from chatemg.stats import summarize_subjects
 from chatemg.synthesis import Quality
-from chatemg.tracking import QUALITY_METRICS, CurveLogger, JobRun, flatten, job_run
+from chatemg.tracking import (
+    PARENT_TAG,
+    QUALITY_METRICS,
+    CurveLogger,
+    JobRun,
+    flatten,
+    job_run,
+    source_tags,
+)
 
 log = logging.getLogger(__name__)  # Hydra sends it to the console and to each job's log file
 OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)
@@ -113,6 +123,9 @@ def job_tags(cfg: DictConfig, choices: Mapping[str, Any], overrides: list[str]) 
     ablation = cfg.get("ablation")
     if ablation is not None:  # which design choice this run varies, for the report's figure
         tags |= {"ablation_knob": str(ablation.knob), "ablation_value": str(ablation.value)}
+    tags |= source_tags("chatemg-bench")
+    if os.environ.get(PARENT_ENV):  # a sweep's job: a child of the sweep's run
+        tags[PARENT_TAG] = os.environ[PARENT_ENV]
     return tags
 
 
@@ -159,6 +172,7 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
     recordings = data.recordings
     run.set_tags({"simulated": str(recordings.simulated).lower()})
     folds = make_folds(recordings, data.scenario)
+    run.log_datasets(data.datasets(folds, method in (Method.FINETUNE, Method.SYNTHETIC)))
     spec = CellSpec(
         method=method,
         window=WindowSpec(cfg.window.length, cfg.window.stride, cfg.window.single_intent),
@@ -187,6 +201,9 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
         progress=lambda line: log.info("  %s %s", name, line),
         logger=lambda prefix: CurveLogger(run, prefix),
         generator_config=OmegaConf.to_container(generator_cfg, resolve=True),
+        remote=ModelRegistry(
+            cfg.tracking.uri, run.run_id, data.dataset, HydraConfig.get().runtime.choices.generator
+        ),
     )
     if result.generator_keys:  # what chatemg-adapt --run-id loads from the store
         run.set_tags({"generators": json.dumps(result.generator_keys)})

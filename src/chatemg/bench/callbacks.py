@@ -2,15 +2,20 @@
 
 Parallel jobs on one SQLite file race to create its schema and the experiment, so both are
 created once in ``on_multirun_start``, which also fixes the sweep id every job tags its run
-with (through an environment variable, which joblib and SLURM workers inherit). After the
-sweep, failed jobs are counted from the tracking store and make the command exit non-zero,
-and the sweep's report is written from its finished runs (``report.out``).
+with and opens the sweep's *parent run* (MLflow's convention for a multirun: its jobs are
+child runs, ``mlflow.parentRunId``), both passed through environment variables, which joblib
+and SLURM workers inherit. The parent holds the sweep's config and, at the end, its wall time,
+run counts and report. After the sweep, failed jobs are counted from the tracking store and
+make the command exit non-zero (the parent ends FAILED too), and the sweep's report is written
+from its finished runs (``report.out``).
 """
 
 from __future__ import annotations
 
 import os
+import shlex
 import sys
+import time
 import uuid
 from datetime import datetime
 from pathlib import Path
@@ -18,12 +23,15 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 from mlflow.tracking import MlflowClient
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from chatemg.errors import ChatEMGError
-from chatemg.tracking import ensure_experiment
+from chatemg.provenance import git_sha
+from chatemg.tracking import JobRun, ensure_experiment, source_tags, start_run
 
 SWEEP_ENV = "CHATEMG_SWEEP_ID"
+PARENT_ENV = "CHATEMG_PARENT_RUN_ID"
+SWEEP_PARENT_TAG = "sweep_parent"  # the parent's tag; jobs carry sweep_id (reports read them)
 
 
 def new_sweep_id() -> str:
@@ -39,9 +47,21 @@ def sweep_id() -> str:
 
 
 class TrackingCallback(Callback):
+    def __init__(self) -> None:
+        self.parent: JobRun | None = None
+        self.started = time.perf_counter()
+
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        os.environ[SWEEP_ENV] = new_sweep_id()
-        ensure_experiment(config.tracking.uri, config.tracking.experiment)
+        sweep = os.environ[SWEEP_ENV] = new_sweep_id()
+        uri, name = config.tracking.uri, config.tracking.experiment
+        ensure_experiment(uri, name)
+        command = shlex.join(["chatemg-bench", *sys.argv[1:]])
+        tags = {SWEEP_PARENT_TAG: sweep, "command": command, "git_sha": git_sha()}
+        self.parent = start_run(uri, name, f"sweep/{sweep}", tags | source_tags("chatemg-bench"))
+        os.environ[PARENT_ENV] = self.parent.run_id
+        self.started = time.perf_counter()
+        self.parent.log_params({"overrides": " ".join(sys.argv[1:]) or "(none)"})
+        self.parent.log_text(OmegaConf.to_yaml(config, resolve=False), "config/sweep.yaml")
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         uri, name = config.tracking.uri, config.tracking.experiment
@@ -55,16 +75,31 @@ class TrackingCallback(Callback):
         failed = [r.info.run_name for r in runs if r.info.status == "FAILED"]
         sweep = os.environ[SWEEP_ENV]
         print(f"sweep {sweep}: {len(runs) - len(failed)} runs finished, {len(failed)} failed")
-        reported = len(runs) > len(failed) and _write_report(config, sweep)
+        report = _write_report(config, sweep) if len(runs) > len(failed) else None
         print(f"browse the runs with: mlflow ui --backend-store-uri {uri}")
         if failed:
             print(f"failed: {', '.join(failed)}", file=sys.stderr)
-        if failed or not reported:
+        self._end_parent(len(runs) - len(failed), len(failed), report)
+        if failed or report is None:
             sys.exit(1)
 
+    def _end_parent(self, finished: int, failed: int, report: Path | None) -> None:
+        """The parent's wall time, counts and report; FINISHED only if everything was."""
+        if self.parent is None:
+            return
+        seconds = time.perf_counter() - self.started
+        self.parent.log_metrics(
+            {"wall_seconds": seconds, "runs_finished": finished, "runs_failed": failed}
+        )
+        if report is not None:
+            folder = report.parent
+            self.parent.client.log_artifacts(self.parent.run_id, str(folder), "report")
+        self.parent.end("FINISHED" if not failed and report is not None else "FAILED")
 
-def _write_report(config: DictConfig, sweep: str) -> bool:
-    """The sweep's report in ``config.report.out``; a report error is one line, not a crash.
+
+def _write_report(config: DictConfig, sweep: str) -> Path | None:
+    """The sweep's report in ``config.report.out`` (its path, None when it could not be
+    written); a report error is one line, not a crash.
 
     The report stack (pandas tables, matplotlib) is imported here, when a sweep ends, not by
     every job that imports the app.
@@ -79,13 +114,13 @@ def _write_report(config: DictConfig, sweep: str) -> bool:
         path = write_report(load_sweep(uri, name, sweep), out, **extras)
     except ChatEMGError as exc:
         print(f"chatemg-bench: error: no report written: {exc}", file=sys.stderr)
-        return False
+        return None
     except Exception as exc:  # a report bug must not pass as a finished sweep with a report
         print(
             f"chatemg-bench: error: no report written ({type(exc).__name__}: {exc});"
             f" the runs are in MLflow, rebuild with: {rebuild}",
             file=sys.stderr,
         )
-        return False
+        return None
     print(f"report: {path}")
-    return True
+    return Path(path)

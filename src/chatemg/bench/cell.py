@@ -31,7 +31,7 @@ from chatemg.bench.methods import Method, train_classifier
 from chatemg.classifiers.base import IntentClassifier
 from chatemg.errors import ConfigError, ScenarioError
 from chatemg.generators.interface import IntentGenerator, TrainedGenerator
-from chatemg.generators.reuse import fit_or_load, reuse_key
+from chatemg.generators.reuse import RemoteModels, fit_or_load, reuse_key
 from chatemg.generators.store import GeneratorStore
 from chatemg.generators.training import TrainResult
 from chatemg.intents import INTENTS, Intent
@@ -125,11 +125,13 @@ def run_cell(
     progress: Callable[[str], None] = lambda _: None,
     logger: Callable[[str], Any] | None = None,
     generator_config: Mapping[str, Any] | None = None,
+    remote: RemoteModels | None = None,
 ) -> CellResult:
     """Evaluate the cell on every intent-inferral recording of every fold (see module doc).
 
     ``generator_config`` (the generator's config, e.g. Hydra's) is stored with each trained
-    generator, so that ``chatemg-adapt`` can rebuild it from the store alone.
+    generator, so that ``chatemg-adapt`` can rebuild it from the store alone; ``remote`` (the
+    tracking server's registry) serves generators the store lacks and receives those trained.
     """
     result = CellResult(pd.DataFrame(columns=RESULT_COLUMNS))
     rows = []
@@ -147,7 +149,15 @@ def run_cell(
             pool = recordings.subset(fold.pool_ids)
             fitted = list(
                 _fit_generators(
-                    pool, fold, spec, make_generator, store, result, logger, generator_config
+                    pool,
+                    fold,
+                    spec,
+                    make_generator,
+                    store,
+                    result,
+                    logger,
+                    generator_config,
+                    remote,
                 )
             )
             generators = {intent: generator for intent, generator, _, _ in fitted}
@@ -247,6 +257,7 @@ def _fit_generators(
     result: CellResult,
     logger: Callable[[str], Any] | None,
     config: Mapping[str, Any] | None,
+    remote: RemoteModels | None,
 ) -> Iterator[tuple[Intent, IntentGenerator, str | None, list[np.ndarray]]]:
     for intent in INTENTS:
         chunks = [c for r in train for c in intent_chunks(r, intent, spec.window.length + 1)]
@@ -265,7 +276,9 @@ def _fit_generators(
         curves = (
             logger(_metric_prefix(f"generator/{fold.name}/{intent.label}")) if logger else False
         )
-        reused = fit_or_load(generator, chunks, intent, spec.seed, store, provenance, curves)
+        reused = fit_or_load(
+            generator, chunks, intent, spec.seed, store, provenance, curves, remote
+        )
         result.generators_reused += reused
         result.generators_trained += not reused
         trained_result = getattr(generator, "result", None)

@@ -15,12 +15,14 @@ from functools import cache
 from typing import Any
 
 from hydra.utils import instantiate
+from mlflow.entities import Dataset
 from omegaconf import DictConfig, OmegaConf
 
 from chatemg.config import group_option, group_options
+from chatemg.data.lineage import recordings_dataset
 from chatemg.data.registry import read_dataset, scenario_for
 from chatemg.errors import ConfigError, ScenarioError
-from chatemg.protocol.scenarios import ScenarioSpec
+from chatemg.protocol.scenarios import Fold, ScenarioSpec
 from chatemg.recording import RecordingSet
 
 TRANSFER = "transfer"
@@ -34,10 +36,28 @@ class JobData:
     scenario: ScenarioSpec
     train_dataset: str
     infer_dataset: str
+    train_root: str | None = None  # the folders read (None: the simulator), for lineage
+    infer_root: str | None = None
 
     @property
     def dataset(self) -> str:
         return dataset_tag(self.train_dataset, self.infer_dataset)
+
+    def datasets(self, folds: list[Fold], trains_on_pool: bool) -> dict[str, Dataset]:
+        """The job's MLflow datasets by context: ``evaluation`` (the intent-inferral
+        recordings) and, for a method that learns from other recordings, ``training``."""
+        name = f"{self.dataset}/{self.scenario.name}"
+
+        def of(ids: set[str], root: str | None, role: str) -> Dataset:
+            chosen = RecordingSet(r for r in self.recordings if r.id in ids)
+            return recordings_dataset(chosen, f"{name}/{role}", root)
+
+        infer = {i for f in folds for i in f.infer_ids}
+        found = {"evaluation": of(infer, self.infer_root, "evaluation")}
+        if trains_on_pool:
+            pool = {i for f in folds for i in f.pool_ids} | {i for f in folds for i in f.train_ids}
+            found["training"] = of(pool, self.train_root, "training")
+        return found
 
 
 def dataset_tag(train: str, infer: str) -> str:
@@ -77,7 +97,8 @@ def job_data(cfg: DictConfig) -> JobData:
     defaults = source.get("spec")
     fields = {**(OmegaConf.to_container(defaults, resolve=True) if defaults else {}), **spec_fields}
     scenario = scenario_for(source.name, cfg.scenario.name, **fields)
-    return JobData(recordings, scenario, source.name, source.name)
+    root = _root(source, recordings)
+    return JobData(recordings, scenario, source.name, source.name, root, root)
 
 
 def _transfer(cfg: DictConfig, spec_fields: dict[str, Any]) -> JobData:
@@ -95,8 +116,8 @@ def _transfer(cfg: DictConfig, spec_fields: dict[str, Any]) -> JobData:
             raise ScenarioError(
                 f"scenario.{role}_filter={filters} selects no recording of {source.name}"
             )
-        sets[role] = (source.name, chosen)
-    (train_name, train), (infer_name, infer) = sets["train"], sets["infer"]
+        sets[role] = (source.name, chosen, _root(source, chosen))
+    (train_name, train, train_root), (infer_name, infer, infer_root) = sets["train"], sets["infer"]
     clash = set(train.ids) & set(infer.ids)
     if clash:
         raise ScenarioError(
@@ -115,7 +136,15 @@ def _transfer(cfg: DictConfig, spec_fields: dict[str, Any]) -> JobData:
         infer={"id": list(infer.ids)},
         **spec_fields,
     )
-    return JobData(recordings, scenario, train_name, infer_name)
+    return JobData(recordings, scenario, train_name, infer_name, train_root, infer_root)
+
+
+def _root(source: DictConfig, recordings: RecordingSet) -> str | None:
+    """The folder a data source was read from; None for the simulator."""
+    if recordings.simulated or OmegaConf.is_missing(source, "root"):
+        return None
+    root = source.get("root")
+    return None if root is None else str(root)
 
 
 def _named_source(cfg: DictConfig, role: str) -> DictConfig:

@@ -1,9 +1,12 @@
 """``chatemg-adapt``: one motion of a new patient -> synthetic windows -> a classifier bundle.
 
-Generators come from the reuse store that ``chatemg-bench`` filled: name them by the MLflow
-run of a synthetic job (``--run-id``; its ``generators`` tag lists the store keys per fold and
-its config names the store) or by their keys (``--generator-keys relax=K,open=K,close=K``).
-The command writes the bundle, prints the time of each stage and logs an MLflow run.
+Generators are named by the MLflow run of a synthetic ``chatemg-bench`` job (``--run-id``;
+its ``generators`` tag lists their store keys per fold), by registered models (``--generators
+relax=models:/NAME@ALIAS,open=...,close=...``) or by store keys (``--generator-keys``). The
+local store is a cache: a generator it lacks comes from the tracking server's registry,
+checked against its content key. The command writes the bundle, prints the time of each
+stage and logs an MLflow run, with the bundle as a registered model (``chatemg-infer
+models:/...`` uses it from any machine that reaches the server).
 """
 
 from __future__ import annotations
@@ -20,19 +23,24 @@ from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
-from chatemg.cli.common import run_command
+from chatemg.cli.common import add_tracking_argument, run_command
 from chatemg.cli.recording_args import add_recording_arguments, read_recording
 from chatemg.config import group_option
+from chatemg.data.lineage import recordings_dataset
 from chatemg.errors import ChatEMGError, ConfigError
-from chatemg.generators.reuse import load_stored
+from chatemg.generators.interface import IntentGenerator
+from chatemg.generators.registry import ModelRegistry, entry_meta, fetch_model
+from chatemg.generators.reuse import load_entry, load_stored
 from chatemg.generators.store import GeneratorStore
-from chatemg.intents import INTENTS
+from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha
+from chatemg.recording import RecordingSet
 from chatemg.session.adapt import AdaptSettings, adapt
-from chatemg.tracking import check_reachable, job_run
+from chatemg.session.logged import bundle_name, log_bundle
+from chatemg.tracking import check_reachable, job_run, source_tags
 
-DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
+DEFAULT_STORE = ".chatemg/generators"
 
 
 def parser() -> argparse.ArgumentParser:
@@ -40,9 +48,18 @@ def parser() -> argparse.ArgumentParser:
     add_recording_arguments(p)
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--run-id", help="MLflow run of a synthetic chatemg-bench job")
+    source.add_argument(
+        "--generators", help="relax=models:/NAME@ALIAS,open=...,close=... (registered models)"
+    )
     source.add_argument("--generator-keys", help="relax=KEY,open=KEY,close=KEY in --store")
     p.add_argument("--fold", help="which fold's generators of --run-id (if it has several)")
-    p.add_argument("--store", help="generator store (default: the run's, or $CHATEMG_STORE)")
+    p.add_argument(
+        "--store", help="generator cache (default: $CHATEMG_STORE, else the run's, else"
+        f" {DEFAULT_STORE})"
+    )  # fmt: skip
+    p.add_argument(
+        "--model-name", help="register the bundle as (default chatemg-bundle-DATASET-SUBJECT-CLF)"
+    )
     p.add_argument("--classifier", default="lda", help="conf/classifier option (lda, rf, ...)")
     p.add_argument("--n-synthetic", type=int, default=1000, help="windows per intent")
     p.add_argument("--support-seconds", type=float, default=None, help="support budget")
@@ -50,9 +67,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--prompt-length", type=int, default=150)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="bundle folder to write")
-    p.add_argument(
-        "--tracking-uri", default=os.environ.get("MLFLOW_TRACKING_URI", DEFAULT_TRACKING_URI)
-    )
+    add_tracking_argument(p)
     p.add_argument("--experiment", default="chatemg-adapt")
     return p
 
@@ -71,11 +86,62 @@ def classifier_config(name: str, seed: int) -> DictConfig:
     return OmegaConf.create({**root, "classifier": classifier}).classifier
 
 
-def _generator_keys(args: argparse.Namespace) -> tuple[dict[str, str], str | None]:
-    """Store keys per intent, and the store the run used (None for --generator-keys)."""
+def _per_intent(option: str, text: str) -> dict[Intent, str]:
+    """``relax=A,open=B,close=C`` -> one value per intent (all three, nothing else)."""
+    pairs = dict(item.partition("=")[::2] for item in text.split(","))
+    labels = {i.label: i for i in INTENTS}
+    unknown = sorted(set(pairs) - set(labels))
+    missing = [label for label in labels if not pairs.get(label)]
+    if unknown or missing:
+        problem = f"unknown intent(s) {', '.join(unknown)}" if unknown else ""
+        problem = problem or f"lacks intent(s) {', '.join(missing)}"
+        raise ConfigError(f"{option}: {problem}; give relax=...,open=...,close=...")
+    return {labels[label]: value for label, value in pairs.items()}
+
+
+def _generators(args: argparse.Namespace) -> tuple[dict[Intent, IntentGenerator], dict]:
+    """The three generators the arguments name, and their provenance for the bundle."""
+    if args.generators:
+        models = _per_intent("--generators", args.generators)
+        store = _store(args, None)
+        generators = {}
+        for intent, model_uri in models.items():
+            folder = fetch_model(args.tracking_uri, model_uri, store)
+            if entry_meta(folder)["intent"] != intent.label:
+                raise ConfigError(
+                    f"--generators: {model_uri} generates {entry_meta(folder)['intent']},"
+                    f" not {intent.label}"
+                )
+            generators[intent] = load_entry(folder)
+        provenance = {"models": {i.label: m for i, m in models.items()}}
+        return generators, {**provenance, "store": str(store.root)}
     if args.generator_keys:
-        pairs = dict(item.partition("=")[::2] for item in args.generator_keys.split(","))
-        return pairs, None
+        keys, store = _per_intent("--generator-keys", args.generator_keys), _store(args, None)
+    else:
+        keys, run_store = _run_generator_keys(args)
+        store = _store(args, run_store)
+    registry = ModelRegistry(args.tracking_uri)
+    generators = {}
+    for intent, key in keys.items():
+        if store.get(key) is None and registry.fetch(key, store) is None:
+            raise ChatEMGError(
+                f"generator {key} ({intent.label}) is neither in the store {store.root} nor"
+                f" registered on {args.tracking_uri}"
+            )
+        generators[intent] = load_stored(store, key)
+    keys_by_label = {i.label: k for i, k in keys.items()}
+    return generators, {"store": str(store.root), "keys": keys_by_label, "run_id": args.run_id}
+
+
+def _store(args: argparse.Namespace, run_store: str | None) -> GeneratorStore:
+    """--store, else $CHATEMG_STORE, else the store the run used, else the default."""
+    return GeneratorStore(
+        args.store or os.environ.get("CHATEMG_STORE") or run_store or DEFAULT_STORE
+    )
+
+
+def _run_generator_keys(args: argparse.Namespace) -> tuple[dict[Intent, str], str | None]:
+    """Store keys per intent of ``--run-id``, and the store that run used."""
     check_reachable(args.tracking_uri)
     try:
         run = MlflowClient(tracking_uri=args.tracking_uri).get_run(args.run_id)
@@ -89,7 +155,11 @@ def _generator_keys(args: argparse.Namespace) -> tuple[dict[str, str], str | Non
         raise ChatEMGError(
             f"run {args.run_id!r} has generators for folds {sorted(by_fold)}; pick one (--fold)"
         )
-    return by_fold[fold], run.data.params.get("store")
+    return _per_intent(f"run {args.run_id}", _pairs(by_fold[fold])), run.data.params.get("store")
+
+
+def _pairs(keys: dict[str, str]) -> str:
+    return ",".join(f"{label}={key}" for label, key in keys.items())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -97,12 +167,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> None:
         started = time.perf_counter()
-        keys, run_store = _generator_keys(args)
-        missing = [i.label for i in INTENTS if i.label not in keys]
-        if missing:
-            raise ConfigError(f"generator keys lack intent(s) {', '.join(missing)}")
-        store = GeneratorStore(args.store or run_store or os.environ.get("CHATEMG_STORE", ""))
-        generators = {i: load_stored(store, keys[i.label]) for i in INTENTS}
+        check_reachable(args.tracking_uri)
+        generators, provenance = _generators(args)
         recording = read_recording(args)
         classifier_cfg = classifier_config(args.classifier, args.seed)
         load_seconds = time.perf_counter() - started
@@ -114,9 +180,11 @@ def main(argv: list[str] | None = None) -> int:
             support_seconds=args.support_seconds,
             seed=args.seed,
         )
-        provenance = {"store": str(store.root), "keys": keys, "run_id": args.run_id}
         tags = {"recording": recording.id, "classifier": args.classifier, "git_sha": git_sha()}
+        tags |= source_tags("chatemg-adapt")
         with job_run(args.tracking_uri, args.experiment, f"adapt/{recording.id}", tags) as run:
+            support = RecordingSet([recording])
+            run.log_datasets({"training": recordings_dataset(support, recording.id, args.root)})
             bundle = adapt(
                 recording, generators, lambda: instantiate(classifier_cfg), settings, provenance
             )
@@ -131,8 +199,13 @@ def main(argv: list[str] | None = None) -> int:
                  "synthetic_windows": bundle.summary["synthetic_windows"]}
             )  # fmt: skip
             run.log_artifact(args.out / "bundle.json", "bundle")
+            name = args.model_name or bundle_name(
+                recording.dataset, recording.subject, args.classifier
+            )
+            version = log_bundle(args.tracking_uri, run.run_id, args.out, bundle, name)
         stages = ", ".join(f"{k} {v:.1f} s" for k, v in seconds.items())
         print(f"bundle: {args.out} ({bundle.summary['synthetic_windows']} synthetic windows)")
+        print(f"model: models:/{version.name}/{version.version} on {args.tracking_uri}")
         print(f"time: {stages}")
 
     return run_command("chatemg-adapt", body)

@@ -6,6 +6,8 @@ exit status 2, and no traceback; warnings (repaired input) are one line each as 
 
 from __future__ import annotations
 
+import argparse
+import os
 import sys
 import warnings
 from collections.abc import Callable
@@ -13,6 +15,16 @@ from collections.abc import Callable
 from chatemg.errors import ChatEMGError
 
 EXIT_BAD_INPUT = 2
+DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
+
+
+def add_tracking_argument(parser: argparse.ArgumentParser) -> None:
+    """``--tracking-uri``: $MLFLOW_TRACKING_URI, else the benchmark's default SQLite file."""
+    parser.add_argument(
+        "--tracking-uri",
+        default=os.environ.get("MLFLOW_TRACKING_URI", DEFAULT_TRACKING_URI),
+        help=f"MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else {DEFAULT_TRACKING_URI})",
+    )
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:

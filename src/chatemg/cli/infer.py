@@ -3,6 +3,8 @@
 Predicts an intent from the last window every ``--every`` steps, applies the orthosis rule
 (open opens, close closes, relax holds), writes one CSV row per prediction and prints the
 accuracy against the recording's labels (when it has them) and the latency per prediction.
+The bundle is a folder ``chatemg-adapt`` wrote or its registered model (``models:/NAME/VERSION``
+or ``models:/NAME@ALIAS``, fetched from the tracking server).
 """
 
 from __future__ import annotations
@@ -12,19 +14,22 @@ import json
 import sys
 from pathlib import Path
 
-from chatemg.cli.common import run_command
+from chatemg.cli.common import add_tracking_argument, run_command
 from chatemg.cli.recording_args import add_recording_arguments, read_recording
 from chatemg.session.bundle import Bundle
+from chatemg.session.logged import bundle_folder
 from chatemg.session.stream import replay
+from chatemg.tracking import check_reachable
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="chatemg-infer", description=__doc__.splitlines()[0])
-    p.add_argument("bundle", type=Path, help="a folder written by chatemg-adapt")
+    p.add_argument("bundle", help="a folder written by chatemg-adapt, or models:/NAME/VERSION")
     add_recording_arguments(p)
     p.add_argument("--every", type=int, default=1, help="predict every N steps (default 1)")
     p.add_argument("--out", type=Path, default=Path("predictions.csv"), help="CSV to write")
     p.add_argument("--json", action="store_true", help="print one JSON summary line")
+    add_tracking_argument(p)  # where a models:/ bundle is registered
     return p
 
 
@@ -32,7 +37,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
 
     def body() -> None:
-        bundle = Bundle.load(args.bundle)
+        if args.bundle.startswith("models:/"):
+            check_reachable(args.tracking_uri)
+        with bundle_folder(args.tracking_uri, args.bundle) as folder:
+            bundle = Bundle.load(folder)
         recording = read_recording(args)
         result = replay(bundle, recording.envelope, recording.labels, args.every)
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -12,24 +12,17 @@ exit status 2, and leaves an existing report untouched.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-from chatemg.cli.common import run_command
+from chatemg.cli.common import add_tracking_argument, run_command
 from chatemg.report.build import write_report
 from chatemg.report.sweep import load_sweep
-
-DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="chatemg-report", description=__doc__.splitlines()[0])
-    p.add_argument(
-        "--tracking-uri",
-        default=os.environ.get("MLFLOW_TRACKING_URI", DEFAULT_TRACKING_URI),
-        help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else sqlite:///mlflow.db)",
-    )
+    add_tracking_argument(p)
     p.add_argument("--experiment", default="chatemg", help="MLflow experiment (default chatemg)")
     p.add_argument("--sweep-id", default=None, help="sweep to report (default: the latest)")
     p.add_argument("--out", type=Path, default=None, help="folder (default reports/<sweep_id>)")

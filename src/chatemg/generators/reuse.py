@@ -5,6 +5,10 @@ needs a model trains and stores it, every later job (other classifiers, other me
 of the sweep) loads it. An entry that cannot be loaded (a corrupt or foreign file) is reported,
 discarded and retrained rather than crashing the job; a training that was killed resumes from
 its last checkpoint (kept under the store's ``.training/<key>/``) when the job runs again.
+
+The store is a local cache: with a ``remote`` (the tracking server's model registry,
+:class:`chatemg.generators.registry.ModelRegistry`), a key missing locally is fetched from it
+before anything trains, and a model trained here is published to it.
 """
 
 from __future__ import annotations
@@ -12,7 +16,8 @@ from __future__ import annotations
 import json
 import warnings
 from collections.abc import Mapping, Sequence
-from typing import Any
+from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 from hydra.utils import instantiate
@@ -25,6 +30,16 @@ from chatemg.intents import Intent
 
 class GeneratorStoreError(ChatEMGError):
     """A stored generator that cannot be found or rebuilt (named by its folder)."""
+
+
+class RemoteModels(Protocol):
+    """Where trained generators live beyond the local store (see module doc)."""
+
+    def fetch(self, key: str, store: GeneratorStore) -> Path | None:
+        """Copy the model stored under ``key`` into ``store``; its folder, or None if unknown."""
+
+    def publish(self, key: str, folder: Path, generator: IntentGenerator) -> None:
+        """Make the model just stored in ``folder`` (under ``key``) available to others."""
 
 
 #: Bumped when the stored files' format changes, so old entries are not misread.
@@ -55,14 +70,17 @@ def fit_or_load(
     store: GeneratorStore | None,
     provenance: Mapping[str, Any] | None = None,
     logger: Any = False,
+    remote: RemoteModels | None = None,
 ) -> bool:
-    """Fit ``generator`` or load its stored twin; True when it was loaded from the store."""
+    """Fit ``generator`` or load its stored twin (local, else ``remote``); True when loaded."""
     if store is None or not isinstance(generator, TrainedGenerator):
         generator.fit(chunks, seed, logger)
         return False
     key = reuse_key(generator, chunks, intent, seed)
     with store.training_lock(key):  # a parallel job training the same model: wait for it
         folder = store.get(key)
+        if folder is None and remote is not None:
+            folder = remote.fetch(key, store)
         if folder is not None:
             try:
                 generator.load(folder)
@@ -77,8 +95,10 @@ def fit_or_load(
                 store.discard(key)
         generator.fit(chunks, seed, logger, checkpoint_dir=store.checkpoints(key))
         meta = {"key": key, "intent": intent.label, "seed": seed, "settings": generator.settings()}
-        store.put(key, {**meta, **(provenance or {})}, generator.save)
+        folder = store.put(key, {**meta, **(provenance or {})}, generator.save)
         store.finish_training(key)
+        if remote is not None:
+            remote.publish(key, folder, generator)
     return False
 
 
@@ -87,6 +107,11 @@ def load_stored(store: GeneratorStore, key: str) -> IntentGenerator:
     folder = store.get(key)
     if folder is None:
         raise GeneratorStoreError(f"{store.root}: no stored generator {key!r}")
+    return load_entry(folder)
+
+
+def load_entry(folder: Path) -> IntentGenerator:
+    """The generator of a store entry's folder, rebuilt from the config in its ``meta.json``."""
     meta = json.loads((folder / META).read_text())
     config = meta.get("config")
     if not config:

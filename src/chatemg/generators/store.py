@@ -5,7 +5,9 @@ needs the same three per-intent generators. The key of a trained generator is a 
 everything that determines it - the generator's config, the intent, the seed and a digest of
 the exact training chunks (so a change of data selection or preprocessing is a new key) - and
 its files are written to a temporary folder then renamed into place, so a reader never sees a
-half-written model, even when parallel jobs train the same key at once.
+half-written model, even when parallel jobs train the same key at once. Each entry's
+``meta.json`` also holds a digest of its files, so an entry that arrives from elsewhere (the
+tracking server, :mod:`chatemg.generators.registry`) is checked before it is served.
 """
 
 from __future__ import annotations
@@ -23,7 +25,14 @@ from typing import Any
 import numpy as np
 from filelock import FileLock
 
+from chatemg.errors import ChatEMGError
+
 META = "meta.json"
+FILES_DIGEST = "files_sha256"
+
+
+class StoreIntegrityError(ChatEMGError):
+    """An entry whose content does not match the key it is offered under."""
 
 
 def chunks_digest(chunks: Sequence[np.ndarray]) -> str:
@@ -40,6 +49,15 @@ def content_key(payload: Mapping[str, Any]) -> str:
     """A stable hash of a JSON-able mapping (keys sorted, so order never matters)."""
     text = json.dumps(payload, sort_keys=True, default=str, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def files_digest(folder: Path) -> str:
+    """A hash of every file of an entry but its ``meta.json`` (relative names and bytes)."""
+    digest = hashlib.sha256()
+    for path in sorted(p for p in Path(folder).rglob("*") if p.is_file() and p.name != META):
+        digest.update(path.relative_to(folder).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
 
 
 TRAINING = ".training"  # interrupted trainings' checkpoints, never served as entries
@@ -63,7 +81,8 @@ class GeneratorStore:
         staging.mkdir()
         try:
             write(staging)
-            (staging / META).write_text(json.dumps(dict(meta), indent=2, default=str))
+            meta = {**meta, FILES_DIGEST: files_digest(staging)}
+            (staging / META).write_text(json.dumps(meta, indent=2, default=str))
             final = self.root / key
             try:
                 os.rename(staging, final)
@@ -74,6 +93,34 @@ class GeneratorStore:
             if staging.exists():
                 shutil.rmtree(staging, ignore_errors=True)
         return self.root / key
+
+    def adopt(self, key: str, folder: Path, origin: str) -> Path:
+        """Copy an entry made elsewhere (``origin`` names it) into the store under ``key``.
+
+        Refused unless its ``meta.json`` names ``key`` and its files hash to the digest stored
+        beside them: a model registered under one key must never be served for another.
+        """
+        try:
+            meta = json.loads((Path(folder) / META).read_text())
+        except (OSError, ValueError):
+            raise StoreIntegrityError(
+                f"{origin}: no readable {META}; not a stored generator"
+            ) from None
+        if meta.get("key") != key:
+            raise StoreIntegrityError(
+                f"{origin}: content key {meta.get('key')!r} does not match {key!r}; refused"
+            )
+        if meta.get(FILES_DIGEST) != files_digest(folder):
+            raise StoreIntegrityError(
+                f"{origin}: files do not match the digest stored with key {key!r}; refused"
+            )
+        entry = {k: v for k, v in meta.items() if k != FILES_DIGEST}
+
+        def copy(staging: Path) -> None:
+            skip_meta = shutil.ignore_patterns(META)  # put() writes it, with a fresh digest
+            shutil.copytree(folder, staging, dirs_exist_ok=True, ignore=skip_meta)
+
+        return self.put(key, entry, copy)
 
     def checkpoints(self, key: str) -> Path:
         """Where the training of entry ``key`` keeps its checkpoints until the entry is put."""

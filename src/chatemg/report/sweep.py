@@ -19,7 +19,7 @@ from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 
 from chatemg.errors import ChatEMGError, TrackingError
-from chatemg.tracking import check_reachable
+from chatemg.tracking import check_reachable, first_line
 
 RESULTS_ARTIFACT = "results/recordings.csv"
 #: The protocol settings a report states, because experiments cut them to fit a machine
@@ -68,7 +68,8 @@ def load_sweep(tracking_uri: str, experiment: str, sweep_id: str | None = None) 
     try:
         found = client.get_experiment_by_name(experiment)
     except MlflowException as exc:
-        raise ReportError(f"tracking store {tracking_uri} cannot be read: {_line(exc)}") from None
+        problem = first_line(exc)
+        raise ReportError(f"tracking store {tracking_uri} cannot be read: {problem}") from None
     if found is None:
         names = sorted(e.name for e in client.search_experiments())
         raise ReportError(
@@ -156,7 +157,7 @@ def _recordings(run, tracking_uri: str) -> pd.DataFrame:
         except (MlflowException, OSError) as exc:
             raise ReportError(
                 f"run {run.info.run_name!r} ({run.info.run_id}) has no readable"
-                f" {RESULTS_ARTIFACT}: {_line(exc)}"
+                f" {RESULTS_ARTIFACT}: {first_line(exc)}"
             ) from None
     if table.empty or "accuracy" not in table:
         raise ReportError(
@@ -177,8 +178,3 @@ def download_figure(sweep: Sweep, run_id: str, artifact: str, folder: Path) -> P
         )  # fmt: skip
     except (MlflowException, OSError):
         return None
-
-
-def _line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
