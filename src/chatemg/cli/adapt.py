@@ -86,9 +86,13 @@ def classifier_config(name: str, seed: int) -> DictConfig:
     return OmegaConf.create({**root, "classifier": classifier}).classifier
 
 
-def _per_intent(option: str, text: str) -> dict[Intent, str]:
-    """``relax=A,open=B,close=C`` -> one value per intent (all three, nothing else)."""
-    pairs = dict(item.partition("=")[::2] for item in text.split(","))
+def _parse_pairs(text: str) -> dict[str, str]:
+    """``relax=A,open=B,close=C`` -> ``{"relax": "A", ...}``."""
+    return dict(item.partition("=")[::2] for item in text.split(","))
+
+
+def _per_intent(option: str, pairs: dict[str, str]) -> dict[Intent, str]:
+    """One value per intent from ``{label: value}`` (all three intents, nothing else)."""
     labels = {i.label: i for i in INTENTS}
     unknown = sorted(set(pairs) - set(labels))
     missing = [label for label in labels if not pairs.get(label)]
@@ -102,7 +106,7 @@ def _per_intent(option: str, text: str) -> dict[Intent, str]:
 def _generators(args: argparse.Namespace) -> tuple[dict[Intent, IntentGenerator], dict]:
     """The three generators the arguments name, and their provenance for the bundle."""
     if args.generators:
-        models = _per_intent("--generators", args.generators)
+        models = _per_intent("--generators", _parse_pairs(args.generators))
         store = _store(args, None)
         generators = {}
         for intent, model_uri in models.items():
@@ -116,7 +120,8 @@ def _generators(args: argparse.Namespace) -> tuple[dict[Intent, IntentGenerator]
         provenance = {"models": {i.label: m for i, m in models.items()}}
         return generators, {**provenance, "store": str(store.root)}
     if args.generator_keys:
-        keys, store = _per_intent("--generator-keys", args.generator_keys), _store(args, None)
+        keys = _per_intent("--generator-keys", _parse_pairs(args.generator_keys))
+        store = _store(args, None)
     else:
         keys, run_store = _run_generator_keys(args)
         store = _store(args, run_store)
@@ -155,11 +160,7 @@ def _run_generator_keys(args: argparse.Namespace) -> tuple[dict[Intent, str], st
         raise ChatEMGError(
             f"run {args.run_id!r} has generators for folds {sorted(by_fold)}; pick one (--fold)"
         )
-    return _per_intent(f"run {args.run_id}", _pairs(by_fold[fold])), run.data.params.get("store")
-
-
-def _pairs(keys: dict[str, str]) -> str:
-    return ",".join(f"{label}={key}" for label, key in keys.items())
+    return _per_intent(f"run {args.run_id}", by_fold[fold]), run.data.params.get("store")
 
 
 def main(argv: list[str] | None = None) -> int:
