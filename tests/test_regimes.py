@@ -1,5 +1,6 @@
 """Regimes with headroom: support budgets, later-recording queries, transfer between datasets."""
 
+from dataclasses import replace
 from typing import ClassVar
 
 import mlflow
@@ -118,9 +119,27 @@ def test_finetune_pretrains_with_each_window_grouped_by_its_recording(recordings
     (groups,) = GroupSpy.seen
     pool = WindowSpec(64, 32)
     counts = [
-        len(extract_windows(r, r.motions, pool)) for r in recordings.subset(folds[0].train_ids)
+        len(extract_windows(r, r.motions, pool)) for r in recordings.subset(folds[0].pool_ids)
     ]
     assert len(counts) > 1 and np.bincount(groups).tolist() == counts
+
+
+def test_finetune_pretrains_once_on_the_shared_pool_for_every_fold():
+    three = simulate(SimulatorConfig(n_subjects=3, recordings_per_condition=1))
+    subjects = sorted({r.subject for r in three})
+    spec_shared = scenario_for("simulated", "subject", held_out_subjects=subjects[:2])
+    folds = make_folds(three, spec_shared)
+    spec = CellSpec(Method.FINETUNE, WindowSpec(64, 8), prompt_length=38, pretrain_stride=32)
+    GroupSpy.seen = []
+    run_cell(three, folds, spec, make_classifier=GroupSpy)
+    (groups,) = GroupSpy.seen  # one pre-training serves both folds
+    pool = three.subset(folds[0].pool_ids)
+    assert {r.subject for r in pool} == {subjects[2]}
+    assert len(np.unique(groups)) == len(pool)
+    per_fold = make_folds(three, replace(spec_shared, generator_pool="per_fold"))
+    GroupSpy.seen = []
+    run_cell(three, per_fold, spec, make_classifier=GroupSpy)
+    assert len(GroupSpy.seen) == 2  # each fold pre-trains on everyone but its subject
 
 
 def test_later_recordings_needs_two_recordings_per_session():

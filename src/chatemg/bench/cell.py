@@ -3,8 +3,10 @@
 For every fold: the generators (synthetic method) are trained on the fold's generator pool
 (``Fold.pool_ids``: shared by all folds of a scenario unless ``generator_pool=per_fold``) once
 per intent, or loaded from the reuse store, which is keyed by the pool's content, so the other
-folds and other experiments with the same pool and config load them; the classifier is
-pre-trained once (finetune method); then every intent-inferral recording is split into support
+folds and other experiments with the same pool and config load them; the finetune method
+pre-trains its classifier on the same pool, once per distinct pool (so Fine-tune and the
+generators learn from the same other subjects' data, and a shared pool pre-trains once for
+every fold); then every intent-inferral recording is split into support
 and query, a classifier is trained by the method and scored on the query windows. For the
 synthetic method, the first ``nrmse_recordings`` recordings also score the generators
 (:func:`~chatemg.synthesis.continuation_quality`) and train-on-synthetic-test-on-real: a
@@ -141,6 +143,7 @@ def run_cell(
         disable=spec.method is not Method.SYNTHETIC or None,  # None: only on a terminal
         leave=False,
     )
+    pretrained_on: dict[tuple[str, ...], IntentClassifier] = {}  # Fine-tune's, by pool
     for fold_index, fold in enumerate(folds):
         generators = pretrained = keys = None
         if spec.method is Method.SYNTHETIC:
@@ -167,8 +170,11 @@ def run_cell(
                 intent.label: key for intent, key in keys.items() if key is not None
             }
         if spec.method is Method.FINETUNE:
-            pool, groups = _pretraining_windows(recordings.subset(fold.train_ids), spec)
-            pretrained = make_classifier().pretrain(pool.x, pool.y, groups)
+            pretrained = pretrained_on.get(fold.pool_ids)
+            if pretrained is None:
+                pool, groups = _pretraining_windows(recordings.subset(fold.pool_ids), spec)
+                pretrained = make_classifier().pretrain(pool.x, pool.y, groups)
+                pretrained_on[fold.pool_ids] = pretrained
         for rec_index, rec_id in enumerate(fold.infer_ids):
             recording = recordings[rec_id]
             split = split_support_query(recording, spec.window, spec.support_seconds)
