@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import logging
 import os
+import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.request
 from collections.abc import Iterator
@@ -25,6 +28,9 @@ RATE = 100
 #: Overrides that make a synthetic test job cheap without skipping a stage: 64-step windows,
 #: prompts and training contexts (a tiny model's training at 256 steps dominates a test job).
 SHORT_WINDOWS = ("window.length=64", "prompt_length=38", "++budget.generator_block_size=64")
+#: The smoke sweep's synthetic LDA job on its own: a test that runs it beside a copy of the
+#: shared smoke sweep's store reuses its generators and synthetic windows (same content keys).
+SMOKE_SYNTHETIC_JOB = ("experiment=smoke", "hydra.mode=RUN", "method=synthetic", "classifier=lda")
 
 
 def protocol_labels(
@@ -77,10 +83,33 @@ def raw_myo(n: int, intent: Intent, seed: int) -> np.ndarray:
     return np.clip(np.rint(rng.normal(0, scale, size=(n, 8))), -128, 127).astype(np.int16)
 
 
+@functools.cache
+def _migrated_tracking_db() -> Path:
+    """An empty MLflow SQLite database with its schema made, once per test process.
+
+    Creating the schema (MLflow's migrations) takes seconds; a test's own database starts as a
+    copy of this one, which MLflow then finds up to date.
+    """
+    from mlflow.tracking import MlflowClient
+
+    path = Path(tempfile.mkdtemp(prefix="chatemg-tests-")) / "template.db"
+    MlflowClient(tracking_uri=f"sqlite:///{path}").search_experiments()
+    return path
+
+
+def tracking_uri(folder: Path, name: str = "m.db") -> str:
+    """The SQLite tracking URI of a test's own database ``folder/name`` (made if missing)."""
+    path = Path(folder) / name
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(_migrated_tracking_db(), path)
+    return f"sqlite:///{path}"
+
+
 def bench_env(folder: Path, env: dict[str, str] | None = None) -> dict[str, str]:
     """The variables a test's ``chatemg-bench`` sees: its own SQLite and store in ``folder``."""
     return {
-        "MLFLOW_TRACKING_URI": f"sqlite:///{folder}/m.db",
+        "MLFLOW_TRACKING_URI": tracking_uri(folder),
         "CHATEMG_STORE": str(folder / "store"),
         **(env or {}),
     }

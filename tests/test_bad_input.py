@@ -7,22 +7,25 @@ no MLflow run RUNNING; one contract test checks the same in the shell, in a subp
 test_ciil; the report's in test_report.)
 """
 
+import shutil
 from pathlib import Path
 
 import mlflow
 import pytest
 
 from builders import (
-    SHORT_WINDOWS,
+    SMOKE_SYNTHETIC_JOB,
     bench,
     envelope_for,
     free_port,
     protocol_labels,
     run_bench,
+    tracking_uri,
     write_authors_csv,
 )
 
-TINY = ["experiment=single", "data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
+TINY = ["experiment=single", "data.options.n_subjects=2", "data.options.recordings_per_condition=1",
+        "tsne_max_iter=250"]  # fmt: skip
 
 
 def short_relax_folder(root: Path) -> Path:
@@ -108,17 +111,16 @@ def test_bad_tracking_uri(tmp_path, uri, message):
     check_bad_input(result, tmp_path, message)
 
 
-def test_a_corrupt_generator_in_the_store_is_retrained(tmp_path):
-    args = [*TINY, *SHORT_WINDOWS, "method=synthetic", "generator=chatemg_tiny", "n_synthetic=10",
-            "nrmse_windows=5", "nrmse_recordings=1"]  # fmt: skip
-    assert bench(tmp_path, *args).returncode == 0
+def test_a_corrupt_generator_in_the_store_is_retrained(smoke_sweep, tmp_path):
+    folder, _ = smoke_sweep
+    shutil.copytree(folder / "store", tmp_path / "store")  # the shared smoke store stays intact
     weights = sorted((tmp_path / "store").glob("*/model.pt"))
     assert len(weights) == 3
     weights[0].write_bytes(b"not a checkpoint")
     with pytest.warns(RuntimeWarning, match="stored generator unreadable"):
-        result = bench(tmp_path, *args)
+        result = bench(tmp_path, *SMOKE_SYNTHETIC_JOB)
     assert result.returncode == 0, result.stderr[-2000:]
-    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/m.db")
-    runs = mlflow.search_runs(experiment_names=["chatemg"])
-    assert list(runs["status"]) == ["FINISHED", "FINISHED"]
-    assert sorted(runs["metrics.generators_trained"]) == [1, 3]
+    mlflow.set_tracking_uri(tracking_uri(tmp_path))
+    (run,) = (row for _, row in mlflow.search_runs(experiment_names=["chatemg"]).iterrows())
+    assert run["status"] == "FINISHED"
+    assert (run["metrics.generators_trained"], run["metrics.generators_reused"]) == (1, 2)

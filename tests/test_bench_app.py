@@ -12,18 +12,22 @@ import time
 from pathlib import Path
 
 import mlflow
+import numpy as np
+import pandas as pd
 import pytest
 from hydra.utils import instantiate
 from mlflow.tracking import MlflowClient
 
+from chatemg.bench import figures
 from chatemg.bench.app import cell_name, generator_config
 from chatemg.bench.sources import data_source
 from chatemg.config import compose_job, group_option, group_options
+from chatemg.generators.store import GeneratorStore
 
-from builders import SHORT_WINDOWS, bench, bench_env
+from builders import SHORT_WINDOWS, SMOKE_SYNTHETIC_JOB, bench, bench_env
 
 RF_SELF_FLOOR = 0.7  # measured 0.842 on the smoke sweep (chance 1/3)
-TINY = ["data.options.n_subjects=2", "data.options.recordings_per_condition=1"]
+TINY = ["data.options.n_subjects=2", "data.options.recordings_per_condition=1", "tsne_max_iter=250"]
 GROUPS = ["data", "scenario", "generator", "classifier", "method", "trainer", "experiment"]
 
 
@@ -154,18 +158,21 @@ def test_bad_input_in_a_single_run_exits_2_in_one_line(tmp_path):
     assert set(runs(tmp_path)["status"]) == {"FAILED"}
 
 
-def test_same_config_and_seed_give_identical_metrics(tmp_path):
-    args = ["experiment=single", *SHORT_WINDOWS, "method=synthetic", "generator=chatemg_tiny",
-            "n_synthetic=20",
-            "nrmse_windows=10", "nrmse_recordings=1", *TINY]  # fmt: skip
-    first, second = tmp_path / "a", tmp_path / "b"
-    first.mkdir(), second.mkdir()
-    for folder in (first, second):
-        result = bench(folder, *args)
-        assert result.returncode == 0, result.stderr[-3000:]
-    a, b = (runs(f).iloc[0] for f in (first, second))
-    metrics = [c for c in a.index if c.startswith("metrics.")]
-    assert metrics and all(a[m] == b[m] for m in metrics)
+def test_same_config_and_seed_give_identical_metrics(smoke_sweep, tmp_path):
+    """The smoke sweep's synthetic LDA job again, alone, in a fresh folder and store: its
+    generators train again from scratch, and every metric equals the sweep's."""
+    folder, _ = smoke_sweep
+    result = bench(tmp_path, *SMOKE_SYNTHETIC_JOB)
+    assert result.returncode == 0, result.stderr[-3000:]
+    (again,) = (row for _, row in runs(tmp_path).iterrows())
+    table = runs(folder)
+    (first,) = (
+        row
+        for _, row in table[table["tags.mlflow.runName"] == again["tags.mlflow.runName"]].iterrows()
+    )
+    assert again["metrics.generators_trained"] == 3  # trained again, not read from a store
+    metrics = [c for c in first.index if c.startswith("metrics.") and pd.notna(first[c])]
+    assert len(metrics) > 20 and all(again[m] == first[m] for m in metrics)
 
 
 @pytest.mark.parametrize(
@@ -244,3 +251,20 @@ def test_a_swept_generator_method_gets_the_generator_it_names(experiment, method
     expected = group_option("generator", generator_name)
     cfg = compose_job([f"experiment={experiment}", f"method={method}"])
     assert cfg.generator._target_ == expected._target_
+
+
+def test_a_tsne_embedding_is_computed_once_per_content_and_budget(tmp_path, monkeypatch):
+    calls = []
+
+    def counted(points, seed, max_iter):
+        calls.append(max_iter)
+        return points[:, :2] * seed
+
+    monkeypatch.setattr(figures, "tsne_embedding", counted)
+    points = np.arange(40.0).reshape(10, 4)
+    embed = figures.cached_tsne(GeneratorStore(tmp_path), seed=3, max_iter=250)
+    first = embed(points)
+    np.testing.assert_array_equal(embed(points.copy()), first)  # another job, same windows
+    embed(points + 1)
+    figures.cached_tsne(GeneratorStore(tmp_path), seed=3, max_iter=500)(points)
+    assert calls == [250, 250, 500]

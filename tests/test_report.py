@@ -27,10 +27,12 @@ from chatemg.report.tables import format_p
 from chatemg.synthesis import Quality
 from chatemg.tracking import QUALITY_METRICS, job_run
 
+from builders import tracking_uri
+
 
 @pytest.fixture
 def store(tmp_path):
-    return f"sqlite:///{tmp_path}/m.db"
+    return tracking_uri(tmp_path)
 
 
 def generator_quality(metrics: dict[str, float]) -> tuple[dict[str, list[Quality]], list[float]]:

@@ -17,7 +17,7 @@ import signal
 import sys
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +31,12 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from chatemg.bench.callbacks import PARENT_ENV, sweep_id
 from chatemg.bench.cell import CellResult, CellSpec, QueryMode, run_cell
-from chatemg.bench.figures import learning_curves_figure, samples_figure, tsne_figure
+from chatemg.bench.figures import (
+    cached_tsne,
+    learning_curves_figure,
+    samples_figure,
+    tsne_figure,
+)
 from chatemg.bench.methods import Method
 from chatemg.bench.sources import dataset_names, dataset_tag, job_data
 from chatemg.config import CONFIG_PATH
@@ -207,7 +212,8 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
     )
     if result.generator_keys:  # what chatemg-adapt --run-id loads from the store
         run.set_tags({"generators": json.dumps(result.generator_keys)})
-    return log_result(run, result, spec, name)
+    embed = cached_tsne(GeneratorStore(cfg.store), cfg.seed, int(cfg.tsne_max_iter))
+    return log_result(run, result, spec, name, embed)
 
 
 def quality_metrics(intent: str, values: list[Quality]) -> dict[str, float]:
@@ -221,8 +227,17 @@ def quality_metrics(intent: str, values: list[Quality]) -> dict[str, float]:
     return out
 
 
-def log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> float:
-    """Log a finished cell: its metrics, per-recording table and figures; its accuracy."""
+def log_result(
+    run: JobRun,
+    result: CellResult,
+    spec: CellSpec,
+    name: str,
+    embed: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> float:
+    """Log a finished cell: its metrics, per-recording table and figures; its accuracy.
+
+    ``embed`` computes the t-SNE figure's embeddings (default: afresh, see ``tsne_figure``).
+    """
     table = result.recordings
     summary = summarize_subjects(table)
     metrics = {
@@ -248,7 +263,7 @@ def log_result(run: JobRun, result: CellResult, spec: CellSpec, name: str) -> fl
     if "synthetic" in result.examples:
         rec_id, support, query, synthetic = result.examples["synthetic"]
         title = f"{name} - {rec_id}"
-        run.log_figure(tsne_figure(synthetic, query, title, spec.seed), "figures/tsne.png")
+        run.log_figure(tsne_figure(synthetic, query, title, spec.seed, embed), "figures/tsne.png")
         run.log_figure(
             samples_figure(support, synthetic, spec.prompt_length, title), "figures/samples.png"
         )

@@ -9,10 +9,13 @@ the prompt boundary marked, so a reader sees at once whether the continuations l
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from matplotlib.figure import Figure
 from sklearn.manifold import TSNE
 
+from chatemg.generators.store import GeneratorStore, chunks_digest, content_key
 from chatemg.generators.training import TrainResult
 from chatemg.intents import INTENTS
 from chatemg.protocol.windows import Windows
@@ -29,15 +32,46 @@ def _subsample(windows: Windows, per_intent: int, rng: np.random.Generator) -> W
     return Windows(windows.x[keep], windows.y[keep], windows.ends[keep])
 
 
+def tsne_embedding(points: np.ndarray, seed: int, max_iter: int = 1000) -> np.ndarray:
+    """2-D t-SNE of the rows of ``points`` (PCA start; ``max_iter`` >= 250, sklearn's least).
+
+    Barnes-Hut t-SNE of ~1200 windows is seconds to tens of seconds of one core, the largest
+    cost of a synthetic job after sampling, hence the iteration budget and the cache in
+    :func:`tsne_figure`'s caller.
+    """
+    perplexity = float(min(30, max(2, len(points) // 4)))
+    tsne = TSNE(2, perplexity=perplexity, random_state=seed, init="pca", max_iter=max_iter)
+    return tsne.fit_transform(points)
+
+
+def cached_tsne(
+    store: GeneratorStore, seed: int, max_iter: int = 1000
+) -> Callable[[np.ndarray], np.ndarray]:
+    """:func:`tsne_embedding` through ``store``, keyed by the points' content: the classifiers
+    of a sweep draw the same synthetic windows, so one embedding serves them all."""
+
+    def embed(points: np.ndarray) -> np.ndarray:
+        key = content_key({"tsne": chunks_digest([points]), "seed": seed, "max_iter": max_iter})
+        return store.windows(key, lambda: tsne_embedding(points, seed, max_iter))
+
+    return embed
+
+
 def tsne_figure(
     synthetic: Windows,
     real: Windows,
     title: str,
     seed: int,
+    embed: Callable[[np.ndarray], np.ndarray] | None = None,
     synthetic_per_intent: int = 300,
     real_per_intent: int = 100,
 ) -> Figure:
-    """Channels 1 and 2: synthetic (dots) and real query windows (crosses) in t-SNE space."""
+    """Channels 1 and 2: synthetic (dots) and real query windows (crosses) in t-SNE space.
+
+    ``embed`` maps a channel's points to 2-D (default: :func:`tsne_embedding` with ``seed``);
+    a caller passes a cached one, since every classifier of a sweep draws the same figure.
+    """
+    embed = embed or (lambda points: tsne_embedding(points, seed))
     rng = np.random.default_rng(seed)
     synthetic = _subsample(synthetic, synthetic_per_intent, rng)
     real = _subsample(real, real_per_intent, rng)
@@ -45,10 +79,7 @@ def tsne_figure(
     axes = figure.subplots(1, 2)
     for channel, ax in enumerate(axes):
         points = np.concatenate([synthetic.x[:, :, channel], real.x[:, :, channel]]).astype(float)
-        perplexity = float(min(30, max(2, len(points) // 4)))
-        embedded = TSNE(2, perplexity=perplexity, random_state=seed, init="pca").fit_transform(
-            points
-        )
+        embedded = embed(points)
         n = len(synthetic)
         for intent in INTENTS:
             s, r = synthetic.y == intent, real.y == intent

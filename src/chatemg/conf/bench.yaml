@@ -21,6 +21,7 @@ pretrain_stride: 32
 nrmse_windows: 100
 nrmse_recordings: 3
 quality_samples: 8  # completions per quality prompt: the energy score compares them
+tsne_max_iter: 1000  # the t-SNE figure's iterations (sklearn's default; 250 is its least)
 
 tracking:
   uri: ${oc.env:MLFLOW_TRACKING_URI,sqlite:///mlflow.db}

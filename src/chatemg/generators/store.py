@@ -152,7 +152,8 @@ class GeneratorStore:
         """Synthetic windows stored under ``key``, made (and stored atomically) if missing.
 
         Every classifier of a sweep trains on the same synthetic windows of a recording; they
-        are generated once and read back by the other jobs.
+        are generated once and read back by the other jobs. Arrays computed from them alone
+        (the t-SNE embedding of a job's figure) are stored the same way, for the same reason.
         """
         path = self.root / "windows" / f"{key}.npy"
         with self.training_lock(f"windows-{key}"):  # parallel jobs make them once

@@ -4,7 +4,8 @@
 # all classifiers x methods (9 jobs). Used by the tests, so it is cut to run in about a
 # minute on 2 cores: 64-step windows, prompts and generator contexts (training a model on
 # 256-step contexts was most of its time), 2 completions per quality prompt, 3 transformer
-# epochs. The paper's 256/150 windows are what every other experiment runs.
+# epochs, t-SNE at sklearn's least 250 iterations. The paper's 256/150 windows are what every
+# other experiment runs.
 defaults:
   - override /data: simulated
   - override /scenario: condition
@@ -21,6 +22,7 @@ n_synthetic: 30
 nrmse_windows: 10
 nrmse_recordings: 1
 quality_samples: 2
+tsne_max_iter: 250
 budget:
   transformer_epochs: 3
   generator_block_size: 64
