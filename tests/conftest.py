@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 from filelock import FileLock
+from threadpoolctl import threadpool_limits
 
 from chatemg.intents import Intent
 
@@ -96,3 +97,13 @@ def smoke_sweep(tmp_path_factory, worker_id) -> tuple[Path, BenchResult]:
             result = bench(folder, "experiment=smoke")
             done.write_text(json.dumps(dataclasses.asdict(result)))
     return folder, BenchResult(**json.loads(done.read_text()))
+
+
+@pytest.fixture
+def one_thread():
+    """Shared 2-core machines: BLAS and torch threads oversubscribe and slow down ~10x."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    with threadpool_limits(1):
+        yield
+    torch.set_num_threads(threads)

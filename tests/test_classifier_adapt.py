@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from chatemg.classifiers import LDAClassifier, RandomForestIntentClassifier
-from test_classifier_base import CLASSIFIERS, make_windows, one_thread, tiny_transformer
 
-__all__ = ["one_thread"]  # the autouse fixture, imported to apply here too
+from builders import CLASSIFIERS, make_windows, tiny_transformer
+
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def accuracy(classifier, x, y) -> float:

@@ -2,65 +2,20 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 import pytest
-import torch
-from threadpoolctl import threadpool_limits
 
 from chatemg.classifiers import (
     CLASSES,
-    IntentClassifier,
     LDAClassifier,
     RandomForestIntentClassifier,
     TransformerClassifier,
     scale_to_unit,
 )
 
+from builders import CLASSIFIERS, make_windows
 
-def make_windows(
-    n: int, length: int = 32, seed: int = 0, shift: int = 0, noise: float = 60.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """Separable windows: relax low everywhere, open high on channels 0-3, close on 4-7.
-
-    ``shift`` rotates the electrodes (an electrode shift: the class means move).
-    """
-    rng = np.random.default_rng(seed)
-    y = rng.integers(0, 3, n)
-    level = np.full((n, 8), 80.0)
-    level[y == 1, :4] = 500
-    level[y == 2, 4:] = 500
-    level = np.roll(level, shift, axis=1)
-    x = level[:, None, :] + rng.normal(0, noise, (n, length, 8))
-    return np.clip(np.rint(x), 0, 999).astype(np.int16), y.astype(np.int8)
-
-
-def tiny_transformer(**kwargs) -> TransformerClassifier:
-    settings = dict(d_model=16, ffn_hidden=32, mlp_hidden=32, batch_size=32, max_epochs=15)
-    return TransformerClassifier(**(settings | kwargs))
-
-
-def small_forest(**kwargs) -> RandomForestIntentClassifier:
-    return RandomForestIntentClassifier(**({"n_estimators": 20, "adapt_trees": 20} | kwargs))
-
-
-CLASSIFIERS: dict[str, Callable[..., IntentClassifier]] = {
-    "lda": LDAClassifier,
-    "lda_shrinkage": lambda **kw: LDAClassifier(shrinkage="auto", **kw),
-    "rf": small_forest,
-    "transformer": tiny_transformer,
-}
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Shared 2-core machines: BLAS and torch threads oversubscribe and slow down ~10x."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    with threadpool_limits(1):
-        yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def test_scale_to_unit_known_values():

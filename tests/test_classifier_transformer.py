@@ -9,9 +9,10 @@ from torch.nn import functional as F
 
 from chatemg.classifiers import transformer, validation_split
 from chatemg.classifiers.transformer import IntentTransformer, scale_tensor
-from test_classifier_base import make_windows, one_thread, tiny_transformer
 
-__all__ = ["one_thread"]  # the autouse fixture, imported to apply here too
+from builders import make_windows, tiny_transformer
+
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def test_network_shapes_and_attention_sees_the_whole_window():

@@ -107,10 +107,9 @@ def entry(smoke_sweep, tmp_path):
 def test_an_entry_is_adopted_only_under_its_own_content_key(entry, tmp_path):
     key, folder = entry
     store = GeneratorStore(tmp_path / "cache")
-    with pytest.raises(StoreIntegrityError) as refused:
+    with pytest.raises(StoreIntegrityError, match=r"models:/x/1.*does not match") as refused:
         store.adopt("0" * 32, folder, "models:/x/1")
-    message = str(refused.value)
-    assert "\n" not in message and "does not match" in message and "models:/x/1" in message
+    assert "\n" not in str(refused.value)
     assert store.get("0" * 32) is None
     adopted = store.adopt(key, folder, "models:/x/1")
     assert entry_meta(adopted)["key"] == key and load_entry(adopted).network is not None
