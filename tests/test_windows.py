@@ -227,6 +227,9 @@ def test_synthesize_completes_each_drawn_prompt_completions_per_prompt_times():
         groups = [x[i : i + 4] for i in range(0, 10, 4)]
         assert all((g == g[0]).all() for g in groups)  # the echo repeats its prompt's window
         assert len(x) == 10
+    balanced = synthesize(rec, dict.fromkeys(INTENTS, _GroupingEcho()), 9, 16, 6, seed=0)
+    x = balanced.x[balanced.y == INTENTS[0]]  # 9 at up to 4 a prompt: 3 prompts x 3, none spare
+    assert len(x) == 9 and all((x[i : i + 3] == x[i]).all() for i in range(0, 9, 3))
     # one completion per prompt: n independent draws, the random stream of ungrouped sampling
     ungrouped = synthesize(rec, dict.fromkeys(INTENTS, _EchoGenerator()), 3, 16, 6, seed=0)
     sources = prompt_sources(rec, INTENTS[0], 16, 6)

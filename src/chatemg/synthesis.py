@@ -126,11 +126,14 @@ def single_intent_support(
 
 
 def _group_size(generator: IntentGenerator, n_per_intent: int) -> int:
-    """Completions per drawn prompt: the generator's ``completions_per_prompt``, at most n."""
+    """Completions per drawn prompt: at most the generator's ``completions_per_prompt``, and
+    balanced over the fewest prompts that reach n, so that little is generated past n (50 at
+    up to 16 a prompt: 4 prompts x 13, not 4 x 16 with 14 thrown away)."""
     group = generator.completions_per_prompt
     if not isinstance(group, int) or group < 1:
         raise ValueError(f"completions_per_prompt must be an integer >= 1, got {group!r}")
-    return min(group, n_per_intent)
+    prompts = -(-n_per_intent // group)
+    return -(-n_per_intent // prompts)
 
 
 def _complete_picks(

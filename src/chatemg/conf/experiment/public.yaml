@@ -1,19 +1,20 @@
 # @package _global_
 # The public stand-ins under $CHATEMG_DATA_DIR (data=public: condition and subject on
-# myoarmband, session on ciil), all classifiers x self/finetune/synthetic with the chatemg,
-# variational and jitter generators (45 jobs). 8 subjects adapted to in every scenario (of 18
-# myoarmband / 21 ciil; the paper: 5 held-out subjects), 2 intent-inferral recordings each, so
-# every table pairs 16 recordings: with 36 comparisons in a table, fewer could never pass Holm's
-# correction (8 paired recordings: smallest one-sided signed-rank p 1/256, x 36 > 0.05).
-# Cut to fit a CPU budget (the paper: 1000 synthetic windows per intent, fully trained
-# generators): 50 synthetic windows per intent, generator quality on 20 query windows per
-# intent (8 completions each for the energy score), generators trained for 400 steps of batch
-# 8, one set per scenario (generator_pool=shared); generators still train on every training
-# recording the scenario's pool holds. Sampling is the cost that grows with subjects: 48
-# recordings x 3 intents x 50 windows x 2 sampling generators = 14 400 windows. Measured at
-# 100 windows per intent (28 800 windows): ~1.5 min of sampling per recording and generator on
-# a shared 2-core machine, a projected ~2 h sweep, hence 50; scenario.spec.max_infer_per_subject=1
-# would halve it again but costs the tables their power (see above).
+# myoarmband, session on ciil), all classifiers x self/finetune/synthetic with the chatemg and
+# jitter generators (36 jobs). 8 subjects adapted to in every scenario (of 18 myoarmband / 21
+# ciil; the paper: 5 held-out subjects), 2 intent-inferral recordings each, so every table pairs
+# 16 recordings: with a table's comparisons, fewer could never pass Holm's correction (8 paired
+# recordings: smallest one-sided signed-rank p 1/256).
+# Cut to fit about an hour on 2 CPU cores (the paper: 1000 synthetic windows per intent, fully
+# trained generators): 50 synthetic windows per intent, generator quality on 20 query windows
+# per intent of 2 recordings (8 completions each for the energy score), generators trained for
+# 400 steps of batch 8, one set per scenario (generator_pool=shared) on every training
+# recording the scenario's pool holds. The variational generator is not in this sweep: its
+# training and sampling were a third of the sweep's time (measured: ~15 min of one worker per
+# scenario for its LDA job alone); it is compared in experiment=ablation (kl_weight knob) and
+# runs here with method=synthetic_variational. Sampling is the cost that grows with subjects:
+# 48 recordings x 3 intents x 52 windows (4 prompts x 13 completions) = 7 488 windows, at
+# ~5.5 windows/s per worker (one thread, 150-step prompts to 256).
 # Two joblib workers of one torch thread each keep both cores busy (the classifiers,
 # windowing and logging are mostly single-threaded).
 defaults:
@@ -65,4 +66,4 @@ hydra:
     params:
       scenario: condition,session,subject
       classifier: lda,rf,transformer
-      method: self,finetune,synthetic_chatemg,synthetic_variational,synthetic_jitter
+      method: self,finetune,synthetic_chatemg,synthetic_jitter
