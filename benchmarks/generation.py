@@ -5,8 +5,12 @@ In one run, on one model, one set of random prompts and one machine:
 - the *hardware*: memory read bandwidth (summing a buffer far larger than the caches) and the
   dense float32 matmul rate, at the same thread count as the samplers;
 - the *oracle*: the naive recompute sampler on ``--naive-prompts x --naive-completions``
-  windows; the cached sampler must reproduce its logits (``max_abs_logit_diff``) and samples
-  on the same windows, shared prompts included;
+  windows, teacher-forced on the cached sampler's samples of the same prompts (shared prompts
+  included): the cached sampler must reproduce its logits on those very sequences
+  (``max_abs_logit_diff``), and the oracle's own draws from them are compared token by token
+  (``draws_differing``, ``samples_identical``). A free-running comparison is not a test of the
+  cache: on near-flat logits float rounding decides a near-tie draw either way, and every
+  later step then differs;
 - the cached sampler at a *realistic grouping* (``--prompts`` prompts x ``--completions``
   completions each, what the benchmark app and ``chatemg-adapt`` ask for) and at ``--batch``
   prompts with one completion each: ``windows_per_s``, the ``roofline_windows_per_s`` that the
@@ -138,14 +142,15 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     hardware = [(read_bandwidth(device), matmul_rate(device))]
     oracle = Grouping(args.naive_prompts, args.naive_completions)
 
-    def naive() -> object:
+    cached_tokens, cached_logits = cached(oracle, return_logits=True)
+
+    def naive() -> object:  # teacher-forced on the cached samples: the very same sequences
         return sample_naive(
             model, prompts(oracle.prompts), args.length, generator=draws(),
-            return_logits=True, n_per_prompt=oracle.completions,
+            return_logits=True, n_per_prompt=oracle.completions, forced=cached_tokens,
         )  # fmt: skip
 
     naive_s, (naive_tokens, naive_logits) = _timed(naive, device)
-    cached_tokens, cached_logits = cached(oracle, return_logits=True)
     naive_windows_per_s = oracle.windows / naive_s
 
     measured: dict[str, dict[str, object]] = {}
@@ -203,6 +208,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "max_abs_logit_diff": float((naive_logits - cached_logits).abs().max()),
         "max_abs_logit": float(naive_logits.abs().max()),
         "samples_identical": bool(torch.equal(naive_tokens, cached_tokens)),
+        "draws_differing": int((naive_tokens != cached_tokens).sum()),
         "weight_std": args.weight_std,
         "naive_timed": "one full run",
         "cached_timed": f"best of {args.repeats} after one warm-up run",

@@ -64,6 +64,23 @@ def test_cached_logits_match_the_oracle_at_every_step_and_samples_are_identical(
     assert torch.equal(naive, cached)
 
 
+def test_teacher_forcing_reads_the_forced_tokens_and_still_draws(model, prompts):
+    free, free_logits = sample_naive(model, prompts, LENGTH, generator=seeded(), return_logits=True)
+    same, same_logits = sample_naive(
+        model, prompts, LENGTH, generator=seeded(), return_logits=True, forced=free
+    )
+    assert torch.equal(same, free) and torch.equal(same_logits, free_logits)  # its own history
+    other = free.clone()
+    other[:, P:] = torch.randint(0, 1000, other[:, P:].shape, generator=seeded(3))
+    _, forced_logits = sample_naive(
+        model, prompts, LENGTH, generator=seeded(), return_logits=True, forced=other
+    )
+    assert torch.equal(forced_logits[:, 0], free_logits[:, 0])  # step P reads only the prompt
+    assert not torch.allclose(forced_logits[:, 1:], free_logits[:, 1:])  # later ones: other
+    with pytest.raises(ValueError, match="forced tokens must have shape"):
+        sample_naive(model, prompts, LENGTH, generator=seeded(), forced=other[:, :-1])
+
+
 @pytest.mark.parametrize("sampler", [sample_naive, sample_cached])
 def test_channel_c_is_predicted_by_the_rotation_that_puts_c_first(model, prompts, sampler):
     out, logits = sampler(model, prompts, LENGTH, generator=seeded(), return_logits=True)

@@ -171,23 +171,32 @@ def generate_naive(
     generator: torch.Generator | None = None,
     return_outputs: bool = False,
     n_per_prompt: int = 1,
+    forced: torch.Tensor | None = None,
 ) -> Samples:
     """Complete prompts (N, P, n) to (N * n_per_prompt, length, n) tokens, the reference way.
 
     Completions of prompt ``i`` are rows ``i * n_per_prompt ..``; the first P steps of each are
     the prompt. With ``return_outputs`` also returns the model outputs every step was drawn
     from, (N * n_per_prompt, length - P, n, n_outputs), channel ``c`` from rotation ``c``.
+
+    ``forced`` (N * n_per_prompt, length, n): teacher forcing. Every step reads the forced
+    tokens instead of the draws before it (the draws are still made and returned), so another
+    sampler's outputs can be compared on the very same sequences: on near-flat logits float
+    rounding decides a near-tie draw either way, and a free run diverges after it.
     """
     prompts = _checked(model, prompts, length, n_per_prompt)
     N, P, n = prompts.shape
     total, steps = N * n_per_prompt, length - P
+    if forced is not None and forced.shape != (total, length, n):
+        raise ValueError(f"forced tokens must have shape {(total, length, n)}, got {forced.shape}")
     noise = draw.noise(total, steps, n, generator, prompts.device)
     out = torch.empty((total, length, n), dtype=torch.long, device=prompts.device)
     out[:, :P] = prompts.repeat_interleave(n_per_prompt, dim=0)
+    history = out if forced is None else forced
     all_outputs = []
     with _eval_mode(model):
         for s in range(steps):
-            seq = out[:, : P + s]
+            seq = history[:, : P + s]
             rotations = [model.next_output(rotate_channels(seq, r)) for r in range(n)]
             outputs = torch.stack(rotations, dim=1)  # (total, n, n_outputs)
             tokens = draw(outputs.view(total * n, -1), noise[:, s].reshape(-1))
@@ -343,16 +352,20 @@ def sample_naive(
     generator: torch.Generator | None = None,
     return_logits: bool = False,
     n_per_prompt: int = 1,
+    forced: torch.Tensor | None = None,
 ) -> Samples:
     """Complete prompts (N, P, n) to (N * n_per_prompt, length, n) tokens, the reference way.
 
     Completions of prompt ``i`` are rows ``i * n_per_prompt ..``; the first P steps of each are
     the prompt. With ``return_logits`` also returns the logits every step was sampled from,
-    (N * n_per_prompt, length - P, n, vocab), channel ``c`` from rotation ``c``.
+    (N * n_per_prompt, length - P, n, vocab), channel ``c`` from rotation ``c``. ``forced``:
+    teacher forcing on those tokens (:func:`generate_naive`).
     """
     _checked(model, prompts, length, n_per_prompt)  # argument errors before the draw's
     draw = CategoricalDraw(temperature, top_k)
-    return generate_naive(model, prompts, length, draw, generator, return_logits, n_per_prompt)
+    return generate_naive(
+        model, prompts, length, draw, generator, return_logits, n_per_prompt, forced
+    )
 
 
 def sample_cached(
