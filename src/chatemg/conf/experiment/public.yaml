@@ -5,7 +5,8 @@
 # ciil; the paper: 5 held-out subjects), 2 intent-inferral recordings each, so every table pairs
 # 16 recordings: with a table's comparisons, fewer could never pass Holm's correction (8 paired
 # recordings: smallest one-sided signed-rank p 1/256).
-# Cut to fit about an hour on 2 CPU cores (the paper: 1000 synthetic windows per intent, fully
+# Cut toward an hour on 2 CPU cores (measured: 84 min, sweep 20261217-154432-c711e6; the paper:
+# 1000 synthetic windows per intent, fully
 # trained generators): 50 synthetic windows per intent, generator quality on 20 query windows
 # per intent of 2 recordings (8 completions each for the energy score), generators trained for
 # 400 steps of batch 8, one set per scenario (generator_pool=shared) on every training
