@@ -192,6 +192,7 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
         query=QueryMode(cfg.scenario.get("query", QueryMode.SAME_RECORDING)),
     )
     generator_cfg = generator_config(cfg)
+    store = GeneratorStore(cfg.store)
 
     def make_generator() -> Any:
         return instantiate(generator_cfg)
@@ -202,7 +203,7 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
         spec,
         make_classifier=lambda: instantiate(cfg.classifier),
         make_generator=make_generator if method is Method.SYNTHETIC else None,
-        store=GeneratorStore(cfg.store),
+        store=store,
         progress=lambda line: log.info("  %s %s", name, line),
         logger=lambda prefix: CurveLogger(run, prefix),
         generator_config=OmegaConf.to_container(generator_cfg, resolve=True),
@@ -212,7 +213,7 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
     )
     if result.generator_keys:  # what chatemg-adapt --run-id loads from the store
         run.set_tags({"generators": json.dumps(result.generator_keys)})
-    embed = cached_tsne(GeneratorStore(cfg.store), cfg.seed, int(cfg.tsne_max_iter))
+    embed = cached_tsne(store, cfg.seed, int(cfg.tsne_max_iter))
     return log_result(run, result, spec, name, embed)
 
 
