@@ -1,9 +1,12 @@
 """fit_or_load trains once, reloads after, and retrains over a corrupt entry."""
 
 import json
+import threading
+import time
 from dataclasses import replace
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from chatemg.bench.cell import CellSpec, run_cell
@@ -95,3 +98,40 @@ def test_a_shared_pool_trains_once_for_every_fold_and_the_next_experiment_reuses
     again = run_cell(recordings, folds, spec, LDAClassifier, CountingGenerator, store)
     assert (again.generators_trained, again.generators_reused) == (0, 6)
     assert CountingGenerator.fits == 3
+
+
+class SlowCountingGenerator(CountingGenerator):
+    """Trains for 0.3 s, so that a second job asks while the first trains."""
+
+    def fit(self, chunks, seed, logger=False, checkpoint_dir=None):
+        time.sleep(0.3)
+        super().fit(chunks, seed, logger, checkpoint_dir)
+
+
+def test_two_jobs_of_one_scenario_share_its_training_and_get_the_numbers_of_one_alone(tmp_path):
+    recordings = read_dataset("simulated", n_subjects=2, recordings_per_condition=1)
+    session = scenario_for("simulated", "session", max_infer_per_subject=1)
+    folds = make_folds(recordings, session)
+    spec = CellSpec(Method.SYNTHETIC, n_synthetic=5, nrmse_windows=4, nrmse_recordings=1,
+                    quality_samples=2)  # fmt: skip
+    alone = run_cell(recordings, folds, spec, LDAClassifier, SlowCountingGenerator, None)
+    store, results = GeneratorStore(tmp_path / "shared"), [None, None]
+    start = threading.Barrier(2)
+
+    def job(slot: int) -> None:
+        start.wait()
+        results[slot] = run_cell(
+            recordings, folds, spec, LDAClassifier, SlowCountingGenerator, store
+        )
+
+    CountingGenerator.fits = 0
+    threads = [threading.Thread(target=job, args=(slot,)) for slot in (0, 1)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(timeout=120)
+    assert CountingGenerator.fits == 3  # each intent's model once
+    assert sorted(r.generators_trained for r in results) == [1, 2]  # neither waited idle
+    for result in results:
+        pd.testing.assert_frame_equal(result.recordings, alone.recordings)
+        assert result.quality.keys() == alone.quality.keys() and result.tstr == alone.tstr

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from chatemg.generators.store import GeneratorStore, chunks_digest, content_key
+from chatemg.generators.store import GeneratorStore, StoreBusy, chunks_digest, content_key
 
 
 def test_key_changes_with_config_data_and_seed():
@@ -105,3 +105,21 @@ def test_a_torn_stored_window_file_is_made_again(tmp_path):
     assert len(made) == 2
     np.testing.assert_array_equal(store.windows("w", make), first)
     assert len(made) == 2  # a whole file is read back, not made again
+
+
+def test_a_store_that_does_not_wait_says_busy_and_reads_whole_files_without_the_lock(tmp_path):
+    store, other_job = GeneratorStore(tmp_path), GeneratorStore(tmp_path)
+    made = []
+
+    def make() -> np.ndarray:
+        made.append(1)
+        return np.ones((2, 8), dtype=np.int16)
+
+    with other_job.training_lock("windows-w"):  # another job is making these windows
+        with pytest.raises(StoreBusy, match="another job is making 'windows-w'"):
+            store.without_waiting().windows("w", make)
+        assert made == []  # nothing was done before saying so
+    store.windows("w", make)
+    with other_job.training_lock("windows-w"):
+        np.testing.assert_array_equal(store.without_waiting().windows("w", make), make())
+    assert len(made) == 2  # the stored file was read, not made again

@@ -14,7 +14,7 @@ continuation beside the persistence forecast, and the proper scores of
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 
@@ -157,7 +157,6 @@ def synthesize(
     seed: int,
     store: GeneratorStore | None = None,
     keys: Mapping[Intent, str | None] | None = None,
-    on_intent: Callable[[], object] = lambda: None,
     support_seconds: float | None = None,
 ) -> Windows:
     """``n_per_intent`` synthetic windows per intent, prompted from the support set.
@@ -197,7 +196,6 @@ def synthesize(
                  "completions_per_prompt": group}
             )  # fmt: skip
             x = store.windows(cache_key, make)
-        on_intent()
         parts.append(
             Windows(x=x, y=np.full(len(x), int(intent), np.int8), ends=np.full(len(x), -1))
         )

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Iterator, Mapping
+from contextlib import suppress
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
@@ -34,11 +35,11 @@ from chatemg.classifiers.base import IntentClassifier
 from chatemg.errors import ConfigError, ScenarioError
 from chatemg.generators.interface import IntentGenerator, TrainedGenerator
 from chatemg.generators.reuse import RemoteModels, fit_or_load, reuse_key
-from chatemg.generators.store import GeneratorStore
+from chatemg.generators.store import GeneratorStore, StoreBusy
 from chatemg.generators.training import TrainResult
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.scenarios import Fold
-from chatemg.protocol.splits import split_support_query
+from chatemg.protocol.splits import SupportQuery, split_support_query
 from chatemg.protocol.windows import (
     Windows,
     WindowSpec,
@@ -46,7 +47,7 @@ from chatemg.protocol.windows import (
     intent_chunks,
     single_intent_mask,
 )
-from chatemg.recording import RecordingSet
+from chatemg.recording import Recording, RecordingSet
 from chatemg.synthesis import (
     Quality,
     continuation_quality,
@@ -117,6 +118,30 @@ class CellResult:
     curves: dict[str, TrainResult] = field(default_factory=dict)  # "<fold> <intent>" -> result
 
 
+@dataclass(frozen=True)
+class _Scored:
+    """One intent-inferral recording the cell scores, in the cell's order."""
+
+    fold_index: int
+    fold: Fold
+    rec_index: int
+    recording: Recording
+    split: SupportQuery
+    query: Windows
+    pure: np.ndarray
+    seed: int
+    scores_generators: bool  # among the first ``nrmse_recordings``: quality and TSTR too
+
+
+@dataclass(frozen=True)
+class _FoldGenerators:
+    """A fold's fitted generators, their reuse keys and training chunks, per intent."""
+
+    generators: dict[Intent, IntentGenerator]
+    keys: dict[Intent, str | None]
+    chunks: dict[Intent, list[np.ndarray]]
+
+
 def run_cell(
     recordings: RecordingSet,
     folds: list[Fold],
@@ -134,96 +159,80 @@ def run_cell(
     ``generator_config`` (the generator's config, e.g. Hydra's) is stored with each trained
     generator, so that ``chatemg-adapt`` can rebuild it from the store alone; ``remote`` (the
     tracking server's registry) serves generators the store lacks and receives those trained.
+
+    With a ``store``, the synthetic method first makes every model, synthetic window and
+    quality continuation the cell needs, each one no other job is making before the busy ones
+    (:meth:`GeneratorStore.without_waiting`), then trains and scores the classifiers in order:
+    two jobs of one scenario (say its LDA and RF cells) share the generators' training and
+    sampling instead of one waiting for the other. The numbers do not depend on who made what.
     """
     result = CellResult(pd.DataFrame(columns=RESULT_COLUMNS))
-    rows = []
-    generating = tqdm(
-        total=sum(len(f.infer_ids) for f in folds) * len(INTENTS),
-        desc="synthetic windows (recording x intent)",
-        disable=spec.method is not Method.SYNTHETIC or None,  # None: only on a terminal
-        leave=False,
-    )
-    pretrained_on: dict[tuple[str, ...], IntentClassifier] = {}  # Fine-tune's, by pool
-    for fold_index, fold in enumerate(folds):
-        generators = pretrained = keys = None
-        if spec.method is Method.SYNTHETIC:
-            if make_generator is None:
-                raise ValueError("the synthetic method needs a generator")
-            pool = recordings.subset(fold.pool_ids)
-            fitted = list(
-                _fit_generators(
-                    pool,
-                    fold,
-                    spec,
-                    make_generator,
-                    store,
-                    result,
-                    logger,
-                    generator_config,
-                    remote,
-                )
-            )
-            generators = {intent: generator for intent, generator, _, _ in fitted}
-            keys = {intent: key for intent, _, key, _ in fitted}
-            train_chunks = {intent: chunks for intent, _, _, chunks in fitted}
-            result.generator_keys[fold.name] = {
-                intent.label: key for intent, key in keys.items() if key is not None
-            }
-        if spec.method is Method.FINETUNE:
-            pretrained = pretrained_on.get(fold.pool_ids)
-            if pretrained is None:
-                pool, groups = _pretraining_windows(recordings.subset(fold.pool_ids), spec)
-                pretrained = make_classifier().pretrain(pool.x, pool.y, groups)
-                pretrained_on[fold.pool_ids] = pretrained
-        for rec_index, rec_id in enumerate(fold.infer_ids):
-            recording = recordings[rec_id]
-            split = split_support_query(recording, spec.window, spec.support_seconds)
-            query, pure = _query(recordings, fold, rec_id, split.query, spec)
-            if query is None:
-                generating.update(len(INTENTS))
-                continue
-            seed = spec.seed + 1000 * fold_index + rec_index
-            synthetic = None
-            if generators is not None:
-                synthetic = synthesize(
-                    recording, generators, spec.n_synthetic, spec.window.length,
-                    spec.prompt_length, seed, store, keys, on_intent=generating.update,
-                    support_seconds=spec.support_seconds,
-                )  # fmt: skip
-                if len(result.tstr) < spec.nrmse_recordings:
-                    _record_quality(
-                        recording, generators, keys, train_chunks, spec, seed, store, result
-                    )
-                    tstr = train_classifier(Method.SELF, make_classifier(), synthetic)
-                    result.tstr.append(float(np.mean(tstr.predict(query.x) == query.y)))
-                if "synthetic" not in result.examples:
-                    real = single_intent_support(
-                        recording, spec.window.length, spec.support_seconds
-                    )
-                    result.examples["synthetic"] = (recording.id, real, query, synthetic)
-            classifier = train_classifier(
-                spec.method, make_classifier(), split.support,
-                pretrained=pretrained, synthetic=synthetic,
+    scored = list(_scored_recordings(recordings, folds, spec))
+    fitted: dict[str, _FoldGenerators] = {}
+    qualities: dict[int, dict[str, Quality]] = {}
+    if spec.method is Method.SYNTHETIC:
+        if make_generator is None:
+            raise ValueError("the synthetic method needs a generator")
+        for fold in folds:
+            fitted[fold.name] = _fit_generators(
+                recordings.subset(fold.pool_ids), fold, spec, make_generator, store, result,
+                logger, generator_config, remote,
             )  # fmt: skip
-            correct = classifier.predict(query.x) == query.y
-            accuracy = float(np.mean(correct))
-            rows.append(
-                {
-                    "fold": fold.name,
-                    "subject": recording.subject,
-                    "session": recording.session,
-                    "condition": recording.condition,
-                    "recording": recording.id,
-                    "n_support": len(split.support),
-                    "n_synthetic": len(synthetic) if synthetic is not None else 0,
-                    "n_query": len(query),
-                    "accuracy": accuracy,
-                    "n_query_pure": int(pure.sum()),
-                    "accuracy_pure": float(np.mean(correct[pure])) if pure.any() else np.nan,
-                }
-            )
-            progress(f"{fold.name} {recording.id}: accuracy {accuracy:.3f}")
-    generating.close()
+            result.generator_keys[fold.name] = {
+                intent.label: key
+                for intent, key in fitted[fold.name].keys.items()
+                if key is not None
+            }
+        if store is not None:
+            qualities = _make_synthetic_first_free(scored, fitted, spec, store)
+    pretrained_on: dict[tuple[str, ...], IntentClassifier] = {}  # Fine-tune's, by pool
+    rows = []
+    for index, item in enumerate(scored):
+        recording, split, query, pure = item.recording, item.split, item.query, item.pure
+        pretrained = synthetic = None
+        if spec.method is Method.FINETUNE:
+            pool_ids = item.fold.pool_ids
+            pretrained = pretrained_on.get(pool_ids)
+            if pretrained is None:
+                pool, groups = _pretraining_windows(recordings.subset(pool_ids), spec)
+                pretrained = make_classifier().pretrain(pool.x, pool.y, groups)
+                pretrained_on[pool_ids] = pretrained
+        if spec.method is Method.SYNTHETIC:
+            made = fitted[item.fold.name]
+            synthetic = _synthetic(item, made, spec, store)  # read back from a store
+            if item.scores_generators:
+                quality = (
+                    qualities[index] if index in qualities else _quality(item, made, spec, store)
+                )
+                for label, score in quality.items():
+                    result.quality.setdefault(label, []).append(score)
+                tstr = train_classifier(Method.SELF, make_classifier(), synthetic)
+                result.tstr.append(float(np.mean(tstr.predict(query.x) == query.y)))
+            if "synthetic" not in result.examples:
+                real = single_intent_support(recording, spec.window.length, spec.support_seconds)
+                result.examples["synthetic"] = (recording.id, real, query, synthetic)
+        classifier = train_classifier(
+            spec.method, make_classifier(), split.support,
+            pretrained=pretrained, synthetic=synthetic,
+        )  # fmt: skip
+        correct = classifier.predict(query.x) == query.y
+        accuracy = float(np.mean(correct))
+        rows.append(
+            {
+                "fold": item.fold.name,
+                "subject": recording.subject,
+                "session": recording.session,
+                "condition": recording.condition,
+                "recording": recording.id,
+                "n_support": len(split.support),
+                "n_synthetic": len(synthetic) if synthetic is not None else 0,
+                "n_query": len(query),
+                "accuracy": accuracy,
+                "n_query_pure": int(pure.sum()),
+                "accuracy_pure": float(np.mean(correct[pure])) if pure.any() else np.nan,
+            }
+        )
+        progress(f"{item.fold.name} {recording.id}: accuracy {accuracy:.3f}")
     if not rows:
         raise ScenarioError(
             f"query={spec.query}: no intent-inferral recording has a later recording of its"
@@ -231,6 +240,88 @@ def run_cell(
         )
     result.recordings = pd.DataFrame(rows, columns=RESULT_COLUMNS)
     return result
+
+
+def _scored_recordings(
+    recordings: RecordingSet, folds: list[Fold], spec: CellSpec
+) -> Iterator[_Scored]:
+    """Every recording with something to be scored on, in fold order; the first
+    ``nrmse_recordings`` of them also score the generators."""
+    n_scored = 0
+    for fold_index, fold in enumerate(folds):
+        for rec_index, rec_id in enumerate(fold.infer_ids):
+            recording = recordings[rec_id]
+            split = split_support_query(recording, spec.window, spec.support_seconds)
+            query, pure = _query(recordings, fold, rec_id, split.query, spec)
+            if query is None:
+                continue
+            yield _Scored(
+                fold_index, fold, rec_index, recording, split, query, pure,
+                seed=spec.seed + 1000 * fold_index + rec_index,
+                scores_generators=n_scored < spec.nrmse_recordings,
+            )  # fmt: skip
+            n_scored += 1
+
+
+def _synthetic(
+    item: _Scored, made: _FoldGenerators, spec: CellSpec, store: GeneratorStore | None
+) -> Windows:
+    return synthesize(
+        item.recording, made.generators, spec.n_synthetic, spec.window.length,
+        spec.prompt_length, item.seed, store, made.keys, support_seconds=spec.support_seconds,
+    )  # fmt: skip
+
+
+def _quality(
+    item: _Scored, made: _FoldGenerators, spec: CellSpec, store: GeneratorStore | None
+) -> dict[str, Quality]:
+    """The generators' scores on the recording, by intent label (intents it lacks left out)."""
+    scores = {}
+    for intent, generator in made.generators.items():
+        quality = continuation_quality(
+            item.recording, intent, generator, made.chunks[intent], spec.window.length,
+            spec.prompt_length, spec.nrmse_windows, item.seed, spec.quality_samples, store,
+            made.keys.get(intent),
+        )  # fmt: skip
+        if quality is not None:
+            scores[intent.label] = quality
+    return scores
+
+
+def _make_synthetic_first_free(
+    scored: list[_Scored],
+    fitted: Mapping[str, _FoldGenerators],
+    spec: CellSpec,
+    store: GeneratorStore,
+) -> dict[int, dict[str, Quality]]:
+    """Make every recording's synthetic windows (and quality continuations) in the store,
+    those another job is busy making last; the generators' scores, by index in ``scored``.
+
+    A deferred recording's finished parts are read back from the store on the second pass.
+    """
+    qualities: dict[int, dict[str, Quality]] = {}
+    progress = tqdm(
+        total=len(scored), desc="synthetic windows (recordings)", disable=None, leave=False
+    )
+    eager, deferred = store.without_waiting(), []
+    for index, item in enumerate(scored):
+        try:
+            qualities.update(_make_for(index, item, fitted[item.fold.name], spec, eager))
+            progress.update()
+        except StoreBusy:
+            deferred.append((index, item))
+    for index, item in deferred:  # by now mostly made by the other job: read back
+        qualities.update(_make_for(index, item, fitted[item.fold.name], spec, store))
+        progress.update()
+    progress.close()
+    return qualities
+
+
+def _make_for(
+    index: int, item: _Scored, made: _FoldGenerators, spec: CellSpec, store: GeneratorStore
+) -> dict[int, dict[str, Quality]]:
+    _synthetic(item, made, spec, store)
+    return {index: _quality(item, made, spec, store)} if item.scores_generators else {}
 
 
 def _query(
@@ -264,40 +355,55 @@ def _fit_generators(
     logger: Callable[[str], Any] | None,
     config: Mapping[str, Any] | None,
     remote: RemoteModels | None,
-) -> Iterator[tuple[Intent, IntentGenerator, str | None, list[np.ndarray]]]:
+) -> _FoldGenerators:
+    """One generator per intent, fitted or loaded; with a store, the intents another job is
+    training come last (see :func:`run_cell`)."""
+    chunks, generators, reused = {}, {}, {}
     for intent in INTENTS:
-        chunks = [c for r in train for c in intent_chunks(r, intent, spec.window.length + 1)]
-        if not chunks:
+        chunks[intent] = [
+            c for r in train for c in intent_chunks(r, intent, spec.window.length + 1)
+        ]
+        if not chunks[intent]:
             raise ValueError(
                 f"fold {fold.name!r}: no {intent.label} chunk of {spec.window.length + 1}"
                 " samples in its training recordings, so no generator can be trained"
             )
-        generator = make_generator()
-        provenance = {
-            "scenario": fold.scenario,
-            "fold": fold.name,
-            "recordings": fold.pool_ids,
-            "config": dict(config or {}),
-        }
+        generators[intent] = make_generator()
+    provenance = {
+        "scenario": fold.scenario,
+        "fold": fold.name,
+        "recordings": fold.pool_ids,
+        "config": dict(config or {}),
+    }
+
+    def fit(intent: Intent, into: GeneratorStore | None) -> None:
         curves = (
             logger(_metric_prefix(f"generator/{fold.name}/{intent.label}")) if logger else False
         )
-        reused = fit_or_load(
-            generator, chunks, intent, spec.seed, store, provenance, curves, remote
-        )
-        result.generators_reused += reused
-        result.generators_trained += not reused
+        reused[intent] = fit_or_load(
+            generators[intent], chunks[intent], intent, spec.seed, into, provenance, curves,
+            remote,
+        )  # fmt: skip
+
+    if store is not None:
+        for intent in INTENTS:
+            with suppress(StoreBusy):  # another job trains it: fit the others, then wait
+                fit(intent, store.without_waiting())
+    for intent in INTENTS:
+        if intent not in reused:
+            fit(intent, store)
+    keys = {}
+    for intent in INTENTS:  # counted and recorded in intent order, whoever finished first
+        generator = generators[intent]
+        result.generators_reused += reused[intent]
+        result.generators_trained += not reused[intent]
         trained_result = getattr(generator, "result", None)
         fresh = trained_result not in result.curves.values()  # a shared pool's model: once
         if isinstance(trained_result, TrainResult) and trained_result.val_losses and fresh:
             result.curves[f"{fold.name} {intent.label}"] = trained_result
         trained = isinstance(generator, TrainedGenerator)
-        yield (
-            intent,
-            generator,
-            reuse_key(generator, chunks, intent, spec.seed) if trained else None,
-            chunks,
-        )
+        keys[intent] = reuse_key(generator, chunks[intent], intent, spec.seed) if trained else None
+    return _FoldGenerators(generators, keys, chunks)
 
 
 def _metric_prefix(text: str) -> str:
@@ -311,18 +417,3 @@ def _pretraining_windows(train: RecordingSet, spec: CellSpec) -> tuple[Windows, 
     parts = [extract_windows(r, r.motions, pretrain_spec) for r in train]
     groups = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
     return Windows.concatenate(parts, spec.window.length), groups
-
-
-def _record_quality(
-    recording, generators: Mapping[Intent, IntentGenerator], keys: Mapping[Intent, str | None],
-    train_chunks: Mapping[Intent, list[np.ndarray]], spec: CellSpec, seed: int,
-    store: GeneratorStore | None, result: CellResult,
-) -> None:  # fmt: skip
-    for intent, generator in generators.items():
-        quality = continuation_quality(
-            recording, intent, generator, train_chunks[intent], spec.window.length,
-            spec.prompt_length, spec.nrmse_windows, seed, spec.quality_samples, store,
-            keys.get(intent),
-        )  # fmt: skip
-        if quality is not None:
-            result.quality.setdefault(intent.label, []).append(quality)

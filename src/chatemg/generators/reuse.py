@@ -72,7 +72,11 @@ def fit_or_load(
     logger: Any = False,
     remote: RemoteModels | None = None,
 ) -> bool:
-    """Fit ``generator`` or load its stored twin (local, else ``remote``); True when loaded."""
+    """Fit ``generator`` or load its stored twin (local, else ``remote``); True when loaded.
+
+    A store that does not wait raises :class:`~chatemg.generators.store.StoreBusy` (before
+    any work) while another job holds the model's lock.
+    """
     if store is None or not isinstance(generator, TrainedGenerator):
         generator.fit(chunks, seed, logger)
         return False

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from filelock import FileLock
+from filelock import FileLock, Timeout
 
 from chatemg.errors import ChatEMGError
 
@@ -33,6 +33,10 @@ FILES_DIGEST = "files_sha256"
 
 class StoreIntegrityError(ChatEMGError):
     """An entry whose content does not match the key it is offered under."""
+
+
+class StoreBusy(ChatEMGError):
+    """Another job is making the entry asked of a store that does not wait for it."""
 
 
 def chunks_digest(chunks: Sequence[np.ndarray]) -> str:
@@ -64,10 +68,25 @@ TRAINING = ".training"  # interrupted trainings' checkpoints, never served as en
 
 
 class GeneratorStore:
-    """Trained generators under ``root/<key>/`` with a ``meta.json`` describing each."""
+    """Trained generators under ``root/<key>/`` with a ``meta.json`` describing each.
 
-    def __init__(self, root: str | Path) -> None:
+    ``wait=False`` (see :meth:`without_waiting`) raises :class:`StoreBusy` where a waiting
+    store would block on another job's lock.
+    """
+
+    def __init__(self, root: str | Path, wait: bool = True) -> None:
         self.root = Path(root)
+        self.wait = wait
+
+    def without_waiting(self) -> GeneratorStore:
+        """The same store, raising :class:`StoreBusy` instead of waiting for another job.
+
+        A job with other work to do (another intent's model, another recording's windows)
+        does that first and comes back for the busy entry later: two jobs of one scenario then
+        share its training and sampling, where a waiting store would have one of them follow
+        the other in lockstep, idle.
+        """
+        return GeneratorStore(self.root, wait=False)
 
     def get(self, key: str) -> Path | None:
         """The folder of a complete entry, or None."""
@@ -137,8 +156,15 @@ class GeneratorStore:
         node its own store or use a file system whose locks work across nodes.)
         """
         (self.root / TRAINING).mkdir(parents=True, exist_ok=True)
-        with FileLock(self.root / TRAINING / f"{key}.lock"):
+        lock = FileLock(self.root / TRAINING / f"{key}.lock", timeout=-1 if self.wait else 0)
+        try:
+            lock.acquire()
+        except Timeout:
+            raise StoreBusy(f"{self.root}: another job is making {key!r}") from None
+        try:
             yield
+        finally:
+            lock.release()
 
     def finish_training(self, key: str) -> None:
         """Drop the checkpoints of ``key`` once its entry is stored."""
@@ -156,15 +182,27 @@ class GeneratorStore:
         (the t-SNE embedding of a job's figure) are stored the same way, for the same reason.
         """
         path = self.root / "windows" / f"{key}.npy"
+        stored = _load_windows(path)  # files appear whole (os.replace): no lock to read one
+        if stored is not None:
+            return stored
         with self.training_lock(f"windows-{key}"):  # parallel jobs make them once
-            if path.is_file():
-                try:
-                    return np.load(path, allow_pickle=False)
-                except (OSError, ValueError):
-                    path.unlink(missing_ok=True)  # torn or foreign file: make it again
+            stored = _load_windows(path)  # made while this job waited
+            if stored is not None:
+                return stored
+            path.unlink(missing_ok=True)  # torn or foreign file: make it again
             windows = make()
             path.parent.mkdir(parents=True, exist_ok=True)
             staging = path.with_name(f".{key}-{uuid.uuid4().hex}.npy")
             np.save(staging, windows, allow_pickle=False)
             os.replace(staging, path)
         return windows
+
+
+def _load_windows(path: Path) -> np.ndarray | None:
+    """The array stored at ``path``, or None if there is none or it cannot be read."""
+    if not path.is_file():
+        return None
+    try:
+        return np.load(path, allow_pickle=False)
+    except (OSError, ValueError):
+        return None

@@ -64,7 +64,11 @@ hydra:
   launcher:
     n_jobs: 2
   sweeper:
+    # Launch order (the first parameter varies slowest): the jobs that train and sample the
+    # generators first, two scenarios at once, then the longest jobs (transformer cells) down
+    # to the shortest, so the two workers finish together. Within a scenario, jobs that need
+    # the same models or windows make different ones first (GeneratorStore.without_waiting).
     params:
+      method: synthetic_chatemg,synthetic_jitter,finetune,self
+      classifier: transformer,lda,rf
       scenario: condition,session,subject
-      classifier: lda,rf,transformer
-      method: self,finetune,synthetic_chatemg,synthetic_jitter
