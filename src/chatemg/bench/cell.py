@@ -122,14 +122,12 @@ class CellResult:
 class _Scored:
     """One intent-inferral recording the cell scores, in the cell's order."""
 
-    fold_index: int
     fold: Fold
-    rec_index: int
     recording: Recording
     split: SupportQuery
     query: Windows
     pure: np.ndarray
-    seed: int
+    seed: int  # of its sampling: fixed by its place in the folds, whatever order it is made in
     scores_generators: bool  # among the first ``nrmse_recordings``: quality and TSTR too
 
 
@@ -256,7 +254,7 @@ def _scored_recordings(
             if query is None:
                 continue
             yield _Scored(
-                fold_index, fold, rec_index, recording, split, query, pure,
+                fold, recording, split, query, pure,
                 seed=spec.seed + 1000 * fold_index + rec_index,
                 scores_generators=n_scored < spec.nrmse_recordings,
             )  # fmt: skip
