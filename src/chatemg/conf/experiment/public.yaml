@@ -5,9 +5,9 @@
 # ciil; the paper: 5 held-out subjects), 2 intent-inferral recordings each, so every table pairs
 # 16 recordings: with a table's comparisons, fewer could never pass Holm's correction (8 paired
 # recordings: smallest one-sided signed-rank p 1/256).
-# Cut toward an hour on 2 CPU cores (measured: 84 min, sweep 20261217-154432-c711e6; the paper:
-# 1000 synthetic windows per intent, fully
-# trained generators): 50 synthetic windows per intent, generator quality on 20 query windows
+# Cut to fit an hour on 2 CPU cores (measured: 53 min from a fresh store, sweep
+# 20261217-183200-86268f; the paper: 1000 synthetic windows per intent, fully trained
+# generators): 50 synthetic windows per intent, generator quality on 20 query windows
 # per intent of 2 recordings (8 completions each for the energy score), generators trained for
 # 400 steps of batch 8, one set per scenario (generator_pool=shared) on every training
 # recording the scenario's pool holds. The variational generator is not in this sweep: its
