@@ -181,7 +181,8 @@ def run_cell(
                 for intent, key in fitted[fold.name].keys.items()
                 if key is not None
             }
-        if store is not None:
+        stored = any(key is not None for made in fitted.values() for key in made.keys.values())
+        if store is not None and stored:  # augmentations' windows are never stored: made once
             qualities = _make_synthetic_first_free(scored, fitted, spec, store)
     pretrained_on: dict[tuple[str, ...], IntentClassifier] = {}  # Fine-tune's, by pool
     rows = []
@@ -298,28 +299,27 @@ def _make_synthetic_first_free(
     A deferred recording's finished parts are read back from the store on the second pass.
     """
     qualities: dict[int, dict[str, Quality]] = {}
+
+    def make(index: int, item: _Scored, into: GeneratorStore) -> None:
+        made = fitted[item.fold.name]
+        _synthetic(item, made, spec, into)
+        if item.scores_generators:
+            qualities[index] = _quality(item, made, spec, into)
+        progress.update()
+
     progress = tqdm(
         total=len(scored), desc="synthetic windows (recordings)", disable=None, leave=False
     )
     eager, deferred = store.without_waiting(), []
     for index, item in enumerate(scored):
         try:
-            qualities.update(_make_for(index, item, fitted[item.fold.name], spec, eager))
-            progress.update()
+            make(index, item, eager)
         except StoreBusy:
             deferred.append((index, item))
     for index, item in deferred:  # by now mostly made by the other job: read back
-        qualities.update(_make_for(index, item, fitted[item.fold.name], spec, store))
-        progress.update()
+        make(index, item, store)
     progress.close()
     return qualities
-
-
-def _make_for(
-    index: int, item: _Scored, made: _FoldGenerators, spec: CellSpec, store: GeneratorStore
-) -> dict[int, dict[str, Quality]]:
-    _synthetic(item, made, spec, store)
-    return {index: _quality(item, made, spec, store)} if item.scores_generators else {}
 
 
 def _query(
