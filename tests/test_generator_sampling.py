@@ -40,9 +40,10 @@ def seeded(seed: int = 1) -> torch.Generator:
     return torch.Generator().manual_seed(seed)
 
 
-@pytest.fixture(params=["linear", "mlp3"])
+@pytest.fixture(params=[("linear", False), ("mlp3", False), ("linear", True)])
 def model(request) -> ChatEMG:
-    return sharp(ChatEMG(preset("chatemg_tiny", head=request.param)))
+    head, step_prior = request.param  # a step prior's logits depend on each row's current value
+    return sharp(ChatEMG(preset("chatemg_tiny", head=head, step_prior=step_prior)))
 
 
 @pytest.fixture

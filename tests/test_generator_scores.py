@@ -101,3 +101,21 @@ def test_smooth_values_start_a_model_near_the_floor_a_random_one_far_above_it():
         scores[kind] = generator.nll(windows)
     assert scores["learned"] == pytest.approx(math.log(1000), abs=0.05)
     assert scores["smooth"] < floor + 2.0 < scores["learned"]
+
+
+def test_a_step_prior_starts_the_model_at_the_floor_of_its_training_chunks():
+    rng = np.random.default_rng(1)
+    walk = np.clip(500 + np.cumsum(rng.integers(-3, 4, (2000, 8)), axis=0), 0, 999)
+    held_out = np.clip(300 + np.cumsum(rng.integers(-3, 4, (650, 8)), axis=0), 0, 999)
+    windows = np.stack([held_out[i : i + 65] for i in range(0, 585, 65)])
+    floor = step_change_floor([walk]).nll(windows)
+    torch.manual_seed(0)
+    generator = ChatEMGGenerator(model=preset("chatemg_tiny", step_prior=True))
+    network = generator._build()
+    generator._start_from(network, [walk])
+    generator.network = network.eval()
+    assert generator.nll(windows) == pytest.approx(floor, abs=0.02)  # its random head is small
+    with torch.no_grad():
+        network.head[0].weight.zero_()  # no latent: the prior alone, exactly the floor
+    assert generator.nll(windows) == pytest.approx(floor, abs=1e-5)
+    assert floor < math.log(1000) - 3  # a walk of small steps: far below a uniform guess

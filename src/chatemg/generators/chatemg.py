@@ -26,6 +26,7 @@ from torch.nn import functional as F
 from chatemg.generators.interface import TrainedGenerator, check_windows
 from chatemg.generators.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone, preset
 from chatemg.generators.sampling import sample_cached
+from chatemg.generators.scores import step_change_log_probs
 from chatemg.generators.training import TrainConfig, TrainResult, train_generator
 
 WEIGHTS = "model.pt"
@@ -68,10 +69,14 @@ class TwoBranchGenerator(TrainedGenerator):
     ) -> None:
         torch.manual_seed(seed)  # the initial weights are part of what the seed fixes
         network = self._build()
+        self._start_from(network, chunks)
         self.result = train_generator(
             network, chunks, self.train, seed, logger=logger, checkpoint_dir=checkpoint_dir
         )
         self.network = network.to(self.device).eval()
+
+    def _start_from(self, network: TwoBranchBackbone, chunks: Sequence[np.ndarray]) -> None:
+        """Data-dependent initialisation before training; none unless a subclass adds one."""
 
     def generate(
         self, prompts: np.ndarray, length: int, seed: int, n_per_prompt: int = 1
@@ -126,6 +131,11 @@ class ChatEMGGenerator(TwoBranchGenerator):
 
     def _build(self) -> ChatEMG:
         return ChatEMG(self.model)
+
+    def _start_from(self, network: TwoBranchBackbone, chunks: Sequence[np.ndarray]) -> None:
+        if self.model.step_prior:
+            assert isinstance(network, ChatEMG)
+            network.start_step_prior(torch.from_numpy(step_change_log_probs(chunks)).float())
 
     def sampling_settings(self) -> dict[str, Any]:
         return {"temperature": self.temperature, "top_k": self.top_k}

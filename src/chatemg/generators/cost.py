@@ -71,10 +71,12 @@ def cache_bytes_per_sample(config: ChatEMGConfig, length: int, cache_itemsize: i
 
 
 def head_flops(config: ChatEMGConfig, n_outputs: int) -> int:
-    """FLOPs of the head and readout for one rotation of one step."""
+    """FLOPs of the head and readout for one rotation of one step (a step prior adds one
+    logit per output)."""
     C = config.n_embd
     mlp = 2 * C * C if config.head == "mlp3" else 0
-    return 2 * (2 * C) * C + mlp + 2 * C * n_outputs
+    prior = n_outputs if config.step_prior else 0
+    return 2 * (2 * C) * C + mlp + 2 * C * n_outputs + prior
 
 
 def weight_bytes(config: ChatEMGConfig, n_outputs: int) -> int:

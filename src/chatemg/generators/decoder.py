@@ -206,12 +206,13 @@ class RotationDecoder:
         h = F.gelu(h, approximate=self.gelu_approximate)  # (2, rows, 4C)
         return torch.baddbmm(x, h, blk.w_proj).add_(blk.b_proj)
 
-    def _head(self, x: torch.Tensor) -> torch.Tensor:
-        """Both branches' last hidden states (2, R, C) -> the model's outputs (R, n_outputs)."""
+    def _head(self, x: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+        """Both branches' last hidden states (2, R, C) and each row's current channel-0 value
+        (R,) -> the model's outputs (R, n_outputs)."""
         R, C = x.size(1), self.config.n_embd
         x = F.layer_norm(x, (C,), eps=self.eps_f)
         z = torch.addmm(self.b_head, x.transpose(0, 1).reshape(R, BRANCHES * C), self.w_head)
-        return self.readout(self.head_rest(z))
+        return self.readout(self.head_rest(z), current)
 
     @torch.inference_mode()
     def prefill(self, prompts: torch.Tensor, prefix: torch.Tensor) -> torch.Tensor:
@@ -243,7 +244,7 @@ class RotationDecoder:
                 y = F.scaled_dot_product_attention(q, k, v, is_causal=True, scale=1.0)
             y = y.transpose(1, 2).reshape(BRANCHES, -1, C)
             x = self._finish_block(blk, x, y)
-        return self._head(x)  # (R, n_outputs)
+        return self._head(x, prompts[:, -1].reshape(R))  # (R, n_outputs), rows (p, n)
 
     @torch.inference_mode()
     def step(
@@ -297,4 +298,4 @@ class RotationDecoder:
             )
             x = self._finish_block(blk, x, y.view(BRANCHES, R, C))
         x = x.view(BRANCHES, p, n, m, C).transpose(2, 3).reshape(BRANCHES, R, C)
-        return self._head(x)  # rows (p, m, n)
+        return self._head(x, tokens.reshape(R))  # rows (p, m, n)

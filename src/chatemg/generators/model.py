@@ -129,6 +129,9 @@ class ChatEMGConfig:
     value_embedding: Literal["learned", "smooth"] = "learned"
     # > 0: one model for that many intents, an intent embedding added to both branches' inputs
     n_intents: int = 0
+    # a learned logit per change from the current value (ChatEMG.step_logits), started at the
+    # training chunks' log-histogram of one-step changes (ChatEMG.start_step_prior)
+    step_prior: bool = False
 
     def __post_init__(self) -> None:
         if self.n_embd % self.n_head != 0:
@@ -229,12 +232,13 @@ class TwoBranchBackbone(nn.Module):
     def _init_smooth_values(self) -> None:
         """Every value table starts as :func:`smooth_value_features`; a linear head starts by
         passing the self branch through (a scaled identity), so with a tied LM head the
-        untrained model already predicts values near the current one."""
+        untrained model already predicts values near the current one. A model with a step
+        prior gets that guess from the prior instead, so its head keeps the random init."""
         C, V = self.config.n_embd, self.config.vocab_size
         features = smooth_value_features(V, C)
         self.wte.weight.copy_(features)
         self.wte_context.weight.copy_(features.repeat(self.config.n_channels, 1))
-        if self.config.head == "linear":
+        if self.config.head == "linear" and not self.config.step_prior:
             latent = self.head[0].weight  # (C, 2C): [self branch | context branch]
             # LayerNorm makes the branch output ~ sqrt(2) x the features, whose dot product
             # with themselves is C / 2: this scale puts the peak at SMOOTH_PEAK_LOGIT
@@ -244,8 +248,9 @@ class TwoBranchBackbone(nn.Module):
         """Register the final projection (called by ``__init__`` before weight init)."""
         raise NotImplementedError
 
-    def readout(self, latent: torch.Tensor) -> torch.Tensor:
-        """The head's output ``(..., n_embd)`` -> the model's outputs ``(..., n_outputs)``."""
+    def readout(self, latent: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+        """The head's output ``(..., n_embd)`` -> the model's outputs ``(..., n_outputs)``;
+        ``current`` (...) int64 holds the channel-0 value each prediction follows."""
         raise NotImplementedError
 
     @property
@@ -322,7 +327,7 @@ class TwoBranchBackbone(nn.Module):
 
     def next_output(self, idx: torch.Tensor) -> torch.Tensor:
         """Outputs (B, n_outputs) at the last step only: what the reference sampler uses."""
-        return self.readout(self.head(self.features(idx)[:, -1]))
+        return self.readout(self.head(self.features(idx)[:, -1]), idx[:, -1, 0])
 
     def param_groups(self, weight_decay: float) -> list[dict[str, Any]]:
         """AdamW groups: decay the >= 2-D weights (matmuls, embeddings), not biases and norms."""
@@ -334,14 +339,39 @@ class TwoBranchBackbone(nn.Module):
 
 
 class ChatEMG(TwoBranchBackbone):
-    """Next value of channel 0 at every time step, from channel 0 alone and from all channels."""
+    """Next value of channel 0 at every time step, from channel 0 alone and from all channels.
+
+    With ``step_prior`` the logit of value ``v`` after the current value ``u`` also gets
+    ``step_logits[v - u + vocab - 1]``, one learned number per change. Started at the training
+    chunks' log-histogram of one-step changes (:meth:`start_step_prior`), the untrained model
+    is the "last value + one-step-change histogram" predictor (the ``nll_floor`` of
+    :mod:`chatemg.generators.scores`) up to its small random head, so training spends its
+    steps on what the context adds instead of rediscovering the shape of a step.
+    """
 
     def _make_readout(self) -> None:
-        self.lm_head = nn.Linear(self.config.n_embd, self.config.vocab_size, bias=False)
+        V = self.config.vocab_size
+        self.lm_head = nn.Linear(self.config.n_embd, V, bias=False)
         self.wte.weight = self.lm_head.weight  # weight tying, as nanoGPT and the reference
+        if self.config.step_prior:
+            self.step_logits = nn.Parameter(torch.zeros(2 * V - 1))  # changes -(V-1)..V-1
 
-    def readout(self, latent: torch.Tensor) -> torch.Tensor:
-        return self.lm_head(latent)
+    def readout(self, latent: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+        logits = self.lm_head(latent)
+        if not self.config.step_prior:
+            return logits
+        V = self.config.vocab_size
+        # row s of the unfolded (V, V) view holds step_logits[s .. s + V - 1]; value v after u
+        # needs index v - u + V - 1, so row V - 1 - u
+        return logits + self.step_logits.unfold(0, V, 1)[V - 1 - current]
+
+    @torch.no_grad()
+    def start_step_prior(self, log_probs: torch.Tensor) -> None:
+        """Set ``step_logits`` to ``log_probs`` (2 * vocab - 1,): log p(change) for changes
+        ``-(vocab - 1) .. vocab - 1`` (:func:`chatemg.generators.scores.step_change_log_probs`)."""
+        if not self.config.step_prior:
+            raise ValueError("start_step_prior() needs a model with step_prior=True")
+        self.step_logits.copy_(log_probs)
 
     @property
     def n_outputs(self) -> int:
@@ -358,7 +388,7 @@ class ChatEMG(TwoBranchBackbone):
         ``targets`` (B, T) holds channel 0 shifted by one step; the loss is the cross-entropy
         averaged over all B * T positions. ``intent`` (B,): see :meth:`features`.
         """
-        logits = self.lm_head(self.head(self.features(idx, intent)))  # (B, T, V)
+        logits = self.readout(self.head(self.features(idx, intent)), idx[:, :, 0])  # (B, T, V)
         if targets is None:
             return logits, None
         loss = F.cross_entropy(logits.view(-1, logits.size(-1)), targets.reshape(-1))
@@ -366,7 +396,7 @@ class ChatEMG(TwoBranchBackbone):
 
     def next_logits(self, idx: torch.Tensor) -> torch.Tensor:
         """Logits (B, vocab) at the last step only: generation needs no more (as the reference)."""
-        return self.lm_head(self.head(self.features(idx)[:, -1]))
+        return self.readout(self.head(self.features(idx)[:, -1]), idx[:, -1, 0])
 
     def next_output(self, idx: torch.Tensor) -> torch.Tensor:
         return self.next_logits(idx)  # so a subclass overriding next_logits steers the sampler

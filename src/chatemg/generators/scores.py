@@ -26,6 +26,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import logsumexp
 from sklearn.linear_model import LogisticRegression
 from sklearn.model_selection import train_test_split
 from sklearn.pipeline import make_pipeline
@@ -70,16 +71,23 @@ class StepChangeFloor:
         return total / count
 
 
-def step_change_floor(chunks: Sequence[np.ndarray], alpha: float = 1.0) -> StepChangeFloor:
-    """The floor predictor fitted on ``chunks`` (all channels pooled, as rotations pool them)."""
+def step_change_log_probs(chunks: Sequence[np.ndarray], alpha: float = 1.0) -> np.ndarray:
+    """``(2 * 1000 - 1,)`` log-probabilities of the one-step changes ``-999..999`` of
+    ``chunks`` (all channels pooled, as rotations pool them), add-``alpha`` smoothed."""
     if alpha <= 0:
         raise ValueError(f"alpha must be > 0 so unseen changes keep a finite loss, got {alpha}")
     deltas = _changes(chunks).ravel()
     counts = np.bincount(deltas + VALUE_MAX, minlength=2 * VALUE_MAX + 1) + alpha
+    return np.log(counts) - np.log(counts.sum())
+
+
+def step_change_floor(chunks: Sequence[np.ndarray], alpha: float = 1.0) -> StepChangeFloor:
+    """The floor predictor fitted on ``chunks``: :func:`step_change_log_probs`, renormalised
+    over the changes that stay inside 0..999 from each last value."""
+    log_probs = step_change_log_probs(chunks, alpha)
     values = np.arange(N_VALUES)
-    weights = counts[values[None, :] - values[:, None] + VALUE_MAX]  # (u, v): count of v - u
-    table = np.log(weights) - np.log(weights.sum(axis=1, keepdims=True))
-    return StepChangeFloor(table)
+    table = log_probs[values[None, :] - values[:, None] + VALUE_MAX]  # (u, v): log p(v - u)
+    return StepChangeFloor(table - logsumexp(table, axis=1, keepdims=True))
 
 
 def energy_score(real: np.ndarray, samples: np.ndarray, prompt_length: int) -> np.ndarray:

@@ -52,6 +52,8 @@ class VariationalConfig(ChatEMGConfig):
         super().__post_init__()
         if not self.kl_weight >= 0:
             raise ValueError(f"kl_weight must be >= 0, got {self.kl_weight}")
+        if self.step_prior:
+            raise ValueError("step_prior biases ChatEMG's value logits; the variational has none")
 
 
 def variational_preset(name: str, **overrides: Any) -> VariationalConfig:
@@ -78,7 +80,8 @@ class VariationalEMG(TwoBranchBackbone):
     def _make_readout(self) -> None:
         self.gauss_head = nn.Linear(self.config.n_embd, 2)  # (mu, logvar); wte stays untied
 
-    def readout(self, latent: torch.Tensor) -> torch.Tensor:
+    def readout(self, latent: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+        del current  # the Gaussian is predicted from the latent alone
         return self.gauss_head(latent)
 
     @property

@@ -1,10 +1,13 @@
 # ChatEMG, CPU-sized: the paper's architecture (two branches, tied single-linear head) at
 # 4 blocks x 4 heads x 64 wide (~1.0M parameters, preset "chatemg"), with the recipe that
-# converges in a CPU budget (the sweep in benchmarks/generator_sweep.md, CIIL session 1 -> 2): value
-# embeddings initialised smooth in the value (model.value_embedding=smooth; "learned" is the
-# reference and an ablation point), no dropout (it slowed learning in a few hundred steps),
-# peak learning rate 1e-2 (1e-3 and 3e-3 did no better), 2.5% of the steps warming up, and
-# batches of 8 (more, smaller steps beat fewer, larger ones at the same windows seen).
+# converges in a CPU budget (the sweeps in benchmarks/generator_sweep.md): value embeddings
+# initialised smooth in the value (model.value_embedding=smooth; "learned" is the reference and
+# an ablation point), a step prior (model.step_prior: a learned logit per change from the
+# current value, started at the training chunks' one-step-change histogram, so the model starts
+# at the nll floor and trains on what the context adds; off is the reference and an ablation
+# point), no dropout, peak learning rate 3e-3 (1e-2 overfits from the prior's start within 100
+# steps), 2.5% of the steps warming up, and batches of 8 (more, smaller steps beat fewer,
+# larger ones at the same windows seen).
 # The step budget comes from the experiment (budget.generator_train) or TrainConfig.
 _target_: chatemg.generators.chatemg.ChatEMGGenerator
 _convert_: all
@@ -12,12 +15,13 @@ model:
   _target_: chatemg.generators.model.preset
   name: chatemg
   value_embedding: smooth
+  step_prior: true
   dropout: 0.0
 train:
   _target_: chatemg.generators.training.TrainConfig
   rotations: 8
   flip: false
-  lr: 1.0e-2
+  lr: 3.0e-3
   warmup_fraction: 0.025
   batch_size: 8
 temperature: 0.8
