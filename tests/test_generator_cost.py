@@ -34,6 +34,10 @@ def test_flops_per_window_match_a_hand_count():
     # 4 MACs more per row than one head
     two_heads = replace(TINY, n_head=2)
     assert window_flops(two_heads, P, LENGTH, Grouping(1, 2)) == 836 + 4 * 2 * 4 == 868
+    # a step prior adds one logit per value (3) per rotation (2) for each of the window's two
+    # predicted steps (the prefill's, shared by 2 completions, and its own decoding step's)
+    with_prior = replace(TINY, step_prior=True)
+    assert window_flops(with_prior, P, LENGTH, Grouping(1, 2)) == 836 + 3 * 2 / 2 + 3 * 2 == 845
 
 
 def test_bytes_per_window_match_a_hand_count():
