@@ -491,3 +491,18 @@ def test_the_quality_table_bolds_what_beats_its_baselines(log_run, store, tmp_pa
     assert (out / "figures" / "quality.png").stat().st_size > 10_000
     numbers = json.loads((out / "report.json").read_text())["quality"]
     assert numbers[0]["values"]["energy_nearest"] == {"open": 0.25}
+
+
+def test_the_quality_table_names_each_variants_generator(log_run, store, tmp_path):
+    for seed, nll in ((2, 2.0), (3, 2.3)):  # two variants of one generator: both "ChatEMG"
+        log_run(
+            "s1", method="synthetic", classifier="lda", accuracies=SYNTHETIC,
+            overrides=(f"seed={seed}",), metrics={"nll/open": nll, "nll_floor/open": 2.5},
+        )  # fmt: skip
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", store, "--out", str(out)]) == 0
+    rows = _markdown_rows((out / "report.md").read_text(), "| Dataset | Scenario | Generator |")
+    assert {(row[2], row[4]) for row in rows} == {
+        ("ChatEMG (seed=2)", "2.000"),
+        ("ChatEMG (seed=3)", "2.300"),
+    }

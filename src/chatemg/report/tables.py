@@ -484,8 +484,13 @@ QUALITY_COLUMNS = (
 )
 
 
+def _in_brackets(text: str) -> str:
+    return f" ({text})" if text else ""
+
+
 def quality_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
-    """Header and body of the quality table: one line per (generator, intent)."""
+    """Header and body of the quality table: one line per (generator, intent); a variant's
+    generator is named with its overrides (an ablation sweep's knobs all run "ChatEMG")."""
     header = ["Dataset", "Scenario", "Generator", "Intent", *(c[0] for c in QUALITY_COLUMNS)]
     header.append("TSTR")
     body = []
@@ -496,7 +501,7 @@ def quality_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
             cells = [
                 Cell(row.dataset),
                 Cell(row.scenario),
-                Cell(method_label("synthetic", row.generator)),
+                Cell(method_label("synthetic", row.generator) + _in_brackets(row.variant)),
                 Cell(intent.label),
             ]
             for _, metric, baselines in QUALITY_COLUMNS:
