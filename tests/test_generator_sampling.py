@@ -40,9 +40,16 @@ def seeded(seed: int = 1) -> torch.Generator:
     return torch.Generator().manual_seed(seed)
 
 
-@pytest.fixture(params=[("linear", False), ("mlp3", False), ("linear", True)])
+@pytest.fixture(params=["linear", "mlp3"])
 def model(request) -> ChatEMG:
-    head, step_prior = request.param  # a step prior's logits depend on each row's current value
+    return sharp(ChatEMG(preset("chatemg_tiny", head=request.param)))
+
+
+@pytest.fixture(params=[("linear", False), ("mlp3", False), ("linear", True)])
+def decoded(request) -> ChatEMG:
+    """Both heads, and a step prior (whose logits depend on each row's current value): what
+    the cached decoder must reproduce exactly."""
+    head, step_prior = request.param
     return sharp(ChatEMG(preset("chatemg_tiny", head=head, step_prior=step_prior)))
 
 
@@ -51,12 +58,12 @@ def prompts() -> torch.Tensor:
     return torch.randint(0, 1000, (3, P, 8), generator=seeded(7))
 
 
-def test_cached_logits_match_the_oracle_at_every_step_and_samples_are_identical(model, prompts):
+def test_cached_logits_match_the_oracle_at_every_step_and_samples_are_identical(decoded, prompts):
     naive, naive_logits = sample_naive(
-        model, prompts, LENGTH, generator=seeded(), return_logits=True
+        decoded, prompts, LENGTH, generator=seeded(), return_logits=True
     )
     cached, cached_logits = sample_cached(
-        model, prompts, LENGTH, generator=seeded(), return_logits=True
+        decoded, prompts, LENGTH, generator=seeded(), return_logits=True
     )
     assert naive_logits.shape == cached_logits.shape == (3, LENGTH - P, 8, 1000)
     assert naive_logits.std(dim=-1).amin() > 1.0  # peaked logits: a wrong cache would show
@@ -146,10 +153,10 @@ def test_chunked_sampling_equals_unchunked(model, prompts, limits):
     torch.testing.assert_close(whole_logits, parts_logits, rtol=0, atol=1e-5)
 
 
-def test_completions_of_one_prompt_equal_repeated_prompts_and_the_oracle(model, prompts):
-    shared = sample_cached(model, prompts, LENGTH, generator=seeded(), n_per_prompt=4)
-    repeated = sample_cached(model, prompts.repeat_interleave(4, 0), LENGTH, generator=seeded())
-    naive = sample_naive(model, prompts, LENGTH, generator=seeded(), n_per_prompt=4)
+def test_completions_of_one_prompt_equal_repeated_prompts_and_the_oracle(decoded, prompts):
+    shared = sample_cached(decoded, prompts, LENGTH, generator=seeded(), n_per_prompt=4)
+    repeated = sample_cached(decoded, prompts.repeat_interleave(4, 0), LENGTH, generator=seeded())
+    naive = sample_naive(decoded, prompts, LENGTH, generator=seeded(), n_per_prompt=4)
     assert torch.equal(shared, repeated) and torch.equal(shared, naive)
     assert not torch.equal(shared[0], shared[1])  # completions of one prompt differ
 
