@@ -363,7 +363,7 @@ class ChatEMG(TwoBranchBackbone):
         V = self.config.vocab_size
         # row s of the unfolded (V, V) view holds step_logits[s .. s + V - 1]; value v after u
         # needs index v - u + V - 1, so row V - 1 - u
-        return logits + self.step_logits.unfold(0, V, 1)[V - 1 - current]
+        return logits.add_(self.step_logits.unfold(0, V, 1)[V - 1 - current])
 
     @torch.no_grad()
     def start_step_prior(self, log_probs: torch.Tensor) -> None:
@@ -396,7 +396,7 @@ class ChatEMG(TwoBranchBackbone):
 
     def next_logits(self, idx: torch.Tensor) -> torch.Tensor:
         """Logits (B, vocab) at the last step only: generation needs no more (as the reference)."""
-        return self.readout(self.head(self.features(idx)[:, -1]), idx[:, -1, 0])
+        return super().next_output(idx)
 
     def next_output(self, idx: torch.Tensor) -> torch.Tensor:
         return self.next_logits(idx)  # so a subclass overriding next_logits steers the sampler
