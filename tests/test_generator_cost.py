@@ -29,11 +29,9 @@ def test_flops_per_window_match_a_hand_count():
     # 3*2 + 3*2 = 12 MACs -> 120 FLOPs; head 28 FLOPs per rotation.
     decode = 4 * 120 + 2 * 28  # = 536
     assert window_flops(TINY, P, LENGTH, Grouping(1, 2)) == prefill / 2 + decode == 836
-    # two heads of width 1: the prefill is unchanged; decoding multiplies a block-diagonal
-    # (2 x 2) query with the own position's keys, 2 * 2 MACs for q . k and 2 * 2 for w v,
-    # 4 MACs more per row than one head
+    # two heads of width 1 split the same dot products: the same arithmetic as one
     two_heads = replace(TINY, n_head=2)
-    assert window_flops(two_heads, P, LENGTH, Grouping(1, 2)) == 836 + 4 * 2 * 4 == 868
+    assert window_flops(two_heads, P, LENGTH, Grouping(1, 2)) == 836
     # a step prior adds one logit per value (3) per rotation (2) for each of the window's two
     # predicted steps (the prefill's, shared by 2 completions, and its own decoding step's)
     with_prior = replace(TINY, step_prior=True)
@@ -46,23 +44,23 @@ def test_bytes_per_window_match_a_hand_count():
     # the decoding step reads the prompt's 2 positions once for both completions (1 each) and
     # its own 1 generated position, and writes that position
     kv = (2 / 2 + 1) * position + position
-    # float32 scores (3 keys x 2 branches x 2 rotations x 1 head) and outputs (prefill's and
-    # the step's, 2 rotations x 3 values), each written and read once
-    activations = 2 * (12 + 12) * 4
+    # float32 outputs (prefill's and the step's, 2 rotations x 3 values), written and read
+    # once; the attention scores stay in the fused kernel's cache-sized blocks
+    activations = 2 * 12 * 4
     # weights read once per step for the chunk of 2 windows: per branch 66 floats (c_attn
     # 12 + 6, c_proj 4 + 2, c_fc 16 + 8, mlp proj 16 + 2), head 8, LM head 6
     weights = (2 * 66 + 8 + 6) * 4 / 2
     prefill = 2 * 2 * position / 2  # its 2 positions written and read once, per completion
     expected = kv + activations + weights + prefill
-    assert window_bytes(TINY, P, LENGTH, Grouping(1, 2), chunk_windows=2) == expected == 804
+    assert window_bytes(TINY, P, LENGTH, Grouping(1, 2), chunk_windows=2) == expected == 708
     # decoded one completion at a time, each reads the prompt itself: one position more
     alone = window_bytes(TINY, P, LENGTH, Grouping(1, 2, shared=1), chunk_windows=2)
     assert alone == expected + position
     assert cache_bytes_per_sample(TINY, LENGTH) == 3 * position
     assert window_bytes(TINY, P, LENGTH, Grouping(1, 2), 2, cache_itemsize=2) < expected
-    # two heads: twice the scores (3 keys x 2 branches x 2 rotations x 2 heads), 12 floats more
+    # two heads: more scores, none of them memory traffic
     two_heads = replace(TINY, n_head=2)
-    assert window_bytes(two_heads, P, LENGTH, Grouping(1, 2), 2) == expected + 2 * 12 * 4 == 900
+    assert window_bytes(two_heads, P, LENGTH, Grouping(1, 2), 2) == expected
 
 
 def test_the_roofline_is_the_slower_of_moving_bytes_and_doing_arithmetic():

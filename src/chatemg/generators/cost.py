@@ -9,8 +9,7 @@ Arithmetic (:func:`window_flops`) counts the multiply-adds of the matmuls and of
 2 FLOPs each; norms, activations, softmax, embedding sums and the draw are left out (about 1%
 for the CPU preset). Per row (one branch of one rotation of one sample) and layer a position
 costs ``24 C^2`` in its four Linears (``C x 3C``, ``C x C``, ``C x 4C``, ``4C x C``) and
-``4 C`` per key it attends to (``q . k`` and ``w v`` over all heads; ``n_head`` times that for
-the keys of a completion's own positions, see :func:`decode_flops`). Every step, each of the
+``4 C`` per key it attends to (``q . k`` and ``w v`` over all heads). Every step, each of the
 ``n`` rotations goes through the head (``2C x C``, plus ``C x C`` for ``mlp3``) and the readout
 (``C x n_outputs``). The prompt is prefilled once per prompt (its last layer takes only the last
 position past the keys and values) and that cost is split over the prompt's completions.
@@ -18,10 +17,12 @@ position past the keys and values) and that cost is split over the prompt's comp
 Memory traffic (:func:`window_bytes`) counts what a decoding step must move from memory when
 nothing survives in the processor's caches between steps: every key and value it attends to
 (the prompt's once per step for all ``shared`` completions decoded together, each completion's
-own generated positions once), the new position's keys and values written, the attention
-scores and the outputs (each written and read once), and the weights (read once per step for
-the whole chunk of ``chunk_windows`` windows). The prefill writes and reads its prompt's keys
-and values once. A key or value takes ``cache_itemsize`` bytes; activations are float32.
+own generated positions once), the new position's keys and values written, the outputs
+(written and read once), and the weights (read once per step for the whole chunk of
+``chunk_windows`` windows). Attention scores are not traffic: on CPU the fused attention
+kernel keeps them in per-thread blocks (:mod:`chatemg.generators.attention`). The prefill
+writes and reads its prompt's keys and values once. A key or value takes ``cache_itemsize``
+bytes; activations are float32.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from dataclasses import dataclass
 from chatemg.generators.model import ChatEMGConfig
 
 BRANCHES = 2  # self, context: the leading axis of every stacked weight and activation
-ACTIVATION_BYTES = 4  # float32 scores, outputs and weights
+ACTIVATION_BYTES = 4  # float32 outputs and weights
 
 
 @dataclass(frozen=True)
@@ -96,16 +97,12 @@ def prefill_flops(config: ChatEMGConfig, prompt_length: int, n_outputs: int) -> 
 
 
 def decode_flops(config: ChatEMGConfig, prompt_length: int, length: int, n_outputs: int) -> int:
-    """FLOPs of the decoding steps of one completion (positions P .. length - 2).
-
-    A key of the prompt costs ``4 C``; a key of the completion's own positions ``4 C n_head``:
-    the decoder multiplies a block-diagonal query with all heads' keys at once
-    (:meth:`~chatemg.generators.decoder.RotationDecoder.step`).
-    """
+    """FLOPs of the decoding steps of one completion (positions P .. length - 2); every key
+    attended to, the prompt's or the completion's own, costs ``4 C``."""
     C, L, n, P = config.n_embd, config.n_layer, config.n_channels, prompt_length
     steps = length - 1 - P
     own_keys = sum(t + 1 - P for t in range(P, length - 1))
-    per_row = L * (steps * 24 * C * C + 4 * C * (steps * P + config.n_head * own_keys))
+    per_row = L * (steps * 24 * C * C + 4 * C * (steps * P + own_keys))
     return BRANCHES * n * per_row + n * steps * head_flops(config, n_outputs)
 
 
@@ -138,11 +135,10 @@ def window_bytes(
     positions = range(P, length - 1)  # decoding steps: position t attends to keys 0..t
     kv_read = sum(P / grouping.together + (t + 1 - P) for t in positions) * pos
     kv_write = len(positions) * pos
-    scores = sum(t + 1 for t in positions) * BRANCHES * n * config.n_layer * config.n_head
     outputs = (len(positions) + 1) * n * K
     weights = len(positions) * weight_bytes(config, K) / chunk_windows
     prefill = 2 * P * pos / grouping.completions
-    return kv_read + kv_write + 2 * (scores + outputs) * ACTIVATION_BYTES + weights + prefill
+    return kv_read + kv_write + 2 * outputs * ACTIVATION_BYTES + weights + prefill
 
 
 def roofline_windows_per_s(

@@ -46,6 +46,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from chatemg.generators.attention import attend, merge
 from chatemg.generators.cost import BRANCHES
 from chatemg.generators.model import Block, TwoBranchBackbone
 
@@ -68,6 +69,18 @@ def _stack(pair: tuple[tuple[torch.Tensor, torch.Tensor], ...]) -> tuple[torch.T
     """Per-branch ``(W, b)`` -> stacked ``W (2, in, out)`` and ``b (2, 1, out)``."""
     (w_self, b_self), (w_ctx, b_ctx) = pair
     return torch.stack([w_self, w_ctx]).contiguous(), torch.stack([b_self, b_ctx])[:, None]
+
+
+_GELU_K0 = math.sqrt(8 / math.pi)
+_GELU_K1 = _GELU_K0 * 0.044715
+
+
+def _gelu_tanh_(x: torch.Tensor) -> torch.Tensor:
+    """``F.gelu(x, approximate="tanh")``, computed in place as ``x * sigmoid(2 z)`` (the same
+    function: ``(1 + tanh z) / 2 = sigmoid(2 z)``): on CPU ``tanh`` costs ~3x ``sigmoid``,
+    so the four-op form takes ~0.75x the fused kernel's time."""
+    z = x * x
+    return x.mul_(z.mul_(_GELU_K1).add_(_GELU_K0).mul_(x).sigmoid_())
 
 
 @dataclass(frozen=True)
@@ -100,23 +113,14 @@ class _StackedBlock:
         )
 
 
-@dataclass(frozen=True)
-class Suffix:
-    """Keys and values of the generated positions, one row per (branch, prompt, rotation,
-    completion): ``kv`` (n_layer, 2, rows, C * positions) holds each row's keys transposed,
-    (C, positions), and its values as (positions, C); ``queries`` (rows, n_head, C) is the
-    block-diagonal query buffer whose off-diagonal zeros every step keeps."""
-
-    kv: torch.Tensor
-    queries: torch.Tensor
-
-
 class RotationDecoder:
     """The model's outputs for every rotation of every sample, one new time step at a time."""
 
     @torch.inference_mode()
     def __init__(self, model: TwoBranchBackbone) -> None:
         config = model.config
+        if config.n_intents:  # its intent embedding would be silently left out
+            raise ValueError("the decoder takes an unconditioned model: pass model.for_intent(i)")
         n, V = config.n_channels, config.vocab_size
         self.config = config
         self.n_head = config.n_head
@@ -179,16 +183,14 @@ class RotationDecoder:
         n_completions: int,
         positions: int,
         storage: torch.Tensor | None = None,
-    ) -> Suffix:
+    ) -> torch.Tensor:
         """Keys and values of the generated positions of ``n_completions`` completions of each
-        of ``n_prompts`` prompts (:class:`Suffix`); ``storage``: an earlier suffix's ``kv``."""
+        of ``n_prompts`` prompts, one row per (branch, prompt, rotation, completion):
+        (n_layer, 2, rows, n_head, positions, hs); ``storage``: an earlier suffix."""
         c = self.config
         rows = BRANCHES * n_prompts * c.n_channels * n_completions
-        shape = (c.n_layer, 2, rows, c.n_embd * max(1, positions))
-        queries = torch.zeros(
-            (rows, c.n_head, c.n_embd), dtype=self.table.dtype, device=self.table.device
-        )
-        return Suffix(self._carve(shape, storage), queries)
+        shape = (c.n_layer, 2, rows, c.n_head, max(1, positions), c.n_embd // c.n_head)
+        return self._carve(shape, storage)
 
     def _embed(self, tokens: torch.Tensor) -> torch.Tensor:
         """Both branches' token sums of ``tokens`` (a, b, n): (2 * a * n * b, C), rows
@@ -203,7 +205,7 @@ class RotationDecoder:
         C = self.config.n_embd
         x = torch.baddbmm(x, y, blk.w_o).add_(blk.b_o)
         h = torch.baddbmm(blk.b_fc, F.layer_norm(x, (C,), eps=blk.eps), blk.w_fc)
-        h = F.gelu(h, approximate=self.gelu_approximate)  # (2, rows, 4C)
+        h = _gelu_tanh_(h) if self.gelu_approximate == "tanh" else F.gelu(h)  # (2, rows, 4C)
         return torch.baddbmm(x, h, blk.w_proj).add_(blk.b_proj)
 
     def _head(self, x: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
@@ -248,7 +250,7 @@ class RotationDecoder:
 
     @torch.inference_mode()
     def step(
-        self, tokens: torch.Tensor, t: int, prefix: torch.Tensor, suffix: Suffix
+        self, tokens: torch.Tensor, t: int, prefix: torch.Tensor, suffix: torch.Tensor
     ) -> torch.Tensor:
         """Feed one step ``tokens`` (p, m, n) at position ``t`` for m completions of each of p
         prompts; return the outputs (p * m * n, n_outputs) predicting step ``t + 1``, row
@@ -256,46 +258,33 @@ class RotationDecoder:
 
         ``prefix`` (:meth:`new_prefix`) holds the p prompts, ``suffix`` (:meth:`new_suffix`)
         the completions' positions before ``t``; this step's keys and values are written into
-        it. Shared-prefix attention: each head's scores against a prompt's keys are one
-        (m, hs) x (hs, P) product for all m completions, so the prompt is read once per step,
-        not once per completion. Against its own positions each row's heads are one product
-        of a block-diagonal query (n_head, C) with the transposed keys (C, positions): n_head
-        times the arithmetic of per-head products, but a quarter of the tiny matmuls (on CPU
-        their count, not their size, sets the time). Both sets of scores join before one
-        softmax, so the result is exactly single-sequence attention.
+        it. Shared-prefix attention (:mod:`chatemg.generators.attention`): each head's m
+        queries attend to their prompt's keys in one pass, so the prompt is read once per
+        step, not once per completion; each row's query attends to its own positions; the two
+        merge by their log-sum-exps into exactly single-sequence attention.
         """
         p, m, n = tokens.shape
         R, C, nh = p * n * m, self.config.n_embd, self.n_head
         hs, P = C // nh, prefix.size(-2)
-        i = t - P  # this step's index among the generated positions
+        own = slice(0, t - P + 1)  # the generated positions so far, this step's included
         G, B = BRANCHES * p * n, BRANCHES * R  # (branch, prompt, rotation) and all rows
         x = self._embed(tokens).view(BRANCHES, R, C)  # rows (p, n, m)
         x = x.add_(self.wpe[:, :, t])
-        q_blocks = suffix.queries.view(B, nh, nh, hs).diagonal(dim1=1, dim2=2)  # (B, hs, nh)
-        for blk, kv_p, kv_s in zip(self.blocks, prefix, suffix.kv, strict=True):
+        for blk, kv_p, kv_s in zip(self.blocks, prefix, suffix, strict=True):
             h = F.layer_norm(x, (C,), eps=blk.eps)
-            qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv).view(B, 3, C)
-            keys_t = kv_s[0].view(B, C, -1)  # (B, C, positions): transposed
-            values = kv_s[1].view(B, -1, C)  # (B, positions, C)
-            keys_t[:, :, i] = qkv[:, 1]
-            values[:, i] = qkv[:, 2]
-            q = qkv[:, 0].view(G, m, nh, hs)
-            q_blocks.copy_(q.view(B, nh, hs).transpose(1, 2))
-            prompt_scores = torch.matmul(  # (G * nh, m, P)
-                q.transpose(1, 2).reshape(G * nh, m, hs), kv_p[0].view(G * nh, P, hs).mT
+            qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv).view(B, 3, nh, hs)
+            kv_s[:, :, :, own.stop - 1] = qkv[:, 1:].transpose(0, 1)  # kv_s (2, B, nh, T, hs)
+            q = qkv[:, 0]  # (B, nh, hs)
+            y_own, lse_own = attend(q.view(B, nh, 1, hs), kv_s[0, :, :, own], kv_s[1, :, :, own])
+            y_prompt, lse_prompt = attend(  # (G, nh, m, hs): m queries per head, shared keys
+                q.view(G, m, nh, hs).transpose(1, 2),
+                kv_p[0].view(G, nh, P, hs),
+                kv_p[1].view(G, nh, P, hs),
             )
-            own_scores = torch.matmul(suffix.queries, keys_t[:, :, : i + 1])  # (B, nh, i + 1)
-            scores = torch.cat(
-                [prompt_scores.view(G, nh, m, P), own_scores.view(G, m, nh, i + 1).transpose(1, 2)],
-                dim=-1,
-            ).softmax(dim=-1)  # (G, nh, m, P + i + 1)
-            y = torch.matmul(scores[..., :P].reshape(G * nh, m, P), kv_p[1].view(G * nh, P, hs))
-            own = scores[..., P:].transpose(1, 2).reshape(B, nh, i + 1)
-            y_own = torch.matmul(own, values[:, : i + 1]).view(B, nh, nh, hs)  # (B, nh, C)
-            y = torch.add(
-                y_own.diagonal(dim1=1, dim2=2).transpose(1, 2).view(G, m, nh, hs),
-                y.view(G, nh, m, hs).transpose(1, 2),
-            )
-            x = self._finish_block(blk, x, y.view(BRANCHES, R, C))
+            y = merge(
+                y_prompt.transpose(1, 2), lse_prompt.transpose(1, 2),
+                y_own.view(G, m, nh, hs), lse_own.view(G, m, nh),
+            )  # fmt: skip
+            x = self._finish_block(blk, x, y.reshape(BRANCHES, R, C))
         x = x.view(BRANCHES, p, n, m, C).transpose(2, 3).reshape(BRANCHES, R, C)
         return self._head(x, tokens.reshape(R))  # rows (p, m, n)

@@ -30,29 +30,47 @@ import math
 import os
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import cache, partial
 
 import numpy as np
 import torch
 
 from chatemg.generators.channels import rotate_channels
 from chatemg.generators.cost import kv_bytes_per_position
-from chatemg.generators.decoder import RotationDecoder, Suffix
+from chatemg.generators.decoder import RotationDecoder
 from chatemg.generators.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone
 
 Samples = torch.Tensor | tuple[torch.Tensor, torch.Tensor]
+
+
+@cache
+def _row_pool(workers: int) -> ThreadPoolExecutor:
+    """Threads for numpy's per-row selection, which releases the GIL."""
+    return ThreadPoolExecutor(max_workers=workers, thread_name_prefix="kth_largest")
+
+
+def _kth_of_rows(rows: np.ndarray, k: int) -> np.ndarray:
+    return np.partition(rows, -k, axis=-1)[:, -k, None]
 
 
 def kth_largest(x: torch.Tensor, k: int) -> torch.Tensor:
     """The ``k``-th largest value of each row of ``x`` (R, V), as (R, 1).
 
     On CPU ``torch.topk`` costs ~7 us per row of 1000 at k = 200, more than a cached decoding
-    step spends per row on everything else; numpy's introselect gives the same value ~6x faster.
+    step spends per row on everything else; numpy's introselect gives the same value ~6x faster,
+    and splitting the rows over torch's intra-op threads (numpy lets go of the GIL) ~2x more.
     """
-    if x.device.type == "cpu":
-        return torch.from_numpy(np.partition(x.numpy(), -k, axis=-1)[:, -k, None])
-    return torch.topk(x, k, dim=-1, sorted=False).values.amin(dim=-1, keepdim=True)
+    if x.device.type != "cpu":
+        return torch.topk(x, k, dim=-1, sorted=False).values.amin(dim=-1, keepdim=True)
+    rows = x.numpy()
+    workers = min(torch.get_num_threads(), len(rows) // 64)
+    if workers < 2:
+        return torch.from_numpy(_kth_of_rows(rows, k))
+    parts = _row_pool(workers).map(partial(_kth_of_rows, k=k), np.array_split(rows, workers))
+    return torch.from_numpy(np.concatenate(list(parts)))
 
 
 def sample_next(
@@ -67,14 +85,22 @@ def sample_next(
     ``temperature``, then the token whose CDF interval holds the uniform. The CDF runs in
     vocabulary order, not sorted order, so logits that differ by float rounding give the same
     token except when a uniform falls within rounding distance of an interval's edge.
+
+    The CDF is the running sum of ``exp(logit - max)`` times a 0/1 keep factor, scaled to
+    its total by the uniform: the softmax's division is not needed, and the keep factor is
+    float arithmetic (``sign``), which on CPU costs a tenth of a boolean mask's compare and
+    fill over the (R, V) logits.
     """
-    logits = logits / temperature
-    if top_k is not None and top_k < logits.size(-1):
-        logits.masked_fill_(logits < kth_largest(logits, top_k), float("-inf"))
-    cdf = torch.softmax(logits, dim=-1).cumsum_(dim=-1)  # (R, V)
-    target = uniforms[:, None] * cdf[:, -1:]
-    tokens = torch.searchsorted(cdf, target, right=True)[:, 0]
-    return tokens.clamp_(max=logits.size(-1) - 1)
+    x = logits / temperature
+    weights = x - x.amax(dim=-1, keepdim=True)
+    if top_k is not None and top_k < x.size(-1):
+        keep = x.sub_(kth_largest(x, top_k)).sign_().add_(1).clamp_(max=1)  # 1 where >= k-th
+        weights = weights.exp_().mul_(keep)
+    else:
+        weights = weights.exp_()
+    cdf = weights.cumsum_(dim=-1)  # (R, V), unnormalised
+    tokens = torch.searchsorted(cdf, uniforms[:, None] * cdf[:, -1:], right=True)[:, 0]
+    return tokens.clamp_(max=x.size(-1) - 1)
 
 
 def _draw_uniforms(
@@ -264,7 +290,7 @@ def _even(total: int, most: int) -> int:
 def _complete(
     decoder: RotationDecoder,
     prefix: torch.Tensor,
-    suffix: Suffix,
+    suffix: torch.Tensor,
     first_outputs: torch.Tensor,
     out: torch.Tensor,
     noise: torch.Tensor,
@@ -333,7 +359,7 @@ def generate_cached(
             first_outputs = decoder.prefill(group, prefix)  # (p * n, K)
             for j in range(0, n_per_prompt, plan.completions):
                 m = min(plan.completions, n_per_prompt - j)
-                suffix = decoder.new_suffix(p, m, length - 1 - P, suffix_storage.kv)
+                suffix = decoder.new_suffix(p, m, length - 1 - P, suffix_storage)
                 rows = slice(i * n_per_prompt + j, i * n_per_prompt + j + p * m)
                 chunk_outputs = outputs_out[rows] if outputs_out is not None else None
                 _complete(
