@@ -1,6 +1,8 @@
 """The decoder's kernels: split attention merged exactly, the fused kernel against plain ops,
 the in-place GELU, and the row-parallel k-th largest."""
 
+import multiprocessing
+
 import numpy as np
 import pytest
 import torch
@@ -9,7 +11,7 @@ from torch.nn import functional as F
 from chatemg.generators import ChatEMG, preset
 from chatemg.generators.attention import attend, attend_portable, merge
 from chatemg.generators.decoder import RotationDecoder, _gelu_tanh_
-from chatemg.generators.sampling import kth_largest
+from chatemg.generators.sampling import _row_pool, kth_largest
 
 
 def reference(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
@@ -71,3 +73,15 @@ def test_the_decoder_refuses_an_intent_conditioned_model():
     with pytest.raises(ValueError, match="for_intent"):
         RotationDecoder(conditioned)
     RotationDecoder(conditioned.for_intent(1))  # the plain copy is what it takes
+
+
+def test_a_child_forked_after_the_row_threads_started_gets_threads_of_its_own():
+    # torch may run a forked child on one intra-op thread, so kth_largest itself may not use
+    # the pool there; a child that does must not inherit the parent's (threadless) pool
+    assert _row_pool(2).submit(abs, -1).result() == 1  # the parent's threads are running
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        assert pool.apply_async(_use_the_row_pool).get(timeout=30) == 5
+
+
+def _use_the_row_pool() -> int:
+    return _row_pool(2).submit(abs, -5).result(timeout=10)

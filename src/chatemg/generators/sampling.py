@@ -52,6 +52,10 @@ def _row_pool(workers: int) -> ThreadPoolExecutor:
     return ThreadPoolExecutor(max_workers=workers, thread_name_prefix="kth_largest")
 
 
+# a forked child inherits the pool but not its threads: work handed to it would wait forever
+os.register_at_fork(after_in_child=_row_pool.cache_clear)
+
+
 def _kth_of_rows(rows: np.ndarray, k: int) -> np.ndarray:
     return np.partition(rows, -k, axis=-1)[:, -k, None]
 
