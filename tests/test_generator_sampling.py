@@ -186,6 +186,13 @@ def test_sample_next_draws_the_tempered_top_k_distribution():
     assert (freq - expected).abs().max() <= 2 / n
 
 
+def test_masked_logits_and_a_top_k_past_the_finite_ones_draw_only_the_finite():
+    logits = torch.full((64, 1000), float("-inf"))
+    logits[:, [3, 500, 997]] = torch.tensor([1.0, 2.0, 0.5])
+    tokens = sample_next(logits, torch.rand(64, generator=seeded(4)), top_k=200)
+    assert set(tokens.tolist()) <= {3, 500, 997}
+
+
 @pytest.mark.parametrize("sampler", [sample_naive, sample_cached])
 def test_bad_arguments_are_refused(model, prompts, sampler):
     with pytest.raises(ValueError, match="prompt length"):
