@@ -29,6 +29,9 @@ from chatemg.tracking import QUALITY_METRICS, job_run
 
 from builders import tracking_uri
 
+# a drawn figure's palette PNG is larger than an empty axes' (~3.8 KB at the same size)
+DRAWN_PNG_BYTES = 5_000
+
 
 @pytest.fixture
 def store(tmp_path):
@@ -135,7 +138,7 @@ def test_p_values_and_subject_means_are_recomputed_from_the_runs(log_run, store,
     assert "| LDA | ChatEMG | 85.0 ± 5.0 | 85.0 ± 10.0 | **85.0** | – | – |" in markdown
     assert "| LDA | ChatEMG | Self | 4 | **+26.2 [" in markdown
     assert "| adapted to: condition on simulated | 2 subjects, 4 recordings |" in markdown
-    assert (tmp_path / "r" / "figures" / "forest.png").stat().st_size > 10_000
+    assert (tmp_path / "r" / "figures" / "forest.png").stat().st_size > DRAWN_PNG_BYTES
 
 
 def test_holm_runs_over_a_tables_comparisons_and_stouffer_over_its_scenarios(
@@ -301,7 +304,7 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
     for name in ("report.md", "report.json", "tables/condition.tex"):
         assert (out / name).is_file(), name
     for stem in ("accuracy", "quality"):
-        assert (out / "figures" / f"{stem}.png").stat().st_size > 10_000
+        assert (out / "figures" / f"{stem}.png").stat().st_size > DRAWN_PNG_BYTES
     assert not list(out.rglob("*.html")) and not list(out.rglob("*.pdf"))
     markdown = (out / "report.md").read_text()
     rows = _markdown_rows(markdown, "| Classifier | Method |")
@@ -312,7 +315,7 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
         if row[1] != "ChatEMG (tiny)":
             assert 0 < float(p_ranksum) <= 1 and 0 < float(p_holm) <= 1
     assert (out / "tables" / "condition-pure.tex").is_file()  # accuracy_pure has its table
-    assert (out / "figures" / "forest.png").stat().st_size > 10_000
+    assert (out / "figures" / "forest.png").stat().st_size > DRAWN_PNG_BYTES
     assert "\\toprule" in (out / "tables" / "condition.tex").read_text()
 
     # the multirun wrote the same report itself when it ended
@@ -394,7 +397,7 @@ def test_an_ablation_sweep_reports_each_knob_against_self(log_run, store, tmp_pa
     assert points[2]["mean_difference"] == pytest.approx(0.2625)
     assert points[2]["accuracy"] == pytest.approx(np.mean(pooled))
     assert points[2]["nrmse"] == pytest.approx(0.3)
-    assert (out / "figures" / "ablation.png").stat().st_size > 10_000
+    assert (out / "figures" / "ablation.png").stat().st_size > DRAWN_PNG_BYTES
     markdown = (out / "report.md").read_text()
     assert "## Design choices (ablation)" in markdown
     assert f"| temperature | 1.0 | 85.0 ± 7.9 | {format_p(2 / 16)} | 0.300 |" in markdown
@@ -488,7 +491,7 @@ def test_the_quality_table_bolds_what_beats_its_baselines(log_run, store, tmp_pa
     assert by_intent["open"][-1] == "62.0" and by_intent["close"][9] == "–"
     assert "| open | **2.000** | 2.500 | **0.300** | 0.400 |" in markdown
     assert "| close | 3.000 | 2.700 | 0.500 | 0.450 |" in markdown  # neither beats its baseline
-    assert (out / "figures" / "quality.png").stat().st_size > 10_000
+    assert (out / "figures" / "quality.png").stat().st_size > DRAWN_PNG_BYTES
     numbers = json.loads((out / "report.json").read_text())["quality"]
     assert numbers[0]["values"]["energy_nearest"] == {"open": 0.25}
 
@@ -506,3 +509,18 @@ def test_the_quality_table_names_each_variants_generator(log_run, store, tmp_pat
         ("ChatEMG (seed=2)", "2.000"),
         ("ChatEMG (seed=3)", "2.300"),
     }
+
+
+def test_a_summary_figure_is_stored_with_a_palette_that_keeps_its_colours(tmp_path):
+    from matplotlib.figure import Figure
+    from PIL import Image
+
+    from chatemg.report.plots import save
+
+    figure = Figure(figsize=(3, 2))
+    figure.add_subplot().bar([0, 1], [1, 2], color=["#1f77b4", "#d62728"])
+    path = save(figure, tmp_path, "bars")
+    image = Image.open(path)
+    assert image.mode == "P"
+    colours = {rgb for _, rgb in image.convert("RGB").getcolors(maxcolors=256)}
+    assert (31, 119, 180) in colours and (214, 39, 40) in colours  # the bars' own colours

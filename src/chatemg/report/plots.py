@@ -8,11 +8,13 @@ objects: no pyplot, so no global backend state when a sweep writes its report.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
+from PIL import Image
 
 from chatemg.intents import INTENTS
 from chatemg.report.ablation import REFERENCE, AblationPoint
@@ -253,10 +255,18 @@ def _panel_legend(figure: Figure, axes: Any, fontsize: int) -> None:
 
 
 def save(figure: Figure, folder: Path, stem: str) -> Path:
-    """``<stem>.png`` in ``folder`` (a summary figure a repository can afford); its path."""
+    """``<stem>.png`` in ``folder`` (a summary figure a repository can afford); its path.
+
+    Stored with a 256-colour palette: a plot has a few flat colours and their anti-aliased
+    edges, which the palette keeps to the eye, at ~1/3 of a true-colour PNG's bytes (git keeps
+    every regenerated version of every committed report)."""
     folder.mkdir(parents=True, exist_ok=True)
-    figure.savefig(folder / f"{stem}.png", dpi=120)
-    return folder / f"{stem}.png"
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=120)
+    image = Image.open(buffer).convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE)
+    path = folder / f"{stem}.png"
+    image.save(path, format="PNG", optimize=True)
+    return path
 
 
 def _variant_lines(variant: str) -> str:
