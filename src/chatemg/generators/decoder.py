@@ -242,7 +242,7 @@ class RotationDecoder:
             v = kv[1].view(BRANCHES * R, nh, T, hs)
             if blk is self.blocks[-1]:  # past the cache only the last step counts
                 q, x = q[:, :, -1:], x.view(BRANCHES, R, T, C)[:, :, -1]
-                y = torch.matmul(torch.matmul(q, k.transpose(2, 3)).softmax(dim=-1), v)
+                y = attend(q, k, v)[0]
             else:
                 y = F.scaled_dot_product_attention(q, k, v, is_causal=True, scale=1.0)
             y = y.transpose(1, 2).reshape(BRANCHES, -1, C)

@@ -17,7 +17,7 @@ from pathlib import Path
 from chatemg.provenance import git_sha
 from chatemg.report.document import Block, Heading, Image, to_html
 from chatemg.report.sweep import Sweep, download_figure
-from chatemg.report.tables import method_label, slug
+from chatemg.report.tables import in_brackets, method_label, slug
 from chatemg.tracking import job_run
 
 RUN_FIGURES = (
@@ -48,7 +48,7 @@ def panel_runs(sweep: Sweep) -> list[PanelRun]:
     keys = ["dataset", "scenario", "variant", "generator"]
     for (dataset, scenario, variant, generator), group in synthetic.groupby(keys, sort=True):
         run = group.iloc[0]
-        where = f"{scenario} on {dataset}" + (f" ({variant})" if variant else "")
+        where = f"{scenario} on {dataset}" + in_brackets(variant)
         stem = "-".join(filter(None, [scenario, dataset, slug(variant), generator]))
         label = f"{where}, {method_label('synthetic', generator)}"
         panels.append(PanelRun(label, stem, run["run_id"], run["run_name"]))

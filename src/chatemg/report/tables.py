@@ -484,7 +484,8 @@ QUALITY_COLUMNS = (
 )
 
 
-def _in_brackets(text: str) -> str:
+def in_brackets(text: str) -> str:
+    """`` (text)`` to append to a name, or nothing for empty ``text`` (a sweep's variant)."""
     return f" ({text})" if text else ""
 
 
@@ -501,7 +502,7 @@ def quality_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
             cells = [
                 Cell(row.dataset),
                 Cell(row.scenario),
-                Cell(method_label("synthetic", row.generator) + _in_brackets(row.variant)),
+                Cell(method_label("synthetic", row.generator) + in_brackets(row.variant)),
                 Cell(intent.label),
             ]
             for _, metric, baselines in QUALITY_COLUMNS:
