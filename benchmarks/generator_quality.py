@@ -35,14 +35,13 @@ from omegaconf import OmegaConf
 
 from chatemg.bench.app import generator_config
 from chatemg.config import compose_job
-from chatemg.data.registry import read_dataset
-from chatemg.generators.reuse import fit_or_load
+from chatemg.data.datasets import read_dataset
 from chatemg.generators.scores import continuation_scores, step_change_floor
-from chatemg.generators.store import GeneratorStore
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.windows import chunk_windows, intent_chunks
 from chatemg.provenance import git_sha
 from chatemg.recording import RecordingSet
+from chatemg.zoo import GeneratorStore, fit_or_load
 
 
 def heldout_windows(

@@ -25,7 +25,7 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from chatemg.config import group_option
-from chatemg.data.registry import read_dataset
+from chatemg.data.datasets import read_dataset
 from chatemg.generators.scores import step_change_floor
 from chatemg.intents import INTENTS
 from chatemg.protocol.windows import chunk_windows, intent_chunks

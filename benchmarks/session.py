@@ -24,7 +24,7 @@ from hydra.utils import instantiate
 from chatemg.cli.adapt import classifier_config
 from chatemg.config import group_option
 from chatemg.data.simulated import SimulatorConfig, simulate
-from chatemg.generators.chatemg import ChatEMGGenerator
+from chatemg.generators import ChatEMGGenerator
 from chatemg.intents import INTENTS, Intent
 from chatemg.provenance import git_sha
 from chatemg.session.adapt import AdaptSettings, adapt

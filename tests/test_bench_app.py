@@ -22,7 +22,7 @@ from chatemg.bench import figures
 from chatemg.bench.app import cell_name, generator_config
 from chatemg.bench.sources import data_source
 from chatemg.config import compose_job, group_option, group_options
-from chatemg.generators.store import GeneratorStore
+from chatemg.zoo.store import GeneratorStore
 
 from builders import SHORT_WINDOWS, SMOKE_SYNTHETIC_JOB, bench, bench_env
 

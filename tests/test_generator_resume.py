@@ -16,10 +16,10 @@ import pytest
 
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.model import preset
-from chatemg.generators.reuse import fit_or_load, reuse_key
-from chatemg.generators.store import TRAINING, GeneratorStore
 from chatemg.generators.training import TrainConfig
 from chatemg.intents import Intent
+from chatemg.zoo.reuse import fit_or_load, reuse_key
+from chatemg.zoo.store import TRAINING, GeneratorStore
 
 TRAIN = dict(
     max_steps=400, batch_size=8, warmup_steps=5, val_every_steps=5, val_batches=1, patience=1000,
@@ -31,8 +31,8 @@ import sys
 import numpy as np
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.model import preset
-from chatemg.generators.reuse import fit_or_load
-from chatemg.generators.store import GeneratorStore
+from chatemg.zoo.reuse import fit_or_load
+from chatemg.zoo.store import GeneratorStore
 from chatemg.generators.training import TrainConfig
 from chatemg.intents import Intent
 rngs = [np.random.default_rng(i) for i in range(4)]

@@ -12,12 +12,13 @@ import pytest
 from chatemg.bench.cell import CellSpec, run_cell
 from chatemg.bench.methods import Method
 from chatemg.classifiers.linear import LDAClassifier
-from chatemg.data.registry import read_dataset, scenario_for
+from chatemg.data.datasets import read_dataset
 from chatemg.generators.interface import TrainedGenerator
-from chatemg.generators.reuse import fit_or_load, reuse_key
-from chatemg.generators.store import GeneratorStore
 from chatemg.intents import Intent
+from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import make_folds
+from chatemg.zoo.reuse import fit_or_load, reuse_key
+from chatemg.zoo.store import GeneratorStore
 
 
 class CountingGenerator(TrainedGenerator):

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from chatemg.generators.store import GeneratorStore, StoreBusy, chunks_digest, content_key
+from chatemg.zoo.store import GeneratorStore, StoreBusy, chunks_digest, content_key
 
 
 def test_key_changes_with_config_data_and_seed():
@@ -55,7 +55,7 @@ def test_a_second_put_of_a_key_keeps_the_first_entry(tmp_path):
 # the lock and whether they trained.
 TRAIN_ONCE = """
 import sys, time
-from chatemg.generators.store import GeneratorStore
+from chatemg.zoo.store import GeneratorStore
 store = GeneratorStore(sys.argv[1])
 with store.training_lock("k"):
     entered = time.monotonic()

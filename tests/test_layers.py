@@ -1,9 +1,13 @@
-"""Layers point one way: what a package may import, read from the source's import statements.
+"""Layers point one way, and packages are entered by their door: read from the import statements.
 
-The base (``stats``, ``tracking``, ``mlflow_models``, ``synthesis``, ``config``, data, protocol,
-generators, classifiers) knows nothing of the benchmark app, the reports or the commands;
-reports and the one-session protocol stand on the base, not on the benchmark's internals; and
-the multirun callback, loaded by every job, imports the report stack only when it writes one.
+Every part of ``chatemg`` has a floor; a module imports only parts on floors below its own, so
+no import runs back up and parts on one floor (generators and classifiers, session and report)
+know nothing of each other. The readers (``data``) know nothing of the protocol that splits
+what they read; the generators know nothing of where trained models are kept (``zoo``).
+
+Code outside a package (other packages, ``benchmarks/``) imports its face (``__init__``) or the
+submodules that the face names in ``__all__``. Tests are exempt: a unit test reaches the module
+it tests, private helpers included.
 """
 
 import ast
@@ -11,13 +15,22 @@ from pathlib import Path
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parents[1] / "src" / "chatemg"
-BASE = ["stats.py", "tracking.py", "synthesis.py", "config.py", "data", "protocol"]
-BASE += ["generators", "classifiers", "recording.py", "intents.py", "errors.py", "mlflow_models.py"]
-UPPER = ("chatemg.bench", "chatemg.report", "chatemg.session", "chatemg.cli")
-RULES = [(part, UPPER) for part in BASE]
-RULES += [("report", ("chatemg.bench", "chatemg.session", "chatemg.cli"))]
-RULES += [("session", ("chatemg.bench", "chatemg.report", "chatemg.cli"))]
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "src" / "chatemg"
+FLOORS = [
+    ["errors", "intents", "provenance"],
+    ["config"],
+    ["recording", "tracking", "lightning_support", "stats"],
+    ["mlflow_models", "data"],
+    ["protocol"],
+    ["generators", "classifiers"],
+    ["zoo"],
+    ["synthesis"],
+    ["session", "report"],
+    ["bench"],
+    ["cli"],
+]
+FLOOR = {part: level for level, parts in enumerate(FLOORS) for part in parts}
 
 
 def imports(path: Path, top_level_only: bool = False) -> set[str]:
@@ -33,16 +46,60 @@ def imports(path: Path, top_level_only: bool = False) -> set[str]:
     return found
 
 
-def files(part: str) -> list[Path]:
-    target = PACKAGE / part
-    return sorted(target.rglob("*.py")) if target.is_dir() else [target]
+def part_of(path: Path) -> str:
+    return path.relative_to(PACKAGE).parts[0].removesuffix(".py")
 
 
-@pytest.mark.parametrize(("part", "forbidden"), RULES, ids=[part for part, _ in RULES])
-def test_a_layer_imports_nothing_above_it(part, forbidden):
-    for path in files(part):
-        above = sorted(m for m in imports(path) if m.startswith(forbidden))
-        assert not above, f"{path.relative_to(PACKAGE)} imports {above}"
+def sources() -> list[Path]:
+    return sorted(p for p in PACKAGE.rglob("*.py") if part_of(p) != "conf")
+
+
+def test_every_part_has_a_floor():
+    assert {part_of(p) for p in sources()} - {"__init__"} == set(FLOOR)
+
+
+@pytest.mark.parametrize("path", sources(), ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_a_module_imports_only_floors_below_its_own(path):
+    me = part_of(path)
+    if me == "__init__":
+        return
+    for module in imports(path):
+        parts = module.split(".")
+        if parts[0] != "chatemg" or len(parts) < 2 or parts[1] == me:
+            continue
+        assert FLOOR[parts[1]] < FLOOR[me], f"{path.relative_to(PACKAGE)} imports {module}"
+
+
+def test_the_data_layer_does_not_import_the_protocol():
+    """The rule above, said for the case it once missed (``data -> protocol``)."""
+    for path in (PACKAGE / "data").rglob("*.py"):
+        assert not [m for m in imports(path) if m.startswith("chatemg.protocol")], path
+
+
+def doors(package: str) -> set[str]:
+    """The names a package's face lists in ``__all__``."""
+    tree = ast.parse((PACKAGE / package / "__init__.py").read_text(encoding="utf-8"))
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(
+            isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets
+        ):
+            return set(ast.literal_eval(node.value))
+    return set()
+
+
+OUTSIDE = sources() + sorted((ROOT / "benchmarks").glob("*.py"))
+
+
+@pytest.mark.parametrize("path", OUTSIDE, ids=lambda p: str(p.relative_to(ROOT)))
+def test_code_outside_a_package_enters_by_its_door(path):
+    inside = part_of(path) if path.is_relative_to(PACKAGE) else None
+    for module in imports(path):
+        parts = module.split(".")
+        if parts[0] != "chatemg" or len(parts) < 3 or parts[1] == inside:
+            continue
+        assert parts[2] in doors(parts[1]), (
+            f"{path.relative_to(ROOT)} imports {module}: not in chatemg.{parts[1]}.__all__"
+        )
 
 
 def test_the_multirun_callback_imports_the_report_stack_only_when_it_writes_one():

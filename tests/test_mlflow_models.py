@@ -11,9 +11,9 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from chatemg.cli.models import main as models_main
-from chatemg.generators.registry import KEY_TAG, complete_prompts, entry_meta
-from chatemg.generators.reuse import load_entry
-from chatemg.generators.store import GeneratorStore, StoreIntegrityError
+from chatemg.zoo.registry import KEY_TAG, complete_prompts, entry_meta
+from chatemg.zoo.reuse import load_entry
+from chatemg.zoo.store import GeneratorStore, StoreIntegrityError
 
 GENERATOR = "chatemg-simulated-condition-all-chatemg_tiny-{}"
 

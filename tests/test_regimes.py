@@ -14,10 +14,10 @@ from chatemg.bench.cell import CellSpec, QueryMode, run_cell
 from chatemg.bench.methods import Method
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.config import compose_job, group_options
-from chatemg.data.registry import scenario_for
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.errors import ConfigError, ScenarioError, WindowError
 from chatemg.intents import INTENTS
+from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.splits import minimum_support_seconds, split_support_query, support_regions
 from chatemg.protocol.windows import WindowSpec, extract_windows

@@ -4,8 +4,9 @@ from dataclasses import replace
 
 import pytest
 
-from chatemg.data.registry import read_dataset, scenario_for
+from chatemg.data.datasets import read_dataset
 from chatemg.errors import ScenarioError
+from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import ScenarioSpec, check_fold, make_folds
 
 

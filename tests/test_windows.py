@@ -192,8 +192,8 @@ class _ShiftingGenerator(_EchoGenerator):
 
 def test_stored_synthetic_windows_are_keyed_by_the_sampling_settings(tmp_path):
     """A temperature ablation reuses trained weights (one reuse key), not another's windows."""
-    from chatemg.generators.store import GeneratorStore
     from chatemg.synthesis import synthesize
+    from chatemg.zoo.store import GeneratorStore
 
     labels = np.asarray(([0] * 12 + [1] * 8 + [0] * 10 + [2] * 20) * 2)
     rec = make_recording(labels, [(0, 100)], motions=((0, 50), (50, 100)))

@@ -21,13 +21,12 @@ from functools import partial
 import numpy as np
 
 from chatemg.errors import WindowError
-from chatemg.generators.interface import IntentGenerator
+from chatemg.generators import IntentGenerator
 from chatemg.generators.scores import (
     continuation_scores,
     discriminative_score,
     step_change_floor,
 )
-from chatemg.generators.store import GeneratorStore, chunks_digest, content_key
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.splits import query_regions, support_regions
 from chatemg.protocol.windows import (
@@ -38,6 +37,7 @@ from chatemg.protocol.windows import (
     intent_chunks,
 )
 from chatemg.recording import Recording
+from chatemg.zoo import GeneratorStore, chunks_digest, content_key
 
 
 def single_intent_windows(

@@ -41,8 +41,6 @@ from chatemg.bench.methods import Method
 from chatemg.bench.sources import dataset_names, dataset_tag, job_data
 from chatemg.config import CONFIG_PATH
 from chatemg.errors import ChatEMGError
-from chatemg.generators.registry import ModelRegistry
-from chatemg.generators.store import GeneratorStore
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha
@@ -57,6 +55,7 @@ from chatemg.tracking import (
     job_run,
     source_tags,
 )
+from chatemg.zoo import GeneratorStore, ModelRegistry
 
 log = logging.getLogger(__name__)  # Hydra sends it to the console and to each job's log file
 OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)

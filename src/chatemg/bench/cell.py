@@ -31,12 +31,9 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from chatemg.bench.methods import Method, train_classifier
-from chatemg.classifiers.base import IntentClassifier
+from chatemg.classifiers import IntentClassifier
 from chatemg.errors import ConfigError, ScenarioError
-from chatemg.generators.interface import IntentGenerator, TrainedGenerator
-from chatemg.generators.reuse import RemoteModels, fit_or_load, reuse_key
-from chatemg.generators.store import GeneratorStore, StoreBusy
-from chatemg.generators.training import TrainResult
+from chatemg.generators import IntentGenerator, TrainedGenerator, TrainResult
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.scenarios import Fold
 from chatemg.protocol.splits import SupportQuery, split_support_query
@@ -54,6 +51,7 @@ from chatemg.synthesis import (
     single_intent_support,
     synthesize,
 )
+from chatemg.zoo import GeneratorStore, RemoteModels, StoreBusy, fit_or_load, reuse_key
 
 RESULT_COLUMNS = (
     "fold", "subject", "session", "condition", "recording", "n_support", "n_synthetic",

@@ -15,10 +15,10 @@ import numpy as np
 from matplotlib.figure import Figure
 from sklearn.manifold import TSNE
 
-from chatemg.generators.store import GeneratorStore, chunks_digest, content_key
-from chatemg.generators.training import TrainResult
+from chatemg.generators import TrainResult
 from chatemg.intents import INTENTS
 from chatemg.protocol.windows import Windows
+from chatemg.zoo import GeneratorStore, chunks_digest, content_key
 
 COLOURS = {0: "tab:gray", 1: "tab:green", 2: "tab:red"}
 CURVE_COLOURS = ("tab:gray", "tab:green", "tab:red", "tab:blue", "tab:orange", "tab:purple")

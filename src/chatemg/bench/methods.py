@@ -11,7 +11,7 @@ from __future__ import annotations
 import copy
 from enum import StrEnum
 
-from chatemg.classifiers.base import IntentClassifier
+from chatemg.classifiers import IntentClassifier
 from chatemg.protocol.windows import Windows
 
 

@@ -19,9 +19,10 @@ from mlflow.entities import Dataset
 from omegaconf import DictConfig, OmegaConf
 
 from chatemg.config import group_option, group_options
+from chatemg.data.datasets import read_dataset
 from chatemg.data.lineage import recordings_dataset
-from chatemg.data.registry import read_dataset, scenario_for
 from chatemg.errors import ConfigError, ScenarioError
+from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import Fold, ScenarioSpec
 from chatemg.recording import RecordingSet
 

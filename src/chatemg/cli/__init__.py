@@ -1,0 +1,3 @@
+"""The console commands (``chatemg-data``, ``-report``, ``-adapt``, ``-infer``, ``-models``)."""
+
+__all__ = ["adapt"]

@@ -28,10 +28,7 @@ from chatemg.cli.recording_args import add_recording_arguments, read_recording
 from chatemg.config import group_option
 from chatemg.data.lineage import recordings_dataset
 from chatemg.errors import ChatEMGError, ConfigError
-from chatemg.generators.interface import IntentGenerator
-from chatemg.generators.registry import ModelRegistry, entry_meta, fetch_model
-from chatemg.generators.reuse import load_entry, load_stored
-from chatemg.generators.store import GeneratorStore
+from chatemg.generators import IntentGenerator
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha
@@ -39,6 +36,14 @@ from chatemg.recording import RecordingSet
 from chatemg.session.adapt import AdaptSettings, adapt
 from chatemg.session.logged import bundle_name, log_bundle
 from chatemg.tracking import check_reachable, job_run, source_tags
+from chatemg.zoo import (
+    GeneratorStore,
+    ModelRegistry,
+    entry_meta,
+    fetch_model,
+    load_entry,
+    load_stored,
+)
 
 DEFAULT_STORE = ".chatemg/generators"
 

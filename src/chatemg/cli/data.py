@@ -15,9 +15,10 @@ import sys
 from collections.abc import Sequence
 
 from chatemg.cli.common import run_command
-from chatemg.data.registry import DATASETS, read_dataset, scenario_for
+from chatemg.data.datasets import DATASETS, read_dataset
 from chatemg.errors import ChatEMGError
 from chatemg.intents import INTENTS
+from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows
 from chatemg.recording import RecordingSet

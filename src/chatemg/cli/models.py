@@ -14,8 +14,8 @@ import json
 import sys
 
 from chatemg.cli.common import add_tracking_argument, run_command
-from chatemg.generators.catalog import SCORES, GeneratorVersion, crown, registered_generators
 from chatemg.tracking import check_reachable
+from chatemg.zoo import SCORES, GeneratorVersion, crown, registered_generators
 
 
 def parser() -> argparse.ArgumentParser:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from chatemg.data.registry import DATASETS, read_dataset
+from chatemg.data.datasets import DATASETS, read_dataset
 from chatemg.errors import ChatEMGError
 from chatemg.recording import Recording
 

@@ -1,0 +1,3 @@
+"""One patient's session: adapt a classifier to a new recording, bundle it, replay a stream."""
+
+__all__ = ["adapt", "bundle", "logged", "stream"]

@@ -13,8 +13,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from chatemg.classifiers.base import IntentClassifier
-from chatemg.generators.interface import IntentGenerator
+from chatemg.classifiers import IntentClassifier
+from chatemg.generators import IntentGenerator
 from chatemg.intents import Intent
 from chatemg.protocol.splits import support_windows
 from chatemg.protocol.windows import Windows, WindowSpec

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from chatemg.classifiers.base import IntentClassifier
+from chatemg.classifiers import IntentClassifier
 from chatemg.errors import ChatEMGError
 from chatemg.intents import INTENTS
 from chatemg.recording import N_CHANNELS

@@ -1,5 +1,5 @@
 # The session-adaptation scenario, mapped onto the dataset by its registry entry
-# (chatemg.data.registry); 'spec' replaces fields of that mapping (ScenarioSpec), e.g.
+# (chatemg.protocol.dataset_scenarios); 'spec' replaces fields of that mapping (ScenarioSpec), e.g.
 # +scenario.spec.max_infer_per_subject=3 (a new key: note the +).
 name: session
 # protocol: keep the first N seconds of each intent's support samples (null: the whole first

@@ -1,6 +1,6 @@
 """The registered generators as a table, and the ``champion`` alias on the best of each kind.
 
-Each registered version (:mod:`chatemg.generators.registry`) carries its dataset, pool,
+Each registered version (:mod:`chatemg.zoo.registry`) carries its dataset, pool,
 intent, generator and training steps as tags; its held-out scores are the metrics its source
 run logged for that intent (``nll/<intent>``, ``energy/<intent>``, the baselines' energy
 beside them). Lower is better for both scores, so the champion of a (dataset, intent) is the
@@ -18,8 +18,8 @@ from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 
 from chatemg.errors import ChatEMGError
-from chatemg.generators.registry import KEY_TAG
 from chatemg.tracking import first_line
+from chatemg.zoo.registry import KEY_TAG
 
 SCORES = ("nll", "nll_floor", "energy", "energy_persistence", "energy_random_walk")
 

@@ -1,7 +1,7 @@
 """Trained generators as MLflow models: logged by the run that trained them, registered, fetched.
 
 A lab trains where the compute is and adapts where the patient is; the local
-:class:`~chatemg.generators.store.GeneratorStore` is a cache in front of the tracking server.
+:class:`~chatemg.zoo.store.GeneratorStore` is a cache in front of the tracking server.
 Every generator a benchmark job trains is logged as a ``pyfunc`` model of that job's run (the
 store entry as its data: weights, config, data-pool provenance, validation curve) and
 registered as ``chatemg-<dataset>-<pool>-<generator>-<intent>``; the version carries the
@@ -29,9 +29,7 @@ from mlflow.models import ModelSignature
 from mlflow.tracking import MlflowClient
 from mlflow.types import ParamSchema, ParamSpec, Schema, TensorSpec
 
-from chatemg.generators.interface import IntentGenerator
-from chatemg.generators.reuse import load_entry
-from chatemg.generators.store import META, GeneratorStore
+from chatemg.generators import IntentGenerator
 from chatemg.mlflow_models import (
     MODEL_URI,
     ModelURIError,
@@ -40,6 +38,8 @@ from chatemg.mlflow_models import (
     resolve_version,
 )
 from chatemg.recording import N_CHANNELS
+from chatemg.zoo.reuse import load_entry
+from chatemg.zoo.store import META, GeneratorStore
 
 DATA_NAME = "generator"  # the store entry inside the model: data/generator
 KEY_TAG = "content_key"

@@ -7,7 +7,7 @@ the exact training chunks (so a change of data selection or preprocessing is a n
 its files are written to a temporary folder then renamed into place, so a reader never sees a
 half-written model, even when parallel jobs train the same key at once. Each entry's
 ``meta.json`` also holds a digest of its files, so an entry that arrives from elsewhere (the
-tracking server, :mod:`chatemg.generators.registry`) is checked before it is served.
+tracking server, :mod:`chatemg.zoo.registry`) is checked before it is served.
 """
 
 from __future__ import annotations

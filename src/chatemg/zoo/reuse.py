@@ -7,7 +7,7 @@ discarded and retrained rather than crashing the job; a training that was killed
 its last checkpoint (kept under the store's ``.training/<key>/``) when the job runs again.
 
 The store is a local cache: with a ``remote`` (the tracking server's model registry,
-:class:`chatemg.generators.registry.ModelRegistry`), a key missing locally is fetched from it
+:class:`chatemg.zoo.registry.ModelRegistry`), a key missing locally is fetched from it
 before anything trains, and a model trained here is published to it.
 """
 
@@ -23,9 +23,9 @@ import numpy as np
 from hydra.utils import instantiate
 
 from chatemg.errors import ChatEMGError
-from chatemg.generators.interface import IntentGenerator, TrainedGenerator
-from chatemg.generators.store import META, GeneratorStore, chunks_digest, content_key
+from chatemg.generators import IntentGenerator, TrainedGenerator
 from chatemg.intents import Intent
+from chatemg.zoo.store import META, GeneratorStore, chunks_digest, content_key
 
 
 class GeneratorStoreError(ChatEMGError):
@@ -74,7 +74,7 @@ def fit_or_load(
 ) -> bool:
     """Fit ``generator`` or load its stored twin (local, else ``remote``); True when loaded.
 
-    A store that does not wait raises :class:`~chatemg.generators.store.StoreBusy` (before
+    A store that does not wait raises :class:`~chatemg.zoo.store.StoreBusy` (before
     any work) while another job holds the model's lock.
     """
     if store is None or not isinstance(generator, TrainedGenerator):
