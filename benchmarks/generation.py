@@ -4,13 +4,13 @@ In one run, on one model, one set of random prompts and one machine:
 
 - the *hardware*: memory read bandwidth (summing a buffer far larger than the caches) and the
   dense float32 matmul rate, at the same thread count as the samplers;
-- the *oracle*: the naive recompute sampler on ``--naive-prompts x --naive-completions``
-  windows, teacher-forced on the cached sampler's samples of the same prompts (shared prompts
-  included): the cached sampler must reproduce its logits on those very sequences
-  (``max_abs_logit_diff``), and the oracle's own draws from them are compared token by token
-  (``draws_differing``, ``samples_identical``). A free-running comparison is not a test of the
-  cache: on near-flat logits float rounding decides a near-tie draw either way, and every
-  later step then differs;
+- the *oracle*: the reference algorithm (``sample(..., cached=False)``) on ``--naive-prompts
+  x --naive-completions`` windows, teacher-forced on the cached sampler's samples of the same
+  prompts (shared prompts included): the cached sampler must reproduce its logits on those very
+  sequences (``max_abs_logit_diff``), and the oracle's own draws from them are compared token
+  by token (``draws_differing``, ``samples_identical``). A free-running comparison is not a
+  test of the cache: on near-flat logits float rounding decides a near-tie draw either way,
+  and every later step then differs;
 - the cached sampler at a *realistic grouping* (``--prompts`` prompts x ``--completions``
   completions each, what the benchmark app and ``chatemg-adapt`` ask for) and at ``--batch``
   prompts with one completion each: ``windows_per_s``, the ``roofline_windows_per_s`` that the
@@ -24,6 +24,8 @@ multi-threaded small ops by up to 10x, so compare runs with similar loads (or ``
 
     .venv/bin/python benchmarks/generation.py --json
     .venv/bin/python benchmarks/generation.py --model chatemg_paper --device cuda --json
+
+Past measurements, the ones the sampler's design rests on among them: benchmarks/generation.md.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from typing import Any
 
 import torch
 
-from chatemg.generators import PRESETS, ChatEMG, preset, sample_cached, sample_naive
+from chatemg.generators import PRESETS, CategoricalDraw, ChatEMG, preset, sample
 from chatemg.generators.cost import Grouping, roofline_windows_per_s, window_bytes, window_flops
 from chatemg.generators.sampling import ChunkPlan, memory_budget
 from chatemg.provenance import git_sha
@@ -132,9 +134,9 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         return torch.Generator().manual_seed(args.seed)
 
     def cached(grouping: Grouping, return_logits: bool = False) -> object:
-        return sample_cached(
-            model, prompts(grouping.prompts), args.length, generator=draws(),
-            return_logits=return_logits, n_per_prompt=grouping.completions,
+        return sample(
+            model, prompts(grouping.prompts), args.length, CategoricalDraw(), generator=draws(),
+            return_outputs=return_logits, n_per_prompt=grouping.completions,
             max_cache_bytes=args.max_cache_bytes,
         )  # fmt: skip
 
@@ -145,9 +147,10 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     cached_tokens, cached_logits = cached(oracle, return_logits=True)
 
     def naive() -> object:  # teacher-forced on the cached samples: the very same sequences
-        return sample_naive(
-            model, prompts(oracle.prompts), args.length, generator=draws(),
-            return_logits=True, n_per_prompt=oracle.completions, forced=cached_tokens,
+        return sample(
+            model, prompts(oracle.prompts), args.length, CategoricalDraw(), cached=False,
+            generator=draws(), return_outputs=True, n_per_prompt=oracle.completions,
+            forced=cached_tokens,
         )  # fmt: skip
 
     naive_s, (naive_tokens, naive_logits) = _timed(naive, device)

@@ -33,7 +33,7 @@ from chatemg.intents import Intent
 RATE = 100
 #: Overrides that make a synthetic test job cheap without skipping a stage: 64-step windows,
 #: prompts and training contexts (a tiny model's training at 256 steps dominates a test job).
-SHORT_WINDOWS = ("window.length=64", "prompt_length=38", "++budget.generator_block_size=64")
+SHORT_WINDOWS = ("window.length=64", "prompt_length=38")
 #: The smoke sweep's synthetic LDA job on its own: a test that runs it beside a copy of the
 #: shared smoke sweep's store reuses its generators and synthetic windows (same content keys).
 SMOKE_SYNTHETIC_JOB = ("experiment=smoke", "hydra.mode=RUN", "method=synthetic", "classifier=lda")
@@ -65,7 +65,7 @@ def envelope_for(labels: np.ndarray, seed: int = 0) -> np.ndarray:
 
 
 def write_authors_csv(path: Path, labels: np.ndarray, emg: np.ndarray, **extra) -> Path:
-    """One recording in the authors' CSV format (METHOD.md section 10)."""
+    """One recording in the authors' CSV format (docs/method.md section 10)."""
     n = labels.size
     table = pd.DataFrame(
         {
@@ -182,6 +182,29 @@ def bench(folder: Path, *args: str, env: dict[str, str] | None = None) -> BenchR
         GlobalHydra.instance().clear()
         logging.getLogger().handlers.clear()  # Hydra's job handlers wrote to our buffers
     return BenchResult(code, out.getvalue(), err.getvalue())
+
+
+def wait_for(
+    condition: Callable[[], bool],
+    what: str,
+    process: subprocess.Popen,
+    log: Path,
+    timeout: float = 300,
+) -> None:
+    """Poll ``condition`` until it holds, for a test that acts once another process reached a
+    state; fail naming ``what``, with the end of the process's ``log``, when the process ends
+    first or ``timeout`` seconds pass.
+
+    A fixed sleep is either too short on a loaded machine or wastes time on an idle one.
+    """
+    deadline = time.monotonic() + timeout
+    while not condition():
+        problem = f"the process exited ({process.returncode})" if process.poll() is not None else ""
+        if not problem and time.monotonic() > deadline:
+            problem = f"timed out after {timeout:.0f} s"
+        if problem:
+            raise AssertionError(f"waiting for {what}: {problem}\n{log.read_text()[-2000:]}")
+        time.sleep(0.2)
 
 
 def free_port() -> int:

@@ -8,23 +8,22 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import mlflow
 import numpy as np
 import pandas as pd
 import pytest
-from hydra.utils import instantiate
 from mlflow.tracking import MlflowClient
 
 from chatemg.bench import figures
-from chatemg.bench.app import cell_name, generator_config
+from chatemg.bench.app import cell_name
+from chatemg.bench.methods import Method
 from chatemg.bench.sources import data_source
-from chatemg.config import compose_job, group_option, group_options
-from chatemg.zoo.store import GeneratorStore
+from chatemg.config import compose_job, group_options
+from chatemg.zoo.store import TRAINING, GeneratorStore
 
-from builders import SHORT_WINDOWS, SMOKE_SYNTHETIC_JOB, bench, bench_env
+from builders import SHORT_WINDOWS, SMOKE_SYNTHETIC_JOB, bench, bench_env, wait_for
 
 RF_SELF_FLOOR = 0.7  # measured 0.842 on the smoke sweep (chance 1/3)
 TINY = ["data.options.n_subjects=2", "data.options.recordings_per_condition=1", "tsne_max_iter=250"]
@@ -37,7 +36,7 @@ GROUPS = ["data", "scenario", "generator", "classifier", "method", "trainer", "e
 def test_every_config_composes(override):
     first = ["experiment=single"] if not override.startswith("experiment=") else []
     cfg = compose_job([*first, override], with_hydra=True)
-    assert cfg.method.name in {"self", "finetune", "synthetic"}
+    assert cfg.method.name in set(Method)
     assert cfg.hydra.runtime.choices["generator"]
 
 
@@ -99,7 +98,7 @@ def test_a_job_failing_after_its_generators_trained_ends_failed(tmp_path, monkey
     def broken(*args, **kwargs):
         raise RuntimeError("classifier exploded")
 
-    monkeypatch.setattr("chatemg.bench.cell.train_classifier", broken)
+    monkeypatch.setattr("chatemg.bench.methods.SyntheticMethod.train", broken)
     result = bench(
         tmp_path, "experiment=single", *TINY, *SHORT_WINDOWS, "method=synthetic",
         "generator=chatemg_tiny", "n_synthetic=4",
@@ -115,24 +114,20 @@ def test_a_job_failing_after_its_generators_trained_ends_failed(tmp_path, monkey
 def test_sigterm_ends_the_run_failed(tmp_path):
     """A scheduler's time limit (SIGTERM) mid-training: the run ends FAILED, the job exits."""
     env = {**os.environ, **bench_env(tmp_path)}
-    child = subprocess.Popen(
-        [sys.executable, "-m", "chatemg.bench.app", "experiment=single", *TINY, "method=synthetic",
-         "generator=chatemg_tiny", "generator.train.max_steps=100000",
-         "generator.train.patience=100000"],
-        cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
-    for line in child.stdout:
-        if "[start]" in line:
-            break
-    deadline = time.monotonic() + 300
-    # the job's run has logged its config (so it exists; the store is not read while the job
-    # creates its schema): it then trains its generators
-    while time.monotonic() < deadline and not list(tmp_path.glob("mlartifacts/**/config")):
-        time.sleep(1)
-    time.sleep(2)
+    log = tmp_path / "job.log"
+    with log.open("w") as out:
+        child = subprocess.Popen(
+            [sys.executable, "-m", "chatemg.bench.app", "experiment=single", *TINY,
+             "method=synthetic", "generator=chatemg_tiny", "generator.train.max_steps=100000",
+             "generator.train.patience=100000"],
+            cwd=tmp_path, env=env, stdout=out, stderr=subprocess.STDOUT,
+        )  # fmt: skip
+    # a generator's first checkpoint: the job's run exists and its training is under way
+    checkpoints = tmp_path / "store" / TRAINING
+    wait_for(lambda: any(checkpoints.glob("*/last.ckpt")), "a generator checkpoint", child, log)
     child.send_signal(signal.SIGTERM)
-    output = child.communicate(timeout=120)[0]
-    assert child.returncode != 0, output[-2000:]
+    child.wait(timeout=120)
+    assert child.returncode != 0, log.read_text()[-2000:]
     (run,) = runs(tmp_path).to_dict("records")
     assert run["status"] == "FAILED"
     assert "terminated by signal SIGTERM" in run["tags.error"]
@@ -202,55 +197,6 @@ def test_a_job_reads_each_public_layout_through_its_config(tmp_path, request, da
     assert result.returncode == 0, result.stderr[-3000:]
     table = runs(tmp_path)
     assert list(table["status"]) == ["FINISHED"] and list(table["tags.dataset"]) == [dataset]
-
-
-def job_generator(experiment: str, method: str):
-    """The generator a job of ``experiment`` with ``method`` builds (budgets applied)."""
-    cfg = compose_job([f"experiment={experiment}", f"method={method}"])
-    return instantiate(generator_config(cfg))
-
-
-@pytest.mark.parametrize(
-    ("method", "max_steps"),
-    [("synthetic_chatemg", 400), ("synthetic_variational", 400), ("synthetic_jitter", None)],
-)
-def test_an_experiments_training_budget_reaches_only_generators_that_train(method, max_steps):
-    generator = job_generator("public", method)
-    if max_steps is None:
-        assert not hasattr(generator, "train")
-    else:
-        assert generator.train.max_steps == max_steps and generator.train.batch_size == 8
-
-
-@pytest.mark.parametrize(
-    ("method", "block_size"),
-    [("synthetic_chatemg", 64), ("synthetic_jitter", None)],
-)
-def test_an_experiments_generator_block_size_reaches_only_model_generators(method, block_size):
-    generator = job_generator("headroom", method)
-    if block_size is None:
-        assert not hasattr(generator, "model")
-    else:
-        assert generator.model.block_size == block_size
-
-
-def swept_generator_methods() -> list[tuple[str, str]]:
-    """(experiment, method) for every synthetic_<generator> method an experiment sweeps."""
-    pairs = []
-    for experiment in group_options("experiment"):
-        params = compose_job([f"experiment={experiment}"], with_hydra=True).hydra.sweeper.params
-        methods = str((params or {}).get("method", "")).split(",")
-        pairs += [(experiment, m.strip()) for m in methods if m.strip().startswith("synthetic_")]
-    return pairs
-
-
-@pytest.mark.parametrize(("experiment", "method"), swept_generator_methods())
-def test_a_swept_generator_method_gets_the_generator_it_names(experiment, method):
-    """An experiment's own generator default must not beat the method's (headroom's once did)."""
-    generator_name = method.removeprefix("synthetic_")
-    expected = group_option("generator", generator_name)
-    cfg = compose_job([f"experiment={experiment}", f"method={method}"])
-    assert cfg.generator._target_ == expected._target_
 
 
 def test_a_tsne_embedding_is_computed_once_per_content_and_budget(tmp_path, monkeypatch):

@@ -1,4 +1,9 @@
-"""``chatemg-data``: what users run first, on the simulator, fixtures and the shared data."""
+"""``chatemg-data``: what users run first, on the simulator, fixtures and the shared data.
+
+The command runs in this process (its ``main``, as the entry point calls it) and once as the
+real process a shell starts, for the contract of exit status 2 in one line: a new interpreter
+per call spent seconds importing what this one already holds.
+"""
 
 import json
 import subprocess
@@ -6,23 +11,28 @@ import sys
 
 import pytest
 
-
-def chatemg_data(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "chatemg.cli.data", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+from chatemg.cli.data import main
 
 
-def test_inspect_simulated_without_a_root():
+@pytest.fixture
+def chatemg_data(capsys):
+    """``chatemg-data ARGS`` in this process: its exit status, stdout and stderr."""
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        code = main(list(args))
+        out, err = capsys.readouterr()
+        return subprocess.CompletedProcess(args, code, out, err)
+
+    return run
+
+
+def test_inspect_simulated_without_a_root(chatemg_data):
     result = chatemg_data("inspect", "simulated")
     assert result.returncode == 0, result.stderr
     assert result.stdout.splitlines()[-1] == "60 simulated recordings, 5 subjects"
 
 
-def test_inspect_json_schema(myoarmband_root):
+def test_inspect_json_schema(myoarmband_root, chatemg_data):
     result = chatemg_data("inspect", "myoarmband", str(myoarmband_root), "--json")
     assert result.returncode == 0, result.stderr
     data = json.loads(result.stdout)
@@ -43,7 +53,7 @@ def test_inspect_json_schema(myoarmband_root):
     assert first["pure_windows"] == {"relax": 62, "open": 62, "close": 62}
 
 
-def test_folds_lists_each_fold(ciil_root):
+def test_folds_lists_each_fold(ciil_root, chatemg_data):
     result = chatemg_data("folds", "ciil", str(ciil_root), "--scenario", "subject")
     assert result.returncode == 0, result.stderr
     assert result.stdout.splitlines()[0].startswith("subject/subject=subject0: 2 training")
@@ -58,7 +68,7 @@ def test_folds_lists_each_fold(ciil_root):
         (("folds", "myoarmband", "{root}", "--scenario", "session"), "no 'session' scenario"),
     ],
 )
-def test_bad_input_is_one_line_and_exit_2(myoarmband_root, args, message):
+def test_bad_input_is_one_line_and_exit_2(myoarmband_root, chatemg_data, args, message):
     result = chatemg_data(*(a.format(root=myoarmband_root) for a in args))
     assert result.returncode == 2
     assert message in result.stderr
@@ -68,12 +78,16 @@ def test_bad_input_is_one_line_and_exit_2(myoarmband_root, args, message):
 def test_truncated_file_through_the_cli(myoarmband_root):
     path = myoarmband_root / "EvaluationDataset" / "Female0" / "training0" / "classe_13.dat"
     path.write_bytes(path.read_bytes()[:-1])
-    result = chatemg_data("inspect", "myoarmband", str(myoarmband_root))
+    result = subprocess.run(
+        [sys.executable, "-m", "chatemg.cli.data", "inspect", "myoarmband", str(myoarmband_root)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
     assert result.returncode == 2 and f"{path}: size" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
 
 
 @pytest.mark.realdata
-def test_inspect_shared_recordings(shared_data):
+def test_inspect_shared_recordings(shared_data, chatemg_data):
     myo = json.loads(
         chatemg_data("inspect", "myoarmband", str(shared_data / "myoarmband"), "--json").stdout
     )["recordings"]

@@ -2,14 +2,23 @@
 
 ddp_spawn runs the training in worker processes; the main process must end holding the best
 weights, the best validation loss and the loss history, exactly as a single-process run does.
+The two ranks must have trained one model on two shards of the data: each writes what it
+computed, and their gradients and weights agree although their batches differ.
 """
+
+import hashlib
+import json
+from collections.abc import Iterable
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from chatemg.generators import training
 from chatemg.generators.model import ChatEMG, preset
 from chatemg.generators.training import TrainConfig, train_generator
+from chatemg.lightning_support import ValLossHistory
 
 from builders import run_bench
 
@@ -19,8 +28,40 @@ def chunks(seed: int = 0) -> list[np.ndarray]:
     return [rng.integers(100, 300, size=(400, 8)) for _ in range(5)]
 
 
+def digest(tensors: Iterable[torch.Tensor]) -> str:
+    return hashlib.sha256(b"".join(t.detach().cpu().numpy().tobytes() for t in tensors)).hexdigest()
+
+
+class RankRecord(ValLossHistory):
+    """The training's loss history, which also writes what its rank computed to
+    ``rank<r>.json`` in ``folder``: world size, first batch's loss, first step's gradients
+    (after DDP's all-reduce) and final weights. It keeps its parent's state key, so the main
+    process still reads the spawned run's history from the checkpoint."""
+
+    def __init__(self, folder: Path) -> None:
+        super().__init__()
+        self.folder, self.record = folder, {}
+
+    @property
+    def state_key(self) -> str:
+        return ValLossHistory.__qualname__
+
+    def on_train_batch_end(self, trainer, module, outputs, batch, batch_idx) -> None:
+        self.record.setdefault("first_loss", float(outputs["loss"]))
+
+    def on_before_optimizer_step(self, trainer, module, optimizer) -> None:
+        if "first_gradients" not in self.record:
+            self.record["first_gradients"] = digest(p.grad for p in module.parameters())
+
+    def on_fit_end(self, trainer, module) -> None:
+        self.record |= {"rank": trainer.global_rank, "world_size": trainer.world_size}
+        self.record["weights"] = digest(module.parameters())
+        (self.folder / f"rank{trainer.global_rank}.json").write_text(json.dumps(self.record))
+
+
 @pytest.mark.slow
-def test_generator_trains_on_two_ddp_processes():
+def test_generator_trains_on_two_ddp_processes(tmp_path, monkeypatch):
+    monkeypatch.setattr(training, "ValLossHistory", lambda: RankRecord(tmp_path))
     model = ChatEMG(preset("chatemg_tiny", block_size=64))
     before = {k: v.clone() for k, v in model.state_dict().items()}
     config = TrainConfig(
@@ -33,6 +74,12 @@ def test_generator_trains_on_two_ddp_processes():
     assert result.best_val_loss == min(result.val_losses)
     after = model.state_dict()
     assert any(not torch.equal(before[k], after[k]) for k in before)
+
+    ranks = [json.loads(p.read_text()) for p in sorted(tmp_path.glob("rank*.json"))]
+    assert [(r["rank"], r["world_size"]) for r in ranks] == [(0, 2), (1, 2)]
+    assert ranks[0]["first_loss"] != ranks[1]["first_loss"]  # each rank its own shard
+    assert ranks[0]["first_gradients"] == ranks[1]["first_gradients"]  # all-reduced
+    assert ranks[0]["weights"] == ranks[1]["weights"]  # one model
 
 
 @pytest.mark.slow

@@ -1,17 +1,22 @@
 """The decoder's kernels: split attention merged exactly, the fused kernel against plain ops,
-the in-place GELU, and the row-parallel k-th largest."""
+the in-place GELU, the row-parallel k-th largest; and the decoder's hand-written pass against
+the model's own forward, on every variant of the network."""
 
 import multiprocessing
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 import torch
+from torch import nn
 from torch.nn import functional as F
 
-from chatemg.generators import ChatEMG, preset
+from chatemg.generators import ChatEMG, preset, rotate_channels
 from chatemg.generators.attention import attend, attend_portable, merge
 from chatemg.generators.decoder import RotationDecoder, _gelu_tanh_
-from chatemg.generators.sampling import _row_pool, kth_largest
+from chatemg.generators.model import TwoBranchBackbone
+from chatemg.generators.sampling import Draw, _row_pool, kth_largest, sample
+from chatemg.generators.variational import VariationalEMG, variational_preset
 
 
 def reference(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
@@ -68,11 +73,67 @@ def test_kth_largest_is_the_same_split_over_threads_or_not():
         torch.set_num_threads(before)
 
 
-def test_the_decoder_refuses_an_intent_conditioned_model():
+def test_the_decoder_refuses_a_network_it_would_compute_wrong():
     conditioned = ChatEMG(preset("chatemg_tiny", n_intents=3))
     with pytest.raises(ValueError, match="for_intent"):
         RotationDecoder(conditioned)
     RotationDecoder(conditioned.for_intent(1))  # the plain copy is what it takes
+    unknown = ChatEMG(preset("chatemg_tiny"))
+    unknown.context_branch.h[1].mlp.gelu = nn.SiLU()  # a layer type the decoder does not know
+    with pytest.raises(ValueError, match=r"does not reproduce \['SiLU'\]"):
+        RotationDecoder(unknown)
+
+
+def unusual_settings(model: TwoBranchBackbone) -> TwoBranchBackbone:
+    """Every setting the decoder reads off the model's modules away from its default: each kind
+    of LayerNorm its own large eps (reading one kind's for another shows), the exact GELU."""
+    eps = {"ln_1": 0.5, "ln_2": 1.5, "ln_f": 3.0}
+    for name, module in model.named_modules():
+        if isinstance(module, nn.LayerNorm):
+            module.eps = eps[name.rsplit(".", 1)[-1]]
+        elif isinstance(module, nn.GELU):
+            module.approximate = "none"
+    return model
+
+
+NETWORKS: dict[str, Callable[[], TwoBranchBackbone]] = {
+    "reference": lambda: ChatEMG(preset("chatemg_tiny")),
+    "mlp3 head, step prior": lambda: ChatEMG(preset("chatemg_tiny", head="mlp3", step_prior=True)),
+    "no biases": lambda: ChatEMG(preset("chatemg_tiny", head="mlp3", bias=False)),
+    "variational": lambda: VariationalEMG(variational_preset("chatemg_tiny", head="mlp3")),
+    "unusual settings": lambda: unusual_settings(ChatEMG(preset("chatemg_tiny", head="mlp3"))),
+}
+
+
+class RandomTokens(Draw):
+    """Tokens whatever the outputs say: sequences that reach every value, for any readout."""
+
+    def random(self, shape, generator, device):
+        return torch.randint(0, 1000, shape, generator=generator, device=device)
+
+    def __call__(self, outputs, noise):
+        return noise
+
+
+@pytest.mark.parametrize("network", NETWORKS)
+def test_the_decoders_pass_is_the_models_own_forward(network):
+    """The one check that keeps the decoder's hand-written pass and ``model.py`` in step: a
+    layer type the decoder does not know is refused, and any change to a block, a norm, an
+    activation, a bias or the head that one side makes and the other does not shows here."""
+    torch.manual_seed(0)
+    model = NETWORKS[network]().double().eval()
+    gen = torch.Generator().manual_seed(0)
+    with torch.no_grad():  # every parameter redrawn far from its init: one side skipping it shows
+        for p in model.parameters():
+            p.copy_(torch.randn(p.shape, generator=gen, dtype=p.dtype) * 0.3 + (p.dim() == 1))
+    prompts = torch.randint(0, 1000, (2, 6, 8), generator=gen)  # completed to 14 steps
+    tokens, outputs = sample(
+        model, prompts, 14, RandomTokens(), generator=gen, n_per_prompt=2, return_outputs=True
+    )  # prefill and cached steps, each prompt's keys shared by two completions
+    for c in range(8):  # in float64 the two agree to ~1e-14; a LayerNorm eps moved shows
+        expected = model(rotate_channels(tokens[:, :-1], c))[0][:, prompts.size(1) - 1 :]
+        torch.testing.assert_close(outputs[:, :, c], expected, rtol=0, atol=1e-10)
+    assert outputs.std() > 0.1  # outputs that depend on their inputs
 
 
 def test_a_child_forked_after_the_row_threads_started_gets_threads_of_its_own():

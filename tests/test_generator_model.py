@@ -86,7 +86,7 @@ def test_mlp3_head_is_three_layers_ending_in_the_tied_lm_head():
 def test_presets_sizes():
     with torch.device("meta"):
         counts = {name: ChatEMG(config).num_params() for name, config in PRESETS.items()}
-    assert counts["chatemg_paper"] == pytest.approx(21.5e6, rel=0.01)  # METHOD.md section 3
+    assert counts["chatemg_paper"] == pytest.approx(21.5e6, rel=0.01)  # docs/method.md section 3
     assert 0.5e6 <= counts["chatemg"] <= 1.1e6
     paper = PRESETS["chatemg_paper"]
     assert (paper.n_layer, paper.n_head, paper.n_embd, paper.dropout) == (12, 8, 256, 0.2)

@@ -1,18 +1,19 @@
 """A generator training killed mid-way resumes from its last checkpoint when run again.
 
 The first training runs in a child process that is SIGKILLed (no clean-up of any kind) once
-its first checkpoint exists; the same fit_or_load call is then made here, and must pick the
-checkpoint up, finish, store the model and drop the checkpoints.
+its last checkpoint is past the first validation; the same fit_or_load call is then made here,
+and must pick that checkpoint up, finish, store the model and drop the checkpoints.
 """
 
 import os
 import signal
 import subprocess
 import sys
-import time
+from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.model import preset
@@ -20,6 +21,8 @@ from chatemg.generators.training import TrainConfig
 from chatemg.intents import Intent
 from chatemg.zoo.reuse import fit_or_load, reuse_key
 from chatemg.zoo.store import TRAINING, GeneratorStore
+
+from builders import wait_for
 
 TRAIN = dict(
     max_steps=400, batch_size=8, warmup_steps=5, val_every_steps=5, val_batches=1, patience=1000,
@@ -52,20 +55,29 @@ def make_generator() -> ChatEMGGenerator:
     return ChatEMGGenerator(model=preset("chatemg_tiny"), train=TrainConfig(**TRAIN))
 
 
+def checkpoint_step(path: Path) -> int:
+    """The step a checkpoint holds; -1 while it is missing or still being written."""
+    try:
+        return int(torch.load(path, map_location="cpu", weights_only=False)["global_step"])
+    except (OSError, RuntimeError, EOFError, KeyError):
+        return -1
+
+
 @pytest.mark.slow
 def test_a_killed_training_resumes_from_its_checkpoint(tmp_path):
     store = GeneratorStore(tmp_path / "store")
     key = reuse_key(make_generator(), chunks(), Intent.OPEN, 0)
     last = tmp_path / "store" / TRAINING / key / "last.ckpt"
-    child = subprocess.Popen(
-        [sys.executable, "-c", CHILD.format(train=TRAIN), str(tmp_path / "store")],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )  # fmt: skip
-    deadline = time.monotonic() + 240
-    while not last.is_file() and child.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.2)
-    time.sleep(1.0)  # let it get further than the first checkpoint
-    assert child.poll() is None, child.stderr.read().decode()[-2000:]
+    log = tmp_path / "child.log"
+    with log.open("w") as out:
+        child = subprocess.Popen(
+            [sys.executable, "-c", CHILD.format(train=TRAIN), str(tmp_path / "store")],
+            stdout=subprocess.DEVNULL, stderr=out,
+        )  # fmt: skip
+    past_first = 2 * TRAIN["val_every_steps"]  # resuming must take the latest, not the first
+    wait_for(
+        lambda: checkpoint_step(last) >= past_first, f"a step-{past_first} checkpoint", child, log
+    )
     os.kill(child.pid, signal.SIGKILL)
     child.wait()
     assert store.get(key) is None  # the killed run stored no model
@@ -73,9 +85,8 @@ def test_a_killed_training_resumes_from_its_checkpoint(tmp_path):
     generator = make_generator()
     reused = fit_or_load(generator, chunks(), Intent.OPEN, 0, store)
     assert not reused
-    assert (
-        generator.result.resumed_from_step is not None and generator.result.resumed_from_step >= 5
-    )
+    resumed = generator.result.resumed_from_step
+    assert resumed is not None and resumed >= past_first
     assert generator.result.steps == TRAIN["max_steps"]
     assert store.get(key) is not None and not (tmp_path / "store" / TRAINING / key).exists()
 

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from chatemg.bench.cell import CellSpec, run_cell
-from chatemg.bench.methods import Method
+from chatemg.bench.methods import GeneratorSide, Method
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.data.datasets import read_dataset
 from chatemg.generators.interface import TrainedGenerator
@@ -93,10 +93,11 @@ def test_a_shared_pool_trains_once_for_every_fold_and_the_next_experiment_reuses
     store = GeneratorStore(tmp_path)
     spec = CellSpec(Method.SYNTHETIC, n_synthetic=5, nrmse_windows=4, nrmse_recordings=1,
                     quality_samples=2)  # fmt: skip
+    side = GeneratorSide(CountingGenerator, store)
     CountingGenerator.fits = 0
-    first = run_cell(recordings, folds, spec, LDAClassifier, CountingGenerator, store)
+    first = run_cell(recordings, folds, spec, LDAClassifier, side)
     assert (first.generators_trained, first.generators_reused) == (3, 3)
-    again = run_cell(recordings, folds, spec, LDAClassifier, CountingGenerator, store)
+    again = run_cell(recordings, folds, spec, LDAClassifier, side)
     assert (again.generators_trained, again.generators_reused) == (0, 6)
     assert CountingGenerator.fits == 3
 
@@ -115,14 +116,14 @@ def test_two_jobs_of_one_scenario_share_its_training_and_get_the_numbers_of_one_
     folds = make_folds(recordings, session)
     spec = CellSpec(Method.SYNTHETIC, n_synthetic=5, nrmse_windows=4, nrmse_recordings=1,
                     quality_samples=2)  # fmt: skip
-    alone = run_cell(recordings, folds, spec, LDAClassifier, SlowCountingGenerator, None)
+    alone = run_cell(recordings, folds, spec, LDAClassifier, GeneratorSide(SlowCountingGenerator))
     store, results = GeneratorStore(tmp_path / "shared"), [None, None]
     start = threading.Barrier(2)
 
     def job(slot: int) -> None:
         start.wait()
         results[slot] = run_cell(
-            recordings, folds, spec, LDAClassifier, SlowCountingGenerator, store
+            recordings, folds, spec, LDAClassifier, GeneratorSide(SlowCountingGenerator, store)
         )
 
     CountingGenerator.fits = 0

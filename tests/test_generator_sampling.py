@@ -1,4 +1,4 @@
-"""Both samplers: the reference semantics, and the cached sampler equal to the naive oracle."""
+"""The one sampler: the reference semantics, and the cached algorithm equal to the oracle."""
 
 import pytest
 import torch
@@ -8,11 +8,10 @@ from chatemg.generators import (
     cache_bytes_per_sample,
     preset,
     rotate_channels,
-    sample_cached,
-    sample_naive,
+    sample,
     sample_next,
 )
-from chatemg.generators.sampling import CategoricalDraw, Draw, generate_cached, generate_naive
+from chatemg.generators.sampling import CategoricalDraw, Draw
 
 P, LENGTH = 12, 40  # a short prompt and completion, so the naive oracle runs in milliseconds
 
@@ -40,6 +39,10 @@ def seeded(seed: int = 1) -> torch.Generator:
     return torch.Generator().manual_seed(seed)
 
 
+CHATEMG = CategoricalDraw()  # ChatEMG's default draw: temperature 0.8, top 200
+GREEDY = CategoricalDraw(top_k=1)
+
+
 @pytest.fixture(params=["linear", "mlp3"])
 def model(request) -> ChatEMG:
     return sharp(ChatEMG(preset("chatemg_tiny", head=request.param)))
@@ -59,11 +62,11 @@ def prompts() -> torch.Tensor:
 
 
 def test_cached_logits_match_the_oracle_at_every_step_and_samples_are_identical(decoded, prompts):
-    naive, naive_logits = sample_naive(
-        decoded, prompts, LENGTH, generator=seeded(), return_logits=True
+    naive, naive_logits = sample(
+        decoded, prompts, LENGTH, CHATEMG, cached=False, generator=seeded(), return_outputs=True
     )
-    cached, cached_logits = sample_cached(
-        decoded, prompts, LENGTH, generator=seeded(), return_logits=True
+    cached, cached_logits = sample(
+        decoded, prompts, LENGTH, CHATEMG, generator=seeded(), return_outputs=True
     )
     assert naive_logits.shape == cached_logits.shape == (3, LENGTH - P, 8, 1000)
     assert naive_logits.std(dim=-1).amin() > 1.0  # peaked logits: a wrong cache would show
@@ -73,25 +76,31 @@ def test_cached_logits_match_the_oracle_at_every_step_and_samples_are_identical(
 
 
 def test_teacher_forcing_reads_the_forced_tokens_and_still_draws(model, prompts):
-    free, free_logits = sample_naive(model, prompts, LENGTH, generator=seeded(), return_logits=True)
-    same, same_logits = sample_naive(
-        model, prompts, LENGTH, generator=seeded(), return_logits=True, forced=free
-    )
+    def naive(forced):
+        return sample(
+            model, prompts, LENGTH, CHATEMG, cached=False, generator=seeded(),
+            return_outputs=True, forced=forced,
+        )  # fmt: skip
+
+    free, free_logits = naive(forced=None)
+    same, same_logits = naive(forced=free)
     assert torch.equal(same, free) and torch.equal(same_logits, free_logits)  # its own history
     other = free.clone()
     other[:, P:] = torch.randint(0, 1000, other[:, P:].shape, generator=seeded(3))
-    _, forced_logits = sample_naive(
-        model, prompts, LENGTH, generator=seeded(), return_logits=True, forced=other
-    )
+    _, forced_logits = naive(forced=other)
     assert torch.equal(forced_logits[:, 0], free_logits[:, 0])  # step P reads only the prompt
     assert not torch.allclose(forced_logits[:, 1:], free_logits[:, 1:])  # later ones: other
     with pytest.raises(ValueError, match="forced tokens must have shape"):
-        sample_naive(model, prompts, LENGTH, generator=seeded(), forced=other[:, :-1])
+        naive(forced=other[:, :-1])
+    with pytest.raises(ValueError, match="cached=False"):  # the cache cannot be forced
+        sample(model, prompts, LENGTH, CHATEMG, generator=seeded(), forced=other)
 
 
-@pytest.mark.parametrize("sampler", [sample_naive, sample_cached])
-def test_channel_c_is_predicted_by_the_rotation_that_puts_c_first(model, prompts, sampler):
-    out, logits = sampler(model, prompts, LENGTH, generator=seeded(), return_logits=True)
+@pytest.mark.parametrize("cached", [False, True])
+def test_channel_c_is_predicted_by_the_rotation_that_puts_c_first(model, prompts, cached):
+    out, logits = sample(
+        model, prompts, LENGTH, CHATEMG, cached=cached, generator=seeded(), return_outputs=True
+    )
     for s in (0, 9, LENGTH - P - 1):
         seq = out[:, : P + s]
         for c in range(8):
@@ -114,26 +123,28 @@ class NextOfChannel(ChatEMG):
 
 def test_the_naive_rotation_order_is_the_reference_roll():
     prompts = (100 * torch.arange(8)).expand(2, 4, 8)  # channel c holds 100 c
-    out = sample_naive(NextOfChannel(source=0), prompts, 7, top_k=1)
+    out = sample(NextOfChannel(source=0), prompts, 7, GREEDY, cached=False)
     assert out[0, 4:].tolist() == [[100 * c + k for c in range(8)] for k in (1, 2, 3)]
     # rotation c reads channel (j + c) % 8 at position j, as the reference's roll(-c)
-    out = sample_naive(NextOfChannel(source=1), prompts, 5, top_k=1)
+    out = sample(NextOfChannel(source=1), prompts, 5, GREEDY, cached=False)
     assert out[0, 4].tolist() == [100 * ((c + 1) % 8) + 1 for c in range(8)]
 
 
-@pytest.mark.parametrize("sampler", [sample_naive, sample_cached])
-def test_prompts_are_kept_and_values_stay_in_the_vocabulary(model, prompts, sampler):
-    out = sampler(model, prompts, LENGTH, generator=seeded(), n_per_prompt=2)
+@pytest.mark.parametrize("cached", [False, True])
+def test_prompts_are_kept_and_values_stay_in_the_vocabulary(model, prompts, cached):
+    out = sample(model, prompts, LENGTH, CHATEMG, cached=cached, generator=seeded(), n_per_prompt=2)
     assert out.shape == (6, LENGTH, 8) and out.dtype == torch.long
     assert torch.equal(out[:, :P], prompts.repeat_interleave(2, dim=0))
     assert out.min() >= 0 and out.max() < 1000
 
 
-@pytest.mark.parametrize("sampler", [sample_naive, sample_cached])
-def test_the_generator_alone_decides_the_samples(model, prompts, sampler):
-    first = sampler(model, prompts, LENGTH, generator=seeded(1))
-    assert torch.equal(first, sampler(model, prompts, LENGTH, generator=seeded(1)))
-    assert not torch.equal(first, sampler(model, prompts, LENGTH, generator=seeded(2)))
+@pytest.mark.parametrize("cached", [False, True])
+def test_the_generator_alone_decides_the_samples(model, prompts, cached):
+    def run(seed):
+        return sample(model, prompts, LENGTH, CHATEMG, cached=cached, generator=seeded(seed))
+
+    first = run(1)
+    assert torch.equal(first, run(1)) and not torch.equal(first, run(2))
 
 
 @pytest.mark.parametrize(
@@ -143,33 +154,38 @@ def test_the_generator_alone_decides_the_samples(model, prompts, sampler):
 def test_chunked_sampling_equals_unchunked(model, prompts, limits):
     if limits == "bytes":
         limits = {"max_cache_bytes": 2 * cache_bytes_per_sample(model.config, LENGTH)}
-    whole, whole_logits = sample_cached(
-        model, prompts, LENGTH, generator=seeded(), n_per_prompt=3, return_logits=True
-    )
-    parts, parts_logits = sample_cached(
-        model, prompts, LENGTH, generator=seeded(), n_per_prompt=3, return_logits=True, **limits
-    )
+
+    def run(**chunking):
+        return sample(
+            model, prompts, LENGTH, CHATEMG, generator=seeded(), n_per_prompt=3,
+            return_outputs=True, **chunking,
+        )  # fmt: skip
+
+    whole, whole_logits = run()
+    parts, parts_logits = run(**limits)
     assert torch.equal(whole, parts)
     torch.testing.assert_close(whole_logits, parts_logits, rtol=0, atol=1e-5)
 
 
 def test_completions_of_one_prompt_equal_repeated_prompts_and_the_oracle(decoded, prompts):
-    shared = sample_cached(decoded, prompts, LENGTH, generator=seeded(), n_per_prompt=4)
-    repeated = sample_cached(decoded, prompts.repeat_interleave(4, 0), LENGTH, generator=seeded())
-    naive = sample_naive(decoded, prompts, LENGTH, generator=seeded(), n_per_prompt=4)
+    shared = sample(decoded, prompts, LENGTH, CHATEMG, generator=seeded(), n_per_prompt=4)
+    repeated = sample(decoded, prompts.repeat_interleave(4, 0), LENGTH, CHATEMG, generator=seeded())
+    naive = sample(
+        decoded, prompts, LENGTH, CHATEMG, cached=False, generator=seeded(), n_per_prompt=4
+    )
     assert torch.equal(shared, repeated) and torch.equal(shared, naive)
     assert not torch.equal(shared[0], shared[1])  # completions of one prompt differ
 
 
 def test_sampling_turns_dropout_off_and_restores_training_mode(prompts):
     model = sharp(ChatEMG(preset("chatemg_tiny", dropout=0.5))).train()
-    naive = sample_naive(model, prompts, LENGTH, generator=seeded())
-    cached = sample_cached(model, prompts, LENGTH, generator=seeded())
+    naive = sample(model, prompts, LENGTH, CHATEMG, cached=False, generator=seeded())
+    cached = sample(model, prompts, LENGTH, CHATEMG, generator=seeded())
     assert torch.equal(naive, cached) and model.training
 
 
 def test_top_k_1_is_greedy(model, prompts):
-    out, logits = sample_cached(model, prompts, LENGTH, top_k=1, return_logits=True)
+    out, logits = sample(model, prompts, LENGTH, GREEDY, return_outputs=True)
     assert torch.equal(out[:, P:], logits.argmax(dim=-1))
 
 
@@ -193,41 +209,39 @@ def test_masked_logits_and_a_top_k_past_the_finite_ones_draw_only_the_finite():
     assert set(tokens.tolist()) <= {3, 500, 997}
 
 
-@pytest.mark.parametrize("sampler", [sample_naive, sample_cached])
-def test_bad_arguments_are_refused(model, prompts, sampler):
+@pytest.mark.parametrize("cached", [False, True])
+def test_bad_arguments_are_refused(model, prompts, cached):
+    def run(prompts, length, **kwargs):
+        return sample(model, prompts, length, CHATEMG, cached=cached, **kwargs)
+
     with pytest.raises(ValueError, match="prompt length"):
-        sampler(model, prompts, P)
+        run(prompts, P)
     with pytest.raises(ValueError, match="block_size"):
-        sampler(model, prompts, 65)
-    with pytest.raises(ValueError, match="temperature"):
-        sampler(model, prompts, LENGTH, temperature=0.0)
+        run(prompts, 65)
     with pytest.raises(ValueError, match="prompts must be"):
-        sampler(model, prompts[..., :7], LENGTH)
+        run(prompts[..., :7], LENGTH)
     with pytest.raises(ValueError, match=r"tokens in 0\.\.999"):
-        sampler(model, prompts + 500, LENGTH)
+        run(prompts + 500, LENGTH)
     with pytest.raises(ValueError, match="n_per_prompt"):
-        sampler(model, prompts, LENGTH, n_per_prompt=0)
+        run(prompts, LENGTH, n_per_prompt=0)
+    with pytest.raises(ValueError, match="temperature"):
+        CategoricalDraw(temperature=0.0)
 
 
 class Greedy(Draw):
     """A plugged-in draw that ignores its noise: the most likely token."""
 
-    def noise(self, n, steps, n_channels, generator, device):
-        return torch.zeros((n, steps, n_channels), device=device)
+    def random(self, shape, generator, device):
+        return torch.zeros(shape, device=device)
 
     def __call__(self, outputs, noise):
         return outputs.argmax(dim=-1)
 
 
 def test_the_per_step_draw_is_pluggable(model, prompts):
-    naive = generate_naive(model, prompts, LENGTH, Greedy())
-    cached, logits = generate_cached(model, prompts, LENGTH, Greedy(), return_outputs=True)
+    naive = sample(model, prompts, LENGTH, Greedy(), cached=False)
+    cached, logits = sample(model, prompts, LENGTH, Greedy(), return_outputs=True)
     assert torch.equal(naive, cached) and torch.equal(cached[:, P:], logits.argmax(dim=-1))
-    draw = CategoricalDraw(temperature=0.7, top_k=50)
-    assert torch.equal(
-        generate_cached(model, prompts, LENGTH, draw, generator=seeded()),
-        sample_cached(model, prompts, LENGTH, 0.7, 50, generator=seeded()),
-    )
 
 
 def test_a_generator_completes_a_window_n_times_as_it_completes_n_copies(model):

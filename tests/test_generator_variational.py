@@ -5,13 +5,12 @@ import numpy as np
 import pytest
 import torch
 
+from chatemg.generators.sampling import sample
 from chatemg.generators.training import TrainConfig, train_generator
 from chatemg.generators.variational import (
     GaussianDraw,
     VariationalEMG,
     VariationalGenerator,
-    sample_variational_cached,
-    sample_variational_naive,
     to_tokens,
     to_unit,
     variational_preset,
@@ -152,11 +151,12 @@ def test_cached_params_match_the_oracle_at_every_step_and_samples_are_identical(
     model, prompts, dtype
 ):
     model = model.to(dtype)
-    naive, naive_params = sample_variational_naive(
-        model, prompts, LENGTH, generator=seeded(), return_params=True
-    )
-    cached, cached_params = sample_variational_cached(
-        model, prompts, LENGTH, generator=seeded(), return_params=True
+    naive, naive_params = sample(
+        model, prompts, LENGTH, GaussianDraw(), cached=False, generator=seeded(),
+        return_outputs=True,
+    )  # fmt: skip
+    cached, cached_params = sample(
+        model, prompts, LENGTH, GaussianDraw(), generator=seeded(), return_outputs=True
     )
     assert naive_params.shape == cached_params.shape == (3, LENGTH - P, 8, 2)
     assert naive_params.dtype == cached_params.dtype == dtype
@@ -169,38 +169,43 @@ def test_cached_params_match_the_oracle_at_every_step_and_samples_are_identical(
 
 
 def test_samples_are_draws_from_the_predicted_gaussians(model, prompts):
-    out, params = sample_variational_cached(
-        model, prompts, LENGTH, generator=seeded(), return_params=True
+    out, params = sample(
+        model, prompts, LENGTH, GaussianDraw(), generator=seeded(), return_outputs=True
     )
     mu, sigma = params[..., 0], params[..., 1].mul(0.5).exp()
     z = (to_unit(out[:, P:], 999) - mu) / sigma  # standardised draws, up to rounding
     assert z.mean().abs() < 0.15 and 0.85 < z.std() < 1.15
-    greedy, greedy_params = sample_variational_cached(
-        model, prompts, LENGTH, temperature=0.0, return_params=True
+    greedy, greedy_params = sample(
+        model, prompts, LENGTH, GaussianDraw(temperature=0.0), return_outputs=True
     )
     assert torch.equal(greedy[:, P:], to_tokens(greedy_params[..., 0], 999))
 
 
-@pytest.mark.parametrize("sampler", [sample_variational_naive, sample_variational_cached])
-def test_prompts_are_kept_and_values_are_integers_in_range(model, prompts, sampler):
-    out = sampler(model, prompts, LENGTH, temperature=50.0, generator=seeded(), n_per_prompt=2)
+@pytest.mark.parametrize("cached", [False, True])
+def test_prompts_are_kept_and_values_are_integers_in_range(model, prompts, cached):
+    wide = GaussianDraw(temperature=50.0)
+    out = sample(model, prompts, LENGTH, wide, cached=cached, generator=seeded(), n_per_prompt=2)
     assert out.shape == (6, LENGTH, 8) and out.dtype == torch.long
     assert torch.equal(out[:, :P], prompts.repeat_interleave(2, dim=0))
     assert out.min() == 0 and out.max() == 999  # a wide spread: the clip is exercised
 
 
-@pytest.mark.parametrize("sampler", [sample_variational_naive, sample_variational_cached])
-def test_the_generator_alone_decides_the_samples(model, prompts, sampler):
-    first = sampler(model, prompts, LENGTH, generator=seeded(1))
-    assert torch.equal(first, sampler(model, prompts, LENGTH, generator=seeded(1)))
-    assert not torch.equal(first, sampler(model, prompts, LENGTH, generator=seeded(2)))
+@pytest.mark.parametrize("cached", [False, True])
+def test_the_generator_alone_decides_the_samples(model, prompts, cached):
+    def run(seed):
+        return sample(model, prompts, LENGTH, GaussianDraw(), cached=cached, generator=seeded(seed))
+
+    first = run(1)
+    assert torch.equal(first, run(1)) and not torch.equal(first, run(2))
 
 
 def test_chunked_and_shared_prompt_sampling_equal_the_oracle(model, prompts):
-    naive = sample_variational_naive(model, prompts, LENGTH, generator=seeded(), n_per_prompt=3)
+    naive = sample(
+        model, prompts, LENGTH, GaussianDraw(), cached=False, generator=seeded(), n_per_prompt=3
+    )
     for limits in ({}, {"max_batch": 2}, {"max_batch": 4}):
-        cached = sample_variational_cached(
-            model, prompts, LENGTH, generator=seeded(), n_per_prompt=3, **limits
+        cached = sample(
+            model, prompts, LENGTH, GaussianDraw(), generator=seeded(), n_per_prompt=3, **limits
         )
         assert torch.equal(naive, cached), limits
     assert not torch.equal(naive[0], naive[1])  # completions of one prompt differ
@@ -221,11 +226,11 @@ def test_bad_settings_are_refused(model, prompts):
     with pytest.raises(ValueError, match="kl_weight"):
         variational_preset("chatemg_tiny", kl_weight=-1.0)
     with pytest.raises(ValueError, match="temperature"):
-        sample_variational_cached(model, prompts, LENGTH, temperature=-1.0)
+        GaussianDraw(temperature=-1.0)
     with pytest.raises(ValueError, match="prompt length"):
-        sample_variational_cached(model, prompts, P)
+        sample(model, prompts, P, GaussianDraw())
     with pytest.raises(ValueError, match="block_size"):
-        sample_variational_naive(model, prompts, 65)
+        sample(model, prompts, 65, GaussianDraw(), cached=False)
 
 
 def tiny_train(**overrides) -> TrainConfig:

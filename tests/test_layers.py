@@ -18,7 +18,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "src" / "chatemg"
 FLOORS = [
-    ["errors", "intents", "provenance"],
+    ["errors", "intents", "provenance", "conf"],
     ["config"],
     ["recording", "tracking", "lightning_support", "stats"],
     ["mlflow_models", "data"],
@@ -51,7 +51,7 @@ def part_of(path: Path) -> str:
 
 
 def sources() -> list[Path]:
-    return sorted(p for p in PACKAGE.rglob("*.py") if part_of(p) != "conf")
+    return sorted(PACKAGE.rglob("*.py"))
 
 
 def test_every_part_has_a_floor():

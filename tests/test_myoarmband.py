@@ -123,7 +123,7 @@ def test_shared_myoarmband_has_54_recordings_of_4_motions(shared_data):
     assert set(table["n_motions"]) == {4}
     env = np.concatenate([r.envelope for r in recordings])
     labels = np.concatenate([r.labels for r in recordings])
-    # the data README's calibration: rest ~13, open ~95, close ~92, 99.9th percentile ~700
+    # docs/data.md's envelope calibration: rest ~13, open ~95, close ~92, 99.9th pct ~700
     assert 8 <= np.median(env[labels == Intent.RELAX]) <= 20
     assert 70 <= np.median(env[labels == Intent.OPEN]) <= 120
     assert 70 <= np.median(env[labels == Intent.CLOSE]) <= 120

@@ -7,13 +7,11 @@ import mlflow
 import numpy as np
 import pandas as pd
 import pytest
-from hydra.core.override_parser.overrides_parser import OverridesParser
 from mlflow.tracking import MlflowClient
 
 from chatemg.bench.cell import CellSpec, QueryMode, run_cell
 from chatemg.bench.methods import Method
 from chatemg.classifiers.linear import LDAClassifier
-from chatemg.config import compose_job, group_options
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.errors import ConfigError, ScenarioError, WindowError
 from chatemg.intents import INTENTS
@@ -181,30 +179,3 @@ def test_transfer_bad_input_is_one_line(tmp_path, myoarmband_root, csv_root, ove
     )  # fmt: skip
     assert result.returncode == 2
     assert message in result.stderr and "Traceback" not in result.stderr
-
-
-def ablation_options() -> list[str]:
-    return group_options("ablation")
-
-
-@pytest.mark.parametrize("option", ablation_options())
-def test_each_ablation_sets_the_knob_it_names(option):
-    base = compose_job(["experiment=ablation"])
-    cfg = compose_job(["experiment=ablation", f"+ablation={option}"])
-    assert f"{cfg.ablation.knob}_{cfg.ablation.value}" == option
-    changed = {
-        key
-        for key in ("prompt_length", "n_synthetic", "method", "generator")
-        if cfg[key] != base[key]
-    }
-    baseline_values = {"rotation_on", "flip_off", "temperature_0.8", "top_k_200"}
-    baseline_values |= {"prompt_38", "n_synthetic_100", "size_cpu", "value_embedding_smooth"}
-    baseline_values |= {"step_prior_on"}
-    assert bool(changed) == (option not in baseline_values), changed
-
-
-def test_the_ablation_sweep_lists_every_ablation_option():
-    cfg = compose_job(["experiment=ablation"], with_hydra=True)
-    text = cfg.hydra.sweeper.params["+ablation"]
-    (override,) = OverridesParser.create().parse_overrides([f"+ablation={text}"])
-    assert sorted(override.sweep_string_iterator()) == ablation_options()

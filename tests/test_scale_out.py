@@ -82,8 +82,8 @@ def test_train_on_one_machine_adapt_and_infer_on_another_through_the_server(
         runs = mlflow.search_runs(
             experiment_names=["chatemg"], filter_string="tags.method = 'synthetic'"
         )
-        common = ["--dataset", "simulated", "--tracking-uri", uri, "--n-synthetic", "10",
-                  "--window-length", "64", "--prompt-length", "38"]  # fmt: skip
+        # no window flags: the lengths come from the runs that trained the generators
+        common = ["--dataset", "simulated", "--tracking-uri", uri, "--n-synthetic", "10"]
         by_run = ["S1/session1/B/rec1", "--run-id", runs["run_id"].iloc[0], "--out", "b1"]
         assert adapt_main([*by_run, *common]) == 0, capsys.readouterr().err
         keys = {p.name for p in (clinic / "cache").iterdir() if (p / "meta.json").is_file()}

@@ -98,27 +98,70 @@ def test_streams_a_bundle_cannot_take(bundle, envelope, message):
         replay(bundle[0], envelope)
 
 
+def adapt_run_ids() -> list[str]:
+    """The runs of the ``chatemg-adapt`` experiment in the current tracking store."""
+    if mlflow.get_experiment_by_name("chatemg-adapt") is None:
+        return []
+    return list(mlflow.search_runs(experiment_names=["chatemg-adapt"])["run_id"])
+
+
 def test_adapt_then_infer_end_to_end(trained_run, csv_root, tmp_path, capsys):
+    """No window flags: the smoke run's 64-step windows and 38-step prompts come from its
+    params (the paper's 256 would not fit its generators' 64-step context)."""
     folder, run_id = trained_run
+    mlflow.set_tracking_uri(f"sqlite:///{folder}/m.db")
+    earlier = set(adapt_run_ids())  # other tests adapt from the same run
     recording = csv_root / "P01" / "rec1.csv"
     args = [str(recording), "--run-id", run_id, "--tracking-uri", f"sqlite:///{folder}/m.db",
-            "--n-synthetic", "20", "--window-length", "64", "--prompt-length", "38",
-            "--out", str(tmp_path / "bundle")]  # fmt: skip
+            "--n-synthetic", "20", "--out", str(tmp_path / "bundle")]  # fmt: skip
     assert adapt_main(args) == 0, capsys.readouterr().err
     printed = capsys.readouterr().out
     assert "60 synthetic windows" in printed and "generate" in printed
+    assert "?workflowType=machine_learning" in printed.splitlines()[-1]
     meta = json.loads((tmp_path / "bundle" / "bundle.json").read_text())
     assert meta["summary"]["synthetic_windows"] == 60 and meta["generators"]["run_id"] == run_id
+    assert meta["window_length"] == 64 and meta["summary"]["prompt_length"] == 38
     assert set(meta["summary"]["seconds"]) == {"load", "support", "generate", "train", "total"}
-    mlflow.set_tracking_uri(f"sqlite:///{folder}/m.db")
     adapt_runs = mlflow.search_runs(experiment_names=["chatemg-adapt"])
-    assert list(adapt_runs["status"]) == ["FINISHED"]
+    this = adapt_runs[~adapt_runs["run_id"].isin(earlier)]
+    assert list(this["status"]) == ["FINISHED"]
 
     out = tmp_path / "pred.csv"
     assert infer_main([str(tmp_path / "bundle"), str(recording), "--out", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["predictions"] > 1000 and 0 <= summary["accuracy"] <= 1
     assert out.is_file()
+
+
+def test_adapt_window_flags_win_over_the_runs_lengths(trained_run, csv_root, tmp_path, capsys):
+    folder, run_id = trained_run
+    args = [str(csv_root / "P01" / "rec1.csv"), "--run-id", run_id, "--n-synthetic", "2",
+            "--tracking-uri", f"sqlite:///{folder}/m.db", "--out", str(tmp_path / "b"),
+            "--window-length", "48", "--prompt-length", "20"]  # fmt: skip
+    assert adapt_main(args) == 0, capsys.readouterr().err
+    meta = json.loads((tmp_path / "b" / "bundle.json").read_text())
+    assert meta["window_length"] == 48 and meta["summary"]["prompt_length"] == 20
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--window-length", "256"], "window length 256 (--window-length) is longer than the"),
+        (["--prompt-length", "64"], "prompt length 64 (--prompt-length) must be at least 1"),
+    ],
+    ids=["window-past-the-context", "prompt-not-shorter-than-the-window"],
+)
+def test_adapt_lengths_the_generators_cannot_take_are_one_line(
+    trained_run, tmp_path, capsys, flags, message
+):
+    folder, run_id = trained_run
+    uri = f"sqlite:///{folder}/m.db"
+    args = ["missing.csv", "--run-id", run_id, "--tracking-uri", uri, "--out", str(tmp_path / "b")]
+    code = adapt_main([*args, *flags])
+    assert code == 2
+    (error,) = capsys.readouterr().err.strip().splitlines()
+    assert error.startswith("chatemg-adapt: error:") and message in error, error
+    assert not (tmp_path / "b").exists()
 
 
 def test_adapt_bad_input_is_one_line(trained_run, tmp_path, capsys):

@@ -235,3 +235,31 @@ def test_synthesize_completes_each_drawn_prompt_completions_per_prompt_times():
     sources = prompt_sources(rec, INTENTS[0], 16, 6)
     picks = np.random.default_rng(0).integers(0, len(sources), size=3)
     np.testing.assert_array_equal(ungrouped.x[ungrouped.y == INTENTS[0]], sources[picks])
+
+
+class _LikelihoodEcho(_EchoGenerator):
+    """An echo with a context length and an NLL that keeps the windows it was asked about."""
+
+    def __init__(self) -> None:
+        self.asked = []
+
+    def context_length(self):
+        return 7
+
+    def nll(self, windows):
+        self.asked.append(windows.shape)
+        return 1.5
+
+
+def test_quality_asks_the_generator_for_its_nll_on_windows_of_its_context_length():
+    from chatemg.synthesis import continuation_quality
+
+    labels = np.asarray(([0] * 12 + [1] * 8 + [0] * 10 + [2] * 20) * 2)
+    rec = make_recording(labels, [(0, 100)], motions=((0, 50), (50, 100)))
+    train = [rec.envelope[a : a + 20] for a in range(0, 80, 4)]  # enough for the baselines
+    likelihood = _LikelihoodEcho()
+    quality = continuation_quality(rec, Intent.CLOSE, likelihood, train, 16, 6, 10, seed=0)
+    # the query's close run (20 samples) cut into windows of context_length() + 1 = 8 steps
+    assert likelihood.asked == [(2, 8, 8)] and quality.nll == 1.5
+    without = continuation_quality(rec, Intent.CLOSE, _EchoGenerator(), train, 16, 6, 10, seed=0)
+    assert without.nll is None  # no likelihood: IntentGenerator.nll's default

@@ -16,6 +16,7 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig
 
+import chatemg.conf  # noqa: F401  (adds the made groups, cell and ablation, before any listing)
 from chatemg.errors import ConfigError
 
 CONFIG_MODULE = "chatemg.conf"

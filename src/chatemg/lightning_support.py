@@ -1,18 +1,23 @@
-"""What every Lightning training in chatemg shares: quiet start-up and the validation curve.
+"""What every Lightning training in chatemg shares: quiet start-up, progress, validation curve.
 
 Generators and the transformer classifier are trained many times per sweep; Lightning's
 per-run device lines, tips and data-loader hints would bury the one line per job a person
-follows, and each training reports its validation-loss curve the same way.
+follows, and each training reports its validation-loss curve the same way. A progress bar
+draws only on a terminal (:func:`progress`).
 """
 
 from __future__ import annotations
 
 import logging
+import sys
+import time
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 import lightning as L
+
+log = logging.getLogger(__name__)
 
 
 class ValLossHistory(L.Callback):
@@ -56,3 +61,40 @@ def quiet_lightning() -> Iterator[None]:
     finally:
         for logger, level in zip(loggers, levels, strict=True):
             logger.setLevel(level)
+
+
+def progress(wanted: bool, stage: str) -> tuple[bool, list[L.Callback]]:
+    """``enable_progress_bar`` and the callbacks that show a training's progress, if ``wanted``.
+
+    Lightning's bar redraws itself with carriage returns on stdout: a bar on a terminal, but in
+    a file or a SLURM log every frame stays (hundreds of KB per training). Off a terminal the
+    progress is one log line per finished training (:class:`FinishedLine`).
+    """
+    if not wanted:
+        return False, []
+    if sys.stdout.isatty():
+        return True, []
+    return False, [FinishedLine(stage)]
+
+
+class FinishedLine(L.Callback):
+    """One ``logging`` line when a training ends: ``stage``, its steps, epochs, last
+    ``val_loss`` and seconds (from the first process only, under DDP)."""
+
+    def __init__(self, stage: str) -> None:
+        self.stage = stage
+        self.started = time.perf_counter()
+
+    def on_fit_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self.started = time.perf_counter()
+
+    def on_fit_end(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        if not trainer.is_global_zero:
+            return
+        loss = trainer.callback_metrics.get("val_loss")
+        shown = f", val_loss {float(loss):.4f}" if loss is not None else ""
+        seconds = time.perf_counter() - self.started
+        log.info(
+            "%s finished: %d steps, %d epochs%s (%.0f s)",
+            self.stage, trainer.global_step, trainer.current_epoch, shown, seconds,
+        )  # fmt: skip

@@ -1,4 +1,4 @@
-"""Statistics over per-recording accuracies (METHOD.md section 8), as pure functions.
+"""Statistics over per-recording accuracies (docs/method.md section 8), as pure functions.
 
 Accuracy is scored per intent-inferral recording; a subject's cell is the mean +- std over its
 recordings, a method's average is the mean over subjects, and the synthetic method is compared

@@ -5,9 +5,10 @@ does, so the generators' training curves land in the job's own run and no fluent
 second one. The experiment (and a SQLite database's schema) is created once, before parallel
 jobs start, by :func:`ensure_experiment`; artifacts of a SQLite store live beside the database.
 
-What the MLflow UI reads is set the standard way: the experiment's kind (so it opens on the
-training runs, not the GenAI overview), the source tags (``mlflow.source.*``), a sweep's
-parent run (``mlflow.parentRunId``) and the data each job used (:meth:`JobRun.log_datasets`).
+What the MLflow UI reads is set the standard way: the experiment's kind, the source tags
+(``mlflow.source.*``), a sweep's parent run (``mlflow.parentRunId``) and the data each job used
+(:meth:`JobRun.log_datasets`). MLflow 3.18's UI opens an experiment on its GenAI page whatever
+its kind, so every address a command prints names the runs view itself (:func:`runs_url`).
 """
 
 from __future__ import annotations
@@ -40,13 +41,41 @@ QUALITY_METRICS = {
     "discriminative": "discriminative",
 }  # fmt: skip
 
-#: The experiment tag the MLflow UI reads to pick its view (3.x: training runs, not GenAI).
+#: The experiment's kind (training runs, not GenAI); 3.18's UI does not open on it, see RUNS_VIEW.
 EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
 PARENT_TAG = "mlflow.parentRunId"
 DATA_CONTEXT_TAG = "mlflow.data.context"  # "training" / "evaluation", as mlflow.log_input sets
 
 MAX_BATCH = 100  # MLflow accepts at most 100 params per log_batch call
 MAX_PARAM_LENGTH = 6000
+
+#: What ``mlflow ui`` serves a SQLite store on by default.
+UI_ADDRESS = "http://127.0.0.1:5000"
+#: The query that opens an experiment on its runs table (parent runs, datasets, models): without
+#: it MLflow 3.18's UI opens on the GenAI "send your first trace" page.
+RUNS_VIEW = "workflowType=machine_learning"
+
+
+def runs_url(uri: str, experiment_id: str, run_id: str | None = None) -> str:
+    """The MLflow UI's runs table of an experiment (or one run's page) of the store ``uri``.
+
+    A server's URI is its UI's address; a SQLite store is browsed through ``mlflow ui``.
+    """
+    base = uri.rstrip("/") if uri.startswith(("http://", "https://")) else UI_ADDRESS
+    page = f"experiments/{experiment_id}" + (f"/runs/{run_id}" if run_id else "")
+    return f"{base}/#/{page}?{RUNS_VIEW}"
+
+
+def browse_line(uri: str, experiment: str, run_id: str | None = None) -> str:
+    """The line a command prints to point a person at its runs (or run) in the MLflow UI."""
+    what = "the run" if run_id else "the runs"
+    found = MlflowClient(tracking_uri=uri).get_experiment_by_name(experiment)
+    if found is None:  # nothing logged there yet: the UI's home page still lists experiments
+        return f"browse {what} with: mlflow ui --backend-store-uri {uri}"
+    url = runs_url(uri, found.experiment_id, run_id)
+    if uri.startswith(("http://", "https://")):
+        return f"browse {what} at {url}"
+    return f"browse {what} with: mlflow ui --backend-store-uri {uri}, then open {url}"
 
 
 def artifact_root(uri: str) -> str | None:
@@ -179,6 +208,9 @@ class JobRun:
         self.client.log_inputs(self.run_id, datasets=inputs)
 
     def end(self, status: str) -> None:
+        # MLflow would print two addresses per run on a server, of the UI's GenAI page: the
+        # commands print the runs view's once (browse_line)
+        os.environ.setdefault("MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT", "true")
         self.client.set_terminated(self.run_id, status)
 
 

@@ -27,7 +27,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, OmegaConf
 
 from chatemg.bench.callbacks import PARENT_ENV, sweep_id
 from chatemg.bench.cell import CellResult, CellSpec, QueryMode, run_cell
@@ -37,7 +37,7 @@ from chatemg.bench.figures import (
     samples_figure,
     tsne_figure,
 )
-from chatemg.bench.methods import Method
+from chatemg.bench.methods import GeneratorSide, Method
 from chatemg.bench.sources import dataset_names, dataset_tag, job_data
 from chatemg.config import CONFIG_PATH
 from chatemg.errors import ChatEMGError
@@ -68,24 +68,15 @@ def cell_name(scenario: str, method: str, generator: str, classifier: str) -> st
 
 
 def generator_config(cfg: DictConfig) -> DictConfig:
-    """The job's generator config, trained and sampled where ``trainer`` says (CPU or a GPU).
+    """The job's generator config, resolved, trained and sampled where ``trainer`` says.
 
-    An experiment's training budget (``budget.generator_train``: max_steps, batch_size, ...)
-    applies to generators that train; augmentations, which do not, ignore it, so one sweep can
-    hold both. ``budget.generator_block_size`` sets the context a model generator learns: an
-    experiment of short windows need not pay for 256-step training sequences it never samples.
+    The model generators' configs read the experiment's training budget
+    (``budget.generator_train``) and the job's ``window.length`` (``conf/generator/*.yaml``);
+    resolving them here, where the job's config is whole, keeps those values in a copy that is
+    merged or instantiated on its own. Augmentations, which do not train, get no trainer.
     """
-    node = cfg.generator
-    if "train" not in node:
-        return node
-    node = node.copy()
-    with open_dict(node):
-        budget = OmegaConf.select(cfg, "budget.generator_train", default=None)
-        if budget is not None:
-            node.train = OmegaConf.merge(node.train, budget)
-        block_size = OmegaConf.select(cfg, "budget.generator_block_size", default=None)
-        if block_size is not None:
-            node.model.block_size = int(block_size)
+    node = OmegaConf.create(OmegaConf.to_container(cfg.generator, resolve=True))
+    if "train" in node:
         node.train.accelerator = cfg.trainer.accelerator
         node.train.devices = cfg.trainer.devices
         node.train.strategy = cfg.trainer.strategy
@@ -98,7 +89,7 @@ def job_name(cfg: DictConfig, choices: Mapping[str, Any]) -> str:
     method = Method(cfg.method.name)
     generator = choices.get("generator", "none") if method is Method.SYNTHETIC else "none"
     name = cell_name(cfg.scenario.name, method, generator, choices["classifier"])
-    ablation = cfg.get("ablation")  # set by conf/ablation/<knob>_<value>.yaml
+    ablation = cfg.get("ablation")  # set by +ablation=<knob>_<value> (conf/ablation_points.yaml)
     return name if ablation is None else f"{name} ({ablation.knob}={ablation.value})"
 
 
@@ -176,7 +167,7 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
     recordings = data.recordings
     run.set_tags({"simulated": str(recordings.simulated).lower()})
     folds = make_folds(recordings, data.scenario)
-    run.log_datasets(data.datasets(folds, method in (Method.FINETUNE, Method.SYNTHETIC)))
+    run.log_datasets(data.datasets(folds, method.reads_pool))
     spec = CellSpec(
         method=method,
         window=WindowSpec(cfg.window.length, cfg.window.stride, cfg.window.single_intent),
@@ -196,19 +187,22 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
     def make_generator() -> Any:
         return instantiate(generator_cfg)
 
+    generators = GeneratorSide(
+        make=make_generator,
+        store=store,
+        config=OmegaConf.to_container(generator_cfg, resolve=True),
+        remote=ModelRegistry(
+            cfg.tracking.uri, run.run_id, data.dataset, HydraConfig.get().runtime.choices.generator
+        ),
+        logger=lambda prefix: CurveLogger(run, prefix),
+    )
     result = run_cell(
         recordings,
         folds,
         spec,
         make_classifier=lambda: instantiate(cfg.classifier),
-        make_generator=make_generator if method is Method.SYNTHETIC else None,
-        store=store,
+        generators=generators,  # what the synthetic method trains or loads; others ignore it
         progress=lambda line: log.info("  %s %s", name, line),
-        logger=lambda prefix: CurveLogger(run, prefix),
-        generator_config=OmegaConf.to_container(generator_cfg, resolve=True),
-        remote=ModelRegistry(
-            cfg.tracking.uri, run.run_id, data.dataset, HydraConfig.get().runtime.choices.generator
-        ),
     )
     if result.generator_keys:  # what chatemg-adapt --run-id loads from the store
         run.set_tags({"generators": json.dumps(result.generator_keys)})

@@ -27,7 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from chatemg.errors import ChatEMGError
 from chatemg.provenance import git_sha
-from chatemg.tracking import JobRun, ensure_experiment, source_tags, start_run
+from chatemg.tracking import JobRun, browse_line, ensure_experiment, source_tags, start_run
 
 SWEEP_ENV = "CHATEMG_SWEEP_ID"
 PARENT_ENV = "CHATEMG_PARENT_RUN_ID"
@@ -76,7 +76,7 @@ class TrackingCallback(Callback):
         sweep = os.environ[SWEEP_ENV]
         print(f"sweep {sweep}: {len(runs) - len(failed)} runs finished, {len(failed)} failed")
         report = _write_report(config, sweep) if len(runs) > len(failed) else None
-        print(f"browse the runs with: mlflow ui --backend-store-uri {uri}")
+        print(browse_line(uri, name))
         if failed:
             print(f"failed: {', '.join(failed)}", file=sys.stderr)
         self._end_parent(len(runs) - len(failed), len(failed), report)

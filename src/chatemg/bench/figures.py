@@ -1,7 +1,7 @@
 """The figures a synthetic job leaves in its run: t-SNE, real-vs-synthetic windows and the
 generators' learning curves.
 
-t-SNE follows METHOD.md section 8: synthetic windows of every intent and real query windows of
+t-SNE follows docs/method.md section 8: synthetic windows of every intent and real query windows of
 one recording, each channel's 256-step sequence embedded in 2-D on its own; channels 1 and 2
 are plotted. The sample panel puts a real support window beside synthetic ones per intent, with
 the prompt boundary marked, so a reader sees at once whether the continuations look like EMG.

@@ -1,42 +1,413 @@
-"""The three ways of training a classifier for a new recording (METHOD.md section 6).
+"""The ways of training a classifier for a new recording (docs/method.md section 6), as objects.
 
-- ``self``: the support set alone;
-- ``finetune``: pre-train on the windows of the fold's generator-training recordings, then
-  adapt on the support set (what *adapt* means per classifier is documented on it);
-- ``synthetic``: the support set plus the generators' synthetic windows (the ChatEMG method).
+Each method says what a recording's classifier trains on; :func:`chatemg.bench.cell.run_cell`
+loops over the cell's recordings and asks it (:meth:`TrainingMethod.train`):
+
+- ``self`` (:class:`SelfMethod`): the support set alone;
+- ``self_balanced`` (:class:`BalancedSelfMethod`): the support set with every intent counting
+  equally (:func:`balanced`), no synthetic data: the control that tells how much of the
+  synthetic method's gain is only its equal number of windows per intent;
+- ``finetune`` (:class:`FineTuneMethod`): pre-train on the windows of the fold's
+  generator-training recordings, once per distinct pool, then adapt on the support set (what
+  *adapt* means per classifier is documented on it);
+- ``synthetic`` (:class:`SyntheticMethod`): the support set plus the generators' synthetic
+  windows (the ChatEMG method); its generators are fitted or loaded, and their windows made,
+  before the first classifier trains (:meth:`TrainingMethod.prepare`).
+
+A method is picked by its config name (:class:`Method`, ``conf/method/<name>.yaml``) through
+:data:`METHODS`; adding one is a class here, an entry there, a config file and its display
+name (``chatemg.report.tables.BASELINE_LABELS``).
 """
 
 from __future__ import annotations
 
 import copy
+import re
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping, Sequence
+from contextlib import suppress
+from dataclasses import dataclass
 from enum import StrEnum
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from tqdm.auto import tqdm
 
 from chatemg.classifiers import IntentClassifier
-from chatemg.protocol.windows import Windows
+from chatemg.generators import IntentGenerator, TrainedGenerator
+from chatemg.intents import INTENTS, Intent
+from chatemg.protocol.scenarios import Fold
+from chatemg.protocol.windows import Windows, WindowSpec, extract_windows, intent_chunks
+from chatemg.recording import RecordingSet
+from chatemg.synthesis import (
+    Quality,
+    continuation_quality,
+    single_intent_support,
+    synthesize,
+)
+from chatemg.zoo import GeneratorStore, RemoteModels, StoreBusy, fit_or_load, reuse_key
+
+if TYPE_CHECKING:  # the cell runs the methods; they only read its types
+    from chatemg.bench.cell import CellResult, CellSpec, ScoredRecording
 
 
 class Method(StrEnum):
+    """A method's name, as configs (``method.name``), run tags and reports spell it."""
+
     SELF = "self"
+    SELF_BALANCED = "self_balanced"
     FINETUNE = "finetune"
     SYNTHETIC = "synthetic"
 
+    @property
+    def reads_pool(self) -> bool:
+        """Whether its classifier or generators learn from the fold's pool (other recordings)."""
+        return METHODS[self].reads_pool
 
-def train_classifier(
-    method: Method,
-    classifier: IntentClassifier,
-    support: Windows,
-    *,
-    pretrained: IntentClassifier | None = None,
-    synthetic: Windows | None = None,
-) -> IntentClassifier:
-    """A classifier trained for one recording by ``method`` (fresh, or a copy of ``pretrained``)."""
-    if method is Method.SELF:
-        return classifier.fit(support.x, support.y)
-    if method is Method.FINETUNE:
-        if pretrained is None:
-            raise ValueError("finetune needs the fold's pre-trained classifier")
-        return copy.deepcopy(pretrained).adapt(support.x, support.y)
-    if synthetic is None:
-        raise ValueError("synthetic needs the recording's synthetic windows")
-    both = Windows.concatenate([support, synthetic], support.x.shape[1])
-    return classifier.fit(both.x, both.y)
+
+@dataclass(frozen=True)
+class GeneratorSide:
+    """How the synthetic method gets its generators.
+
+    ``make`` builds one untrained generator; ``store`` keeps trained models and their windows
+    for reuse; ``config`` (the generator's config, e.g. Hydra's) is stored with each trained
+    generator, so that ``chatemg-adapt`` can rebuild it from the store alone; ``remote`` (the
+    tracking server's registry) serves generators the store lacks and receives those trained;
+    ``logger`` gives a Lightning logger for a metric prefix (the training curves).
+    """
+
+    make: Callable[[], IntentGenerator]
+    store: GeneratorStore | None = None
+    config: Mapping[str, Any] | None = None
+    remote: RemoteModels | None = None
+    logger: Callable[[str], Any] | None = None
+
+
+@dataclass(frozen=True)
+class Cell:
+    """What a method reads (the cell's data, spec and factories) and where it records."""
+
+    recordings: RecordingSet
+    folds: Sequence[Fold]
+    spec: CellSpec
+    make_classifier: Callable[[], IntentClassifier]
+    result: CellResult
+    generators: GeneratorSide | None = None
+
+
+@dataclass(frozen=True)
+class Trained:
+    """A recording's classifier and the number of synthetic windows among what it learnt."""
+
+    classifier: IntentClassifier
+    n_synthetic: int = 0
+
+
+class TrainingMethod(ABC):
+    """One cell's way of training each recording's classifier (one object per cell)."""
+
+    #: Whether the classifier or the generators learn from the fold's pool (its recordings
+    #: are then the run's training dataset).
+    reads_pool: ClassVar[bool] = False
+
+    def __init__(self, cell: Cell) -> None:
+        self.cell = cell
+
+    def prepare(self, scored: Sequence[ScoredRecording]) -> None:
+        """What the method makes before the first recording's classifier (default: nothing);
+        ``scored`` are the recordings the cell will ask :meth:`train` for, in order."""
+        return None
+
+    @abstractmethod
+    def train(self, item: ScoredRecording) -> Trained:
+        """The classifier of one recording, trained by this method (never on its query)."""
+
+
+class SelfMethod(TrainingMethod):
+    """*Self*: a fresh classifier on the recording's support windows."""
+
+    def training_set(self, item: ScoredRecording) -> Windows:
+        """The windows the recording's classifier is fitted on."""
+        return item.split.support
+
+    def train(self, item: ScoredRecording) -> Trained:
+        windows = self.training_set(item)
+        return Trained(self.cell.make_classifier().fit(windows.x, windows.y))
+
+
+class BalancedSelfMethod(SelfMethod):
+    """*Self (balanced)*: the support windows resampled so that every intent counts equally.
+
+    Resampled rather than weighted: :meth:`IntentClassifier.fit` takes windows and labels and
+    no weights, so resampling balances LDA, the forest and the transformer alike, through the
+    one interface and with no classifier-specific knob (LDA's priors, a forest's class
+    weights, a weighted loss each balance differently). Deterministic: the draw is seeded by
+    the recording's seed (``ScoredRecording.seed``, fixed by the cell's seed and its place in
+    the folds). See :func:`balanced`.
+    """
+
+    def training_set(self, item: ScoredRecording) -> Windows:
+        return balanced(item.split.support, item.seed)
+
+
+def balanced(windows: Windows, seed: int) -> Windows:
+    """Every window of ``windows`` once, plus copies drawn with replacement (seeded) of the
+    windows of each smaller intent until it has as many as the largest intent.
+
+    The support set's windows and order are kept: each copy sits right after its original,
+    so the transformer's validation split (a contiguous run per intent, see
+    :mod:`chatemg.classifiers.transformer`) shares copies with training only at its ends, as
+    it shares overlapping neighbours. Intents absent from ``windows`` stay absent.
+    """
+    labels, counts = np.unique(windows.y, return_counts=True)
+    rng = np.random.default_rng(seed)
+    extra = [
+        rng.choice(np.flatnonzero(windows.y == label), size=counts.max() - count, replace=True)
+        for label, count in zip(labels, counts, strict=True)
+    ]
+    index = np.sort(np.concatenate([np.arange(len(windows)), *extra]), kind="stable")
+    return Windows(windows.x[index], windows.y[index], windows.ends[index])
+
+
+class FineTuneMethod(TrainingMethod):
+    """*Fine-tune*: a copy of the classifier pre-trained on the fold's pool, adapted on the
+    support windows. Pre-trains once per distinct pool, when its first recording comes (a
+    shared pool pre-trains once for every fold), on the pool's windows at ``pretrain_stride``
+    grouped by recording."""
+
+    reads_pool = True
+
+    def __init__(self, cell: Cell) -> None:
+        super().__init__(cell)
+        self.pretrained_on: dict[tuple[str, ...], IntentClassifier] = {}  # by pool
+
+    def pretrained(self, pool_ids: tuple[str, ...]) -> IntentClassifier:
+        """The classifier pre-trained on the pool ``pool_ids`` (pre-trained on first ask)."""
+        if pool_ids not in self.pretrained_on:
+            pool, groups = pretraining_windows(
+                self.cell.recordings.subset(pool_ids), self.cell.spec
+            )
+            self.pretrained_on[pool_ids] = self.cell.make_classifier().pretrain(
+                pool.x, pool.y, groups
+            )
+        return self.pretrained_on[pool_ids]
+
+    def train(self, item: ScoredRecording) -> Trained:
+        support = item.split.support
+        pretrained = self.pretrained(item.fold.pool_ids)
+        return Trained(copy.deepcopy(pretrained).adapt(support.x, support.y))
+
+
+def pretraining_windows(train: RecordingSet, spec: CellSpec) -> tuple[Windows, np.ndarray]:
+    """The fold's pre-training windows and each one's recording index (its group)."""
+    pretrain_spec = WindowSpec(spec.window.length, spec.pretrain_stride, spec.window.single_intent)
+    parts = [extract_windows(r, r.motions, pretrain_spec) for r in train]
+    groups = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
+    return Windows.concatenate(parts, spec.window.length), groups
+
+
+@dataclass(frozen=True)
+class FoldGenerators:
+    """A fold's fitted generators, their reuse keys and training chunks, per intent."""
+
+    generators: dict[Intent, IntentGenerator]
+    keys: dict[Intent, str | None]
+    chunks: dict[Intent, list[np.ndarray]]
+
+
+class SyntheticMethod(TrainingMethod):
+    """*ChatEMG*: a fresh classifier on the support windows plus ``n_synthetic`` synthetic
+    windows per intent, prompted from the support set by the fold's generators.
+
+    :meth:`prepare` fits or loads one generator per intent for every fold, on the fold's pool
+    (``Fold.pool_ids``), and with a store makes every recording's synthetic windows and
+    quality continuations first (:func:`make_windows_busy_last`). The first
+    ``nrmse_recordings`` recordings also score the generators
+    (:func:`~chatemg.synthesis.continuation_quality`) and train-on-synthetic-test-on-real: a
+    classifier trained on the recording's synthetic windows alone, scored on its query
+    windows. What it learns of the generators is recorded in the cell's result.
+    """
+
+    reads_pool = True
+
+    def __init__(self, cell: Cell) -> None:
+        if cell.generators is None:
+            raise ValueError("the synthetic method needs a generator")
+        super().__init__(cell)
+        self.side = cell.generators
+        self.fitted: dict[str, FoldGenerators] = {}
+        self.qualities: dict[int, dict[str, Quality]] = {}  # by ScoredRecording.index
+
+    def prepare(self, scored: Sequence[ScoredRecording]) -> None:
+        cell, result = self.cell, self.cell.result
+        for fold in cell.folds:
+            made = fit_generators(
+                cell.recordings.subset(fold.pool_ids), fold, cell.spec, self.side, result
+            )
+            self.fitted[fold.name] = made
+            result.generator_keys[fold.name] = {
+                intent.label: key for intent, key in made.keys.items() if key is not None
+            }
+        stored = any(key is not None for made in self.fitted.values() for key in made.keys.values())
+        if self.side.store is not None and stored:  # augmentations' windows are never stored
+            self.qualities = make_windows_busy_last(scored, self.fitted, cell.spec, self.side.store)
+
+    def train(self, item: ScoredRecording) -> Trained:
+        spec, result, store = self.cell.spec, self.cell.result, self.side.store
+        made = self.fitted[item.fold.name]
+        synthetic = synthetic_windows(item, made, spec, store)  # read back from a store
+        if item.scores_generators:
+            quality = (
+                self.qualities[item.index]
+                if item.index in self.qualities
+                else generator_quality(item, made, spec, store)
+            )
+            for label, score in quality.items():
+                result.quality.setdefault(label, []).append(score)
+            tstr = self.cell.make_classifier().fit(synthetic.x, synthetic.y)
+            result.tstr.append(float(np.mean(tstr.predict(item.query.x) == item.query.y)))
+        if "synthetic" not in result.examples:
+            recording = item.recording
+            real = single_intent_support(recording, spec.window.length, spec.support_seconds)
+            result.examples["synthetic"] = (recording.id, real, item.query, synthetic)
+        support = item.split.support
+        both = Windows.concatenate([support, synthetic], support.x.shape[1])
+        return Trained(self.cell.make_classifier().fit(both.x, both.y), len(synthetic))
+
+
+def synthetic_windows(
+    item: ScoredRecording, made: FoldGenerators, spec: CellSpec, store: GeneratorStore | None
+) -> Windows:
+    """The recording's synthetic windows (made, or read back from ``store``)."""
+    return synthesize(
+        item.recording, made.generators, spec.n_synthetic, spec.window.length,
+        spec.prompt_length, item.seed, store, made.keys, support_seconds=spec.support_seconds,
+    )  # fmt: skip
+
+
+def generator_quality(
+    item: ScoredRecording, made: FoldGenerators, spec: CellSpec, store: GeneratorStore | None
+) -> dict[str, Quality]:
+    """The generators' scores on the recording, by intent label (intents it lacks left out)."""
+    scores = {}
+    for intent, generator in made.generators.items():
+        quality = continuation_quality(
+            item.recording, intent, generator, made.chunks[intent], spec.window.length,
+            spec.prompt_length, spec.nrmse_windows, item.seed, spec.quality_samples, store,
+            made.keys.get(intent),
+        )  # fmt: skip
+        if quality is not None:
+            scores[intent.label] = quality
+    return scores
+
+
+def make_windows_busy_last(
+    scored: Sequence[ScoredRecording],
+    fitted: Mapping[str, FoldGenerators],
+    spec: CellSpec,
+    store: GeneratorStore,
+) -> dict[int, dict[str, Quality]]:
+    """Make every recording's synthetic windows (and quality continuations) in ``store``:
+    first each one no other job is making (:meth:`GeneratorStore.without_waiting`), then,
+    waiting, those another job was busy making; the generators' scores, by
+    ``ScoredRecording.index``.
+
+    Two jobs of one scenario (say its LDA and RF cells) thus share the sampling instead of one
+    waiting for the other; a deferred recording's finished parts are read back from the store
+    on the second pass. The numbers do not depend on who made what.
+    """
+    qualities: dict[int, dict[str, Quality]] = {}
+
+    def make(item: ScoredRecording, into: GeneratorStore) -> None:
+        made = fitted[item.fold.name]
+        synthetic_windows(item, made, spec, into)
+        if item.scores_generators:
+            qualities[item.index] = generator_quality(item, made, spec, into)
+        progress.update()
+
+    progress = tqdm(
+        total=len(scored), desc="synthetic windows (recordings)", disable=None, leave=False
+    )
+    eager, deferred = store.without_waiting(), []
+    for item in scored:
+        try:
+            make(item, eager)
+        except StoreBusy:
+            deferred.append(item)
+    for item in deferred:  # by now mostly made by the other job: read back
+        make(item, store)
+    progress.close()
+    return qualities
+
+
+def fit_generators(
+    train: RecordingSet, fold: Fold, spec: CellSpec, side: GeneratorSide, result: CellResult
+) -> FoldGenerators:
+    """One generator per intent, fitted on ``train`` or loaded; with a store, first each one
+    no other job is training, then (waiting) those another job was (as
+    :func:`make_windows_busy_last` does for windows). Counts reused and trained generators and
+    keeps each newly seen training curve in ``result``."""
+    chunks, generators, reused = {}, {}, {}
+    for intent in INTENTS:
+        chunks[intent] = [
+            c for r in train for c in intent_chunks(r, intent, spec.window.length + 1)
+        ]
+        if not chunks[intent]:
+            raise ValueError(
+                f"fold {fold.name!r}: no {intent.label} chunk of {spec.window.length + 1}"
+                " samples in its training recordings, so no generator can be trained"
+            )
+        generators[intent] = side.make()
+    provenance = {
+        "scenario": fold.scenario,
+        "fold": fold.name,
+        "recordings": fold.pool_ids,
+        "config": dict(side.config or {}),
+    }
+
+    def fit(intent: Intent, into: GeneratorStore | None) -> None:
+        prefix = _metric_prefix(f"generator/{fold.name}/{intent.label}")
+        curves = side.logger(prefix) if side.logger else False
+        reused[intent] = fit_or_load(
+            generators[intent], chunks[intent], intent, spec.seed, into, provenance, curves,
+            side.remote,
+        )  # fmt: skip
+
+    if side.store is not None:
+        for intent in INTENTS:
+            with suppress(StoreBusy):  # another job trains it: fit the others, then wait
+                fit(intent, side.store.without_waiting())
+    for intent in INTENTS:
+        if intent not in reused:
+            fit(intent, side.store)
+    keys = {}
+    for intent in INTENTS:  # counted and recorded in intent order, whoever finished first
+        generator = generators[intent]
+        result.generators_reused += reused[intent]
+        result.generators_trained += not reused[intent]
+        curve = generator.training_result()
+        fresh = curve not in result.curves.values()  # a shared pool's model: once
+        if curve is not None and curve.val_losses and fresh:
+            result.curves[f"{fold.name} {intent.label}"] = curve
+        trained = isinstance(generator, TrainedGenerator)
+        keys[intent] = reuse_key(generator, chunks[intent], intent, spec.seed) if trained else None
+    return FoldGenerators(generators, keys, chunks)
+
+
+def _metric_prefix(text: str) -> str:
+    """MLflow metric names allow letters, digits and ``_ - . space : /`` only."""
+    return re.sub(r"[^\w\-. :/]", "-", text)
+
+
+#: The method object of each config name.
+METHODS: dict[Method, type[TrainingMethod]] = {
+    Method.SELF: SelfMethod,
+    Method.SELF_BALANCED: BalancedSelfMethod,
+    Method.FINETUNE: FineTuneMethod,
+    Method.SYNTHETIC: SyntheticMethod,
+}
+
+
+def training_method(cell: Cell) -> TrainingMethod:
+    """The method object ``cell.spec.method`` names, for this cell."""
+    return METHODS[cell.spec.method](cell)

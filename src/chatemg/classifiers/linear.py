@@ -6,7 +6,7 @@ solvers: ``shrinkage=None`` is scikit-learn's default ``svd`` solver without reg
 in the paper (``classifier=lda_svd``); ``"auto"`` (``classifier=lda``, the benchmark's default)
 or a fixed float is scikit-learn's ``lsqr`` LDA with Ledoit-Wolf / fixed shrinkage of the
 within-class covariance, as myoelectric LDA is used in practice, solved by Cholesky
-(:mod:`chatemg.classifiers.shrinkage`: the same model, ~10x faster on 2048 features).
+(:mod:`chatemg.classifiers.shrinkage`: the same model, faster on 2048 features).
 Unregularised LDA on 2048 features is at its worst when the training set holds about as many
 windows as features (the covariance is barely invertible and the discriminant fits noise),
 which is where Fine-tune's pool and the synthetic method's support + synthetic sets sit;

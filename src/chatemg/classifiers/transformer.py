@@ -41,7 +41,7 @@ from torch.nn import functional as F
 from torch.utils.data import DataLoader, Dataset
 
 from chatemg.classifiers.base import N_CLASSES, IntentClassifier
-from chatemg.lightning_support import ValLossHistory, quiet_lightning
+from chatemg.lightning_support import ValLossHistory, progress, quiet_lightning
 from chatemg.recording import N_CHANNELS, VALUE_MAX
 
 
@@ -341,7 +341,8 @@ class TransformerClassifier(IntentClassifier):
         module = ClassifierModule(network, lr, self.weight_decay, self.betas)
         with quiet_lightning(), tempfile.TemporaryDirectory() as tmp:
             L.seed_everything(self.seed, workers=True, verbose=False)
-            callbacks: list[L.Callback] = [history]
+            bar, progress_lines = progress(self.progress_bar, "transformer training")
+            callbacks: list[L.Callback] = [history, *progress_lines]
             checkpoint = None
             if val_set is not None:
                 checkpoint = ModelCheckpoint(
@@ -359,7 +360,7 @@ class TransformerClassifier(IntentClassifier):
                 logger=False,
                 callbacks=callbacks,
                 enable_checkpointing=checkpoint is not None,
-                enable_progress_bar=self.progress_bar,
+                enable_progress_bar=bar,
                 enable_model_summary=False,
                 deterministic=self.deterministic,
                 default_root_dir=tmp,

@@ -4,9 +4,10 @@ Generators are named by the MLflow run of a synthetic ``chatemg-bench`` job (``-
 its ``generators`` tag lists their store keys per fold), by registered models (``--generators
 relax=models:/NAME@ALIAS,open=...,close=...``) or by store keys (``--generator-keys``). The
 local store is a cache: a generator it lacks comes from the tracking server's registry,
-checked against its content key. The command writes the bundle, prints the time of each
-stage and logs an MLflow run, with the bundle as a registered model (``chatemg-infer
-models:/...`` uses it from any machine that reaches the server).
+checked against its content key. The window and prompt lengths are those of the run that
+trained the generators (:mod:`chatemg.cli.window_args`). The command writes the bundle, prints
+the time of each stage and logs an MLflow run, with the bundle as a registered model
+(``chatemg-infer models:/...`` uses it from any machine that reaches the server).
 """
 
 from __future__ import annotations
@@ -25,17 +26,19 @@ from omegaconf import DictConfig, OmegaConf
 
 from chatemg.cli.common import add_tracking_argument, run_command
 from chatemg.cli.recording_args import add_recording_arguments, read_recording
+from chatemg.cli.window_args import add_window_arguments, check_lengths, window_lengths
 from chatemg.config import group_option
 from chatemg.data.lineage import recordings_dataset
 from chatemg.errors import ChatEMGError, ConfigError
 from chatemg.generators import IntentGenerator
 from chatemg.intents import INTENTS, Intent
+from chatemg.mlflow_models import resolve_version
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha
 from chatemg.recording import RecordingSet
 from chatemg.session.adapt import AdaptSettings, adapt
 from chatemg.session.logged import bundle_name, log_bundle
-from chatemg.tracking import check_reachable, job_run, source_tags
+from chatemg.tracking import browse_line, check_reachable, job_run, source_tags
 from chatemg.zoo import (
     GeneratorStore,
     ModelRegistry,
@@ -68,8 +71,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--classifier", default="lda", help="conf/classifier option (lda, rf, ...)")
     p.add_argument("--n-synthetic", type=int, default=1000, help="windows per intent")
     p.add_argument("--support-seconds", type=float, default=None, help="support budget")
-    p.add_argument("--window-length", type=int, default=256)
-    p.add_argument("--prompt-length", type=int, default=150)
+    add_window_arguments(p)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="bundle folder to write")
     add_tracking_argument(p)
@@ -108,8 +110,11 @@ def _per_intent(option: str, pairs: dict[str, str]) -> dict[Intent, str]:
     return {labels[label]: value for label, value in pairs.items()}
 
 
-def _generators(args: argparse.Namespace) -> tuple[dict[Intent, IntentGenerator], dict]:
-    """The three generators the arguments name, and their provenance for the bundle."""
+def _generators(
+    args: argparse.Namespace,
+) -> tuple[dict[Intent, IntentGenerator], dict, list[str]]:
+    """The three generators the arguments name, their provenance for the bundle, and the
+    MLflow runs that trained them (none known for bare store keys)."""
     if args.generators:
         models = _per_intent("--generators", _parse_pairs(args.generators))
         store = _store(args, None)
@@ -123,7 +128,8 @@ def _generators(args: argparse.Namespace) -> tuple[dict[Intent, IntentGenerator]
                 )
             generators[intent] = load_entry(folder)
         provenance = {"models": {i.label: m for i, m in models.items()}}
-        return generators, {**provenance, "store": str(store.root)}
+        runs = [resolve_version(args.tracking_uri, m).run_id for m in models.values()]
+        return generators, {**provenance, "store": str(store.root)}, [r for r in runs if r]
     if args.generator_keys:
         keys = _per_intent("--generator-keys", _parse_pairs(args.generator_keys))
         store = _store(args, None)
@@ -140,7 +146,8 @@ def _generators(args: argparse.Namespace) -> tuple[dict[Intent, IntentGenerator]
             )
         generators[intent] = load_stored(store, key)
     keys_by_label = {i.label: k for i, k in keys.items()}
-    return generators, {"store": str(store.root), "keys": keys_by_label, "run_id": args.run_id}
+    provenance = {"store": str(store.root), "keys": keys_by_label, "run_id": args.run_id}
+    return generators, provenance, [args.run_id] if args.run_id else []
 
 
 def _store(args: argparse.Namespace, run_store: str | None) -> GeneratorStore:
@@ -174,15 +181,17 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> None:
         started = time.perf_counter()
         check_reachable(args.tracking_uri)
-        generators, provenance = _generators(args)
+        generators, provenance, runs = _generators(args)
+        window, prompt = window_lengths(args, args.tracking_uri, runs)
+        check_lengths(window, prompt, generators)
         recording = read_recording(args)
         classifier_cfg = classifier_config(args.classifier, args.seed)
         load_seconds = time.perf_counter() - started
         settings = AdaptSettings(
             classifier_name=args.classifier,
             n_synthetic=args.n_synthetic,
-            window=WindowSpec(args.window_length),
-            prompt_length=args.prompt_length,
+            window=WindowSpec(window.value),
+            prompt_length=prompt.value,
             support_seconds=args.support_seconds,
             seed=args.seed,
         )
@@ -198,7 +207,8 @@ def main(argv: list[str] | None = None) -> int:
             bundle.summary["seconds"] = seconds
             seconds["total"] = time.perf_counter() - started
             bundle.save(args.out)
-            run.log_params({k: str(v) for k, v in vars(args).items()})
+            lengths = {"window.length": window.value, "prompt_length": prompt.value}
+            run.log_params({k: str(v) for k, v in (vars(args) | lengths).items()})
             run.log_metrics({f"seconds/{k}": v for k, v in seconds.items()})
             run.log_metrics(
                 {"support_windows": bundle.summary["support_windows"],
@@ -213,6 +223,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bundle: {args.out} ({bundle.summary['synthetic_windows']} synthetic windows)")
         print(f"model: models:/{version.name}/{version.version} on {args.tracking_uri}")
         print(f"time: {stages}")
+        print(browse_line(args.tracking_uri, args.experiment, run.run_id))
 
     return run_command("chatemg-adapt", body)
 

@@ -18,6 +18,7 @@ from pathlib import Path
 from chatemg.cli.common import add_tracking_argument, run_command
 from chatemg.report.build import write_report
 from chatemg.report.sweep import load_sweep
+from chatemg.tracking import browse_line
 
 
 def parser() -> argparse.ArgumentParser:
@@ -44,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
         out = args.out or Path("reports") / sweep.sweep_id
         path = write_report(sweep, out, html=args.html, run_figures=args.run_figures)
         print(f"report: {path}")
-        print(f"browse the runs with: mlflow ui --backend-store-uri {args.tracking_uri}")
+        print(browse_line(args.tracking_uri, args.experiment))
 
     return run_command("chatemg-report", body)
 

@@ -1,4 +1,4 @@
-"""Reader for the authors' per-recording CSV format (METHOD.md section 10).
+"""Reader for the authors' per-recording CSV format (docs/method.md section 10).
 
 A folder of CSV files, one per recording, at 100 Hz: an unnamed index column, ``gt`` (the
 cued intent), ``time_elapsed``, ``current_time``, ``current_task`` and ``emg0``..``emg7``

@@ -2,7 +2,7 @@
 
 The paper's data are 100 Hz amplitude envelopes binned to 0..999. Public Myo datasets ship
 raw 200 Hz int8 samples instead, so :class:`MyoEnvelope` converts them deterministically with
-the recipe measured against the authors' released recording (``shared/data/README.md``).
+the recipe measured against the authors' released recording (docs/data.md, "Envelope").
 :class:`MedianFilter` is the paper's last preprocessing step for every source. Both are frozen
 dataclasses whose fields are the whole parameter set, so a run can record exactly what it used.
 """

@@ -5,7 +5,7 @@ stroke EMG; it reproduces the *structure* that makes intent inferral hard in the
 so that classifiers land well below ceiling and the adaptation scenarios have something to
 adapt to. Every number below is a :class:`SimulatorConfig` field.
 
-Protocol (as in the paper, ``METHOD.md`` section 2). One recording is one continuous 100 Hz
+Protocol (as in the paper, ``docs/method.md`` section 2). One recording is one continuous 100 Hz
 capture: relax (``initial_relax_s``), then ``motions_per_recording`` times open (``cue_s``),
 relax (``relax_s``), close (``cue_s``), relax - about 61 s for three motions. Durations are
 jittered so that motions never line up sample for sample across recordings. Labels follow the

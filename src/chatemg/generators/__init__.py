@@ -14,15 +14,17 @@ from chatemg.generators.cost import cache_bytes_per_sample
 from chatemg.generators.decoder import RotationDecoder
 from chatemg.generators.interface import IntentGenerator, TrainedGenerator
 from chatemg.generators.model import PRESETS, ChatEMG, ChatEMGConfig, preset
-from chatemg.generators.sampling import sample_cached, sample_naive, sample_next
+from chatemg.generators.sampling import CategoricalDraw, Draw, sample, sample_next
 from chatemg.generators.scores import nrmse, persistence_forecast
 from chatemg.generators.training import TrainResult
 
 __all__ = [
     "PRESETS",
+    "CategoricalDraw",
     "ChatEMG",
     "ChatEMGConfig",
     "ChatEMGGenerator",
+    "Draw",
     "IntentGenerator",
     "RotationDecoder",
     "TrainResult",
@@ -35,8 +37,7 @@ __all__ = [
     "preset",
     "rotate_channels",
     "rotation_order",
-    "sample_cached",
-    "sample_naive",
+    "sample",
     "sample_next",
     "sampling",
     "scores",

@@ -3,7 +3,7 @@
 One :class:`ChatEMGGenerator` is one intent's model. ``fit`` trains it on the intent's chunks
 (:mod:`chatemg.generators.training`); ``complete`` prompts it with the first ``prompt_length``
 steps of real windows and samples the rest with the key-value-cached sampler
-(:func:`chatemg.generators.sampling.sample_cached`, checked against the reference algorithm).
+(:func:`chatemg.generators.sampling.sample`, checked against the reference algorithm).
 
 :class:`TwoBranchGenerator` is what it shares with the variational alternative
 (:class:`chatemg.generators.variational.VariationalGenerator`): seeded training, completion,
@@ -25,7 +25,7 @@ from torch.nn import functional as F
 
 from chatemg.generators.interface import TrainedGenerator, check_windows
 from chatemg.generators.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone, preset
-from chatemg.generators.sampling import sample_cached
+from chatemg.generators.sampling import CategoricalDraw, sample
 from chatemg.generators.scores import step_change_log_probs
 from chatemg.generators.training import TrainConfig, TrainResult, train_generator
 
@@ -59,6 +59,14 @@ class TwoBranchGenerator(TrainedGenerator):
     def settings(self) -> dict[str, Any]:
         """Everything that determines the trained model (part of the reuse key)."""
         return {"model": asdict(self.model), "train": asdict(self.train)}
+
+    def context_length(self) -> int:
+        """The network's ``block_size``: the steps it attends over."""
+        return self.model.block_size
+
+    def training_result(self) -> TrainResult | None:
+        """The fit's result, or the saved one after :meth:`load` (None if it saved none)."""
+        return self.result
 
     def fit(
         self,
@@ -175,12 +183,11 @@ class ChatEMGGenerator(TwoBranchGenerator):
     def _sample(
         self, prompts: torch.Tensor, length: int, generator: torch.Generator, n_per_prompt: int
     ) -> torch.Tensor:
-        return sample_cached(
+        return sample(
             self.network,
             prompts,
             length,
-            temperature=self.temperature,
-            top_k=self.top_k,
+            CategoricalDraw(self.temperature, self.top_k),
             generator=generator,
             n_per_prompt=n_per_prompt,
             max_batch=self.max_batch,

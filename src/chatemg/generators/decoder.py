@@ -6,14 +6,15 @@ rows, all rows of both branches run in one batched pass, and preallocated caches
 row's keys and values, written in place, so a new step costs one token per row instead of the
 whole sequence.
 
-A decoding step moves about as many bytes as it does arithmetic (on 2 CPU cores the two take
-within 10% of each other, :mod:`chatemg.generators.cost` counts both): single-query attention
-reads every cached key and value once per step. Completions of one
-prompt share the prompt's keys and values, so those are computed once (:meth:`prefill`),
-stored once (:meth:`new_prefix`) and read once per step for all the completions decoded
-together (:meth:`step`); only each completion's generated positions are its own
-(:meth:`new_suffix`). At 16 completions per prompt this cuts the bytes per window ~3x for the
-CPU preset (150-step prompts completed to 256).
+A decoding step moves about as many bytes as it does arithmetic (on a CPU the two take
+similar times, :mod:`chatemg.generators.cost` counts both and benchmarks/generation.md has the
+measurements): single-query attention reads every cached key and value once per step.
+Completions of one prompt share the prompt's keys and values, so those are computed once
+(:meth:`prefill`), stored once (:meth:`new_prefix`) and read once per step for all the
+completions decoded together (:meth:`step`); only each completion's generated positions are
+their own (:meth:`new_suffix`). At 16 completions per prompt this cuts the bytes per window ~3x
+for the CPU preset, 150-step prompts completed to 256 (:func:`~chatemg.generators.cost.
+window_bytes`'s count).
 
 The weights are rearranged once, when the decoder is built, to make every op count:
 
@@ -33,9 +34,19 @@ projection, :meth:`~chatemg.generators.model.TwoBranchBackbone.readout`: ChatEMG
 (logits over the vocabulary) or the variational model's mean and log-variance. What is done with
 those outputs (the per-step draw) is the sampler's business (:mod:`chatemg.generators.sampling`).
 
-The results equal the model's own forward pass up to float rounding (tested against the naive
-samplers to 1e-4 in float32). The decoder snapshots the backbone's weights: build a new one
-after the model changes.
+Why a second forward pass instead of the model's own blocks: those run one branch at a time,
+keep no cache, and normalise before every Linear; a cached step through them would need
+``model.py`` to carry the cache and would give up the stacked, fused and folded weights that
+are the decoder's speed (benchmarks/generation.py measures it against the reference). What
+keeps the two passes in step instead: the decoder reads every setting from the model's own
+modules (each LayerNorm's eps and bias, each GELU's variant, each Linear's bias), refuses a
+network holding a module type it does not reproduce (:data:`DECODED_MODULES`), and one test
+(``test_the_decoders_pass_is_the_models_own_forward`` in ``tests/test_generator_attention.py``)
+checks its outputs against the model's forward on every variant of the network, settings moved
+off their defaults included, so a change to either that the other does not follow fails it.
+
+The results equal the model's own forward pass up to float rounding. The decoder snapshots the
+backbone's weights: build a new one after the model changes.
 """
 
 from __future__ import annotations
@@ -49,21 +60,36 @@ from torch.nn import functional as F
 
 from chatemg.generators.attention import attend, merge
 from chatemg.generators.cost import BRANCHES
-from chatemg.generators.model import Block, TwoBranchBackbone
+from chatemg.generators.model import MLP, Block, Branch, CausalSelfAttention, TwoBranchBackbone
 
-
-def _folded(ln: nn.LayerNorm, linear: nn.Linear) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(W, b)`` with ``layer_norm(x) @ W + b == linear(ln(x))``, layer_norm without affine."""
-    w = linear.weight.t()  # (in, out)
-    shift = ln.bias if ln.bias is not None else torch.zeros_like(ln.weight)
-    bias = linear.bias if linear.bias is not None else torch.zeros_like(w[0])
-    return ln.weight[:, None] * w, shift @ w + bias
+#: The module types the decoder's own pass reproduces where it rewrites the network: both
+#: branches and the head's first (latent) layer. The rest of the head and the readout are the
+#: model's own modules, called as they are. A network holding another type there is refused,
+#: since its layer would silently be left out: teach the decoder first, then add it here.
+DECODED_MODULES: frozenset[type[nn.Module]] = frozenset(
+    {Branch, Block, CausalSelfAttention, MLP}
+    | {nn.ModuleList, nn.Embedding, nn.LayerNorm, nn.Linear, nn.GELU, nn.Dropout}
+)
 
 
 def _plain(linear: nn.Linear) -> tuple[torch.Tensor, torch.Tensor]:
     """``(W, b)`` with ``x @ W + b == linear(x)``."""
     w = linear.weight.t()  # (in, out)
     return w, linear.bias if linear.bias is not None else torch.zeros_like(w[0])
+
+
+def _affine(ln: nn.LayerNorm) -> tuple[torch.Tensor, torch.Tensor]:
+    """A LayerNorm's scale and shift (zeros where it has no bias)."""
+    return ln.weight, ln.bias if ln.bias is not None else torch.zeros_like(ln.weight)
+
+
+def _folded(
+    scale: torch.Tensor, shift: torch.Tensor, linear: nn.Linear
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(W, b)`` with ``x @ W + b == linear(x * scale + shift)``: a LayerNorm's affine folded
+    into the Linear after it, so the decoder normalises without one."""
+    w, bias = _plain(linear)
+    return scale[:, None] * w, shift @ w + bias
 
 
 def _stack(pair: tuple[tuple[torch.Tensor, torch.Tensor], ...]) -> tuple[torch.Tensor, ...]:
@@ -78,8 +104,8 @@ _GELU_K1 = _GELU_K0 * 0.044715
 
 def _gelu_tanh_(x: torch.Tensor) -> torch.Tensor:
     """``F.gelu(x, approximate="tanh")``, computed in place as ``x * sigmoid(2 z)`` (the same
-    function: ``(1 + tanh z) / 2 = sigmoid(2 z)``): on CPU ``tanh`` costs ~3x ``sigmoid``,
-    so the four-op form takes ~0.75x the fused kernel's time."""
+    function: ``(1 + tanh z) / 2 = sigmoid(2 z)``): on CPU ``tanh`` costs more than
+    ``sigmoid``, so the four-op form beats the fused kernel (benchmarks/generation.md)."""
     z = x * x
     return x.mul_(z.mul_(_GELU_K1).add_(_GELU_K0).mul_(x).sigmoid_())
 
@@ -96,11 +122,15 @@ class _StackedBlock:
     b_fc: torch.Tensor  # (2, 1, 4C)
     w_proj: torch.Tensor  # (2, 4C, C)
     b_proj: torch.Tensor  # (2, 1, C)
-    eps: float
+    eps_1: float  # ln_1's
+    eps_2: float  # ln_2's
+    gelu_approximate: str  # the MLP's GELU: "tanh" or "none"
 
     @classmethod
     def of(cls, a: Block, b: Block) -> _StackedBlock:
-        w_qkv, b_qkv = _stack((_folded(a.ln_1, a.attn.c_attn), _folded(b.ln_1, b.attn.c_attn)))
+        w_qkv, b_qkv = _stack(
+            (_folded(*_affine(a.ln_1), a.attn.c_attn), _folded(*_affine(b.ln_1), b.attn.c_attn))
+        )
         C = w_qkv.size(1)
         q_scale = torch.ones_like(b_qkv)
         q_scale[..., :C] = (C // a.attn.n_head) ** -0.5  # softmax(q k / sqrt(hs))
@@ -108,9 +138,11 @@ class _StackedBlock:
             w_qkv * q_scale,
             b_qkv * q_scale,
             *_stack((_plain(a.attn.c_proj), _plain(b.attn.c_proj))),
-            *_stack((_folded(a.ln_2, a.mlp.c_fc), _folded(b.ln_2, b.mlp.c_fc))),
+            *_stack((_folded(*_affine(a.ln_2), a.mlp.c_fc), _folded(*_affine(b.ln_2), b.mlp.c_fc))),
             *_stack((_plain(a.mlp.c_proj), _plain(b.mlp.c_proj))),
-            eps=a.ln_1.eps,
+            eps_1=a.ln_1.eps,
+            eps_2=a.ln_2.eps,
+            gelu_approximate=a.mlp.gelu.approximate,
         )
 
 
@@ -122,6 +154,10 @@ class RotationDecoder:
         config = model.config
         if config.n_intents:  # its intent embedding would be silently left out
             raise ValueError("the decoder takes an unconditioned model: pass model.for_intent(i)")
+        rewritten = [*model.self_branch.modules(), *model.context_branch.modules(), model.head[0]]
+        unknown = sorted({type(m).__name__ for m in rewritten if type(m) not in DECODED_MODULES})
+        if unknown:
+            raise ValueError(f"the decoder does not reproduce {unknown}: see DECODED_MODULES")
         n, V = config.n_channels, config.vocab_size
         self.config = config
         self.n_head = config.n_head
@@ -148,19 +184,16 @@ class RotationDecoder:
         self.blocks = [
             _StackedBlock.of(a, b) for a, b in zip(*(b.h for b in branches), strict=True)
         ]
-        # head: ln_f of both branches folded into the first Linear of the head, (2C, C)
-        latent: nn.Linear = model.head[0]
-        ln_self, ln_ctx = (b.ln_f for b in branches)
-        w = latent.weight.t()  # (2C, C): rows [0, C) read the self branch, [C, 2C) the context
-        scale = torch.cat([ln_self.weight, ln_ctx.weight])
-        shift = torch.cat([ln_self.bias, ln_ctx.bias]) if config.bias else torch.zeros_like(scale)
-        self.w_head = (scale[:, None] * w).contiguous()
-        self.b_head = shift @ w
-        self.eps_f = ln_self.eps
+        # head: ln_f of both branches folded into the first Linear of the head, (2C, C) whose
+        # rows [0, C) read the self branch, [C, 2C) the context branch
+        (scale_self, shift_self), (scale_ctx, shift_ctx) = (_affine(b.ln_f) for b in branches)
+        scale, shift = torch.cat([scale_self, scale_ctx]), torch.cat([shift_self, shift_ctx])
+        w_head, self.b_head = _folded(scale, shift, model.head[0])
+        self.w_head = w_head.contiguous()
+        self.eps_f = model.self_branch.ln_f.eps
         self.head_rest = model.head[1:]  # empty for head="linear"; GELU MLP for "mlp3"
         self.readout = model.readout  # the final projection: ChatEMG's tied LM head, or other
         self.n_outputs = model.n_outputs
-        self.gelu_approximate = model.self_branch.h[0].mlp.gelu.approximate
 
     def _carve(self, shape: tuple[int, ...], storage: torch.Tensor | None) -> torch.Tensor:
         """An uninitialised tensor of ``shape``, from the front of ``storage`` when given, so
@@ -205,8 +238,8 @@ class RotationDecoder:
         """Everything after attention: output projection, residual, MLP, residual."""
         C = self.config.n_embd
         x = torch.baddbmm(x, y, blk.w_o).add_(blk.b_o)
-        h = torch.baddbmm(blk.b_fc, F.layer_norm(x, (C,), eps=blk.eps), blk.w_fc)
-        h = _gelu_tanh_(h) if self.gelu_approximate == "tanh" else F.gelu(h)  # (2, rows, 4C)
+        h = torch.baddbmm(blk.b_fc, F.layer_norm(x, (C,), eps=blk.eps_2), blk.w_fc)
+        h = _gelu_tanh_(h) if blk.gelu_approximate == "tanh" else F.gelu(h)  # (2, rows, 4C)
         return torch.baddbmm(x, h, blk.w_proj).add_(blk.b_proj)
 
     def _head(self, x: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
@@ -232,7 +265,7 @@ class RotationDecoder:
         x = self._embed(prompts).view(BRANCHES, R, T, C)
         x = (x + self.wpe[:, :, :T]).view(BRANCHES, R * T, C)
         for blk, kv in zip(self.blocks, prefix, strict=True):  # kv (2, 2, p, n, nh, P, hs)
-            h = F.layer_norm(x, (C,), eps=blk.eps)
+            h = F.layer_norm(x, (C,), eps=blk.eps_1)
             qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv)  # (2, R * T, 3C)
             q = qkv[..., :C].view(BRANCHES * R, T, nh, hs).transpose(1, 2)  # (2R, nh, T, hs)
             kv.view(2, BRANCHES, R, nh, T, hs)[:] = (
@@ -272,7 +305,7 @@ class RotationDecoder:
         x = self._embed(tokens).view(BRANCHES, R, C)  # rows (p, n, m)
         x = x.add_(self.wpe[:, :, t])
         for blk, kv_p, kv_s in zip(self.blocks, prefix, suffix, strict=True):
-            h = F.layer_norm(x, (C,), eps=blk.eps)
+            h = F.layer_norm(x, (C,), eps=blk.eps_1)
             qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv).view(B, 3, nh, hs)
             kv_s[:, :, :, own.stop - 1] = qkv[:, 1:].transpose(0, 1)  # kv_s (2, B, nh, T, hs)
             q = qkv[:, 0]  # (B, nh, hs)

@@ -13,11 +13,14 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from chatemg.recording import N_CHANNELS, VALUE_MAX
+
+if TYPE_CHECKING:  # the training module pulls in Lightning; the interface needs only the type
+    from chatemg.generators.training import TrainResult
 
 
 class IntentGenerator(ABC):
@@ -67,6 +70,29 @@ class IntentGenerator(ABC):
         weights, never the windows another temperature drew.
         """
         return {}
+
+    def context_length(self) -> int | None:
+        """The most steps the generator conditions on at once (a model's ``block_size``), or
+        None when it has no such limit (an augmentation transforms a whole window).
+
+        The teacher-forced NLL is computed on windows of ``context_length() + 1`` steps.
+        """
+        return None
+
+    def nll(self, windows: np.ndarray) -> float | None:
+        """Teacher-forced negative log-likelihood (nats per predicted value) of real windows
+        ``(N, L <= context_length() + 1, 8)``, or None: this generator has no likelihood.
+
+        Comparable with :meth:`~chatemg.generators.scores.StepChangeFloor.nll` on the same
+        windows, which is why only a generator with a categorical likelihood over the
+        envelope's integers answers.
+        """
+        return None
+
+    def training_result(self) -> TrainResult | None:
+        """What the last :meth:`fit` (or the loaded model's) training left - its validation
+        curve, which the benchmark draws - or None for a generator that does not train."""
+        return None
 
 
 class TrainedGenerator(IntentGenerator):

@@ -109,8 +109,8 @@ class ChatEMGConfig:
     to the attention weights (``None``: the same as ``dropout``, as in the reference code). They
     are separate because of cost, not modelling: on CPU ``F.scaled_dot_product_attention`` with
     ``dropout_p > 0`` has no fused kernel and falls back to the math path that materialises
-    every (T, T) attention matrix, so a training step of the ``chatemg`` preset at batch 64
-    takes ~4-5x longer (measured on 2 cores: ~3.4 s with attention dropout 0.2, ~0.7 s with 0).
+    every (T, T) attention matrix, so a training step of the ``chatemg`` preset takes several
+    times longer (the measurement is in ``benchmarks/generator_sweep.md``).
     The CPU ``chatemg`` preset therefore keeps dropout 0.2 everywhere else and turns attention
     dropout off; ``chatemg_paper`` keeps the reference's 0.2, which fused CUDA kernels make cheap.
     """

@@ -1,27 +1,25 @@
-"""Completing EMG prompts with a two-branch generator: the reference algorithm and a fast one.
+"""Completing EMG prompts with a two-branch generator: one sampler, two algorithms.
 
-:func:`generate_naive` is the reference code's algorithm and the correctness oracle: for every
-new step, run the model on the whole sequence once per channel rotation (rotation ``r`` puts
-channel ``r`` first and so predicts it), draw the channels' next values, append them as one
-step. :func:`generate_cached` produces the same samples through a key-value cache
+:func:`sample` is the one entry point. Its reference algorithm (``cached=False``) is the
+reference code's and the correctness oracle: for every new step, run the model on the whole
+sequence once per channel rotation (rotation ``r`` puts channel ``r`` first and so predicts
+it), draw the channels' next values, append them as one step. The default (``cached=True``)
+produces the same samples through a key-value cache
 (:class:`~chatemg.generators.decoder.RotationDecoder`): one batched pass over all rotations,
 the prompt prefilled once for all of its completions, then one token per row and step.
 
 Both work for any :class:`~chatemg.generators.model.TwoBranchBackbone`; two things are
 pluggable. The *final projection* is the model's own ``readout`` (ChatEMG: the tied LM head ->
-logits; the variational model: a Linear -> mean and log-variance), used by the naive sampler
-through ``model.next_output`` and by the decoder directly. The *per-step draw* is a
+logits; the variational model: a Linear -> mean and log-variance), used by the reference
+algorithm through ``model.next_output`` and by the decoder directly. The *per-step draw* is a
 :class:`Draw`: it draws all the randomness of a call up front, one number per (sample, new
 step, channel) as one ``(N, steps, n_channels)`` tensor, and turns a row's outputs and its
 number into a token. :class:`CategoricalDraw` is ChatEMG's (inverse-CDF sampling of the
 temperature-scaled, top-k-truncated distribution the reference samples with
-``torch.multinomial``, from uniforms); the variational model's Gaussian draw lives in
-:mod:`chatemg.generators.variational`. So given the same ``torch.Generator`` both samplers'
-outputs are identical wherever the model's outputs agree, and a sample does not depend on how
-the batch is chunked or on which other prompts are in it.
-
-:func:`sample_naive` and :func:`sample_cached` are the two for ChatEMG with a
-:class:`CategoricalDraw`.
+``torch.multinomial``, from uniforms); the variational model's
+:class:`~chatemg.generators.variational.GaussianDraw` lives with that model. So given the same
+``torch.Generator`` both algorithms' outputs are identical wherever the model's outputs agree,
+and a sample does not depend on how the batch is chunked or on which other prompts are in it.
 """
 
 from __future__ import annotations
@@ -41,7 +39,7 @@ import torch
 from chatemg.generators.channels import rotate_channels
 from chatemg.generators.cost import kv_bytes_per_position
 from chatemg.generators.decoder import RotationDecoder
-from chatemg.generators.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone
+from chatemg.generators.model import ChatEMGConfig, TwoBranchBackbone
 
 Samples = torch.Tensor | tuple[torch.Tensor, torch.Tensor]
 
@@ -63,9 +61,9 @@ def _kth_of_rows(rows: np.ndarray, k: int) -> np.ndarray:
 def kth_largest(x: torch.Tensor, k: int) -> torch.Tensor:
     """The ``k``-th largest value of each row of ``x`` (R, V), as (R, 1).
 
-    On CPU ``torch.topk`` costs ~7 us per row of 1000 at k = 200, more than a cached decoding
-    step spends per row on everything else; numpy's introselect gives the same value ~6x faster,
-    and splitting the rows over torch's intra-op threads (numpy lets go of the GIL) ~2x more.
+    On CPU ``torch.topk`` costs more per row than a cached decoding step spends on everything
+    else; numpy's introselect gives the same value faster, and splitting the rows over torch's
+    intra-op threads (numpy lets go of the GIL) faster still (benchmarks/generation.md).
     """
     if x.device.type != "cpu":
         return torch.topk(x, k, dim=-1, sorted=False).values.amin(dim=-1, keepdim=True)
@@ -92,8 +90,8 @@ def sample_next(
 
     The CDF is the running sum of ``exp(logit - max)`` times a 0/1 keep factor, scaled to
     its total by the uniform: the softmax's division is not needed, and the keep factor is
-    float arithmetic (``sign``), which on CPU costs a tenth of a boolean mask's compare and
-    fill over the (R, V) logits.
+    float arithmetic (``sign``), which on CPU costs far less than a boolean mask's compare and
+    fill over the (R, V) logits (benchmarks/generation.md).
     """
     x = logits / temperature
     weights = x - x.amax(dim=-1, keepdim=True)
@@ -107,20 +105,9 @@ def sample_next(
     return tokens.clamp_(max=x.size(-1) - 1)
 
 
-def _draw_uniforms(
-    n: int, steps: int, n_channels: int, generator: torch.Generator | None, device: torch.device
-) -> torch.Tensor:
-    """All the randomness of a sampling call, (n, steps, n_channels), drawn on the generator's
-    device so a CPU generator gives the same draws whatever device the model is on."""
-    where = generator.device if generator is not None else torch.device("cpu")
-    u = torch.rand((n, steps, n_channels), generator=generator, device=where)
-    return u.to(device)
-
-
 class Draw(ABC):
     """The per-step draw: a model's outputs and one random number per row -> tokens."""
 
-    @abstractmethod
     def noise(
         self,
         n: int,
@@ -131,6 +118,14 @@ class Draw(ABC):
     ) -> torch.Tensor:
         """All the randomness of a sampling call, (n, steps, n_channels), on ``device``; drawn
         on the generator's device so a CPU generator gives the same draws on any device."""
+        where = generator.device if generator is not None else torch.device("cpu")
+        return self.random((n, steps, n_channels), generator, where).to(device)
+
+    @abstractmethod
+    def random(
+        self, shape: tuple[int, ...], generator: torch.Generator | None, device: torch.device
+    ) -> torch.Tensor:
+        """Independent numbers of ``shape`` from the draw's distribution, on ``device``."""
 
     @abstractmethod
     def __call__(self, outputs: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
@@ -148,15 +143,10 @@ class CategoricalDraw(Draw):
         if self.temperature <= 0:
             raise ValueError(f"temperature must be > 0, got {self.temperature}")
 
-    def noise(
-        self,
-        n: int,
-        steps: int,
-        n_channels: int,
-        generator: torch.Generator | None,
-        device: torch.device,
+    def random(
+        self, shape: tuple[int, ...], generator: torch.Generator | None, device: torch.device
     ) -> torch.Tensor:
-        return _draw_uniforms(n, steps, n_channels, generator, device)
+        return torch.rand(shape, generator=generator, device=device)  # uniforms in [0, 1)
 
     def __call__(self, outputs: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
         return sample_next(outputs, noise, self.temperature, self.top_k)
@@ -193,27 +183,17 @@ def _eval_mode(model: TwoBranchBackbone) -> Iterator[None]:
 
 
 @torch.inference_mode()
-def generate_naive(
+def _sample_naive(
     model: TwoBranchBackbone,
     prompts: torch.Tensor,
     length: int,
     draw: Draw,
-    generator: torch.Generator | None = None,
-    return_outputs: bool = False,
-    n_per_prompt: int = 1,
-    forced: torch.Tensor | None = None,
+    generator: torch.Generator | None,
+    return_outputs: bool,
+    n_per_prompt: int,
+    forced: torch.Tensor | None,
 ) -> Samples:
-    """Complete prompts (N, P, n) to (N * n_per_prompt, length, n) tokens, the reference way.
-
-    Completions of prompt ``i`` are rows ``i * n_per_prompt ..``; the first P steps of each are
-    the prompt. With ``return_outputs`` also returns the model outputs every step was drawn
-    from, (N * n_per_prompt, length - P, n, n_outputs), channel ``c`` from rotation ``c``.
-
-    ``forced`` (N * n_per_prompt, length, n): teacher forcing. Every step reads the forced
-    tokens instead of the draws before it (the draws are still made and returned), so another
-    sampler's outputs can be compared on the very same sequences: on near-flat logits float
-    rounding decides a near-tie draw either way, and a free run diverges after it.
-    """
+    """:func:`sample`'s reference algorithm: the whole sequence, every rotation, every step."""
     prompts = _checked(model, prompts, length, n_per_prompt)
     N, P, n = prompts.shape
     total, steps = N * n_per_prompt, length - P
@@ -319,18 +299,18 @@ def _complete(
 
 
 @torch.inference_mode()
-def generate_cached(
+def _sample_cached(
     model: TwoBranchBackbone,
     prompts: torch.Tensor,
     length: int,
     draw: Draw,
-    generator: torch.Generator | None = None,
-    return_outputs: bool = False,
-    n_per_prompt: int = 1,
-    max_batch: int | None = None,
-    max_cache_bytes: int = 1 << 30,
+    generator: torch.Generator | None,
+    return_outputs: bool,
+    n_per_prompt: int,
+    max_batch: int | None,
+    max_cache_bytes: int,
 ) -> Samples:
-    """:func:`generate_naive`'s samples (same arguments, same draws), through a key-value cache.
+    """:func:`sample`'s default algorithm: the reference's samples through a key-value cache.
 
     Each prompt is prefilled once and its keys and values stored once for all of its
     completions (shared-prefix attention, :meth:`RotationDecoder.step`). Samples are decoded
@@ -373,59 +353,42 @@ def generate_cached(
     return (out, outputs_out) if outputs_out is not None else out
 
 
-def sample_naive(
-    model: ChatEMG,
+def sample(
+    model: TwoBranchBackbone,
     prompts: torch.Tensor,
     length: int,
-    temperature: float = 0.8,
-    top_k: int | None = 200,
+    draw: Draw,
+    *,
+    cached: bool = True,
     generator: torch.Generator | None = None,
-    return_logits: bool = False,
+    return_outputs: bool = False,
     n_per_prompt: int = 1,
     forced: torch.Tensor | None = None,
-) -> Samples:
-    """Complete prompts (N, P, n) to (N * n_per_prompt, length, n) tokens, the reference way.
-
-    Completions of prompt ``i`` are rows ``i * n_per_prompt ..``; the first P steps of each are
-    the prompt. With ``return_logits`` also returns the logits every step was sampled from,
-    (N * n_per_prompt, length - P, n, vocab), channel ``c`` from rotation ``c``. ``forced``:
-    teacher forcing on those tokens (:func:`generate_naive`).
-    """
-    _checked(model, prompts, length, n_per_prompt)  # argument errors before the draw's
-    draw = CategoricalDraw(temperature, top_k)
-    return generate_naive(
-        model, prompts, length, draw, generator, return_logits, n_per_prompt, forced
-    )
-
-
-def sample_cached(
-    model: ChatEMG,
-    prompts: torch.Tensor,
-    length: int,
-    temperature: float = 0.8,
-    top_k: int | None = 200,
-    generator: torch.Generator | None = None,
-    return_logits: bool = False,
-    n_per_prompt: int = 1,
     max_batch: int | None = None,
     max_cache_bytes: int = 1 << 30,
 ) -> Samples:
-    """:func:`sample_naive`'s samples (same arguments, same draws), through a key-value cache.
+    """Complete prompts (N, P, n) to (N * n_per_prompt, length, n) tokens drawn by ``draw``.
 
-    Each prompt is prefilled and its keys and values stored once for all of its completions;
-    chunks hold at most ``max_batch`` samples and fit in ``max_cache_bytes``
-    (:func:`generate_cached`).
+    Completions of prompt ``i`` are rows ``i * n_per_prompt ..``; the first P steps of each are
+    the prompt. With ``return_outputs`` also returns the model outputs every step was drawn
+    from, (N * n_per_prompt, length - P, n, n_outputs), channel ``c`` from rotation ``c``.
+
+    ``cached`` picks the algorithm, not the samples: the key-value cache (the default) and the
+    reference recompute (``cached=False``, the oracle) give the same tokens for the same
+    ``generator`` wherever the model's outputs agree. Only the cache is chunked (at most
+    ``max_batch`` samples per chunk, within ``max_cache_bytes``); only the reference takes
+    ``forced`` (N * n_per_prompt, length, n), teacher forcing: every step reads the forced
+    tokens instead of the draws before it (the draws are still made and returned), so the
+    cache's outputs can be compared on the very same sequences: on near-flat logits float
+    rounding decides a near-tie draw either way, and a free run diverges after it.
     """
-    _checked(model, prompts, length, n_per_prompt)  # argument errors before the draw's
-    draw = CategoricalDraw(temperature, top_k)
-    return generate_cached(
-        model,
-        prompts,
-        length,
-        draw,
-        generator,
-        return_logits,
-        n_per_prompt,
-        max_batch=max_batch,
-        max_cache_bytes=max_cache_bytes,
-    )
+    if not cached:
+        return _sample_naive(
+            model, prompts, length, draw, generator, return_outputs, n_per_prompt, forced
+        )
+    if forced is not None:
+        raise ValueError("teacher forcing runs the reference algorithm: pass cached=False")
+    return _sample_cached(
+        model, prompts, length, draw, generator, return_outputs, n_per_prompt,
+        max_batch, max_cache_bytes,
+    )  # fmt: skip

@@ -29,7 +29,7 @@ from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
 from chatemg.generators.scores import step_change_floor
-from chatemg.lightning_support import ValLossHistory, quiet_lightning
+from chatemg.lightning_support import ValLossHistory, progress, quiet_lightning
 from chatemg.recording import N_CHANNELS
 
 
@@ -252,7 +252,8 @@ def train_generator(
     history = ValLossHistory()
     with tempfile.TemporaryDirectory(dir=work_dir) as tmp, quiet_lightning():
         root = Path(checkpoint_dir) if checkpoint_dir is not None else Path(tmp)
-        callbacks: list[L.Callback] = [history]
+        bar, progress_lines = progress(config.progress_bar, "generator training")
+        callbacks: list[L.Callback] = [history, *progress_lines]
         checkpoint = None
         if data.has_validation:
             checkpoint = ModelCheckpoint(
@@ -273,7 +274,7 @@ def train_generator(
             logger=logger,
             callbacks=callbacks,
             enable_checkpointing=checkpoint is not None,
-            enable_progress_bar=config.progress_bar,
+            enable_progress_bar=bar,
             enable_model_summary=False,
             deterministic=True,
             default_root_dir=tmp,

@@ -1,4 +1,4 @@
-"""The variational regression alternative (METHOD.md section 4, the paper's footnote).
+"""The variational regression alternative (docs/method.md section 4, the paper's footnote).
 
 The same two-branch backbone as ChatEMG (both branches, the head's latent layer), but instead
 of logits over the 1000 values the head predicts a mean and a log-variance of the next value of
@@ -20,10 +20,10 @@ samples without variety); a large one pulls mu to 0 and sigma to 1, i.e. samples
 
 Sampling draws from the predicted Gaussian (variance scaled by ``temperature``: the Gaussian
 analogue of a softmax temperature, ``N(mu, sigma^2)^(1 / T)`` is ``N(mu, T sigma^2)``), maps
-back to ``0..999``, rounds and clips. :func:`sample_variational_cached` runs the key-value-cached
-decoder that ChatEMG uses, with a :class:`GaussianDraw`; :func:`sample_variational_naive`
-recomputes everything for every step and is its oracle. :class:`VariationalGenerator` puts the
-model behind the benchmark's generator interface.
+back to ``0..999``, rounds and clips: a :class:`GaussianDraw`, which the one sampler
+(:func:`~chatemg.generators.sampling.sample`, cached or the reference) takes in place of
+ChatEMG's categorical draw. :class:`VariationalGenerator` puts the model behind the
+benchmark's generator interface.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from torch.nn import functional as F
 
 from chatemg.generators.chatemg import TwoBranchGenerator
 from chatemg.generators.model import ChatEMGConfig, TwoBranchBackbone, preset
-from chatemg.generators.sampling import Draw, Samples, generate_cached, generate_naive
+from chatemg.generators.sampling import Draw, sample
 from chatemg.generators.training import TrainConfig
 
 
@@ -130,8 +130,9 @@ class GaussianDraw(Draw):
     """Token from ``(mu, logvar)``: ``mu + sqrt(temperature) * sigma * eps``, back to tokens.
 
     ``temperature`` scales the variance (0: the rounded mean, deterministic). One standard
-    normal per (sample, new step, channel), drawn up front like :class:`CategoricalDraw`'s
-    uniforms.
+    normal per (sample, new step, channel), drawn up front like
+    :class:`~chatemg.generators.sampling.CategoricalDraw`'s uniforms. ``value_max``: the
+    model's (:attr:`VariationalEMG.value_max`).
     """
 
     temperature: float = 1.0
@@ -141,17 +142,10 @@ class GaussianDraw(Draw):
         if not self.temperature >= 0:
             raise ValueError(f"temperature must be >= 0, got {self.temperature}")
 
-    def noise(
-        self,
-        n: int,
-        steps: int,
-        n_channels: int,
-        generator: torch.Generator | None,
-        device: torch.device,
+    def random(
+        self, shape: tuple[int, ...], generator: torch.Generator | None, device: torch.device
     ) -> torch.Tensor:
-        where = generator.device if generator is not None else torch.device("cpu")
-        eps = torch.randn((n, steps, n_channels), generator=generator, device=where)
-        return eps.to(device)
+        return torch.randn(shape, generator=generator, device=device)  # standard normals
 
     def __call__(self, outputs: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
         mu, logvar = outputs.unbind(dim=-1)  # (R,) each
@@ -159,53 +153,14 @@ class GaussianDraw(Draw):
         return to_tokens(mu + std * noise.to(mu.dtype), self.value_max)
 
 
-def sample_variational_naive(
-    model: VariationalEMG,
-    prompts: torch.Tensor,
-    length: int,
-    temperature: float = 1.0,
-    generator: torch.Generator | None = None,
-    return_params: bool = False,
-    n_per_prompt: int = 1,
-) -> Samples:
-    """Complete prompts (N, P, n) to (N * n_per_prompt, length, n) tokens, recomputing the whole
-    sequence for every rotation and step (the oracle). With ``return_params`` also returns the
-    ``(mu, logvar)`` every value was drawn from, (N * n_per_prompt, length - P, n, 2)."""
-    draw = GaussianDraw(temperature, model.value_max)
-    return generate_naive(model, prompts, length, draw, generator, return_params, n_per_prompt)
-
-
-def sample_variational_cached(
-    model: VariationalEMG,
-    prompts: torch.Tensor,
-    length: int,
-    temperature: float = 1.0,
-    generator: torch.Generator | None = None,
-    return_params: bool = False,
-    n_per_prompt: int = 1,
-    max_batch: int | None = None,
-    max_cache_bytes: int = 1 << 30,
-) -> Samples:
-    """:func:`sample_variational_naive`'s samples (same draws) through the key-value cache;
-    ``max_batch`` and ``max_cache_bytes`` as in :func:`~chatemg.generators.sampling.
-    sample_cached`."""
-    draw = GaussianDraw(temperature, model.value_max)
-    return generate_cached(
-        model,
-        prompts,
-        length,
-        draw,
-        generator,
-        return_params,
-        n_per_prompt,
-        max_batch=max_batch,
-        max_cache_bytes=max_cache_bytes,
-    )
-
-
 @dataclass
 class VariationalGenerator(TwoBranchGenerator):
-    """One intent's variational regression model with its training and sampling settings."""
+    """One intent's variational regression model with its training and sampling settings.
+
+    Its context length and training result are :class:`TwoBranchGenerator`'s; it answers no
+    :meth:`~chatemg.generators.interface.IntentGenerator.nll` (None): a Gaussian density of
+    continuous values is not comparable with a likelihood of the envelope's integers.
+    """
 
     model: VariationalConfig = field(default_factory=lambda: variational_preset("chatemg"))
     train: TrainConfig = field(default_factory=TrainConfig)
@@ -224,11 +179,11 @@ class VariationalGenerator(TwoBranchGenerator):
     def _sample(
         self, prompts: torch.Tensor, length: int, generator: torch.Generator, n_per_prompt: int
     ) -> torch.Tensor:
-        return sample_variational_cached(
+        return sample(
             self.network,
             prompts,
             length,
-            temperature=self.temperature,
+            GaussianDraw(self.temperature, self.network.value_max),
             generator=generator,
             n_per_prompt=n_per_prompt,
             max_batch=self.max_batch,

@@ -1,12 +1,12 @@
 """The ablation section: query accuracy and NRMSE against each generator design choice.
 
-An ablation sweep (``experiment=ablation``) runs one design choice at a time from
-``conf/ablation/<knob>_<value>.yaml``, and every run carries ``ablation_knob`` and
-``ablation_value`` tags. Runs of the knob ``reference`` (Self, jitter) are the baselines every
-other point is read against: each point is compared with Self of the same classifier, paired
-over the recordings both were scored on (mean difference, bootstrap 95 % interval, one-sided
-signed-rank p-value, Holm-adjusted over the table's points), the paper's unpaired rank-sum
-p-value beside it.
+An ablation sweep (``experiment=ablation``) runs one design choice at a time, the points of
+``conf/ablation_points.yaml`` (``+ablation=<knob>_<value>``), and every run carries
+``ablation_knob`` and ``ablation_value`` tags. Runs of the knob ``reference`` (Self, jitter)
+are the baselines every other point is read against: each point is compared with Self of the
+same classifier, paired over the recordings both were scored on (mean difference, bootstrap
+95 % interval, one-sided signed-rank p-value, Holm-adjusted over the table's points), the
+paper's unpaired rank-sum p-value beside it.
 """
 
 from __future__ import annotations

@@ -230,6 +230,7 @@ def _interval(c: PairedComparison | CombinedComparison) -> list[list[float]]:
 def method_colour(label: str) -> str:
     """One colour per method label in every figure (Self blue, ChatEMG green, ...)."""
     order = [BASELINE_LABELS["self"], BASELINE_LABELS["finetune"], *GENERATOR_LABELS.values()]
+    order.append(BASELINE_LABELS["self_balanced"])  # last: the older methods keep their colours
     return f"C{order.index(label) % 10}" if label in order else "black"
 
 

@@ -27,14 +27,17 @@ RESULTS_ARTIFACT = "results/recordings.csv"
 SETTINGS = (
     "n_synthetic", "nrmse_windows", "quality_samples", "prompt_length", "window.length",
     "window.stride", "scenario.support_seconds", "scenario.query",
-    "scenario.spec.max_infer_per_subject", "budget.generator_block_size",
+    "scenario.spec.max_infer_per_subject",
+    "budget.generator_block_size",  # sweeps from before the generators' context = window.length
     "budget.generator_train.max_steps",
     "budget.generator_train.batch_size", "budget.transformer_epochs", "trainer.threads", "seed",
 )  # fmt: skip
 CELL_TAGS = ("dataset", "scenario", "method", "generator", "classifier")
-#: Overrides that choose the cell itself; any other override that differs between a sweep's
-#: runs (a support budget, a temperature) makes a *variant*, reported in tables of its own.
-CELL_OVERRIDES = ("data", "scenario", "method", "generator", "classifier", "experiment")
+#: Overrides that choose the cell itself (``cell``: a method with its generator, see
+#: ``chatemg/conf/__init__.py``); any other override that differs between a sweep's runs (a
+#: support budget, a temperature, an ablation point) makes a *variant*, reported in tables of
+#: its own.
+CELL_OVERRIDES = ("data", "scenario", "method", "generator", "cell", "classifier", "experiment")
 
 
 class ReportError(ChatEMGError):

@@ -58,11 +58,16 @@ GENERATOR_LABELS = {  # also the row order of tables and the colour order of fig
     "chatemg_paper": "ChatEMG (paper size)",
     "chatemg_tiny": "ChatEMG (tiny)",
 }
-BASELINE_LABELS = {"self": "Self", "finetune": "Fine-tune"}
+BASELINE_LABELS = {  # the methods without a generator, in row order
+    "self": "Self",
+    "self_balanced": "Self (balanced)",
+    "finetune": "Fine-tune",
+}
 
 
 def method_label(method: str, generator: str) -> str:
-    """``Self``, ``Fine-tune``, or the synthetic method's generator (``ChatEMG``, ...)."""
+    """``Self``, ``Self (balanced)``, ``Fine-tune``, or the synthetic method's generator
+    (``ChatEMG``, ...)."""
     if method in BASELINE_LABELS:
         return BASELINE_LABELS[method]
     return GENERATOR_LABELS.get(generator, generator)
@@ -413,7 +418,8 @@ def _row_order(run) -> tuple[int, int, str]:
     classifier = (
         CLASSIFIER_ORDER.index(run.classifier) if run.classifier in CLASSIFIER_ORDER else 99
     )
-    method = {"self": 0, "finetune": 1}.get(run.method, 2)
+    baselines = list(BASELINE_LABELS)
+    method = baselines.index(run.method) if run.method in baselines else len(baselines)
     generators = list(GENERATOR_LABELS)
     generator = generators.index(run.generator) if run.generator in generators else 99
     return (classifier, method * 100 + generator, run.generator)

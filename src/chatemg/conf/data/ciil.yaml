@@ -1,4 +1,4 @@
-# CIIL ElectrodeShift in its original layout; raw 200 Hz int8 -> 100 Hz envelope (data README).
+# CIIL ElectrodeShift in its original layout; raw 200 Hz int8 -> 100 Hz envelope (docs/data.md).
 name: ciil
 root: ${oc.env:CHATEMG_DATA_DIR,data}/ciil
 options:

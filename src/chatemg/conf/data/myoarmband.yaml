@@ -1,4 +1,4 @@
-# Myo Armband Dataset in its original layout; raw 200 Hz int8 -> 100 Hz envelope (data README).
+# Myo Armband Dataset in its original layout; raw 200 Hz int8 -> 100 Hz envelope (docs/data.md).
 name: myoarmband
 root: ${oc.env:CHATEMG_DATA_DIR,data}/myoarmband
 options:

@@ -1,4 +1,4 @@
-# The public stand-ins, one dataset per scenario (shared/data/README.md): condition and subject
+# The public stand-ins, one dataset per scenario (docs/data.md): condition and subject
 # on myoarmband, session on ciil.
 defaults:
   - myoarmband@by_scenario.condition

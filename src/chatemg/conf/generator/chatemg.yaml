@@ -8,12 +8,13 @@
 # point), no dropout, peak learning rate 3e-3 (1e-2 overfits from the prior's start within 100
 # steps), 2.5% of the steps warming up, and batches of 8 (more, smaller steps beat fewer,
 # larger ones at the same windows seen).
-# The step budget comes from the experiment (budget.generator_train) or TrainConfig.
+# Its step budget is the experiment's (budget.generator_train) where one sets it.
 _target_: chatemg.generators.chatemg.ChatEMGGenerator
 _convert_: all
 model:
   _target_: chatemg.generators.model.preset
   name: chatemg
+  block_size: ${oc.select:window.length,256}  # the contexts it learns: the job's windows
   value_embedding: smooth
   step_prior: true
   dropout: 0.0
@@ -23,6 +24,11 @@ train:
   flip: false
   lr: 3.0e-3
   warmup_fraction: 0.025
-  batch_size: 8
+  # the step budget: the experiment's (budget.generator_train), else this recipe's
+  max_steps: ${oc.select:budget.generator_train.max_steps,600}
+  batch_size: ${oc.select:budget.generator_train.batch_size,8}
+  warmup_steps: ${oc.select:budget.generator_train.warmup_steps,50}
+  val_every_steps: ${oc.select:budget.generator_train.val_every_steps,100}
+  val_batches: ${oc.select:budget.generator_train.val_batches,20}
 temperature: 0.8
 top_k: 200

@@ -6,12 +6,15 @@ _convert_: all
 model:
   _target_: chatemg.generators.model.preset
   name: chatemg_paper
+  block_size: ${oc.select:window.length,256}  # the contexts it learns: the job's windows
 train:
   _target_: chatemg.generators.training.TrainConfig
-  max_steps: 20000
-  warmup_steps: 500
-  val_every_steps: 500
-  val_batches: 50
+  # the step budget: the experiment's (budget.generator_train), else this recipe's
+  max_steps: ${oc.select:budget.generator_train.max_steps,20000}
+  batch_size: ${oc.select:budget.generator_train.batch_size,64}
+  warmup_steps: ${oc.select:budget.generator_train.warmup_steps,500}
+  val_every_steps: ${oc.select:budget.generator_train.val_every_steps,500}
+  val_batches: ${oc.select:budget.generator_train.val_batches,50}
   patience: 5
   flip: true
   accelerator: auto

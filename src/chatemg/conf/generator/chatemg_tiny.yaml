@@ -5,15 +5,16 @@ _convert_: all
 model:
   _target_: chatemg.generators.model.preset
   name: chatemg_tiny
-  block_size: 256
+  block_size: ${oc.select:window.length,256}  # the contexts it learns: the job's windows
 train:
   _target_: chatemg.generators.training.TrainConfig
-  max_steps: 30
-  batch_size: 16
   lr: 3.0e-3
-  warmup_steps: 5
-  val_every_steps: 10
-  val_batches: 2
+  # the step budget: the experiment's (budget.generator_train), else this recipe's
+  max_steps: ${oc.select:budget.generator_train.max_steps,30}
+  batch_size: ${oc.select:budget.generator_train.batch_size,16}
+  warmup_steps: ${oc.select:budget.generator_train.warmup_steps,5}
+  val_every_steps: ${oc.select:budget.generator_train.val_every_steps,10}
+  val_batches: ${oc.select:budget.generator_train.val_batches,2}
   patience: 2
   progress_bar: false
 temperature: 0.8

@@ -1,7 +1,7 @@
 # Jobs of a sweep as SLURM jobs (hydra-submitit-launcher): one GPU each by default. Point all
 # of them at one tracking server (MLFLOW_TRACKING_URI=http://host:5000, database backend) and
 # one generator store on a shared file system (CHATEMG_STORE). Every field can be overridden,
-# e.g. hydra.launcher.partition=gpu hydra.launcher.timeout_min=240. See README "On a cluster".
+# e.g. hydra.launcher.partition=gpu hydra.launcher.timeout_min=240. See docs/mlflow.md ("On a cluster").
 defaults:
   - submitit_slurm
 

@@ -1,7 +1,0 @@
-# @package _global_
-# Ablation of experiment=ablation: n_synthetic = 100 windows per intent; every other setting is the
-# experiment's baseline. The run is tagged ablation_knob / ablation_value for the report.
-ablation:
-  knob: n_synthetic
-  value: "100"
-n_synthetic: 100

@@ -1,0 +1,59 @@
+"""What the commands show a person: addresses that open the runs table, progress that suits
+where the output goes (a bar on a terminal, one line per finished training in a log file)."""
+
+import logging
+import sys
+
+import numpy as np
+from mlflow.tracking import MlflowClient
+
+from chatemg.generators.model import ChatEMG, preset
+from chatemg.generators.training import TrainConfig, train_generator
+from chatemg.lightning_support import progress
+from chatemg.tracking import browse_line, runs_url
+
+from builders import tracking_uri
+
+
+def test_a_servers_address_opens_the_runs_table():
+    uri = "http://trackinghost:5000/"
+    assert runs_url(uri, "3") == (
+        "http://trackinghost:5000/#/experiments/3?workflowType=machine_learning"
+    )
+    assert runs_url(uri, "3", "abc") == (
+        "http://trackinghost:5000/#/experiments/3/runs/abc?workflowType=machine_learning"
+    )
+
+
+def test_a_sqlite_store_is_browsed_through_mlflow_ui(tmp_path):
+    uri = tracking_uri(tmp_path)
+    experiment = MlflowClient(tracking_uri=uri).create_experiment("chatemg")
+    assert browse_line(uri, "chatemg") == (
+        f"browse the runs with: mlflow ui --backend-store-uri {uri}, then open"
+        f" http://127.0.0.1:5000/#/experiments/{experiment}?workflowType=machine_learning"
+    )
+    hint = f"browse the runs with: mlflow ui --backend-store-uri {uri}"
+    assert browse_line(uri, "absent") == hint  # nothing logged yet: no experiment to open
+
+
+def test_a_progress_bar_draws_on_a_terminal_only(monkeypatch):
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: True)
+    assert progress(True, "training") == (True, [])
+    assert progress(False, "training") == (False, [])
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: False)
+    bar, callbacks = progress(True, "training")
+    assert not bar and len(callbacks) == 1
+
+
+def test_off_a_terminal_a_training_is_one_log_line_and_no_frames(capsys, caplog, one_thread):
+    rng = np.random.default_rng(0)
+    chunks = [rng.integers(100, 300, size=(200, 8)) for _ in range(4)]
+    config = TrainConfig(
+        max_steps=6, batch_size=8, warmup_steps=1, val_every_steps=3, val_batches=1,
+        progress_bar=True,
+    )  # fmt: skip
+    with caplog.at_level(logging.INFO, logger="chatemg.lightning_support"):
+        train_generator(ChatEMG(preset("chatemg_tiny", block_size=32)), chunks, config, seed=0)
+    (line,) = [r.getMessage() for r in caplog.records if r.name == "chatemg.lightning_support"]
+    assert line.startswith("generator training finished: 6 steps") and "val_loss" in line
+    assert "\r" not in capsys.readouterr().out

@@ -1,0 +1,95 @@
+"""The config groups made, not written (cell, ablation), and the one way an experiment sets its
+generators' training budget and context."""
+
+import pytest
+from hydra.utils import instantiate
+
+from chatemg.bench.app import generator_config
+from chatemg.conf import SYNTHETIC, options  # importing it makes the groups (before listing)
+from chatemg.config import compose_job, group_option, group_options
+from chatemg.report.sweep import variants
+
+EXPERIMENTS = group_options("experiment")
+#: The generators that train (a ``train`` node): the ones a budget and a context apply to.
+TRAINED = [g for g in group_options("generator") if "train" in group_option("generator", g)]
+
+
+@pytest.mark.parametrize("cell", group_options("cell"))
+def test_a_cell_is_a_method_and_for_the_synthetic_method_its_generator(cell):
+    cfg = compose_job(["experiment=single", f"+cell={cell}"], with_hydra=True)
+    choices = cfg.hydra.runtime.choices
+    paired = cell.startswith(f"{SYNTHETIC}_")
+    generator = cell.removeprefix(f"{SYNTHETIC}_") if paired else "chatemg"  # bench.yaml's
+    assert (choices.method, choices.generator) == (SYNTHETIC if paired else cell, generator)
+    assert cfg.method.name == choices.method
+
+
+def test_the_cells_are_every_method_and_the_synthetic_method_with_every_generator():
+    expected = {*options("method"), *(f"synthetic_{g}" for g in options("generator"))}
+    assert set(group_options("cell")) == expected
+
+
+def test_a_cell_override_chooses_the_cell_and_is_no_variant():
+    runs = ['["+cell=self", "classifier=lda"]', '["+cell=synthetic_jitter", "classifier=rf"]']
+    assert variants(runs) == ["", ""]
+    points = ['["+ablation=top_k_50"]', '["+ablation=reference_self"]']
+    assert variants(points) == ["ablation=top_k_50", "ablation=reference_self"]
+
+
+@pytest.fixture(scope="module")
+def ablation_baseline():
+    return compose_job(["experiment=ablation"])
+
+
+@pytest.mark.parametrize("option", group_options("ablation"))
+def test_each_ablation_point_sets_the_knob_it_names(option, ablation_baseline):
+    cfg = compose_job(["experiment=ablation", f"+ablation={option}"])
+    assert f"{cfg.ablation.knob}_{cfg.ablation.value}" == option
+    changed = {
+        key
+        for key in ("prompt_length", "n_synthetic", "method", "generator")
+        if cfg[key] != ablation_baseline[key]
+    }
+    baseline_values = {"rotation_on", "flip_off", "temperature_0.8", "top_k_200"}
+    baseline_values |= {"prompt_38", "n_synthetic_100", "size_cpu", "value_embedding_smooth"}
+    baseline_values |= {"step_prior_on"}
+    assert bool(changed) == (option not in baseline_values), changed
+
+
+def test_an_ablation_point_makes_the_config_its_old_file_made():
+    """kl_weight_0.1 was ``override /generator: variational`` + ``generator.model.kl_weight``."""
+    cfg = compose_job(["experiment=ablation", "+ablation=kl_weight_0.1"], with_hydra=True)
+    assert cfg.hydra.runtime.choices.generator == "variational"
+    assert cfg.generator.model.kl_weight == 0.1 and cfg.ablation.value == "0.1"
+    none = compose_job(["experiment=ablation", "+ablation=top_k_none"])
+    assert none.generator.top_k is None and none.ablation.value == "none"
+
+
+def budgeted() -> list[str]:
+    """The experiments that cut their generators' training."""
+    configs = {e: compose_job([f"experiment={e}"]) for e in EXPERIMENTS}
+    return [e for e, cfg in configs.items() if "generator_train" in cfg.get("budget", {})]
+
+
+@pytest.mark.parametrize("experiment", budgeted())
+def test_an_experiments_budget_and_window_reach_every_generator_that_trains(experiment):
+    for generator in TRAINED:
+        cfg = compose_job([f"experiment={experiment}", f"generator={generator}"])
+        built = instantiate(generator_config(cfg))
+        budget = cfg.budget.generator_train
+        assert {key: getattr(built.train, key) for key in budget} == dict(budget), generator
+        assert built.model.block_size == cfg.window.length, generator
+
+
+def test_a_generator_keeps_its_recipe_where_no_experiment_sets_a_budget():
+    cfg = compose_job(["experiment=single", "generator=chatemg_tiny"])
+    built = instantiate(generator_config(cfg))
+    assert (built.train.max_steps, built.train.batch_size, built.model.block_size) == (30, 16, 256)
+
+
+def test_an_augmentation_composes_in_a_sweep_that_sets_a_training_budget():
+    cfg = compose_job(["experiment=public", "+cell=synthetic_jitter"])
+    assert cfg.budget.generator_train.max_steps == 400
+    node = generator_config(cfg)
+    assert "train" not in node and "model" not in node
+    assert instantiate(node).sigma == cfg.generator.sigma

@@ -1,0 +1,95 @@
+"""Every experiment (``conf/experiment/*.yaml``) sweeps what it names and launches.
+
+As lightning-hydra-template runs each of its experiments for a step, each study here runs the
+first job its sweep launches, through the app, shrunk to seconds: the simulator (the public
+studies' recordings are not in the repository), two subjects with one adapted to, a few
+synthetic windows, two generator steps and one transformer epoch. What stays is each study's
+own scenario, method, generator, query and support budget, so a setting that composes but
+cannot run fails here.
+"""
+
+import pytest
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from mlflow.tracking import MlflowClient
+
+from chatemg.bench.app import job_name
+from chatemg.conf import SYNTHETIC  # importing it makes the groups (before listing)
+from chatemg.config import _hydra, compose_job, group_options
+
+from builders import bench, tracking_uri
+
+EXPERIMENTS = group_options("experiment")
+GROUPS = {"data", "scenario", "method", "generator", "classifier", "trainer", "cell", "ablation"}
+#: Overrides that make any experiment's job a few seconds on a CPU, keeping its protocol.
+TINY = (
+    "hydra.mode=RUN", "trainer=cpu", "data=simulated", "data.options.n_subjects=2",
+    "data.options.recordings_per_condition=2", "++scenario.spec.held_out_subjects=[S1]",
+    "window.length=64", "prompt_length=38", "n_synthetic=4", "nrmse_windows=2",
+    "nrmse_recordings=1", "quality_samples=2", "tsne_max_iter=250",
+    "++budget.transformer_epochs=1", "++budget.generator_train.max_steps=2",
+    "++budget.generator_train.batch_size=4", "++budget.generator_train.val_every_steps=1",
+    "++budget.generator_train.val_batches=1",
+)  # fmt: skip
+
+
+def sweep_params(experiment: str) -> dict[str, str]:
+    params = compose_job([f"experiment={experiment}"], with_hydra=True).hydra.sweeper.params
+    return dict(params or {})  # experiment=single sweeps nothing
+
+
+def swept(key: str, text: str) -> list[str]:
+    """The values a sweep ``key=text`` runs, as Hydra's sweeper expands them (globs too)."""
+    with _hydra() as hydra:
+        parser = OverridesParser.create(config_loader=hydra.config_loader())
+        (override,) = parser.parse_overrides([f"{key}={text}"])
+        return list(override.sweep_string_iterator())
+
+
+def first_job(experiment: str) -> list[str]:
+    """The overrides of the first job the experiment's sweep launches."""
+    return [f"{key}={swept(key, text)[0]}" for key, text in sweep_params(experiment).items()]
+
+
+@pytest.mark.parametrize("experiment", EXPERIMENTS)
+def test_every_value_a_sweep_chooses_is_an_option_of_its_group(experiment):
+    for key, text in sweep_params(experiment).items():
+        group = key.lstrip("+~")
+        if group in GROUPS:
+            assert set(swept(key, text)) <= set(group_options(group)), (key, text)
+
+
+def test_a_sweep_that_pairs_generators_runs_each_baseline_once():
+    for experiment in ("public", "headroom"):
+        cells = swept("+cell", sweep_params(experiment)["+cell"])
+        baselines = [c for c in cells if not c.startswith(f"{SYNTHETIC}_")]
+        assert sorted(baselines) == ["finetune", "self", "self_balanced"], experiment
+        assert {"synthetic_chatemg", "synthetic_jitter"} <= set(cells)
+
+
+def test_the_ablation_sweep_runs_every_point_once():
+    points = swept("+ablation", sweep_params("ablation")["+ablation"])
+    assert sorted(points) == group_options("ablation") and len(points) == 27
+
+
+def tiny_jobs() -> list:
+    """Per experiment, its first job's overrides at the tiny size; the jobs that train
+    generators are marked slow (the smoke sweep runs that path in the default suite)."""
+    jobs = []
+    for experiment in EXPERIMENTS:
+        overrides = [f"experiment={experiment}", *first_job(experiment), *TINY]
+        cfg = compose_job(overrides)
+        if "by_scenario" in cfg.data:  # data=public routes scenarios to the public datasets
+            overrides.append("~data.by_scenario")
+        marks = [pytest.mark.slow] if cfg.method.name == SYNTHETIC else []
+        jobs.append(pytest.param(overrides, marks=marks, id=experiment))
+    return jobs
+
+
+@pytest.mark.parametrize("overrides", tiny_jobs())
+def test_every_experiment_runs_its_first_job_at_a_tiny_size(overrides, tmp_path):
+    result = bench(tmp_path, *overrides)
+    assert result.returncode == 0, result.stderr[-3000:]
+    (run,) = MlflowClient(tracking_uri(tmp_path)).search_runs(["1"])  # chatemg's experiment
+    assert run.info.status == "FINISHED"
+    cfg = compose_job(overrides, with_hydra=True)
+    assert run.info.run_name == job_name(cfg, cfg.hydra.runtime.choices)
