@@ -10,16 +10,27 @@ retraining); then it is scored on real single-intent windows of the ``--heldout`
 
 - ``nll``: teacher-forced cross-entropy per value on ``--nll-windows`` held-out windows,
   beside ``nll_floor``, the "last value + one-step-change histogram" predictor fitted on the
-  training chunks, on the same windows;
+  training chunks, and ``nll_floor_momentum``, the next change given the previous one (a
+  two-step Markov chain), on the same windows; ``nll_by_context`` repeats the model's NLL and
+  the momentum floor on the same windows cut into pieces of 16 and 64 steps, so a model that
+  gains nothing from a longer context shows the same gap over the floor at every length;
 - ``energy_score`` of ``--samples`` completions of each of ``--windows`` prompts (the first
   ``--prompt`` steps), beside persistence (repeat the last prompt step), random walks of real
   one-step changes and the nearest training windows' continuations;
 - ``nrmse`` of the first completion (normaliser 999) beside persistence's: the paper's
-  number, which a perfect sampler cannot push below persistence on held segments.
+  number, which a perfect sampler cannot push below persistence on held segments;
+- ``fidelity``: :func:`chatemg.generators.fidelity.continuation_fidelity` of the completions
+  against the real continuations (generated, and ``_real``; ``reversion`` against the training
+  chunks' mean level), and ``baselines``: the energy score and fidelity of persistence, the
+  random walks and the nearest training continuations on the same prompts, the trivial
+  generators every fidelity number is read against.
 
     .venv/bin/python benchmarks/generator_quality.py --dataset myoarmband \
         --root $CHATEMG_DATA_DIR/myoarmband --train condition=training0 \
         --heldout condition=Test0 --json
+    .venv/bin/python benchmarks/generator_quality.py --dataset ciil \
+        --root $CHATEMG_DATA_DIR/ciil --train condition=training \
+        --heldout condition=trial_1 --json
 """
 
 from __future__ import annotations
@@ -27,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from functools import partial
 
 import numpy as np
 import torch
@@ -36,7 +48,16 @@ from omegaconf import OmegaConf
 from chatemg.bench.app import generator_config
 from chatemg.config import compose_job
 from chatemg.data.datasets import read_dataset
-from chatemg.generators.scores import continuation_scores, step_change_floor
+from chatemg.generators.fidelity import continuation_fidelity
+from chatemg.generators.scores import (
+    continuation_scores,
+    energy_score,
+    momentum_floor,
+    nearest_continuations,
+    persistence_forecast,
+    random_walk,
+    step_change_floor,
+)
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.windows import chunk_windows, intent_chunks
 from chatemg.provenance import git_sha
@@ -63,11 +84,63 @@ def heldout_windows(
 def nll_scores(
     generator: object, train_chunks: list[np.ndarray], windows: np.ndarray
 ) -> dict[str, float | None]:
-    """The generator's teacher-forced loss (None if it has no likelihood) beside the floor."""
+    """The generator's teacher-forced loss (None if it has no likelihood) beside the floors."""
     score = getattr(generator, "nll", None)
     return {
         "nll": score(windows) if score is not None else None,
         "nll_floor": step_change_floor(train_chunks).nll(windows),
+        "nll_floor_momentum": momentum_floor(train_chunks).nll(windows),
+    }
+
+
+def nll_by_context(
+    generator: object, train_chunks: list[np.ndarray], windows: np.ndarray, steps: tuple[int, ...]
+) -> dict[str, dict[str, float | None]]:
+    """:func:`nll_scores` on ``windows`` cut into pieces of ``steps + 1`` samples each."""
+    out = {}
+    for n in steps:
+        pieces = windows[:, : windows.shape[1] // (n + 1) * (n + 1)].reshape(-1, n + 1, 8)
+        scores = nll_scores(generator, train_chunks, pieces)
+        out[str(n)] = {k: scores[k] for k in ("nll", "nll_floor_momentum")}
+    return out
+
+
+def jsonable(fidelity: dict[str, float | np.ndarray]) -> dict[str, object]:
+    """Fidelity measures rounded for one JSON line, NaN as null, per-channel arrays as lists."""
+
+    def number(v: float) -> float | None:
+        return round(float(v), 4) if np.isfinite(v) else None
+
+    return {
+        k: [number(x) for x in v] if isinstance(v, np.ndarray) else number(v)
+        for k, v in fidelity.items()
+    }
+
+
+def baselines(
+    real: np.ndarray,
+    prompt: int,
+    chunks: list[np.ndarray],
+    m: int,
+    seed: int,
+    pool_level: np.ndarray,
+) -> dict[str, dict[str, object]]:
+    """Energy score and fidelity of the trivial generators on the same prompts (the real
+    continuations' twins left out: they are the generator's)."""
+    samples = {
+        "persistence": persistence_forecast(real, prompt)[:, None],
+        "random_walk": random_walk(real, prompt, chunks, m, seed),
+        "nearest": nearest_continuations(real, prompt, chunks, m),
+    }
+    fidelity = partial(continuation_fidelity, prompt_length=prompt, pool_level=pool_level)
+    return {
+        name: {
+            "energy_score": float(energy_score(real, drawn, prompt).mean()),
+            "fidelity": {
+                k: v for k, v in jsonable(fidelity(real, drawn)).items() if "_real" not in k
+            },
+        }
+        for name, drawn in samples.items()
     }
 
 
@@ -122,6 +195,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
             heldout, intent, args.nll_windows, block + 1, args.seed, stride=block + 1
         )
         trained = getattr(generator, "result", None)
+        pool_level = np.concatenate(chunks).mean(axis=0)  # what reversion is measured against
         results[intent.label] = {
             "chunks": len(chunks),
             "chunk_samples": int(sum(len(c) for c in chunks)),
@@ -136,7 +210,12 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
             "nll_windows": len(teacher),
             "sample_seconds": round(sample_seconds, 1),
             **nll_scores(generator, chunks, teacher),
+            "nll_by_context": nll_by_context(generator, chunks, teacher, (16, 64)),
             **continuation_scores(real, samples, args.prompt, chunks, args.seed),
+            "fidelity": jsonable(
+                continuation_fidelity(real, samples, args.prompt, pool_level=pool_level)
+            ),
+            "baselines": baselines(real, args.prompt, chunks, args.samples, args.seed, pool_level),
         }
         if not args.json:
             print(intent.label, json.dumps(results[intent.label]))

@@ -21,6 +21,7 @@ from chatemg.bench.app import cell_name
 from chatemg.bench.methods import Method
 from chatemg.bench.sources import data_source
 from chatemg.config import compose_job, group_options
+from chatemg.tracking import DISCRIMINATIVE_METRICS
 from chatemg.zoo.store import TRAINING, GeneratorStore
 
 from builders import SHORT_WINDOWS, SMOKE_SYNTHETIC_JOB, bench, bench_env, wait_for
@@ -63,11 +64,21 @@ def test_smoke_experiment_records_nine_complete_runs(smoke_sweep):
     assert synthetic["metrics.nrmse/open"].notna().all()
     assert synthetic["metrics.nrmse_persistence/close"].notna().all()
     for metric in ("nll", "nll_floor", "energy", "energy_persistence", "energy_random_walk",
-                   "energy_nearest", "discriminative"):  # fmt: skip
+                   "energy_nearest", *DISCRIMINATIVE_METRICS, "nll_floor_momentum",
+                   "fidelity/ac1_changes", "fidelity/ac1_changes_real"):  # fmt: skip
         assert synthetic[f"metrics.{metric}/relax"].notna().all(), metric
     assert (synthetic["metrics.energy/open"] > 0).all()
-    assert synthetic["metrics.tstr"].between(0, 1).all()
-    assert synthetic["metrics.discriminative/close"].between(0, 0.5).all()
+    assert synthetic["metrics.tstr"].between(0, 1).all()  # NaN is not between
+    assert synthetic["metrics.trtr"].between(0, 1).all()
+    assert table.loc[table["tags.method"] != "synthetic", "metrics.tstr"].isna().all()
+    low, high = (
+        synthetic["metrics.discriminative_ci_low/close"],
+        synthetic["metrics.discriminative_ci_high/close"],
+    )
+    assert (low <= synthetic["metrics.discriminative_accuracy/close"]).all()
+    assert (synthetic["metrics.discriminative_accuracy/close"] <= high).all() and (high <= 1).all()
+    # every classifier scores the same windows with the same seed: one discriminative score
+    assert synthetic["metrics.discriminative_accuracy/open"].nunique() == 1
     assert (
         synthetic["metrics.generators_trained"] + synthetic["metrics.generators_reused"] == 3
     ).all()
@@ -153,6 +164,7 @@ def test_bad_input_in_a_single_run_exits_2_in_one_line(tmp_path):
     assert set(runs(tmp_path)["status"]) == {"FAILED"}
 
 
+@pytest.mark.slow
 def test_same_config_and_seed_give_identical_metrics(smoke_sweep, tmp_path):
     """The smoke sweep's synthetic LDA job again, alone, in a fresh folder and store: its
     generators train again from scratch, and every metric equals the sweep's."""

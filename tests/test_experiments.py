@@ -85,6 +85,7 @@ def tiny_jobs() -> list:
     return jobs
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("overrides", tiny_jobs())
 def test_every_experiment_runs_its_first_job_at_a_tiny_size(overrides, tmp_path):
     result = bench(tmp_path, *overrides)

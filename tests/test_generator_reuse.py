@@ -86,6 +86,7 @@ def test_without_a_store_it_just_fits(chunks):
     assert CountingGenerator.fits == 1
 
 
+@pytest.mark.slow
 def test_a_shared_pool_trains_once_for_every_fold_and_the_next_experiment_reuses_it(tmp_path):
     recordings = read_dataset("simulated", n_subjects=3, recordings_per_condition=1)
     subject = scenario_for("simulated", "subject", held_out_subjects=("S1", "S2"))
@@ -136,4 +137,5 @@ def test_two_jobs_of_one_scenario_share_its_training_and_get_the_numbers_of_one_
     assert sorted(r.generators_trained for r in results) == [1, 2]  # neither waited idle
     for result in results:
         pd.testing.assert_frame_equal(result.recordings, alone.recordings)
-        assert result.quality.keys() == alone.quality.keys() and result.tstr == alone.tstr
+        assert result.quality.keys() == alone.quality.keys()
+        assert result.discrimination == alone.discrimination

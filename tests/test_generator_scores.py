@@ -10,6 +10,7 @@ from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.model import ChatEMG, preset, smooth_value_features
 from chatemg.generators.scores import (
     energy_score,
+    momentum_floor,
     nearest_continuations,
     random_walk,
     step_change_floor,
@@ -119,3 +120,47 @@ def test_a_step_prior_starts_the_model_at_the_floor_of_its_training_chunks():
         network.head[0].weight.zero_()  # no latent: the prior alone, exactly the floor
     assert generator.nll(windows) == pytest.approx(floor, abs=1e-5)
     assert floor < math.log(1000) - 3  # a walk of small steps: far below a uniform guess
+
+
+def _walks(changes: np.ndarray) -> list[np.ndarray]:
+    """Chunks ``(T, 8)`` starting at 500 that move by ``changes`` ``(n, T - 1, 8)``."""
+    start = np.full((len(changes), 1, 8), 500)
+    return list(np.clip(np.concatenate([start, 500 + np.cumsum(changes, axis=1)], 1), 0, 999))
+
+
+def _momentum_changes(n: int, length: int, phi: float, seed: int) -> np.ndarray:
+    """Integer one-step changes whose lag-1 correlation is about ``phi`` (AR(1), rounded)."""
+    rng = np.random.default_rng(seed)
+    noise = rng.normal(0, 2, (n, length, 8))
+    changes = np.zeros_like(noise)
+    for t in range(1, length):
+        changes[:, t] = phi * changes[:, t - 1] + noise[:, t]
+    return np.rint(changes).astype(np.int64)
+
+
+def test_momentum_floor_beats_the_histogram_on_changes_that_come_in_bursts():
+    train = _walks(_momentum_changes(100, 300, 0.6, seed=1))
+    held_out = _walks(_momentum_changes(30, 256, 0.6, seed=2))
+    histogram = step_change_floor(train).nll(held_out)
+    assert momentum_floor(train).nll(held_out) < histogram - 0.15
+
+
+def test_momentum_floor_is_the_histogram_when_changes_are_independent():
+    rng = np.random.default_rng(3)
+    train = _walks(rng.integers(-3, 4, (100, 300, 8)))
+    held_out = _walks(rng.integers(-3, 4, (30, 256, 8)))
+    histogram = step_change_floor(train).nll(held_out)
+    assert momentum_floor(train).nll(held_out) == pytest.approx(histogram, abs=0.01)
+    assert histogram == pytest.approx(math.log(7), abs=0.02)  # seven equally likely changes
+
+
+def test_momentum_floor_predicts_a_chunks_first_change_with_the_histogram():
+    rng = np.random.default_rng(4)
+    train = _walks(_momentum_changes(20, 200, 0.6, seed=5))
+    pairs = [np.clip(500 + np.cumsum(rng.integers(-9, 10, (2, 8)), axis=0), 0, 999)]
+    # two samples: one change, no previous one, so both floors score it alike
+    assert momentum_floor(train).nll(pairs) == pytest.approx(step_change_floor(train).nll(pairs))
+    edge = np.zeros((30, 8), dtype=np.int64)  # at the bottom of the range: stays a distribution
+    assert 0 < momentum_floor(train).nll([edge]) < math.inf
+    with pytest.raises(ValueError, match=r"must lie in 0\.\.999"):
+        momentum_floor(train).nll([edge - 1])

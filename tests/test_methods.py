@@ -17,6 +17,7 @@ from chatemg.bench.methods import (
     SelfMethod,
     SyntheticMethod,
     balanced,
+    evenly_drawn,
     training_method,
 )
 from chatemg.classifiers.linear import LDAClassifier
@@ -119,6 +120,24 @@ def test_balanced_keeps_every_window_and_tops_each_intent_up_to_the_largest():
     np.testing.assert_array_equal(balanced(already, seed=0).x, already.x)  # nothing to add
 
 
+def test_evenly_drawn_shares_the_windows_between_intents_as_their_counts_allow():
+    y = np.repeat(np.array(INTENTS, dtype=np.int8), [5, 2, 3])
+    x = np.arange(10, dtype=np.int16)[:, None, None] * np.ones((1, 4, 8), dtype=np.int16)
+    windows = Windows(x, y, np.arange(10) + 100)
+    for n, counts in ((6, [[2, 2, 2]]), (8, [[3, 2, 3]]), (9, [[4, 2, 3], [3, 2, 4]])):
+        out = evenly_drawn(windows, n, seed=0)
+        assert np.bincount(out.y, minlength=3).tolist() in counts
+        ids = out.x[:, 0, 0]
+        assert len(set(ids.tolist())) == n and (np.diff(ids) > 0).all()  # none twice, in order
+        np.testing.assert_array_equal(out.y, y[ids])
+        np.testing.assert_array_equal(out.ends, windows.ends[ids])
+        np.testing.assert_array_equal(evenly_drawn(windows, n, seed=0).x, out.x)  # seeded
+    assert len({tuple(evenly_drawn(windows, 6, s).x[:, 0, 0]) for s in range(10)}) > 1
+    np.testing.assert_array_equal(evenly_drawn(windows, 10, seed=3).x, x)  # all: unchanged
+    with pytest.raises(ValueError, match="cannot draw 11"):
+        evenly_drawn(windows, 11, seed=0)
+
+
 def test_balanced_self_trains_on_the_support_set_every_intent_equally_often(recordings, folds):
     method, items, _ = method_and_items(recordings, folds, Method.SELF_BALANCED)
     assert type(method) is BalancedSelfMethod
@@ -168,16 +187,17 @@ def test_synthetic_trains_on_the_support_set_then_the_synthetic_windows(recordin
             item.recording, {intent: Jitter() for intent in INTENTS}, 20, WINDOW.length, 38,
             item.seed,
         )  # fmt: skip
-        *tstr, (kind, x, y) = Spy.calls
+        (_, tx, ty), (_, rx, ry), (kind, x, y) = Spy.calls
         assert kind == "fit" and trained.n_synthetic == len(expected) == 20 * len(INTENTS)
         support = item.split.support
         assert_windows_equal(x, y, Windows.concatenate([support, expected], WINDOW.length))
-        if item.scores_generators:  # train on synthetic, test on real: synthetic alone
-            ((_, tx, ty),) = tstr
-            assert_windows_equal(tx, ty, expected)
-        else:
-            assert not tstr
-    assert len(result.tstr) == 1 and set(result.quality) == {i.label for i in INTENTS}
+        # the controls, on every recording: N synthetic (TSTR) and N real support (TRTR)
+        assert len(support) > len(expected)  # so N is every synthetic window
+        assert_windows_equal(tx, ty, expected)
+        assert_windows_equal(rx, ry, evenly_drawn(support, len(expected), item.seed))
+        assert set(trained.controls) == {"tstr", "trtr"}
+    assert set(result.quality) == {i.label for i in INTENTS}  # from the scored recording
+    assert not result.discrimination  # scored once every recording is in (finish)
 
 
 def test_the_synthetic_method_needs_a_generator(recordings, folds):
@@ -193,7 +213,7 @@ BEFORE = {
     Method.SYNTHETIC: [0.716386554622, 0.764227642276, 0.631147540984, 0.734309623431],
     Method.SELF_BALANCED: [0.733193277311, 0.764227642276, 0.627049180328, 0.740585774059],
 }
-BEFORE_TSTR = 0.855042016807
+BEFORE_TSTR = 0.855042016807  # of the first recording, where TSTR was scored then
 BEFORE_NRMSE = {"relax": 0.007308335138, "open": 0.009602401113, "close": 0.013631294177}
 
 
@@ -206,11 +226,14 @@ def test_run_cell_gives_the_numbers_it_gave_before(recordings, folds, method):
     synthetic = method is Method.SYNTHETIC
     assert table["n_synthetic"].tolist() == [60 * synthetic] * 4
     if synthetic:
-        assert result.tstr == pytest.approx([BEFORE_TSTR], abs=1e-11)
+        assert table["tstr"].iloc[0] == pytest.approx(BEFORE_TSTR, abs=1e-11)
+        assert table["tstr"].between(0, 1).all() and table["trtr"].between(0, 1).all()
         nrmse = {label: [q.nrmse for q in scores] for label, scores in result.quality.items()}
         assert nrmse == {k: pytest.approx([v], abs=1e-11) for k, v in BEFORE_NRMSE.items()}
+        assert set(result.discrimination) == {i.label for i in INTENTS}
     else:
-        assert not result.tstr and not result.quality
+        assert table[["tstr", "trtr"]].isna().all().all()
+        assert not result.quality and not result.discrimination
 
 
 def test_what_the_benchmark_asks_a_generator_is_its_interface():

@@ -68,6 +68,7 @@ def test_the_smoke_sweeps_generators_are_registered_models_of_the_runs_that_trai
     assert (folder / "store" / key / "model.pt").is_file()
 
 
+@pytest.mark.slow
 def test_a_logged_generator_gives_the_same_samples_in_a_fresh_process(smoke_sweep, tmp_path):
     uri = smoke_uri(smoke_sweep)
     folder, _ = smoke_sweep

@@ -23,9 +23,10 @@ from chatemg.bench.cell import CellResult, CellSpec
 from chatemg.bench.methods import Method
 from chatemg.cli.report import main as report_main
 from chatemg.config import compose_job
+from chatemg.generators.discriminative import Discrimination
 from chatemg.report.tables import format_p
-from chatemg.synthesis import Quality
-from chatemg.tracking import QUALITY_METRICS, job_run
+from chatemg.synthesis import DiscriminativeQuality, Quality
+from chatemg.tracking import DISCRIMINATIVE_METRICS, QUALITY_METRICS, job_run
 
 from builders import tracking_uri
 
@@ -38,20 +39,37 @@ def store(tmp_path):
     return tracking_uri(tmp_path)
 
 
-def generator_quality(metrics: dict[str, float]) -> tuple[dict[str, list[Quality]], list[float]]:
-    """``{"nll/open": 2.0, "tstr": 0.6, ...}`` (the metrics a job logs) as the cell's results."""
+def generator_quality(
+    metrics: dict[str, float],
+) -> tuple[dict[str, list[Quality]], dict[str, DiscriminativeQuality]]:
+    """``{"nll/open": 2.0, "discriminative_accuracy/open": 0.7, ...}`` (per-intent metrics a job
+    logs) as the cell's results: its quality and its discriminative scores per intent."""
     field_of = {metric: name for name, metric in QUALITY_METRICS.items()}
     by_intent: dict[str, dict[str, float]] = {}
+    scored: dict[str, dict[str, float]] = {}
     for key, value in metrics.items():
-        if key != "tstr":
-            metric, intent = key.split("/")
+        metric, intent = key.rsplit("/", 1)
+        if metric in DISCRIMINATIVE_METRICS:
+            scored.setdefault(intent, {})[metric] = value
+        else:
             by_intent.setdefault(intent, {})[field_of[metric]] = value
     names = [f.name for f in dataclasses.fields(Quality) if f.name != "n_windows"]
     quality = {
         intent: [Quality(**{n: values.get(n, float("nan")) for n in names}, n_windows=10)]
         for intent, values in by_intent.items()
     }
-    return quality, [metrics["tstr"]] if "tstr" in metrics else []
+    return quality, {intent: discrimination(values) for intent, values in scored.items()}
+
+
+def discrimination(values: dict[str, float]) -> DiscriminativeQuality:
+    """The scores behind ``{"discriminative_accuracy": 0.7, ...}`` (NaN where not given)."""
+    (accuracy, low, high, floor, persistence, walk) = (
+        values.get(name, np.nan) for name in DISCRIMINATIVE_METRICS
+    )
+    return DiscriminativeQuality(
+        Discrimination(accuracy, low, high, 20),
+        *(Discrimination(value, np.nan, np.nan, 20) for value in (floor, persistence, walk)),
+    )
 
 
 @pytest.fixture
@@ -73,14 +91,17 @@ def log_run(store, tmp_path, monkeypatch):
         cfg = compose_job(["experiment=single", *chosen], with_hydra=True)
         choices = cfg.hydra.runtime.choices
         name = job_name(cfg, choices)
+        per_intent = {k: v for k, v in (metrics or {}).items() if "/" in k}
+        controls = {k: v for k, v in (metrics or {}).items() if k in ("tstr", "trtr")}
         rows = [
             {"subject": s, "recording": f"{s}/r{i}", "accuracy": a}
             | {"accuracy_pure": pure[s][i] if pure else float("nan")}  # as run_cell writes it
+            | controls  # the same on every recording, so the subjects' mean is the number
             for s, values in accuracies.items()
             for i, a in enumerate(values)
         ]
-        quality, tstr = generator_quality(metrics or {})
-        result = CellResult(pd.DataFrame(rows), quality, tstr)
+        quality, scored = generator_quality(per_intent)
+        result = CellResult(pd.DataFrame(rows), quality, scored)
         with (
             contextlib.suppress(RuntimeError),
             job_run(store, "chatemg", name, job_tags(cfg, choices, chosen)) as run,
@@ -473,27 +494,48 @@ def test_the_quality_table_bolds_what_beats_its_baselines(log_run, store, tmp_pa
         "nll/open": 2.0, "nll_floor/open": 2.5, "energy/open": 0.30,
         "energy_persistence/open": 0.40, "energy_random_walk/open": 0.35,
         "energy_nearest/open": 0.25, "nrmse/open": 0.05, "nrmse_persistence/open": 0.04,
-        "discriminative/open": 0.1, "nll/close": 3.0, "nll_floor/close": 2.7,
+        "nll/close": 3.0, "nll_floor/close": 2.7,
         "energy/close": 0.5, "energy_persistence/close": 0.45,
-        "energy_random_walk/close": 0.6, "tstr": 0.62,
+        "energy_random_walk/close": 0.6, "discriminative_accuracy/open": 0.7,
+        "discriminative_ci_low/open": 0.6, "discriminative_ci_high/open": 0.8,
+        "discriminative_floor/open": 0.48, "discriminative_accuracy_persistence/open": 0.99,
+        "discriminative_accuracy_random_walk/open": 0.9,
+        "discriminative_accuracy/close": 0.95, "discriminative_accuracy_random_walk/close": 0.9,
     }  # fmt: skip
-    log_run(
-        "s1", method="synthetic", classifier="lda", generator="chatemg",
-        accuracies=SYNTHETIC, metrics=quality,
-    )  # fmt: skip
+    for classifier, tstr, trtr in (("rf", 0.55, 0.8), ("lda", 0.62, 0.7)):
+        log_run(
+            "s1", method="synthetic", classifier=classifier, generator="chatemg",
+            accuracies=SYNTHETIC, metrics=quality | {"tstr": tstr, "trtr": trtr},
+        )  # fmt: skip
     out = tmp_path / "r"
     assert report_main(["--tracking-uri", uri, "--out", str(out)]) == 0
     markdown = (out / "report.md").read_text()
-    rows = _markdown_rows(markdown, "| Dataset | Scenario | Generator | Intent | NLL |")
-    by_intent = {row[3]: row for row in rows}
+    header = "| Dataset | Scenario | Generator | Intent | NLL |"
+    line = next(line for line in markdown.splitlines() if line.startswith(header))
+    columns = [cell.strip() for cell in line.strip("|").split("|")]
+    rows = _markdown_rows(markdown, header)
+    by_intent = {row[3]: dict(zip(columns, row, strict=True)) for row in rows}
     assert set(by_intent) == {"open", "close"}
-    assert by_intent["open"][4:10] == ["2.000", "2.500", "0.300", "0.400", "0.350", "0.250"]
-    assert by_intent["open"][-1] == "62.0" and by_intent["close"][9] == "–"
+    assert [by_intent["open"][c] for c in columns[4:10]] == [
+        "2.000", "2.500", "0.300", "0.400", "0.350", "0.250",
+    ]  # fmt: skip
+    assert by_intent["close"]["E nearest"] == "–"
+    assert columns[-2:] == ["TSTR / TRTR LDA", "TSTR / TRTR RF"]  # each classifier's run
+    assert by_intent["open"]["TSTR / TRTR LDA"] == "62.0 / 70.0"
+    assert by_intent["close"]["TSTR / TRTR RF"] == "55.0 / 80.0"
+    assert [by_intent["open"][c] for c in ("Discr.", "D floor", "D persist.", "D walk")] == [
+        "0.700", "0.480", "0.990", "0.900",
+    ]  # fmt: skip
     assert "| open | **2.000** | 2.500 | **0.300** | 0.400 |" in markdown
     assert "| close | 3.000 | 2.700 | 0.500 | 0.450 |" in markdown  # neither beats its baseline
+    assert "**0.700**" in markdown and "**0.950**" not in markdown  # below both baselines only
     assert (out / "figures" / "quality.png").stat().st_size > DRAWN_PNG_BYTES
-    numbers = json.loads((out / "report.json").read_text())["quality"]
-    assert numbers[0]["values"]["energy_nearest"] == {"open": 0.25}
+    (numbers,) = json.loads((out / "report.json").read_text())["quality"]
+    assert numbers["values"]["energy_nearest"] == {"open": 0.25}
+    assert numbers["tstr"] == {"lda": 0.62, "rf": 0.55}
+    assert numbers["trtr"] == {"lda": 0.7, "rf": 0.8}
+    assert numbers["values"]["discriminative_accuracy"] == {"open": 0.7, "close": 0.95}
+    assert numbers["values"]["discriminative_ci_low"] == {"open": 0.6}
 
 
 def test_the_quality_table_names_each_variants_generator(log_run, store, tmp_path):

@@ -31,6 +31,15 @@ from mlflow.tracking import MlflowClient
 from chatemg.errors import TrackingError
 from chatemg.provenance import git_sha
 
+#: The measures of ``chatemg.generators.fidelity`` a synthetic job logs per intent (fields of
+#: :class:`chatemg.synthesis.Quality`, metrics ``fidelity/<name>/<intent>``): the memory, size
+#: and spread of the generated one-step changes beside the real ones, and what is lost across
+#: channels. ``benchmarks/generator_quality.py`` prints them all.
+FIDELITY_FIELDS = (
+    "ac1_changes", "ac1_changes_real", "step_size", "step_size_real", "std", "std_real",
+    "ks_changes", "corr_distance",
+)  # fmt: skip
+
 #: What a synthetic job logs per intent as ``<metric>/<intent>``: each field of
 #: :class:`chatemg.synthesis.Quality` and its metric name (the report reads them back).
 QUALITY_METRICS = {
@@ -38,8 +47,19 @@ QUALITY_METRICS = {
     "energy_score_persistence": "energy_persistence",
     "energy_score_random_walk": "energy_random_walk", "energy_score_nearest": "energy_nearest",
     "nrmse": "nrmse", "nrmse_persistence": "nrmse_persistence",
-    "discriminative": "discriminative",
+    "nll_floor_momentum": "nll_floor_momentum",
+    **{name: f"fidelity/{name}" for name in FIDELITY_FIELDS},
 }  # fmt: skip
+
+#: What a synthetic job logs per intent as ``<metric>/<intent>`` from the discriminative score,
+#: scored once on all the cell's recordings (``chatemg.synthesis.DiscriminativeQuality``): the
+#: generator's accuracy and its 95 % interval, the floor (two halves of the real windows) and
+#: the trivial generators' accuracies (the report reads them back).
+DISCRIMINATIVE_METRICS = (
+    "discriminative_accuracy", "discriminative_ci_low", "discriminative_ci_high",
+    "discriminative_floor", "discriminative_accuracy_persistence",
+    "discriminative_accuracy_random_walk",
+)  # fmt: skip
 
 #: The experiment's kind (training runs, not GenAI); 3.18's UI does not open on it, see RUNS_VIEW.
 EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")

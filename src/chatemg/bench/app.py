@@ -210,6 +210,11 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
     return log_result(run, result, spec, name, embed)
 
 
+#: The per-recording controls of the synthetic method (``results/recordings.csv`` columns)
+#: logged as metrics: train on synthetic / on as many real windows, test on real.
+CONTROLS = ("tstr", "trtr")
+
+
 def quality_metrics(intent: str, values: list[Quality]) -> dict[str, float]:
     """``<metric>/<intent>``: each quality field's mean over the scored recordings."""
     out = {}
@@ -247,8 +252,15 @@ def log_result(
         metrics["accuracy_pure"] = float(table["accuracy_pure"].mean())
     for intent, values in result.quality.items():
         metrics |= quality_metrics(intent, values)
-    if result.tstr:
-        metrics["tstr"] = float(np.mean(result.tstr))
+    for intent, scores in result.discrimination.items():
+        metrics |= {
+            f"{name}/{intent}": value
+            for name, value in scores.metrics().items()
+            if np.isfinite(value)
+        }
+    for control in CONTROLS:  # averaged as accuracy_subject_average is: subjects first
+        if control in table and table[control].notna().any():
+            metrics[control] = float(table.groupby("subject")[control].mean().mean())
     run.log_metrics(metrics)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "recordings.csv"

@@ -7,8 +7,10 @@ recording's classifier and it is scored on the query windows. The result is one 
 recording, which is all the statistics and reports need: ``accuracy`` over every query window
 (the paper's number) and ``accuracy_pure`` over the single-intent ones (NaN if it has none),
 so that a method trained on single-intent windows (synthetic ones all are) is also read on the
-windows that match them; the synthetic method adds its generators' quality, TSTR accuracy,
-reuse counts and training curves.
+windows that match them; the synthetic method adds, per recording, the query accuracy of its
+controls ``tstr`` (trained on N synthetic windows) and ``trtr`` (on N real support windows,
+the same N; NaN for the other methods), and per cell its generators' quality, discriminative
+score, reuse counts and training curves.
 """
 
 from __future__ import annotations
@@ -29,11 +31,11 @@ from chatemg.protocol.scenarios import Fold
 from chatemg.protocol.splits import SupportQuery, split_support_query
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows, single_intent_mask
 from chatemg.recording import Recording, RecordingSet
-from chatemg.synthesis import Quality
+from chatemg.synthesis import DiscriminativeQuality, Quality
 
 RESULT_COLUMNS = (
     "fold", "subject", "session", "condition", "recording", "n_support", "n_synthetic",
-    "n_query", "accuracy", "n_query_pure", "accuracy_pure",
+    "n_query", "accuracy", "n_query_pure", "accuracy_pure", "tstr", "trtr",
 )  # fmt: skip
 
 
@@ -82,11 +84,12 @@ class CellSpec:
 
 @dataclass
 class CellResult:
-    """Per-recording accuracies and, for the synthetic method, generator quality per intent."""
+    """Per-recording accuracies and, for the synthetic method, generator quality per intent:
+    ``quality`` per scored recording, ``discrimination`` once for the cell."""
 
     recordings: pd.DataFrame
     quality: dict[str, list[Quality]] = field(default_factory=dict)
-    tstr: list[float] = field(default_factory=list)  # per scored recording (see run_cell)
+    discrimination: dict[str, DiscriminativeQuality] = field(default_factory=dict)
     generators_reused: int = 0
     generators_trained: int = 0
     examples: dict[str, Any] = field(default_factory=dict)
@@ -105,7 +108,7 @@ class ScoredRecording:
     query: Windows
     pure: np.ndarray
     seed: int  # of its sampling: fixed by its place in the folds, whatever order it is made in
-    scores_generators: bool  # among the first ``nrmse_recordings``: quality and TSTR too
+    scores_generators: bool  # among the first ``nrmse_recordings``: generator quality too
 
 
 def run_cell(
@@ -135,6 +138,10 @@ def run_cell(
         trained = method.train(item)
         correct = trained.classifier.predict(query.x) == query.y
         accuracy = float(np.mean(correct))
+        controls = {
+            name: float(np.mean(control.predict(query.x) == query.y))
+            for name, control in trained.controls.items()
+        }
         rows.append(
             {
                 "fold": item.fold.name,
@@ -149,8 +156,10 @@ def run_cell(
                 "n_query_pure": int(pure.sum()),
                 "accuracy_pure": float(np.mean(correct[pure])) if pure.any() else np.nan,
             }
+            | controls  # the method's TSTR and TRTR, if it has them; NaN otherwise
         )
         progress(f"{item.fold.name} {recording.id}: accuracy {accuracy:.3f}")
+    method.finish()
     if not rows:
         raise ScenarioError(
             f"query={spec.query}: no intent-inferral recording has a later recording of its"

@@ -3,8 +3,9 @@ generators' learning curves.
 
 t-SNE follows docs/method.md section 8: synthetic windows of every intent and real query windows of
 one recording, each channel's 256-step sequence embedded in 2-D on its own; channels 1 and 2
-are plotted. The sample panel puts a real support window beside synthetic ones per intent, with
-the prompt boundary marked, so a reader sees at once whether the continuations look like EMG.
+are plotted. The sample panel draws, per intent and for a few prompts, all 8 channels of a
+generated continuation over the real window the prompt was cut from, with the prompt boundary
+marked, so a reader sees at once whether the continuations move like the real ones.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from sklearn.manifold import TSNE
 
 from chatemg.generators import TrainResult
@@ -95,32 +97,61 @@ def tsne_figure(
     return figure
 
 
+def prompt_pairs(
+    support: Windows, synthetic: Windows, intent: int, prompt_length: int, n: int
+) -> list[tuple[np.ndarray | None, np.ndarray]]:
+    """Up to ``n`` synthetic windows of ``intent`` with distinct prompts, each beside the real
+    support window its prompt was cut from (None when that window left the intent, so is not
+    among ``support``'s single-intent ones): a synthetic window keeps its prompt verbatim, so
+    the prompt finds it."""
+    real = support.x[support.y == intent].astype(np.int64)
+    by_prompt = {w[:prompt_length].tobytes(): w for w in real}
+    pairs, seen = [], set()
+    for window in synthetic.x[synthetic.y == intent].astype(np.int64):
+        prompt = window[:prompt_length].tobytes()
+        if prompt not in seen:
+            seen.add(prompt)
+            pairs.append((by_prompt.get(prompt), window))
+    pairs.sort(key=lambda pair: pair[0] is None)  # those with a real continuation first
+    return pairs[:n]
+
+
 def samples_figure(
-    support: Windows, synthetic: Windows, prompt_length: int, title: str, per_intent: int = 2
+    support: Windows, synthetic: Windows, prompt_length: int, title: str, per_intent: int = 3
 ) -> Figure:
-    """Per intent: a real single-intent support window and ``per_intent`` synthetic ones."""
-    figure = Figure(figsize=(3.2 * (1 + per_intent), 2.4 * len(INTENTS)))
-    axes = figure.subplots(len(INTENTS), 1 + per_intent, sharex=True, squeeze=False)
+    """Per intent, ``per_intent`` prompts: all 8 channels of the real window (faint) and of a
+    generated continuation of its prompt (solid), so the eye compares the two after the
+    dashed prompt end (bursts, spread, how channels move together; docs/method.md section 8)."""
+    figure = Figure(figsize=(3.6 * per_intent, 2.5 * len(INTENTS) + 0.5))
+    axes = figure.subplots(len(INTENTS), per_intent, sharex=True, squeeze=False)
+    colours = [f"C{c}" for c in range(support.x.shape[2])]
     for row, intent in enumerate(INTENTS):
-        real = support.x[support.y == intent][:1]
-        fake = synthetic.x[synthetic.y == intent][:per_intent]
-        panels = [(w, "real") for w in real] or [(None, "real")]
-        for col, (window, kind) in enumerate(panels + [(w, "synthetic") for w in fake]):
+        pairs = prompt_pairs(support, synthetic, intent, prompt_length, per_intent)
+        for col in range(per_intent):
             ax = axes[row, col]
-            ax.set_title(f"{intent.label}: {kind}", fontsize=9)
-            if window is None:  # stitched support: prompts need fewer steps than a window
-                ax.text(0.5, 0.5, f"no {intent.label}-only window\nof {support.x.shape[1]} steps"
-                        " in the support set", ha="center", va="center", fontsize=8,
-                        transform=ax.transAxes)  # fmt: skip
+            if col >= len(pairs):
+                ax.text(0.5, 0.5, f"no {intent.label} prompt", ha="center", va="center",
+                        fontsize=8, transform=ax.transAxes)  # fmt: skip
                 ax.set_yticks([])
                 continue
-            ax.plot(window, linewidth=0.7)
+            real, generated = pairs[col]
+            faint = generated[:prompt_length] if real is None else real  # the prompt at least
+            steps = np.arange(generated.shape[0])
+            for channel, colour in enumerate(colours):
+                ax.plot(steps[: len(faint)], faint[:, channel], color=colour, lw=0.8, alpha=0.35)
+                ax.plot(steps[prompt_length - 1 :], generated[prompt_length - 1 :, channel],
+                        color=colour, lw=0.9)  # fmt: skip
             ax.axvline(prompt_length, color="black", linestyle="--", linewidth=0.8)
+            what = "real (faint) vs generated" if real is not None else "generated (no real)"
+            ax.set_title(f"{intent.label}, prompt {col + 1}: {what}", fontsize=8)
         axes[row, 0].set_ylabel("envelope (bins)", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("time step (10 ms)", fontsize=8)
-    figure.suptitle(f"{title} (dashed: end of the prompt)")
-    figure.tight_layout()
+    handles = [Line2D([], [], color=c, lw=1.5) for c in colours]
+    labels = [f"ch {c + 1}" for c in range(len(colours))]
+    figure.legend(handles, labels, loc="lower center", ncol=len(colours), fontsize=7)
+    figure.suptitle(f"{title} (dashed: end of the prompt)", fontsize=10)
+    figure.tight_layout(rect=(0, 0.04, 1, 1))
     return figure
 
 

@@ -12,7 +12,9 @@ loops over the cell's recordings and asks it (:meth:`TrainingMethod.train`):
   *adapt* means per classifier is documented on it);
 - ``synthetic`` (:class:`SyntheticMethod`): the support set plus the generators' synthetic
   windows (the ChatEMG method); its generators are fitted or loaded, and their windows made,
-  before the first classifier trains (:meth:`TrainingMethod.prepare`).
+  before the first classifier trains (:meth:`TrainingMethod.prepare`); beside each recording's
+  classifier it trains the two controls TSTR and TRTR, and once the cell is done it scores
+  whether its synthetic windows can be told from real ones (:meth:`TrainingMethod.finish`).
 
 A method is picked by its config name (:class:`Method`, ``conf/method/<name>.yaml``) through
 :data:`METHODS`; adding one is a class here, an entry there, a config file and its display
@@ -26,7 +28,7 @@ import re
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import suppress
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -40,6 +42,7 @@ from chatemg.protocol.scenarios import Fold
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows, intent_chunks
 from chatemg.recording import RecordingSet
 from chatemg.synthesis import (
+    DiscriminativePool,
     Quality,
     continuation_quality,
     single_intent_support,
@@ -97,10 +100,13 @@ class Cell:
 
 @dataclass(frozen=True)
 class Trained:
-    """A recording's classifier and the number of synthetic windows among what it learnt."""
+    """A recording's classifier and the number of synthetic windows among what it learnt;
+    ``controls`` are further classifiers the cell scores on the same query windows, by the
+    result column their accuracy goes to (the synthetic method's ``tstr`` and ``trtr``)."""
 
     classifier: IntentClassifier
     n_synthetic: int = 0
+    controls: Mapping[str, IntentClassifier] = field(default_factory=dict)
 
 
 class TrainingMethod(ABC):
@@ -121,6 +127,10 @@ class TrainingMethod(ABC):
     @abstractmethod
     def train(self, item: ScoredRecording) -> Trained:
         """The classifier of one recording, trained by this method (never on its query)."""
+
+    def finish(self) -> None:
+        """What the method records once every recording is trained (default: nothing)."""
+        return None
 
 
 class SelfMethod(TrainingMethod):
@@ -166,6 +176,35 @@ def balanced(windows: Windows, seed: int) -> Windows:
         for label, count in zip(labels, counts, strict=True)
     ]
     index = np.sort(np.concatenate([np.arange(len(windows)), *extra]), kind="stable")
+    return Windows(windows.x[index], windows.y[index], windows.ends[index])
+
+
+def evenly_drawn(windows: Windows, n: int, seed: int) -> Windows:
+    """``n`` of ``windows`` (none twice), as evenly over the intents as their counts allow.
+
+    Each intent gets an equal share; an intent with fewer windows gives all it has and the
+    others share the rest (ties of the last few windows go to intents drawn at random). The
+    windows are drawn at random within each intent (seeded) and keep their order, so ``n =
+    len(windows)`` gives ``windows`` back unchanged.
+    """
+    if not 0 <= n <= len(windows):
+        raise ValueError(f"cannot draw {n} of {len(windows)} windows")
+    rng = np.random.default_rng(seed)
+    labels, counts = np.unique(windows.y, return_counts=True)
+    quota = np.zeros_like(counts)
+    while quota.sum() < n:
+        room = quota < counts
+        share = (n - quota.sum()) // room.sum()
+        if share == 0:  # fewer windows left than intents with room: one each, at random
+            lucky = rng.choice(np.flatnonzero(room), size=n - quota.sum(), replace=False)
+            quota[lucky] += 1
+        else:
+            quota[room] += np.minimum(counts[room] - quota[room], share)
+    picked = [
+        rng.choice(np.flatnonzero(windows.y == label), size=k, replace=False)
+        for label, k in zip(labels, quota, strict=True)
+    ]
+    index = np.sort(np.concatenate([np.zeros(0, dtype=np.int64), *picked]))
     return Windows(windows.x[index], windows.y[index], windows.ends[index])
 
 
@@ -223,9 +262,11 @@ class SyntheticMethod(TrainingMethod):
     (``Fold.pool_ids``), and with a store makes every recording's synthetic windows and
     quality continuations first (:func:`make_windows_busy_last`). The first
     ``nrmse_recordings`` recordings also score the generators
-    (:func:`~chatemg.synthesis.continuation_quality`) and train-on-synthetic-test-on-real: a
-    classifier trained on the recording's synthetic windows alone, scored on its query
-    windows. What it learns of the generators is recorded in the cell's result.
+    (:func:`~chatemg.synthesis.continuation_quality`). Every recording trains two controls
+    (:func:`controls`): train on synthetic, test on real (TSTR) beside train on real, test on
+    real (TRTR). Every recording's windows go to the discriminative score, which
+    :meth:`finish` computes once on them all (:class:`~chatemg.synthesis.DiscriminativePool`).
+    What it learns of the generators is recorded in the cell's result.
     """
 
     reads_pool = True
@@ -237,6 +278,7 @@ class SyntheticMethod(TrainingMethod):
         self.side = cell.generators
         self.fitted: dict[str, FoldGenerators] = {}
         self.qualities: dict[int, dict[str, Quality]] = {}  # by ScoredRecording.index
+        self.pool = DiscriminativePool(cell.spec.window.length, cell.spec.prompt_length)
 
     def prepare(self, scored: Sequence[ScoredRecording]) -> None:
         cell, result = self.cell, self.cell.result
@@ -264,15 +306,37 @@ class SyntheticMethod(TrainingMethod):
             )
             for label, score in quality.items():
                 result.quality.setdefault(label, []).append(score)
-            tstr = self.cell.make_classifier().fit(synthetic.x, synthetic.y)
-            result.tstr.append(float(np.mean(tstr.predict(item.query.x) == item.query.y)))
+        self.pool.add(item.recording, synthetic, made.chunks, item.seed)
         if "synthetic" not in result.examples:
             recording = item.recording
             real = single_intent_support(recording, spec.window.length, spec.support_seconds)
             result.examples["synthetic"] = (recording.id, real, item.query, synthetic)
         support = item.split.support
+        checks = controls(synthetic, support, item.seed, self.cell.make_classifier)
         both = Windows.concatenate([support, synthetic], support.x.shape[1])
-        return Trained(self.cell.make_classifier().fit(both.x, both.y), len(synthetic))
+        classifier = self.cell.make_classifier().fit(both.x, both.y)
+        return Trained(classifier, len(synthetic), checks)
+
+    def finish(self) -> None:
+        self.cell.result.discrimination = self.pool.scores(self.cell.spec.seed)
+
+
+def controls(
+    synthetic: Windows,
+    support: Windows,
+    seed: int,
+    make_classifier: Callable[[], IntentClassifier],
+) -> dict[str, IntentClassifier]:
+    """``tstr``: a fresh classifier on N synthetic windows; ``trtr``: one on N real support
+    windows, the same N (the smaller set's size), each drawn as evenly over the intents as it
+    allows (:func:`evenly_drawn`, seeded). Scored on the same query windows, the pair tells
+    what a synthetic window is worth against a real one, whatever the classifier; none when
+    there are no synthetic windows."""
+    n = min(len(synthetic), len(support))
+    if n == 0:
+        return {}
+    sets = {"tstr": evenly_drawn(synthetic, n, seed), "trtr": evenly_drawn(support, n, seed)}
+    return {name: make_classifier().fit(w.x, w.y) for name, w in sets.items()}
 
 
 def synthetic_windows(

@@ -1,13 +1,16 @@
 """Generators of synthetic EMG: the ChatEMG networks, their training, sampling and scores.
 
 The door for code outside this package: the interface every generator has
-(:class:`IntentGenerator`), the ChatEMG model and its presets, and three modules named in
-``__all__`` - ``scores`` (how close samples are to real data), ``sampling`` and ``cost`` (the
-decoder's memory plan and roofline, which the generation benchmark measures). Trained models
-are kept by :mod:`chatemg.zoo`, not here.
+(:class:`IntentGenerator`), the ChatEMG model and its presets, the trivial generators it is
+compared with (:class:`Persistence`, :class:`RandomWalk`, :class:`Nearest`), and the
+modules named in ``__all__`` - ``scores`` (how close samples are to real data),
+``fidelity`` (how they differ from it, measure by measure), ``discriminative`` (whether a
+classifier tells them apart), ``sampling`` and ``cost`` (the decoder's memory plan and
+roofline, which the generation benchmark measures). Trained models are kept by
+:mod:`chatemg.zoo`, not here.
 """
 
-from chatemg.generators import cost, sampling, scores
+from chatemg.generators import cost, discriminative, fidelity, sampling, scores
 from chatemg.generators.channels import flip_channels, rotate_channels, rotation_order
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.cost import cache_bytes_per_sample
@@ -17,6 +20,7 @@ from chatemg.generators.model import PRESETS, ChatEMG, ChatEMGConfig, preset
 from chatemg.generators.sampling import CategoricalDraw, Draw, sample, sample_next
 from chatemg.generators.scores import nrmse, persistence_forecast
 from chatemg.generators.training import TrainResult
+from chatemg.generators.trivial import Nearest, Persistence, RandomWalk
 
 __all__ = [
     "PRESETS",
@@ -26,11 +30,16 @@ __all__ = [
     "ChatEMGGenerator",
     "Draw",
     "IntentGenerator",
+    "Nearest",
+    "Persistence",
+    "RandomWalk",
     "RotationDecoder",
     "TrainResult",
     "TrainedGenerator",
     "cache_bytes_per_sample",
     "cost",
+    "discriminative",
+    "fidelity",
     "flip_channels",
     "nrmse",
     "persistence_forecast",

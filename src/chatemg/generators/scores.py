@@ -27,10 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.special import logsumexp
-from sklearn.linear_model import LogisticRegression
-from sklearn.model_selection import train_test_split
-from sklearn.pipeline import make_pipeline
-from sklearn.preprocessing import StandardScaler
 
 from chatemg.protocol.windows import chunk_windows
 from chatemg.recording import VALUE_MAX
@@ -127,6 +123,82 @@ def step_change_floor(chunks: Sequence[np.ndarray], alpha: float = 1.0) -> StepC
     values = np.arange(N_VALUES)
     table = log_probs[values[None, :] - values[:, None] + VALUE_MAX]  # (u, v): log p(v - u)
     return StepChangeFloor(table - logsumexp(table, axis=1, keepdims=True))
+
+
+#: How far back-to-back changes are told apart: previous changes -20..20 (41 bins, the outer
+#: two holding every larger one), enough for the 3-5 value steps of a burst.
+MOMENTUM_REACH = 20
+
+
+@dataclass(frozen=True)
+class MomentumFloor:
+    """``p(next = v | last = u, previous change)``: a two-step Markov chain over the changes.
+
+    ``log_probs[b]`` holds the log-probabilities of the changes ``-999..999`` after a previous
+    change in bin ``b`` (the change plus ``reach``, clipped to ``0..2 reach``); the last row is
+    the plain change histogram, which predicts a chunk's first change (it has no previous
+    one). ``log_norm[b, u]`` renormalises row ``b`` over the changes that stay inside 0..999
+    from ``u``, as :func:`step_change_floor` does.
+    """
+
+    log_probs: np.ndarray  # (2 reach + 2, 1999)
+    log_norm: np.ndarray  # (2 reach + 2, 1000)
+
+    def nll(self, chunks: Sequence[np.ndarray]) -> float:
+        """Cross-entropy (nats) per predicted value, on the positions :meth:`StepChangeFloor.nll`
+        scores (every step after the first, all channels): the two floors compare directly."""
+        reach = (len(self.log_probs) - 2) // 2
+        total, count = 0.0, 0
+        for chunk in chunks:
+            x = np.asarray(chunk, dtype=np.int64)
+            if len(x) < 2:
+                continue
+            if x.min() < 0 or x.max() > VALUE_MAX:
+                raise ValueError(f"values must lie in 0..{VALUE_MAX}, got {x.min()}..{x.max()}")
+            rows = np.full(x[1:].shape, len(self.log_probs) - 1)
+            rows[1:] = np.clip(np.diff(x[:-1], axis=0), -reach, reach) + reach
+            last, following = x[:-1], x[1:]
+            scores = self.log_probs[rows, following - last + VALUE_MAX] - self.log_norm[rows, last]
+            total -= float(scores.sum())
+            count += following.size
+        if not count:
+            raise ValueError("no chunk of two or more samples to score")
+        return total / count
+
+
+def momentum_floor(
+    chunks: Sequence[np.ndarray],
+    alpha: float = 1.0,
+    strength: float = 50.0,
+    reach: int = MOMENTUM_REACH,
+) -> MomentumFloor:
+    """The next one-step change given the previous one, fitted on ``chunks`` (all channels).
+
+    Real envelopes move in bursts, so a change predicts the next (docs/method.md section 8):
+    this floor is what a generator that reads nothing of its context but the last two values
+    achieves, and a model that uses its 150 steps of context must go below it as well as below
+    :func:`step_change_floor`. Each bin's histogram is backed off to the change histogram
+    (:func:`step_change_log_probs`, add-``alpha`` smoothed) like a Dirichlet prior of weight
+    ``strength``: a bin seen ``n`` times weighs its own counts by ``n / (n + strength)``, so a
+    rare previous change predicts almost as the plain histogram does.
+    """
+    if strength <= 0 or reach < 1:
+        raise ValueError(f"need strength > 0 and reach >= 1, got {strength} and {reach}")
+    width = 2 * VALUE_MAX + 1
+    bins = 2 * reach + 1
+    counts = np.zeros(bins * width)
+    for chunk in chunks:
+        d = np.diff(np.asarray(chunk, dtype=np.int64), axis=0)
+        previous = np.clip(d[:-1], -reach, reach) + reach
+        counts += np.bincount((previous * width + d[1:] + VALUE_MAX).ravel(), minlength=counts.size)
+    counts = counts.reshape(bins, width)
+    prior = np.exp(step_change_log_probs(chunks, alpha))
+    seen = counts.sum(axis=1, keepdims=True)
+    probs = np.vstack([(counts + strength * prior) / (seen + strength), prior])
+    cumulative = np.concatenate([np.zeros((len(probs), 1)), np.cumsum(probs, axis=1)], axis=1)
+    last = np.arange(N_VALUES)  # the changes from u inside 0..999: -u .. 999 - u
+    inside = cumulative[:, 2 * VALUE_MAX + 1 - last] - cumulative[:, VALUE_MAX - last]
+    return MomentumFloor(np.log(probs), np.log(inside))
 
 
 def energy_score(real: np.ndarray, samples: np.ndarray, prompt_length: int) -> np.ndarray:
@@ -244,38 +316,3 @@ def continuation_scores(
         "nrmse": float(nrmse(real, samples[:, 0], prompt_length).mean()),
         "nrmse_persistence": float(nrmse(real, persistence, prompt_length).mean()),
     }
-
-
-def _summary_features(windows: np.ndarray, prompt_length: int) -> np.ndarray:
-    """Per channel: mean, standard deviation and mean absolute one-step change of the
-    generated steps - level, spread and smoothness, what an eye tells real from noise by."""
-    x = np.asarray(windows, dtype=np.float64)[:, prompt_length:] / VALUE_MAX
-    return np.concatenate(
-        [x.mean(axis=1), x.std(axis=1), np.abs(np.diff(x, axis=1)).mean(axis=1)], axis=1
-    )
-
-
-def discriminative_score(
-    real: np.ndarray, synthetic: np.ndarray, prompt_length: int, seed: int
-) -> float:
-    """``|0.5 - accuracy|`` of a classifier telling real from synthetic windows, held out.
-
-    A logistic regression on :func:`_summary_features` of the generated steps, trained on half
-    of each set (stratified) and scored on the other half: 0 when it cannot tell them apart,
-    0.5 when it always can (TimeGAN's discriminative score, with a fixed simple classifier so
-    scores compare across generators).
-    """
-    if min(len(real), len(synthetic)) < 4:
-        raise ValueError(
-            f"need >= 4 real and synthetic windows, got {len(real)} and {len(synthetic)}"
-        )
-    x = np.concatenate(
-        [_summary_features(real, prompt_length), _summary_features(synthetic, prompt_length)]
-    )
-    y = np.r_[np.zeros(len(real)), np.ones(len(synthetic))]
-    x_fit, x_test, y_fit, y_test = train_test_split(
-        x, y, test_size=0.5, stratify=y, random_state=seed
-    )
-    model = make_pipeline(StandardScaler(), LogisticRegression(max_iter=1000))
-    accuracy = float((model.fit(x_fit, y_fit).predict(x_test) == y_test).mean())
-    return abs(0.5 - accuracy)

@@ -33,6 +33,7 @@ from chatemg.report.document import (
     to_markdown,
 )
 from chatemg.report.extras import RUN_FIGURES, PanelRun, panel_runs, publish_extras
+from chatemg.report.fidelity import fidelity_section
 from chatemg.report.plots import (
     ablation_figure,
     accuracy_figure,
@@ -108,6 +109,7 @@ def _build(sweep: Sweep, folder: Path, command: str, html: bool, run_figures: bo
     blocks += _accuracy_section(tables, folder)
     blocks += _combined_section(combined, folder)
     blocks += _quality_section(quality, folder)
+    blocks += fidelity_section(sweep, quality, folder)
     ablation = ablation_points(sweep)
     blocks += _ablation_section(ablation, folder)
     panels = panel_runs(sweep)
@@ -216,9 +218,17 @@ def _quality_section(rows: list[QualityRow], folder: Path) -> list[Block]:
         " = below persistence and the random walk). NRMSE: the paper's number, of one"
         " completion: it carries the variance of the sample and of the real continuation, so"
         " even a perfect sampler scores about sqrt(2) x a point forecast at the conditional"
-        " mean and need not beat persistence. Discr.: |0.5 - held-out accuracy| of a logistic"
-        " regression telling real from synthetic continuations (0 = indistinguishable). TSTR:"
-        " query accuracy (%) of the run's classifier trained on synthetic windows only."
+        " mean and need not beat persistence. Discr.: 5-fold cross-validated accuracy of a"
+        " random forest telling the generated steps of synthetic windows from real windows of"
+        " the same recordings (per-channel mean absolute value, waveform length, zero"
+        " crossings, slope-sign changes and the raw steps; all the run's recordings, equal"
+        " numbers from each, each recording's windows in one fold: 0.5 = indistinguishable,"
+        " 1 = always told apart; report.json holds its Wilson 95 % interval"
+        " as discriminative_ci_low/high), beside D floor (two halves of the real windows:"
+        " about 0.5 when the procedure is sound) and the same score for persistence and the"
+        " random walk on the same prompts (bold = below both). TSTR / TRTR: mean over subjects"
+        " of the query accuracy (%) of each classifier trained on N synthetic windows and on N"
+        " real support windows, the same N, on every intent-inferral recording."
         " Augmentations perturb the real continuation: their scores measure how far they"
         " stray from the real data, not forecasts."
     )
@@ -268,8 +278,9 @@ def _panels_section(panels: list[PanelRun], report_run: str | None) -> list[Bloc
         for p in panels
     ]
     caption = (
-        "Per-run panels (t-SNE of synthetic and real query windows; support beside synthetic"
-        " windows) are MLflow artifacts of these runs, not part of this folder."
+        "Per-run panels (t-SNE of synthetic and real query windows; real and generated"
+        " continuations of support prompts) are MLflow artifacts of these runs, not part of"
+        " this folder."
     )
     if report_run:
         caption += (

@@ -22,7 +22,7 @@ from chatemg.tracking import job_run
 
 RUN_FIGURES = (
     ("figures/tsne.png", "t-SNE of channels 1 and 2: synthetic windows and real query windows"),
-    ("figures/samples.png", "real support windows beside synthetic ones (dashed: prompt end)"),
+    ("figures/samples.png", "real and generated continuations of support prompts, 8 channels"),
     (
         "figures/learning_curves.png",
         "the generators' validation loss per step, each beside its step-change floor (dashed)",

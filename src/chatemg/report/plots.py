@@ -227,9 +227,20 @@ def _interval(c: PairedComparison | CombinedComparison) -> list[list[float]]:
     return [[100 * (c.mean_difference - c.ci_low)], [100 * (c.ci_high - c.mean_difference)]]
 
 
+#: The trivial generators came after tab10's ten colours were taken: colours of their own.
+TRIVIAL_COLOURS = {
+    GENERATOR_LABELS["persistence"]: "navy",
+    GENERATOR_LABELS["random_walk"]: "goldenrod",
+    GENERATOR_LABELS["nearest"]: "maroon",
+}
+
+
 def method_colour(label: str) -> str:
     """One colour per method label in every figure (Self blue, ChatEMG green, ...)."""
-    order = [BASELINE_LABELS["self"], BASELINE_LABELS["finetune"], *GENERATOR_LABELS.values()]
+    if label in TRIVIAL_COLOURS:
+        return TRIVIAL_COLOURS[label]
+    generators = [g for g in GENERATOR_LABELS.values() if g not in TRIVIAL_COLOURS]
+    order = [BASELINE_LABELS["self"], BASELINE_LABELS["finetune"], *generators]
     order.append(BASELINE_LABELS["self_balanced"])  # last: the older methods keep their colours
     return f"C{order.index(label) % 10}" if label in order else "black"
 
@@ -261,12 +272,17 @@ def save(figure: Figure, folder: Path, stem: str) -> Path:
     Stored with a 256-colour palette: a plot has a few flat colours and their anti-aliased
     edges, which the palette keeps to the eye, at ~1/3 of a true-colour PNG's bytes (git keeps
     every regenerated version of every committed report)."""
-    folder.mkdir(parents=True, exist_ok=True)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=120)
-    image = Image.open(buffer).convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE)
+    return save_palette_png(Image.open(buffer), folder, stem)
+
+
+def save_palette_png(image: Image.Image, folder: Path, stem: str) -> Path:
+    """``image`` as ``<stem>.png`` in ``folder`` with a 256-colour palette (see :func:`save`)."""
+    folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{stem}.png"
-    image.save(path, format="PNG", optimize=True)
+    palette = image.convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE)
+    palette.save(path, format="PNG", optimize=True)
     return path
 
 

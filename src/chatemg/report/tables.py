@@ -31,7 +31,7 @@ from chatemg.stats import (
     ranksum_greater,
     summarize_subjects,
 )
-from chatemg.tracking import QUALITY_METRICS
+from chatemg.tracking import DISCRIMINATIVE_METRICS, QUALITY_METRICS
 
 SIGNIFICANCE = 0.05
 #: Seed of every bootstrap interval and Monte Carlo signed-rank test of a report.
@@ -57,6 +57,9 @@ GENERATOR_LABELS = {  # also the row order of tables and the colour order of fig
     "time_warp": "Time warp",
     "chatemg_paper": "ChatEMG (paper size)",
     "chatemg_tiny": "ChatEMG (tiny)",
+    "persistence": "Persistence",  # the trivial generators (issue 28), the bars to clear
+    "random_walk": "Random walk",
+    "nearest": "Nearest",
 }
 BASELINE_LABELS = {  # the methods without a generator, in row order
     "self": "Self",
@@ -414,10 +417,13 @@ def combined_grid(
     return header, body
 
 
+def _classifier_rank(classifier: str) -> int:
+    """A classifier's place in tables: :data:`CLASSIFIER_ORDER`, unknown ones last."""
+    return CLASSIFIER_ORDER.index(classifier) if classifier in CLASSIFIER_ORDER else 99
+
+
 def _row_order(run) -> tuple[int, int, str]:
-    classifier = (
-        CLASSIFIER_ORDER.index(run.classifier) if run.classifier in CLASSIFIER_ORDER else 99
-    )
+    classifier = _classifier_rank(run.classifier)
     baselines = list(BASELINE_LABELS)
     method = baselines.index(run.method) if run.method in baselines else len(baselines)
     generators = list(GENERATOR_LABELS)
@@ -429,9 +435,10 @@ def _row_order(run) -> tuple[int, int, str]:
 class QualityRow:
     """One generator's quality per intent in one scenario, its baselines beside it.
 
-    ``values[metric][intent]`` for the metrics of
-    :data:`chatemg.tracking.QUALITY_METRICS` the run logged;
-    ``tstr`` the train-on-synthetic, test-on-real accuracy (None if not logged).
+    ``values[metric][intent]`` for the metrics of :data:`chatemg.tracking.QUALITY_METRICS`
+    and :data:`chatemg.tracking.DISCRIMINATIVE_METRICS` the run logged; ``tstr`` and ``trtr``
+    the query accuracy of each classifier trained on N synthetic windows and on N real support
+    windows, ``{classifier: accuracy}`` over the generator's runs that logged them.
     """
 
     dataset: str
@@ -440,7 +447,8 @@ class QualityRow:
     generator: str
     run_id: str
     values: dict[str, dict[str, float]]
-    tstr: float | None
+    tstr: dict[str, float]
+    trtr: dict[str, float]
 
     def get(self, metric: str, intent: str) -> float:
         """The value, NaN when the run did not log it."""
@@ -452,7 +460,7 @@ def quality_rows(sweep: Sweep) -> list[QualityRow]:
 
     Every classifier of a sweep scores the same cached generator on the same windows, so the
     synthetic runs of one generator carry the same quality; the row names the run it came
-    from. (TSTR depends on the classifier; the first run's classifier is the row's.)
+    from. TSTR and TRTR depend on the classifier: they come from each classifier's run.
     """
     runs = sweep.runs[sweep.runs["method"] == "synthetic"].sort_values("run_name")
     rows = []
@@ -460,20 +468,25 @@ def quality_rows(sweep: Sweep) -> list[QualityRow]:
     for (dataset, scenario, variant, generator), group in runs.groupby(keys, sort=True):
         run = group.iloc[0]
         values: dict[str, dict[str, float]] = {}
-        for metric in QUALITY_METRICS.values():
+        for metric in (*QUALITY_METRICS.values(), *DISCRIMINATIVE_METRICS):
             for intent in INTENTS:
                 key = f"metrics.{metric}/{intent.label}"
                 if key in run and pd.notna(run[key]):
                     values.setdefault(metric, {})[intent.label] = float(run[key])
-        tstr = run.get("metrics.tstr")
+        tstr, trtr = (_by_classifier(group, f"metrics.{name}") for name in ("tstr", "trtr"))
         if values:
             rows.append(
-                QualityRow(
-                    dataset, scenario, variant, generator, run["run_id"], values,
-                    float(tstr) if tstr is not None and pd.notna(tstr) else None,
-                )
-            )  # fmt: skip
+                QualityRow(dataset, scenario, variant, generator, run["run_id"], values, tstr, trtr)
+            )
     return rows
+
+
+def _by_classifier(runs: pd.DataFrame, column: str) -> dict[str, float]:
+    """``{classifier: value}`` of the runs that logged ``column`` (the first run of each)."""
+    if column not in runs:
+        return {}
+    logged = runs[runs[column].notna()].drop_duplicates("classifier")
+    return {str(c): float(v) for c, v in zip(logged["classifier"], logged[column], strict=True)}
 
 
 #: (column, metric, baselines it is compared with: bold when below every one of them)
@@ -486,8 +499,20 @@ QUALITY_COLUMNS = (
     ("E nearest", "energy_nearest", ()),
     ("NRMSE", "nrmse", ()),
     ("NRMSE persist.", "nrmse_persistence", ()),
-    ("Discr.", "discriminative", ()),
+    (
+        "Discr.",
+        "discriminative_accuracy",
+        ("discriminative_accuracy_persistence", "discriminative_accuracy_random_walk"),
+    ),
+    ("D floor", "discriminative_floor", ()),
+    ("D persist.", "discriminative_accuracy_persistence", ()),
+    ("D walk", "discriminative_accuracy_random_walk", ()),
 )
+
+
+def _percent(value: float | None) -> str:
+    """An accuracy as a percentage, "–" when there is none."""
+    return "–" if value is None else f"{100 * value:.1f}"
 
 
 def in_brackets(text: str) -> str:
@@ -497,9 +522,12 @@ def in_brackets(text: str) -> str:
 
 def quality_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
     """Header and body of the quality table: one line per (generator, intent); a variant's
-    generator is named with its overrides (an ablation sweep's knobs all run "ChatEMG")."""
+    generator is named with its overrides (an ablation sweep's knobs all run "ChatEMG"). The
+    last columns are TSTR / TRTR (%), one per classifier of the sweep."""
     header = ["Dataset", "Scenario", "Generator", "Intent", *(c[0] for c in QUALITY_COLUMNS)]
-    header.append("TSTR")
+    logged = {c for row in rows for c in (*row.tstr, *row.trtr)}
+    classifiers = sorted(logged, key=lambda c: (_classifier_rank(c), c))
+    header += [f"TSTR / TRTR {CLASSIFIER_LABELS.get(c, c)}" for c in classifiers]
     body = []
     for row in rows:
         for intent in INTENTS:
@@ -515,6 +543,9 @@ def quality_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
                 value = row.get(metric, intent.label)
                 beats = bool(baselines) and all(value < row.get(b, intent.label) for b in baselines)
                 cells.append(Cell("–" if np.isnan(value) else f"{value:.3f}", bold=beats))
-            cells.append(Cell("–" if row.tstr is None else f"{100 * row.tstr:.1f}"))
+            cells += [
+                Cell(f"{_percent(row.tstr.get(c))} / {_percent(row.trtr.get(c))}")
+                for c in classifiers
+            ]
             body.append(cells)
     return header, body

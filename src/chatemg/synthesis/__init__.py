@@ -7,7 +7,12 @@ query set's real windows. Code outside this package imports the names below.
 """
 
 from chatemg.synthesis.making import synthesize
-from chatemg.synthesis.quality import Quality, continuation_quality
+from chatemg.synthesis.quality import (
+    DiscriminativePool,
+    DiscriminativeQuality,
+    Quality,
+    continuation_quality,
+)
 from chatemg.synthesis.sources import (
     augmentation_sources,
     prompt_sources,
@@ -16,6 +21,8 @@ from chatemg.synthesis.sources import (
 )
 
 __all__ = [
+    "DiscriminativePool",
+    "DiscriminativeQuality",
     "Quality",
     "augmentation_sources",
     "continuation_quality",

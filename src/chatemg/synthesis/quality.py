@@ -2,27 +2,40 @@
 
 The paper's NRMSE of the generated part against the real continuation beside the persistence
 forecast, and the proper scores of :mod:`chatemg.generators.scores` beside their baselines; the
-teacher-forced NLL where the generator has one (:meth:`IntentGenerator.nll`).
+teacher-forced NLL where the generator has one (:meth:`IntentGenerator.nll`) beside both
+floors; and the fidelity measures of :mod:`chatemg.generators.fidelity`, on the same windows.
+Whether a classifier tells the synthetic windows from real ones is scored once per cell, on all
+its recordings (:class:`DiscriminativePool`, :mod:`chatemg.generators.discriminative`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
 
 from chatemg.generators import IntentGenerator
+from chatemg.generators.discriminative import (
+    Discrimination,
+    discriminative_accuracy,
+    discriminative_floor,
+    scorable,
+)
+from chatemg.generators.fidelity import continuation_fidelity
 from chatemg.generators.scores import (
     continuation_scores,
-    discriminative_score,
+    momentum_floor,
+    persistence_forecast,
+    random_walk,
     step_change_floor,
 )
 from chatemg.intents import Intent
 from chatemg.protocol.splits import query_regions
-from chatemg.protocol.windows import chunk_windows, intent_chunks
+from chatemg.protocol.windows import Windows, chunk_windows, intent_chunks
 from chatemg.recording import Recording
+from chatemg.tracking import DISCRIMINATIVE_METRICS, FIDELITY_FIELDS
 from chatemg.zoo import GeneratorStore, chunks_digest, content_key
 
 
@@ -33,7 +46,12 @@ class Quality:
     See :mod:`chatemg.generators.scores`: ``nll`` (None for a generator without a likelihood)
     beside the step-change ``nll_floor``; energy scores of ``samples`` completions per prompt
     beside persistence, random walks and nearest training continuations; the paper's NRMSE of
-    one completion; and the discriminative score of real against synthetic continuations.
+    one completion. (Whether a classifier tells synthetic windows from real ones is scored
+    over all of a cell's recordings at once: :class:`DiscriminativePool`.)
+    ``nll_floor_momentum`` is the stronger floor that also knows the previous change; the
+    fields of :data:`chatemg.tracking.FIDELITY_FIELDS` are those of
+    :func:`~chatemg.generators.fidelity.continuation_fidelity` (generated, and real as
+    ``_real``), the measures that say why a generator misses its baselines.
     """
 
     nrmse: float
@@ -44,8 +62,16 @@ class Quality:
     energy_score_nearest: float
     nll: float | None
     nll_floor: float
-    discriminative: float
     n_windows: int
+    nll_floor_momentum: float
+    ac1_changes: float
+    ac1_changes_real: float
+    step_size: float
+    step_size_real: float
+    std: float
+    std_real: float
+    ks_changes: float
+    corr_distance: float
 
 
 def continuation_quality(
@@ -87,20 +113,113 @@ def continuation_quality(
         generated = store.windows(content_key({**identity, "seed": seed}), make)
     drawn = generated.reshape(len(real), samples, *real.shape[1:])
     scores = continuation_scores(real, drawn, prompt_length, train_chunks, seed)
+    fidelity = continuation_fidelity(real, drawn, prompt_length)
     context = generator.context_length()
     block = (length if context is None else context) + 1
     teacher = chunk_windows(chunks, block, stride=block)[:max_windows]
     if len(teacher) == 0:  # no query run long enough: score the floor on what there is
         teacher = real
-    discriminative = (
-        discriminative_score(real, drawn[:, 0], prompt_length, seed)
-        if len(real) >= 4
-        else float("nan")
-    )
     return Quality(
         **scores,
         nll=generator.nll(teacher),
         nll_floor=step_change_floor(train_chunks).nll(teacher),
-        discriminative=discriminative,
+        nll_floor_momentum=momentum_floor(train_chunks).nll(teacher),
         n_windows=len(real),
+        **{name: float(fidelity[name]) for name in FIDELITY_FIELDS},
     )
+
+
+#: What a :class:`DiscriminativePool` keeps per intent: four sets of windows and the
+#: recording (its group) of each window, the same for all four.
+_POOLED = ("real", "generator", "persistence", "random_walk", "groups")
+
+
+@dataclass(frozen=True)
+class DiscriminativeQuality:
+    """How well a classifier tells one intent's synthetic windows from real ones, beside the
+    floor (two halves of the real windows) and the trivial generators, persistence and a random
+    walk, prompted as the generator was (:mod:`chatemg.generators.discriminative`)."""
+
+    generator: Discrimination
+    floor: Discrimination
+    persistence: Discrimination
+    random_walk: Discrimination
+
+    def metrics(self) -> dict[str, float]:
+        """The values of :data:`chatemg.tracking.DISCRIMINATIVE_METRICS`, by name."""
+        found = self.generator
+        values = (
+            found.accuracy, found.ci_low, found.ci_high, self.floor.accuracy,
+            self.persistence.accuracy, self.random_walk.accuracy,
+        )  # fmt: skip
+        return dict(zip(DISCRIMINATIVE_METRICS, map(float, values), strict=True))
+
+
+class DiscriminativePool:
+    """A cell's windows for the discriminative score, per intent, added recording by recording.
+
+    Pooled over the cell's recordings because one recording holds too few real windows whose
+    generated parts do not overlap (256-step windows of the public data: about 3 per intent
+    and recording on CIIL, 11 on the Myo Armband Dataset), and windows cut closer share
+    generated steps. Scored with each recording as a group
+    (:func:`~chatemg.generators.discriminative.discriminative_accuracy`): a fold holds out
+    whole recordings, so no window is scored by a neighbour, by its own prompt's other
+    completions, or (for an augmentation) by the real window it perturbs.
+
+    From each recording (:meth:`add`) and intent: its real single-intent windows of every
+    motion (support and query), cut every ``length - prompt_length`` samples so that their
+    generated parts (all the features read) never overlap; as many of the cell's synthetic
+    windows of the intent (drawn, seeded), which continue prompts of the same support motion;
+    and persistence and a random walk of the fold's training chunks on those synthetic
+    windows' prompts. Every recording adds as many of each, so which recording a window came
+    from says nothing of its class.
+    """
+
+    def __init__(self, length: int, prompt_length: int) -> None:
+        self.length, self.prompt_length = length, prompt_length
+        self.windows: dict[Intent, dict[str, list[np.ndarray]]] = {}
+        self.recordings = 0
+
+    def add(
+        self,
+        recording: Recording,
+        synthetic: Windows,
+        train_chunks: Mapping[Intent, Sequence[np.ndarray]],
+        seed: int,
+    ) -> None:
+        """The recording's windows of every intent of ``train_chunks`` (see the class doc)."""
+        rng = np.random.default_rng(seed)
+        prompt = self.prompt_length
+        for intent, chunks in train_chunks.items():
+            runs = intent_chunks(recording, intent, self.length, regions=recording.motions)
+            real = chunk_windows(runs, self.length, stride=self.length - prompt)
+            made = synthetic.x[synthetic.y == intent]
+            n = min(len(real), len(made))
+            if n == 0:
+                continue
+            made = made[np.sort(rng.permutation(len(made))[:n])]
+            walks = random_walk(made, prompt, chunks, 1, int(rng.integers(2**31)))[:, 0]
+            real = real[np.sort(rng.permutation(len(real))[:n])]
+            group = np.full(n, self.recordings)
+            drawn = (real, made, persistence_forecast(made, prompt), walks, group)
+            sets = self.windows.setdefault(intent, {name: [] for name in _POOLED})
+            for name, windows in zip(_POOLED, drawn, strict=True):
+                sets[name].append(windows)
+        self.recordings += 1
+
+    def scores(self, seed: int) -> dict[str, DiscriminativeQuality]:
+        """Per intent label, the scores of the pooled windows (seeded); an intent with too few
+        windows for the floor's halves (:func:`~chatemg.generators.discriminative.scorable`) is
+        left out."""
+        out = {}
+        for intent, sets in self.windows.items():
+            real, generator, persistence, walks, groups = (np.concatenate(sets[k]) for k in _POOLED)
+            if not scorable(np.unique(groups, return_counts=True)[1] // 2):
+                continue  # too few for the floor's halves, so too few to read a score against
+            score = partial(discriminative_accuracy, real, prompt_length=self.prompt_length,
+                            seed=seed, real_groups=groups, synthetic_groups=groups)  # fmt: skip
+            out[intent.label] = DiscriminativeQuality(
+                score(generator), discriminative_floor(real, self.prompt_length, seed, groups),
+                score(persistence), score(walks),
+            )  # fmt: skip
+        return out

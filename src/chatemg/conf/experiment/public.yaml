@@ -1,21 +1,23 @@
 # @package _global_
 # The public stand-ins under $CHATEMG_DATA_DIR (data=public: condition and subject on
 # myoarmband, session on ciil), all classifiers x self/self_balanced/finetune/synthetic with the
-# chatemg and jitter generators (45 jobs). 8 subjects adapted to in every scenario (of 18
+# chatemg and jitter generators and the trivial ones it must beat downstream too (persistence,
+# random_walk, nearest: issue 28), 72 jobs. 8 subjects adapted to in every scenario (of 18
 # myoarmband / 21 ciil; the paper: 5 held-out subjects), 2 intent-inferral recordings each, so
 # every table pairs 16 recordings: with a table's comparisons, fewer could never pass Holm's
 # correction (8 paired recordings: smallest one-sided signed-rank p 1/256).
 # Cut to fit an hour on 2 CPU cores (measured: 53 min from a fresh store for its 36 jobs before
-# self_balanced, sweep 20261217-183200-86268f; the paper: 1000 synthetic windows per intent,
-# fully trained generators): 50 synthetic windows per intent, generator quality on 20 query windows
-# per intent of 2 recordings (8 completions each for the energy score), generators trained for
-# 400 steps of batch 8, one set per scenario (generator_pool=shared) on every training
-# recording the scenario's pool holds. The variational generator is not in this sweep: its
-# training and sampling were a third of the sweep's time (measured: ~15 min of one worker per
-# scenario for its LDA job alone); it is compared in experiment=ablation (kl_weight knob) and
-# runs here with +cell=synthetic_variational. Sampling is the cost that grows with subjects:
-# 48 recordings x 3 intents x 52 windows (4 prompts x 13 completions) = 7 488 windows, at
-# ~5.5 windows/s per worker (one thread, 150-step prompts to 256).
+# self_balanced and the trivial generators, sweep 20261217-183200-86268f; the paper: 1000
+# synthetic windows per intent, fully trained generators): 50 synthetic windows per intent,
+# generator quality on 20 query windows per intent of 2 recordings (8 completions each for the
+# energy score), generators trained for 400 steps of batch 8, one set per scenario
+# (generator_pool=shared) on every training recording the scenario's pool holds. The variational
+# generator is not in this sweep: its training and sampling were a third of the sweep's time
+# (measured: ~15 min of one worker per scenario for its LDA job alone); it is compared in
+# experiment=ablation (kl_weight knob) and runs here with +cell=synthetic_variational. Sampling
+# is the cost that grows with subjects: 48 recordings x 3 intents x 52 windows (4 prompts x 13
+# completions) = 7 488 windows, at ~5.5 windows/s per worker (one thread, 150-step prompts to
+# 256).
 # Two joblib workers of one torch thread each keep both cores busy (the classifiers,
 # windowing and logging are mostly single-threaded).
 defaults:
@@ -65,12 +67,13 @@ hydra:
     n_jobs: 2
   sweeper:
     # Launch order (the first parameter varies slowest): the jobs that train and sample the
-    # generators first, two scenarios at once, then the longest jobs (transformer cells) down
-    # to the shortest, so the two workers finish together. Within a scenario, jobs that need
-    # the same models or windows make different ones first (GeneratorStore.without_waiting).
-    # A cell is a method and, for the synthetic method, its generator (chatemg/conf/__init__.py),
-    # so the baselines run once, not once per generator.
+    # generators first (ChatEMG's, then the cheap ones: jitter and the trivial generators, which
+    # learn in no time and sample with numpy), two scenarios at once, then the longest jobs
+    # (transformer cells) down to the shortest, so the two workers finish together. Within a
+    # scenario, jobs that need the same models or windows make different ones first
+    # (GeneratorStore.without_waiting). A cell is a method and, for the synthetic method, its
+    # generator (chatemg/conf/__init__.py), so the baselines run once, not once per generator.
     params:
-      +cell: synthetic_chatemg,synthetic_jitter,finetune,self,self_balanced
+      +cell: synthetic_chatemg,synthetic_jitter,synthetic_random_walk,synthetic_nearest,synthetic_persistence,finetune,self,self_balanced
       classifier: transformer,lda,rf
       scenario: condition,session,subject
