@@ -105,6 +105,7 @@ def test_a_strong_cell_is_well_above_chance_on_the_simulator(smoke_sweep):
         assert table.loc["condition/self/rf", subject] > RF_SELF_FLOOR - 0.1, subject
 
 
+@pytest.mark.slow
 def test_a_job_failing_after_its_generators_trained_ends_failed(tmp_path, monkeypatch):
     def broken(*args, **kwargs):
         raise RuntimeError("classifier exploded")
@@ -144,6 +145,7 @@ def test_sigterm_ends_the_run_failed(tmp_path):
     assert "terminated by signal SIGTERM" in run["tags.error"]
 
 
+@pytest.mark.slow
 def test_a_failing_job_ends_failed_while_its_sibling_finishes(tmp_path):
     result = bench(
         tmp_path, "-m", "experiment=single", "method=self", "classifier=lda",

@@ -72,16 +72,15 @@ def test_the_ablation_sweep_runs_every_point_once():
 
 
 def tiny_jobs() -> list:
-    """Per experiment, its first job's overrides at the tiny size; the jobs that train
-    generators are marked slow (the smoke sweep runs that path in the default suite)."""
+    """Per experiment, its first job's overrides at the tiny size (the launches run with the
+    slow suite: a job that trains generators takes seconds even at this size)."""
     jobs = []
     for experiment in EXPERIMENTS:
         overrides = [f"experiment={experiment}", *first_job(experiment), *TINY]
         cfg = compose_job(overrides)
         if "by_scenario" in cfg.data:  # data=public routes scenarios to the public datasets
             overrides.append("~data.by_scenario")
-        marks = [pytest.mark.slow] if cfg.method.name == SYNTHETIC else []
-        jobs.append(pytest.param(overrides, marks=marks, id=experiment))
+        jobs.append(pytest.param(overrides, id=experiment))
     return jobs
 
 

@@ -111,6 +111,7 @@ class SlowCountingGenerator(CountingGenerator):
         super().fit(chunks, seed, logger, checkpoint_dir)
 
 
+@pytest.mark.slow
 def test_two_jobs_of_one_scenario_share_its_training_and_get_the_numbers_of_one_alone(tmp_path):
     recordings = read_dataset("simulated", n_subjects=2, recordings_per_condition=1)
     session = scenario_for("simulated", "session", max_infer_per_subject=1)

@@ -68,6 +68,7 @@ print(entered, left, int(trained))
 """
 
 
+@pytest.mark.slow
 def test_the_training_lock_lets_one_process_of_two_train_a_model(tmp_path):
     children = [
         subprocess.Popen(

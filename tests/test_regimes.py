@@ -146,6 +146,7 @@ def test_later_recordings_needs_two_recordings_per_session():
         _cell(one_each, query=QueryMode.LATER_RECORDINGS)
 
 
+@pytest.mark.slow
 def test_transfer_trains_on_one_dataset_and_adapts_to_a_csv_folder(
     tmp_path, myoarmband_root, csv_root
 ):

@@ -65,6 +65,7 @@ def test_streaming_predictions_equal_batch_predictions(bundle):
     assert 0 <= result.accuracy <= 1 and result.latency_ms()["median"] > 0
 
 
+@pytest.mark.slow
 def test_a_bundle_round_trips_into_a_fresh_process(bundle, tmp_path):
     bundle, envelope, _ = bundle
     bundle.save(tmp_path / "b")
