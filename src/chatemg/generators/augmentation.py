@@ -11,15 +11,12 @@ learn. Augmentations learn nothing from training chunks: ``fit`` only checks its
 from __future__ import annotations
 
 from abc import abstractmethod
-from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from chatemg.generators.interface import IntentGenerator, check_windows, to_envelope
+from chatemg.generators.interface import UntrainedGenerator, check_windows, to_envelope
 
 
 def _anchored_curves(
@@ -37,18 +34,8 @@ def _ramp(steps: int, length: int) -> np.ndarray:
     return np.minimum(np.arange(steps) / max(length, 1), 1.0)
 
 
-class _Augmentation(IntentGenerator):
+class _Augmentation(UntrainedGenerator):
     reads_continuation = True
-
-    def fit(
-        self,
-        chunks: Sequence[np.ndarray],
-        seed: int,
-        logger: Any = False,
-        checkpoint_dir: Path | None = None,
-    ) -> None:
-        if not chunks:
-            raise ValueError("an augmentation still needs the intent's chunks to exist")
 
     def complete(self, windows: np.ndarray, prompt_length: int, seed: int) -> np.ndarray:
         x = check_windows(windows, prompt_length).astype(np.float64)

@@ -95,6 +95,20 @@ class IntentGenerator(ABC):
         return None
 
 
+class UntrainedGenerator(IntentGenerator):
+    """A generator with nothing to learn (persistence, the augmentations): its fit only checks
+    that the intent has training chunks, as every generator of a fold needs."""
+
+    def fit(
+        self,
+        chunks: Sequence[np.ndarray],
+        seed: int,
+        logger: Any = False,
+        checkpoint_dir: Path | None = None,
+    ) -> None:
+        require_chunks(self, chunks)
+
+
 class TrainedGenerator(IntentGenerator):
     """A generator with learned weights, which the reuse store saves and loads."""
 
@@ -109,6 +123,12 @@ class TrainedGenerator(IntentGenerator):
     @abstractmethod
     def load(self, directory: Path) -> None:
         """Restore the state :meth:`save` wrote."""
+
+
+def require_chunks(generator: IntentGenerator, chunks: Sequence[np.ndarray]) -> None:
+    """Refuse to fit on no chunks: a fold without the intent's runs has nothing to generate."""
+    if not chunks:
+        raise ValueError(f"{type(generator).__name__} needs the intent's training chunks")
 
 
 def check_windows(windows: np.ndarray, prompt_length: int) -> np.ndarray:

@@ -31,7 +31,12 @@ from typing import Any
 
 import numpy as np
 
-from chatemg.generators.interface import IntentGenerator, TrainedGenerator, check_windows
+from chatemg.generators.interface import (
+    TrainedGenerator,
+    UntrainedGenerator,
+    check_windows,
+    require_chunks,
+)
 from chatemg.generators.scores import (
     nearest_continuations,
     persistence_forecast,
@@ -42,19 +47,8 @@ from chatemg.generators.scores import (
 POOL = "pool.npz"
 
 
-class Persistence(IntentGenerator):
+class Persistence(UntrainedGenerator):
     """Each channel's last prompt value, held for every generated step."""
-
-    def fit(
-        self,
-        chunks: Sequence[np.ndarray],
-        seed: int,
-        logger: Any = False,
-        checkpoint_dir: Path | None = None,
-    ) -> None:
-        """Nothing to learn; only checks that the intent has chunks, as every generator needs."""
-        if not chunks:
-            raise ValueError("persistence still needs the intent's chunks to exist")
 
     def complete(self, windows: np.ndarray, prompt_length: int, seed: int) -> np.ndarray:
         x = check_windows(windows, prompt_length)
@@ -78,8 +72,7 @@ class _PoolGenerator(TrainedGenerator):
         logger: Any = False,
         checkpoint_dir: Path | None = None,
     ) -> None:
-        if not chunks:
-            raise ValueError(f"{type(self).__name__} needs the intent's training chunks")
+        require_chunks(self, chunks)
         self.pool = [np.asarray(c, dtype=np.int16) for c in chunks]
 
     def fitted_pool(self) -> list[np.ndarray]:
