@@ -99,6 +99,7 @@ def unusual_settings(model: TwoBranchBackbone) -> TwoBranchBackbone:
 NETWORKS: dict[str, Callable[[], TwoBranchBackbone]] = {
     "reference": lambda: ChatEMG(preset("chatemg_tiny")),
     "mlp3 head, step prior": lambda: ChatEMG(preset("chatemg_tiny", head="mlp3", step_prior=True)),
+    "momentum prior": lambda: ChatEMG(preset("chatemg_tiny", step_prior=True, momentum_reach=4)),
     "no biases": lambda: ChatEMG(preset("chatemg_tiny", head="mlp3", bias=False)),
     "variational": lambda: VariationalEMG(variational_preset("chatemg_tiny", head="mlp3")),
     "unusual settings": lambda: unusual_settings(ChatEMG(preset("chatemg_tiny", head="mlp3"))),

@@ -48,12 +48,29 @@ def model(request) -> ChatEMG:
     return sharp(ChatEMG(preset("chatemg_tiny", head=request.param)))
 
 
-@pytest.fixture(params=[("linear", False), ("mlp3", False), ("linear", True)])
+@pytest.fixture(
+    params=[
+        {"head": "linear"},
+        {"head": "mlp3"},
+        {"head": "linear", "step_prior": True},
+        {"head": "linear", "step_prior": True, "momentum_reach": 3},
+    ],
+    ids=["linear", "mlp3", "step prior", "momentum prior"],
+)
 def decoded(request) -> ChatEMG:
-    """Both heads, and a step prior (whose logits depend on each row's current value): what
-    the cached decoder must reproduce exactly."""
-    head, step_prior = request.param
-    return sharp(ChatEMG(preset("chatemg_tiny", head=head, step_prior=step_prior)))
+    """Both heads, a step prior (whose logits depend on each row's current value) and a
+    momentum prior (on its previous value too): what the cached decoder must reproduce. The
+    priors are shaped like a real one, peaked at small changes, with each row of the momentum
+    prior peaked at a different change (a near-flat prior makes near-tie draws, which float
+    rounding decides either way)."""
+    model = sharp(ChatEMG(preset("chatemg_tiny", **request.param)))
+    if model.config.step_prior:
+        rows, width = model.step_logits.shape
+        change = torch.arange(width) - width // 2
+        peak = torch.arange(rows)[:, None] - rows // 2  # the previous change, for momentum rows
+        with torch.no_grad():
+            model.step_logits.copy_(-(change - peak).abs() / 2.0)
+    return model
 
 
 @pytest.fixture

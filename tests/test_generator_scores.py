@@ -164,3 +164,29 @@ def test_momentum_floor_predicts_a_chunks_first_change_with_the_histogram():
     assert 0 < momentum_floor(train).nll([edge]) < math.inf
     with pytest.raises(ValueError, match=r"must lie in 0\.\.999"):
         momentum_floor(train).nll([edge - 1])
+
+
+def _scored_as_the_model_does(floor, windows: np.ndarray) -> float:
+    """The momentum floor's cross-entropy on ``windows`` (N, T, 8) with the model's convention
+    for the first prediction (its previous change counts as 0, model.previous_values)."""
+    reach = (len(floor.log_probs) - 2) // 2
+    last, following = windows[:, :-1], windows[:, 1:]
+    previous = np.concatenate([last[:, :1], last[:, :-1]], axis=1)
+    rows = np.clip(last - previous, -reach, reach) + reach
+    scores = floor.log_probs[rows, following - last + 999] - floor.log_norm[rows, last]
+    return -float(scores.mean())
+
+
+def test_a_momentum_prior_starts_the_model_at_the_momentum_floor():
+    train = _walks(_momentum_changes(40, 300, 0.6, seed=6))
+    windows = np.stack(_walks(_momentum_changes(12, 64, 0.6, seed=7)))  # 65 steps each
+    generator = ChatEMGGenerator(model=preset("chatemg_tiny", step_prior=True, momentum_reach=20))
+    torch.manual_seed(0)
+    network = generator._build()
+    generator._start_from(network, train)
+    generator.network = network.eval()
+    with torch.no_grad():
+        network.head[0].weight.zero_()  # no latent: the prior alone
+    expected = _scored_as_the_model_does(momentum_floor(train), windows)
+    assert generator.nll(windows) == pytest.approx(expected, abs=1e-4)
+    assert generator.nll(windows) < step_change_floor(train).nll(list(windows)) - 0.15

@@ -26,7 +26,7 @@ from torch.nn import functional as F
 from chatemg.generators.interface import TrainedGenerator, check_windows
 from chatemg.generators.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone, preset
 from chatemg.generators.sampling import CategoricalDraw, sample
-from chatemg.generators.scores import step_change_log_probs
+from chatemg.generators.scores import momentum_floor, step_change_log_probs
 from chatemg.generators.training import TrainConfig, TrainResult, train_generator
 
 WEIGHTS = "model.pt"
@@ -141,9 +141,19 @@ class ChatEMGGenerator(TwoBranchGenerator):
         return ChatEMG(self.model)
 
     def _start_from(self, network: TwoBranchBackbone, chunks: Sequence[np.ndarray]) -> None:
-        if self.model.step_prior:
-            assert isinstance(network, ChatEMG)
-            network.start_step_prior(torch.from_numpy(step_change_log_probs(chunks)).float())
+        """The step prior starts at the floor it must beat: the change histogram, or with a
+        ``momentum_reach`` the momentum floor's rows (a previous change each; its last row,
+        for a chunk's first change, has no place in a model that counts that one as 0)."""
+        if not self.model.step_prior:
+            return
+        assert isinstance(network, ChatEMG)
+        reach = self.model.momentum_reach
+        log_probs = (
+            momentum_floor(chunks, reach=reach).log_probs[:-1]
+            if reach
+            else step_change_log_probs(chunks)
+        )
+        network.start_step_prior(torch.from_numpy(log_probs).float())
 
     def sampling_settings(self) -> dict[str, Any]:
         return {"temperature": self.temperature, "top_k": self.top_k}

@@ -242,13 +242,13 @@ class RotationDecoder:
         h = _gelu_tanh_(h) if blk.gelu_approximate == "tanh" else F.gelu(h)  # (2, rows, 4C)
         return torch.baddbmm(x, h, blk.w_proj).add_(blk.b_proj)
 
-    def _head(self, x: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
-        """Both branches' last hidden states (2, R, C) and each row's current channel-0 value
-        (R,) -> the model's outputs (R, n_outputs)."""
+    def _head(self, x: torch.Tensor, current: torch.Tensor, previous: torch.Tensor) -> torch.Tensor:
+        """Both branches' last hidden states (2, R, C) and each row's current and previous
+        channel-0 values (R,) -> the model's outputs (R, n_outputs)."""
         R, C = x.size(1), self.config.n_embd
         x = F.layer_norm(x, (C,), eps=self.eps_f)
         z = torch.addmm(self.b_head, x.transpose(0, 1).reshape(R, BRANCHES * C), self.w_head)
-        return self.readout(self.head_rest(z), current)
+        return self.readout(self.head_rest(z), current, previous)
 
     @torch.inference_mode()
     def prefill(self, prompts: torch.Tensor, prefix: torch.Tensor) -> torch.Tensor:
@@ -280,15 +280,22 @@ class RotationDecoder:
                 y = F.scaled_dot_product_attention(q, k, v, is_causal=True, scale=1.0)
             y = y.transpose(1, 2).reshape(BRANCHES, -1, C)
             x = self._finish_block(blk, x, y)
-        return self._head(x, prompts[:, -1].reshape(R))  # (R, n_outputs), rows (p, n)
+        previous = prompts[:, -2] if T > 1 else prompts[:, -1]  # as previous_values() has it
+        return self._head(x, prompts[:, -1].reshape(R), previous.reshape(R))  # rows (p, n)
 
     @torch.inference_mode()
     def step(
-        self, tokens: torch.Tensor, t: int, prefix: torch.Tensor, suffix: torch.Tensor
+        self,
+        tokens: torch.Tensor,
+        previous: torch.Tensor,
+        t: int,
+        prefix: torch.Tensor,
+        suffix: torch.Tensor,
     ) -> torch.Tensor:
         """Feed one step ``tokens`` (p, m, n) at position ``t`` for m completions of each of p
-        prompts; return the outputs (p * m * n, n_outputs) predicting step ``t + 1``, row
-        ``(i * m + j) * n + r`` for channel ``r`` of completion ``j`` of prompt ``i``.
+        prompts, ``previous`` (p, m, n) the tokens at ``t - 1``; return the outputs
+        (p * m * n, n_outputs) predicting step ``t + 1``, row ``(i * m + j) * n + r`` for
+        channel ``r`` of completion ``j`` of prompt ``i``.
 
         ``prefix`` (:meth:`new_prefix`) holds the p prompts, ``suffix`` (:meth:`new_suffix`)
         the completions' positions before ``t``; this step's keys and values are written into
@@ -321,4 +328,4 @@ class RotationDecoder:
             )  # fmt: skip
             x = self._finish_block(blk, x, y.reshape(BRANCHES, R, C))
         x = x.view(BRANCHES, p, n, m, C).transpose(2, 3).reshape(BRANCHES, R, C)
-        return self._head(x, tokens.reshape(R))  # rows (p, m, n)
+        return self._head(x, tokens.reshape(R), previous.reshape(R))  # rows (p, m, n)

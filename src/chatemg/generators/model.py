@@ -132,6 +132,9 @@ class ChatEMGConfig:
     # a learned logit per change from the current value (ChatEMG.step_logits), started at the
     # training chunks' log-histogram of one-step changes (ChatEMG.start_step_prior)
     step_prior: bool = False
+    # > 0 (with step_prior): one row of those logits per previous change, clipped to
+    # -momentum_reach..momentum_reach, started at the momentum floor (scores.momentum_floor)
+    momentum_reach: int = 0
 
     def __post_init__(self) -> None:
         if self.n_embd % self.n_head != 0:
@@ -141,6 +144,10 @@ class ChatEMGConfig:
         if self.value_embedding not in ("learned", "smooth"):
             raise ValueError(
                 f"value_embedding must be 'learned' or 'smooth', got {self.value_embedding!r}"
+            )
+        if self.momentum_reach < 0 or (self.momentum_reach and not self.step_prior):
+            raise ValueError(
+                f"momentum_reach must be 0, or > 0 with step_prior=True; got {self.momentum_reach}"
             )
         for name in ("dropout", "attn_dropout"):
             p = getattr(self, name)
@@ -248,9 +255,12 @@ class TwoBranchBackbone(nn.Module):
         """Register the final projection (called by ``__init__`` before weight init)."""
         raise NotImplementedError
 
-    def readout(self, latent: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+    def readout(
+        self, latent: torch.Tensor, current: torch.Tensor, previous: torch.Tensor
+    ) -> torch.Tensor:
         """The head's output ``(..., n_embd)`` -> the model's outputs ``(..., n_outputs)``;
-        ``current`` (...) int64 holds the channel-0 value each prediction follows."""
+        ``current`` (...) int64 holds the channel-0 value each prediction follows and
+        ``previous`` the value one step before it (:func:`previous_values`)."""
         raise NotImplementedError
 
     @property
@@ -327,7 +337,8 @@ class TwoBranchBackbone(nn.Module):
 
     def next_output(self, idx: torch.Tensor) -> torch.Tensor:
         """Outputs (B, n_outputs) at the last step only: what the reference sampler uses."""
-        return self.readout(self.head(self.features(idx)[:, -1]), idx[:, -1, 0])
+        latent = self.head(self.features(idx)[:, -1])
+        return self.readout(latent, idx[:, -1, 0], previous_values(idx[:, -2:, 0])[:, -1])
 
     def param_groups(self, weight_decay: float) -> list[dict[str, Any]]:
         """AdamW groups: decay the >= 2-D weights (matmuls, embeddings), not biases and norms."""
@@ -338,40 +349,69 @@ class TwoBranchBackbone(nn.Module):
         ]
 
 
+def previous_values(values: torch.Tensor) -> torch.Tensor:
+    """``values`` (B, T) -> the value one step before each (B, T); the first step, which has
+    none, counts as its own previous value (a previous change of 0), so training and the
+    cached decoder agree on every position, a one-step prompt included."""
+    return torch.cat((values[:, :1], values[:, :-1]), dim=1)
+
+
 class ChatEMG(TwoBranchBackbone):
     """Next value of channel 0 at every time step, from channel 0 alone and from all channels.
 
     With ``step_prior`` the logit of value ``v`` after the current value ``u`` also gets
-    ``step_logits[v - u + vocab - 1]``, one learned number per change. Started at the training
-    chunks' log-histogram of one-step changes (:meth:`start_step_prior`), the untrained model
-    is the "last value + one-step-change histogram" predictor (the ``nll_floor`` of
-    :mod:`chatemg.generators.scores`) up to its small random head, so training spends its
-    steps on what the context adds instead of rediscovering the shape of a step.
+    ``step_logits[row, v - u + vocab - 1]``, one learned number per change. Started at the
+    training chunks' log-histogram of one-step changes (:meth:`start_step_prior`), the
+    untrained model is the "last value + one-step-change histogram" predictor (the
+    ``nll_floor`` of :mod:`chatemg.generators.scores`) up to its small random head, so training
+    spends its steps on what the context adds instead of rediscovering the shape of a step.
+
+    With ``momentum_reach`` > 0 the row is the previous change (clipped to the reach), one row
+    of change logits per previous change: real envelopes move in bursts, so a +5 is likely
+    followed by a +5, and a network whose prior ignores the previous change must learn that
+    at every value separately (the diagnosis in ``benchmarks/generator_quality.md``: 400 steps
+    did not teach it). Started at :func:`~chatemg.generators.scores.momentum_floor`, the
+    untrained model is the momentum floor.
     """
 
     def _make_readout(self) -> None:
         V = self.config.vocab_size
         self.lm_head = nn.Linear(self.config.n_embd, V, bias=False)
         self.wte.weight = self.lm_head.weight  # weight tying, as nanoGPT and the reference
-        if self.config.step_prior:
-            self.step_logits = nn.Parameter(torch.zeros(2 * V - 1))  # changes -(V-1)..V-1
+        if self.config.step_prior:  # changes -(V-1)..V-1, a row per previous change
+            self.step_logits = nn.Parameter(torch.zeros(self.prior_rows, 2 * V - 1))
 
-    def readout(self, latent: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+    @property
+    def prior_rows(self) -> int:
+        """Rows of ``step_logits``: one per previous change -reach..reach, or one."""
+        return 2 * self.config.momentum_reach + 1
+
+    def readout(
+        self, latent: torch.Tensor, current: torch.Tensor, previous: torch.Tensor
+    ) -> torch.Tensor:
         logits = self.lm_head(latent)
         if not self.config.step_prior:
             return logits
-        V = self.config.vocab_size
-        # row s of the unfolded (V, V) view holds step_logits[s .. s + V - 1]; value v after u
-        # needs index v - u + V - 1, so row V - 1 - u
-        return logits.add_(self.step_logits.unfold(0, V, 1)[V - 1 - current])
+        V, reach = self.config.vocab_size, self.config.momentum_reach
+        row = (current - previous).clamp_(-reach, reach).add_(reach)
+        # window s of the unfolded flat table holds its entries s .. s + V - 1; value v after u
+        # in row r needs entry r * (2V - 1) + v - u + V - 1, so window r * (2V - 1) + V - 1 - u
+        windows = self.step_logits.view(-1).unfold(0, V, 1)
+        return logits.add_(windows[row * (2 * V - 1) + V - 1 - current])
 
     @torch.no_grad()
     def start_step_prior(self, log_probs: torch.Tensor) -> None:
-        """Set ``step_logits`` to ``log_probs`` (2 * vocab - 1,): log p(change) for changes
-        ``-(vocab - 1) .. vocab - 1`` (:func:`chatemg.generators.scores.step_change_log_probs`)."""
+        """Set ``step_logits`` to ``log_probs`` (:attr:`prior_rows`, 2 * vocab - 1): log
+        p(change) for changes ``-(vocab - 1) .. vocab - 1`` after each previous change, or
+        (2 * vocab - 1,), the same for every previous change
+        (:func:`chatemg.generators.scores.step_change_log_probs`, the rows of
+        :func:`~chatemg.generators.scores.momentum_floor` but its last)."""
         if not self.config.step_prior:
             raise ValueError("start_step_prior() needs a model with step_prior=True")
-        self.step_logits.copy_(log_probs)
+        shape = tuple(self.step_logits.shape)
+        if log_probs.dim() == 2 and tuple(log_probs.shape) != shape:
+            raise ValueError(f"need {shape} log-probabilities, got {tuple(log_probs.shape)}")
+        self.step_logits.copy_(log_probs.expand_as(self.step_logits))
 
     @property
     def n_outputs(self) -> int:
@@ -388,7 +428,8 @@ class ChatEMG(TwoBranchBackbone):
         ``targets`` (B, T) holds channel 0 shifted by one step; the loss is the cross-entropy
         averaged over all B * T positions. ``intent`` (B,): see :meth:`features`.
         """
-        logits = self.readout(self.head(self.features(idx, intent)), idx[:, :, 0])  # (B, T, V)
+        latent = self.head(self.features(idx, intent))
+        logits = self.readout(latent, idx[:, :, 0], previous_values(idx[:, :, 0]))  # (B, T, V)
         if targets is None:
             return logits, None
         loss = F.cross_entropy(logits.view(-1, logits.size(-1)), targets.reshape(-1))

@@ -291,7 +291,8 @@ def _complete(
     for s in range(length - P):
         if s > 0:
             t = P + s - 1
-            outputs = decoder.step(out[:, t].view(p, m, n), t, prefix, suffix)  # (S * n, K)
+            current, previous = out[:, t].view(p, m, n), out[:, t - 1].view(p, m, n)
+            outputs = decoder.step(current, previous, t, prefix, suffix)  # (S * n, K)
         if outputs_out is not None:
             outputs_out[:, s] = outputs.view(S, n, -1)
         tokens = draw(outputs, noise[:, s].reshape(-1))

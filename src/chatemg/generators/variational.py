@@ -80,8 +80,10 @@ class VariationalEMG(TwoBranchBackbone):
     def _make_readout(self) -> None:
         self.gauss_head = nn.Linear(self.config.n_embd, 2)  # (mu, logvar); wte stays untied
 
-    def readout(self, latent: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
-        del current  # the Gaussian is predicted from the latent alone
+    def readout(
+        self, latent: torch.Tensor, current: torch.Tensor, previous: torch.Tensor
+    ) -> torch.Tensor:
+        del current, previous  # the Gaussian is predicted from the latent alone
         return self.gauss_head(latent)
 
     @property
