@@ -26,7 +26,9 @@ def test_model_configs_are_the_presets():
     paper = instantiate(group_option("generator", "chatemg_paper"))
     assert paper.model == PRESETS["chatemg_paper"]  # the reference recipe, untouched
     cpu = instantiate(group_option("generator", "chatemg"))
-    assert cpu.model == preset("chatemg", value_embedding="smooth", step_prior=True, dropout=0.0)
+    assert cpu.model == preset(
+        "chatemg", value_embedding="smooth", step_prior=True, momentum_reach=20, dropout=0.0
+    )
     assert (cpu.train.lr, cpu.train.batch_size, cpu.train.warmup_fraction) == (3e-3, 8, 0.025)
 
 

@@ -52,7 +52,7 @@ def test_each_ablation_point_sets_the_knob_it_names(option, ablation_baseline):
     }
     baseline_values = {"rotation_on", "flip_off", "temperature_0.8", "top_k_200"}
     baseline_values |= {"prompt_38", "n_synthetic_100", "size_cpu", "value_embedding_smooth"}
-    baseline_values |= {"step_prior_on"}
+    baseline_values |= {"step_prior_momentum"}
     assert bool(changed) == (option not in baseline_values), changed
 
 

@@ -36,7 +36,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from chatemg.classifiers import IntentClassifier
-from chatemg.generators import IntentGenerator, TrainedGenerator
+from chatemg.generators import IntentGenerator, TrainedGenerator, intent_models
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.scenarios import Fold
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows, intent_chunks
@@ -48,7 +48,7 @@ from chatemg.synthesis import (
     single_intent_support,
     synthesize,
 )
-from chatemg.zoo import GeneratorStore, RemoteModels, StoreBusy, fit_or_load, reuse_key
+from chatemg.zoo import GeneratorStore, RemoteModels, StoreBusy, fit_or_load_model, model_key
 
 if TYPE_CHECKING:  # the cell runs the methods; they only read its types
     from chatemg.bench.cell import CellResult, CellSpec, ScoredRecording
@@ -247,7 +247,8 @@ def pretraining_windows(train: RecordingSet, spec: CellSpec) -> tuple[Windows, n
 
 @dataclass(frozen=True)
 class FoldGenerators:
-    """A fold's fitted generators, their reuse keys and training chunks, per intent."""
+    """A fold's fitted generators, their reuse keys and training chunks, per intent (the
+    intents of one conditioned model share its key)."""
 
     generators: dict[Intent, IntentGenerator]
     keys: dict[Intent, str | None]
@@ -258,9 +259,10 @@ class SyntheticMethod(TrainingMethod):
     """*ChatEMG*: a fresh classifier on the support windows plus ``n_synthetic`` synthetic
     windows per intent, prompted from the support set by the fold's generators.
 
-    :meth:`prepare` fits or loads one generator per intent for every fold, on the fold's pool
-    (``Fold.pool_ids``), and with a store makes every recording's synthetic windows and
-    quality continuations first (:func:`make_windows_busy_last`). The first
+    :meth:`prepare` fits or loads every fold's generators (one per intent, or one
+    intent-conditioned model for all), on the fold's pool (``Fold.pool_ids``), and with a
+    store makes every recording's synthetic windows and quality continuations first
+    (:func:`make_windows_busy_last`). The first
     ``nrmse_recordings`` recordings also score the generators
     (:func:`~chatemg.synthesis.continuation_quality`). Every recording trains two controls
     (:func:`controls`): train on synthetic, test on real (TSTR) beside train on real, test on
@@ -407,55 +409,64 @@ def make_windows_busy_last(
 def fit_generators(
     train: RecordingSet, fold: Fold, spec: CellSpec, side: GeneratorSide, result: CellResult
 ) -> FoldGenerators:
-    """One generator per intent, fitted on ``train`` or loaded; with a store, first each one
-    no other job is training, then (waiting) those another job was (as
-    :func:`make_windows_busy_last` does for windows). Counts reused and trained generators and
+    """Every intent's generator, fitted on ``train`` or loaded: one model per intent, or one
+    intent-conditioned model for all (:func:`~chatemg.generators.intent_models`), fitted,
+    stored and counted once, whose per-intent views the rest of the cell uses. With a store,
+    first each model no other job is training, then (waiting) those another job was (as
+    :func:`make_windows_busy_last` does for windows). Counts reused and trained models and
     keeps each newly seen training curve in ``result``."""
-    chunks, generators, reused = {}, {}, {}
-    for intent in INTENTS:
-        chunks[intent] = [
-            c for r in train for c in intent_chunks(r, intent, spec.window.length + 1)
-        ]
-        if not chunks[intent]:
-            raise ValueError(
-                f"fold {fold.name!r}: no {intent.label} chunk of {spec.window.length + 1}"
-                " samples in its training recordings, so no generator can be trained"
-            )
-        generators[intent] = side.make()
+    chunks = {intent: _training_chunks(train, fold, spec, intent) for intent in INTENTS}
+    models = intent_models(side.make, INTENTS)
     provenance = {
         "scenario": fold.scenario,
         "fold": fold.name,
         "recordings": fold.pool_ids,
         "config": dict(side.config or {}),
     }
+    reused: dict[int, bool] = {}  # by place in models
 
-    def fit(intent: Intent, into: GeneratorStore | None) -> None:
-        prefix = _metric_prefix(f"generator/{fold.name}/{intent.label}")
+    def fit(index: int, into: GeneratorStore | None) -> None:
+        model = models[index]
+        prefix = _metric_prefix(f"generator/{fold.name}/{model.label}")
         curves = side.logger(prefix) if side.logger else False
-        reused[intent] = fit_or_load(
-            generators[intent], chunks[intent], intent, spec.seed, into, provenance, curves,
-            side.remote,
-        )  # fmt: skip
+        reused[index] = fit_or_load_model(
+            model, chunks, spec.seed, into, provenance, curves, side.remote
+        )
 
     if side.store is not None:
-        for intent in INTENTS:
+        for index in range(len(models)):
             with suppress(StoreBusy):  # another job trains it: fit the others, then wait
-                fit(intent, side.store.without_waiting())
-    for intent in INTENTS:
-        if intent not in reused:
-            fit(intent, side.store)
-    keys = {}
-    for intent in INTENTS:  # counted and recorded in intent order, whoever finished first
-        generator = generators[intent]
-        result.generators_reused += reused[intent]
-        result.generators_trained += not reused[intent]
-        curve = generator.training_result()
+                fit(index, side.store.without_waiting())
+    for index in range(len(models)):
+        if index not in reused:
+            fit(index, side.store)
+    generators, keys = {}, {}
+    for index, model in enumerate(models):  # counted and recorded in order, whoever finished first
+        result.generators_reused += reused[index]
+        result.generators_trained += not reused[index]
+        curve = model.generator.training_result()
         fresh = curve not in result.curves.values()  # a shared pool's model: once
         if curve is not None and curve.val_losses and fresh:
-            result.curves[f"{fold.name} {intent.label}"] = curve
-        trained = isinstance(generator, TrainedGenerator)
-        keys[intent] = reuse_key(generator, chunks[intent], intent, spec.seed) if trained else None
+            result.curves[f"{fold.name} {model.label}"] = curve
+        trained = isinstance(model.generator, TrainedGenerator)
+        key = model_key(model, chunks, spec.seed) if trained else None
+        generators |= model.views()
+        keys |= dict.fromkeys(model.intents, key)
     return FoldGenerators(generators, keys, chunks)
+
+
+def _training_chunks(
+    train: RecordingSet, fold: Fold, spec: CellSpec, intent: Intent
+) -> list[np.ndarray]:
+    """The intent's chunks of the fold's training recordings, each long enough for a
+    window and its next step; refused when there are none."""
+    chunks = [c for r in train for c in intent_chunks(r, intent, spec.window.length + 1)]
+    if not chunks:
+        raise ValueError(
+            f"fold {fold.name!r}: no {intent.label} chunk of {spec.window.length + 1}"
+            " samples in its training recordings, so no generator can be trained"
+        )
+    return chunks
 
 
 def _metric_prefix(text: str) -> str:

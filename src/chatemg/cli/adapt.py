@@ -2,7 +2,9 @@
 
 Generators are named by the MLflow run of a synthetic ``chatemg-bench`` job (``--run-id``;
 its ``generators`` tag lists their store keys per fold), by registered models (``--generators
-relax=models:/NAME@ALIAS,open=...,close=...``) or by store keys (``--generator-keys``). The
+relax=models:/NAME@ALIAS,open=...,close=...``) or by store keys (``--generator-keys``); an
+intent-conditioned model (``generator=chatemg_conditioned``) is named for every intent, loaded
+once, and gives each intent its view. The
 local store is a cache: a generator it lacks comes from the tracking server's registry,
 checked against its content key. The window and prompt lengths are those of the run that
 trained the generators (:mod:`chatemg.cli.window_args`). The command writes the bundle, prints
@@ -44,8 +46,8 @@ from chatemg.zoo import (
     ModelRegistry,
     entry_meta,
     fetch_model,
-    load_entry,
-    load_stored,
+    load_generators,
+    served_intents,
 )
 
 DEFAULT_STORE = ".chatemg/generators"
@@ -118,15 +120,15 @@ def _generators(
     if args.generators:
         models = _per_intent("--generators", _parse_pairs(args.generators))
         store = _store(args, None)
-        generators = {}
+        folders = {}
         for intent, model_uri in models.items():
-            folder = fetch_model(args.tracking_uri, model_uri, store)
-            if entry_meta(folder)["intent"] != intent.label:
+            folders[intent] = fetch_model(args.tracking_uri, model_uri, store)
+            if intent not in served_intents(folders[intent]):
                 raise ConfigError(
-                    f"--generators: {model_uri} generates {entry_meta(folder)['intent']},"
+                    f"--generators: {model_uri} generates {entry_meta(folders[intent])['intent']},"
                     f" not {intent.label}"
                 )
-            generators[intent] = load_entry(folder)
+        generators = load_generators(folders)
         provenance = {"models": {i.label: m for i, m in models.items()}}
         runs = [resolve_version(args.tracking_uri, m).run_id for m in models.values()]
         return generators, {**provenance, "store": str(store.root)}, [r for r in runs if r]
@@ -137,14 +139,15 @@ def _generators(
         keys, run_store = _run_generator_keys(args)
         store = _store(args, run_store)
     registry = ModelRegistry(args.tracking_uri)
-    generators = {}
+    folders = {}
     for intent, key in keys.items():
-        if store.get(key) is None and registry.fetch(key, store) is None:
+        folders[intent] = store.get(key) or registry.fetch(key, store)
+        if folders[intent] is None:
             raise ChatEMGError(
                 f"generator {key} ({intent.label}) is neither in the store {store.root} nor"
                 f" registered on {args.tracking_uri}"
             )
-        generators[intent] = load_stored(store, key)
+    generators = load_generators(folders)  # a conditioned model: loaded once, a view each
     keys_by_label = {i.label: k for i, k in keys.items()}
     provenance = {"store": str(store.root), "keys": keys_by_label, "run_id": args.run_id}
     return generators, provenance, [args.run_id] if args.run_id else []

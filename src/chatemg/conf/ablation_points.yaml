@@ -37,11 +37,14 @@ size:
 value_embedding:
   "smooth": {generator.model.value_embedding: smooth}
   "learned": {generator.model.value_embedding: learned}
-# step_prior: on = a learned logit per change from the current value, started at the training
-# chunks' one-step-change histogram (the recipe's), off = the value head alone (the reference's)
+# step_prior: momentum = a learned logit per change from the current value for each previous
+# change, started at the two-step Markov chain of changes (the recipe's); on = one row for every
+# previous change, started at the one-step-change histogram; off = the value head alone (the
+# reference's)
 step_prior:
-  "on": {generator.model.step_prior: true}
-  "off": {generator.model.step_prior: false}
+  "momentum": {generator.model.step_prior: true, generator.model.momentum_reach: 20}
+  "on": {generator.model.step_prior: true, generator.model.momentum_reach: 0}
+  "off": {generator.model.step_prior: false, generator.model.momentum_reach: 0}
 kl_weight:  # of the variational generator
   "0.001": {/generator: variational, generator.model.kl_weight: 0.001}
   "0.01": {/generator: variational, generator.model.kl_weight: 0.01}

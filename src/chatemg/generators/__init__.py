@@ -1,7 +1,9 @@
 """Generators of synthetic EMG: the ChatEMG networks, their training, sampling and scores.
 
 The door for code outside this package: the interface every generator has
-(:class:`IntentGenerator`), the ChatEMG model and its presets, the trivial generators it is
+(:class:`IntentGenerator`), the ChatEMG model and its presets, the intent-conditioned model
+(:class:`ConditionedChatEMGGenerator`) and the models a fold trains (:class:`IntentModel`,
+:func:`intent_models`), the trivial generators it is
 compared with (:class:`Persistence`, :class:`RandomWalk`, :class:`Nearest`), and the
 modules named in ``__all__`` - ``scores`` (how close samples are to real data),
 ``fidelity`` (how they differ from it, measure by measure), ``discriminative`` (whether a
@@ -13,13 +15,19 @@ roofline, which the generation benchmark measures). Trained models are kept by
 from chatemg.generators import cost, discriminative, fidelity, sampling, scores
 from chatemg.generators.channels import flip_channels, rotate_channels, rotation_order
 from chatemg.generators.chatemg import ChatEMGGenerator
+from chatemg.generators.conditioned import (
+    ConditionedChatEMGGenerator,
+    IntentModel,
+    SharedIntentModel,
+    intent_models,
+)
 from chatemg.generators.cost import cache_bytes_per_sample
 from chatemg.generators.decoder import RotationDecoder
 from chatemg.generators.interface import IntentGenerator, TrainedGenerator
 from chatemg.generators.model import PRESETS, ChatEMG, ChatEMGConfig, preset
 from chatemg.generators.sampling import CategoricalDraw, Draw, sample, sample_next
 from chatemg.generators.scores import nrmse, persistence_forecast
-from chatemg.generators.training import TrainResult
+from chatemg.generators.training import IntentChunks, TrainResult
 from chatemg.generators.trivial import Nearest, Persistence, RandomWalk
 
 __all__ = [
@@ -28,12 +36,16 @@ __all__ = [
     "ChatEMG",
     "ChatEMGConfig",
     "ChatEMGGenerator",
+    "ConditionedChatEMGGenerator",
     "Draw",
+    "IntentChunks",
     "IntentGenerator",
+    "IntentModel",
     "Nearest",
     "Persistence",
     "RandomWalk",
     "RotationDecoder",
+    "SharedIntentModel",
     "TrainResult",
     "TrainedGenerator",
     "cache_bytes_per_sample",
@@ -41,6 +53,7 @@ __all__ = [
     "discriminative",
     "fidelity",
     "flip_channels",
+    "intent_models",
     "nrmse",
     "persistence_forecast",
     "preset",

@@ -9,6 +9,12 @@ steps with training windows, so its validation loss cannot tell when to stop. Op
 follows the reference (AdamW, decay on >= 2-D weights only, linear warmup then cosine decay to
 ``min_lr``, gradient clipping), with early stopping on validation loss and only the best
 checkpoint kept.
+
+An intent-conditioned model (``ChatEMGConfig.n_intents``) trains on :class:`IntentChunks`, the
+chunks of several intents each with its intent: every batch then carries the windows' intents
+as a third tensor, passed to the model's forward as ``intent``, and each intent's chunks are
+split on their own, as that intent's model would split them. Unlabelled chunks take exactly the
+path they always took (the same windows, batches and random draws).
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ from __future__ import annotations
 import math
 import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -81,8 +87,36 @@ class TrainConfig:
         return max(1, round(self.warmup_fraction * self.max_steps))
 
 
+class IntentChunks(Sequence[np.ndarray]):
+    """Chunks of several intents, pooled in intent order, each with its intent's index: what
+    one intent-conditioned model trains on.
+
+    As a sequence it is the pooled chunks, so whatever reads a model's training chunks (the
+    step prior's start, the validation floor) reads every intent's; :attr:`intents` holds the
+    intent index of each chunk, the row of the model's intent embedding.
+    """
+
+    def __init__(self, by_intent: Mapping[int, Sequence[np.ndarray]]) -> None:
+        self.chunks = [chunk for chunks in by_intent.values() for chunk in chunks]
+        self.intents = [int(i) for i, chunks in by_intent.items() for _ in chunks]
+
+    def __len__(self) -> int:
+        return len(self.chunks)
+
+    def __getitem__(self, index: int | slice) -> Any:
+        return self.chunks[index]  # a chunk, or a list of them for a slice, as a list's
+
+    def by_intent(self) -> dict[int, list[np.ndarray]]:
+        """The chunks grouped by intent index, in their order."""
+        groups: dict[int, list[np.ndarray]] = {}
+        for intent, chunk in zip(self.intents, self.chunks, strict=True):
+            groups.setdefault(intent, []).append(chunk)
+        return groups
+
+
 class ChunkWindows(Dataset):
-    """Every (chunk, start, rotation, flip) window of the chunks, fetched a batch at a time."""
+    """Every (chunk, start, rotation, flip) window of the chunks, fetched a batch at a time;
+    with :class:`IntentChunks`, each window's intent index comes with it."""
 
     def __init__(
         self, chunks: Sequence[np.ndarray], length: int, stride: int, rotations: int, flip: bool
@@ -90,12 +124,13 @@ class ChunkWindows(Dataset):
         self.length = length
         self.data = torch.from_numpy(np.concatenate(chunks).astype(np.int64))  # (S, 8)
         offsets = np.cumsum([0] + [len(c) for c in chunks[:-1]])
-        starts = [
-            offset + np.arange(0, len(c) - length + 1, stride)
-            for offset, c in zip(offsets, chunks, strict=True)
-            if len(c) >= length
-        ]
+        kept = [i for i, c in enumerate(chunks) if len(c) >= length]
+        starts = [offsets[i] + np.arange(0, len(chunks[i]) - length + 1, stride) for i in kept]
         self.starts = torch.from_numpy(np.concatenate(starts) if starts else np.zeros(0, int))
+        self.intents = None  # each start's intent index, for IntentChunks
+        if isinstance(chunks, IntentChunks):
+            per_chunk = np.array([chunks.intents[i] for i in kept], dtype=np.int64)
+            self.intents = torch.from_numpy(np.repeat(per_chunk, [len(s) for s in starts]))
         self.variants = rotations * (2 if flip else 1)
         self.rotations = rotations
         channels = torch.arange(N_CHANNELS)
@@ -108,18 +143,21 @@ class ChunkWindows(Dataset):
     def __len__(self) -> int:
         return int(self.starts.numel()) * self.variants
 
-    def __getitems__(self, indices: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+    def __getitems__(self, indices: list[int]) -> tuple[torch.Tensor, ...]:
+        """``(x, y)``: inputs (B, L - 1, 8) and channel-0 targets (B, L - 1); then the
+        windows' intent indices (B,) when the chunks are :class:`IntentChunks`."""
         index = torch.as_tensor(indices)
         starts, variants = self.starts[index // self.variants], index % self.variants
         steps = starts[:, None] + torch.arange(self.length)  # (B, L)
         windows = self.data[steps]  # (B, L, 8)
         order = self.orders[variants][:, None, :].expand(-1, self.length, -1)
         windows = torch.gather(windows, 2, order)
-        return windows[:, :-1], windows[:, 1:, 0]
+        if self.intents is None:
+            return windows[:, :-1], windows[:, 1:, 0]
+        return windows[:, :-1], windows[:, 1:, 0], self.intents[index // self.variants]
 
-    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
-        x, y = self.__getitems__([index])
-        return x[0], y[0]
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, ...]:
+        return tuple(part[0] for part in self.__getitems__([index]))
 
 
 def _identity_collate(batch: Any) -> Any:
@@ -137,6 +175,16 @@ def split_by_chunk(
     return [chunks[i] for i in order[n_val:]], [chunks[i] for i in order[:n_val]]
 
 
+def split_by_intent(
+    chunks: IntentChunks, val_fraction: float, seed: int
+) -> tuple[IntentChunks, IntentChunks]:
+    """:func:`split_by_chunk` within each intent, with the same seed: the validation chunks are
+    those the intents' own models would hold out, and every intent trains and validates."""
+    parts = {i: split_by_chunk(c, val_fraction, seed) for i, c in chunks.by_intent().items()}
+    train = IntentChunks({i: part[0] for i, part in parts.items()})
+    return train, IntentChunks({i: part[1] for i, part in parts.items()})
+
+
 class ChunkDataModule(L.LightningDataModule):
     """Training and validation windows from chunks split by chunk (see module doc)."""
 
@@ -144,7 +192,8 @@ class ChunkDataModule(L.LightningDataModule):
         self, chunks: Sequence[np.ndarray], block_size: int, config: TrainConfig, seed: int
     ) -> None:
         super().__init__()
-        train, val = split_by_chunk(chunks, config.val_fraction, seed)
+        split = split_by_intent if isinstance(chunks, IntentChunks) else split_by_chunk
+        train, val = split(chunks, config.val_fraction, seed)
         self.train_chunks, self.val_chunks = train, val
         length = block_size + 1
         self.config, self.seed = config, seed
@@ -181,20 +230,26 @@ class ChunkDataModule(L.LightningDataModule):
 
 
 class GeneratorModule(L.LightningModule):
-    """Any generator network ``model(x, targets) -> (output, loss)`` with ``param_groups``."""
+    """Any generator network ``model(x, targets) -> (output, loss)`` with ``param_groups``;
+    a batch with a third tensor (the windows' intents) goes in as ``intent=``."""
 
     def __init__(self, model: nn.Module, config: TrainConfig) -> None:
         super().__init__()
         self.model, self.config = model, config
 
-    def training_step(self, batch: tuple[torch.Tensor, torch.Tensor], _: int) -> torch.Tensor:
-        _, loss = self.model(*batch)
+    def _loss(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        x, targets, *intent = batch
+        if intent:
+            return self.model(x, targets, intent=intent[0])[1]
+        return self.model(x, targets)[1]
+
+    def training_step(self, batch: tuple[torch.Tensor, ...], _: int) -> torch.Tensor:
+        loss = self._loss(batch)
         self.log("train_loss", loss, prog_bar=True)
         return loss
 
-    def validation_step(self, batch: tuple[torch.Tensor, torch.Tensor], _: int) -> None:
-        _, loss = self.model(*batch)
-        self.log("val_loss", loss, prog_bar=True)
+    def validation_step(self, batch: tuple[torch.Tensor, ...], _: int) -> None:
+        self.log("val_loss", self._loss(batch), prog_bar=True)
 
     def configure_optimizers(self) -> dict[str, Any]:
         c = self.config
@@ -241,12 +296,20 @@ def train_generator(
 ) -> TrainResult:
     """Train ``model`` in place on ``chunks``; it ends holding the best validation weights.
 
+    ``chunks`` are one intent's, or :class:`IntentChunks` for an intent-conditioned model.
+
     With a ``checkpoint_dir``, the best and the last checkpoint of every validation are kept
     there, and a run that finds a ``last.ckpt`` left by an interrupted one resumes from it
     (weights, optimiser, schedule and step; the data order restarts, so a resumed run is not
     bit-identical to an uninterrupted one). An unreadable ``last.ckpt`` (killed mid-write) is
     reported and training starts over.
     """
+    labelled = isinstance(chunks, IntentChunks)
+    if labelled != bool(getattr(model.config, "n_intents", 0)):
+        raise ValueError(
+            "IntentChunks train an intent-conditioned model (n_intents > 0), and such a model"
+            " trains on nothing else"
+        )
     L.seed_everything(seed, workers=True, verbose=False)
     data = ChunkDataModule(chunks, model.config.block_size, config, seed)
     history = ValLossHistory()

@@ -8,7 +8,17 @@ through that key (:mod:`~chatemg.zoo.reuse`), mirrored to the tracking server's 
 
 from chatemg.zoo.catalog import SCORES, GeneratorVersion, crown, registered_generators
 from chatemg.zoo.registry import KEY_TAG, ModelRegistry, complete_prompts, entry_meta, fetch_model
-from chatemg.zoo.reuse import RemoteModels, fit_or_load, load_entry, load_stored, reuse_key
+from chatemg.zoo.reuse import (
+    RemoteModels,
+    fit_or_load,
+    fit_or_load_model,
+    load_entry,
+    load_generators,
+    load_views,
+    model_key,
+    reuse_key,
+    served_intents,
+)
 from chatemg.zoo.store import (
     TRAINING,
     GeneratorStore,
@@ -35,8 +45,12 @@ __all__ = [
     "entry_meta",
     "fetch_model",
     "fit_or_load",
+    "fit_or_load_model",
     "load_entry",
-    "load_stored",
+    "load_generators",
+    "load_views",
+    "model_key",
     "registered_generators",
     "reuse_key",
+    "served_intents",
 ]

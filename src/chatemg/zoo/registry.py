@@ -11,7 +11,9 @@ store adopts it.
 
 As a model, a generator takes prompts ``(N, P, 8)`` of envelope integers and returns windows
 ``(N, length, 8)`` whose first ``P`` steps are the prompts; ``length``, ``seed`` and the
-sampling settings are the model's parameters.
+sampling settings are the model's parameters. An intent-conditioned model (one entry for every
+intent, registered as ``...-relax-open-close``) also takes ``intent``, the label of the intent
+to generate.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from __future__ import annotations
 import json
 import re
 import tempfile
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,6 +33,7 @@ from mlflow.tracking import MlflowClient
 from mlflow.types import ParamSchema, ParamSpec, Schema, TensorSpec
 
 from chatemg.generators import IntentGenerator
+from chatemg.intents import Intent
 from chatemg.mlflow_models import (
     MODEL_URI,
     ModelURIError,
@@ -38,12 +42,13 @@ from chatemg.mlflow_models import (
     resolve_version,
 )
 from chatemg.recording import N_CHANNELS
-from chatemg.zoo.reuse import load_entry
+from chatemg.zoo.reuse import load_views
 from chatemg.zoo.store import META, GeneratorStore
 
 DATA_NAME = "generator"  # the store entry inside the model: data/generator
 KEY_TAG = "content_key"
 DEFAULT_LENGTH = 256
+INTENT_PARAM = "intent"  # which intent a conditioned model generates
 
 
 def registered_name(dataset: str, pool: str, generator: str, intent: str) -> str:
@@ -53,18 +58,34 @@ def registered_name(dataset: str, pool: str, generator: str, intent: str) -> str
 
 
 class GeneratorModel:
-    """The pyfunc face of a stored generator (see module doc): what ``_load_pyfunc`` gives."""
+    """The pyfunc face of a stored generator (see module doc): what ``_load_pyfunc`` gives.
 
-    def __init__(self, generator: IntentGenerator) -> None:
-        self.generator = generator
+    ``generators`` are the entry's, by intent: one, or a conditioned model's views, of which
+    the ``intent`` parameter picks one.
+    """
+
+    def __init__(self, generators: Mapping[Intent, IntentGenerator]) -> None:
+        self.generators = {intent.label: g for intent, g in generators.items()}
 
     def predict(self, model_input: np.ndarray, params: dict[str, Any] | None = None) -> np.ndarray:
-        return complete_prompts(self.generator, np.asarray(model_input), **(params or {}))
+        params = dict(params or {})
+        generator = self.generator(params.pop(INTENT_PARAM, ""))
+        return complete_prompts(generator, np.asarray(model_input), **params)
+
+    def generator(self, label: str) -> IntentGenerator:
+        """The generator of intent ``label``; an entry of one intent needs none named."""
+        if not label and len(self.generators) == 1:
+            return next(iter(self.generators.values()))
+        if label not in self.generators:
+            raise ValueError(
+                f"{INTENT_PARAM} must be one of {', '.join(self.generators)}, got {label!r}"
+            )
+        return self.generators[label]
 
 
 def _load_pyfunc(data_path: str) -> GeneratorModel:
     """pyfunc's loader hook (``loader_module``): the model's data folder is a store entry."""
-    return GeneratorModel(load_entry(Path(data_path)))
+    return GeneratorModel(load_views(Path(data_path)))
 
 
 def complete_prompts(
@@ -98,10 +119,13 @@ def complete_prompts(
             setattr(generator, name, value)
 
 
-def signature(generator: IntentGenerator) -> ModelSignature:
-    """Prompts in, windows out (both int64 ``(N, *, 8)``); length, seed, sampling as params."""
+def signature(generator: IntentGenerator, intents: Sequence[str] = ()) -> ModelSignature:
+    """Prompts in, windows out (both int64 ``(N, *, 8)``); length, seed, sampling as params,
+    and the intent for a model that serves several ``intents``."""
     tensor = TensorSpec(np.dtype(np.int64), (-1, -1, N_CHANNELS))
     params = [ParamSpec("length", "long", DEFAULT_LENGTH), ParamSpec("seed", "long", 0)]
+    if len(intents) > 1:
+        params.append(ParamSpec(INTENT_PARAM, "string", ""))  # no default: one must be named
     for name, value in generator.sampling_settings().items():
         if isinstance(value, bool) or value is None:
             continue  # no typed default to declare (e.g. top_k=None: no truncation)
@@ -142,7 +166,8 @@ class ModelRegistry:
             tags |= {"steps": str(result.steps), "best_val_loss": str(result.best_val_loss)}
         log_folder_model(
             self.uri, self.run_id, folder,
-            data_name=DATA_NAME, loader_module=__name__, signature=signature(generator),
+            data_name=DATA_NAME, loader_module=__name__,
+            signature=signature(generator, meta.get("intents", ())),
             register_as=registered_name(self.dataset, pool or "pool", self.generator, intent),
             tags=tags, metadata={**tags, "val_losses": list(getattr(result, "val_losses", ()))},
             description=f"ChatEMG-protocol generator of intent {intent}, trained on"
@@ -162,7 +187,8 @@ class ModelRegistry:
 
 
 def entry_meta(folder: Path) -> dict[str, Any]:
-    """A store entry's ``meta.json``: key, intent, seed, settings, config, provenance."""
+    """A store entry's ``meta.json``: key, intent (and a shared model's intents), seed,
+    settings, config, provenance."""
     return json.loads((folder / META).read_text())
 
 

@@ -1,10 +1,13 @@
 """Train a generator once per (data, intent, config, seed) and reload it everywhere else.
 
-The benchmark calls :func:`fit_or_load` for every intent of every fold; the first job that
-needs a model trains and stores it, every later job (other classifiers, other methods, a rerun
-of the sweep) loads it. An entry that cannot be loaded (a corrupt or foreign file) is reported,
-discarded and retrained rather than crashing the job; a training that was killed resumes from
-its last checkpoint (kept under the store's ``.training/<key>/``) when the job runs again.
+The benchmark calls :func:`fit_or_load_model` for every model of every fold (one per intent,
+or one intent-conditioned model for all: :class:`~chatemg.generators.IntentModel`); the first
+job that needs a model trains and stores it, every later job (other classifiers, other methods,
+a rerun of the sweep) loads it. An entry that cannot be loaded (a corrupt or foreign file) is
+reported, discarded and retrained rather than crashing the job; a training that was killed
+resumes from its last checkpoint (kept under the store's ``.training/<key>/``) when the job runs
+again. A conditioned model is one entry, keyed by every intent's chunks; its ``meta.json`` lists
+the intents it serves (``intents``), and :func:`load_generators` gives each its view.
 
 The store is a local cache: with a ``remote`` (the tracking server's model registry,
 :class:`chatemg.zoo.registry.ModelRegistry`), a key missing locally is fetched from it
@@ -23,8 +26,8 @@ import numpy as np
 from hydra.utils import instantiate
 
 from chatemg.errors import ChatEMGError
-from chatemg.generators import IntentGenerator, TrainedGenerator
-from chatemg.intents import Intent
+from chatemg.generators import IntentGenerator, IntentModel, TrainedGenerator, intent_models
+from chatemg.intents import INTENTS, Intent
 from chatemg.zoo.store import META, GeneratorStore, chunks_digest, content_key
 
 
@@ -50,14 +53,27 @@ def reuse_key(
     generator: TrainedGenerator, chunks: Sequence[np.ndarray], intent: Intent, seed: int
 ) -> str:
     """The content key of the model that ``generator.fit(chunks, seed)`` would produce."""
+    return model_key(IntentModel(generator, (intent,)), {intent: chunks}, seed)
+
+
+def model_key(model: IntentModel, chunks: Mapping[Intent, Sequence[np.ndarray]], seed: int) -> str:
+    """The content key of ``model`` fitted on its intents' ``chunks`` with ``seed``: an
+    intent's own model keeps the key it always had; a shared one is keyed by each intent's
+    chunks (which intent a chunk is of changes the model)."""
+    generator = model.generator
+    digests = {intent.label: chunks_digest(chunks[intent]) for intent in model.intents}
+    identity = (
+        {"intents": list(digests), "data": digests}
+        if model.shared
+        else {"intent": model.label, "data": digests[model.label]}
+    )
     return content_key(
         {
             "format": STORE_FORMAT,
             "generator": f"{type(generator).__module__}.{type(generator).__qualname__}",
             "settings": generator.settings(),
-            "intent": intent.label,
             "seed": seed,
-            "data": chunks_digest(chunks),
+            **identity,
         }
     )
 
@@ -66,21 +82,34 @@ def fit_or_load(
     generator: IntentGenerator,
     chunks: Sequence[np.ndarray],
     intent: Intent,
+    *args: Any,
+    **kwargs: Any,
+) -> bool:
+    """:func:`fit_or_load_model` for one intent's own generator (the further arguments, seed
+    on, are its); True when loaded."""
+    return fit_or_load_model(IntentModel(generator, (intent,)), {intent: chunks}, *args, **kwargs)
+
+
+def fit_or_load_model(
+    model: IntentModel,
+    chunks: Mapping[Intent, Sequence[np.ndarray]],
     seed: int,
     store: GeneratorStore | None,
     provenance: Mapping[str, Any] | None = None,
     logger: Any = False,
     remote: RemoteModels | None = None,
 ) -> bool:
-    """Fit ``generator`` or load its stored twin (local, else ``remote``); True when loaded.
+    """Fit ``model`` on its intents' ``chunks`` or load its stored twin (local, else
+    ``remote``); True when loaded.
 
     A store that does not wait raises :class:`~chatemg.zoo.store.StoreBusy` (before
     any work) while another job holds the model's lock.
     """
+    generator, training = model.generator, model.training_chunks(chunks)
     if store is None or not isinstance(generator, TrainedGenerator):
-        generator.fit(chunks, seed, logger)
+        generator.fit(training, seed, logger)
         return False
-    key = reuse_key(generator, chunks, intent, seed)
+    key = model_key(model, chunks, seed)
     with store.training_lock(key):  # a parallel job training the same model: wait for it
         folder = store.get(key)
         if folder is None and remote is not None:
@@ -97,21 +126,19 @@ def fit_or_load(
                     stacklevel=2,
                 )
                 store.discard(key)
-        generator.fit(chunks, seed, logger, checkpoint_dir=store.checkpoints(key))
-        meta = {"key": key, "intent": intent.label, "seed": seed, "settings": generator.settings()}
-        folder = store.put(key, {**meta, **(provenance or {})}, generator.save)
+        generator.fit(training, seed, logger, checkpoint_dir=store.checkpoints(key))
+        meta = {**_entry_meta(model, key, seed), **(provenance or {})}
+        folder = store.put(key, meta, generator.save)
         store.finish_training(key)
         if remote is not None:
             remote.publish(key, folder, generator)
     return False
 
 
-def load_stored(store: GeneratorStore, key: str) -> IntentGenerator:
-    """The generator stored under ``key``, rebuilt from the config kept beside its weights."""
-    folder = store.get(key)
-    if folder is None:
-        raise GeneratorStoreError(f"{store.root}: no stored generator {key!r}")
-    return load_entry(folder)
+def _entry_meta(model: IntentModel, key: str, seed: int) -> dict[str, Any]:
+    """What an entry's ``meta.json`` says of its model; ``intents`` only for a shared one."""
+    meta = {"key": key, "intent": model.label, "seed": seed, "settings": model.generator.settings()}
+    return meta | ({"intents": [i.label for i in model.intents]} if model.shared else {})
 
 
 def load_entry(folder: Path) -> IntentGenerator:
@@ -129,3 +156,34 @@ def load_entry(folder: Path) -> IntentGenerator:
     except Exception as exc:
         raise GeneratorStoreError(f"{folder}: unreadable ({type(exc).__name__}: {exc})") from None
     return generator
+
+
+def served_intents(folder: Path) -> tuple[Intent, ...]:
+    """The intents a store entry's model generates (its ``meta.json``'s ``intents``, else its
+    one ``intent``)."""
+    meta = json.loads((folder / META).read_text())
+    by_label = {intent.label: intent for intent in INTENTS}
+    return tuple(by_label[label] for label in meta.get("intents") or [meta["intent"]])
+
+
+def load_views(folder: Path) -> dict[Intent, IntentGenerator]:
+    """Each served intent's generator from a store entry: the stored generator itself, or
+    the views of a conditioned model."""
+    generator = load_entry(folder)
+    (model,) = intent_models(lambda: generator, served_intents(folder))
+    return model.views()
+
+
+def load_generators(folders: Mapping[Intent, Path]) -> dict[Intent, IntentGenerator]:
+    """The generator of each intent from the entry named for it, each entry loaded once (a
+    conditioned model named for every intent gives each its view)."""
+    loaded: dict[Path, dict[Intent, IntentGenerator]] = {}
+    generators = {}
+    for intent, folder in folders.items():
+        if folder not in loaded:
+            loaded[folder] = load_views(folder)
+        if intent not in loaded[folder]:
+            served = ", ".join(i.label for i in loaded[folder])
+            raise GeneratorStoreError(f"{folder}: generates {served}, not {intent.label}")
+        generators[intent] = loaded[folder][intent]
+    return generators

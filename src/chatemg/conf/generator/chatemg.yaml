@@ -2,10 +2,12 @@
 # 4 blocks x 4 heads x 64 wide (~1.0M parameters, preset "chatemg"), with the recipe that
 # converges in a CPU budget (the sweeps in benchmarks/generator_sweep.md): value embeddings
 # initialised smooth in the value (model.value_embedding=smooth; "learned" is the reference and
-# an ablation point), a step prior (model.step_prior: a learned logit per change from the
-# current value, started at the training chunks' one-step-change histogram, so the model starts
-# at the nll floor and trains on what the context adds; off is the reference and an ablation
-# point), no dropout, peak learning rate 3e-3 (1e-2 overfits from the prior's start within 100
+# an ablation point), a momentum step prior (model.step_prior with model.momentum_reach=20: a
+# learned logit per change from the current value for each previous change -20..20, started at
+# the training chunks' two-step Markov chain of changes, so the model starts at the momentum
+# floor and trains on what the context adds; issue 28's diagnosis in
+# benchmarks/generator_quality.md; reach 0 is the plain change histogram, off the reference,
+# both ablation points), no dropout, peak learning rate 3e-3 (1e-2 overfits from the prior's start within 100
 # steps), 2.5% of the steps warming up, and batches of 8 (more, smaller steps beat fewer,
 # larger ones at the same windows seen).
 # Its step budget is the experiment's (budget.generator_train) where one sets it.
@@ -17,6 +19,7 @@ model:
   block_size: ${oc.select:window.length,256}  # the contexts it learns: the job's windows
   value_embedding: smooth
   step_prior: true
+  momentum_reach: 20
   dropout: 0.0
 train:
   _target_: chatemg.generators.training.TrainConfig
