@@ -1,4 +1,4 @@
-"""Per-subject summaries and the one-sided rank-sum test, on known numbers."""
+"""Per-subject summaries, the paper's rank-sum test and the paired statistics, on known numbers."""
 
 import math
 
@@ -8,7 +8,6 @@ import pytest
 from scipy import stats
 
 from chatemg.stats import (
-    bootstrap_mean_ci,
     combine,
     holm,
     paired_comparison,
@@ -78,26 +77,18 @@ def test_holm_by_hand():
     assert holm(np.array([])).size == 0
 
 
-def test_bootstrap_interval_covers_the_true_mean():
-    rng = np.random.default_rng(0)
-    covered = 0
-    for seed in range(200):
-        sample = rng.normal(0.05, 0.03, 30)
-        low, high = bootstrap_mean_ci(sample, seed=seed, n_resamples=2000)
-        assert low < sample.mean() < high
-        covered += low <= 0.05 <= high
-    assert 0.88 <= covered / 200 <= 0.99  # nominal 95 %
-    assert bootstrap_mean_ci(sample, seed=4) == bootstrap_mean_ci(sample, seed=4)
-
-
 def test_paired_comparison_of_known_accuracies():
     baseline = np.array([0.60, 0.70, 0.80, 0.65, 0.75])
     synthetic = baseline + np.array([0.05, 0.02, 0.04, 0.01, 0.03])
     result = paired_comparison(synthetic, baseline)
-    assert result.n == 5 and result.mean_difference == pytest.approx(0.03)
+    assert result.n_subjects == 5 and result.mean_difference == pytest.approx(0.03)
+    assert result.estimate == pytest.approx(0.03)  # symmetric differences: HL = mean = median
     assert result.effect_size == pytest.approx(0.03 / np.std([5, 2, 4, 1, 3], ddof=1) * 100)
     assert result.p_signed_rank == pytest.approx(1 / 32)  # all five positive
-    assert 0.01 <= result.ci_low < 0.03 < result.ci_high <= 0.05
+    assert result.p_floor == pytest.approx(1 / 32)
+    # n = 5: 95 % is out of reach (P(T+ = 0) = 1/32 > 0.025): the widest interval, 15/16
+    assert (result.ci_low, result.ci_high) == pytest.approx((0.01, 0.05))
+    assert result.ci_level == pytest.approx(1 - 2 / 32)
     with pytest.raises(ValueError, match="two equal non-empty vectors"):
         paired_comparison(synthetic, baseline[:4])
 
@@ -108,12 +99,19 @@ def test_stouffer_by_hand_and_combination():
     assert stouffer(np.array([0.05, 0.5]), np.array([4, 9])) == pytest.approx(0.1808, abs=1e-3)
     assert stouffer(np.array([1.0, 1e-20]), np.array([1, 1])) == pytest.approx(0.5, abs=1e-5)
     a, b = np.array([0.01, 0.03, 0.02]), np.array([0.05, 0.04])
-    combined = combine([a, b], [0.125, 0.25])
-    assert (combined.n, combined.k) == (5, 2)
-    assert combined.mean_difference == pytest.approx(0.03)  # over all five recordings
+    combined = combine([a, b])
+    assert (combined.n_subjects, combined.k) == (5, 2)
+    assert combined.mean_difference == pytest.approx(0.03)  # over all five subjects
+    assert combined.estimate == pytest.approx(0.03)
     assert combined.ci_low <= 0.03 <= combined.ci_high
+    assert combined.p_stouffer == pytest.approx(
+        stouffer(np.array([1 / 8, 1 / 4]), np.array([3, 2]))
+    )
+    assert combined.p_floor == pytest.approx(stouffer(np.array([1 / 8, 1 / 4]), np.array([3, 2])))
     effects = [a.mean() / a.std(ddof=1), b.mean() / b.std(ddof=1)]
     weights = np.sqrt([3, 2])
     assert combined.effect_size == pytest.approx(np.dot(weights, effects) / weights.sum())
     with pytest.raises(ValueError, match="one n per p-value"):
         stouffer(np.array([0.1]), np.array([3, 4]))
+    with pytest.raises(ValueError, match="non-empty samples"):
+        combine([a, np.array([])])

@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 from mlflow.artifacts import download_artifacts
 from mlflow.tracking import MlflowClient
+from omegaconf import OmegaConf
 from scipy import stats
 
 from chatemg.bench.app import job_name, job_tags, log_result
@@ -106,6 +107,7 @@ def log_run(store, tmp_path, monkeypatch):
             contextlib.suppress(RuntimeError),
             job_run(store, "chatemg", name, job_tags(cfg, choices, chosen)) as run,
         ):
+            run.log_params(logged_params(cfg))
             if results:
                 log_result(run, result, CellSpec(Method(cfg.method.name)), name)
             if status != "FINISHED":
@@ -115,85 +117,223 @@ def log_run(store, tmp_path, monkeypatch):
     return log
 
 
+def logged_params(cfg) -> dict[str, str]:
+    """The params of a job's config the report reads, named as the app logs them (its
+    flattened config): the seed, and the generator's network where it has one."""
+    weights = OmegaConf.select(cfg, "generator.model._target_")
+    return {"seed": str(cfg.seed)} | ({"generator.model._target_": weights} if weights else {})
+
+
 SELF = {"A": [0.5, 0.6], "B": [0.55, 0.7]}
 SYNTHETIC = {"A": [0.8, 0.9], "B": [0.75, 0.95]}
 
 
+#: Six subjects, two recordings each: enough subjects for one-sided tests that can reject
+#: (1 / 2**6 = 0.016), whose gains differ from subject to subject.
+SELF6 = {
+    "A": [0.5, 0.6], "B": [0.55, 0.7], "C": [0.6, 0.62], "D": [0.7, 0.66], "E": [0.4, 0.5],
+    "F": [0.65, 0.75],
+}  # fmt: skip
+GAINS6 = {
+    "A": [0.3, 0.3], "B": [0.2, 0.25], "C": [0.1, 0.0], "D": [0.05, 0.15], "E": [0.2, 0.1],
+    "F": [0.0, 0.02],
+}  # fmt: skip
+
+
+def shifted(accuracies: dict[str, list[float]], by: dict[str, list[float]], rename: str = ""):
+    """Per-recording accuracies plus per-recording gains (subjects renamed ``<rename><s>``)."""
+    return {
+        rename + s: [a + g for a, g in zip(values, by[s], strict=True)]
+        for s, values in accuracies.items()
+    }
+
+
+def renamed(accuracies: dict[str, list[float]], prefix: str) -> dict[str, list[float]]:
+    return {prefix + s: values for s, values in accuracies.items()}
+
+
+def subject_differences(synthetic: dict, baseline: dict) -> np.ndarray:
+    return np.array([np.mean(synthetic[s]) - np.mean(baseline[s]) for s in sorted(baseline)])
+
+
+def brute_force_hodges_lehmann(d: np.ndarray) -> float:
+    return float(np.median([(a + b) / 2 for i, a in enumerate(d) for b in d[i:]]))
+
+
 def test_p_values_and_subject_means_are_recomputed_from_the_runs(log_run, store, tmp_path):
     uri = store
-    log_run("s1", method="self", classifier="lda", accuracies=SELF)
+    synthetic = shifted(SELF6, GAINS6)
+    log_run("s1", method="self", classifier="lda", accuracies=SELF6)
     log_run(
         "s1", method="synthetic", generator="chatemg",
-        classifier="lda", accuracies=SYNTHETIC,
+        classifier="lda", accuracies=synthetic,
     )  # fmt: skip
     assert report_main(["--tracking-uri", uri, "--out", str(tmp_path / "r")]) == 0
     numbers = json.loads((tmp_path / "r" / "report.json").read_text())
     (table,) = numbers["tables"]
     by_method = {row["method"]: row for row in table["rows"]}
-    pooled_self = [a for values in SELF.values() for a in values]
-    pooled_synthetic = [a for values in SYNTHETIC.values() for a in values]
+    pooled_self = [a for values in SELF6.values() for a in values]
+    pooled_synthetic = [a for values in synthetic.values() for a in values]
     expected = stats.ranksums(pooled_synthetic, pooled_self, alternative="greater").pvalue
-    assert expected < 0.05
     (comparison,) = by_method["Self"]["comparisons"].values()
     assert list(by_method["Self"]["comparisons"]) == ["ChatEMG"]
     assert comparison["p_ranksum"] == pytest.approx(expected, rel=1e-12)
-    # paired by recording: differences 0.3 0.3 0.2 0.25, all four positive -> exact p 1/16;
-    # one comparison in the table, so Holm leaves it as it is
-    differences = np.array([0.3, 0.3, 0.2, 0.25])
-    assert comparison["n"] == 4 and comparison["mean_difference"] == pytest.approx(0.2625)
-    assert comparison["p_signed_rank"] == comparison["p_holm"] == pytest.approx(1 / 16)
-    assert comparison["effect_size"] == pytest.approx(0.2625 / differences.std(ddof=1))
-    assert 0.2 - 1e-9 <= comparison["ci_low"] < 0.2625 < comparison["ci_high"] <= 0.3 + 1e-9
+    # the subject is the unit: six subjects' mean gains, all positive -> exact p 1/64; the
+    # one primary comparison of the table is its own Holm family
+    d = subject_differences(synthetic, SELF6)
+    assert (comparison["n_subjects"], comparison["n_recordings"]) == (6, 12)
+    assert comparison["primary"] is True
+    assert comparison["p_signed_rank"] == comparison["p_holm"] == pytest.approx(1 / 64)
+    assert comparison["p_floor"] == pytest.approx(1 / 64)
+    assert comparison["estimate"] == pytest.approx(brute_force_hodges_lehmann(d))
+    assert comparison["mean_difference"] == pytest.approx(d.mean())
+    assert comparison["effect_size"] == pytest.approx(d.mean() / d.std(ddof=1))
+    walsh = np.sort([(a + b) / 2 for i, a in enumerate(d) for b in d[i:]])
+    # n = 6: P(T+ <= 0) = 1/64 <= 0.025 < P(T+ <= 1) = 2/64, so the extreme Walsh averages
+    assert (comparison["ci_low"], comparison["ci_high"]) == pytest.approx((walsh[0], walsh[-1]))
+    assert comparison["ci_level"] == pytest.approx(1 - 2 / 64)
+    assert comparison["interval_method"].startswith("Hodges-Lehmann, exact signed-rank 95 %")
     assert by_method["ChatEMG"]["comparisons"] == {}
+    assert "seeds" in by_method["ChatEMG"] and "seeds" not in by_method["Self"]
+    assert by_method["ChatEMG"]["seeds"] == 1 and by_method["ChatEMG"]["seed_spread"] is None
     assert by_method["Self"]["subject_mean"]["B"] == pytest.approx(0.625)
-    assert by_method["ChatEMG"]["average"] == pytest.approx((0.85 + 0.85) / 2)
+    means = [np.mean(v) for v in SELF6.values()]
+    assert by_method["Self"]["subject_spread"] == pytest.approx(np.std(means, ddof=1))
+    assert table["primary_family"] == {
+        "members": 1, "n_subjects": 6, "holm_floor": 1 / 64, "tested": True,
+    }  # fmt: skip
     (combined,) = numbers["combined"]
     assert (combined["classifier"], combined["synthetic"], combined["baseline"]) == (
         "lda", "ChatEMG", "Self",
     )  # fmt: skip
-    assert combined["p_stouffer"] == pytest.approx(1 / 16)  # one table: its own p
+    assert combined["tables"] == ["condition/simulated"] and combined["not_combined"] == {}
+    assert combined["p_stouffer"] == pytest.approx(1 / 64)  # one table: its own p
     markdown = (tmp_path / "r" / "report.md").read_text()
     assert "SIMULATED" in markdown.splitlines()[0]
-    row = f"| LDA | Self | 55.0 ± 5.0 | 62.5 ± 7.5 | 58.8 | 0.062 | **{format_p(expected)}** |"
+    row = (
+        f"| LDA | Self | 55.0 ± 5.0 | 62.5 ± 7.5 | 61.0 ± 1.0 | 68.0 ± 2.0 | 45.0 ± 5.0 |"
+        f" 70.0 ± 5.0 | 60.2 | **{format_p(1 / 64)}** | **{format_p(expected)}** |"
+    )
     assert row in markdown
-    assert "| LDA | ChatEMG | 85.0 ± 5.0 | 85.0 ± 10.0 | **85.0** | – | – |" in markdown
-    assert "| LDA | ChatEMG | Self | 4 | **+26.2 [" in markdown
-    assert "| adapted to: condition on simulated | 2 subjects, 4 recordings |" in markdown
+    interval = f"[{100 * walsh[0]:+.1f}, {100 * walsh[-1]:+.1f}] (97 %)"
+    assert (
+        f"| LDA | ChatEMG | Self | primary | 6 (12) |"
+        f" **{100 * brute_force_hodges_lehmann(d):+.1f} {interval}** |"
+    ) in markdown
+    assert "| adapted to: condition on simulated | 6 subjects, 12 recordings |" in markdown
+    assert "smallest attainable p at this n 0.016" in markdown
     assert (tmp_path / "r" / "figures" / "forest.png").stat().st_size > DRAWN_PNG_BYTES
 
 
-def test_holm_runs_over_a_tables_comparisons_and_stouffer_over_its_scenarios(
+def test_holm_runs_over_the_primary_family_and_stouffer_over_disjoint_scenarios(
     log_run, store, tmp_path
 ):
-    from chatemg.stats import holm, stouffer
+    from chatemg.stats import holm, signed_rank_greater, stouffer
 
     uri = store
-    jitter = {"A": [0.6, 0.5], "B": [0.6, 0.72]}
-    for scenario in ("condition", "session"):
+    balanced = shifted(SELF6, {s: [0.02, -0.01] for s in SELF6})
+    finetune = shifted(SELF6, {s: [0.1, -0.12] for s in SELF6})
+    jitter = shifted(SELF6, {s: [0.05, -0.02] for s in SELF6})
+    synthetic = shifted(SELF6, GAINS6)
+    for scenario, prefix in (("condition", ""), ("session", "x")):  # disjoint recordings
         for method, generator, accuracies in (
-            ("self", "none", SELF), ("synthetic", "chatemg", SYNTHETIC),
+            ("self", "none", SELF6), ("self_balanced", "none", balanced),
+            ("finetune", "none", finetune), ("synthetic", "chatemg", synthetic),
             ("synthetic", "jitter", jitter),
         ):  # fmt: skip
-            log_run("s1", method=method, classifier="lda",
-                generator=generator, accuracies=accuracies, scenario=scenario,
+            log_run("s1", method=method, classifier="lda", generator=generator,
+                accuracies=renamed(accuracies, prefix), scenario=scenario,
             )  # fmt: skip
     assert report_main(["--tracking-uri", uri, "--out", str(tmp_path / "r")]) == 0
     numbers = json.loads((tmp_path / "r" / "report.json").read_text())
     assert [t["scenario"] for t in numbers["tables"]] == ["condition", "session"]
     table = numbers["tables"][0]
-    found = [c for row in table["rows"] for c in row["comparisons"].values()]
-    assert len(found) == 4  # ChatEMG and Jitter over Self, each over the other
-    raw = np.array([c["p_signed_rank"] for c in found])
-    np.testing.assert_allclose([c["p_holm"] for c in found], holm(raw))
-    assert sorted({c["p_holm"] for c in found} - {1.0}) != []  # not all capped: it can fail
+    assert [r["method"] for r in table["rows"]] == [
+        "Self", "Self (balanced)", "Fine-tune", "ChatEMG", "Jitter",
+    ]  # fmt: skip
+    found = {
+        (name, row["method"]): c for row in table["rows"] for name, c in row["comparisons"].items()
+    }
+    assert len(found) == 8  # ChatEMG and Jitter over the three baselines, each over the other
+    primary = {k: c for k, c in found.items() if c["primary"]}
+    assert sorted(primary) == [
+        ("ChatEMG", "Fine-tune"), ("ChatEMG", "Self"), ("ChatEMG", "Self (balanced)"),
+    ]  # fmt: skip
+    raw = np.array([c["p_signed_rank"] for c in primary.values()])
+    np.testing.assert_allclose([c["p_holm"] for c in primary.values()], holm(raw))
+    assert table["primary_family"]["members"] == 3
+    assert table["primary_family"]["holm_floor"] == pytest.approx(3 / 64)
+    for key, c in found.items():
+        if key not in primary:  # secondary: unadjusted p, no Holm, not in the family
+            assert c["p_holm"] is None and 0 < c["p_signed_rank"] <= 1, key
+    d = subject_differences(jitter, SELF6)
+    assert found[("Jitter", "Self")]["p_signed_rank"] == pytest.approx(signed_rank_greater(d))
     (combined,) = (
         c for c in numbers["combined"] if (c["synthetic"], c["baseline"]) == ("ChatEMG", "Self")
     )
+    assert combined["tables"] == ["condition/simulated", "session/simulated"]
     per_table = combined["per_table"]
-    assert sorted(per_table) == ["condition/simulated", "session/simulated"]
-    p = [per_table[k]["p_signed_rank"] for k in sorted(per_table)]
-    assert combined["p_stouffer"] == pytest.approx(stouffer(np.array(p), np.array([4, 4])))
-    assert combined["n"] == 8 and combined["k"] == 2
+    p = [per_table[k]["p_signed_rank"] for k in combined["tables"]]
+    assert combined["p_stouffer"] == pytest.approx(stouffer(np.array(p), np.array([6, 6])))
+    assert combined["n_subjects"] == 12 and combined["k"] == 2
+    family = [c for c in numbers["combined"] if c["primary"] and c["metric"] == "accuracy"]
+    assert len(family) == 3
+    np.testing.assert_allclose(
+        [c["p_holm"] for c in family], holm(np.array([c["p_stouffer"] for c in family]))
+    )
+    assert all(c["p_holm"] is None for c in numbers["combined"] if not c["primary"])
+
+
+def test_tables_sharing_recordings_are_not_combined(log_run, store, tmp_path):
+    """The Myo condition and subject scenarios score the same intent-inferral recordings:
+    found from the recording ids, the second table is left out of every combination."""
+    synthetic = shifted(SELF6, GAINS6)
+    for scenario in ("condition", "subject"):
+        for method, accuracies in (("self", SELF6), ("synthetic", synthetic)):
+            log_run("s1", method=method, classifier="lda", accuracies=accuracies,
+                scenario=scenario,
+            )  # fmt: skip
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", store, "--out", str(out)]) == 0
+    numbers = json.loads((out / "report.json").read_text())
+    assert len(numbers["tables"]) == 2
+    for combined in numbers["combined"]:
+        assert combined["tables"] == ["condition/simulated"]
+        assert combined["not_combined"] == {
+            "subject/simulated": "shares 12 recordings with condition/simulated"
+        }
+        assert combined["n_subjects"] == 6  # no recording counted twice
+    markdown = (out / "report.md").read_text()
+    assert "Combined: condition/simulated. Not combined: subject/simulated (shares 12" in markdown
+
+
+def test_a_cell_averages_its_generator_seeds_and_shows_both_spreads(log_run, store, tmp_path):
+    seeds = {seed: shifted(SELF6, {s: [0.1 * seed, 0.05] for s in SELF6}) for seed in range(3)}
+    log_run("s1", method="self", classifier="lda", accuracies=SELF6)
+    log_run("s1", method="synthetic", generator="jitter", classifier="lda", accuracies=SELF6)
+    for seed, accuracies in seeds.items():
+        log_run(
+            "s1", method="synthetic", generator="chatemg", classifier="lda",
+            accuracies=accuracies, overrides=(f"seed={seed}",),
+        )  # fmt: skip
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", store, "--out", str(out)]) == 0
+    (table,) = json.loads((out / "report.json").read_text())["tables"]
+    by_method = {row["method"]: row for row in table["rows"]}
+    chatemg = by_method["ChatEMG"]
+    assert chatemg["seeds"] == 3 and len(chatemg["run_ids"]) == 3
+    assert "seeds" not in by_method["Jitter"]  # an augmentation trains no generator
+    averages = [np.mean([np.mean(v) for v in a.values()]) for a in seeds.values()]
+    assert chatemg["average"] == pytest.approx(np.mean(averages))
+    assert chatemg["seed_spread"] == pytest.approx(np.std(averages, ddof=1))
+    assert chatemg["subject_mean"]["A"] == pytest.approx(
+        np.mean([np.mean(seeds[k]["A"]) for k in seeds])
+    )
+    comparison = by_method["Self"]["comparisons"]["ChatEMG"]
+    assert (comparison["n_subjects"], comparison["n_recordings"]) == (6, 12)  # seeds averaged
+    markdown = (out / "report.md").read_text()
+    assert "| SD subjects | SD seeds |" in markdown
+    assert f"| {100 * chatemg['seed_spread']:.1f} |" in markdown
 
 
 def test_pure_accuracy_gets_tables_and_comparisons_of_its_own(log_run, store, tmp_path):
@@ -216,9 +356,12 @@ def test_pure_accuracy_gets_tables_and_comparisons_of_its_own(log_run, store, tm
     by_method = {row["method"]: row for row in pure_table["rows"]}
     assert by_method["Self"]["subject_mean"] == pytest.approx({"A": 0.75, "B": 0.825})
     (comparison,) = by_method["Self"]["comparisons"].values()
-    # differences 0.2 0.15 -0.05 0.1: ranks 4 3 1 2, W+ = 9 of 10 -> 2 of 16 patterns
-    assert comparison["mean_difference"] == pytest.approx(0.1)
-    assert comparison["p_signed_rank"] == pytest.approx(2 / 16)
+    # per subject: A gains 0.175, B 0.025; Walsh averages 0.175, 0.1, 0.025 -> shift 0.1.
+    # Two subjects cannot reject (smallest p 1/4): no test is run, the estimate stays
+    assert comparison["estimate"] == comparison["mean_difference"] == pytest.approx(0.1)
+    assert comparison["p_signed_rank"] is None and comparison["p_holm"] is None
+    assert comparison["p_floor"] == pytest.approx(1 / 4)
+    assert pure_table["primary_family"]["tested"] is False
     assert {c["metric"] for c in numbers["combined"]} == {"accuracy", "accuracy_pure"}
     for name in ("tables/condition.tex", "tables/condition-pure.tex", "figures/accuracy-pure.png"):
         assert (out / name).is_file(), name
@@ -330,11 +473,12 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
     markdown = (out / "report.md").read_text()
     rows = _markdown_rows(markdown, "| Classifier | Method |")
     assert len(rows) == 9 and len({(r[0], r[1]) for r in rows}) == 9
-    for row in rows:  # ..., Average, p Holm (ChatEMG (tiny) >), p rank-sum, paper (...)
-        average, p_holm, p_ranksum = float(row[-3]), row[-2], row[-1]
+    for row in rows:  # ..., Average, p subjects (ChatEMG (tiny) >), p rank-sum, paper (...)
+        average, p_subjects, p_ranksum = float(row[-3]), row[-2], row[-1]
         assert 0 <= average <= 100
-        if row[1] != "ChatEMG (tiny)":
-            assert 0 < float(p_ranksum) <= 1 and 0 < float(p_holm) <= 1
+        if row[1] != "ChatEMG (tiny)":  # a secondary comparison: unadjusted, or no test
+            assert 0 < float(p_ranksum) <= 1
+            assert p_subjects == "n/t" or 0 < float(p_subjects.strip("()")) <= 1
     assert (out / "tables" / "condition-pure.tex").is_file()  # accuracy_pure has its table
     assert (out / "figures" / "forest.png").stat().st_size > DRAWN_PNG_BYTES
     assert "\\toprule" in (out / "tables" / "condition.tex").read_text()
@@ -377,10 +521,15 @@ def test_smoke_report_numbers_match_the_runs(smoke_sweep, tmp_path):
             expected = stats.ranksums(theirs, mine, alternative="greater").pvalue
             assert comparison["p_ranksum"] == pytest.approx(expected, rel=1e-12)
             difference = (theirs - mine).dropna()
-            assert comparison["n"] == len(difference) == len(mine)
-            assert comparison["mean_difference"] == pytest.approx(difference.mean(), abs=1e-12)
-            assert comparison["ci_low"] <= comparison["mean_difference"] <= comparison["ci_high"]
-            assert comparison["p_signed_rank"] <= comparison["p_holm"] <= 1
+            assert comparison["n_recordings"] == len(difference) == len(mine)
+            # the subject is the unit: each subject's paired recordings averaged first
+            subject = accuracies(row["run_id"]).set_index(["fold", "recording"])["subject"]
+            per_subject = difference.groupby(subject).mean()
+            assert comparison["n_subjects"] == len(per_subject)
+            assert comparison["mean_difference"] == pytest.approx(per_subject.mean(), abs=1e-12)
+            assert comparison["ci_low"] <= comparison["estimate"] <= comparison["ci_high"]
+            assert comparison["primary"] is False and comparison["p_holm"] is None
+            assert comparison["p_floor"] == pytest.approx(2.0 ** -len(per_subject))
             checked += 1
     assert checked == 6  # Self and Fine-tune for each of the 3 classifiers
     assert np.isfinite([r["average"] for r in rows]).all()
@@ -405,23 +554,26 @@ def test_an_ablation_sweep_reports_each_knob_against_self(log_run, store, tmp_pa
     assert [(p["knob"], p["value"]) for p in points] == [
         ("reference", "self"), ("temperature", "0.6"), ("temperature", "1.0"),
     ]  # fmt: skip
-    pooled_self = [a for values in SELF.values() for a in values]
     pooled = [a for values in SYNTHETIC.values() for a in values]
-    expected = stats.ranksums(pooled, pooled_self, alternative="greater").pvalue
     assert points[0]["p_over_self"] is None and points[0]["nrmse"] is None
-    assert points[2]["p_ranksum"] == pytest.approx(expected, rel=1e-12)
-    # paired over the recordings: temperature 1.0 gains on all four (exact p 1/16), 0.6 loses
-    # on three (-0.1 -0.1 +0.05 -0.05: W+ = 1.5, p 15/16); Holm over the two: 2/16 and 15/16
-    assert points[2]["p_signed_rank"] == pytest.approx(1 / 16)
-    assert points[2]["p_over_self"] == pytest.approx(2 / 16)
-    assert points[1]["p_over_self"] == pytest.approx(15 / 16)
-    assert points[2]["mean_difference"] == pytest.approx(0.2625)
+    assert points[0]["estimate"] is None
+    # the subject the unit: temperature 1.0 gains 0.3 on A and 0.225 on B (shift 0.2625,
+    # interval [0.225, 0.3]); 2 subjects give p >= 1/4 and 2 points a Holm floor of 1/2, so no
+    # test is run: no p-value at all, the estimates with their intervals
+    assert points[2]["n_subjects"] == 2 and points[2]["estimate"] == pytest.approx(0.2625)
+    assert (points[2]["ci_low"], points[2]["ci_high"]) == pytest.approx((0.225, 0.3))
+    assert points[2]["p_floor"] == pytest.approx(1 / 4)
+    assert points[2]["holm_floor"] == pytest.approx(1 / 2) and points[2]["tested"] is False
+    for point in points[1:]:
+        assert point["p_over_self"] is point["p_signed_rank"] is point["p_ranksum"] is None
     assert points[2]["accuracy"] == pytest.approx(np.mean(pooled))
     assert points[2]["nrmse"] == pytest.approx(0.3)
     assert (out / "figures" / "ablation.png").stat().st_size > DRAWN_PNG_BYTES
     markdown = (out / "report.md").read_text()
     assert "## Design choices (ablation)" in markdown
-    assert f"| temperature | 1.0 | 85.0 ± 7.9 | {format_p(2 / 16)} | 0.300 |" in markdown
+    assert "| temperature | 1.0 | 85.0 ± 7.9 | **+26.2 [+22.5, +30.0]** | n/t | 0.300 |" in markdown
+    assert "Smallest attainable p at this n (2 subjects): 0.25" in markdown
+    assert "so no test is run" in markdown
 
 
 def synthetic_run_with_a_panel(log_run, store, tmp_path) -> str:
@@ -539,17 +691,18 @@ def test_the_quality_table_bolds_what_beats_its_baselines(log_run, store, tmp_pa
 
 
 def test_the_quality_table_names_each_variants_generator(log_run, store, tmp_path):
-    for seed, nll in ((2, 2.0), (3, 2.3)):  # two variants of one generator: both "ChatEMG"
+    for temperature, nll in ((0.6, 2.0), (1.0, 2.3)):  # two variants of one generator
         log_run(
             "s1", method="synthetic", classifier="lda", accuracies=SYNTHETIC,
-            overrides=(f"seed={seed}",), metrics={"nll/open": nll, "nll_floor/open": 2.5},
+            overrides=(f"generator.temperature={temperature}",),
+            metrics={"nll/open": nll, "nll_floor/open": 2.5},
         )  # fmt: skip
     out = tmp_path / "r"
     assert report_main(["--tracking-uri", store, "--out", str(out)]) == 0
     rows = _markdown_rows((out / "report.md").read_text(), "| Dataset | Scenario | Generator |")
     assert {(row[2], row[4]) for row in rows} == {
-        ("ChatEMG (seed=2)", "2.000"),
-        ("ChatEMG (seed=3)", "2.300"),
+        ("ChatEMG (generator.temperature=0.6)", "2.000"),
+        ("ChatEMG (generator.temperature=1.0)", "2.300"),
     }
 
 

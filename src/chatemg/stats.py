@@ -1,11 +1,11 @@
 """Statistics over per-recording accuracies (docs/method.md section 8), as pure functions.
 
 Accuracy is scored per intent-inferral recording; a subject's cell is the mean +- std over its
-recordings, a method's average is the mean over subjects, and the synthetic method is compared
-with each baseline by a one-sided Wilcoxon rank-sum test over all recordings pooled
+recordings, a method's average is the mean over subjects, and the paper compares the synthetic
+method with each baseline by a one-sided Wilcoxon rank-sum test over all recordings pooled
 (``scipy.stats.ranksums``, alternative "greater": is the synthetic method's distribution
-shifted up?) - the paper's test, kept for comparison with its tables. Since every method is
-scored on the same recordings, the benchmark's own comparisons are paired (below).
+shifted up?) - kept for comparison with its tables, never for a decision: it treats every
+recording as independent. The benchmark's own comparisons are paired and over subjects (below).
 """
 
 from __future__ import annotations
@@ -48,37 +48,74 @@ def ranksum_greater(synthetic: np.ndarray, baseline: np.ndarray) -> float:
     return float(stats.ranksums(synthetic, baseline, alternative="greater").pvalue)
 
 
-# ---- paired comparisons, as biosignal benchmarks make them (MOABB's meta-analysis) ------------
+# ---- paired comparisons over subjects (MOABB's meta-analysis, with the subject as the unit) ---
 #
-# Every method of a table is scored on the same recordings, so a comparison is a set of
-# per-recording differences (synthetic minus baseline). On them: the one-sided Wilcoxon
-# signed-rank test by sign flipping (exact to EXACT_MAX recordings, seeded Monte Carlo above),
-# the mean difference with a percentile-bootstrap 95 % interval, the standardised mean
-# difference ``mean / std`` of the differences (MOABB's "smd", Cohen's d_z); Holm's step-down
-# correction over a table's comparisons; and Stouffer's combination of one comparison across
-# scenarios and datasets, each weighted by the square root of its number of recordings (the
-# weights that make a weighted Z test optimal for samples of unequal size; MOABB's too).
+# Every method of a table is scored on the same recordings, but a subject's recordings are not
+# independent of each other (same arm, same electrodes, same day): treating 16 recordings of 8
+# subjects as 16 samples is pseudo-replication. So a comparison first pairs the recordings both
+# methods were scored on, averages each subject's paired differences (synthetic minus
+# baseline), and tests and estimates over those per-subject differences only: the one-sided
+# Wilcoxon signed-rank test by exact sign flipping (to EXACT_MAX subjects, seeded Monte Carlo
+# above), the Hodges-Lehmann estimate (median of the Walsh averages) with its exact
+# signed-rank confidence interval (distribution-free: it assumes only differences symmetric
+# about the shift, and keeps its coverage at n = 6-16 where a percentile bootstrap of the mean
+# under-covers), and d_z = mean / std of the differences. A test is only worth running where it
+# can reject: with n subjects the smallest one-sided signed-rank p is 1 / 2**n, so a Holm
+# family of m comparisons can never go below m / 2**n (:func:`smallest_holm`). Comparisons are
+# combined over tables by Stouffer's weighted Z (weights sqrt(subjects)), only over tables
+# whose recordings are disjoint (the caller checks; see chatemg.report.tables).
 
 #: The signed-rank test enumerates all sign flips up to EXACT_MAX differences, else draws N_FLIPS.
 EXACT_MAX = 16
 N_FLIPS = 2**16
-N_BOOTSTRAP = 10_000
 CONFIDENCE = 0.95
+#: The level every test of a report is read at (Holm-adjusted in a primary family).
+SIGNIFICANCE = 0.05
 #: p-values are kept inside (P_FLOOR, 1 - P_FLOOR) before Stouffer's probit, so that a
 #: comparison with every difference negative (exact p = 1) weighs in finitely.
 P_FLOOR = 1e-12
+#: Accuracy differences (0..1) whose std is below this are all equal.
+SPREAD_TOLERANCE = 1e-12
+INTERVAL_METHOD = (
+    "Hodges-Lehmann, exact signed-rank 95 % interval (distribution-free; at n <= 5 subjects 95 %"
+    " is unattainable and the interval is the widest one, its coverage in ci_level)"
+)
 
 
 @dataclass(frozen=True)
 class PairedComparison:
-    """A method against a baseline over the recordings both were scored on."""
+    """A method against a baseline over the subjects both were scored on."""
 
-    n: int  # paired recordings
-    mean_difference: float  # synthetic - baseline, in accuracy units (0..1)
-    ci_low: float
+    n_subjects: int
+    estimate: float  # Hodges-Lehmann shift, synthetic - baseline, accuracy units (0..1)
+    ci_low: float  # exact signed-rank interval of the shift
     ci_high: float
-    effect_size: float  # mean / std (ddof 1) of the differences; NaN when undefined
-    p_signed_rank: float  # one-sided: the differences are shifted above 0
+    ci_level: float  # its exact coverage (>= CONFIDENCE where n allows)
+    mean_difference: float  # mean over subjects
+    effect_size: float  # d_z: mean / std (ddof 1) over subjects; NaN when undefined
+    p_signed_rank: float  # one-sided: the subjects' differences are shifted above 0
+    p_floor: float  # the smallest p the test can give at n_subjects
+    interval_method: str = INTERVAL_METHOD
+
+
+def smallest_signed_rank_p(n: int) -> float:
+    """The smallest one-sided signed-rank p-value ``n`` paired differences can give: all
+    positive, one sign pattern of 2**n."""
+    if n < 0:
+        raise ValueError(f"a number of differences is >= 0, got {n}")
+    return 2.0**-n
+
+
+def smallest_holm(n: int, m: int) -> float:
+    """The smallest Holm-adjusted value a family of ``m`` signed-rank tests over ``n``
+    subjects can reach (its smallest p times m, capped at 1): at or above the significance
+    level, the family cannot reject whatever the data, so it should not be run as a test."""
+    return min(1.0, m * smallest_signed_rank_p(n))
+
+
+def can_reject(n: int, m: int = 1) -> bool:
+    """Whether a Holm family of ``m`` signed-rank tests over ``n`` subjects can reject at all."""
+    return smallest_holm(n, m) < SIGNIFICANCE
 
 
 def signed_rank_greater(differences: np.ndarray, seed: int = 0) -> float:
@@ -86,9 +123,10 @@ def signed_rank_greater(differences: np.ndarray, seed: int = 0) -> float:
 
     Zero differences are dropped (Wilcoxon's convention), ties share mid-ranks, and the null
     distribution is that of the statistic under every sign flip of the ranks: enumerated
-    exactly for up to ``EXACT_MAX`` nonzero differences, else from ``N_FLIPS`` seeded random
-    flips (the p-value then counts the observed statistic, so it is never 0). No nonzero
-    difference means no evidence either way: p = 1.
+    exactly for up to ``EXACT_MAX`` nonzero differences (for untied data the same as
+    ``scipy.stats.wilcoxon(method="exact")``), else from ``N_FLIPS`` seeded random flips (the
+    p-value then counts the observed statistic, so it is never 0). No nonzero difference
+    means no evidence either way: p = 1.
     """
     d = np.asarray(differences, dtype=float)
     if d.size == 0 or not np.isfinite(d).all():
@@ -105,46 +143,85 @@ def signed_rank_greater(differences: np.ndarray, seed: int = 0) -> float:
     return float((1 + np.sum(signs @ ranks >= observed - 1e-9)) / (1 + N_FLIPS))
 
 
-def bootstrap_mean_ci(
-    values: np.ndarray,
-    seed: int = 0,
-    n_resamples: int = N_BOOTSTRAP,
-    confidence: float = CONFIDENCE,
-    strata: np.ndarray | None = None,
-) -> tuple[float, float]:
-    """Percentile-bootstrap interval of the mean of ``values`` (seeded).
+def walsh_averages(differences: np.ndarray) -> np.ndarray:
+    """The n(n+1)/2 pairwise means ``(d_i + d_j) / 2``, i <= j, sorted."""
+    d = np.asarray(differences, dtype=float)
+    i, j = np.triu_indices(d.size)
+    return np.sort((d[i] + d[j]) / 2)
 
-    With ``strata`` each resample draws within every stratum as many values as it holds (a
-    stratified bootstrap), so a mean pooled over scenarios keeps each scenario's share.
+
+def signed_rank_null(n: int) -> np.ndarray:
+    """P(T+ = t), t = 0..n(n+1)/2, of the signed-rank statistic of ``n`` untied differences
+    under the null (each sign a fair coin): the exact distribution the interval inverts."""
+    dist = np.ones(1)
+    for rank in range(1, n + 1):
+        dist = np.concatenate([dist, np.zeros(rank)]) + np.concatenate([np.zeros(rank), dist])
+        dist /= 2
+    return dist
+
+
+def hodges_lehmann(
+    differences: np.ndarray, confidence: float = CONFIDENCE
+) -> tuple[float, float, float, float]:
+    """Hodges-Lehmann shift of paired differences with its exact signed-rank interval.
+
+    The interval is the Walsh averages between order statistics k and M + 1 - k (M of them),
+    k the largest with P(T+ <= k - 1) <= (1 - confidence) / 2: the shifts the two-sided
+    signed-rank test would not reject (Hollander & Wolfe). Where even k = 1 exceeds that
+    (n <= 5 at 95 %) it is the widest interval, [min, max]. Returns (estimate, low, high,
+    coverage), the coverage exact: 1 - 2 P(T+ <= k - 1).
     """
-    values = np.asarray(values, dtype=float)
-    if values.size == 0:
-        raise ValueError("the bootstrap needs at least one value")
-    strata = np.zeros(values.size, dtype=int) if strata is None else np.asarray(strata)
-    rng = np.random.default_rng(seed)
-    totals = np.zeros(n_resamples)
-    for stratum in np.unique(strata):
-        members = values[strata == stratum]
-        picks = rng.integers(0, members.size, (n_resamples, members.size))
-        totals += members[picks].sum(axis=1)
-    means = totals / values.size
-    tail = (1 - confidence) / 2 * 100
-    low, high = np.percentile(means, [tail, 100 - tail])
-    return float(low), float(high)
+    walsh = walsh_averages(differences)
+    if walsh.size == 0:
+        raise ValueError("the Hodges-Lehmann estimate needs at least one difference")
+    below = np.cumsum(signed_rank_null(np.asarray(differences).size))  # P(T+ <= t)
+    k = max(1, int(np.sum(below <= (1 - confidence) / 2 + 1e-12)))
+    return (
+        float(np.median(walsh)),
+        float(walsh[k - 1]),
+        float(walsh[walsh.size - k]),
+        float(1 - 2 * below[k - 1]),
+    )
 
 
 def standardised_effect(differences: np.ndarray) -> float:
     """Mean over standard deviation (ddof 1) of paired differences; NaN when it is undefined
-    (one difference, or all equal)."""
+    (one difference, or all equal: a spread at rounding level, as averaging per subject
+    leaves, counts as none rather than as an effect of 1e14)."""
     d = np.asarray(differences, dtype=float)
     spread = d.std(ddof=1) if d.size > 1 else 0.0
-    return float(d.mean() / spread) if spread > 0 else float("nan")
+    return float(d.mean() / spread) if spread > SPREAD_TOLERANCE else float("nan")
+
+
+@dataclass(frozen=True)
+class SubjectPairs:
+    """Two methods' accuracies paired by recording, then averaged per subject."""
+
+    subjects: tuple[str, ...]
+    synthetic: np.ndarray  # per subject: mean over its paired recordings
+    baseline: np.ndarray
+    recordings: pd.Index  # the paired recordings (the index entries both methods have)
+
+
+def pair_by_subject(synthetic: pd.Series, baseline: pd.Series) -> SubjectPairs:
+    """Pair two per-recording accuracy series on their index (which has a ``subject`` level)
+    and average each subject's paired recordings: the subject, not the recording, is the unit
+    every test and interval is computed over."""
+    both = pd.concat([synthetic.rename("s"), baseline.rename("b")], axis=1, join="inner")
+    both = both.dropna()
+    means = both.groupby(level="subject", sort=True).mean()
+    return SubjectPairs(
+        tuple(str(s) for s in means.index),
+        means["s"].to_numpy(float),
+        means["b"].to_numpy(float),
+        both.index,
+    )
 
 
 def paired_comparison(
     synthetic: np.ndarray, baseline: np.ndarray, seed: int = 0
 ) -> PairedComparison:
-    """The comparison of paired accuracies (same recordings, same order)."""
+    """The comparison of paired per-subject accuracies (same subjects, same order)."""
     synthetic, baseline = np.asarray(synthetic, float), np.asarray(baseline, float)
     if synthetic.shape != baseline.shape or synthetic.size == 0:
         raise ValueError(
@@ -152,20 +229,23 @@ def paired_comparison(
             f" and {baseline.shape}"
         )
     d = synthetic - baseline
-    low, high = bootstrap_mean_ci(d, seed)
+    estimate, low, high, level = hodges_lehmann(d)
     return PairedComparison(
-        n=int(d.size),
-        mean_difference=float(d.mean()),
+        n_subjects=int(d.size),
+        estimate=estimate,
         ci_low=low,
         ci_high=high,
+        ci_level=level,
+        mean_difference=float(d.mean()),
         effect_size=standardised_effect(d),
         p_signed_rank=signed_rank_greater(d, seed),
+        p_floor=smallest_signed_rank_p(int(d.size)),
     )
 
 
 def holm(p_values: np.ndarray) -> np.ndarray:
     """Holm's step-down adjusted p-values (same order as given), controlling the
-    family-wise error over the comparisons of one table."""
+    family-wise error over the comparisons of one family."""
     p = np.asarray(p_values, dtype=float)
     if p.size == 0:
         return p
@@ -178,7 +258,7 @@ def holm(p_values: np.ndarray) -> np.ndarray:
 
 def stouffer(p_values: np.ndarray, n: np.ndarray) -> float:
     """One-sided p-values of independent samples combined by Stouffer's weighted Z,
-    weights ``sqrt(n)`` (``n`` = recordings of each sample)."""
+    weights ``sqrt(n)`` (``n`` = subjects of each sample)."""
     p = np.clip(np.asarray(p_values, dtype=float), P_FLOOR, 1 - P_FLOOR)
     weights = np.sqrt(np.asarray(n, dtype=float))
     if p.size == 0 or p.shape != weights.shape:
@@ -188,24 +268,33 @@ def stouffer(p_values: np.ndarray, n: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class CombinedComparison:
-    """One comparison pooled over samples (scenarios, datasets)."""
+    """One comparison pooled over independent samples (tables with disjoint recordings)."""
 
-    n: int
+    n_subjects: int
     k: int  # samples combined
-    mean_difference: float  # over all recordings (each sample weighs by its recordings)
-    ci_low: float  # stratified bootstrap, strata = samples
+    estimate: float  # Hodges-Lehmann over all the samples' subjects
+    ci_low: float  # its exact signed-rank interval
     ci_high: float
-    effect_size: float  # sqrt(n)-weighted mean of the samples' standardised effects
+    ci_level: float
+    mean_difference: float  # over all subjects
+    effect_size: float  # sqrt(n)-weighted mean of the samples' d_z
     p_stouffer: float
+    p_floor: float  # the smallest p_stouffer the samples' sizes allow
+    interval_method: str = INTERVAL_METHOD
 
 
-def combine(samples: list[np.ndarray], p_values: list[float], seed: int = 0) -> CombinedComparison:
-    """Pool the per-recording differences of ``samples`` and their one-sided p-values."""
-    if not samples or len(samples) != len(p_values):
-        raise ValueError("combining needs one p-value per non-empty list of samples")
+def combine(samples: list[np.ndarray], seed: int = 0) -> CombinedComparison:
+    """Pool independent samples of per-subject differences: each sample's one-sided
+    signed-rank p combined by Stouffer, the shift estimated over every subject at once.
+
+    The samples must not share a recording (nor so a subject's evidence): Stouffer's Z
+    assumes independent p-values, and a recording counted twice would count its evidence twice.
+    """
+    if not samples or any(len(s) == 0 for s in samples):
+        raise ValueError("combining needs a non-empty list of non-empty samples")
     n = np.array([len(s) for s in samples])
     pooled = np.concatenate(samples).astype(float)
-    low, high = bootstrap_mean_ci(pooled, seed, strata=np.repeat(np.arange(len(samples)), n))
+    estimate, low, high, level = hodges_lehmann(pooled)
     effects = np.array([standardised_effect(s) for s in samples])
     weights = np.sqrt(n)
     defined = np.isfinite(effects)
@@ -214,12 +303,16 @@ def combine(samples: list[np.ndarray], p_values: list[float], seed: int = 0) -> 
         if defined.any()
         else float("nan")
     )
+    p_values = np.array([signed_rank_greater(s, seed) for s in samples])
     return CombinedComparison(
-        n=int(n.sum()),
+        n_subjects=int(n.sum()),
         k=len(samples),
-        mean_difference=float(pooled.mean()),
+        estimate=estimate,
         ci_low=low,
         ci_high=high,
+        ci_level=level,
+        mean_difference=float(pooled.mean()),
         effect_size=effect,
-        p_stouffer=stouffer(np.asarray(p_values), n),
+        p_stouffer=stouffer(p_values, n),
+        p_floor=stouffer(np.array([smallest_signed_rank_p(int(m)) for m in n]), n),
     )

@@ -4,9 +4,12 @@ An ablation sweep (``experiment=ablation``) runs one design choice at a time, th
 ``conf/ablation_points.yaml`` (``+ablation=<knob>_<value>``), and every run carries
 ``ablation_knob`` and ``ablation_value`` tags. Runs of the knob ``reference`` (Self, jitter)
 are the baselines every other point is read against: each point is compared with Self of the
-same classifier, paired over the recordings both were scored on (mean difference, bootstrap
-95 % interval, one-sided signed-rank p-value, Holm-adjusted over the table's points), the
-paper's unpaired rank-sum p-value beside it.
+same classifier with the subject as the unit (Hodges-Lehmann shift over the subjects' mean
+differences, its exact signed-rank interval, one-sided signed-rank p-value Holm-adjusted over
+the table's points), the paper's unpaired rank-sum p-value beside it. An ablation has few
+subjects and many points: where the smallest Holm value the points can reach
+(:func:`chatemg.stats.smallest_holm`) is not below the significance level, no test is run at
+all and the points are estimates with intervals, which the table says.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from chatemg import stats
 from chatemg.intents import INTENTS
 from chatemg.report.sweep import Sweep
 from chatemg.report.tables import (
@@ -26,9 +30,13 @@ from chatemg.report.tables import (
     format_p,
     pairing_keys,
 )
-from chatemg.stats import holm, paired_comparison, ranksum_greater
 
 REFERENCE = "reference"
+#: The fields of a point compared with Self (all None for the Self reference itself).
+COMPARED = (
+    "n_subjects", "estimate", "ci_low", "ci_high", "ci_level", "mean_difference", "p_floor",
+    "holm_floor", "tested", "p_over_self", "p_signed_rank", "p_ranksum",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -39,16 +47,23 @@ class AblationPoint:
     value: str
     classifier: str
     run_id: str
-    accuracy: float  # mean over intent-inferral recordings
+    accuracy: float  # recording level: mean over intent-inferral recordings
     accuracy_std: float
     nrmse: float | None  # mean over intents (None for runs without synthetic data)
-    # against Self with the same classifier (None for the Self reference itself):
-    p_over_self: float | None  # paired signed-rank, Holm-adjusted over the table's points
-    p_signed_rank: float | None  # the same, unadjusted
-    p_ranksum: float | None  # the paper's unpaired rank-sum test
-    mean_difference: float | None  # point - Self, over the paired recordings
-    ci_low: float | None  # its bootstrap 95 % interval
+    # against Self with the same classifier, over subjects (None for the Self reference):
+    n_subjects: int | None
+    estimate: float | None  # Hodges-Lehmann shift, point - Self
+    ci_low: float | None  # its exact signed-rank interval
     ci_high: float | None
+    ci_level: float | None  # the interval's exact coverage
+    mean_difference: float | None  # mean over subjects
+    p_floor: float | None  # smallest attainable p at n_subjects
+    holm_floor: float | None  # smallest attainable Holm value over the table's points
+    tested: bool | None  # whether that floor is below the significance level
+    # tested only: the signed-rank p Holm-adjusted over the points, unadjusted, the paper's
+    p_over_self: float | None
+    p_signed_rank: float | None
+    p_ranksum: float | None
 
 
 def ablation_points(sweep: Sweep) -> list[AblationPoint]:
@@ -56,7 +71,7 @@ def ablation_points(sweep: Sweep) -> list[AblationPoint]:
     runs = sweep.runs[sweep.runs["ablation_knob"] != ""]
     if runs.empty:
         return []
-    keys = pairing_keys(sweep.recordings)
+    keys = ["subject", *pairing_keys(sweep.recordings)]
     accuracies = {
         run_id: group.set_index(keys)["accuracy"]
         for run_id, group in sweep.recordings.groupby("run_id")
@@ -81,27 +96,63 @@ def ablation_points(sweep: Sweep) -> list[AblationPoint]:
             "nrmse": _mean_nrmse(run),
         }
         if not is_self and baseline is not None:
-            both = pd.concat([values, baseline], axis=1, join="inner").to_numpy(float)
-            paired = paired_comparison(both[:, 0], both[:, 1], STATS_SEED)
-            point |= {
-                "p_signed_rank": paired.p_signed_rank,
-                "p_ranksum": ranksum_greater(values.to_numpy(float), baseline.to_numpy(float)),
-                "mean_difference": paired.mean_difference,
-                "ci_low": paired.ci_low,
-                "ci_high": paired.ci_high,
-            }
+            point |= _against_self(values, baseline)
         fields.append(point)
-    compared = [f for f in fields if "p_signed_rank" in f]
-    for point, p in zip(
-        compared, holm(np.array([f["p_signed_rank"] for f in compared])), strict=True
-    ):
-        point["p_over_self"] = float(p)
-    empty = dict.fromkeys(
-        ("p_over_self", "p_signed_rank", "p_ranksum", "mean_difference", "ci_low", "ci_high")
-    )
-    points = [AblationPoint(**(empty | f)) for f in fields]
+    _test_if_possible([f for f in fields if "estimate" in f])
+    points = [AblationPoint(**(dict.fromkeys(COMPARED) | f)) for f in fields]
     knobs = list(dict.fromkeys(p.knob for p in points))
     return sorted(points, key=lambda p: (knobs.index(p.knob), value_order(p.value), p.classifier))
+
+
+def _against_self(values: pd.Series, baseline: pd.Series) -> dict[str, object]:
+    """A point against Self, the subject the unit (the p-values kept until the family is
+    known to be able to reject)."""
+    pairs = stats.pair_by_subject(values, baseline)
+    paired = stats.paired_comparison(pairs.synthetic, pairs.baseline, STATS_SEED)
+    return {
+        "n_subjects": paired.n_subjects,
+        "estimate": paired.estimate,
+        "ci_low": paired.ci_low,
+        "ci_high": paired.ci_high,
+        "ci_level": paired.ci_level,
+        "mean_difference": paired.mean_difference,
+        "p_floor": paired.p_floor,
+        "p_signed_rank": paired.p_signed_rank,
+        "p_ranksum": stats.ranksum_greater(values.to_numpy(float), baseline.to_numpy(float)),
+    }
+
+
+def _test_if_possible(compared: list[dict[str, object]]) -> None:
+    """Holm over the compared points where their family can reject; else drop every p-value:
+    a test that cannot reject is not run (the points stay estimates with intervals)."""
+    n = max((int(f["n_subjects"]) for f in compared), default=0)
+    floor = stats.smallest_holm(n, len(compared))
+    tested = bool(compared) and stats.can_reject(n, len(compared))
+    adjusted = stats.holm(np.array([f["p_signed_rank"] for f in compared]))
+    for point, p in zip(compared, adjusted, strict=True):
+        point |= {"holm_floor": floor, "tested": tested, "p_over_self": float(p)}
+        if not tested:
+            point |= dict.fromkeys(("p_over_self", "p_signed_rank", "p_ranksum"))
+
+
+def ablation_note(points: list[AblationPoint]) -> str:
+    """One line: the smallest attainable p at the points' n and Holm value over them, and,
+    where that cannot reject, that no test was run and why."""
+    compared = [p for p in points if p.n_subjects is not None]
+    if not compared:
+        return "No point has a Self reference to be compared with."
+    n = max(int(p.n_subjects) for p in compared)
+    floor, smallest = float(compared[0].holm_floor), stats.smallest_signed_rank_p(n)
+    text = (
+        f"Smallest attainable p at this n ({n} subjects): {format_p(smallest)};"
+        f" smallest attainable Holm value over the {len(compared)} points: {format_p(floor)}"
+    )
+    if compared[0].tested:
+        return text + "."
+    return (
+        text + f" >= {SIGNIFICANCE}, so no test is run: whatever the data, none could reject;"
+        " the points are estimates with their intervals."
+    )
 
 
 def value_order(value: str) -> tuple[int, float, str]:
@@ -113,13 +164,13 @@ def value_order(value: str) -> tuple[int, float, str]:
 
 
 def ablation_grid(points: list[AblationPoint]) -> tuple[list[str], list[list[Cell]]]:
-    """Rows knob x value; per classifier the accuracy (%) with its Holm-adjusted paired p over
-    Self; the NRMSE."""
+    """Rows knob x value; per classifier the accuracy (%), the shift over Self with its
+    interval, and its Holm-adjusted p where the points are tested; the NRMSE."""
     classifiers = list(dict.fromkeys(p.classifier for p in points))
     header = ["Knob", "Value"]
     for classifier in classifiers:
         label = CLASSIFIER_LABELS.get(classifier, classifier)
-        header += [f"{label} accuracy", f"{label} p Holm (> Self)"]
+        header += [f"{label} accuracy", f"{label} Δ Self [CI]", f"{label} p Holm (> Self)"]
     header.append("NRMSE")
     body = []
     for knob, value in dict.fromkeys((p.knob, p.value) for p in points):
@@ -127,16 +178,24 @@ def ablation_grid(points: list[AblationPoint]) -> tuple[list[str], list[list[Cel
         same = [p for p in points if (p.knob, p.value) == (knob, value)]
         for classifier in classifiers:
             point = next((p for p in same if p.classifier == classifier), None)
-            if point is None:
-                row += [Cell("–"), Cell("–")]
-                continue
-            row.append(Cell(f"{100 * point.accuracy:.1f} ± {100 * point.accuracy_std:.1f}"))
-            p = point.p_over_self
-            row.append(Cell("–") if p is None else Cell(format_p(p), bold=p < SIGNIFICANCE))
+            row += _point_cells(point)
         nrmse = next((p.nrmse for p in same if p.nrmse is not None), None)
         row.append(Cell("–" if nrmse is None else f"{nrmse:.3f}"))
         body.append(row)
     return header, body
+
+
+def _point_cells(point: AblationPoint | None) -> list[Cell]:
+    """Accuracy, shift over Self [interval] and p Holm of one point (n/t: not tested)."""
+    if point is None:
+        return [Cell("–")] * 3
+    accuracy = Cell(f"{100 * point.accuracy:.1f} ± {100 * point.accuracy_std:.1f}")
+    if point.estimate is None:
+        return [accuracy, Cell("–"), Cell("–")]
+    shift = f"{100 * point.estimate:+.1f} [{100 * point.ci_low:+.1f}, {100 * point.ci_high:+.1f}]"
+    p = point.p_over_self
+    tested = Cell("n/t") if p is None else Cell(format_p(p), bold=p < SIGNIFICANCE)
+    return [accuracy, Cell(shift, bold=point.ci_low > 0), tested]
 
 
 def _mean_nrmse(run: pd.Series) -> float | None:

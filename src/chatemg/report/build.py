@@ -21,7 +21,7 @@ from pathlib import Path
 import pandas as pd
 from matplotlib.figure import Figure
 
-from chatemg.report.ablation import AblationPoint, ablation_grid, ablation_points
+from chatemg.report.ablation import AblationPoint, ablation_grid, ablation_note, ablation_points
 from chatemg.report.document import (
     Block,
     Code,
@@ -50,6 +50,7 @@ from chatemg.report.tables import (
     accuracy_tables,
     combined_comparisons,
     combined_grid,
+    json_fields,
     quality_grid,
     quality_rows,
 )
@@ -172,34 +173,61 @@ def _accuracy_section(tables: list[AccuracyTable], folder: Path) -> list[Block]:
 
 
 COMPARISON_CAPTION = (
-    "Paired comparisons of the table: Δ = mean over the recordings both methods were scored on"
-    " of (synthetic - baseline) accuracy, percentage points, with its 95 % percentile-bootstrap"
-    " interval (bold: above 0); effect d_z = mean / std of those differences; p signed-rank ="
-    " one-sided Wilcoxon signed-rank (exact sign flips up to 16 recordings); p Holm = the same,"
-    " Holm-adjusted over the table's comparisons (bold < 0.05); p rank-sum = the paper's test"
-    " (unpaired, one-sided, uncorrected)."
+    "Paired comparisons of the table, the subject the unit: each subject's recordings that"
+    " both methods were scored on are averaged first (and a cell's generator seeds before"
+    " that). Δ HL = Hodges-Lehmann shift (median of the Walsh averages) of the per-subject"
+    " differences (synthetic - baseline accuracy, percentage points) with its exact"
+    " signed-rank interval, distribution-free (bold: above 0; coverage = its exact level,"
+    " below 95 % only where n <= 5 subjects cannot reach it); effect d_z = mean / std of the"
+    " subjects' differences; p signed-rank = one-sided Wilcoxon signed-rank over subjects by"
+    " exact enumeration of the sign flips (to 16 subjects, seeded Monte Carlo above); p Holm"
+    " = the same, Holm-adjusted over the table's primary family only (ChatEMG vs Self, Self"
+    " (balanced), Fine-tune; bold < 0.05), – for a secondary comparison (every other one:"
+    " its p is unadjusted and not a decision); smallest attainable p = 1 / 2^n at n subjects;"
+    " – for p where the comparison's family cannot reject at this n, so no test is run;"
+    " p rank-sum = the paper's test (unpaired, one-sided, over recordings, uncorrected), not"
+    " used for decisions."
 )
 
 
 def _combined_section(rows: list[CombinedRow], folder: Path) -> list[Block]:
-    """Each comparison combined over the sweep's scenarios and datasets, and its forest plot."""
+    """Each comparison combined over the sweep's independent tables, and its forest plot."""
     if not rows:
         return []
     header, body = combined_grid(rows)
     caption = (
-        "Each comparison over the tables (scenarios, datasets) of one variant and metric: Δ ="
-        " mean difference over all their recordings with a stratified-bootstrap 95 % interval"
-        " (bold: above 0), effect = sqrt(n)-weighted mean of the tables' d_z, p Stouffer ="
-        " the tables' one-sided signed-rank p-values combined with weights sqrt(recordings),"
-        " p Holm = Holm over the comparisons of one variant and metric (bold < 0.05)."
+        "Each comparison over the tables (scenarios, datasets) of one variant and metric"
+        " whose recordings are disjoint: Δ HL = Hodges-Lehmann shift over all their"
+        " subjects' differences with its exact signed-rank interval (bold: above 0), effect"
+        " = sqrt(subjects)-weighted mean of the tables' d_z, p Stouffer = the tables'"
+        " subject-level one-sided signed-rank p-values combined with weights sqrt(subjects),"
+        " p Holm = Holm over the primary comparisons of one variant and metric (bold < 0.05;"
+        " – for a secondary one), smallest attainable p = Stouffer's of the tables' 1 / 2^n;"
+        " – for p where no test can reject."
     )
     blocks: list[Block] = [Heading("Comparisons combined over scenarios and datasets")]
     blocks.append(Table(header, body, caption))
+    blocks.append(Paragraph(combination_note(rows)))
     for metric in dict.fromkeys(r.metric for r in rows):
         stem = "forest" if metric == "accuracy" else f"forest-{metric.replace('_', '-')}"
         png = save(forest_figure([r for r in rows if r.metric == metric]), folder / "figures", stem)
         blocks.append(Image(png.relative_to(folder), f"Forest plot of the comparisons ({metric})"))
     return blocks
+
+
+def combination_note(rows: list[CombinedRow]) -> str:
+    """Which tables were combined, and why any other was not (from the rows themselves)."""
+    combined = sorted({t for row in rows for t in row.tables})
+    left_out = {where: why for row in rows for where, why in row.not_combined.items()}
+    text = f"Combined: {', '.join(combined)}."
+    if left_out:
+        reasons = "; ".join(f"{where} ({why})" for where, why in sorted(left_out.items()))
+        text += (
+            f" Not combined: {reasons}. Stouffer's method assumes independent evidence, and a"
+            " recording counted in two tables would count twice; the first table holding a"
+            " recording keeps it."
+        )
+    return text
 
 
 def _quality_section(rows: list[QualityRow], folder: Path) -> list[Block]:
@@ -244,11 +272,13 @@ def _ablation_section(points: list[AblationPoint], folder: Path) -> list[Block]:
     header, body = ablation_grid(points)
     caption = (
         "One design choice at a time (every other setting the sweep's baseline). Accuracy ="
-        " mean ± std over intent-inferral recordings (%); p Holm (> Self) = one-sided Wilcoxon"
-        " signed-rank p-value that the row beats Self with the same classifier on the same"
-        " recordings, Holm-adjusted over the table's rows (bold < 0.05; report.json also"
-        " holds the unadjusted p, the paper's rank-sum p, the mean difference and its 95 %"
-        " bootstrap interval); NRMSE = mean over intents of the generated steps."
+        " mean ± std over intent-inferral recordings (%, recording level); Δ Self ="
+        " Hodges-Lehmann shift over Self with the same classifier, the subject the unit (each"
+        " subject's paired recordings averaged), percentage points, with its exact signed-rank"
+        " interval (report.json: its coverage, ci_level); p Holm (> Self) = one-sided Wilcoxon"
+        " signed-rank p-value over subjects, Holm-adjusted over the table's points (bold <"
+        " 0.05; n/t = no test run); NRMSE = mean over intents of the generated steps. "
+        + ablation_note(points)
     )
     return _table_and_figure(
         "Design choices (ablation)", Table(header, body, caption), ablation_figure(points),
@@ -369,16 +399,22 @@ def _numbers(
                 "simulated": t.simulated,
                 "subjects": list(t.subjects),
                 "metric": t.metric,
+                "primary_family": vars(t.family),
                 "rows": [
-                    {
-                        "classifier": r.classifier,
-                        "method": r.method,
-                        "run_id": r.run_id,
-                        "subject_mean": r.subject_mean,
-                        "subject_std": r.subject_std,
-                        "average": r.average,
-                        "comparisons": {k: c.numbers() for k, c in r.comparisons.items()},
-                    }
+                    json_fields(
+                        {
+                            "classifier": r.classifier,
+                            "method": r.method,
+                            "run_id": r.run_id,
+                            "run_ids": list(r.run_ids),
+                            **({"seeds": r.seeds, "seed_spread": r.seed_spread} if r.seeds else {}),
+                            "subject_mean": r.subject_mean,
+                            "subject_std": r.subject_std,
+                            "average": r.average,
+                            "subject_spread": r.subject_spread,
+                            "comparisons": {k: c.numbers() for k, c in r.comparisons.items()},
+                        }
+                    )
                     for r in t.rows
                 ],
             }

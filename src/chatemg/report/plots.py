@@ -166,10 +166,11 @@ def ablation_figure(points: list[AblationPoint]) -> Figure:
 def forest_figure(rows: list[CombinedRow]) -> Figure:
     """The paired comparisons as a forest plot (MOABB's meta-analysis plot, per comparison).
 
-    One panel per (variant, synthetic method), one line per (classifier, baseline): the mean
-    difference in accuracy (synthetic - baseline, percentage points) and its 95 % bootstrap
-    interval in each table (one marker per scenario/dataset) and combined over them (black
-    diamond; the line's label carries its Holm-adjusted Stouffer p-value).
+    One panel per (variant, synthetic method), one line per (classifier, baseline): the
+    Hodges-Lehmann shift in accuracy over subjects (synthetic - baseline, percentage points)
+    and its exact signed-rank interval in each table (one marker per scenario/dataset) and
+    combined over the tables with disjoint recordings (black diamond; the line's label
+    carries its p-value: Holm-adjusted for a primary comparison).
     """
     panels = list(dict.fromkeys((r.simulated, r.variant, r.synthetic) for r in rows))
     places = list(dict.fromkeys(where for r in rows for where in r.per_table))
@@ -187,20 +188,20 @@ def forest_figure(rows: list[CombinedRow]) -> Figure:
                 c = row.per_table.get(where)
                 if c is not None:
                     ax.errorbar(
-                        100 * c.mean_difference, y + (j + 1) * step, xerr=_interval(c),
+                        100 * c.estimate, y + (j + 1) * step, xerr=_interval(c),
                         fmt=markers[j % len(markers)], color=f"C{j % 10}", capsize=2,
                         markersize=4, label=where,
                     )  # fmt: skip
             c = row.combined
             ax.errorbar(
-                100 * c.mean_difference, y + (len(places) + 1) * step, xerr=_interval(c),
+                100 * c.estimate, y + (len(places) + 1) * step, xerr=_interval(c),
                 fmt="D", color="black", capsize=3, markersize=6, label="combined",
             )  # fmt: skip
         ax.set_yticks([y + 0.5 for y in range(len(mine))])
         ax.set_yticklabels(
             [
                 f"{CLASSIFIER_LABELS.get(r.classifier, r.classifier)} vs {r.baseline}"
-                f"\n(p Holm {r.p_holm:.2g})"
+                f"\n({_p_label(r)})"
                 for r in mine
             ],
             fontsize=8,
@@ -209,13 +210,14 @@ def forest_figure(rows: list[CombinedRow]) -> Figure:
         for y in range(1, len(mine)):
             ax.axhline(y, color="lightgray", linewidth=0.5)
         ax.axvline(0, color="gray", linewidth=1)
-        ax.set_xlabel(f"{synthetic} - baseline: query accuracy (pp), 95 % CI")
+        ax.set_xlabel(f"{synthetic} - baseline: query accuracy (pp), HL shift, exact CI")
         kind = "SIMULATED" if simulated else "real"
         ax.set_title(f"{synthetic} ({kind} data){_variant_lines(variant)}", fontsize=9)
         ax.grid(axis="x", alpha=0.3)
     _panel_legend(figure, axes, fontsize=8)
     figure.suptitle(
-        "Paired comparisons per scenario/dataset and combined (Stouffer, weights sqrt(n))",
+        "Paired comparisons over subjects per scenario/dataset and combined over disjoint"
+        " recordings (Stouffer, weights sqrt(subjects))",
         fontsize=10,
     )
     figure.tight_layout(rect=(0, 0.6 / figure.get_figheight(), 1, 1))
@@ -223,8 +225,17 @@ def forest_figure(rows: list[CombinedRow]) -> Figure:
 
 
 def _interval(c: PairedComparison | CombinedComparison) -> list[list[float]]:
-    """A comparison's 95 % interval as errorbar's ``xerr`` (percentage points either side)."""
-    return [[100 * (c.mean_difference - c.ci_low)], [100 * (c.ci_high - c.mean_difference)]]
+    """A comparison's interval as errorbar's ``xerr`` (percentage points either side)."""
+    return [[100 * (c.estimate - c.ci_low)], [100 * (c.ci_high - c.estimate)]]
+
+
+def _p_label(row: CombinedRow) -> str:
+    """``p Holm 0.01`` (primary), ``p 0.03`` (secondary) or ``no test`` (it cannot reject)."""
+    if not row.tested:
+        return "no test"
+    if row.p_holm is not None:
+        return f"p Holm {row.p_holm:.2g}"
+    return f"p {row.combined.p_stouffer:.2g}"
 
 
 #: The trivial generators came after tab10's ten colours were taken: colours of their own.

@@ -38,6 +38,12 @@ CELL_TAGS = ("dataset", "scenario", "method", "generator", "classifier")
 #: support budget, a temperature, an ablation point) makes a *variant*, reported in tables of
 #: its own.
 CELL_OVERRIDES = ("data", "scenario", "method", "generator", "cell", "classifier", "experiment")
+#: Overrides that replicate a cell rather than vary it: runs differing only in these are the
+#: same cell's seeds, averaged in its row (tables.py), never a variant of their own.
+REPLICATE_OVERRIDES = ("seed",)
+#: The param a generator with weights (a network it trains) logs; augmentations and the
+#: trivial generators have none, so their rows report no generator seeds.
+GENERATOR_WEIGHTS_PARAM = "generator.model._target_"
 
 
 class ReportError(ChatEMGError):
@@ -103,13 +109,16 @@ def load_sweep(tracking_uri: str, experiment: str, sweep_id: str | None = None) 
 
 
 def variants(overrides: list[str]) -> list[str]:
-    """Per run, ``key=value`` of its non-cell overrides whose values vary across the runs."""
+    """Per run, ``key=value`` of its non-cell overrides whose values vary across the runs
+    (a seed excepted: runs differing only in it are one cell's replicates)."""
     parsed = []
     for text in overrides:
         pairs = {}
         for item in json.loads(text):
             key, _, value = item.partition("=")
             key = key.lstrip("+~")
+            if key in REPLICATE_OVERRIDES:
+                continue
             if key.split(".")[0] not in CELL_OVERRIDES or "." in key:
                 pairs[key] = value
         parsed.append(pairs)
@@ -141,6 +150,7 @@ def _run_row(run) -> dict[str, object]:
         "end_ms": run.info.end_time,
         "ablation_knob": tags.get("ablation_knob", ""),
         "ablation_value": tags.get("ablation_value", ""),
+        "generator_has_weights": bool(run.data.params.get(GENERATOR_WEIGHTS_PARAM)),
         **{f"params.{k}": run.data.params.get(k, "") for k in SETTINGS},
         **{f"metrics.{k}": v for k, v in run.data.metrics.items()},
     }

@@ -1,21 +1,27 @@
 """The paper's tables, computed from a sweep: accuracy per subject and method, and NRMSE.
 
 One accuracy table per (dataset, scenario, variant, metric) - simulated and real data never
-share a table - with rows classifier x method (each synthetic generator its own row), columns
-the subjects' mean +- std over their recordings and the average over subjects. For every
-synthetic generator X and every other row of the same classifier the table compares X with the
-row *paired* over the recordings both were scored on (:func:`chatemg.stats.paired_comparison`:
-mean difference with its bootstrap 95 % interval, standardised effect, one-sided signed-rank
-p-value), Holm-corrected over all the table's comparisons; the paper's own test, the unpaired
-one-sided rank-sum (:func:`chatemg.stats.ranksum_greater`), stays beside it, labelled as the
-paper's. A table is a grid of :class:`Cell` so that Markdown, HTML and LaTeX render the same
-numbers.
+share a table - with rows classifier x method (each synthetic generator its own row; the runs
+of one cell that differ only by ``seed`` are its seeds, averaged per recording), columns the
+subjects' mean +- std over their recordings (recording level) and the average over subjects.
+For every synthetic generator X and every other row of the same classifier the table compares
+X with the row with the *subject* as the unit (:func:`chatemg.stats.pair_by_subject`, then
+:func:`chatemg.stats.paired_comparison`: Hodges-Lehmann shift with its exact signed-rank
+interval, d_z, one-sided signed-rank p-value). The table's *primary* family - ChatEMG (and
+its intent-conditioned variant) against Self, Self (balanced) and Fine-tune, every classifier
+- is Holm-corrected over its members only; every other comparison is *secondary* (estimate,
+interval, unadjusted p). A family that cannot reject at its number of subjects
+(:func:`chatemg.stats.can_reject`) runs no test: it shows its estimates and says why. The
+paper's own test, the unpaired one-sided rank-sum over recordings
+(:func:`chatemg.stats.ranksum_greater`), stays beside it, labelled as the paper's and never
+used for a decision. A table is a grid of :class:`Cell` so that Markdown, HTML and LaTeX
+render the same numbers.
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -23,17 +29,21 @@ import pandas as pd
 from chatemg.intents import INTENTS
 from chatemg.report.sweep import Sweep
 from chatemg.stats import (
+    SIGNIFICANCE,
     CombinedComparison,
     PairedComparison,
+    can_reject,
     combine,
     holm,
+    pair_by_subject,
     paired_comparison,
     ranksum_greater,
+    smallest_holm,
+    smallest_signed_rank_p,
     summarize_subjects,
 )
 from chatemg.tracking import DISCRIMINATIVE_METRICS, QUALITY_METRICS
 
-SIGNIFICANCE = 0.05
 #: Seed of every bootstrap interval and Monte Carlo signed-rank test of a report.
 STATS_SEED = 0
 #: Per-recording metrics a table can show: the paper's (every query window) and the one on
@@ -60,7 +70,10 @@ GENERATOR_LABELS = {  # also the row order of tables and the colour order of fig
     "persistence": "Persistence",  # the trivial generators (issue 28), the bars to clear
     "random_walk": "Random walk",
     "nearest": "Nearest",
+    "chatemg_conditioned": "ChatEMG (conditioned)",
 }
+#: The generators whose comparisons with the baselines make a table's primary family.
+PRIMARY_GENERATORS = ("chatemg", "chatemg_conditioned")
 BASELINE_LABELS = {  # the methods without a generator, in row order
     "self": "Self",
     "self_balanced": "Self (balanced)",
@@ -84,31 +97,81 @@ class Cell:
 
 @dataclass(frozen=True)
 class AccuracyRow:
-    """One classifier x method of one scenario, from one MLflow run."""
+    """One classifier x method of one scenario: the runs of one cell (one per seed)."""
 
     classifier: str
     method: str
+    generator: str
     synthetic: bool
-    run_id: str
+    run_ids: tuple[str, ...]
     subject_mean: dict[str, float]
-    subject_std: dict[str, float]
+    subject_std: dict[str, float]  # recording level: std over the subject's recordings
     average: float
-    accuracies: pd.Series  # per intent-inferral recording, indexed by pairing_keys
+    subject_spread: float  # std (ddof 1) over subjects of their means; NaN for one subject
+    seeds: int | None  # distinct generator seeds; None where the method trains no generator
+    seed_spread: float | None  # std (ddof 1) over seeds of the cell's average, seeds > 1
+    accuracies: pd.Series  # per recording (mean over seeds), indexed by subject + pairing_keys
     comparisons: dict[str, Comparison]  # synthetic method label -> it against this row
+
+    @property
+    def run_id(self) -> str:
+        return self.run_ids[0]
 
 
 @dataclass(frozen=True)
 class Comparison:
-    """A synthetic method against one row of its table (same classifier)."""
+    """A synthetic method against one row of its table (same classifier), over subjects."""
 
     paired: PairedComparison
-    p_holm: float  # the paired p-value, Holm-adjusted over the table's comparisons
-    p_ranksum: float  # the paper's unpaired rank-sum test
-    differences: np.ndarray  # per paired recording, synthetic - row
+    primary: bool  # a member of the table's primary family
+    tested: bool  # its family can reject at its number of subjects, so it is tested
+    p_holm: float | None  # Holm over the primary family; None when secondary or untested
+    p_ranksum: float  # the paper's unpaired rank-sum test over recordings (not a decision)
+    n_recordings: int  # the recordings paired before averaging per subject
+    differences: np.ndarray  # per subject, synthetic - row
+    recordings: frozenset[str]  # "dataset/recording" of the paired recordings
 
-    def numbers(self) -> dict[str, float | int | None]:
-        """The report.json fields (NaN effect as null)."""
-        return json_fields(vars(self.paired) | {"p_holm": self.p_holm, "p_ranksum": self.p_ranksum})
+    @property
+    def p_value(self) -> float | None:
+        """The unadjusted subject-level p-value where the comparison is tested."""
+        return self.paired.p_signed_rank if self.tested else None
+
+    def numbers(self) -> dict[str, object]:
+        """The report.json fields (NaN effect as null; no p-value where no test is run)."""
+        return json_fields(
+            vars(self.paired)
+            | {
+                "p_signed_rank": self.p_value,
+                "n_recordings": self.n_recordings,
+                "primary": self.primary,
+                "p_holm": self.p_holm,
+                "p_ranksum": self.p_ranksum,
+            }
+        )
+
+
+@dataclass(frozen=True)
+class PrimaryFamily:
+    """A table's primary comparisons, as one Holm family, and whether it can reject."""
+
+    members: int
+    n_subjects: int  # the most subjects of a member (the floor's most favourable case)
+    holm_floor: float  # the smallest Holm value the family can reach
+    tested: bool
+
+    def describe(self) -> str:
+        """One line for the table's legend: the family, its floor, and whether it is tested."""
+        if not self.members:
+            return "No primary comparison (ChatEMG against a baseline) in this table."
+        floor = smallest_signed_rank_p(self.n_subjects)
+        text = (
+            f"Primary family: {self.members} comparisons (ChatEMG vs Self, Self (balanced),"
+            f" Fine-tune) over {self.n_subjects} subjects; smallest attainable p at this n"
+            f" {format_p(floor)}, smallest attainable Holm value {format_p(self.holm_floor)}"
+        )
+        if self.tested:
+            return text + "."
+        return text + f" >= {SIGNIFICANCE}: it cannot reject, so no test is run (estimates only)."
 
 
 @dataclass(frozen=True)
@@ -121,6 +184,7 @@ class AccuracyTable:
     synthetic_methods: tuple[str, ...]
     rows: tuple[AccuracyRow, ...]
     metric: str = "accuracy"
+    family: PrimaryFamily = PrimaryFamily(0, 0, 1.0, False)
 
     @property
     def key(self) -> str:
@@ -134,6 +198,11 @@ class AccuracyTable:
         what = "" if self.metric == "accuracy" else f", {METRICS[self.metric]}"
         return f"{self.scenario} adaptation: {self.dataset} ({kind} data{variant}){what}"
 
+    @property
+    def seeded(self) -> bool:
+        """Whether a row has several generator seeds (then the table shows both spreads)."""
+        return any((row.seeds or 0) > 1 for row in self.rows)
+
     def best_rows(self) -> set[tuple[str, str]]:
         """(classifier, method) of the best average of each classifier."""
         best = {}
@@ -144,13 +213,14 @@ class AccuracyTable:
 
     def header(self) -> list[str]:
         subjects = [f"S{i + 1}" for i in range(len(self.subjects))]
-        return ["Classifier", "Method", *subjects, "Average", *self.p_headers()]
+        spreads = ["SD subjects", "SD seeds"] if self.seeded else []
+        return ["Classifier", "Method", *subjects, "Average", *spreads, *self.p_headers()]
 
     def p_headers(self) -> list[str]:
         return [
             header
             for name in self.synthetic_methods
-            for header in (f"p Holm ({name} >)", f"p rank-sum, paper ({name} >)")
+            for header in (f"p subjects ({name} >)", f"p rank-sum, paper, recordings ({name} >)")
         ]
 
     def grid(self, percent: bool = True) -> list[list[Cell]]:
@@ -168,58 +238,100 @@ class AccuracyTable:
                     cells.append(Cell("–"))
             is_best = (row.classifier, row.method) in best
             cells.append(Cell(f"{row.average * scale:.1f}", bold=is_best))
+            if self.seeded:
+                cells += [
+                    Cell(_spread(row.subject_spread, scale)),
+                    Cell(_spread(row.seed_spread, scale)),
+                ]
             for name in self.synthetic_methods:
                 comparison = row.comparisons.get(name)
                 if comparison is None:
                     cells += [Cell("–"), Cell("–")]
                     continue
-                for p in (comparison.p_holm, comparison.p_ranksum):
-                    cells.append(Cell(format_p(p), bold=p < SIGNIFICANCE))
+                cells.append(p_cell(comparison))
+                p = comparison.p_ranksum
+                cells.append(Cell(format_p(p), bold=p < SIGNIFICANCE))
             body.append(cells)
         return body
 
     def legend(self) -> str:
         names = ", ".join(f"S{i + 1} = {s}" for i, s in enumerate(self.subjects))
+        spreads = (
+            " SD subjects = std over subjects of their means; SD seeds = std over generator"
+            " seeds of the row's average (rows with one seed: –)."
+            if self.seeded
+            else ""
+        )
         return (
             f"Query accuracy (%) on {METRICS[self.metric]} ({self.metric}) per"
-            f" intent-inferral subject, mean ± std over its recordings; Average = mean over"
-            f" subjects, bold = best of each classifier. p Holm (X >) = one-sided Wilcoxon"
-            f" signed-rank p-value that method X beats the row on the same recordings,"
-            f" Holm-adjusted over the table's comparisons; p rank-sum, paper (X >) = the"
-            f" paper's test, the unpaired one-sided rank-sum over the pooled recordings,"
-            f" uncorrected (bold < {SIGNIFICANCE}). {names}."
+            f" intent-inferral subject, mean ± std over its recordings (recording level);"
+            f" Average = mean over subjects, bold = best of each classifier.{spreads}"
+            f" p subjects (X >) = one-sided Wilcoxon signed-rank p-value that method X beats"
+            f" the row, the subject the unit (each subject's paired recordings averaged first):"
+            f" Holm-adjusted over the table's primary family, or (in parentheses) unadjusted"
+            f" for a secondary comparison; n/t = no test, its family cannot reject at this n."
+            f" p rank-sum, paper, recordings (X >) = the paper's test, the unpaired one-sided"
+            f" rank-sum over the pooled recordings, uncorrected, not used for decisions"
+            f" (bold < {SIGNIFICANCE}). {self.family.describe()} {names}."
         )
 
     def comparison_grid(self, percent: bool = True) -> tuple[list[str], list[list[Cell]]]:
-        """Every comparison of the table: effect, interval and the three p-values."""
+        """Every comparison of the table: family, estimate, interval and the p-values."""
         scale = 100.0 if percent else 1.0
         header = [
-            "Classifier", "Synthetic", "Baseline", "n", "Δ mean [95 % CI]", "Effect (d_z)",
-            "p signed-rank", "p Holm", "p rank-sum (paper)",
+            "Classifier", "Synthetic", "Baseline", "Family", "Subjects (recordings)",
+            "Δ HL [CI] (coverage)", "Effect (d_z)", "p signed-rank", "p Holm",
+            "Smallest attainable p", "p rank-sum (paper, recordings)",
         ]  # fmt: skip
         body = []
         for row in self.rows:
             for name, c in row.comparisons.items():
                 paired = c.paired
-                interval = (
-                    f"{paired.mean_difference * scale:+.1f}"
-                    f" [{paired.ci_low * scale:+.1f}, {paired.ci_high * scale:+.1f}]"
-                )
                 effect = "–" if np.isnan(paired.effect_size) else f"{paired.effect_size:+.2f}"
                 body.append(
                     [
                         Cell(CLASSIFIER_LABELS.get(row.classifier, row.classifier)),
                         Cell(name),
                         Cell(row.method),
-                        Cell(str(paired.n)),
-                        Cell(interval, bold=paired.ci_low > 0),
+                        Cell("primary" if c.primary else "secondary"),
+                        Cell(f"{paired.n_subjects} ({c.n_recordings})"),
+                        Cell(estimate_text(paired, scale), bold=paired.ci_low > 0),
                         Cell(effect),
-                        Cell(format_p(paired.p_signed_rank)),
-                        Cell(format_p(c.p_holm), bold=c.p_holm < SIGNIFICANCE),
+                        Cell(optional_p(c.p_value)),
+                        Cell(optional_p(c.p_holm), bold=(c.p_holm or 1.0) < SIGNIFICANCE),
+                        Cell(format_p(paired.p_floor)),
                         Cell(format_p(c.p_ranksum)),
                     ]
                 )
         return header, body
+
+
+def p_cell(comparison: Comparison) -> Cell:
+    """A comparison's p in the accuracy table: Holm for a primary one, (unadjusted) for a
+    secondary one, n/t where its family cannot reject."""
+    if not comparison.tested:
+        return Cell("n/t")
+    if comparison.primary:
+        p = float(comparison.p_holm)
+        return Cell(format_p(p), bold=p < SIGNIFICANCE)
+    return Cell(f"({format_p(comparison.paired.p_signed_rank)})")
+
+
+def estimate_text(c: PairedComparison | CombinedComparison, scale: float) -> str:
+    """``+5.1 [+1.2, +8.8] (96 %)``: the shift, its interval and the interval's coverage."""
+    return (
+        f"{c.estimate * scale:+.1f} [{c.ci_low * scale:+.1f}, {c.ci_high * scale:+.1f}]"
+        f" ({100 * c.ci_level:.0f} %)"
+    )
+
+
+def optional_p(p: float | None) -> str:
+    """A p-value, or "–" where no test was run (or no adjustment applies)."""
+    return "–" if p is None else format_p(p)
+
+
+def _spread(value: float | None, scale: float) -> str:
+    return "–" if value is None or np.isnan(value) else f"{value * scale:.1f}"
 
 
 def json_fields(fields: dict[str, object]) -> dict[str, object]:
@@ -261,69 +373,134 @@ def _table(
     sweep: Sweep, dataset: str, scenario: str, variant: str, runs: pd.DataFrame, metric: str
 ) -> AccuracyTable:
     results = sweep.recordings[sweep.recordings["run_id"].isin(runs["run_id"])]
-    keys = pairing_keys(results)
+    keys = ["subject", *pairing_keys(results)]
     runs = runs.assign(
         label=[method_label(m, g) for m, g in zip(runs["method"], runs["generator"], strict=True)],
         order=[_row_order(r) for r in runs.itertuples()],
     ).sort_values("order")
     synthetic = tuple(dict.fromkeys(runs.loc[runs["method"] == "synthetic", "label"]))
-    scored = {}
-    for run in runs.itertuples():
-        mine = results.loc[results["run_id"] == run.run_id, ["subject", *keys, metric]]
-        scored[run.run_id] = mine.dropna(subset=[metric]).rename(columns={metric: "accuracy"})
-    subjects = tuple(sorted({s for table in scored.values() for s in table["subject"]}))
-    pending = []  # (run, summary, accuracies, {label: (paired, ranksum, differences)})
-    for run in runs.itertuples():
-        if scored[run.run_id].empty:
-            continue
-        summary = summarize_subjects(scored[run.run_id][["subject", "accuracy"]])
-        accuracies = scored[run.run_id].set_index(keys)["accuracy"]
-        found = {}
-        for other in runs.itertuples():
-            same_classifier = other.classifier == run.classifier
-            if same_classifier and other.label in synthetic and other.label != run.label:
-                theirs = scored[other.run_id].set_index(keys)["accuracy"]
-                both = pd.concat([theirs, accuracies], axis=1, join="inner").to_numpy(float)
-                if len(both) == 0:
-                    continue
-                found[other.label] = (
-                    paired_comparison(both[:, 0], both[:, 1], STATS_SEED),
-                    ranksum_greater(theirs.to_numpy(float), accuracies.to_numpy(float)),
-                    both[:, 0] - both[:, 1],
-                )
-        pending.append((run, summary, accuracies, found))
-    adjusted = iter(
-        holm(np.array([c[0].p_signed_rank for *_, found in pending for c in found.values()]))
-    )
-    rows = []
-    for run, summary, accuracies, found in pending:
-        comparisons = {
-            label: Comparison(paired, float(next(adjusted)), ranksum, differences)
-            for label, (paired, ranksum, differences) in found.items()
-        }
-        rows.append(
-            AccuracyRow(
-                classifier=run.classifier,
-                method=run.label,
-                synthetic=run.method == "synthetic",
-                run_id=run.run_id,
-                subject_mean=summary.mean,
-                subject_std=summary.std,
-                average=summary.average,
-                accuracies=accuracies,
-                comparisons=comparisons,
-            )
-        )
+    scored = {
+        run_id: mine.dropna(subset=[metric]).set_index(keys)[metric]
+        for run_id, mine in results.groupby("run_id")
+    }
+    cells = [
+        cell
+        for _, group in runs.groupby(["classifier", "label"], sort=False)
+        if (cell := _cell(group, scored)) is not None
+    ]
+    found = [
+        (row, other, _compare(other, row, dataset))
+        for row in cells
+        for other in cells
+        if other.classifier == row.classifier
+        and other.method in synthetic
+        and other.method != row.method
+    ]
+    found = [(row, other, c) for row, other, c in found if c is not None]
+    rows, family = _with_primary_family(cells, found)
+    subjects = tuple(sorted({s for row in rows for s in row.subject_mean}))
     simulated = bool(runs["simulated"].iloc[0])
     return AccuracyTable(
-        dataset, scenario, variant, simulated, subjects, synthetic, tuple(rows), metric
+        dataset, scenario, variant, simulated, subjects, synthetic, rows, metric, family
+    )
+
+
+def _with_primary_family(
+    cells: list[AccuracyRow], found: list[tuple[AccuracyRow, AccuracyRow, Comparison]]
+) -> tuple[tuple[AccuracyRow, ...], PrimaryFamily]:
+    """The rows with their comparisons (baseline row, synthetic row, comparison), the primary
+    ones Holm-adjusted over their family where it can reject, and that family."""
+    primary = [c for row, other, c in found if _is_primary(other, row)]
+    n = max((c.paired.n_subjects for c in primary), default=0)
+    tested = bool(primary) and can_reject(n, len(primary))
+    family = PrimaryFamily(len(primary), n, smallest_holm(n, len(primary)), tested)
+    adjusted = iter(holm(np.array([c.paired.p_signed_rank for c in primary])))
+    comparisons: dict[int, dict[str, Comparison]] = {id(row): {} for row in cells}
+    for row, other, c in found:
+        if _is_primary(other, row):
+            p_holm = float(next(adjusted))
+            c = replace(c, primary=True, tested=tested, p_holm=p_holm if tested else None)
+        comparisons[id(row)][other.method] = c
+    return tuple(replace(row, comparisons=comparisons[id(row)]) for row in cells), family
+
+
+def _cell(runs: pd.DataFrame, scored: dict[str, pd.Series]) -> AccuracyRow | None:
+    """The row of one cell's runs (the same cell, one run per generator seed): per recording
+    the mean over seeds, then the subjects' means as in the paper. None without results."""
+    per_run = {r: scored[r] for r in runs["run_id"] if r in scored and len(scored[r])}
+    if not per_run:
+        return None
+    first = runs.iloc[0]
+    accuracies = pd.concat(per_run.values(), axis=1).mean(axis=1)
+    summary = summarize_subjects(accuracies.rename("accuracy").reset_index())
+    means = pd.Series(summary.mean)
+    seeds = seed_column(runs[runs["run_id"].isin(per_run)])
+    trains = bool(first["method"] == "synthetic" and first.get("generator_has_weights", False))
+    return AccuracyRow(
+        classifier=first["classifier"],
+        method=first["label"],
+        generator=first["generator"],
+        synthetic=first["method"] == "synthetic",
+        run_ids=tuple(per_run),
+        subject_mean=summary.mean,
+        subject_std=summary.std,
+        average=summary.average,
+        subject_spread=float(means.std(ddof=1)) if len(means) > 1 else float("nan"),
+        seeds=seeds.nunique() if trains else None,
+        seed_spread=_seed_spread(per_run, seeds) if trains and seeds.nunique() > 1 else None,
+        accuracies=accuracies,
+        comparisons={},
+    )
+
+
+def seed_column(runs: pd.DataFrame) -> pd.Series:
+    """Each run's ``seed`` param, by run id ("" where a run did not log it: one seed)."""
+    column = runs["params.seed"] if "params.seed" in runs else pd.Series("", index=runs.index)
+    return pd.Series(column.to_numpy(), index=runs["run_id"].to_numpy())
+
+
+def _seed_spread(per_run: dict[str, pd.Series], seeds: pd.Series) -> float:
+    """Std (ddof 1) over seeds of the cell's average over subjects (each seed's runs pooled)."""
+    averages = {}
+    for seed in dict.fromkeys(seeds):
+        runs = [per_run[r] for r in seeds.index[seeds == seed]]
+        pooled = pd.concat(runs, axis=1).mean(axis=1).rename("accuracy").reset_index()
+        averages[seed] = summarize_subjects(pooled).average
+    return float(np.std(list(averages.values()), ddof=1))
+
+
+def _is_primary(synthetic: AccuracyRow, baseline: AccuracyRow) -> bool:
+    return synthetic.generator in PRIMARY_GENERATORS and not baseline.synthetic
+
+
+def _compare(synthetic: AccuracyRow, baseline: AccuracyRow, dataset: str) -> Comparison | None:
+    """``synthetic`` against ``baseline`` over the subjects both were scored on, as a
+    secondary comparison (tested where one test can reject at its n); None with no pair."""
+    pairs = pair_by_subject(synthetic.accuracies, baseline.accuracies)
+    if not pairs.subjects:
+        return None
+    paired = paired_comparison(pairs.synthetic, pairs.baseline, STATS_SEED)
+    level = "recording" if "recording" in pairs.recordings.names else "subject"
+    names = pairs.recordings.get_level_values(level)
+    return Comparison(
+        paired=paired,
+        primary=False,
+        tested=can_reject(paired.n_subjects),
+        p_holm=None,
+        p_ranksum=ranksum_greater(
+            synthetic.accuracies.to_numpy(float), baseline.accuracies.to_numpy(float)
+        ),
+        n_recordings=len(pairs.recordings),
+        differences=pairs.synthetic - pairs.baseline,
+        recordings=frozenset(f"{dataset}/{name}" for name in names),
     )
 
 
 @dataclass(frozen=True)
 class CombinedRow:
-    """One comparison (classifier, synthetic method, baseline) over a sweep's scenarios and
-    datasets: the per-table effects and their Stouffer / stratified-bootstrap combination."""
+    """One comparison (classifier, synthetic method, baseline) over a sweep's tables whose
+    recordings are disjoint: the per-table effects and their combination, the tables it
+    combined and the ones it left out (each with its reason)."""
 
     simulated: bool
     variant: str
@@ -331,9 +508,16 @@ class CombinedRow:
     classifier: str
     synthetic: str
     baseline: str
+    primary: bool
     per_table: dict[str, PairedComparison]  # "scenario/dataset" -> that table's comparison
+    not_combined: dict[str, str]  # "scenario/dataset" -> why it is not in the combination
     combined: CombinedComparison
-    p_holm: float  # Holm over the combined comparisons of one (simulated, variant, metric)
+    tested: bool
+    p_holm: float | None  # Holm over the primary combined comparisons of one family
+
+    @property
+    def tables(self) -> list[str]:
+        return list(self.per_table)
 
     def numbers(self) -> dict[str, object]:
         return {
@@ -343,17 +527,41 @@ class CombinedRow:
             "classifier": self.classifier,
             "synthetic": self.synthetic,
             "baseline": self.baseline,
+            "primary": self.primary,
+            "tables": self.tables,
+            "not_combined": self.not_combined,
             "per_table": {k: json_fields(vars(v)) for k, v in self.per_table.items()},
             **json_fields(vars(self.combined)),
+            "p_stouffer": self.combined.p_stouffer if self.tested else None,
             "p_holm": self.p_holm,
         }
 
 
+def independent_tables(found: dict[str, Comparison]) -> tuple[list[str], dict[str, str]]:
+    """The tables (in order) whose paired recordings share none with an earlier kept one, and
+    why each other one is left out. Shared recordings are found from the recording ids the
+    comparisons paired, never from scenario names (the Myo condition and subject scenarios
+    score the same intent-inferral recordings)."""
+    kept: list[str] = []
+    left_out = {}
+    for where, comparison in found.items():
+        shared = [w for w in kept if found[w].recordings & comparison.recordings]
+        if shared:
+            n = len(found[shared[0]].recordings & comparison.recordings)
+            left_out[where] = f"shares {n} recordings with {shared[0]}"
+        else:
+            kept.append(where)
+    return kept, left_out
+
+
 def combined_comparisons(tables: list[AccuracyTable]) -> list[CombinedRow]:
-    """Each comparison combined over the tables of one (simulated, variant, metric).
+    """Each comparison combined over the independent tables of one (simulated, variant,
+    metric).
 
     Simulated and real tables never combine; neither do variants (a support budget is another
-    experiment) nor the two metrics. Holm then corrects over each family's combined p-values.
+    experiment) nor the two metrics; nor tables that share recordings
+    (:func:`independent_tables`). Holm then corrects over each family's primary combined
+    comparisons, where that family can reject; the others are secondary.
     """
     groups: dict[tuple, dict[str, Comparison]] = {}
     for table in tables:
@@ -363,22 +571,28 @@ def combined_comparisons(tables: list[AccuracyTable]) -> list[CombinedRow]:
                 key = (table.simulated, table.variant, table.metric, row.classifier, name,
                        row.method)  # fmt: skip
                 groups.setdefault(key, {})[where] = comparison
-    rows = []
+    pending = []
     for key, found in groups.items():
-        samples = [c.differences for c in found.values()]
-        p_values = [c.paired.p_signed_rank for c in found.values()]
-        combined = combine(samples, p_values, STATS_SEED)
-        per_table = {where: c.paired for where, c in found.items()}
-        rows.append((key, per_table, combined))
+        kept, left_out = independent_tables(found)
+        combined = combine([found[w].differences for w in kept], STATS_SEED)
+        primary = all(found[w].primary for w in kept)
+        pending.append((key, primary, {w: found[w].paired for w in kept}, left_out, combined))
     families: dict[tuple, list[int]] = {}
-    for index, (key, _, _) in enumerate(rows):
-        families.setdefault(key[:3], []).append(index)
-    adjusted = np.empty(len(rows))
+    for index, (key, primary, *_) in enumerate(pending):
+        if primary:
+            families.setdefault(key[:3], []).append(index)
+    tested = [p[-1].p_floor < SIGNIFICANCE for p in pending]
+    adjusted: dict[int, float | None] = {}
     for members in families.values():
-        adjusted[members] = holm(np.array([rows[i][2].p_stouffer for i in members]))
+        floor = len(members) * min(pending[i][-1].p_floor for i in members)
+        can = floor < SIGNIFICANCE
+        p = holm(np.array([pending[i][-1].p_stouffer for i in members]))
+        for i, value in zip(members, p, strict=True):
+            tested[i] = can
+            adjusted[i] = float(value) if can else None
     return [
-        CombinedRow(*key, per_table, combined, float(p))
-        for (key, per_table, combined), p in zip(rows, adjusted, strict=True)
+        CombinedRow(*key, primary, per_table, left_out, combined, tested[i], adjusted.get(i))
+        for i, (key, primary, per_table, left_out, combined) in enumerate(pending)
     ]
 
 
@@ -388,8 +602,9 @@ def combined_grid(
     """Header and body of the combined-comparison table."""
     scale = 100.0 if percent else 1.0
     header = [
-        "Variant", "Metric", "Classifier", "Synthetic", "Baseline", "Tables", "n",
-        "Δ mean [95 % CI]", "Effect (d_z)", "p Stouffer", "p Holm",
+        "Variant", "Metric", "Classifier", "Synthetic", "Baseline", "Family", "Tables",
+        "Subjects", "Δ HL [CI] (coverage)", "Effect (d_z)", "p Stouffer", "p Holm",
+        "Smallest attainable p",
     ]  # fmt: skip
     body = []
     for row in rows:
@@ -402,16 +617,14 @@ def combined_grid(
                 Cell(CLASSIFIER_LABELS.get(row.classifier, row.classifier)),
                 Cell(row.synthetic),
                 Cell(row.baseline),
-                Cell(str(c.k)),
-                Cell(str(c.n)),
-                Cell(
-                    f"{c.mean_difference * scale:+.1f} [{c.ci_low * scale:+.1f},"
-                    f" {c.ci_high * scale:+.1f}]",
-                    bold=c.ci_low > 0,
-                ),
+                Cell("primary" if row.primary else "secondary"),
+                Cell(", ".join(row.tables)),
+                Cell(str(c.n_subjects)),
+                Cell(estimate_text(c, scale), bold=c.ci_low > 0),
                 Cell(effect),
-                Cell(format_p(c.p_stouffer)),
-                Cell(format_p(row.p_holm), bold=row.p_holm < SIGNIFICANCE),
+                Cell(optional_p(c.p_stouffer if row.tested else None)),
+                Cell(optional_p(row.p_holm), bold=(row.p_holm or 1.0) < SIGNIFICANCE),
+                Cell(format_p(c.p_floor)),
             ]
         )
     return header, body
@@ -456,23 +669,26 @@ class QualityRow:
 
 
 def quality_rows(sweep: Sweep) -> list[QualityRow]:
-    """Per (dataset, scenario, variant, generator): the metrics of its first synthetic run.
+    """Per (dataset, scenario, variant, generator): the metrics of its synthetic runs, the
+    mean over generator seeds (one run per seed).
 
-    Every classifier of a sweep scores the same cached generator on the same windows, so the
-    synthetic runs of one generator carry the same quality; the row names the run it came
-    from. TSTR and TRTR depend on the classifier: they come from each classifier's run.
+    Every classifier of a sweep scores the same cached generator of a seed on the same
+    windows, so the synthetic runs of one generator and seed carry the same quality; the row
+    names the first run. TSTR and TRTR depend on the classifier: they come from each
+    classifier's run.
     """
     runs = sweep.runs[sweep.runs["method"] == "synthetic"].sort_values("run_name")
     rows = []
     keys = ["dataset", "scenario", "variant", "generator"]
     for (dataset, scenario, variant, generator), group in runs.groupby(keys, sort=True):
         run = group.iloc[0]
+        per_seed = group[~seed_column(group).duplicated().to_numpy()]
         values: dict[str, dict[str, float]] = {}
         for metric in (*QUALITY_METRICS.values(), *DISCRIMINATIVE_METRICS):
             for intent in INTENTS:
                 key = f"metrics.{metric}/{intent.label}"
-                if key in run and pd.notna(run[key]):
-                    values.setdefault(metric, {})[intent.label] = float(run[key])
+                if key in per_seed and per_seed[key].notna().any():
+                    values.setdefault(metric, {})[intent.label] = float(per_seed[key].mean())
         tstr, trtr = (_by_classifier(group, f"metrics.{name}") for name in ("tstr", "trtr"))
         if values:
             rows.append(

@@ -1,11 +1,13 @@
 # @package _global_
 # The public stand-ins under $CHATEMG_DATA_DIR (data=public: condition and subject on
-# myoarmband, session on ciil), all classifiers x self/self_balanced/finetune/synthetic with the
-# chatemg and jitter generators and the trivial ones it must beat downstream too (persistence,
-# random_walk, nearest: issue 28), 72 jobs. 8 subjects adapted to in every scenario (of 18
-# myoarmband / 21 ciil; the paper: 5 held-out subjects), 2 intent-inferral recordings each, so
-# every table pairs 16 recordings: with a table's comparisons, fewer could never pass Holm's
-# correction (8 paired recordings: smallest one-sided signed-rank p 1/256).
+# myoarmband, session on ciil), LDA and random forest x self/self_balanced/finetune/synthetic
+# with the chatemg and jitter generators and the trivial ones it must beat downstream too
+# (persistence, random_walk, nearest: issue 28), 48 jobs. The transformer classifier is left
+# out so the sweep fits a session: it trains up to 30 epochs per recording, and again for each
+# TSTR/TRTR control; add it with classifier=lda,rf,transformer where the time allows.
+# 8 subjects adapted to in every scenario (of 18 myoarmband / 21 ciil; the paper: 5 held-out
+# subjects), 2 intent-inferral recordings each (the subject is the unit of every test: with 8
+# subjects the smallest one-sided signed-rank p is 1/256).
 # Cut to fit an hour on 2 CPU cores (measured: 53 min from a fresh store for its 36 jobs before
 # self_balanced and the trivial generators, sweep 20261217-183200-86268f; the paper: 1000
 # synthetic windows per intent, fully trained generators): 50 synthetic windows per intent,
@@ -75,5 +77,5 @@ hydra:
     # generator (chatemg/conf/__init__.py), so the baselines run once, not once per generator.
     params:
       +cell: synthetic_chatemg,synthetic_jitter,synthetic_random_walk,synthetic_nearest,synthetic_persistence,finetune,self,self_balanced
-      classifier: transformer,lda,rf
+      classifier: lda,rf
       scenario: condition,session,subject
