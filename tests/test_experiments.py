@@ -38,10 +38,13 @@ def sweep_params(experiment: str) -> dict[str, str]:
 
 
 def swept(key: str, text: str) -> list[str]:
-    """The values a sweep ``key=text`` runs, as Hydra's sweeper expands them (globs too)."""
+    """The values a sweep ``key=text`` runs, as Hydra's sweeper expands them (globs too; a
+    plain value, which every job gets, as its one value)."""
     with _hydra() as hydra:
         parser = OverridesParser.create(config_loader=hydra.config_loader())
         (override,) = parser.parse_overrides([f"{key}={text}"])
+        if not override.is_sweep_override():
+            return [override.get_value_element_as_str()]
         return list(override.sweep_string_iterator())
 
 
@@ -68,7 +71,7 @@ def test_a_sweep_that_pairs_generators_runs_each_baseline_once():
 
 def test_the_ablation_sweep_runs_every_point_once():
     points = swept("+ablation", sweep_params("ablation")["+ablation"])
-    assert sorted(points) == group_options("ablation") and len(points) == 27
+    assert sorted(points) == group_options("ablation") and len(points) == 28
 
 
 def tiny_jobs() -> list:

@@ -41,6 +41,7 @@ from chatemg.report.plots import (
     quality_figure,
     save,
 )
+from chatemg.report.scaling import rank_correlations, scaling_points, scaling_section
 from chatemg.report.sweep import SETTINGS, Sweep
 from chatemg.report.tables import (
     AccuracyTable,
@@ -113,6 +114,9 @@ def _build(sweep: Sweep, folder: Path, command: str, html: bool, run_figures: bo
     blocks += fidelity_section(sweep, quality, folder)
     ablation = ablation_points(sweep)
     blocks += _ablation_section(ablation, folder)
+    scaling = scaling_points(sweep)
+    correlations = rank_correlations(scaling)
+    blocks += scaling_section(scaling, correlations, folder)
     panels = panel_runs(sweep)
     report_run = None
     if html or run_figures:
@@ -125,6 +129,9 @@ def _build(sweep: Sweep, folder: Path, command: str, html: bool, run_figures: bo
     numbers["report_run_id"] = report_run
     numbers["combined"] = [row.numbers() for row in combined]
     numbers["ablation"] = [vars(point) for point in ablation]
+    if scaling:  # a scaling sweep: one point per trained model (chatemg.report.scaling)
+        numbers["points"] = [vars(point) for point in scaling]
+        numbers["correlation"] = [vars(c) for c in correlations]
     (folder / "report.json").write_text(json.dumps(numbers, indent=1) + "\n", encoding="utf-8")
 
 
