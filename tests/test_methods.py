@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from chatemg.bench.cell import CellResult, CellSpec, _scored_recordings, run_cell
+from chatemg.bench.cell import CellResult, CellSpec, run_cell, scored_recordings
 from chatemg.bench.methods import (
     METHODS,
     BalancedSelfMethod,
@@ -70,7 +70,7 @@ def spec_for(method: Method, **fields) -> CellSpec:
 
 def method_and_items(recordings, folds, method: Method, generators=None):
     spec = spec_for(method)
-    items = list(_scored_recordings(recordings, folds, spec))
+    items = list(scored_recordings(recordings, folds, spec))
     result = CellResult(pd.DataFrame())
     cell = Cell(recordings, folds, spec, Spy, result, generators)
     Spy.calls = []

@@ -129,7 +129,7 @@ def run_cell(
     the other. The numbers do not depend on who made what.
     """
     result = CellResult(pd.DataFrame(columns=RESULT_COLUMNS))
-    scored = list(_scored_recordings(recordings, folds, spec))
+    scored = list(scored_recordings(recordings, folds, spec))
     method = training_method(Cell(recordings, folds, spec, make_classifier, result, generators))
     method.prepare(scored)
     rows = []
@@ -169,7 +169,7 @@ def run_cell(
     return result
 
 
-def _scored_recordings(
+def scored_recordings(
     recordings: RecordingSet, folds: list[Fold], spec: CellSpec
 ) -> Iterator[ScoredRecording]:
     """Every recording with something to be scored on, in fold order; the first
