@@ -643,10 +643,11 @@ def test_the_quality_table_bolds_what_beats_its_baselines(log_run, store, tmp_pa
     uri = store
     log_run("s1", method="self", classifier="lda", accuracies=SELF)
     quality = {
-        "nll/open": 2.0, "nll_floor/open": 2.5, "energy/open": 0.30,
+        "nll/open": 2.0, "nll_floor/open": 2.5, "nll_floor_momentum/open": 2.2,
+        "energy/open": 0.30,
         "energy_persistence/open": 0.40, "energy_random_walk/open": 0.35,
         "energy_nearest/open": 0.25, "nrmse/open": 0.05, "nrmse_persistence/open": 0.04,
-        "nll/close": 3.0, "nll_floor/close": 2.7,
+        "nll/close": 2.6, "nll_floor/close": 2.7, "nll_floor_momentum/close": 2.5,
         "energy/close": 0.5, "energy_persistence/close": 0.45,
         "energy_random_walk/close": 0.6, "discriminative_accuracy/open": 0.7,
         "discriminative_ci_low/open": 0.6, "discriminative_ci_high/open": 0.8,
@@ -668,8 +669,8 @@ def test_the_quality_table_bolds_what_beats_its_baselines(log_run, store, tmp_pa
     rows = _markdown_rows(markdown, header)
     by_intent = {row[3]: dict(zip(columns, row, strict=True)) for row in rows}
     assert set(by_intent) == {"open", "close"}
-    assert [by_intent["open"][c] for c in columns[4:10]] == [
-        "2.000", "2.500", "0.300", "0.400", "0.350", "0.250",
+    assert [by_intent["open"][c] for c in columns[4:11]] == [
+        "2.000", "2.500", "2.200", "0.300", "0.400", "0.350", "0.250",
     ]  # fmt: skip
     assert by_intent["close"]["E nearest"] == "–"
     assert columns[-2:] == ["TSTR / TRTR LDA", "TSTR / TRTR RF"]  # each classifier's run
@@ -678,8 +679,9 @@ def test_the_quality_table_bolds_what_beats_its_baselines(log_run, store, tmp_pa
     assert [by_intent["open"][c] for c in ("Discr.", "D floor", "D persist.", "D walk")] == [
         "0.700", "0.480", "0.990", "0.900",
     ]  # fmt: skip
-    assert "| open | **2.000** | 2.500 | **0.300** | 0.400 |" in markdown
-    assert "| close | 3.000 | 2.700 | 0.500 | 0.450 |" in markdown  # neither beats its baseline
+    assert "| open | **2.000** | 2.500 | 2.200 | **0.300** | 0.400 |" in markdown
+    # below the histogram floor but not the momentum floor; the energy beats neither baseline
+    assert "| close | 2.600 | 2.700 | 2.500 | 0.500 | 0.450 |" in markdown
     assert "**0.700**" in markdown and "**0.950**" not in markdown  # below both baselines only
     assert (out / "figures" / "quality.png").stat().st_size > DRAWN_PNG_BYTES
     (numbers,) = json.loads((out / "report.json").read_text())["quality"]

@@ -244,8 +244,9 @@ def _quality_section(rows: list[QualityRow], folder: Path) -> list[Block]:
     caption = (
         "Generator quality on real query windows of each intent, prompted with their first"
         " `prompt_length` steps (the Settings list the value). NLL: teacher-forced"
-        " cross-entropy per value (nats) beside the floor, a 'last value + histogram of one-step"
-        " changes' predictor fitted on the generator's training chunks (bold = below it)."
+        " cross-entropy per value (nats) beside two floors fitted on the generator's training"
+        " chunks: a 'last value + histogram of one-step changes' predictor and the momentum"
+        " floor, the next change given the previous one (bold = below both)."
         " Energy: energy score (Gneiting & Raftery 2007) of `quality_samples` completions per"
         " prompt, generated steps, all channels, values / 999, a proper score that the true"
         " distribution minimises; beside persistence (repeat the last prompt step), random"

@@ -707,8 +707,9 @@ def _by_classifier(runs: pd.DataFrame, column: str) -> dict[str, float]:
 
 #: (column, metric, baselines it is compared with: bold when below every one of them)
 QUALITY_COLUMNS = (
-    ("NLL", "nll", ("nll_floor",)),
+    ("NLL", "nll", ("nll_floor", "nll_floor_momentum")),
     ("NLL floor", "nll_floor", ()),
+    ("NLL momentum", "nll_floor_momentum", ()),
     ("Energy", "energy", ("energy_persistence", "energy_random_walk")),
     ("E persist.", "energy_persistence", ()),
     ("E walk", "energy_random_walk", ()),
