@@ -82,12 +82,12 @@ def fit_or_load(
     generator: IntentGenerator,
     chunks: Sequence[np.ndarray],
     intent: Intent,
-    *args: Any,
-    **kwargs: Any,
+    seed: int,
+    store: GeneratorStore | None,
 ) -> bool:
-    """:func:`fit_or_load_model` for one intent's own generator (the further arguments, seed
-    on, are its); True when loaded."""
-    return fit_or_load_model(IntentModel(generator, (intent,)), {intent: chunks}, *args, **kwargs)
+    """:func:`fit_or_load_model` for one intent's own generator, without provenance, curves
+    or a remote registry (what the benchmark adds); True when loaded."""
+    return fit_or_load_model(IntentModel(generator, (intent,)), {intent: chunks}, seed, store)
 
 
 def fit_or_load_model(
