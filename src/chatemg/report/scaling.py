@@ -32,7 +32,8 @@ from chatemg.report.tables import (
     CLASSIFIER_ORDER,
     STATS_SEED,
     Cell,
-    pairing_keys,
+    mean_over_runs,
+    run_scores,
 )
 from chatemg.stats import pair_by_subject
 
@@ -95,7 +96,7 @@ def scaling_points(sweep: Sweep) -> list[ScalingPoint]:
     models = runs[runs["size"].notna() & (runs["method"] == "synthetic")]
     if models.empty:
         return []
-    accuracies = _accuracies(sweep)
+    accuracies = run_scores(sweep.recordings, "accuracy")
     controls = _controls(runs, accuracies)
     points = [
         _point(group, accuracies, controls)
@@ -104,27 +105,14 @@ def scaling_points(sweep: Sweep) -> list[ScalingPoint]:
     return sorted(points, key=lambda p: (p.size, p.steps, p.seed))
 
 
-def _accuracies(sweep: Sweep) -> dict[str, pd.Series]:
-    """Each run's accuracy per recording, indexed by subject and the pairing keys."""
-    keys = ["subject", *pairing_keys(sweep.recordings)]
-    return {
-        run_id: group.set_index(keys)["accuracy"]
-        for run_id, group in sweep.recordings.groupby("run_id")
-    }
-
-
 def _controls(runs: pd.DataFrame, accuracies: dict[str, pd.Series]) -> dict[tuple, pd.Series]:
     """(classifier, seed) -> the balanced-Self accuracy per recording, averaged over that
     control's runs (a product sweep repeats it under every size and budget)."""
     found = runs[runs["method"] == CONTROL]
     return {
-        key: _mean_per_recording(group, accuracies)
+        key: mean_over_runs(accuracies, group["run_id"])
         for key, group in found.groupby(["classifier", SEED_PARAM])
     }
-
-
-def _mean_per_recording(runs: pd.DataFrame, accuracies: dict[str, pd.Series]) -> pd.Series:
-    return pd.concat([accuracies[r] for r in runs["run_id"]], axis=1).mean(axis=1)
 
 
 def _point(
@@ -137,7 +125,7 @@ def _point(
     for classifier, runs in model.groupby("classifier"):
         control = controls.get((classifier, seed))
         if control is not None:
-            pairs = pair_by_subject(_mean_per_recording(runs, accuracies), control)
+            pairs = pair_by_subject(mean_over_runs(accuracies, runs["run_id"]), control)
             if pairs.subjects:
                 gain[str(classifier)] = float(np.mean(pairs.synthetic - pairs.baseline))
     nll_gap, floor = _nll_gap(model)

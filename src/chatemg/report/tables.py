@@ -21,6 +21,7 @@ render the same numbers.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -373,16 +374,12 @@ def _table(
     sweep: Sweep, dataset: str, scenario: str, variant: str, runs: pd.DataFrame, metric: str
 ) -> AccuracyTable:
     results = sweep.recordings[sweep.recordings["run_id"].isin(runs["run_id"])]
-    keys = ["subject", *pairing_keys(results)]
     runs = runs.assign(
         label=[method_label(m, g) for m, g in zip(runs["method"], runs["generator"], strict=True)],
         order=[_row_order(r) for r in runs.itertuples()],
     ).sort_values("order")
     synthetic = tuple(dict.fromkeys(runs.loc[runs["method"] == "synthetic", "label"]))
-    scored = {
-        run_id: mine.dropna(subset=[metric]).set_index(keys)[metric]
-        for run_id, mine in results.groupby("run_id")
-    }
+    scored = run_scores(results, metric)
     cells = [
         cell
         for _, group in runs.groupby(["classifier", "label"], sort=False)
@@ -424,6 +421,21 @@ def _with_primary_family(
     return tuple(replace(row, comparisons=comparisons[id(row)]) for row in cells), family
 
 
+def run_scores(results: pd.DataFrame, metric: str) -> dict[str, pd.Series]:
+    """Each run's ``metric`` per recording, indexed by subject and the pairing keys, so two
+    runs' series align on the recordings both scored (recordings without it left out)."""
+    keys = ["subject", *pairing_keys(results)]
+    return {
+        run_id: mine.dropna(subset=[metric]).set_index(keys)[metric]
+        for run_id, mine in results.groupby("run_id")
+    }
+
+
+def mean_over_runs(scored: dict[str, pd.Series], run_ids: Iterable[str]) -> pd.Series:
+    """The runs' scores per recording, averaged (a cell's seeds, a repeated control)."""
+    return pd.concat([scored[r] for r in run_ids], axis=1).mean(axis=1)
+
+
 def _cell(runs: pd.DataFrame, scored: dict[str, pd.Series]) -> AccuracyRow | None:
     """The row of one cell's runs (the same cell, one run per generator seed): per recording
     the mean over seeds, then the subjects' means as in the paper. None without results."""
@@ -431,7 +443,7 @@ def _cell(runs: pd.DataFrame, scored: dict[str, pd.Series]) -> AccuracyRow | Non
     if not per_run:
         return None
     first = runs.iloc[0]
-    accuracies = pd.concat(per_run.values(), axis=1).mean(axis=1)
+    accuracies = mean_over_runs(per_run, per_run)
     summary = summarize_subjects(accuracies.rename("accuracy").reset_index())
     means = pd.Series(summary.mean)
     seeds = seed_column(runs[runs["run_id"].isin(per_run)])
