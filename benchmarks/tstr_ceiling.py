@@ -36,14 +36,15 @@ from pathlib import Path
 import pandas as pd
 from hydra.utils import instantiate
 
-from chatemg.bench.cell import CellSpec, QueryMode, ScoredRecording, scored_recordings
+from chatemg.bench.app import cell_spec
+from chatemg.bench.cell import CellSpec, ScoredRecording, scored_recordings
 from chatemg.bench.methods import Method
 from chatemg.bench.sources import job_data
 from chatemg.config import compose_job
 from chatemg.generators.scores import persistence_forecast
 from chatemg.intents import Intent
 from chatemg.protocol.scenarios import make_folds
-from chatemg.protocol.windows import Windows, WindowSpec
+from chatemg.protocol.windows import Windows
 from chatemg.synthesis import single_intent_support, synthesize
 from chatemg.zoo import GeneratorStore, load_generators
 
@@ -116,16 +117,7 @@ def main(argv: list[str] | None = None) -> None:
     overrides = [f"experiment={args.experiment}", f"scenario={args.scenario}"]
     cfg = compose_job([*overrides, f"classifier={args.classifier}", "+cell=self"])
     data = job_data(cfg)
-    spec = CellSpec(
-        method=Method.SELF,
-        window=WindowSpec(cfg.window.length, cfg.window.stride, cfg.window.single_intent),
-        prompt_length=cfg.prompt_length,
-        n_synthetic=cfg.n_synthetic,
-        seed=cfg.seed,
-        support_seconds=cfg.scenario.get("support_seconds"),
-        query=QueryMode(cfg.scenario.get("query", QueryMode.SAME_RECORDING)),
-        nrmse_recordings=0,
-    )
+    spec = cell_spec(cfg, Method.SELF)  # the job's own: same windows, prompts, seeds
     folds = make_folds(data.recordings, data.scenario)
     rows = pd.DataFrame(
         recording_scores(item, spec, lambda: instantiate(cfg.classifier), stored)

@@ -156,19 +156,10 @@ def _failed(name: str, exc: Exception, multirun: bool) -> None:
     raise exc
 
 
-def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> float:
-    if cfg.trainer.threads:
-        torch.set_num_threads(int(cfg.trainer.threads))
-    container = OmegaConf.to_container(cfg, resolve=True)
-    run.log_params(flatten(container))
-    run.log_text(OmegaConf.to_yaml(cfg, resolve=True), "config/config.yaml")
-    run.log_text("\n".join(HydraConfig.get().overrides.task) + "\n", "config/overrides.txt")
-    data = job_data(cfg)
-    recordings = data.recordings
-    run.set_tags({"simulated": str(recordings.simulated).lower()})
-    folds = make_folds(recordings, data.scenario)
-    run.log_datasets(data.datasets(folds, method.reads_pool))
-    spec = CellSpec(
+def cell_spec(cfg: DictConfig, method: Method) -> CellSpec:
+    """What a job's cell runs, from its composed config (benchmarks that replay a cell's
+    protocol outside a tracked job take the same)."""
+    return CellSpec(
         method=method,
         window=WindowSpec(cfg.window.length, cfg.window.stride, cfg.window.single_intent),
         prompt_length=cfg.prompt_length,
@@ -181,6 +172,21 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
         support_seconds=cfg.scenario.get("support_seconds"),
         query=QueryMode(cfg.scenario.get("query", QueryMode.SAME_RECORDING)),
     )
+
+
+def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> float:
+    if cfg.trainer.threads:
+        torch.set_num_threads(int(cfg.trainer.threads))
+    container = OmegaConf.to_container(cfg, resolve=True)
+    run.log_params(flatten(container))
+    run.log_text(OmegaConf.to_yaml(cfg, resolve=True), "config/config.yaml")
+    run.log_text("\n".join(HydraConfig.get().overrides.task) + "\n", "config/overrides.txt")
+    data = job_data(cfg)
+    recordings = data.recordings
+    run.set_tags({"simulated": str(recordings.simulated).lower()})
+    folds = make_folds(recordings, data.scenario)
+    run.log_datasets(data.datasets(folds, method.reads_pool))
+    spec = cell_spec(cfg, method)
     generator_cfg = generator_config(cfg)
     store = GeneratorStore(cfg.store)
 
