@@ -84,10 +84,13 @@ def fit_or_load(
     intent: Intent,
     seed: int,
     store: GeneratorStore | None,
+    provenance: Mapping[str, Any] | None = None,
+    logger: Any = False,
+    remote: RemoteModels | None = None,
 ) -> bool:
-    """:func:`fit_or_load_model` for one intent's own generator, without provenance, curves
-    or a remote registry (what the benchmark adds); True when loaded."""
-    return fit_or_load_model(IntentModel(generator, (intent,)), {intent: chunks}, seed, store)
+    """:func:`fit_or_load_model` for one intent's own generator; True when loaded."""
+    model = IntentModel(generator, (intent,))
+    return fit_or_load_model(model, {intent: chunks}, seed, store, provenance, logger, remote)
 
 
 def fit_or_load_model(
