@@ -2,17 +2,19 @@
 # The public stand-ins under $CHATEMG_DATA_DIR (data=public: condition and subject on
 # myoarmband, session on ciil), LDA and random forest x self/self_balanced/finetune/synthetic
 # with the chatemg and jitter generators and the trivial ones it must beat downstream too
-# (persistence, random_walk, nearest: issue 28), 48 jobs. The transformer classifier is left
-# out so the sweep fits a session: it trains up to 30 epochs per recording, and again for each
-# TSTR/TRTR control; add it with classifier=lda,rf,transformer where the time allows.
+# (persistence, random_walk, nearest: issue 28), x 3 seeds: 144 jobs. The transformer
+# classifier is left out so the sweep fits a session: it trains up to 30 epochs per
+# recording, and again for each TSTR/TRTR control; add it with
+# classifier=lda,rf,transformer where the time allows.
 # 8 subjects adapted to in every scenario (of 18 myoarmband / 21 ciil; the paper: 5 held-out
 # subjects), 2 intent-inferral recordings each (the subject is the unit of every test: with 8
 # subjects the smallest one-sided signed-rank p is 1/256).
-# Cut to fit an hour on 2 CPU cores (measured: 53 min from a fresh store for its 36 jobs before
-# self_balanced and the trivial generators, sweep 20261217-183200-86268f; the paper: 1000
-# synthetic windows per intent, fully trained generators): 50 synthetic windows per intent,
-# generator quality on 20 query windows per intent of 2 recordings (8 completions each for the
-# energy score), generators trained for 400 steps of batch 8, one set per scenario
+# Cut to fit a session on 2 CPU cores (measured at one seed: 45 min from a fresh store for 48
+# jobs, sweep 20261218-074544-e25481, 37 of them ChatEMG's training and sampling, which the
+# seeds multiply; the paper: 1000 synthetic windows per intent, fully trained generators):
+# 50 synthetic windows per intent, generator quality on 20 query windows per intent of 2
+# recordings (8 completions each for the energy score), generators trained for 400 steps of
+# batch 8, one set per scenario
 # (generator_pool=shared) on every training recording the scenario's pool holds. The variational
 # generator is not in this sweep: its training and sampling were a third of the sweep's time
 # (measured: ~15 min of one worker per scenario for its LDA job alone); it is compared in
@@ -79,3 +81,8 @@ hydra:
       +cell: synthetic_chatemg,synthetic_jitter,synthetic_random_walk,synthetic_nearest,synthetic_persistence,finetune,self,self_balanced
       classifier: lda,rf
       scenario: condition,session,subject
+      # Three seeds of every cell (issue 25): a generator's training and sampling seed, and
+      # the seeded draws of the other methods (balanced Self's resampling, the forest); the
+      # report averages a cell's seeds per recording and shows their spread beside the
+      # subjects'. Sweeping the seed over the baselines too keeps the sweep one product.
+      seed: 0,1,2
