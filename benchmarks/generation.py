@@ -16,13 +16,20 @@ In one run, on one model, one set of random prompts and one machine:
   prompts with one completion each: ``windows_per_s``, the ``roofline_windows_per_s`` that the
   analytic bytes and FLOPs per window (:mod:`chatemg.generators.cost`) allow at the measured
   bandwidth and matmul rate, ``efficiency`` = achieved / roofline, and ``speedup`` over the
-  oracle per window.
+  oracle per window;
+- with ``--compile on`` (or ``auto``, where a grouping is large enough), the compiled
+  static-shape step (:mod:`chatemg.generators.static_decoder`) at each grouping:
+  ``compile_seconds``, what its first call takes beyond a compiled call, with inductor's disk
+  cache empty (a fresh temporary folder: what a machine pays once), and ``warm_seconds``,
+  the same after the in-process compile state is dropped with that disk cache filled (what
+  every later process pays); ``windows_per_s`` is then the compiled step's.
 
 Weights are a random initialisation: the cost of sampling does not depend on training. The
 machine's load average before and after is reported: another process on a shared core slows
 multi-threaded small ops by up to 10x, so compare runs with similar loads (or ``--threads 1``).
 
     .venv/bin/python benchmarks/generation.py --json
+    .venv/bin/python benchmarks/generation.py --compile on --json
     .venv/bin/python benchmarks/generation.py --model chatemg_paper --device cuda --json
 
 Past measurements, the ones the sampler's design rests on among them: benchmarks/generation.md.
@@ -33,6 +40,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import tempfile
 import time
 from collections.abc import Callable
 from typing import Any
@@ -42,6 +50,7 @@ import torch
 from chatemg.generators import PRESETS, CategoricalDraw, ChatEMG, preset, sample
 from chatemg.generators.cost import Grouping, roofline_windows_per_s, window_bytes, window_flops
 from chatemg.generators.sampling import ChunkPlan, memory_budget
+from chatemg.generators.static_decoder import COMPILE_MODES, use_compiler
 from chatemg.provenance import git_sha
 
 
@@ -85,7 +94,21 @@ def _rates(entry: dict[str, Any], suffix: str = "") -> dict[str, object]:
     digits = {"windows_per_s": 2, "roofline_windows_per_s": 2, "efficiency": 3, "speedup": 1}
     digits |= {"bytes_per_window": None, "flops_per_window": None}
     rates: dict[str, object] = {f"{k}{suffix}": round(entry[k], d) for k, d in digits.items()}
-    return rates | {f"bound{suffix}": entry["bound"], f"chunk{suffix}": entry["chunk"]}
+    compile_times = {
+        f"{k}{suffix}": None if entry[k] is None else round(entry[k], 2)
+        for k in ("compile_seconds", "warm_seconds")
+    }  # None: the eager step, nothing compiled
+    layout = {f"bound{suffix}": entry["bound"], f"chunk{suffix}": entry["chunk"]}
+    return rates | compile_times | layout
+
+
+def _drop_compiled() -> None:
+    """Forget every compiled graph and inductor's in-memory caches, as a fresh process would
+    start (torch's own ``fresh_cache`` clears the same); the disk cache stays."""
+    import torch._inductor.utils
+
+    torch.compiler.reset()
+    torch._inductor.utils.clear_caches()
 
 
 def main(argv: list[str] | None = None) -> dict[str, object]:
@@ -109,6 +132,13 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         default=None,
         help="redraw every weight matrix from N(0, std): init logits are near-flat, so a "
         "logit difference means more on sharper weights (e.g. 0.1)",
+    )
+    parser.add_argument(
+        "--compile",
+        choices=COMPILE_MODES,
+        default="off",
+        help="the cache's decoding step (sample's compile): off, the eager one; on, the "
+        "compiled static one; auto, compiled where a grouping repays it",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object last")
     args = parser.parse_args(argv)
@@ -137,13 +167,37 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         return sample(
             model, prompts(grouping.prompts), args.length, CategoricalDraw(), generator=draws(),
             return_outputs=return_logits, n_per_prompt=grouping.completions,
-            max_cache_bytes=args.max_cache_bytes,
+            max_cache_bytes=args.max_cache_bytes, compile=args.compile,
         )  # fmt: skip
+
+    def compiles(grouping: Grouping) -> bool:
+        return use_compiler(args.compile, grouping.windows * (args.length - args.prompt), device)
 
     load_before = os.getloadavg()[0]
     hardware = [(read_bandwidth(device), matmul_rate(device))]
-    oracle = Grouping(args.naive_prompts, args.naive_completions)
+    if args.compile != "off":  # cold: a disk cache of its own, empty
+        os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="chatemg-inductor-")
 
+    measured: dict[str, dict[str, Any]] = {}
+    groupings = {"realistic": Grouping(args.prompts, args.completions)}
+    groupings["batch"] = Grouping(args.batch, 1)
+    for name, grouping in groupings.items():
+        first = _timed(lambda g=grouping: cached(g), device)[0]  # warm-up: pages, kernels
+        seconds = _best(lambda g=grouping: cached(g), device, args.repeats)
+        measured[name] = {"grouping": grouping, "seconds": seconds, "first": first}
+    hardware.append((read_bandwidth(device), matmul_rate(device)))
+    bandwidth = max(b for b, _ in hardware)
+    flop_rate = max(f for _, f in hardware)
+    if any(compiles(g) for g in groupings.values()):
+        _drop_compiled()
+        for entry in measured.values():  # warm: compiled again from the disk cache
+            entry["warm"] = _timed(lambda g=entry["grouping"]: cached(g), device)[0]
+    for entry in measured.values():
+        compiled = compiles(entry["grouping"])
+        entry["compile_seconds"] = entry["first"] - entry["seconds"] if compiled else None
+        entry["warm_seconds"] = entry["warm"] - entry["seconds"] if compiled else None
+
+    oracle = Grouping(args.naive_prompts, args.naive_completions)
     cached_tokens, cached_logits = cached(oracle, return_logits=True)
 
     def naive() -> object:  # teacher-forced on the cached samples: the very same sequences
@@ -155,17 +209,6 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
 
     naive_s, (naive_tokens, naive_logits) = _timed(naive, device)
     naive_windows_per_s = oracle.windows / naive_s
-
-    measured: dict[str, dict[str, object]] = {}
-    groupings = {"realistic": Grouping(args.prompts, args.completions)}
-    groupings["batch"] = Grouping(args.batch, 1)
-    for name, grouping in groupings.items():
-        cached(grouping)  # warm-up: page faults, allocator, kernels
-        seconds = _best(lambda g=grouping: cached(g), device, args.repeats)
-        measured[name] = {"grouping": grouping, "seconds": seconds}
-    hardware.append((read_bandwidth(device), matmul_rate(device)))
-    bandwidth = max(b for b, _ in hardware)
-    flop_rate = max(f for _, f in hardware)
 
     budget = memory_budget(device, args.max_cache_bytes)
     for entry in measured.values():
@@ -215,6 +258,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "weight_std": args.weight_std,
         "naive_timed": "one full run",
         "cached_timed": f"best of {args.repeats} after one warm-up run",
+        "compile": args.compile,
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
         "device": str(device),
         "torch": torch.__version__,

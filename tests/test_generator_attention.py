@@ -11,7 +11,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from chatemg.generators import ChatEMG, preset, rotate_channels
+from chatemg.generators import ChatEMG, preset, rotate_channels, static_decoder
 from chatemg.generators.attention import attend, attend_portable, merge
 from chatemg.generators.decoder import RotationDecoder, _gelu_tanh_
 from chatemg.generators.model import TwoBranchBackbone
@@ -117,10 +117,13 @@ class RandomTokens(Draw):
 
 
 @pytest.mark.parametrize("network", NETWORKS)
-def test_the_decoders_pass_is_the_models_own_forward(network):
+def test_the_decoders_pass_is_the_models_own_forward(network, monkeypatch):
     """The one check that keeps the decoder's hand-written pass and ``model.py`` in step: a
     layer type the decoder does not know is refused, and any change to a block, a norm, an
-    activation, a bias or the head that one side makes and the other does not shows here."""
+    activation, a bias or the head that one side makes and the other does not shows here.
+    Over both decoding steps: the eager one and the static-shape one (as ``compile="on"``
+    runs it, the compiler left out; tests/test_compiled_decoder.py compiles it)."""
+    monkeypatch.setattr(static_decoder, "_compiled_step", lambda: static_decoder.static_step)
     torch.manual_seed(0)
     model = NETWORKS[network]().double().eval()
     gen = torch.Generator().manual_seed(0)
@@ -128,13 +131,22 @@ def test_the_decoders_pass_is_the_models_own_forward(network):
         for p in model.parameters():
             p.copy_(torch.randn(p.shape, generator=gen, dtype=p.dtype) * 0.3 + (p.dim() == 1))
     prompts = torch.randint(0, 1000, (2, 6, 8), generator=gen)  # completed to 14 steps
-    tokens, outputs = sample(
-        model, prompts, 14, RandomTokens(), generator=gen, n_per_prompt=2, return_outputs=True
-    )  # prefill and cached steps, each prompt's keys shared by two completions
+    draws = gen.get_state()
+
+    def run(step: str) -> tuple[torch.Tensor, torch.Tensor]:
+        return sample(  # prefill and cached steps, each prompt's keys shared by 2 completions
+            model, prompts, 14, RandomTokens(), generator=gen.set_state(draws), n_per_prompt=2,
+            return_outputs=True, compile=step,
+        )  # fmt: skip
+
+    runs = {step: run(step) for step in ("off", "on")}
+    tokens = runs["off"][0]
+    assert torch.equal(runs["on"][0], tokens)  # the draws ignore the outputs: one sequence
     for c in range(8):  # in float64 the two agree to ~1e-14; a LayerNorm eps moved shows
         expected = model(rotate_channels(tokens[:, :-1], c))[0][:, prompts.size(1) - 1 :]
-        torch.testing.assert_close(outputs[:, :, c], expected, rtol=0, atol=1e-10)
-    assert outputs.std() > 0.1  # outputs that depend on their inputs
+        for _, outputs in runs.values():
+            torch.testing.assert_close(outputs[:, :, c], expected, rtol=0, atol=1e-10)
+    assert runs["off"][1].std() > 0.1  # outputs that depend on their inputs
 
 
 def test_a_child_forked_after_the_row_threads_started_gets_threads_of_its_own():

@@ -10,6 +10,7 @@ from chatemg.generators import (
     rotate_channels,
     sample,
     sample_next,
+    static_decoder,
 )
 from chatemg.generators.sampling import CategoricalDraw, Draw
 
@@ -24,6 +25,17 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture(params=["off", "static"], ids=["eager step", "static step"])
+def compile_mode(request, monkeypatch) -> str:
+    """The cache's two decoding steps: the eager one (``compile="off"``) and the static-shape
+    one, run as ``compile="on"`` runs it but with the compiler left out, so no test here waits
+    for a compile (tests/test_compiled_decoder.py compiles)."""
+    if request.param == "off":
+        return "off"
+    monkeypatch.setattr(static_decoder, "_compiled_step", lambda: static_decoder.static_step)
+    return "on"
 
 
 def sharp(model: ChatEMG, std: float = 0.3, seed: int = 0) -> ChatEMG:
@@ -78,13 +90,16 @@ def prompts() -> torch.Tensor:
     return torch.randint(0, 1000, (3, P, 8), generator=seeded(7))
 
 
-def test_cached_logits_match_the_oracle_at_every_step_and_samples_are_identical(decoded, prompts):
+def test_cached_logits_match_the_oracle_at_every_step_and_samples_are_identical(
+    decoded, prompts, compile_mode
+):
     naive, naive_logits = sample(
         decoded, prompts, LENGTH, CHATEMG, cached=False, generator=seeded(), return_outputs=True
     )
     cached, cached_logits = sample(
-        decoded, prompts, LENGTH, CHATEMG, generator=seeded(), return_outputs=True
-    )
+        decoded, prompts, LENGTH, CHATEMG, generator=seeded(), return_outputs=True,
+        compile=compile_mode,
+    )  # fmt: skip
     assert naive_logits.shape == cached_logits.shape == (3, LENGTH - P, 8, 1000)
     assert naive_logits.std(dim=-1).amin() > 1.0  # peaked logits: a wrong cache would show
     per_step = (naive_logits - cached_logits).abs().amax(dim=(0, 2, 3))
@@ -168,14 +183,14 @@ def test_the_generator_alone_decides_the_samples(model, prompts, cached):
     "limits",
     [{"max_batch": 1}, {"max_batch": 2}, {"max_batch": 4}, {"max_batch": 7}, "bytes"],
 )
-def test_chunked_sampling_equals_unchunked(model, prompts, limits):
+def test_chunked_sampling_equals_unchunked(model, prompts, limits, compile_mode):
     if limits == "bytes":
         limits = {"max_cache_bytes": 2 * cache_bytes_per_sample(model.config, LENGTH)}
 
     def run(**chunking):
         return sample(
             model, prompts, LENGTH, CHATEMG, generator=seeded(), n_per_prompt=3,
-            return_outputs=True, **chunking,
+            return_outputs=True, compile=compile_mode, **chunking,
         )  # fmt: skip
 
     whole, whole_logits = run()
@@ -184,9 +199,17 @@ def test_chunked_sampling_equals_unchunked(model, prompts, limits):
     torch.testing.assert_close(whole_logits, parts_logits, rtol=0, atol=1e-5)
 
 
-def test_completions_of_one_prompt_equal_repeated_prompts_and_the_oracle(decoded, prompts):
-    shared = sample(decoded, prompts, LENGTH, CHATEMG, generator=seeded(), n_per_prompt=4)
-    repeated = sample(decoded, prompts.repeat_interleave(4, 0), LENGTH, CHATEMG, generator=seeded())
+def test_completions_of_one_prompt_equal_repeated_prompts_and_the_oracle(
+    decoded, prompts, compile_mode
+):
+    def cached(prompts, n_per_prompt):
+        return sample(
+            decoded, prompts, LENGTH, CHATEMG, generator=seeded(), n_per_prompt=n_per_prompt,
+            compile=compile_mode,
+        )  # fmt: skip
+
+    shared = cached(prompts, 4)
+    repeated = cached(prompts.repeat_interleave(4, 0), 1)
     naive = sample(
         decoded, prompts, LENGTH, CHATEMG, cached=False, generator=seeded(), n_per_prompt=4
     )

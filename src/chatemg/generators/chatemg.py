@@ -27,6 +27,7 @@ from chatemg.generators.interface import TrainedGenerator, check_windows
 from chatemg.generators.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone, preset
 from chatemg.generators.sampling import CategoricalDraw, sample
 from chatemg.generators.scores import momentum_floor, step_change_log_probs
+from chatemg.generators.static_decoder import CompileMode
 from chatemg.generators.training import TrainConfig, TrainResult, train_generator
 
 WEIGHTS = "model.pt"
@@ -134,6 +135,7 @@ class ChatEMGGenerator(TwoBranchGenerator):
     top_k: int | None = 200
     max_batch: int | None = None
     max_cache_bytes: int = 1 << 30
+    compile: CompileMode = "off"  # the decoding step: see sampling.sample
     completions_per_prompt: int = 16
     device: str = "cpu"
 
@@ -202,4 +204,5 @@ class ChatEMGGenerator(TwoBranchGenerator):
             n_per_prompt=n_per_prompt,
             max_batch=self.max_batch,
             max_cache_bytes=self.max_cache_bytes,
+            compile=self.compile,
         )

@@ -52,6 +52,7 @@ backbone's weights: build a new one after the model changes.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -61,6 +62,12 @@ from torch.nn import functional as F
 from chatemg.generators.attention import attend, merge
 from chatemg.generators.cost import BRANCHES
 from chatemg.generators.model import MLP, Block, Branch, CausalSelfAttention, TwoBranchBackbone
+
+#: How a decoding step stores a layer's new keys and values and attends to its generated
+#: positions: ``(kv_s, new, q) -> (y, lse)`` (:meth:`RotationDecoder.decode`).
+OwnAttention = Callable[
+    [torch.Tensor, torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]
+]
 
 #: The module types the decoder's own pass reproduces where it rewrites the network: both
 #: branches and the head's first (latent) layer. The rest of the head and the readout are the
@@ -303,20 +310,46 @@ class RotationDecoder:
         queries attend to their prompt's keys in one pass, so the prompt is read once per
         step, not once per completion; each row's query attends to its own positions; the two
         merge by their log-sum-exps into exactly single-sequence attention.
+
+        The generated positions so far are a slice whose length grows with ``t``, so every
+        step has other shapes: right for eager execution, not for a compiler, which
+        :mod:`chatemg.generators.static_decoder` serves with the same pass at fixed shapes.
         """
+        own = t - prefix.size(-2)  # this step's place among the generated positions
+
+        def attend_own(
+            kv_s: torch.Tensor, new: torch.Tensor, q: torch.Tensor
+        ) -> tuple[torch.Tensor, torch.Tensor]:
+            kv_s[:, :, :, own] = new  # kv_s (2, B, nh, T, hs)
+            return attend(q, kv_s[0, :, :, : own + 1], kv_s[1, :, :, : own + 1])
+
+        return self.decode(tokens, previous, self.wpe[:, :, t], prefix, suffix, attend_own)
+
+    def decode(
+        self,
+        tokens: torch.Tensor,
+        previous: torch.Tensor,
+        wpe: torch.Tensor,
+        prefix: torch.Tensor,
+        suffix: torch.Tensor,
+        attend_own: OwnAttention,
+    ) -> torch.Tensor:
+        """:meth:`step`'s pass, given the step's position embeddings ``wpe`` (2, 1, C) and
+        ``attend_own(kv_s, new, q)``, which stores this step's keys and values ``new``
+        (2, B, nh, hs) in a layer's suffix ``kv_s`` and attends the queries ``q``
+        (B, nh, 1, hs) to every generated position so far, this step's included: the one
+        thing the growing and the static cache do differently."""
         p, m, n = tokens.shape
         R, C, nh = p * n * m, self.config.n_embd, self.n_head
         hs, P = C // nh, prefix.size(-2)
-        own = slice(0, t - P + 1)  # the generated positions so far, this step's included
         G, B = BRANCHES * p * n, BRANCHES * R  # (branch, prompt, rotation) and all rows
         x = self._embed(tokens).view(BRANCHES, R, C)  # rows (p, n, m)
-        x = x.add_(self.wpe[:, :, t])
+        x = x.add_(wpe)
         for blk, kv_p, kv_s in zip(self.blocks, prefix, suffix, strict=True):
             h = F.layer_norm(x, (C,), eps=blk.eps_1)
             qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv).view(B, 3, nh, hs)
-            kv_s[:, :, :, own.stop - 1] = qkv[:, 1:].transpose(0, 1)  # kv_s (2, B, nh, T, hs)
             q = qkv[:, 0]  # (B, nh, hs)
-            y_own, lse_own = attend(q.view(B, nh, 1, hs), kv_s[0, :, :, own], kv_s[1, :, :, own])
+            y_own, lse_own = attend_own(kv_s, qkv[:, 1:].transpose(0, 1), q.view(B, nh, 1, hs))
             y_prompt, lse_prompt = attend(  # (G, nh, m, hs): m queries per head, shared keys
                 q.view(G, m, nh, hs).transpose(1, 2),
                 kv_p[0].view(G, nh, P, hs),

@@ -20,6 +20,11 @@ temperature-scaled, top-k-truncated distribution the reference samples with
 :class:`~chatemg.generators.variational.GaussianDraw` lives with that model. So given the same
 ``torch.Generator`` both algorithms' outputs are identical wherever the model's outputs agree,
 and a sample does not depend on how the batch is chunked or on which other prompts are in it.
+
+The cache has two decoding steps, picked by ``compile`` (``generator.compile``): the eager one
+(``off``, the default) and a static-shape one compiled once per chunk shape (``on``; ``auto``
+where the call repays the compile), :mod:`chatemg.generators.static_decoder`. Their outputs
+agree up to float rounding, so their samples differ only where a draw is a near-tie.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from __future__ import annotations
 import math
 import os
 from abc import ABC, abstractmethod
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -40,6 +45,12 @@ from chatemg.generators.channels import rotate_channels
 from chatemg.generators.cost import kv_bytes_per_position
 from chatemg.generators.decoder import RotationDecoder
 from chatemg.generators.model import ChatEMGConfig, TwoBranchBackbone
+from chatemg.generators.static_decoder import (
+    CompileMode,
+    StaticStep,
+    new_static_suffix,
+    use_compiler,
+)
 
 Samples = torch.Tensor | tuple[torch.Tensor, torch.Tensor]
 
@@ -271,8 +282,13 @@ def _even(total: int, most: int) -> int:
     return -(-total // parts)
 
 
+#: One decoding step: ``(tokens, previous, t, prefix, suffix) -> outputs``, as
+#: :meth:`RotationDecoder.step` (:func:`_static_step` adapts the static one to it).
+Step = Callable[[torch.Tensor, torch.Tensor, int, torch.Tensor, torch.Tensor], torch.Tensor]
+
+
 def _complete(
-    decoder: RotationDecoder,
+    step: Step,
     prefix: torch.Tensor,
     suffix: torch.Tensor,
     first_outputs: torch.Tensor,
@@ -292,11 +308,97 @@ def _complete(
         if s > 0:
             t = P + s - 1
             current, previous = out[:, t].view(p, m, n), out[:, t - 1].view(p, m, n)
-            outputs = decoder.step(current, previous, t, prefix, suffix)  # (S * n, K)
+            outputs = step(current, previous, t, prefix, suffix)  # (S * n, K)
         if outputs_out is not None:
             outputs_out[:, s] = outputs.view(S, n, -1)
         tokens = draw(outputs, noise[:, s].reshape(-1))
         out[:, P + s] = tokens.view(S, n)
+
+
+def _static_step(decoder: RotationDecoder, length: int) -> Step:
+    """The compiled static step (:mod:`~chatemg.generators.static_decoder`) as a :data:`Step`:
+    position ``t`` passed as a 0-d tensor, so no step's graph differs from another's."""
+    step = StaticStep(decoder, compiled=True)
+    positions = torch.arange(length, device=decoder.table.device)
+    return lambda tokens, previous, t, prefix, suffix: step(
+        tokens, previous, positions[t], prefix, suffix
+    )
+
+
+def _decode(
+    model: TwoBranchBackbone,
+    prompts: torch.Tensor,
+    length: int,
+    noise: torch.Tensor,
+    draw: Draw,
+    n_per_prompt: int,
+    plan: ChunkPlan,
+    return_outputs: bool,
+    static: bool,
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """The samples (N * n_per_prompt, length, n) of :func:`_sample_cached`, and the outputs
+    they were drawn from where asked, decoded chunk by chunk as ``plan`` has it; ``static``:
+    by the compiled static step, into caches that the static step needs zeroed."""
+    N, P, n = prompts.shape
+    total, steps = N * n_per_prompt, length - P
+    out = torch.empty((total, length, n), dtype=torch.long, device=prompts.device)
+    out[:, :P] = prompts.repeat_interleave(n_per_prompt, dim=0)
+    outputs_out = None
+    if return_outputs:
+        shape, dtype = (total, steps, n, model.n_outputs), model.wte.weight.dtype
+        outputs_out = torch.empty(shape, dtype=dtype, device=prompts.device)
+
+    with _eval_mode(model):
+        decoder = RotationDecoder(model)
+        new_suffix = partial(new_static_suffix, decoder) if static else decoder.new_suffix
+        step = _static_step(decoder, length) if static else decoder.step
+        prefix_storage = decoder.new_prefix(plan.prompts, P)  # reused by every chunk
+        suffix_storage = decoder.new_suffix(plan.prompts, plan.completions, length - 1 - P)
+        for i in range(0, N, plan.prompts):
+            group = prompts[i : i + plan.prompts]  # (p, P, n)
+            p = group.size(0)
+            prefix = decoder.new_prefix(p, P, prefix_storage)
+            first_outputs = decoder.prefill(group, prefix)  # (p * n, K)
+            for j in range(0, n_per_prompt, plan.completions):
+                m = min(plan.completions, n_per_prompt - j)
+                suffix = new_suffix(p, m, length - 1 - P, suffix_storage)
+                rows = slice(i * n_per_prompt + j, i * n_per_prompt + j + p * m)
+                chunk_outputs = outputs_out[rows] if outputs_out is not None else None
+                _complete(
+                    step, prefix, suffix, first_outputs, out[rows], noise[rows],
+                    chunk_outputs, draw,
+                )  # fmt: skip
+    return out, outputs_out
+
+
+def _whole_chunks(
+    model: TwoBranchBackbone,
+    prompts: torch.Tensor,
+    length: int,
+    noise: torch.Tensor,
+    draw: Draw,
+    n_per_prompt: int,
+    plan: ChunkPlan,
+    return_outputs: bool,
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """:func:`_decode` by the static step, every chunk at the plan's shape: a last, smaller
+    chunk is padded (copies of the last prompt, more completions, zero noise) and the padding
+    dropped afterwards, so a call compiles one graph, not two. Rows are decoded
+    independently, so the padding changes no real row's samples."""
+    N, n_pad = len(prompts), -(-n_per_prompt // plan.completions) * plan.completions
+    N_pad = -(-N // plan.prompts) * plan.prompts
+    padded = torch.cat([prompts, prompts[-1:].expand(N_pad - N, -1, -1)])
+    padded_noise = noise.new_zeros((N_pad, n_pad, *noise.shape[1:]))
+    padded_noise[:N, :n_per_prompt] = noise.view(N, n_per_prompt, *noise.shape[1:])
+    out, outputs = _decode(
+        model, padded, length, padded_noise.flatten(0, 1), draw, n_pad, plan,
+        return_outputs, static=True,
+    )  # fmt: skip
+
+    def real(x: torch.Tensor) -> torch.Tensor:
+        return x.view(N_pad, n_pad, *x.shape[1:])[:N, :n_per_prompt].flatten(0, 1)
+
+    return real(out), real(outputs) if outputs is not None else None
 
 
 @torch.inference_mode()
@@ -310,48 +412,31 @@ def _sample_cached(
     n_per_prompt: int,
     max_batch: int | None,
     max_cache_bytes: int,
+    compile: CompileMode,
 ) -> Samples:
     """:func:`sample`'s default algorithm: the reference's samples through a key-value cache.
 
     Each prompt is prefilled once and its keys and values stored once for all of its
     completions (shared-prefix attention, :meth:`RotationDecoder.step`). Samples are decoded
     in chunks (:class:`ChunkPlan`) of at most ``max_batch`` samples whose caches and
-    activations fit in :func:`memory_budget` (``max_cache_bytes`` at most).
+    activations fit in :func:`memory_budget` (``max_cache_bytes`` at most), by the eager
+    step or, where ``compile`` says so (:func:`~chatemg.generators.static_decoder.
+    use_compiler`), the compiled static one.
     """
     prompts = _checked(model, prompts, length, n_per_prompt)
     N, P, n = prompts.shape
     total, steps = N * n_per_prompt, length - P
     noise = draw.noise(total, steps, n, generator, prompts.device)
-    out = torch.empty((total, length, n), dtype=torch.long, device=prompts.device)
-    out[:, :P] = prompts.repeat_interleave(n_per_prompt, dim=0)
-    outputs_out = None
-    if return_outputs:
-        shape, dtype = (total, steps, n, model.n_outputs), model.wte.weight.dtype
-        outputs_out = torch.empty(shape, dtype=dtype, device=prompts.device)
-
     budget = memory_budget(prompts.device, max_cache_bytes)
     plan = ChunkPlan.fit(
         model.config, P, length, N, n_per_prompt, model.n_outputs, budget, max_batch
     )
-    with _eval_mode(model):
-        decoder = RotationDecoder(model)
-        prefix_storage = decoder.new_prefix(plan.prompts, P)  # reused by every chunk
-        suffix_storage = decoder.new_suffix(plan.prompts, plan.completions, length - 1 - P)
-        for i in range(0, N, plan.prompts):
-            group = prompts[i : i + plan.prompts]  # (p, P, n)
-            p = group.size(0)
-            prefix = decoder.new_prefix(p, P, prefix_storage)
-            first_outputs = decoder.prefill(group, prefix)  # (p * n, K)
-            for j in range(0, n_per_prompt, plan.completions):
-                m = min(plan.completions, n_per_prompt - j)
-                suffix = decoder.new_suffix(p, m, length - 1 - P, suffix_storage)
-                rows = slice(i * n_per_prompt + j, i * n_per_prompt + j + p * m)
-                chunk_outputs = outputs_out[rows] if outputs_out is not None else None
-                _complete(
-                    decoder, prefix, suffix, first_outputs, out[rows], noise[rows],
-                    chunk_outputs, draw,
-                )  # fmt: skip
-    return (out, outputs_out) if outputs_out is not None else out
+    args = (model, prompts, length, noise, draw, n_per_prompt, plan, return_outputs)
+    if use_compiler(compile, total * steps, prompts.device):
+        out, outputs = _whole_chunks(*args)
+    else:
+        out, outputs = _decode(*args, static=False)
+    return (out, outputs) if outputs is not None else out
 
 
 def sample(
@@ -367,6 +452,7 @@ def sample(
     forced: torch.Tensor | None = None,
     max_batch: int | None = None,
     max_cache_bytes: int = 1 << 30,
+    compile: CompileMode = "off",
 ) -> Samples:
     """Complete prompts (N, P, n) to (N * n_per_prompt, length, n) tokens drawn by ``draw``.
 
@@ -382,6 +468,14 @@ def sample(
     tokens instead of the draws before it (the draws are still made and returned), so the
     cache's outputs can be compared on the very same sequences: on near-flat logits float
     rounding decides a near-tie draw either way, and a free run diverges after it.
+
+    ``compile`` (``generator.compile``) picks the cache's step: ``off``, the eager one;
+    ``on``, the static-shape step compiled once per chunk shape
+    (:mod:`chatemg.generators.static_decoder`), whose outputs equal the eager step's up to
+    float rounding, so its samples differ only where a draw is a near-tie; ``auto``, the
+    compiled one for calls large enough to repay the compile
+    (:func:`~chatemg.generators.static_decoder.use_compiler`). ``off`` never imports the
+    compiler.
     """
     if not cached:
         return _sample_naive(
@@ -391,5 +485,5 @@ def sample(
         raise ValueError("teacher forcing runs the reference algorithm: pass cached=False")
     return _sample_cached(
         model, prompts, length, draw, generator, return_outputs, n_per_prompt,
-        max_batch, max_cache_bytes,
+        max_batch, max_cache_bytes, compile,
     )  # fmt: skip

@@ -39,6 +39,7 @@ from torch.nn import functional as F
 from chatemg.generators.chatemg import TwoBranchGenerator
 from chatemg.generators.model import ChatEMGConfig, TwoBranchBackbone, preset
 from chatemg.generators.sampling import Draw, sample
+from chatemg.generators.static_decoder import CompileMode
 from chatemg.generators.training import TrainConfig
 
 
@@ -169,6 +170,7 @@ class VariationalGenerator(TwoBranchGenerator):
     temperature: float = 1.0
     max_batch: int | None = None
     max_cache_bytes: int = 1 << 30
+    compile: CompileMode = "off"  # the decoding step: see sampling.sample
     completions_per_prompt: int = 16
     device: str = "cpu"
 
@@ -190,4 +192,5 @@ class VariationalGenerator(TwoBranchGenerator):
             n_per_prompt=n_per_prompt,
             max_batch=self.max_batch,
             max_cache_bytes=self.max_cache_bytes,
+            compile=self.compile,
         )

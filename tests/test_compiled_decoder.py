@@ -1,0 +1,155 @@
+"""The static-shape decoding step: equal to the growing cache, compiled once per chunk shape
+to the same tokens as the eager step, and never touching the compiler with compile off."""
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import pytest
+import torch
+
+from chatemg.generators import ChatEMG, preset, sample, static_decoder
+from chatemg.generators.decoder import RotationDecoder
+from chatemg.generators.sampling import CategoricalDraw
+
+P, LENGTH = 6, 20
+
+
+def sharp(model: ChatEMG, seed: int = 0) -> ChatEMG:
+    """Weights redrawn so the logits are peaked: a near-tie draw, which float rounding decides
+    either way, is then rare enough that one seed's tokens must agree exactly."""
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.copy_(torch.randn(p.shape, generator=gen, dtype=p.dtype) * 0.3 + (p.dim() == 1))
+    return model.eval()
+
+
+def tiny() -> ChatEMG:
+    """A network that compiles in seconds: one layer, 16 wide, 24 positions."""
+    return sharp(ChatEMG(preset("chatemg_tiny", n_layer=1, block_size=24)))
+
+
+def test_the_masked_static_cache_equals_the_growing_cache():
+    """Step by step on the same teacher-forced tokens, no compiler: every step's outputs and,
+    at the end, every key and value both caches hold (float64, so only rounding differs)."""
+    model = sharp(ChatEMG(preset("chatemg_tiny", head="mlp3", step_prior=True))).double()
+    gen = torch.Generator().manual_seed(1)
+    p, m, n = 2, 3, 8
+    tokens = torch.randint(0, 1000, (p, m, LENGTH, n), generator=gen)
+    tokens[:, 1:, :P] = tokens[:, :1, :P]  # completions of one prompt share it
+    decoder = RotationDecoder(model)
+    prefix = decoder.new_prefix(p, P)
+    decoder.prefill(tokens[:, 0, :P], prefix)
+    growing = decoder.new_suffix(p, m, LENGTH - 1 - P)
+    static = static_decoder.new_static_suffix(decoder, p, m, LENGTH - 1 - P)
+    step = static_decoder.StaticStep(decoder, compiled=False)
+    for t in range(P, LENGTH - 1):
+        current, previous = tokens[:, :, t].contiguous(), tokens[:, :, t - 1].contiguous()
+        expected = decoder.step(current, previous, t, prefix, growing)
+        got = step(current, previous, torch.tensor(t), prefix, static)
+        torch.testing.assert_close(got, expected, rtol=0, atol=1e-10)
+    torch.testing.assert_close(static, growing, rtol=0, atol=1e-12)  # all positions written
+    assert expected.std() > 0.1
+
+
+def test_compiled_and_eager_steps_draw_the_same_tokens_and_compile_once(request, monkeypatch):
+    """One compile for the whole call (every step index shares the graph) and none for another
+    model of the same config; the tokens of one seed are the eager step's. Logits agree to
+    1e-4, not bit for bit: inductor fuses the norms, activations and softmax into loops that
+    round in another order (measured ~5e-6 on these weights)."""
+    from torch._dynamo.utils import counters
+
+    cache = request.config.cache.mkdir("inductor")  # warm from the second run on
+    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(cache))
+    prompts = torch.randint(0, 1000, (2, P, 8), generator=torch.Generator().manual_seed(7))
+    draw = CategoricalDraw()
+
+    def run(model: ChatEMG, compile: str) -> tuple[torch.Tensor, torch.Tensor]:
+        return sample(
+            model, prompts, LENGTH, draw, generator=torch.Generator().manual_seed(3),
+            n_per_prompt=3, return_outputs=True, compile=compile,
+        )  # fmt: skip
+
+    model = tiny()
+    graphs = counters["stats"]["unique_graphs"]
+    compiled, compiled_logits = run(model, "on")
+    assert counters["stats"]["unique_graphs"] == graphs + 1
+    eager, eager_logits = run(model, "off")
+    assert torch.equal(compiled, eager)
+    torch.testing.assert_close(compiled_logits, eager_logits, rtol=0, atol=1e-4)
+    assert eager_logits.std(dim=-1).amin() > 1.0  # peaked: a wrong step would show
+
+    again = ChatEMG(model.config)  # the same config, other weights: no second compile
+    assert torch.equal(run(sharp(again, seed=5), "on")[0], run(again, "off")[0])
+    assert counters["stats"]["unique_graphs"] == graphs + 1
+
+
+PROBE = textwrap.dedent(
+    """
+    import json, sys
+    import torch
+    from chatemg.generators import ChatEMG, preset, sample, static_decoder
+    from chatemg.generators.sampling import CategoricalDraw
+
+    calls = []
+
+    def tripwire(*args, **kwargs):
+        calls.append(args)
+        raise RuntimeError("torch.compile called")
+
+    torch.compile = tripwire
+    static_decoder.AUTO_MIN_STEPS = 1  # so that auto would compile these calls
+    model = ChatEMG(preset("chatemg_tiny", n_layer=1, block_size=24))
+    prompts = torch.randint(0, 1000, (2, 6, 8))
+    seen = {}
+    for mode in ("off", "auto"):
+        before = set(sys.modules)
+        try:
+            sample(model, prompts, 20, CategoricalDraw(), n_per_prompt=3, compile=mode)
+        except RuntimeError:
+            assert calls
+        new = set(sys.modules) - before
+        compiler = ("torch._inductor", "torch._dynamo", "torch.compiler")
+        new = sorted(m for m in new if m.startswith(compiler))
+        seen[mode] = {"called": bool(calls), "new": new}
+    print(json.dumps(seen))
+    """
+)
+
+
+def test_compile_off_never_imports_or_calls_the_compiler():
+    """Off: no call of ``torch.compile`` and no compiler module imported while sampling (the
+    ones lightning imports with the package are there before), in a fresh process with
+    ``torch.compile`` replaced by a tripwire. The same probe trips with ``auto`` on a call
+    large enough, so it can fail."""
+    done = subprocess.run(
+        [sys.executable, "-c", PROBE], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    assert seen["off"] == {"called": False, "new": []}
+    assert seen["auto"]["called"]
+
+
+def test_compile_modes_read_yaml_booleans_and_refuse_others():
+    assert static_decoder.compile_mode(False) == "off" and static_decoder.compile_mode(True) == "on"
+    cpu = torch.device("cpu")
+    assert not static_decoder.use_compiler("auto", static_decoder.AUTO_MIN_STEPS - 1, cpu)
+    assert static_decoder.use_compiler("on", 1, cpu) and not static_decoder.use_compiler(
+        "off", 10**9, cpu
+    )
+    with pytest.raises(ValueError, match="compile must be one of"):
+        static_decoder.compile_mode("sometimes")
+
+
+def test_the_compile_cache_lives_under_the_users_cache_directory(monkeypatch, tmp_path):
+    monkeypatch.setenv("CHATEMG_CACHE", str(tmp_path / "c"))
+    assert static_decoder.compile_cache_dir() == tmp_path / "c" / "inductor"
+    monkeypatch.delenv("CHATEMG_CACHE")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
+    assert static_decoder.compile_cache_dir() == tmp_path / "x" / "chatemg" / "inductor"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "h"))
+    assert static_decoder.compile_cache_dir() == tmp_path / "h" / ".cache" / "chatemg" / "inductor"
