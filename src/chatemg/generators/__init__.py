@@ -8,11 +8,12 @@ compared with (:class:`Persistence`, :class:`RandomWalk`, :class:`Nearest`), and
 modules named in ``__all__`` - ``scores`` (how close samples are to real data),
 ``fidelity`` (how they differ from it, measure by measure), ``discriminative`` (whether a
 classifier tells them apart), ``sampling`` and ``cost`` (the decoder's memory plan and
-roofline, which the generation benchmark measures). Trained models are kept by
+roofline, which the generation benchmark measures) and ``static_decoder`` (the compiled
+step's switch, which it times). Trained models are kept by
 :mod:`chatemg.zoo`, not here.
 """
 
-from chatemg.generators import cost, discriminative, fidelity, sampling, scores
+from chatemg.generators import cost, discriminative, fidelity, sampling, scores, static_decoder
 from chatemg.generators.channels import flip_channels, rotate_channels, rotation_order
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.conditioned import (
@@ -63,4 +64,5 @@ __all__ = [
     "sample_next",
     "sampling",
     "scores",
+    "static_decoder",
 ]
