@@ -8,6 +8,12 @@ and SLURM workers inherit. The parent holds the sweep's config and, at the end, 
 run counts and report. After the sweep, failed jobs are counted from the tracking store and
 make the command exit non-zero (the parent ends FAILED too), and the sweep's report is written
 from its finished runs (``report.out``).
+
+A multirun can *join* an earlier sweep instead of starting one (``CHATEMG_JOIN_SWEEP=<sweep
+id>``): its jobs are tagged with that id, so one report holds both, e.g. the seeds of a costly
+cell swept over more values than the cheap cells (Hydra's sweeper runs one product per
+command). The joined sweep must exist in the experiment: a mistyped id would otherwise start a
+sweep no report can find with the runs it was meant to join.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ from chatemg.provenance import git_sha
 from chatemg.tracking import JobRun, browse_line, ensure_experiment, source_tags, start_run
 
 SWEEP_ENV = "CHATEMG_SWEEP_ID"
+JOIN_ENV = "CHATEMG_JOIN_SWEEP"
 PARENT_ENV = "CHATEMG_PARENT_RUN_ID"
 SWEEP_PARENT_TAG = "sweep_parent"  # the parent's tag; jobs carry sweep_id (reports read them)
 
@@ -46,15 +53,37 @@ def sweep_id() -> str:
     return os.environ[SWEEP_ENV]
 
 
+def multirun_sweep_id(uri: str, experiment: str) -> str:
+    """A new sweep id, or the one ``$CHATEMG_JOIN_SWEEP`` names if ``experiment`` has runs
+    of it (else a :class:`ChatEMGError` naming the id)."""
+    joined = os.environ.get(JOIN_ENV)
+    if not joined:
+        return new_sweep_id()
+    found = MlflowClient(tracking_uri=uri).get_experiment_by_name(experiment)
+    if (
+        "'" in joined
+        or found is None
+        or not MlflowClient(tracking_uri=uri).search_runs(
+            [found.experiment_id], f"tags.sweep_id = '{joined}'", max_results=1
+        )
+    ):
+        raise ChatEMGError(f"{JOIN_ENV}={joined}: experiment {experiment!r} has no such sweep")
+    return joined
+
+
 class TrackingCallback(Callback):
     def __init__(self) -> None:
         self.parent: JobRun | None = None
         self.started = time.perf_counter()
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        sweep = os.environ[SWEEP_ENV] = new_sweep_id()
         uri, name = config.tracking.uri, config.tracking.experiment
         ensure_experiment(uri, name)
+        try:
+            sweep = os.environ[SWEEP_ENV] = multirun_sweep_id(uri, name)
+        except ChatEMGError as exc:
+            print(f"chatemg-bench: error: {exc}", file=sys.stderr)
+            sys.exit(2)
         command = shlex.join(["chatemg-bench", *sys.argv[1:]])
         tags = {SWEEP_PARENT_TAG: sweep, "command": command, "git_sha": git_sha()}
         self.parent = start_run(uri, name, f"sweep/{sweep}", tags | source_tags("chatemg-bench"))

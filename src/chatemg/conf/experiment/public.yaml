@@ -2,9 +2,15 @@
 # The public stand-ins under $CHATEMG_DATA_DIR (data=public: condition and subject on
 # myoarmband, session on ciil), LDA and random forest x self/self_balanced/finetune/synthetic
 # with the chatemg and jitter generators and the trivial ones it must beat downstream too
-# (persistence, random_walk, nearest: issue 28), x 3 seeds: 144 jobs. The transformer
-# classifier is left out so the sweep fits a session: it trains up to 30 epochs per
-# recording, and again for each TSTR/TRTR control; add it with
+# (persistence, random_walk, nearest: issue 28): 48 jobs at seed 0, and ChatEMG's seeds 1 and
+# 2 (issue 25: a generator's own training variance enters every interval; the report averages
+# a cell's seeds per recording and shows their spread beside the subjects') as 12 more jobs
+# that join the sweep (Hydra's sweeper runs one product; the other cells' seeds would add 84
+# jobs, ~15 min, for methods that train no generator):
+#   chatemg-bench experiment=public
+#   CHATEMG_JOIN_SWEEP=<its sweep id> chatemg-bench experiment=public +cell=synthetic_chatemg seed=1,2
+# The transformer classifier is left out so the sweep fits a session: it trains up to 30
+# epochs per recording, and again for each TSTR/TRTR control; add it with
 # classifier=lda,rf,transformer where the time allows.
 # 8 subjects adapted to in every scenario (of 18 myoarmband / 21 ciil; the paper: 5 held-out
 # subjects), 2 intent-inferral recordings each (the subject is the unit of every test: with 8
@@ -81,8 +87,3 @@ hydra:
       +cell: synthetic_chatemg,synthetic_jitter,synthetic_random_walk,synthetic_nearest,synthetic_persistence,finetune,self,self_balanced
       classifier: lda,rf
       scenario: condition,session,subject
-      # Three seeds of every cell (issue 25): a generator's training and sampling seed, and
-      # the seeded draws of the other methods (balanced Self's resampling, the forest); the
-      # report averages a cell's seeds per recording and shows their spread beside the
-      # subjects'. Sweeping the seed over the baselines too keeps the sweep one product.
-      seed: 0,1,2
