@@ -25,6 +25,7 @@ from chatemg.bench.methods import Method
 from chatemg.cli.report import main as report_main
 from chatemg.config import compose_job
 from chatemg.generators.discriminative import Discrimination
+from chatemg.report.sweep import variants
 from chatemg.report.tables import format_p
 from chatemg.synthesis import DiscriminativeQuality, Quality
 from chatemg.tracking import DISCRIMINATIVE_METRICS, QUALITY_METRICS, job_run
@@ -385,6 +386,21 @@ def test_simulated_and_real_runs_never_share_a_table(log_run, store, tmp_path):
     assert "simulated and real" in numbers["title"]
     tables = sorted(p.name for p in (tmp_path / "r" / "tables").iterdir())
     assert tables == ["condition-myoarmband.tex", "condition-simulated.tex"]
+
+
+def test_where_a_run_was_logged_makes_no_variant():
+    """A multirun that joined a sweep from another folder (``tracking.uri``, a report folder,
+    a launcher setting) ran the same cells: one table, not two."""
+    joined = [
+        '["+cell=self", "tracking.uri=sqlite:////elsewhere/m.db", "hydra.launcher.n_jobs=1"]',
+        '["+cell=synthetic_chatemg", "seed=1"]',
+        '["+cell=self", "report.out=r"]',
+    ]
+    assert variants(joined) == ["", "", ""]
+    assert variants(['["temperature=0.8"]', '["temperature=1.0"]']) == [
+        "temperature=0.8",
+        "temperature=1.0",
+    ]
 
 
 def test_runs_differing_in_other_overrides_get_tables_of_their_own(log_run, store, tmp_path):

@@ -41,6 +41,10 @@ CELL_OVERRIDES = ("data", "scenario", "method", "generator", "cell", "classifier
 #: Overrides that replicate a cell rather than vary it: runs differing only in these are the
 #: same cell's seeds, averaged in its row (tables.py), never a variant of their own.
 REPLICATE_OVERRIDES = ("seed",)
+#: Override groups that say where a run is logged or reported and how it is launched, never
+#: what it measures: a multirun that joins a sweep from another folder passes
+#: ``tracking.uri``, and its runs are the same cells as the ones it joined.
+BOOKKEEPING_OVERRIDES = ("tracking", "report", "hydra")
 #: The param a generator with weights (a network it trains) logs; augmentations and the
 #: trivial generators have none, so their rows report no generator seeds.
 GENERATOR_WEIGHTS_PARAM = "generator.model._target_"
@@ -110,14 +114,15 @@ def load_sweep(tracking_uri: str, experiment: str, sweep_id: str | None = None) 
 
 def variants(overrides: list[str]) -> list[str]:
     """Per run, ``key=value`` of its non-cell overrides whose values vary across the runs
-    (a seed excepted: runs differing only in it are one cell's replicates)."""
+    (a seed excepted: runs differing only in it are one cell's replicates; and where a run was
+    logged, :data:`BOOKKEEPING_OVERRIDES`)."""
     parsed = []
     for text in overrides:
         pairs = {}
         for item in json.loads(text):
             key, _, value = item.partition("=")
             key = key.lstrip("+~")
-            if key in REPLICATE_OVERRIDES:
+            if key in REPLICATE_OVERRIDES or key.split(".")[0] in BOOKKEEPING_OVERRIDES:
                 continue
             if key.split(".")[0] not in CELL_OVERRIDES or "." in key:
                 pairs[key] = value
