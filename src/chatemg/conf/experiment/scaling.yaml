@@ -19,7 +19,9 @@
 # it from the store) + 24 controls. Each run carries its size in its overrides
 # (scaling.size) and its steps and seed as params (budget.generator_train.max_steps, seed),
 # which the report's scaling section reads (chatemg.report.scaling).
-# Wall time on 2 CPU cores: not yet measured.
+# Wall time on 2 CPU cores: 1 h 52 min (sweep 20261218-101119-180527, reports/scaling), but
+# it shared the 2 cores with experiment=public's sweep for all but its last minutes, so
+# alone it should take about half that; not measured alone.
 # The paper-size model is a size of the same experiment, for a GPU:
 #   chatemg-bench experiment=scaling trainer=gpu scaling.size=cpu,paper
 defaults:
