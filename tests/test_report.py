@@ -403,6 +403,15 @@ def test_where_a_run_was_logged_makes_no_variant():
     ]
 
 
+def test_a_joined_commands_tracking_path_stays_out_of_the_report():
+    from chatemg.report.build import _portable
+
+    joined = "chatemg-bench experiment=public +cell=self tracking.uri=sqlite:////tmp/x/m.db seed=0"
+    assert _portable(joined) == (
+        "chatemg-bench experiment=public +cell=self tracking.uri=<the tracking URI> seed=0"
+    )
+
+
 def test_runs_differing_in_other_overrides_get_tables_of_their_own(log_run, store, tmp_path):
     uri = store
     for seconds in ("1.3", "null"):

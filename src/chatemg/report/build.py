@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shlex
 import shutil
 import tempfile
@@ -361,9 +362,16 @@ def _settings_section(sweep: Sweep) -> list[Block]:
     return [Heading("Settings"), Table(["Setting", "Value"], rows, caption)] if rows else []
 
 
+def _portable(command: str) -> str:
+    """A benchmark command without the machine path a ``tracking.uri=`` override may hold (a
+    multirun that joined the sweep from another folder): the tracking URI line names the
+    store."""
+    return re.sub(r"(tracking\.uri=)\S+", r"\1<the tracking URI>", command)
+
+
 def _provenance_section(sweep: Sweep, command: str) -> list[Block]:
     shas = ", ".join(sorted(set(sweep.runs["git_sha"])))
-    commands = "\n".join(f"  {c}" for c in sorted(set(sweep.runs["command"])) if c)
+    commands = "\n".join(f"  {_portable(c)}" for c in sorted(set(sweep.runs["command"])) if c)
     lines = [
         f"tracking URI : {portable_uri(sweep.tracking_uri)} (relative to the launch folder)",
         f"experiment   : {sweep.experiment}",
