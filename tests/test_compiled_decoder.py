@@ -44,11 +44,12 @@ def test_the_masked_static_cache_equals_the_growing_cache():
     decoder.prefill(tokens[:, 0, :P], prefix)
     growing = decoder.new_suffix(p, m, LENGTH - 1 - P)
     static = static_decoder.new_static_suffix(decoder, p, m, LENGTH - 1 - P)
-    step = static_decoder.StaticStep(decoder, compiled=False)
     for t in range(P, LENGTH - 1):
         current, previous = tokens[:, :, t].contiguous(), tokens[:, :, t - 1].contiguous()
         expected = decoder.step(current, previous, t, prefix, growing)
-        got = step(current, previous, torch.tensor(t), prefix, static)
+        got = static_decoder.static_step(
+            decoder, current, previous, torch.tensor(t), prefix, static
+        )
         torch.testing.assert_close(got, expected, rtol=0, atol=1e-10)
     torch.testing.assert_close(static, growing, rtol=0, atol=1e-12)  # all positions written
     assert expected.std() > 0.1

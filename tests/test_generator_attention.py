@@ -123,7 +123,7 @@ def test_the_decoders_pass_is_the_models_own_forward(network, monkeypatch):
     activation, a bias or the head that one side makes and the other does not shows here.
     Over both decoding steps: the eager one and the static-shape one (as ``compile="on"``
     runs it, the compiler left out; tests/test_compiled_decoder.py compiles it)."""
-    monkeypatch.setattr(static_decoder, "_compiled_step", lambda: static_decoder.static_step)
+    monkeypatch.setattr(static_decoder, "compiled_step", lambda: static_decoder.static_step)
     torch.manual_seed(0)
     model = NETWORKS[network]().double().eval()
     gen = torch.Generator().manual_seed(0)

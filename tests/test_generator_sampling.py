@@ -34,7 +34,7 @@ def compile_mode(request, monkeypatch) -> str:
     for a compile (tests/test_compiled_decoder.py compiles)."""
     if request.param == "off":
         return "off"
-    monkeypatch.setattr(static_decoder, "_compiled_step", lambda: static_decoder.static_step)
+    monkeypatch.setattr(static_decoder, "compiled_step", lambda: static_decoder.static_step)
     return "on"
 
 

@@ -41,16 +41,12 @@ from functools import cache, partial
 import numpy as np
 import torch
 
+from chatemg.generators import static_decoder
 from chatemg.generators.channels import rotate_channels
 from chatemg.generators.cost import kv_bytes_per_position
 from chatemg.generators.decoder import RotationDecoder
 from chatemg.generators.model import ChatEMGConfig, TwoBranchBackbone
-from chatemg.generators.static_decoder import (
-    CompileMode,
-    StaticStep,
-    new_static_suffix,
-    use_compiler,
-)
+from chatemg.generators.static_decoder import CompileMode, new_static_suffix, use_compiler
 
 Samples = torch.Tensor | tuple[torch.Tensor, torch.Tensor]
 
@@ -318,10 +314,10 @@ def _complete(
 def _static_step(decoder: RotationDecoder, length: int) -> Step:
     """The compiled static step (:mod:`~chatemg.generators.static_decoder`) as a :data:`Step`:
     position ``t`` passed as a 0-d tensor, so no step's graph differs from another's."""
-    step = StaticStep(decoder, compiled=True)
+    step = static_decoder.compiled_step()
     positions = torch.arange(length, device=decoder.table.device)
     return lambda tokens, previous, t, prefix, suffix: step(
-        tokens, previous, positions[t], prefix, suffix
+        decoder, tokens, previous, positions[t], prefix, suffix
     )
 
 

@@ -17,7 +17,7 @@ to float rounding (the sums run over other lengths and in another kernel), not b
 unwritten positions are zeros (:func:`new_static_suffix`), since a zero weight times a NaN left
 in uninitialised memory would still be NaN.
 
-:class:`StaticStep` is that step, run eagerly or compiled (inductor, ``dynamic=False``). The
+:func:`compiled_step` is that step compiled (inductor, ``dynamic=False``). The
 compiled function takes the decoder as an argument and reads its weights as graph inputs, so
 one compile serves every model of one config at one chunk shape. ``generator.compile`` picks
 (:func:`use_compiler`): ``off`` never imports the compiler, ``on`` always compiles, ``auto``
@@ -130,27 +130,8 @@ def static_step(
     return decoder.decode(tokens, previous, wpe, prefix, suffix, attend_own)
 
 
-class StaticStep:
-    """:func:`static_step`, eager or compiled; called like the decoder's own ``step``."""
-
-    def __init__(self, decoder: RotationDecoder, compiled: bool) -> None:
-        self.decoder = decoder
-        self.fn = _compiled_step() if compiled else static_step
-
-    @torch.inference_mode()
-    def __call__(
-        self,
-        tokens: torch.Tensor,
-        previous: torch.Tensor,
-        t: torch.Tensor,
-        prefix: torch.Tensor,
-        suffix: torch.Tensor,
-    ) -> torch.Tensor:
-        return self.fn(self.decoder, tokens, previous, t, prefix, suffix)
-
-
 @cache
-def _compiled_step() -> Callable[..., torch.Tensor]:
+def compiled_step() -> Callable[..., torch.Tensor]:
     """:func:`static_step` through ``torch.compile``, made once per process: dynamo keeps
     one graph per chunk shape under it. Inductor's disk cache is pointed at
     :func:`compile_cache_dir` first, unless ``TORCHINDUCTOR_CACHE_DIR`` already names one."""
