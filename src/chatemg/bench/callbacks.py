@@ -59,11 +59,12 @@ def multirun_sweep_id(uri: str, experiment: str) -> str:
     joined = os.environ.get(JOIN_ENV)
     if not joined:
         return new_sweep_id()
-    found = MlflowClient(tracking_uri=uri).get_experiment_by_name(experiment)
+    client = MlflowClient(tracking_uri=uri)
+    found = client.get_experiment_by_name(experiment)
     if (
         "'" in joined
         or found is None
-        or not MlflowClient(tracking_uri=uri).search_runs(
+        or not client.search_runs(
             [found.experiment_id], f"tags.sweep_id = '{joined}'", max_results=1
         )
     ):
