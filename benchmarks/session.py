@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import time
+from functools import partial
 
 import torch
 from hydra.utils import instantiate
@@ -25,6 +26,7 @@ from chatemg.cli.adapt import classifier_config
 from chatemg.config import group_option
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.generators import ChatEMGGenerator
+from chatemg.generators.static_decoder import COMPILE_MODES
 from chatemg.intents import INTENTS, Intent
 from chatemg.provenance import git_sha
 from chatemg.session.adapt import AdaptSettings, adapt
@@ -32,10 +34,11 @@ from chatemg.session.stream import replay
 from chatemg.synthesis import synthesize
 
 
-def untrained_generator(name: str, device: str) -> ChatEMGGenerator:
-    """A packaged generator config with freshly initialised weights."""
+def untrained_generator(name: str, device: str, compile: str) -> ChatEMGGenerator:
+    """A packaged generator config with freshly initialised weights, decoding with the
+    ``compile`` step (``chatemg-adapt --compile``)."""
     generator = instantiate(group_option("generator", name))
-    generator.device = device
+    generator.device, generator.compile = device, compile
     torch.manual_seed(0)
     generator.network = generator._build().to(device).eval()
     return generator
@@ -46,10 +49,12 @@ def classifier_factory(name: str, seed: int):
     return lambda: instantiate(config)
 
 
-def time_adapt(recording, generator_name: str, device: str, classifier: str, n: int, seed: int):
+def time_adapt(
+    recording, generator_name: str, device: str, classifier: str, n: int, seed: int, compile: str
+):
     """Stage seconds of one adaptation (load = building the generators) and first prediction."""
     started = time.perf_counter()
-    generators = {i: untrained_generator(generator_name, device) for i in INTENTS}
+    generators = {i: untrained_generator(generator_name, device, compile) for i in INTENTS}
     load = time.perf_counter() - started
     bundle = adapt(
         recording, generators, classifier_factory(classifier, seed),
@@ -63,8 +68,10 @@ def time_adapt(recording, generator_name: str, device: str, classifier: str, n: 
     return stages
 
 
-def time_generation(recording, device: str, n: int, prompt_length: int, seed: int) -> float:
-    generator = untrained_generator("chatemg", device)
+def time_generation(
+    recording, device: str, n: int, prompt_length: int, seed: int, compile: str
+) -> float:
+    generator = untrained_generator("chatemg", device, compile)
     started = time.perf_counter()
     synthesize(recording, {Intent.OPEN: generator}, n, 256, prompt_length, seed)
     return time.perf_counter() - started
@@ -78,6 +85,13 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     parser.add_argument("--scaling-prompt", default="50,100,150")
     parser.add_argument("--paper", action="store_true", help="paper-size generator on CPU too")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--compile",
+        choices=COMPILE_MODES,
+        default="auto",
+        help="the generators' decoding step, as chatemg-adapt --compile (default auto, as"
+        " there); the inductor cache is CHATEMG_CACHE's: empty it for a cold-cache time",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object last")
     args = parser.parse_args(argv)
 
@@ -91,7 +105,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         stage_seconds[generator] = {}
         for classifier in args.classifiers.split(","):
             stages = time_adapt(
-                recording, generator, where, classifier, args.n_synthetic, args.seed
+                recording, generator, where, classifier, args.n_synthetic, args.seed, args.compile
             )
             stage_seconds[generator][classifier] = stages
             print(f"{generator} on {where}, {classifier}: " + ", ".join(
@@ -101,11 +115,12 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         for c, s in stage_seconds["chatemg"].items()
     }
     scaling = {"n_synthetic": {}, "prompt_length": {}}
+    generation = partial(time_generation, recording, "cpu", seed=args.seed, compile=args.compile)
     for n in (int(v) for v in args.scaling_n.split(",")):
-        scaling["n_synthetic"][n] = time_generation(recording, "cpu", n, 150, args.seed)
+        scaling["n_synthetic"][n] = generation(n, 150)
         print(f"generate {n} windows (one intent, prompt 150): {scaling['n_synthetic'][n]:.1f} s")
     for p in (int(v) for v in args.scaling_prompt.split(",")):
-        scaling["prompt_length"][p] = time_generation(recording, "cpu", 100, p, args.seed)
+        scaling["prompt_length"][p] = generation(100, p)
         print(f"generate 100 windows (one intent, prompt {p}): {scaling['prompt_length'][p]:.1f} s")
     result = {
         "benchmark": "session",
@@ -114,6 +129,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "threads": torch.get_num_threads(),
         "load_average": os.getloadavg(),
         "n_synthetic": args.n_synthetic,
+        "compile": args.compile,
         "adapt_seconds": adapt_seconds,
         "stage_seconds": stage_seconds,
         "scaling": scaling,

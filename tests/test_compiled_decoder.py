@@ -31,9 +31,12 @@ def tiny() -> ChatEMG:
     return sharp(ChatEMG(preset("chatemg_tiny", n_layer=1, block_size=24)))
 
 
-def test_the_masked_static_cache_equals_the_growing_cache():
+@pytest.mark.parametrize("block", [4, 32])
+def test_the_masked_static_cache_equals_the_growing_cache(block, monkeypatch):
     """Step by step on the same teacher-forced tokens, no compiler: every step's outputs and,
-    at the end, every key and value both caches hold (float64, so only rounding differs)."""
+    at the end, every key and value both caches hold (float64, so only rounding differs),
+    whether the step attends to blocks of 4 positions or to all 13 at once."""
+    monkeypatch.setattr(static_decoder, "CAPACITY_BLOCK", block)
     model = sharp(ChatEMG(preset("chatemg_tiny", head="mlp3", step_prior=True))).double()
     gen = torch.Generator().manual_seed(1)
     p, m, n = 2, 3, 8
@@ -47,8 +50,9 @@ def test_the_masked_static_cache_equals_the_growing_cache():
     for t in range(P, LENGTH - 1):
         current, previous = tokens[:, :, t].contiguous(), tokens[:, :, t - 1].contiguous()
         expected = decoder.step(current, previous, t, prefix, growing)
+        window = static_decoder.suffix_window(static, t - P)
         got = static_decoder.static_step(
-            decoder, current, previous, torch.tensor(t), prefix, static
+            decoder, current, previous, torch.tensor(t), prefix, window
         )
         torch.testing.assert_close(got, expected, rtol=0, atol=1e-10)
     torch.testing.assert_close(static, growing, rtol=0, atol=1e-12)  # all positions written
@@ -56,14 +60,16 @@ def test_the_masked_static_cache_equals_the_growing_cache():
 
 
 def test_compiled_and_eager_steps_draw_the_same_tokens_and_compile_once(request, monkeypatch):
-    """One compile for the whole call (every step index shares the graph) and none for another
-    model of the same config; the tokens of one seed are the eager step's. Logits agree to
+    """One compile per block for the whole call (every step index of a block shares its graph:
+    13 new positions in blocks of 8, 2 graphs) and none for another model of the same config;
+    the tokens of one seed are the eager step's. Logits agree to
     1e-4, not bit for bit: inductor fuses the norms, activations and softmax into loops that
     round in another order (measured ~5e-6 on these weights)."""
     from torch._dynamo.utils import counters
 
     cache = request.config.cache.mkdir("inductor")  # warm from the second run on
     monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(cache))
+    monkeypatch.setattr(static_decoder, "CAPACITY_BLOCK", 8)
     prompts = torch.randint(0, 1000, (2, P, 8), generator=torch.Generator().manual_seed(7))
     draw = CategoricalDraw()
 
@@ -76,7 +82,7 @@ def test_compiled_and_eager_steps_draw_the_same_tokens_and_compile_once(request,
     model = tiny()
     graphs = counters["stats"]["unique_graphs"]
     compiled, compiled_logits = run(model, "on")
-    assert counters["stats"]["unique_graphs"] == graphs + 1
+    assert counters["stats"]["unique_graphs"] == graphs + 2
     eager, eager_logits = run(model, "off")
     assert torch.equal(compiled, eager)
     torch.testing.assert_close(compiled_logits, eager_logits, rtol=0, atol=1e-4)
@@ -84,7 +90,7 @@ def test_compiled_and_eager_steps_draw_the_same_tokens_and_compile_once(request,
 
     again = ChatEMG(model.config)  # the same config, other weights: no second compile
     assert torch.equal(run(sharp(again, seed=5), "on")[0], run(again, "off")[0])
-    assert counters["stats"]["unique_graphs"] == graphs + 1
+    assert counters["stats"]["unique_graphs"] == graphs + 2
 
 
 PROBE = textwrap.dedent(

@@ -32,7 +32,8 @@ from chatemg.cli.window_args import add_window_arguments, check_lengths, window_
 from chatemg.config import group_option
 from chatemg.data.lineage import recordings_dataset
 from chatemg.errors import ChatEMGError, ConfigError
-from chatemg.generators import IntentGenerator
+from chatemg.generators import ChatEMGGenerator, IntentGenerator
+from chatemg.generators.static_decoder import COMPILE_MODES
 from chatemg.intents import INTENTS, Intent
 from chatemg.mlflow_models import resolve_version
 from chatemg.protocol.windows import WindowSpec
@@ -75,6 +76,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--support-seconds", type=float, default=None, help="support budget")
     add_window_arguments(p)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--compile",
+        choices=COMPILE_MODES,
+        default="auto",
+        help="the ChatEMG generators' decoding step (generator.compile): auto compiles it"
+        " where the call repays a compile, as a session's 1000 windows per intent do",
+    )
     p.add_argument("--out", type=Path, required=True, help="bundle folder to write")
     add_tracking_argument(p)
     p.add_argument("--experiment", default="chatemg-adapt")
@@ -185,6 +193,9 @@ def main(argv: list[str] | None = None) -> int:
         started = time.perf_counter()
         check_reachable(args.tracking_uri)
         generators, provenance, runs = _generators(args)
+        for generator in generators.values():  # how it decodes: no part of what it learned
+            if isinstance(generator, ChatEMGGenerator):
+                generator.compile = args.compile
         window, prompt = window_lengths(args, args.tracking_uri, runs)
         check_lengths(window, prompt, generators)
         recording = read_recording(args)

@@ -22,9 +22,10 @@ temperature-scaled, top-k-truncated distribution the reference samples with
 and a sample does not depend on how the batch is chunked or on which other prompts are in it.
 
 The cache has two decoding steps, picked by ``compile`` (``generator.compile``): the eager one
-(``off``, the default) and a static-shape one compiled once per chunk shape (``on``; ``auto``
-where the call repays the compile), :mod:`chatemg.generators.static_decoder`. Their outputs
-agree up to float rounding, so their samples differ only where a draw is a near-tie.
+(``off``, the default) and a static-shape one compiled once per chunk shape and block of
+positions (``on``; ``auto`` where the call repays the compile),
+:mod:`chatemg.generators.static_decoder`. Their outputs agree up to float rounding, so their
+samples differ only where a draw is a near-tie.
 """
 
 from __future__ import annotations
@@ -313,12 +314,19 @@ def _complete(
 
 def _static_step(decoder: RotationDecoder, length: int) -> Step:
     """The compiled static step (:mod:`~chatemg.generators.static_decoder`) as a :data:`Step`:
-    position ``t`` passed as a 0-d tensor, so no step's graph differs from another's."""
+    position ``t`` passed as a 0-d tensor and the suffix as the block of it written so far,
+    so that steps differ in their graph only from block to block."""
     step = static_decoder.compiled_step()
     positions = torch.arange(length, device=decoder.table.device)
-    return lambda tokens, previous, t, prefix, suffix: step(
-        decoder, tokens, previous, positions[t], prefix, suffix
-    )
+
+    def static(
+        tokens: torch.Tensor, previous: torch.Tensor, t: int, prefix: torch.Tensor,
+        suffix: torch.Tensor,
+    ) -> torch.Tensor:  # fmt: skip
+        window = static_decoder.suffix_window(suffix, t - prefix.size(-2))
+        return step(decoder, tokens, previous, positions[t], prefix, window)
+
+    return static
 
 
 def _decode(
@@ -466,7 +474,7 @@ def sample(
     rounding decides a near-tie draw either way, and a free run diverges after it.
 
     ``compile`` (``generator.compile``) picks the cache's step: ``off``, the eager one;
-    ``on``, the static-shape step compiled once per chunk shape
+    ``on``, the static-shape step compiled once per chunk shape and block
     (:mod:`chatemg.generators.static_decoder`), whose outputs equal the eager step's up to
     float rounding, so its samples differ only where a draw is a near-tie; ``auto``, the
     compiled one for calls large enough to repay the compile

@@ -1,36 +1,48 @@
-"""The decoder's step at fixed shapes, so that ``torch.compile`` compiles it once per chunk.
+"""The decoder's step at fixed shapes, so that ``torch.compile`` compiles it a few times per chunk.
 
 The eager step (:meth:`~chatemg.generators.decoder.RotationDecoder.step`) attends to a slice of
 the generated positions that grows by one every step, and reads its position embedding with a
 Python int: a compiler sees a new graph at every step and recompiles for every step index
 (what the sampling issue's profile found). Here, as in PyTorch's gpt-fast and Hugging Face's
 static key-value cache, the step takes its position as a 0-d tensor, writes its keys and
-values into the suffix (preallocated at full capacity, every completion position) with
-``index_copy_`` at that position, and attends to the whole suffix under a mask of the
-positions written so far. Every step of a chunk then has the same shapes and the same graph;
-the prompt's shared keys are as in the eager step. The pass itself is the decoder's own
-(:meth:`~chatemg.generators.decoder.RotationDecoder.decode`): only the own-position attention
-differs.
+values into the suffix (preallocated at full capacity, every completion position) at that
+position, and attends under a mask of the positions written so far. The pass itself is the
+decoder's own (:meth:`~chatemg.generators.decoder.RotationDecoder.decode`): only the
+own-position attention differs.
 
-The masked positions are multiplied by exact zeros, so the static step equals the eager one up
-to float rounding (the sums run over other lengths and in another kernel), not bit for bit;
+Two things decide whether the compiled step is fast, both measured on the ``chatemg`` preset
+at 8 prompts x 16 completions (benchmarks/generation.md):
+
+- **Each layer's cache is its own graph input** (:func:`suffix_window`). Handed the suffix as
+  one tensor, the graph writes into a per-layer view of an input, which AOTAutograd
+  functionalizes into a copy of the whole cache per layer and step (440 MB here): the compiled
+  step ran 10x slower than the eager one. As separate inputs, inductor writes in place, as
+  gpt-fast's per-layer caches do.
+- **The step attends to the written positions rounded up to a block** (:data:`CAPACITY_BLOCK`),
+  not to the full capacity: reading every position of the cache from the first step on
+  doubles the bytes the step moves on average, and those bytes are most of its time. A
+  graph per block (4 for 105 new positions) is the price, paid once per machine with the disk
+  cache.
+
+The masked positions get exact zero weights, so the static step equals the eager one up to
+float rounding (the sums run over other lengths and in another kernel), not bit for bit;
 unwritten positions are zeros (:func:`new_static_suffix`), since a zero weight times a NaN left
 in uninitialised memory would still be NaN.
 
-:func:`compiled_step` is that step compiled (inductor, ``dynamic=False``). The
-compiled function takes the decoder as an argument and reads its weights as graph inputs, so
-one compile serves every model of one config at one chunk shape. ``generator.compile`` picks
-(:func:`use_compiler`): ``off`` never imports the compiler, ``on`` always compiles, ``auto``
-compiles when the call generates enough steps to repay a compile (:data:`AUTO_MIN_STEPS`).
-Inductor keeps what it compiled on disk (:func:`compile_cache_dir`), so a machine pays the
-full compile once, and later processes only load it.
+:func:`compiled_step` is that step compiled (inductor, ``dynamic=False``). The compiled
+function takes the decoder as an argument and reads its weights as graph inputs, so one
+compile serves every model of one config at one chunk shape and block. ``generator.compile``
+picks (:func:`use_compiler`): ``off`` never imports the compiler, ``on`` always compiles,
+``auto`` compiles when the call generates enough steps to repay a compile
+(:data:`AUTO_MIN_STEPS`). Inductor keeps what it compiled on disk (:func:`compile_cache_dir`),
+so a machine pays the full compile once, and later processes only load it.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import cache
 from pathlib import Path
 from typing import Literal
@@ -50,6 +62,16 @@ COMPILE_MODES: tuple[str, ...] = ("auto", "on", "off")
 #: of 106 new steps: a session's adaptation (1000 windows per intent) compiles, a test or a
 #: quick look does not. A reasoned threshold, not a measured one: measure before moving it.
 AUTO_MIN_STEPS = 50_000
+
+#: The step attends to the positions written so far rounded up to a multiple of this (at most
+#: the capacity): one graph per block. Smaller blocks read fewer unwritten positions and
+#: compile more graphs; at 32, the ``chatemg`` preset's 105 new positions take 4 graphs and
+#: read ~1.3x the written positions on average, against 2x at full capacity.
+CAPACITY_BLOCK = 32
+
+#: Graphs dynamo keeps per compiled function before it falls back to the eager step: chunk
+#: shapes x blocks, above dynamo's default of 8 (two chunk shapes of 4 blocks).
+RECOMPILE_LIMIT = 64
 
 
 def compile_cache_dir() -> Path:
@@ -95,6 +117,15 @@ def new_static_suffix(
     return decoder.new_suffix(n_prompts, n_completions, positions, storage).zero_()
 
 
+def suffix_window(suffix: torch.Tensor, own: int) -> tuple[torch.Tensor, ...]:
+    """What :func:`static_step` attends to at the generated position ``own``: per layer, the
+    first positions of ``suffix`` (:func:`new_static_suffix`, (n_layer, 2, rows, n_head,
+    positions, hs)) up to ``own`` rounded up to :data:`CAPACITY_BLOCK`, as views, one graph
+    input per layer (so that a compiled step writes into them in place)."""
+    capacity = min(suffix.size(-2), -(-(own + 1) // CAPACITY_BLOCK) * CAPACITY_BLOCK)
+    return tuple(layer[..., :capacity, :] for layer in suffix.unbind(0))
+
+
 def attend_written(
     q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, written: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -112,18 +143,19 @@ def static_step(
     previous: torch.Tensor,
     t: torch.Tensor,
     prefix: torch.Tensor,
-    suffix: torch.Tensor,
+    suffix: Sequence[torch.Tensor],
 ) -> torch.Tensor:
     """:meth:`~chatemg.generators.decoder.RotationDecoder.step` with the position ``t`` a 0-d
-    int64 tensor and ``suffix`` a :func:`new_static_suffix` of full capacity: the same
-    outputs, from shapes that do not change from step to step."""
+    int64 tensor and ``suffix`` the :func:`suffix_window` at ``t`` of a
+    :func:`new_static_suffix`: the same outputs, from shapes that change once per block."""
     own = (t - prefix.size(-2)).view(1)  # this step's place among the generated positions
-    written = torch.arange(suffix.size(-2), device=t.device) <= own  # (T,)
+    written = torch.arange(suffix[0].size(-2), device=t.device) <= own  # (capacity,)
 
     def attend_own(
         kv_s: torch.Tensor, new: torch.Tensor, q: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        kv_s.index_copy_(3, own, new[:, :, :, None])  # kv_s (2, B, nh, T, hs)
+        kv_s[:, :, :, own] = new[:, :, :, None]  # kv_s (2, B, nh, capacity, hs); an index_put_,
+        # which inductor writes in place (an index_copy_ it copies)
         return attend_written(q, kv_s[0], kv_s[1], written)
 
     wpe = decoder.wpe.index_select(2, t.view(1))[:, :, 0]  # (2, 1, C), no int read off t
@@ -133,7 +165,12 @@ def static_step(
 @cache
 def compiled_step() -> Callable[..., torch.Tensor]:
     """:func:`static_step` through ``torch.compile``, made once per process: dynamo keeps
-    one graph per chunk shape under it. Inductor's disk cache is pointed at
-    :func:`compile_cache_dir` first, unless ``TORCHINDUCTOR_CACHE_DIR`` already names one."""
+    one graph per chunk shape and block under it (up to :data:`RECOMPILE_LIMIT`, raised in
+    dynamo's config if lower). Inductor's disk cache is pointed at :func:`compile_cache_dir`
+    first, unless ``TORCHINDUCTOR_CACHE_DIR`` already names one."""
+    import torch._dynamo.config  # here, not at the top: compile off imports no compiler
+
     os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(compile_cache_dir()))
+    config = torch._dynamo.config
+    config.recompile_limit = max(config.recompile_limit, RECOMPILE_LIMIT)
     return torch.compile(static_step, backend="inductor", dynamic=False, fullgraph=True)

@@ -22,6 +22,6 @@ temperature: 0.8
 top_k: 200
 max_cache_bytes: 4294967296
 # the decoding step (chatemg.generators.sampling.sample): "off" the eager one; "on" the
-# static-shape step compiled once per chunk shape (chatemg.generators.static_decoder); "auto"
+# static-shape step compiled once per chunk shape and block (generators.static_decoder); "auto"
 # the compiled one for calls large enough to repay the compile
 compile: "off"
