@@ -10,7 +10,7 @@ from torch.nn import functional as F
 from chatemg.classifiers import transformer, validation_split
 from chatemg.classifiers.transformer import IntentTransformer, scale_tensor
 
-from builders import make_windows, tiny_transformer
+from builders import load_benchmark, make_windows, tiny_transformer
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -96,3 +96,35 @@ def test_prediction_in_batches_and_a_quiet_run(capfd):
     whole = classifier.predict_proba(x)
     classifier.predict_batch_size = 7
     np.testing.assert_allclose(classifier.predict_proba(x), whole, atol=1e-6)
+
+
+@pytest.mark.parametrize("hs", [8, 4, 16])
+def test_padded_heads_give_the_attention_of_the_narrow_ones(hs):
+    """Outputs and gradients of :func:`transformer.attend_padded` against plain attention on
+    the heads as they are (16 numbers: not padded at all), in float64: only the kernel's
+    order of summation differs, while a padding that leaked into the result (the padded
+    width's default scale, a column left on) would show far above 1e-10."""
+    gen = torch.Generator().manual_seed(0)
+    base = torch.randn(3, 4, 20, 3 * hs, generator=gen, dtype=torch.float64) * 2
+    grads = []
+    for attend in (transformer.attend_padded, F.scaled_dot_product_attention):
+        x = base.clone().requires_grad_()
+        q, k, v = x.split(hs, dim=-1)
+        y = attend(q, k, v)
+        y.square().sum().backward()
+        grads.append((y.detach(), x.grad))
+    (y_padded, g_padded), (y_plain, g_plain) = grads
+    assert y_padded.shape == y_plain.shape == (3, 4, 20, hs)
+    torch.testing.assert_close(y_padded, y_plain, rtol=0, atol=1e-10)
+    torch.testing.assert_close(g_padded, g_plain, rtol=0, atol=1e-10)
+
+
+def test_the_training_benchmark_trains_both_ways_to_the_same_accuracy():
+    """benchmarks/transformer_training.py end to end at a tiny size: both head widths train,
+    the module's width is restored, and one seed's accuracies agree (exactly, here)."""
+    argv = ["--seeds", "0", "--epochs", "1", "--windows", "40", "--stride", "64"]
+    result = load_benchmark("transformer_training").main(argv)
+    assert transformer.MIN_HEAD_WIDTH == 16
+    assert result["epochs"] == {"narrow": [1], "padded": [1]}
+    assert result["max_abs_accuracy_difference"] <= 0.01
+    assert set(result["seconds"]) == {"narrow", "padded"}

@@ -1,18 +1,14 @@
 """The generation benchmark runs end to end and ends with one JSON line."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import torch
 
-BENCHMARK = Path(__file__).parents[1] / "benchmarks" / "generation.py"
+from builders import load_benchmark
 
 
 def test_benchmark_prints_its_json_last(capsys):
-    spec = importlib.util.spec_from_file_location("generation_benchmark", BENCHMARK)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_benchmark("generation")
     argv = ["--model", "chatemg_tiny", "--batch", "2", "--prompt", "6", "--length", "14"]
     argv += ["--prompts", "2", "--completions", "3", "--naive-prompts", "2"]
     threads = torch.get_num_threads()

@@ -1,9 +1,6 @@
 """TSTR's ceiling: the windows each row trains on, and the benchmark's JSON line."""
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -14,19 +11,11 @@ from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
 
-BENCHMARK = Path(__file__).parents[1] / "benchmarks" / "tstr_ceiling.py"
-
-
-def _benchmark():
-    spec = importlib.util.spec_from_file_location("tstr_ceiling", BENCHMARK)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclass looks its module up there
-    spec.loader.exec_module(module)
-    return module
+from builders import load_benchmark
 
 
 def test_single_intent_windows_hold_one_intent_and_persistence_holds_the_prompts_last_step():
-    module = _benchmark()
+    module = load_benchmark("tstr_ceiling")
     recordings = simulate(SimulatorConfig(n_subjects=2, recordings_per_condition=1))
     folds = make_folds(recordings, scenario_for("simulated", "condition"))
     spec = CellSpec(method=Method.SELF, window=WindowSpec(64, 8), prompt_length=38)
@@ -42,7 +31,7 @@ def test_single_intent_windows_hold_one_intent_and_persistence_holds_the_prompts
 
 def test_benchmark_prints_one_json_line_of_accuracies(capsys):
     argv = ["--experiment", "default", "--scenario", "condition", "--classifier", "lda"]
-    _benchmark().main(argv)
+    load_benchmark("tstr_ceiling").main(argv)
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert result["dataset"] == "simulated" and result["n_subjects"] >= 2
     for name in ("support", "single_intent", "persistence"):

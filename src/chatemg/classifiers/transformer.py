@@ -10,6 +10,8 @@ Read top to bottom: attention, block, network, training loop, the classifier.
 
 Attention uses ``F.scaled_dot_product_attention`` without attention dropout (on CPU attention
 dropout forces the slow math path); dropout sits on the residual branches and in the MLP.
+Heads narrower than :data:`MIN_HEAD_WIDTH` are zero-padded to it for the kernel
+(:func:`attend_padded`): the same attention, faster.
 
 Training (Lightning, like the generators'): AdamW with weight decay on >= 2-D weights only,
 cross-entropy, gradient clipping, early stopping on the loss of a validation split taken from
@@ -44,6 +46,25 @@ from chatemg.classifiers.base import N_CLASSES, IntentClassifier
 from chatemg.lightning_support import ValLossHistory, progress, quiet_lightning
 from chatemg.recording import N_CHANNELS, VALUE_MAX
 
+#: The head width the fused attention kernel is given at least. PyTorch's CPU flash kernel
+#: runs forward and backward ~1.5x faster on heads of 16 numbers than of 8 (the default
+#: d_model 32 / 4 heads; 64 windows of 256 steps: 93 against 148 ms a step, measured on
+#: 2026-12-18), and attention is three quarters of a training step at that width.
+MIN_HEAD_WIDTH = 16
+
+
+def attend_padded(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """``softmax(q k^T / sqrt(hs)) v`` for ``q``, ``k``, ``v`` (B, nh, T, hs), computed on
+    heads zero-padded to :data:`MIN_HEAD_WIDTH`: a padded dimension adds an exact zero to
+    every score and gives an output column of zeros, which is cut off again, so only the
+    kernel's order of summation differs from attention on the narrow heads (~1e-6)."""
+    hs = q.size(-1)
+    if hs >= MIN_HEAD_WIDTH:
+        return F.scaled_dot_product_attention(q, k, v, dropout_p=0.0)
+    q, k, v = (F.pad(t, (0, MIN_HEAD_WIDTH - hs)) for t in (q, k, v))
+    y = F.scaled_dot_product_attention(q, k, v, dropout_p=0.0, scale=hs**-0.5)
+    return y[..., :hs]
+
 
 class SelfAttention(nn.Module):
     """Multi-head self-attention over every step of the window (no causal mask)."""
@@ -61,7 +82,7 @@ class SelfAttention(nn.Module):
         q = q.view(B, T, self.n_heads, C // self.n_heads).transpose(1, 2)  # (B, nh, T, hs)
         k = k.view(B, T, self.n_heads, C // self.n_heads).transpose(1, 2)  # (B, nh, T, hs)
         v = v.view(B, T, self.n_heads, C // self.n_heads).transpose(1, 2)  # (B, nh, T, hs)
-        y = F.scaled_dot_product_attention(q, k, v, dropout_p=0.0)  # (B, nh, T, hs)
+        y = attend_padded(q, k, v)  # (B, nh, T, hs)
         y = y.transpose(1, 2).contiguous().view(B, T, C)  # heads side by side again
         return self.dropout(self.proj(y))
 
