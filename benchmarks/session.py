@@ -9,6 +9,8 @@ generator runs where a GPU is present (or with ``--paper`` on CPU, slowly).
 
     .venv/bin/python benchmarks/session.py --json
     .venv/bin/python benchmarks/session.py --scaling-n 100,1000 --scaling-prompt 50,150 --json
+
+Measured numbers: benchmarks/session.md.
 """
 
 from __future__ import annotations
