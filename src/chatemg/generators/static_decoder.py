@@ -54,13 +54,14 @@ from chatemg.generators.decoder import RotationDecoder
 CompileMode = Literal["auto", "on", "off"]
 COMPILE_MODES: tuple[str, ...] = ("auto", "on", "off")
 
-#: ``auto`` compiles when a call generates at least this many (sample, step) pairs. A cold
-#: compile of the ``chatemg`` preset's step costs tens of seconds on 2 cores, a warm one (from
-#: the disk cache) seconds; the eager step decodes ~20 windows of ~100 new steps per second
-#: there (benchmarks/generation.md), so a compile that halves the step repays a warm compile
-#: within a few hundred windows and a cold one within a few thousand. 50 000 is ~500 windows
-#: of 106 new steps: a session's adaptation (1000 windows per intent) compiles, a test or a
-#: quick look does not. A reasoned threshold, not a measured one: measure before moving it.
+#: ``auto`` compiles when a call generates at least this many (sample, step) pairs. Measured
+#: on 2 cores (benchmarks/generation.md, the ``chatemg`` preset, 106 new steps a window): the
+#: compiled step saves ~10 ms a window (27.6 against 21.6 windows/s); its compile costs ~31 s
+#: with an empty disk cache and ~3 s with a warm one (plus a few seconds of inductor's start
+#: in a fresh process). 50 000 is ~470 windows: a warm compile is repaid, a cold one is not
+#: until ~3000 windows, which a session's adaptation (3000 windows) just reaches
+#: (benchmarks/session.md: 147 s cold, 118 s warm, against 144 s eager); a test or a quick
+#: look stays eager.
 AUTO_MIN_STEPS = 50_000
 
 #: The step attends to the positions written so far rounded up to a multiple of this (at most
