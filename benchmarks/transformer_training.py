@@ -1,12 +1,11 @@
 """Time the transformer classifier's training on padded heads against narrow ones, side by side.
 
-The classifier's attention runs on heads zero-padded to
-:data:`~chatemg.classifiers.transformer.MIN_HEAD_WIDTH` numbers (issue 26: attention was three
-quarters of a training step at the default 8-number heads). Padding must change only the
-time: this trains the same classifier on the same windows both ways (``MIN_HEAD_WIDTH`` 0
-is the narrow kernel of before) for several seeds, one after the other in one process, and
-reports each way's training seconds, its query accuracies, their difference seed by seed, and
-the seed-to-seed spread that difference is to be read against.
+The classifier's attention runs on heads zero-padded to ``min_head_width`` numbers (16; issue
+26: attention was three quarters of a training step at the default 8-number heads). Padding
+must change only the time: this trains the same classifier on the same windows both ways
+(``min_head_width=0`` is the narrow kernel of before) for several seeds, one after the other
+in one process, and reports each way's training seconds, its query accuracies, their
+difference seed by seed, and the seed-to-seed spread that difference is to be read against.
 
 Windows come from the simulator: one subject, the first recording trains, the second is the
 query. ``--windows`` caps the training windows, ``--epochs`` the epochs (early stopping as
@@ -25,13 +24,12 @@ import time
 import numpy as np
 import torch
 
-from chatemg.classifiers import transformer
-from chatemg.classifiers.transformer import TransformerClassifier
+from chatemg.classifiers import TransformerClassifier
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows
 from chatemg.provenance import git_sha
 
-WIDTHS = {"narrow": 0, "padded": transformer.MIN_HEAD_WIDTH}
+WIDTHS = {"narrow": 0, "padded": TransformerClassifier.min_head_width}
 
 
 def windows(recording, stride: int) -> Windows:
@@ -43,8 +41,7 @@ def fit_and_score(
     train: Windows, query: Windows, seed: int, epochs: int, width: int
 ) -> dict[str, float]:
     """Seconds to fit and query accuracy of one seed's classifier on heads of ``width``."""
-    transformer.MIN_HEAD_WIDTH = width
-    classifier = TransformerClassifier(seed=seed, max_epochs=epochs)
+    classifier = TransformerClassifier(seed=seed, max_epochs=epochs, min_head_width=width)
     started = time.perf_counter()
     classifier.fit(train.x, train.y)
     seconds = time.perf_counter() - started
@@ -73,7 +70,6 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         for name, width in WIDTHS.items():  # alternated, so drift in load hits both
             runs[name].append(fit_and_score(train, query, seed, args.epochs, width))
             print(f"seed {seed} {name}: {runs[name][-1]}", flush=True)
-    transformer.MIN_HEAD_WIDTH = WIDTHS["padded"]
 
     def total(name: str, key: str) -> float:
         return float(sum(r[key] for r in runs[name]))

@@ -120,11 +120,10 @@ def test_padded_heads_give_the_attention_of_the_narrow_ones(hs):
 
 
 def test_the_training_benchmark_trains_both_ways_to_the_same_accuracy():
-    """benchmarks/transformer_training.py end to end at a tiny size: both head widths train,
-    the module's width is restored, and one seed's accuracies agree (exactly, here)."""
+    """benchmarks/transformer_training.py end to end at a tiny size: both head widths train
+    and one seed's accuracies agree (exactly, here)."""
     argv = ["--seeds", "0", "--epochs", "1", "--windows", "40", "--stride", "64"]
     result = load_benchmark("transformer_training").main(argv)
-    assert transformer.MIN_HEAD_WIDTH == 16
     assert result["epochs"] == {"narrow": [1], "padded": [1]}
     assert result["max_abs_accuracy_difference"] <= 0.01
     assert set(result["seconds"]) == {"narrow", "padded"}

@@ -54,15 +54,18 @@ from chatemg.recording import N_CHANNELS, VALUE_MAX
 MIN_HEAD_WIDTH = 16
 
 
-def attend_padded(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+def attend_padded(
+    q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, width: int = MIN_HEAD_WIDTH
+) -> torch.Tensor:
     """``softmax(q k^T / sqrt(hs)) v`` for ``q``, ``k``, ``v`` (B, nh, T, hs), computed on
-    heads zero-padded to :data:`MIN_HEAD_WIDTH`: a padded dimension adds an exact zero to
-    every score and gives an output column of zeros, which is cut off again, so only the
-    kernel's order of summation differs from attention on the narrow heads (~1e-6)."""
+    heads zero-padded to ``width`` numbers where they are narrower: a padded dimension adds
+    an exact zero to every score and gives an output column of zeros, which is cut off
+    again, so only the kernel's order of summation differs from attention on the narrow
+    heads (~1e-6)."""
     hs = q.size(-1)
-    if hs >= MIN_HEAD_WIDTH:
+    if hs >= width:
         return F.scaled_dot_product_attention(q, k, v, dropout_p=0.0)
-    q, k, v = (F.pad(t, (0, MIN_HEAD_WIDTH - hs)) for t in (q, k, v))
+    q, k, v = (F.pad(t, (0, width - hs)) for t in (q, k, v))
     y = F.scaled_dot_product_attention(q, k, v, dropout_p=0.0, scale=hs**-0.5)
     return y[..., :hs]
 
@@ -70,12 +73,14 @@ def attend_padded(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Te
 class SelfAttention(nn.Module):
     """Multi-head self-attention over every step of the window (no causal mask)."""
 
-    def __init__(self, d_model: int, n_heads: int, dropout: float) -> None:
+    def __init__(
+        self, d_model: int, n_heads: int, dropout: float, min_head_width: int = MIN_HEAD_WIDTH
+    ) -> None:
         super().__init__()
         self.qkv = nn.Linear(d_model, 3 * d_model)
         self.proj = nn.Linear(d_model, d_model)
         self.dropout = nn.Dropout(dropout)
-        self.n_heads = n_heads
+        self.n_heads, self.min_head_width = n_heads, min_head_width
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         B, T, C = x.size()
@@ -83,7 +88,7 @@ class SelfAttention(nn.Module):
         q = q.view(B, T, self.n_heads, C // self.n_heads).transpose(1, 2)  # (B, nh, T, hs)
         k = k.view(B, T, self.n_heads, C // self.n_heads).transpose(1, 2)  # (B, nh, T, hs)
         v = v.view(B, T, self.n_heads, C // self.n_heads).transpose(1, 2)  # (B, nh, T, hs)
-        y = attend_padded(q, k, v)  # (B, nh, T, hs)
+        y = attend_padded(q, k, v, self.min_head_width)  # (B, nh, T, hs)
         y = y.transpose(1, 2).contiguous().view(B, T, C)  # heads side by side again
         return self.dropout(self.proj(y))
 
@@ -91,10 +96,17 @@ class SelfAttention(nn.Module):
 class Block(nn.Module):
     """Pre-LayerNorm transformer block: ``x + attn(ln(x))``, then ``x + ffn(ln(x))``."""
 
-    def __init__(self, d_model: int, n_heads: int, ffn_hidden: int, dropout: float) -> None:
+    def __init__(
+        self,
+        d_model: int,
+        n_heads: int,
+        ffn_hidden: int,
+        dropout: float,
+        min_head_width: int = MIN_HEAD_WIDTH,
+    ) -> None:
         super().__init__()
         self.ln_1 = nn.LayerNorm(d_model)
-        self.attn = SelfAttention(d_model, n_heads, dropout)
+        self.attn = SelfAttention(d_model, n_heads, dropout, min_head_width)
         self.ln_2 = nn.LayerNorm(d_model)
         self.ffn = nn.Sequential(
             nn.Linear(d_model, ffn_hidden),
@@ -119,12 +131,13 @@ class IntentTransformer(nn.Module):
         ffn_hidden: int,
         mlp_hidden: int,
         dropout: float,
+        min_head_width: int = MIN_HEAD_WIDTH,
     ) -> None:
         super().__init__()
         self.embed = nn.Linear(N_CHANNELS, d_model)
         self.position = nn.Parameter(torch.randn(length, d_model) * 0.02)
         self.drop = nn.Dropout(dropout)
-        self.block = Block(d_model, n_heads, ffn_hidden, dropout)
+        self.block = Block(d_model, n_heads, ffn_hidden, dropout, min_head_width)
         self.ln_f = nn.LayerNorm(d_model)
         self.head = nn.Sequential(  # the paper's 3-layer MLP
             nn.Linear(d_model, mlp_hidden),
@@ -283,6 +296,7 @@ class TransformerClassifier(IntentClassifier):
     deterministic: bool = True
     progress_bar: bool = False
     seed: int = 0
+    min_head_width: int = MIN_HEAD_WIDTH  # how attention runs, not what it computes (0: as is)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -297,8 +311,9 @@ class TransformerClassifier(IntentClassifier):
     def _new_network(self, length: int) -> IntentTransformer:
         torch.manual_seed(self.seed)  # the initial weights are part of what the seed fixes
         return IntentTransformer(
-            length, self.d_model, self.n_heads, self.ffn_hidden, self.mlp_hidden, self.dropout
-        )
+            length, self.d_model, self.n_heads, self.ffn_hidden, self.mlp_hidden, self.dropout,
+            self.min_head_width,
+        )  # fmt: skip
 
     def _fit(self, x: np.ndarray, y: np.ndarray) -> None:
         self._pretrained_state = None

@@ -52,7 +52,7 @@ backbone's weights: build a new one after the model changes.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import torch
@@ -331,14 +331,15 @@ class RotationDecoder:
         previous: torch.Tensor,
         wpe: torch.Tensor,
         prefix: torch.Tensor,
-        suffix: torch.Tensor,
+        suffix: torch.Tensor | Sequence[torch.Tensor],
         attend_own: OwnAttention,
     ) -> torch.Tensor:
         """:meth:`step`'s pass, given the step's position embeddings ``wpe`` (2, 1, C) and
         ``attend_own(kv_s, new, q)``, which stores this step's keys and values ``new``
         (2, B, nh, hs) in a layer's suffix ``kv_s`` and attends the queries ``q``
         (B, nh, 1, hs) to every generated position so far, this step's included: the one
-        thing the growing and the static cache do differently."""
+        thing the growing and the static cache do differently. ``suffix`` yields one
+        layer's cache after another: a tensor, or the static step's one tensor per layer."""
         p, m, n = tokens.shape
         R, C, nh = p * n * m, self.config.n_embd, self.n_head
         hs, P = C // nh, prefix.size(-2)
