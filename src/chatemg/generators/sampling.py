@@ -47,7 +47,7 @@ from chatemg.generators.channels import rotate_channels
 from chatemg.generators.cost import kv_bytes_per_position
 from chatemg.generators.decoder import RotationDecoder
 from chatemg.generators.model import ChatEMGConfig, TwoBranchBackbone
-from chatemg.generators.static_decoder import CompileMode, new_static_suffix, use_compiler
+from chatemg.generators.static_decoder import CompileMode
 
 Samples = torch.Tensor | tuple[torch.Tensor, torch.Tensor]
 
@@ -354,7 +354,9 @@ def _decode(
 
     with _eval_mode(model):
         decoder = RotationDecoder(model)
-        new_suffix = partial(new_static_suffix, decoder) if static else decoder.new_suffix
+        new_suffix = decoder.new_suffix
+        if static:
+            new_suffix = partial(static_decoder.new_static_suffix, decoder)
         step = _static_step(decoder, length) if static else decoder.step
         prefix_storage = decoder.new_prefix(plan.prompts, P)  # reused by every chunk
         suffix_storage = decoder.new_suffix(plan.prompts, plan.completions, length - 1 - P)
@@ -436,7 +438,7 @@ def _sample_cached(
         model.config, P, length, N, n_per_prompt, model.n_outputs, budget, max_batch
     )
     args = (model, prompts, length, noise, draw, n_per_prompt, plan, return_outputs)
-    if use_compiler(compile, total * steps, prompts.device):
+    if static_decoder.use_compiler(compile, total * steps, prompts.device):
         out, outputs = _whole_chunks(*args)
     else:
         out, outputs = _decode(*args, static=False)
