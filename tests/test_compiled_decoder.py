@@ -65,8 +65,10 @@ def test_compiled_and_eager_steps_draw_the_same_tokens_and_compile_once(request,
     the tokens of one seed are the eager step's. Logits agree to
     1e-4, not bit for bit: inductor fuses the norms, activations and softmax into loops that
     round in another order (measured ~5e-6 on these weights)."""
+    import torch._dynamo.config
     from torch._dynamo.utils import counters
 
+    limit = torch._dynamo.config.recompile_limit
     cache = request.config.cache.mkdir("inductor")  # warm from the second run on
     monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", str(cache))
     monkeypatch.setattr(static_decoder, "CAPACITY_BLOCK", 8)
@@ -91,6 +93,7 @@ def test_compiled_and_eager_steps_draw_the_same_tokens_and_compile_once(request,
     again = ChatEMG(model.config)  # the same config, other weights: no second compile
     assert torch.equal(run(sharp(again, seed=5), "on")[0], run(again, "off")[0])
     assert counters["stats"]["unique_graphs"] == graphs + 2
+    assert torch._dynamo.config.recompile_limit == limit  # raised for the step's calls only
 
 
 PROBE = textwrap.dedent(

@@ -71,7 +71,8 @@ AUTO_MIN_STEPS = 50_000
 CAPACITY_BLOCK = 32
 
 #: Graphs dynamo keeps per compiled function before it falls back to the eager step: chunk
-#: shapes x blocks, above dynamo's default of 8 (two chunk shapes of 4 blocks).
+#: shapes x blocks, above dynamo's default of 8 (two chunk shapes of 4 blocks). In force only
+#: while the compiled step runs (:func:`compiled_step`): the process's own setting stays.
 RECOMPILE_LIMIT = 64
 
 
@@ -166,12 +167,14 @@ def static_step(
 @cache
 def compiled_step() -> Callable[..., torch.Tensor]:
     """:func:`static_step` through ``torch.compile``, made once per process: dynamo keeps
-    one graph per chunk shape and block under it (up to :data:`RECOMPILE_LIMIT`, raised in
-    dynamo's config if lower). Inductor's disk cache is pointed at :func:`compile_cache_dir`
-    first, unless ``TORCHINDUCTOR_CACHE_DIR`` already names one."""
+    one graph per chunk shape and block under it, up to :data:`RECOMPILE_LIMIT` (or the
+    process's own limit where higher), a limit patched into dynamo's config for the calls of
+    this function only, so that other compiled code in the process keeps its own. Inductor's
+    disk cache is pointed at :func:`compile_cache_dir` first, unless
+    ``TORCHINDUCTOR_CACHE_DIR`` already names one."""
     import torch._dynamo.config  # here, not at the top: compile off imports no compiler
 
     os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(compile_cache_dir()))
     config = torch._dynamo.config
-    config.recompile_limit = max(config.recompile_limit, RECOMPILE_LIMIT)
-    return torch.compile(static_step, backend="inductor", dynamic=False, fullgraph=True)
+    compiled = torch.compile(static_step, backend="inductor", dynamic=False, fullgraph=True)
+    return config.patch(recompile_limit=max(config.recompile_limit, RECOMPILE_LIMIT))(compiled)
