@@ -21,7 +21,8 @@ decoding step the query comes out of the fused projection in the ``rows`` layout
 reads it there with a gather for the other two (measured in the step: slower than ``rows``
 for ``heads_inner``), so a layout that wins here still needs the projection to write its
 layout. Outputs are compared with ``rows``'s; ``GBps`` is the keys' and values' bytes over
-the time, beside the machine's read bandwidth (summing a 256 MiB buffer).
+the time, beside the machine's read bandwidth (``generation.read_bandwidth``, the generation
+benchmark's: summing a 256 MiB buffer).
 
     .venv/bin/python benchmarks/own_attention.py --json
     .venv/bin/python benchmarks/own_attention.py --positions 32 --json
@@ -31,15 +32,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import torch
 
 from chatemg.generators.static_decoder import attend_written
 from chatemg.provenance import git_sha
 
+sys.path.insert(0, str(Path(__file__).parent))  # the sibling script, run or loaded from a test
+from generation import read_bandwidth
+
 LANES = 8  # heads per block of the blocked layout: one AVX2 vector of float32
+LAYOUTS = ("rows", "heads_inner", "blocked")
 
 
 def heads_inner(
@@ -74,11 +81,12 @@ def layouts(
     def block(x: torch.Tensor) -> torch.Tensor:
         return x.view(J // LANES, LANES, -1, hs).permute(0, 2, 3, 1).contiguous()
 
-    return {
+    made = {
         "rows": (attend_written, (q, k, v)),
         "heads_inner": (heads_inner, (inner(q)[0], inner(k), inner(v))),
         "blocked": (blocked, (block(q)[:, 0], block(k), block(v))),
     }
+    return {name: made[name] for name in LAYOUTS}
 
 
 def in_rows(name: str, y: torch.Tensor) -> torch.Tensor:
@@ -88,17 +96,6 @@ def in_rows(name: str, y: torch.Tensor) -> torch.Tensor:
     if name == "blocked":
         return y.permute(0, 2, 1).reshape(-1, y.size(1))
     return y.reshape(y.size(0), -1)
-
-
-def read_bandwidth(repeats: int = 5) -> float:
-    """Bytes per second read by summing a float32 buffer of 256 MiB."""
-    x = torch.ones(64 << 20)
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        x.sum()
-        best = min(best, time.perf_counter() - start)
-    return x.numel() * x.element_size() / best
 
 
 def main(argv: list[str] | None = None) -> dict[str, object]:
@@ -137,12 +134,17 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
             result[f"{name}_ms"] = round(seconds * 1e3, 2)
             result[f"{name}_GBps"] = round(kv_bytes / seconds / 1e9, 2)
             result[f"{name}_max_abs_diff"] = float((y - reference).abs().max())
-    result["read_bandwidth_GBps"] = round(read_bandwidth() / 1e9, 2)
+    result["read_bandwidth_GBps"] = round(read_bandwidth(torch.device("cpu")) / 1e9, 2)
     if args.json:
         print(json.dumps(result))
-    else:
-        for key, value in result.items():
-            print(f"{key}: {value}")
+        return result
+    print(f"{J} heads x {L} positions x {hs}, {args.threads} thread(s), compile {args.compile}")
+    for name in LAYOUTS:
+        print(
+            f"{name:>12}: {result[f'{name}_ms']} ms, {result[f'{name}_GBps']} GB/s, "
+            f"max |diff| {result[f'{name}_max_abs_diff']:.1e}"
+        )
+    print(f"read bandwidth: {result['read_bandwidth_GBps']} GB/s")
     return result
 
 
