@@ -46,7 +46,6 @@ sys.path.insert(0, str(Path(__file__).parent))  # the sibling script, run or loa
 from generation import read_bandwidth
 
 LANES = 8  # heads per block of the blocked layout: one AVX2 vector of float32
-LAYOUTS = ("rows", "heads_inner", "blocked")
 
 
 def heads_inner(
@@ -81,12 +80,11 @@ def layouts(
     def block(x: torch.Tensor) -> torch.Tensor:
         return x.view(J // LANES, LANES, -1, hs).permute(0, 2, 3, 1).contiguous()
 
-    made = {
+    return {
         "rows": (attend_written, (q, k, v)),
         "heads_inner": (heads_inner, (inner(q)[0], inner(k), inner(v))),
         "blocked": (blocked, (block(q)[:, 0], block(k), block(v))),
     }
-    return {name: made[name] for name in LAYOUTS}
 
 
 def in_rows(name: str, y: torch.Tensor) -> torch.Tensor:
@@ -139,7 +137,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         print(json.dumps(result))
         return result
     print(f"{J} heads x {L} positions x {hs}, {args.threads} thread(s), compile {args.compile}")
-    for name in LAYOUTS:
+    for name in ("rows", "heads_inner", "blocked"):
         print(
             f"{name:>12}: {result[f'{name}_ms']} ms, {result[f'{name}_GBps']} GB/s, "
             f"max |diff| {result[f'{name}_max_abs_diff']:.1e}"
