@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from mlflow.tracking import MlflowClient
 
-from chatemg.bench.cell import CellSpec, QueryMode, run_cell
+from chatemg.bench.cell import CellSpec, QueryMode, balanced_accuracy, run_cell
 from chatemg.bench.methods import Method
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.data.simulated import SimulatorConfig, simulate
@@ -97,6 +97,17 @@ def test_pure_accuracy_is_scored_on_the_single_intent_query_windows(recordings):
         # Self's LDA is deterministic: train it again and score it on the pure windows alone
         classifier = LDAClassifier().fit(split.support.x, split.support.y)
         assert row.accuracy_pure == np.mean(classifier.predict(pure.x) == pure.y)
+        predicted = classifier.predict(split.query.x)
+        recalls = [np.mean(predicted[split.query.y == i] == i) for i in np.unique(split.query.y)]
+        assert row.balanced_accuracy == pytest.approx(np.mean(recalls))
+
+
+def test_balanced_accuracy_weighs_every_intent_present_the_same():
+    truth = np.array([0] * 8 + [1] * 2)
+    never_open = np.zeros(10, dtype=int)  # 80 % accuracy, but open is never recalled
+    assert balanced_accuracy(truth, never_open) == 0.5
+    assert balanced_accuracy(truth, np.array([0] * 8 + [2, 1])) == 0.75  # 2: no such intent
+    assert np.isnan(balanced_accuracy(truth[:0], never_open[:0]))
 
 
 class GroupSpy(LDAClassifier):

@@ -254,8 +254,9 @@ def log_result(
         "generators_reused": result.generators_reused,
     }
     metrics |= {f"accuracy/{subject}": value for subject, value in summary.mean.items()}
-    if table["accuracy_pure"].notna().any():  # mean over the recordings with pure windows
-        metrics["accuracy_pure"] = float(table["accuracy_pure"].mean())
+    for metric in ("balanced_accuracy", "accuracy_pure", "balanced_accuracy_pure"):
+        if metric in table and table[metric].notna().any():  # over recordings that have it
+            metrics[metric] = float(table[metric].mean())
     for intent, values in result.quality.items():
         metrics |= quality_metrics(intent, values)
     for intent, scores in result.discrimination.items():

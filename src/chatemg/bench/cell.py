@@ -7,10 +7,12 @@ recording's classifier and it is scored on the query windows. The result is one 
 recording, which is all the statistics and reports need: ``accuracy`` over every query window
 (the paper's number) and ``accuracy_pure`` over the single-intent ones (NaN if it has none),
 so that a method trained on single-intent windows (synthetic ones all are) is also read on the
-windows that match them; the synthetic method adds, per recording, the query accuracy of its
-controls ``tstr`` (trained on N synthetic windows) and ``trtr`` (on N real support windows,
-the same N; NaN for the other methods), and per cell its generators' quality, discriminative
-score, reuse counts and training curves.
+windows that match them, each beside its ``balanced_`` twin, the mean per-intent recall
+(CIIL's queries are 46 / 8 / 46 % relax / open / close: a classifier that never says "open"
+loses 8 points of accuracy but a third of balanced accuracy); the synthetic method adds, per
+recording, the query accuracy of its controls ``tstr`` (trained on N synthetic windows) and
+``trtr`` (on N real support windows, the same N; NaN for the other methods), and per cell its
+generators' quality, discriminative score, reuse counts and training curves.
 """
 
 from __future__ import annotations
@@ -35,7 +37,8 @@ from chatemg.synthesis import DiscriminativeQuality, Quality
 
 RESULT_COLUMNS = (
     "fold", "subject", "session", "condition", "recording", "n_support", "n_synthetic",
-    "n_query", "accuracy", "n_query_pure", "accuracy_pure", "tstr", "trtr",
+    "n_query", "accuracy", "balanced_accuracy", "n_query_pure", "accuracy_pure",
+    "balanced_accuracy_pure", "tstr", "trtr",
 )  # fmt: skip
 
 
@@ -136,7 +139,8 @@ def run_cell(
     for item in scored:
         recording, query, pure = item.recording, item.query, item.pure
         trained = method.train(item)
-        correct = trained.classifier.predict(query.x) == query.y
+        predicted = trained.classifier.predict(query.x)
+        correct = predicted == query.y
         accuracy = float(np.mean(correct))
         controls = {
             name: float(np.mean(control.predict(query.x) == query.y))
@@ -153,8 +157,10 @@ def run_cell(
                 "n_synthetic": trained.n_synthetic,
                 "n_query": len(query),
                 "accuracy": accuracy,
+                "balanced_accuracy": balanced_accuracy(query.y, predicted),
                 "n_query_pure": int(pure.sum()),
                 "accuracy_pure": float(np.mean(correct[pure])) if pure.any() else np.nan,
+                "balanced_accuracy_pure": balanced_accuracy(query.y[pure], predicted[pure]),
             }
             | controls  # the method's TSTR and TRTR, if it has them; NaN otherwise
         )
@@ -167,6 +173,15 @@ def run_cell(
         )
     result.recordings = pd.DataFrame(rows, columns=RESULT_COLUMNS)
     return result
+
+
+def balanced_accuracy(truth: np.ndarray, predicted: np.ndarray) -> float:
+    """Mean recall over the intents present in ``truth`` (sklearn's ``balanced_accuracy_score``
+    without its warning for predicted intents the truth lacks; NaN where there are no
+    windows): every intent the query holds weighs the same, whatever its share of the windows."""
+    if len(truth) == 0:
+        return float("nan")
+    return float(np.mean([np.mean(predicted[truth == c] == c) for c in np.unique(truth)]))
 
 
 def scored_recordings(

@@ -2,13 +2,16 @@
 # The public stand-ins under $CHATEMG_DATA_DIR (data=public: condition and subject on
 # myoarmband, session on ciil), LDA and random forest x self/self_balanced/finetune/synthetic
 # with the chatemg and jitter generators and the trivial ones it must beat downstream too
-# (persistence, random_walk, nearest: issue 28): 48 jobs at seed 0, and ChatEMG's seeds 1 and
-# 2 (issue 25: a generator's own training variance enters every interval; the report averages
-# a cell's seeds per recording and shows their spread beside the subjects') as 12 more jobs
-# that join the sweep (Hydra's sweeper runs one product; the other cells' seeds would add 84
-# jobs, ~15 min, for methods that train no generator):
+# (persistence, random_walk, nearest: issue 28): 48 jobs at seed 0, then seeds 1 and 2 of
+# every cell whose windows are random draws - ChatEMG, jitter, random walk, nearest (issue 25:
+# a generator's own variance enters every interval; issue 35: the trivial generators and
+# jitter get the same seeds as ChatEMG, or ChatEMG's seed-averaged row would be compared with
+# one draw of theirs) - as 48 more jobs that join the sweep (Hydra's sweeper runs one product;
+# seeds of the deterministic cells would add jobs that only repeat a number). Both commands
+# from one commit, so the report holds one (issue 35 item 6):
 #   chatemg-bench experiment=public
-#   CHATEMG_JOIN_SWEEP=<its sweep id> chatemg-bench experiment=public +cell=synthetic_chatemg seed=1,2
+#   CHATEMG_JOIN_SWEEP=<its sweep id> chatemg-bench experiment=public \
+#     +cell=synthetic_chatemg,synthetic_jitter,synthetic_random_walk,synthetic_nearest seed=1,2
 # The transformer classifier is left out so the sweep fits a session: it trains up to 30
 # epochs per recording, and again for each TSTR/TRTR control; add it with
 # classifier=lda,rf,transformer where the time allows.
