@@ -21,7 +21,7 @@ FLOORS = [
     ["errors", "intents", "provenance", "conf"],
     ["config"],
     ["recording", "tracking", "lightning_support", "stats"],
-    ["mlflow_models", "data"],
+    ["mlflow_models", "data", "verdict"],
     ["protocol"],
     ["generators", "classifiers"],
     ["zoo"],

@@ -85,6 +85,7 @@ def log_run(store, tmp_path, monkeypatch):
         status: str = "FINISHED", results: bool = True, overrides: tuple[str, ...] = (),
         metrics: dict[str, float] | None = None,
         pure: dict[str, list[float]] | None = None,
+        balanced: dict[str, list[float]] | None = None,
     ) -> str:  # fmt: skip
         monkeypatch.setenv(SWEEP_ENV, sweep_id)
         chosen = [f"method={method}", f"classifier={classifier}", f"scenario={scenario}"]
@@ -98,6 +99,7 @@ def log_run(store, tmp_path, monkeypatch):
         rows = [
             {"subject": s, "recording": f"{s}/r{i}", "accuracy": a}
             | {"accuracy_pure": pure[s][i] if pure else float("nan")}  # as run_cell writes it
+            | ({"balanced_accuracy": balanced[s][i]} if balanced else {})
             | controls  # the same on every recording, so the subjects' mean is the number
             for s, values in accuracies.items()
             for i, a in enumerate(values)
@@ -179,12 +181,17 @@ def test_p_values_and_subject_means_are_recomputed_from_the_runs(log_run, store,
     (comparison,) = by_method["Self"]["comparisons"].values()
     assert list(by_method["Self"]["comparisons"]) == ["ChatEMG"]
     assert comparison["p_ranksum"] == pytest.approx(expected, rel=1e-12)
-    # the subject is the unit: six subjects' mean gains, all positive -> exact p 1/64; the
-    # one primary comparison of the table is its own Holm family
+    # the subject is the unit: six subjects' mean gains, all positive -> exact p 1/64 that it
+    # helps, 1 that it hurts; the one primary comparison of the table is its own Holm family,
+    # read two-sided (2/64)
     d = subject_differences(synthetic, SELF6)
     assert (comparison["n_subjects"], comparison["n_recordings"]) == (6, 12)
     assert comparison["primary"] is True
-    assert comparison["p_signed_rank"] == comparison["p_holm"] == pytest.approx(1 / 64)
+    assert comparison["p_signed_rank"] == pytest.approx(1 / 64)
+    assert comparison["p_signed_rank_less"] == pytest.approx(1.0)
+    assert comparison["p_two_sided"] == comparison["p_holm"] == pytest.approx(2 / 64)
+    assert comparison["verdict"] == "helps"
+    assert comparison["margin"] == 0.02 and comparison["p_equivalence"] > 0.5  # gains of 10 pp
     assert comparison["p_floor"] == pytest.approx(1 / 64)
     assert comparison["estimate"] == pytest.approx(brute_force_hodges_lehmann(d))
     assert comparison["mean_difference"] == pytest.approx(d.mean())
@@ -201,35 +208,35 @@ def test_p_values_and_subject_means_are_recomputed_from_the_runs(log_run, store,
     means = [np.mean(v) for v in SELF6.values()]
     assert by_method["Self"]["subject_spread"] == pytest.approx(np.std(means, ddof=1))
     assert table["primary_family"] == {
-        "members": 1, "n_subjects": 6, "holm_floor": 1 / 64, "tested": True,
+        "members": 1, "n_subjects": 6, "holm_floor": 2 / 64, "tested": True,
+        "equivalence_floor": 1 / 64, "equivalence_tested": True,
     }  # fmt: skip
     (combined,) = numbers["combined"]
     assert (combined["classifier"], combined["synthetic"], combined["baseline"]) == (
         "lda", "ChatEMG", "Self",
     )  # fmt: skip
     assert combined["tables"] == ["condition/simulated"] and combined["not_combined"] == {}
-    assert combined["p_stouffer"] == pytest.approx(1 / 64)  # one table: its own p
+    assert combined["p_stouffer"] == pytest.approx(1 / 128)  # one table: its own mid-p
+    assert combined["p_holm"] == pytest.approx(2 / 128) and combined["verdict"] == "helps"
     markdown = (tmp_path / "r" / "report.md").read_text()
     assert "SIMULATED" in markdown.splitlines()[0]
-    row = (
-        f"| LDA | Self | 55.0 ± 5.0 | 62.5 ± 7.5 | 61.0 ± 1.0 | 68.0 ± 2.0 | 45.0 ± 5.0 |"
-        f" 70.0 ± 5.0 | 60.2 | **{format_p(1 / 64)}** | **{format_p(expected)}** |"
-    )
-    assert row in markdown
-    interval = f"[{100 * walsh[0]:+.1f}, {100 * walsh[-1]:+.1f}] (97 %)"
+    row = "| LDA | Self | 55.0 | 62.5 | 61.0 | 68.0 | 45.0 | 70.0 | 60.2 | – |"
+    assert row in markdown  # no balanced accuracy logged: its column says so
+    interval = f"[{100 * walsh[0]:+.1f}, {100 * walsh[-1]:+.1f}]"
     assert (
         f"| LDA | ChatEMG | Self | primary | 6 (12) |"
-        f" **{100 * brute_force_hodges_lehmann(d):+.1f} {interval}** |"
+        f" {100 * brute_force_hodges_lehmann(d):+.1f} {interval} | {format_p(1 / 64)} | 1 |"
+        f" **{format_p(2 / 64)}** |"
     ) in markdown
     assert "| adapted to: condition on simulated | 6 subjects, 12 recordings |" in markdown
-    assert "smallest attainable p at this n 0.016" in markdown
+    assert "smallest attainable two-sided p at this n 0.031" in " ".join(markdown.split())
     assert (tmp_path / "r" / "figures" / "forest.png").stat().st_size > DRAWN_PNG_BYTES
 
 
 def test_holm_runs_over_the_primary_family_and_stouffer_over_disjoint_scenarios(
     log_run, store, tmp_path
 ):
-    from chatemg.stats import holm, signed_rank_greater, stouffer
+    from chatemg.stats import holm, signed_rank_greater, signed_rank_mid_p, stouffer
 
     uri = store
     balanced = shifted(SELF6, {s: [0.02, -0.01] for s in SELF6})
@@ -255,15 +262,22 @@ def test_holm_runs_over_the_primary_family_and_stouffer_over_disjoint_scenarios(
     found = {
         (name, row["method"]): c for row in table["rows"] for name, c in row["comparisons"].items()
     }
-    assert len(found) == 8  # ChatEMG and Jitter over the three baselines, each over the other
+    assert len(found) == 7  # ChatEMG and Jitter over the three baselines, ChatEMG - Jitter
+    assert ("ChatEMG", "Jitter") in found and ("Jitter", "ChatEMG") not in found
     primary = {k: c for k, c in found.items() if c["primary"]}
     assert sorted(primary) == [
         ("ChatEMG", "Fine-tune"), ("ChatEMG", "Self"), ("ChatEMG", "Self (balanced)"),
     ]  # fmt: skip
-    raw = np.array([c["p_signed_rank"] for c in primary.values()])
-    np.testing.assert_allclose([c["p_holm"] for c in primary.values()], holm(raw))
-    assert table["primary_family"]["members"] == 3
-    assert table["primary_family"]["holm_floor"] == pytest.approx(3 / 64)
+    # 3 two-sided tests over 6 subjects reach at best 3 x 2/64 = 0.094: helps / hurts cannot
+    # be decided, equivalence (3 x 1/64 = 0.047) can
+    family = table["primary_family"]
+    assert (family["members"], family["tested"], family["equivalence_tested"]) == (3, False, True)
+    assert family["holm_floor"] == pytest.approx(6 / 64)
+    assert family["equivalence_floor"] == pytest.approx(3 / 64)
+    assert all(c["p_holm"] is None and c["p_signed_rank"] is None for c in primary.values())
+    raw = np.array([c["p_equivalence"] for c in primary.values()])
+    np.testing.assert_allclose([c["p_equivalence_holm"] for c in primary.values()], holm(raw))
+    assert {c["verdict"] for c in primary.values()} <= {"equivalent", "inconclusive"}
     for key, c in found.items():
         if key not in primary:  # secondary: unadjusted p, no Holm, not in the family
             assert c["p_holm"] is None and 0 < c["p_signed_rank"] <= 1, key
@@ -273,15 +287,17 @@ def test_holm_runs_over_the_primary_family_and_stouffer_over_disjoint_scenarios(
         c for c in numbers["combined"] if (c["synthetic"], c["baseline"]) == ("ChatEMG", "Self")
     )
     assert combined["tables"] == ["condition/simulated", "session/simulated"]
-    per_table = combined["per_table"]
-    p = [per_table[k]["p_signed_rank"] for k in combined["tables"]]
-    assert combined["p_stouffer"] == pytest.approx(stouffer(np.array(p), np.array([6, 6])))
+    d = subject_differences(synthetic, SELF6)
+    mid = signed_rank_mid_p(d)  # the same differences in both scenarios
+    assert combined["p_stouffer"] == pytest.approx(stouffer(np.array([mid, mid]), np.array([6, 6])))
+    assert combined["p_two_sided"] == pytest.approx(2 * combined["p_stouffer"])
     assert combined["n_subjects"] == 12 and combined["k"] == 2
     family = [c for c in numbers["combined"] if c["primary"] and c["metric"] == "accuracy"]
     assert len(family) == 3
     np.testing.assert_allclose(
-        [c["p_holm"] for c in family], holm(np.array([c["p_stouffer"] for c in family]))
+        [c["p_holm"] for c in family], holm(np.array([c["p_two_sided"] for c in family]))
     )
+    assert combined["verdict"] == "helps"
     assert all(c["p_holm"] is None for c in numbers["combined"] if not c["primary"])
 
 
@@ -323,7 +339,8 @@ def test_a_cell_averages_its_generator_seeds_and_shows_both_spreads(log_run, sto
     by_method = {row["method"]: row for row in table["rows"]}
     chatemg = by_method["ChatEMG"]
     assert chatemg["seeds"] == 3 and len(chatemg["run_ids"]) == 3
-    assert "seeds" not in by_method["Jitter"]  # an augmentation trains no generator
+    assert by_method["Jitter"]["seeds"] == 1  # its draws are seeded too: a synthetic row counts
+    assert "seeds" not in by_method["Self"]
     averages = [np.mean([np.mean(v) for v in a.values()]) for a in seeds.values()]
     assert chatemg["average"] == pytest.approx(np.mean(averages))
     assert chatemg["seed_spread"] == pytest.approx(np.std(averages, ddof=1))
@@ -366,8 +383,8 @@ def test_pure_accuracy_gets_tables_and_comparisons_of_its_own(log_run, store, tm
     assert {c["metric"] for c in numbers["combined"]} == {"accuracy", "accuracy_pure"}
     for name in ("tables/condition.tex", "tables/condition-pure.tex", "figures/accuracy-pure.png"):
         assert (out / name).is_file(), name
-    assert (out / "figures" / "forest-accuracy-pure.png").is_file()
-    assert "single-intent query windows" in (out / "report.md").read_text()
+    assert "single-intent query windows" in (out / "report.md").read_text()  # its figure
+    assert "| LDA | ChatEMG | Self | primary | 2 (4) |" in (out / "appendix.md").read_text()
 
 
 def test_simulated_and_real_runs_never_share_a_table(log_run, store, tmp_path):
@@ -497,14 +514,24 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
     assert not list(out.rglob("*.html")) and not list(out.rglob("*.pdf"))
     markdown = (out / "report.md").read_text()
     rows = _markdown_rows(markdown, "| Classifier | Method |")
-    assert len(rows) == 9 and len({(r[0], r[1]) for r in rows}) == 9
-    for row in rows:  # ..., Average, p subjects (ChatEMG (tiny) >), p rank-sum, paper (...)
-        average, p_subjects, p_ranksum = float(row[-3]), row[-2], row[-1]
-        assert 0 <= average <= 100
-        if row[1] != "ChatEMG (tiny)":  # a secondary comparison: unadjusted, or no test
-            assert 0 < float(p_ranksum) <= 1
-            assert p_subjects == "n/t" or 0 < float(p_subjects.strip("()")) <= 1
+    assert len(rows) == 12 and len({(r[0], r[1]) for r in rows}) == 12
+    for row in rows:  # ..., S3, Average, Balanced
+        assert 0 <= float(row[-2]) <= 100 and 0 <= float(row[-1]) <= 100
+    # the first screen: findings, the headline (3 subjects: no family can reject), its figure
+    first = markdown.splitlines()[:40]
+    assert "## Findings" in first and "![" in "\n".join(first)
+    headline = _markdown_rows(markdown, "| Data | Scenario | Classifier |")
+    assert [r[2] for r in headline] == ["LDA", "RF", "Transformer"]
+    assert {r[8] for r in headline} == {r[10] for r in headline} == {"not testable"}
+    assert max(len(line) for line in markdown.splitlines()) <= 400
+    summary = json.loads((out / "report.json").read_text())["summary"]
+    assert [(e["classifier"], e["verdict"]) for e in summary] == [
+        ("lda", "not testable"), ("rf", "not testable"), ("transformer", "not testable"),
+    ]  # fmt: skip
+    assert all(e["balanced_accuracy"]["verdict"] == "not testable" for e in summary)
+    assert (out / "figures" / "headline.png").stat().st_size > DRAWN_PNG_BYTES
     assert (out / "tables" / "condition-pure.tex").is_file()  # accuracy_pure has its table
+    assert (out / "tables" / "condition-balanced.tex").is_file()
     assert (out / "figures" / "forest.png").stat().st_size > DRAWN_PNG_BYTES
     assert "\\toprule" in (out / "tables" / "condition.tex").read_text()
 
@@ -520,7 +547,9 @@ def test_smoke_report_numbers_match_the_runs(smoke_sweep, tmp_path):
     uri = f"sqlite:///{folder}/m.db"
     assert report_main(["--tracking-uri", uri, "--out", str(tmp_path / "r")]) == 0
     tables = json.loads((tmp_path / "r" / "report.json").read_text())["tables"]
-    assert [t["metric"] for t in tables] == ["accuracy", "accuracy_pure"]
+    assert [t["metric"] for t in tables] == [
+        "accuracy", "accuracy_pure", "balanced_accuracy", "balanced_accuracy_pure",
+    ]  # fmt: skip
     table = tables[0]
     client = MlflowClient(tracking_uri=uri)
 
@@ -553,10 +582,12 @@ def test_smoke_report_numbers_match_the_runs(smoke_sweep, tmp_path):
             assert comparison["n_subjects"] == len(per_subject)
             assert comparison["mean_difference"] == pytest.approx(per_subject.mean(), abs=1e-12)
             assert comparison["ci_low"] <= comparison["estimate"] <= comparison["ci_high"]
-            assert comparison["primary"] is False and comparison["p_holm"] is None
+            # primary (ChatEMG at any size), but 3 subjects cannot reject: no Holm value
+            assert comparison["primary"] is True and comparison["p_holm"] is None
+            assert comparison["verdict"] == "not testable"
             assert comparison["p_floor"] == pytest.approx(2.0 ** -len(per_subject))
             checked += 1
-    assert checked == 6  # Self and Fine-tune for each of the 3 classifiers
+    assert checked == 9  # Self, Self (balanced) and Fine-tune for each of the 3 classifiers
     assert np.isfinite([r["average"] for r in rows]).all()
     assert re.search(r"sweep id\s+: \S+", (tmp_path / "r" / "report.md").read_text())
 
@@ -583,12 +614,13 @@ def test_an_ablation_sweep_reports_each_knob_against_self(log_run, store, tmp_pa
     assert points[0]["p_over_self"] is None and points[0]["nrmse"] is None
     assert points[0]["estimate"] is None
     # the subject the unit: temperature 1.0 gains 0.3 on A and 0.225 on B (shift 0.2625,
-    # interval [0.225, 0.3]); 2 subjects give p >= 1/4 and 2 points a Holm floor of 1/2, so no
-    # test is run: no p-value at all, the estimates with their intervals
+    # interval [0.225, 0.3]); 2 subjects give a two-sided p >= 1/2 and 2 points a Holm floor of
+    # 1, so no test is run: no p-value at all, the estimates with their intervals
     assert points[2]["n_subjects"] == 2 and points[2]["estimate"] == pytest.approx(0.2625)
     assert (points[2]["ci_low"], points[2]["ci_high"]) == pytest.approx((0.225, 0.3))
     assert points[2]["p_floor"] == pytest.approx(1 / 4)
-    assert points[2]["holm_floor"] == pytest.approx(1 / 2) and points[2]["tested"] is False
+    assert points[2]["holm_floor"] == pytest.approx(1.0) and points[2]["tested"] is False
+    assert points[2]["verdict"] == "not testable" and points[0]["verdict"] is None
     for point in points[1:]:
         assert point["p_over_self"] is point["p_signed_rank"] is point["p_ranksum"] is None
     assert points[2]["accuracy"] == pytest.approx(np.mean(pooled))
@@ -596,9 +628,12 @@ def test_an_ablation_sweep_reports_each_knob_against_self(log_run, store, tmp_pa
     assert (out / "figures" / "ablation.png").stat().st_size > DRAWN_PNG_BYTES
     markdown = (out / "report.md").read_text()
     assert "## Design choices (ablation)" in markdown
-    assert "| temperature | 1.0 | 85.0 ± 7.9 | **+26.2 [+22.5, +30.0]** | n/t | 0.300 |" in markdown
-    assert "Smallest attainable p at this n (2 subjects): 0.25" in markdown
-    assert "so no test is run" in markdown
+    assert "| temperature | 1.0 | 85.0 ± 7.9 | +26.2 [+22.5, +30.0] | not testable | 0.300 |" in (
+        markdown
+    )
+    prose = " ".join(markdown.split())
+    assert "Smallest attainable p at this n (2 subjects): 0.25" in prose
+    assert "so no test is run" in prose
 
 
 def synthetic_run_with_a_panel(log_run, store, tmp_path) -> str:
@@ -618,12 +653,13 @@ def test_a_report_folder_is_lean_portable_and_names_the_panels_runs(
     out = tmp_path / "reports" / "r"
     files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     assert files == [
-        "figures/accuracy.png", "report.json", "report.md", "tables/condition.tex",
+        "appendix.md", "figures/accuracy.png", "report.json", "report.md", "tables/condition.tex",
     ]  # fmt: skip
     markdown = (out / "report.md").read_text()
-    assert run_id in markdown and "figures/tsne.png" in markdown
+    appendix = (out / "appendix.md").read_text()
+    assert run_id in appendix and "figures/tsne.png" in appendix
     assert "tracking URI : sqlite:///m.db" in markdown  # relative to the launch folder
-    assert str(tmp_path) not in markdown + (out / "report.json").read_text()
+    assert str(tmp_path) not in markdown + appendix + (out / "report.json").read_text()
     rebuild = json.loads((out / "report.json").read_text())["command"]
     assert (
         rebuild == "chatemg-report --tracking-uri sqlite:///m.db --experiment chatemg"

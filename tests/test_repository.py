@@ -1,10 +1,13 @@
 """What the repository itself must keep true: committed reports stay lean and portable.
 
 A report is regenerated with every sweep and git keeps every version, so a folder under
-reports/ holds only report.md, report.json, tables and summary PNGs (HTML and per-run panels
-live in MLflow), and names no machine path that nobody else can open.
+reports/ holds only report.md, appendix.md, report.json, tables and summary PNGs (HTML and
+per-run panels live in MLflow), and names no machine path that nobody else can open. A report
+in the findings-first form (its report.json has a ``summary``) opens with its findings: a
+reader finds the verdicts in the first screen of a file small enough to read.
 """
 
+import json
 import re
 from pathlib import Path
 
@@ -12,9 +15,20 @@ import pytest
 
 REPORTS = Path(__file__).resolve().parents[1] / "reports"
 MAX_FOLDER_BYTES = 2 * 1024 * 1024
-ALLOWED = re.compile(r"^(report\.md|report\.json|tables/[^/]+\.tex|figures/[^/]+\.png)$")
+ALLOWED = re.compile(
+    r"^(report\.md|appendix\.md|report\.json|tables/[^/]+\.tex|figures/[^/]+\.png)$"
+)
+FIRST_SCREEN = 40  # lines
+MAX_REPORT_MD_BYTES = 40_000
+MAX_LINE = 400
+VERDICTS = {"helps", "hurts", "equivalent", "inconclusive", "not testable"}
 ABSOLUTE_PATH = re.compile(r'(sqlite:////|file:///|[ "(=]/[A-Za-z0-9_.-]+/[A-Za-z0-9_.-]+/)')
 FOLDERS = sorted(p for p in REPORTS.iterdir() if p.is_dir()) if REPORTS.is_dir() else []
+
+
+def _numbers(folder: Path) -> dict:
+    path = folder / "report.json"
+    return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
 
 
 @pytest.mark.parametrize("folder", FOLDERS, ids=lambda p: p.name)
@@ -29,6 +43,24 @@ def test_a_committed_report_is_lean_and_portable(folder):
         if path.suffix in (".md", ".json", ".tex"):
             found = ABSOLUTE_PATH.search(path.read_text(encoding="utf-8"))
             assert found is None, f"{path.name} names a machine path: {found.group(0)!r}"
+
+
+FINDINGS_FIRST = [f for f in FOLDERS if "summary" in _numbers(f)] if FOLDERS else []
+
+
+@pytest.mark.parametrize("folder", FINDINGS_FIRST, ids=lambda p: p.name)
+def test_a_findings_first_report_opens_with_its_verdicts(folder):
+    markdown = (folder / "report.md").read_text(encoding="utf-8")
+    lines = markdown.splitlines()
+    first = "\n".join(lines[:FIRST_SCREEN])
+    assert "## Findings" in first and "| Verdict |" in first and "](figures/headline.png)" in first
+    assert len(markdown.encode()) < MAX_REPORT_MD_BYTES
+    assert max(len(line) for line in lines) <= MAX_LINE
+    summary = _numbers(folder)["summary"]
+    assert summary and {e["verdict"] for e in summary} <= VERDICTS
+    for entry in summary:
+        assert {"verdict", "estimate", "ci_low", "ci_high", "margin"} <= set(entry)
+        assert entry["verdict"] in first
 
 
 def test_the_path_check_catches_what_it_must():

@@ -1,6 +1,6 @@
 """Scale-out: launchers compose, parallel jobs share one SQLite store, a real tracking server.
 
-The end-to-end tests are slow-marked: each runs the smoke experiment (9 jobs).
+The end-to-end tests are slow-marked: each runs the smoke experiment (12 jobs).
 """
 
 import json
@@ -34,7 +34,7 @@ def test_launchers_compose(launcher, target):
 def check_smoke_runs(uri: str) -> None:
     mlflow.set_tracking_uri(uri)
     runs = mlflow.search_runs(experiment_names=["chatemg"], filter_string="tags.sweep_id LIKE '%'")
-    assert len(runs) == 9 and set(runs["status"]) == {"FINISHED"}
+    assert len(runs) == 12 and set(runs["status"]) == {"FINISHED"}
     assert runs["tags.sweep_id"].nunique() == 1
     client = MlflowClient(tracking_uri=uri)
     for run_id in runs["run_id"]:

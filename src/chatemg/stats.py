@@ -59,11 +59,17 @@ def ranksum_greater(synthetic: np.ndarray, baseline: np.ndarray) -> float:
 # above), the Hodges-Lehmann estimate (median of the Walsh averages) with its exact
 # signed-rank confidence interval (distribution-free: it assumes only differences symmetric
 # about the shift, and keeps its coverage at n = 6-16 where a percentile bootstrap of the mean
-# under-covers), and d_z = mean / std of the differences. A test is only worth running where it
-# can reject: with n subjects the smallest one-sided signed-rank p is 1 / 2**n, so a Holm
-# family of m comparisons can never go below m / 2**n (:func:`smallest_holm`). Comparisons are
-# combined over tables by Stouffer's weighted Z (weights sqrt(subjects)), only over tables
-# whose recordings are disjoint (the caller checks; see chatemg.report.tables).
+# under-covers), and d_z = mean / std of the differences. Each comparison is tested both ways
+# and for equivalence: the one-sided p that it helps (> 0) and that it hurts (< 0), the
+# two-sided p = 2 min of the two that a decision reads (one family for both directions, so
+# the chance of any false "helps" or "hurts" in a family stays at the level), and the paired
+# equivalence test at a margin m (two one-sided signed-rank tests that the shift lies above -m
+# and below +m; both reject at 5 % exactly when the exact 90 % interval lies inside [-m, +m]).
+# A test is only worth running where it can reject: with n subjects the smallest one-sided
+# signed-rank p is 1 / 2**n (two-sided 2 / 2**n), so a Holm family of m comparisons can never
+# go below m / 2**n (:func:`smallest_holm`). Comparisons are combined over tables by Stouffer's
+# weighted Z (weights sqrt(subjects)) of the tables' mid-p values, only over tables whose
+# recordings are disjoint (the caller checks; see chatemg.report.tables).
 
 #: The signed-rank test enumerates all sign flips up to EXACT_MAX differences, else draws N_FLIPS.
 EXACT_MAX = 16
@@ -71,9 +77,11 @@ N_FLIPS = 2**16
 CONFIDENCE = 0.95
 #: The level every test of a report is read at (Holm-adjusted in a primary family).
 SIGNIFICANCE = 0.05
-#: p-values are kept inside (P_FLOOR, 1 - P_FLOOR) before Stouffer's probit, so that a
-#: comparison with every difference negative (exact p = 1) weighs in finitely.
-P_FLOOR = 1e-12
+#: The interval the equivalence test inverts: both one-sided tests at SIGNIFICANCE.
+EQUIVALENCE_CONFIDENCE = 1 - 2 * SIGNIFICANCE
+#: The smallest accuracy difference that matters (0..1): 2 points, the default of a report's
+#: ``margin`` (a config value; every report prints the one it used).
+MARGIN = 0.02
 #: Accuracy differences (0..1) whose std is below this are all equal.
 SPREAD_TOLERANCE = 1e-12
 INTERVAL_METHOD = (
@@ -95,6 +103,12 @@ class PairedComparison:
     effect_size: float  # d_z: mean / std (ddof 1) over subjects; NaN when undefined
     p_signed_rank: float  # one-sided: the subjects' differences are shifted above 0
     p_floor: float  # the smallest p the test can give at n_subjects
+    p_signed_rank_less: float = float("nan")  # one-sided: shifted below 0 (it hurts)
+    p_two_sided: float = float("nan")  # 2 x the smaller one-sided p, capped at 1
+    margin: float = MARGIN
+    p_equivalence: float = float("nan")  # the larger p of the two one-sided tests at +-margin
+    equivalence_low: float = float("nan")  # the exact EQUIVALENCE_CONFIDENCE interval
+    equivalence_high: float = float("nan")
     interval_method: str = INTERVAL_METHOD
 
 
@@ -106,16 +120,17 @@ def smallest_signed_rank_p(n: int) -> float:
     return 2.0**-n
 
 
-def smallest_holm(n: int, m: int) -> float:
+def smallest_holm(n: int, m: int, sides: int = 1) -> float:
     """The smallest Holm-adjusted value a family of ``m`` signed-rank tests over ``n``
-    subjects can reach (its smallest p times m, capped at 1): at or above the significance
-    level, the family cannot reject whatever the data, so it should not be run as a test."""
-    return min(1.0, m * smallest_signed_rank_p(n))
+    subjects can reach (its smallest p - ``sides`` / 2**n - times m, capped at 1): at or above
+    the significance level, the family cannot reject whatever the data, so it should not be
+    run as a test."""
+    return min(1.0, m * sides * smallest_signed_rank_p(n))
 
 
-def can_reject(n: int, m: int = 1) -> bool:
+def can_reject(n: int, m: int = 1, sides: int = 1) -> bool:
     """Whether a Holm family of ``m`` signed-rank tests over ``n`` subjects can reject at all."""
-    return smallest_holm(n, m) < SIGNIFICANCE
+    return smallest_holm(n, m, sides) < SIGNIFICANCE
 
 
 def signed_rank_greater(differences: np.ndarray, seed: int = 0) -> float:
@@ -141,6 +156,55 @@ def signed_rank_greater(differences: np.ndarray, seed: int = 0) -> float:
         return float(np.mean(signs @ ranks >= observed - 1e-9))
     signs = np.random.default_rng(seed).random((N_FLIPS, d.size)) < 0.5
     return float((1 + np.sum(signs @ ranks >= observed - 1e-9)) / (1 + N_FLIPS))
+
+
+def signed_rank_mid_p(differences: np.ndarray) -> float:
+    """The one-sided (> 0) signed-rank mid-p value: P(T+ > t) + P(T+ = t) / 2 under the exact
+    null (up to ``EXACT_MAX`` nonzero differences; above, the normal approximation, which is
+    mid-p already).
+
+    What Stouffer combines: unlike the exact p it is never 0 or 1 (all n differences positive
+    give 2**-(n+1), all negative 1 - 2**-(n+1), none nonzero 1/2), and the two directions' mid-p
+    values add to 1, so a table's probit z is symmetric and bounded by what its subjects can
+    attain (:func:`attainable_z`) instead of clipped at an arbitrary floor.
+    """
+    d = np.asarray(differences, dtype=float)
+    if d.size == 0 or not np.isfinite(d).all():
+        raise ValueError(f"the signed-rank test needs finite differences, got {d.tolist()}")
+    d = d[d != 0]
+    if d.size == 0:
+        return 0.5
+    ranks = stats.rankdata(np.abs(d))
+    observed = ranks[d > 0].sum()
+    if d.size > EXACT_MAX:
+        mean, var = ranks.sum() / 2, np.sum(ranks**2) / 4
+        return float(stats.norm.sf((observed - mean) / np.sqrt(var)))
+    signs = (np.arange(2**d.size)[:, None] >> np.arange(d.size)) & 1
+    totals = signs @ ranks
+    above = np.mean(totals > observed + 1e-9)
+    equal = np.mean(np.abs(totals - observed) <= 1e-9)
+    return float(above + equal / 2)
+
+
+def attainable_z(n: int) -> float:
+    """The largest Stouffer z one sample of ``n`` subjects can contribute: the probit of the
+    most extreme mid-p, 2**-(n+1) (8 subjects: 2.89)."""
+    return float(stats.norm.isf(2.0 ** -(n + 1)))
+
+
+def equivalence_p(differences: np.ndarray, margin: float, seed: int = 0) -> float:
+    """The paired equivalence test at ``margin`` (two one-sided signed-rank tests): the larger
+    p of "the shift lies above -margin" and "below +margin". Below the level exactly where the
+    exact ``EQUIVALENCE_CONFIDENCE`` signed-rank interval lies inside [-margin, +margin]."""
+    if margin <= 0:
+        raise ValueError(f"an equivalence margin is > 0, got {margin}")
+    d = np.asarray(differences, dtype=float)
+    return max(signed_rank_greater(d + margin, seed), signed_rank_greater(margin - d, seed))
+
+
+def two_sided(p_greater: float, p_less: float) -> float:
+    """The two-sided p of a pair of one-sided ones: twice the smaller, capped at 1."""
+    return min(1.0, 2 * min(p_greater, p_less))
 
 
 def walsh_averages(differences: np.ndarray) -> np.ndarray:
@@ -219,9 +283,10 @@ def pair_by_subject(synthetic: pd.Series, baseline: pd.Series) -> SubjectPairs:
 
 
 def paired_comparison(
-    synthetic: np.ndarray, baseline: np.ndarray, seed: int = 0
+    synthetic: np.ndarray, baseline: np.ndarray, seed: int = 0, margin: float = MARGIN
 ) -> PairedComparison:
-    """The comparison of paired per-subject accuracies (same subjects, same order)."""
+    """The comparison of paired per-subject accuracies (same subjects, same order): both
+    one-sided tests, the two-sided p, and the equivalence test at ``margin``."""
     synthetic, baseline = np.asarray(synthetic, float), np.asarray(baseline, float)
     if synthetic.shape != baseline.shape or synthetic.size == 0:
         raise ValueError(
@@ -230,6 +295,8 @@ def paired_comparison(
         )
     d = synthetic - baseline
     estimate, low, high, level = hodges_lehmann(d)
+    _, equivalence_low, equivalence_high, _ = hodges_lehmann(d, EQUIVALENCE_CONFIDENCE)
+    greater, less = signed_rank_greater(d, seed), signed_rank_greater(-d, seed)
     return PairedComparison(
         n_subjects=int(d.size),
         estimate=estimate,
@@ -238,8 +305,14 @@ def paired_comparison(
         ci_level=level,
         mean_difference=float(d.mean()),
         effect_size=standardised_effect(d),
-        p_signed_rank=signed_rank_greater(d, seed),
+        p_signed_rank=greater,
         p_floor=smallest_signed_rank_p(int(d.size)),
+        p_signed_rank_less=less,
+        p_two_sided=two_sided(greater, less),
+        margin=margin,
+        p_equivalence=equivalence_p(d, margin, seed),
+        equivalence_low=equivalence_low,
+        equivalence_high=equivalence_high,
     )
 
 
@@ -256,14 +329,26 @@ def holm(p_values: np.ndarray) -> np.ndarray:
     return adjusted
 
 
-def stouffer(p_values: np.ndarray, n: np.ndarray) -> float:
-    """One-sided p-values of independent samples combined by Stouffer's weighted Z,
-    weights ``sqrt(n)`` (``n`` = subjects of each sample)."""
-    p = np.clip(np.asarray(p_values, dtype=float), P_FLOOR, 1 - P_FLOOR)
+def stouffer_z(p_values: np.ndarray, n: np.ndarray) -> float:
+    """One-sided p-values of independent samples combined by Stouffer's weighted Z, weights
+    ``sqrt(n)`` (``n`` = subjects of each sample): sum(w z) / sqrt(sum(w^2)), z = probit(1 - p).
+
+    The p-values must lie strictly inside (0, 1): pass mid-p values
+    (:func:`signed_rank_mid_p`), whose z each sample's size bounds; an exact p of 1 (every
+    difference negative) would need a clip, and any clip is a z the data cannot give.
+    """
+    p = np.asarray(p_values, dtype=float)
     weights = np.sqrt(np.asarray(n, dtype=float))
     if p.size == 0 or p.shape != weights.shape:
         raise ValueError(f"Stouffer needs one n per p-value, got {p.size} and {weights.size}")
-    return float(stats.combine_pvalues(p, method="stouffer", weights=weights).pvalue)
+    if not ((p > 0) & (p < 1)).all():
+        raise ValueError(f"Stouffer needs p-values inside (0, 1) (mid-p), got {p.tolist()}")
+    return float(np.sum(weights * stats.norm.isf(p)) / np.sqrt(np.sum(weights**2)))
+
+
+def stouffer(p_values: np.ndarray, n: np.ndarray) -> float:
+    """The combined one-sided p of :func:`stouffer_z`."""
+    return float(stats.norm.sf(stouffer_z(p_values, n)))
 
 
 @dataclass(frozen=True)
@@ -278,14 +363,23 @@ class CombinedComparison:
     ci_level: float
     mean_difference: float  # over all subjects
     effect_size: float  # sqrt(n)-weighted mean of the samples' d_z
-    p_stouffer: float
+    p_stouffer: float  # one-sided (> 0), of the samples' mid-p values
     p_floor: float  # the smallest p_stouffer the samples' sizes allow
+    z_stouffer: float = float("nan")  # its z; |z| <= z_floor
+    z_floor: float = float("nan")  # the largest |z| the samples' sizes allow
+    p_stouffer_less: float = float("nan")  # one-sided (< 0): 1 - p_stouffer
+    p_two_sided: float = float("nan")
+    margin: float = MARGIN
+    p_equivalence: float = float("nan")  # over all the samples' subjects pooled
+    equivalence_low: float = float("nan")
+    equivalence_high: float = float("nan")
     interval_method: str = INTERVAL_METHOD
 
 
-def combine(samples: list[np.ndarray], seed: int = 0) -> CombinedComparison:
+def combine(samples: list[np.ndarray], seed: int = 0, margin: float = MARGIN) -> CombinedComparison:
     """Pool independent samples of per-subject differences: each sample's one-sided
-    signed-rank p combined by Stouffer, the shift estimated over every subject at once.
+    signed-rank mid-p combined by Stouffer (both directions, two-sided p = 2 min), the shift,
+    its intervals and the equivalence test over every subject at once.
 
     The samples must not share a recording (nor so a subject's evidence): Stouffer's Z
     assumes independent p-values, and a recording counted twice would count its evidence twice.
@@ -303,7 +397,11 @@ def combine(samples: list[np.ndarray], seed: int = 0) -> CombinedComparison:
         if defined.any()
         else float("nan")
     )
-    p_values = np.array([signed_rank_greater(s, seed) for s in samples])
+    mid_p = np.array([signed_rank_mid_p(s) for s in samples])
+    z = stouffer_z(mid_p, n)
+    z_floor = stouffer_z(np.array([2.0 ** -(int(m) + 1) for m in n]), n)
+    greater, less = float(stats.norm.sf(z)), float(stats.norm.cdf(z))
+    _, equivalence_low, equivalence_high, _ = hodges_lehmann(pooled, EQUIVALENCE_CONFIDENCE)
     return CombinedComparison(
         n_subjects=int(n.sum()),
         k=len(samples),
@@ -313,6 +411,14 @@ def combine(samples: list[np.ndarray], seed: int = 0) -> CombinedComparison:
         ci_level=level,
         mean_difference=float(pooled.mean()),
         effect_size=effect,
-        p_stouffer=stouffer(p_values, n),
-        p_floor=stouffer(np.array([smallest_signed_rank_p(int(m)) for m in n]), n),
+        p_stouffer=greater,
+        p_floor=float(stats.norm.sf(z_floor)),
+        z_stouffer=z,
+        z_floor=z_floor,
+        p_stouffer_less=less,
+        p_two_sided=two_sided(greater, less),
+        margin=margin,
+        p_equivalence=equivalence_p(pooled, margin, seed),
+        equivalence_low=equivalence_low,
+        equivalence_high=equivalence_high,
     )

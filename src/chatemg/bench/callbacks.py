@@ -138,9 +138,11 @@ def _write_report(config: DictConfig, sweep: str) -> Path | None:
     from chatemg.report.sweep import load_sweep
 
     uri, name, out = config.tracking.uri, config.tracking.experiment, Path(config.report.out)
-    rebuild = rebuild_command(uri, name, sweep, out)
+    margin = config.report.margin / 100  # percentage points in the config
+    rebuild = rebuild_command(uri, name, sweep, out, margin)
     try:
         extras = {"html": config.report.html, "run_figures": config.report.run_figures}
+        extras |= {"margin": margin}
         path = write_report(load_sweep(uri, name, sweep), out, **extras)
     except ChatEMGError as exc:
         print(f"chatemg-bench: error: no report written: {exc}", file=sys.stderr)

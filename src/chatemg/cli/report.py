@@ -18,6 +18,7 @@ from pathlib import Path
 from chatemg.cli.common import add_tracking_argument, run_command
 from chatemg.report.build import write_report
 from chatemg.report.sweep import load_sweep
+from chatemg.stats import MARGIN
 from chatemg.tracking import browse_line
 
 
@@ -34,6 +35,11 @@ def parser() -> argparse.ArgumentParser:
         "--run-figures", action="store_true",
         help="also log the per-run t-SNE and sample panels to MLflow (one report run)",
     )  # fmt: skip
+    p.add_argument(
+        "--margin", type=float, default=100 * MARGIN, metavar="POINTS",
+        help="the smallest accuracy difference that matters, in percentage points, which"
+        f" equivalence is read at (default {100 * MARGIN:g})",
+    )  # fmt: skip
     return p
 
 
@@ -43,7 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> None:
         sweep = load_sweep(args.tracking_uri, args.experiment, args.sweep_id)
         out = args.out or Path("reports") / sweep.sweep_id
-        path = write_report(sweep, out, html=args.html, run_figures=args.run_figures)
+        path = write_report(
+            sweep, out, html=args.html, run_figures=args.run_figures, margin=args.margin / 100
+        )
         print(f"report: {path}")
         print(browse_line(args.tracking_uri, args.experiment))
 

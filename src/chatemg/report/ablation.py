@@ -5,11 +5,12 @@ An ablation sweep (``experiment=ablation``) runs one design choice at a time, th
 ``ablation_knob`` and ``ablation_value`` tags. Runs of the knob ``reference`` (Self, jitter)
 are the baselines every other point is read against: each point is compared with Self of the
 same classifier with the subject as the unit (Hodges-Lehmann shift over the subjects' mean
-differences, its exact signed-rank interval, one-sided signed-rank p-value Holm-adjusted over
-the table's points), the paper's unpaired rank-sum p-value beside it. An ablation has few
+differences, its exact signed-rank interval, two-sided signed-rank p-value and equivalence
+p-value each Holm-adjusted over the table's points, and the verdict they give by
+:mod:`chatemg.verdict`), the paper's unpaired rank-sum p-value beside it. An ablation has few
 subjects and many points: where the smallest Holm value the points can reach
 (:func:`chatemg.stats.smallest_holm`) is not below the significance level, no test is run at
-all and the points are estimates with intervals, which the table says.
+all and the points are estimates with intervals ("not testable"), which the table says.
 """
 
 from __future__ import annotations
@@ -30,12 +31,18 @@ from chatemg.report.tables import (
     format_p,
     pairing_keys,
 )
+from chatemg.verdict import decide
 
 REFERENCE = "reference"
 #: The fields of a point compared with Self (all None for the Self reference itself).
 COMPARED = (
     "n_subjects", "estimate", "ci_low", "ci_high", "ci_level", "mean_difference", "p_floor",
-    "holm_floor", "tested", "p_over_self", "p_signed_rank", "p_ranksum",
+    "holm_floor", "tested", "p_over_self", "p_signed_rank", "p_ranksum", "p_signed_rank_less",
+    "p_two_sided", "margin", "p_equivalence", "p_equivalence_holm", "verdict",
+)  # fmt: skip
+#: The p-values of a point, dropped where its family cannot reject (no test is run).
+P_VALUES = (
+    "p_over_self", "p_signed_rank", "p_ranksum", "p_signed_rank_less", "p_two_sided",
 )  # fmt: skip
 
 
@@ -59,15 +66,23 @@ class AblationPoint:
     mean_difference: float | None  # mean over subjects
     p_floor: float | None  # smallest attainable p at n_subjects
     holm_floor: float | None  # smallest attainable Holm value over the table's points
-    tested: bool | None  # whether that floor is below the significance level
-    # tested only: the signed-rank p Holm-adjusted over the points, unadjusted, the paper's
+    tested: bool | None  # whether that floor (two-sided) is below the significance level
+    # tested only: the two-sided signed-rank p Holm-adjusted over the points, the one-sided
+    # ones unadjusted (> 0, < 0), the two-sided unadjusted, the paper's rank-sum
     p_over_self: float | None
     p_signed_rank: float | None
     p_ranksum: float | None
+    p_signed_rank_less: float | None
+    p_two_sided: float | None
+    margin: float | None  # the equivalence test's
+    p_equivalence: float | None
+    p_equivalence_holm: float | None  # over the points, where that family can reject
+    verdict: str | None
 
 
-def ablation_points(sweep: Sweep) -> list[AblationPoint]:
-    """Every tagged run of the sweep, knobs in the sweep's order, values in natural order."""
+def ablation_points(sweep: Sweep, margin: float = stats.MARGIN) -> list[AblationPoint]:
+    """Every tagged run of the sweep, knobs in the sweep's order, values in natural order;
+    equivalence read at ``margin``."""
     runs = sweep.runs[sweep.runs["ablation_knob"] != ""]
     if runs.empty:
         return []
@@ -96,7 +111,7 @@ def ablation_points(sweep: Sweep) -> list[AblationPoint]:
             "nrmse": _mean_nrmse(run),
         }
         if not is_self and baseline is not None:
-            point |= _against_self(values, baseline)
+            point |= _against_self(values, baseline, margin)
         fields.append(point)
     _test_if_possible([f for f in fields if "estimate" in f])
     points = [AblationPoint(**(dict.fromkeys(COMPARED) | f)) for f in fields]
@@ -104,11 +119,11 @@ def ablation_points(sweep: Sweep) -> list[AblationPoint]:
     return sorted(points, key=lambda p: (knobs.index(p.knob), value_order(p.value), p.classifier))
 
 
-def _against_self(values: pd.Series, baseline: pd.Series) -> dict[str, object]:
+def _against_self(values: pd.Series, baseline: pd.Series, margin: float) -> dict[str, object]:
     """A point against Self, the subject the unit (the p-values kept until the family is
     known to be able to reject)."""
     pairs = stats.pair_by_subject(values, baseline)
-    paired = stats.paired_comparison(pairs.synthetic, pairs.baseline, STATS_SEED)
+    paired = stats.paired_comparison(pairs.synthetic, pairs.baseline, STATS_SEED, margin)
     return {
         "n_subjects": paired.n_subjects,
         "estimate": paired.estimate,
@@ -119,20 +134,35 @@ def _against_self(values: pd.Series, baseline: pd.Series) -> dict[str, object]:
         "p_floor": paired.p_floor,
         "p_signed_rank": paired.p_signed_rank,
         "p_ranksum": stats.ranksum_greater(values.to_numpy(float), baseline.to_numpy(float)),
+        "p_signed_rank_less": paired.p_signed_rank_less,
+        "p_two_sided": paired.p_two_sided,
+        "margin": margin,
+        "p_equivalence": paired.p_equivalence,
     }
 
 
 def _test_if_possible(compared: list[dict[str, object]]) -> None:
     """Holm over the compared points where their family can reject; else drop every p-value:
     a test that cannot reject is not run (the points stay estimates with intervals)."""
-    n = max((int(f["n_subjects"]) for f in compared), default=0)
-    floor = stats.smallest_holm(n, len(compared))
-    tested = bool(compared) and stats.can_reject(n, len(compared))
-    adjusted = stats.holm(np.array([f["p_signed_rank"] for f in compared]))
-    for point, p in zip(compared, adjusted, strict=True):
+    n, m = max((int(f["n_subjects"]) for f in compared), default=0), len(compared)
+    floor = stats.smallest_holm(n, m, sides=2)
+    tested = bool(compared) and stats.can_reject(n, m, sides=2)
+    equivalence = bool(compared) and stats.can_reject(n, m)
+    adjusted = stats.holm(np.array([f["p_two_sided"] for f in compared]))
+    adjusted_equivalence = stats.holm(np.array([f["p_equivalence"] for f in compared]))
+    for point, p, e in zip(compared, adjusted, adjusted_equivalence, strict=True):
         point |= {"holm_floor": floor, "tested": tested, "p_over_self": float(p)}
+        point |= {"p_equivalence_holm": float(e) if equivalence else None}
+        point["verdict"] = str(
+            decide(
+                float(p) if tested else None, point["p_signed_rank"],
+                point["p_signed_rank_less"], float(e) if equivalence else None,
+            )
+        )  # fmt: skip
         if not tested:
-            point |= dict.fromkeys(("p_over_self", "p_signed_rank", "p_ranksum"))
+            point |= dict.fromkeys(P_VALUES)
+        if not equivalence:
+            point["p_equivalence"] = None
 
 
 def ablation_note(points: list[AblationPoint]) -> str:
@@ -144,8 +174,9 @@ def ablation_note(points: list[AblationPoint]) -> str:
     n = max(int(p.n_subjects) for p in compared)
     floor, smallest = float(compared[0].holm_floor), stats.smallest_signed_rank_p(n)
     text = (
-        f"Smallest attainable p at this n ({n} subjects): {format_p(smallest)};"
-        f" smallest attainable Holm value over the {len(compared)} points: {format_p(floor)}"
+        f"Smallest attainable p at this n ({n} subjects): {format_p(smallest)} (two-sided"
+        f" {format_p(2 * smallest)}); smallest attainable two-sided Holm value over the"
+        f" {len(compared)} points: {format_p(floor)}"
     )
     if compared[0].tested:
         return text + "."
@@ -170,7 +201,7 @@ def ablation_grid(points: list[AblationPoint]) -> tuple[list[str], list[list[Cel
     header = ["Knob", "Value"]
     for classifier in classifiers:
         label = CLASSIFIER_LABELS.get(classifier, classifier)
-        header += [f"{label} accuracy", f"{label} Δ Self [CI]", f"{label} p Holm (> Self)"]
+        header += [f"{label} accuracy", f"{label} Δ Self [CI]", f"{label} verdict (p Holm)"]
     header.append("NRMSE")
     body = []
     for knob, value in dict.fromkeys((p.knob, p.value) for p in points):
@@ -186,7 +217,8 @@ def ablation_grid(points: list[AblationPoint]) -> tuple[list[str], list[list[Cel
 
 
 def _point_cells(point: AblationPoint | None) -> list[Cell]:
-    """Accuracy, shift over Self [interval] and p Holm of one point (n/t: not tested)."""
+    """Accuracy, shift over Self [interval] and the verdict with its two-sided Holm value of
+    one point (none where not tested)."""
     if point is None:
         return [Cell("–")] * 3
     accuracy = Cell(f"{100 * point.accuracy:.1f} ± {100 * point.accuracy_std:.1f}")
@@ -194,8 +226,8 @@ def _point_cells(point: AblationPoint | None) -> list[Cell]:
         return [accuracy, Cell("–"), Cell("–")]
     shift = f"{100 * point.estimate:+.1f} [{100 * point.ci_low:+.1f}, {100 * point.ci_high:+.1f}]"
     p = point.p_over_self
-    tested = Cell("n/t") if p is None else Cell(format_p(p), bold=p < SIGNIFICANCE)
-    return [accuracy, Cell(shift, bold=point.ci_low > 0), tested]
+    verdict = point.verdict if p is None else f"{point.verdict} ({format_p(p)})"
+    return [accuracy, Cell(shift), Cell(verdict, bold=p is not None and p < SIGNIFICANCE)]
 
 
 def _mean_nrmse(run: pd.Series) -> float | None:

@@ -1,6 +1,8 @@
 """Write a sweep's report folder: Markdown, LaTeX tables, summary figures, numbers, provenance.
 
-The folder is what a repository commits, so it stays small: ``report.md``, ``report.json``,
+The folder is what a repository commits, so it stays small: ``report.md`` (its findings
+first, :mod:`chatemg.report.findings`, then the details a reader checks them by),
+``appendix.md`` (every other table and comparison, the runs), ``report.json``,
 ``tables/*.tex`` and the summary figures as PNG. The self-contained HTML and the per-run
 t-SNE and sample panels (megabytes, and already artifacts of their runs) are built only on
 request and logged to MLflow as artifacts of a *report run* in the sweep's experiment, which
@@ -35,16 +37,29 @@ from chatemg.report.document import (
 )
 from chatemg.report.extras import RUN_FIGURES, PanelRun, panel_runs, publish_extras
 from chatemg.report.fidelity import fidelity_section
+from chatemg.report.findings import (
+    CONTROL,
+    QUESTION,
+    Finding,
+    findings,
+    headline_grid,
+    run_line,
+    sentences,
+)
 from chatemg.report.plots import (
     ablation_figure,
     accuracy_figure,
     forest_figure,
+    headline_figure,
     quality_figure,
     save,
 )
 from chatemg.report.scaling import rank_correlations, scaling_points, scaling_section
-from chatemg.report.sweep import SETTINGS, Sweep
+from chatemg.report.sweep import SETTINGS, ReportError, Sweep
 from chatemg.report.tables import (
+    METRIC_SUFFIX,
+    PRIMARY_GENERATORS,
+    AccuracyRow,
     AccuracyTable,
     Cell,
     CombinedRow,
@@ -53,24 +68,36 @@ from chatemg.report.tables import (
     combined_comparisons,
     combined_grid,
     json_fields,
+    method_label,
     quality_grid,
     quality_rows,
 )
+from chatemg.stats import MARGIN
 from chatemg.tracking import portable_uri
 
 
-def write_report(sweep: Sweep, out: Path, html: bool = False, run_figures: bool = False) -> Path:
+def write_report(
+    sweep: Sweep,
+    out: Path,
+    html: bool = False,
+    run_figures: bool = False,
+    margin: float = MARGIN,
+) -> Path:
     """Build the report of ``sweep`` and move it to ``out`` (replacing an older one there).
 
     ``html`` and ``run_figures`` also build the one-file HTML report and the per-run panels
     and log them to MLflow (see the module doc); the folder itself never holds them.
+    ``margin`` (accuracy units) is the smallest difference that matters, which the
+    equivalence verdicts are read at.
     """
-    command = rebuild_command(sweep.tracking_uri, sweep.experiment, sweep.sweep_id, out)
+    if not 0 < margin < 1:
+        raise ReportError(f"margin must lie between 0 and 1 (accuracy units), got {margin}")
+    command = rebuild_command(sweep.tracking_uri, sweep.experiment, sweep.sweep_id, out, margin)
     out = Path(out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.building-", dir=out.parent))
     try:
-        _build(sweep, staging, command, html, run_figures)
+        _build(sweep, staging, command, html, run_figures, margin)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
@@ -84,12 +111,15 @@ def write_report(sweep: Sweep, out: Path, html: bool = False, run_figures: bool 
     return out / "report.md"
 
 
-def rebuild_command(tracking_uri: str, experiment: str, sweep_id: str, out: Path) -> str:
+def rebuild_command(
+    tracking_uri: str, experiment: str, sweep_id: str, out: Path, margin: float = MARGIN
+) -> str:
     """The ``chatemg-report`` call that rebuilds a report, with no machine path in it."""
     folder = os.path.relpath(Path(out).resolve(), Path.cwd())
+    chosen = [] if margin == MARGIN else ["--margin", f"{100 * margin:g}"]
     return shlex.join(
         ["chatemg-report", "--tracking-uri", portable_uri(tracking_uri), "--experiment",
-         experiment, "--sweep-id", sweep_id, "--out", folder]
+         experiment, "--sweep-id", sweep_id, "--out", folder, *chosen]
     )  # fmt: skip
 
 
@@ -103,30 +133,41 @@ def title_of(sweep: Sweep) -> str:
     return f"chatemg report: sweep {sweep.sweep_id} ({data})"
 
 
-def _build(sweep: Sweep, folder: Path, command: str, html: bool, run_figures: bool) -> None:
-    tables = accuracy_tables(sweep)
-    combined = combined_comparisons(tables)
+def _build(
+    sweep: Sweep, folder: Path, command: str, html: bool, run_figures: bool, margin: float
+) -> None:
+    tables = accuracy_tables(sweep, margin)
+    combined = combined_comparisons(tables, margin)
     quality = quality_rows(sweep)
+    headline = findings(tables, margin)
     title = title_of(sweep)
-    blocks: list[Block] = [Heading(title, 1), Paragraph(_summary(sweep))]
+    (folder / "tables").mkdir()
+    blocks: list[Block] = [Heading(title, 1)]
+    blocks += _findings_section(sweep, headline, combined, folder)
+    blocks += [Heading("Details"), Paragraph(_summary(sweep))]
     blocks += _accuracy_section(tables, folder)
     blocks += _combined_section(combined, folder)
     blocks += _quality_section(quality, folder)
     blocks += fidelity_section(sweep, quality, folder)
-    ablation = ablation_points(sweep)
+    ablation = ablation_points(sweep, margin)
     blocks += _ablation_section(ablation, folder)
     scaling = scaling_points(sweep)
     correlations = rank_correlations(scaling)
     blocks += scaling_section(scaling, correlations, folder)
+    blocks += _settings_section(sweep)
     panels = panel_runs(sweep)
+    appendix = _appendix(sweep, tables, combined, title)
     report_run = None
     if html or run_figures:
-        report_run = publish_extras(sweep, blocks, folder, panels, title, command, html)
-    blocks += _panels_section(panels, report_run)
-    blocks += _settings_section(sweep)
-    blocks += _provenance_section(sweep, command)
+        report_run = publish_extras(sweep, blocks + appendix, folder, panels, title, command, html)
+    appendix += _panels_section(panels, report_run)
+    appendix += _runs_section(sweep)
+    blocks += _provenance_section(sweep, command, report_run)
     (folder / "report.md").write_text(to_markdown(blocks), encoding="utf-8")
+    (folder / APPENDIX).write_text(to_markdown(appendix), encoding="utf-8")
     numbers = _numbers(sweep, tables, quality, command)
+    numbers["margin"] = margin
+    numbers["summary"] = [row.numbers() for row in headline]
     numbers["report_run_id"] = report_run
     numbers["combined"] = [row.numbers() for row in combined]
     numbers["ablation"] = [vars(point) for point in ablation]
@@ -134,6 +175,40 @@ def _build(sweep: Sweep, folder: Path, command: str, html: bool, run_figures: bo
         numbers["points"] = [vars(point) for point in scaling]
         numbers["correlation"] = [vars(c) for c in correlations]
     (folder / "report.json").write_text(json.dumps(numbers, indent=1) + "\n", encoding="utf-8")
+
+
+#: The second file of a report folder: what the first screen and the details leave out.
+APPENDIX = "appendix.md"
+#: Where every statistic and verdict is defined, from a report folder under reports/.
+GLOSSARY = "../README.md"
+
+
+def _findings_section(
+    sweep: Sweep, headline: list[Finding], combined: list[CombinedRow], folder: Path
+) -> list[Block]:
+    """The first screen: the question, what was run, the headline, its sentences, its figure."""
+    blocks: list[Block] = [
+        Heading("Findings"),
+        Paragraph(f"**Question.** {QUESTION}"),
+        Paragraph(run_line(sweep)),
+    ]
+    if headline:
+        header, body = headline_grid(headline)
+        margin = 100 * headline[0].margin
+        caption = (
+            f"Accuracy (%) averaged over subjects; Δ = Hodges-Lehmann shift of ChatEMG -"
+            f" {CONTROL} over subjects (percentage points) with its exact 95 % interval;"
+            f" verdict by the rules in [reports/README.md]({GLOSSARY}#verdicts), margin"
+            f" ±{margin:g} points. Details, p-values and every other comparison below and in"
+            f" [{APPENDIX}]({APPENDIX})."
+        )
+        blocks.append(Table(header, body, caption))
+    blocks.append(Paragraph(" ".join(sentences(headline, combined))))
+    if headline:
+        png = save(headline_figure(headline, combined), folder / "figures", "headline")
+        blocks.append(Image(png.relative_to(folder), f"ChatEMG - {CONTROL} per row, verdicts"))
+    blocks.append(Paragraph(f"Every statistic is defined in [reports/README.md]({GLOSSARY})."))
+    return blocks
 
 
 def _summary(sweep: Sweep) -> str:
@@ -151,27 +226,44 @@ def _summary(sweep: Sweep) -> str:
 
 
 def _table_stem(table: AccuracyTable, tables: list[AccuracyTable]) -> str:
-    """``<scenario>[-pure]`` when one table per scenario and metric, else the table's key."""
+    """``<scenario>[-<metric suffix>]`` when one table per scenario and metric, else the
+    table's key."""
     shared = sum((t.scenario, t.metric) == (table.scenario, table.metric) for t in tables) > 1
-    pure = "-pure" if table.metric == "accuracy_pure" else ""
-    return table.key if shared else f"{table.scenario}{pure}"
+    suffix = METRIC_SUFFIX[table.metric]
+    return table.key if shared else "-".join(filter(None, [table.scenario, suffix]))
+
+
+#: The metric whose tables and comparisons report.md shows (the others: the appendix).
+SHOWN_METRIC = "accuracy"
+#: The metrics with a summary figure each.
+FIGURE_METRICS = {
+    "accuracy": "",
+    "accuracy_pure": " (single-intent query windows)",
+    "balanced_accuracy": " (balanced accuracy)",
+}
+
+
+def _shown(row: AccuracyRow, synthetic: str) -> bool:
+    """The comparisons report.md lists: the primary generators against every row, and every
+    generator against Self (balanced); the appendix has every pair."""
+    return synthetic in PRIMARY_LABELS or row.method == CONTROL
+
+
+PRIMARY_LABELS = {method_label("synthetic", g) for g in PRIMARY_GENERATORS}
 
 
 def _accuracy_section(tables: list[AccuracyTable], folder: Path) -> list[Block]:
+    """Each accuracy table with its main comparisons (every table's LaTeX file too), then
+    the summary figures."""
     blocks: list[Block] = [Heading("Query accuracy")]
-    (folder / "tables").mkdir()
     for table in tables:
-        blocks.append(Heading(table.title, 3))
         header, body = table.header(), table.grid()
-        blocks.append(Table(header, body, table.legend()))
         stem = _table_stem(table, tables)
-        caption = f"{table.title}. {table.legend()}"
-        latex = to_latex(header, body, caption, f"tab:{stem}")
+        latex = to_latex(header, body, f"{table.title}. {table.legend()}", f"tab:{stem}")
         (folder / "tables" / f"{stem}.tex").write_text(latex, encoding="utf-8")
-        header, body = table.comparison_grid()
-        if body:
-            blocks.append(Table(header, body, COMPARISON_CAPTION))
-    for metric, what in (("accuracy", ""), ("accuracy_pure", " (single-intent query windows)")):
+        if table.metric == SHOWN_METRIC:
+            blocks += _table_blocks(table, _shown)
+    for metric, what in FIGURE_METRICS.items():
         shown = [t for t in tables if t.metric == metric]
         if shown:
             png = save(accuracy_figure(shown), folder / "figures", metric.replace("_", "-"))
@@ -180,46 +272,78 @@ def _accuracy_section(tables: list[AccuracyTable], folder: Path) -> list[Block]:
     return blocks
 
 
+def _table_blocks(table: AccuracyTable, keep=None) -> list[Block]:
+    """A table, its legend, and the comparisons ``keep`` chooses (all by default)."""
+    blocks: list[Block] = [Heading(table.title, 3)]
+    blocks.append(Table(table.header(), table.grid(), table.legend()))
+    header, body = table.comparison_grid(keep=keep)
+    if body:
+        blocks.append(Table(header, body, COMPARISON_CAPTION))
+    return blocks
+
+
 COMPARISON_CAPTION = (
-    "Paired comparisons of the table, the subject the unit: each subject's recordings that"
-    " both methods were scored on are averaged first (and a cell's generator seeds before"
-    " that). Δ HL = Hodges-Lehmann shift (median of the Walsh averages) of the per-subject"
-    " differences (synthetic - baseline accuracy, percentage points) with its exact"
-    " signed-rank interval, distribution-free (bold: above 0; coverage = its exact level,"
-    " below 95 % only where n <= 5 subjects cannot reach it); effect d_z = mean / std of the"
-    " subjects' differences; p signed-rank = one-sided Wilcoxon signed-rank over subjects by"
-    " exact enumeration of the sign flips (to 16 subjects, seeded Monte Carlo above); p Holm"
-    " = the same, Holm-adjusted over the table's primary family only (ChatEMG vs Self, Self"
-    " (balanced), Fine-tune; bold < 0.05), – for a secondary comparison (every other one:"
-    " its p is unadjusted and not a decision); smallest attainable p = 1 / 2^n at n subjects;"
-    " – for p where the comparison's family cannot reject at this n, so no test is run;"
-    " p rank-sum = the paper's test (unpaired, one-sided, over recordings, uncorrected), not"
-    " used for decisions."
+    "Paired comparisons, synthetic minus baseline, the subject the unit (each subject's"
+    " paired recordings averaged, a cell's seeds first). Δ HL = Hodges-Lehmann shift"
+    " (percentage points) with its exact signed-rank 95 % interval; p > / p < = one-sided"
+    " signed-rank p that it helps / hurts (exact, unadjusted); p Holm = two-sided,"
+    " Holm-adjusted over the table's primary family (primary rows only); 90 % CI and p"
+    " equiv. = the equivalence test at the margin (Holm for a primary row); verdict by"
+    " the rules in reports/README.md (a secondary row's is read on unadjusted p-values and is"
+    " no decision); – where the family cannot reject at this n."
 )
 
 
 def _combined_section(rows: list[CombinedRow], folder: Path) -> list[Block]:
-    """Each comparison combined over the sweep's independent tables, and its forest plot."""
-    if not rows:
+    """The main combined comparisons (accuracy and balanced accuracy) and the forest plot."""
+    shown = [
+        r
+        for r in rows
+        if r.metric in ("accuracy", "balanced_accuracy")
+        and (r.synthetic in PRIMARY_LABELS or r.baseline == CONTROL)
+    ]
+    if not shown:
         return []
-    header, body = combined_grid(rows)
-    caption = (
-        "Each comparison over the tables (scenarios, datasets) of one variant and metric"
-        " whose recordings are disjoint: Δ HL = Hodges-Lehmann shift over all their"
-        " subjects' differences with its exact signed-rank interval (bold: above 0), effect"
-        " = sqrt(subjects)-weighted mean of the tables' d_z, p Stouffer = the tables'"
-        " subject-level one-sided signed-rank p-values combined with weights sqrt(subjects),"
-        " p Holm = Holm over the primary comparisons of one variant and metric (bold < 0.05;"
-        " – for a secondary one), smallest attainable p = Stouffer's of the tables' 1 / 2^n;"
-        " – for p where no test can reject."
-    )
+    header, body = combined_grid(shown)
     blocks: list[Block] = [Heading("Comparisons combined over scenarios and datasets")]
-    blocks.append(Table(header, body, caption))
+    blocks.append(Table(header, body, COMBINED_CAPTION))
     blocks.append(Paragraph(combination_note(rows)))
-    for metric in dict.fromkeys(r.metric for r in rows):
+    for metric in dict.fromkeys(r.metric for r in shown):
         stem = "forest" if metric == "accuracy" else f"forest-{metric.replace('_', '-')}"
         png = save(forest_figure([r for r in rows if r.metric == metric]), folder / "figures", stem)
         blocks.append(Image(png.relative_to(folder), f"Forest plot of the comparisons ({metric})"))
+    return blocks
+
+
+COMBINED_CAPTION = (
+    "Each comparison over the tables (scenarios, datasets) of one variant and metric whose"
+    " recordings are disjoint: Δ HL over all their subjects with its exact 95 % interval;"
+    " p > / p < = Stouffer's weighted Z (weights sqrt(subjects)) of the tables' one-sided"
+    " signed-rank mid-p values, each way; p Holm = two-sided, Holm over the primary"
+    " comparisons of one variant and metric; 90 % CI and p equiv. = the equivalence test at"
+    " the margin over all the subjects; – where no test can reject. The appendix lists every"
+    " pair and metric."
+)
+
+
+def _appendix(
+    sweep: Sweep, tables: list[AccuracyTable], combined: list[CombinedRow], title: str
+) -> list[Block]:
+    """Every table with every one of its comparisons, and every combined comparison."""
+    blocks: list[Block] = [
+        Heading(f"Appendix: {title}", 1),
+        Paragraph(
+            "Every accuracy table of the sweep (all query windows, single-intent ones, and each"
+            " one's balanced accuracy) with every pair it compares, synthetic minus baseline;"
+            " [report.md](report.md) holds the findings. Definitions:"
+            f" [reports/README.md]({GLOSSARY})."
+        ),
+    ]
+    for table in tables:
+        blocks += _table_blocks(table)
+    if combined:
+        header, body = combined_grid(combined)
+        blocks += [Heading("Every combined comparison"), Table(header, body, COMBINED_CAPTION)]
     return blocks
 
 
@@ -284,10 +408,10 @@ def _ablation_section(points: list[AblationPoint], folder: Path) -> list[Block]:
         " mean ± std over intent-inferral recordings (%, recording level); Δ Self ="
         " Hodges-Lehmann shift over Self with the same classifier, the subject the unit (each"
         " subject's paired recordings averaged), percentage points, with its exact signed-rank"
-        " interval (report.json: its coverage, ci_level); p Holm (> Self) = one-sided Wilcoxon"
-        " signed-rank p-value over subjects, Holm-adjusted over the table's points (bold <"
-        " 0.05; n/t = no test run); NRMSE = mean over intents of the generated steps. "
-        + ablation_note(points)
+        " interval (report.json: its coverage, ci_level); verdict (p Holm) = the verdict by the"
+        " rules of reports/README.md, with the two-sided Wilcoxon signed-rank p-value over"
+        " subjects Holm-adjusted over the table's points where they can be tested (bold <"
+        " 0.05); NRMSE = mean over intents of the generated steps. " + ablation_note(points)
     )
     return _table_and_figure(
         "Design choices (ablation)", Table(header, body, caption), ablation_figure(points),
@@ -369,27 +493,38 @@ def _portable(command: str) -> str:
     return re.sub(r"(tracking\.uri=)\S+", r"\1<the tracking URI>", command)
 
 
-def _provenance_section(sweep: Sweep, command: str) -> list[Block]:
+def _provenance_section(sweep: Sweep, command: str, report_run: str | None) -> list[Block]:
     shas = ", ".join(sorted(set(sweep.runs["git_sha"])))
     commands = "\n".join(f"  {_portable(c)}" for c in sorted(set(sweep.runs["command"])) if c)
     lines = [
         f"tracking URI : {portable_uri(sweep.tracking_uri)} (relative to the launch folder)",
         f"experiment   : {sweep.experiment}",
         f"sweep id     : {sweep.sweep_id}",
-        f"git sha      : {shas}",
+        f"git sha      : {shas}" + (" (more than one commit)" if "," in shas else ""),
         f"datasets     : {', '.join(sorted(set(sweep.runs['dataset'])))}",
         f"simulated    : {', '.join(str(s).lower() for s in sorted(sweep.simulated))}",
         f"wall time    : {_wall_minutes(sweep)} (first run's start to last run's end)",
         f"report       : {command}",
         f"benchmark    :\n{commands}",
     ]
-    runs = [[Cell(r.run_name), Cell(r.run_id), Cell("FINISHED")] for r in sweep.runs.itertuples()]
-    runs += [[Cell(name), Cell("–"), Cell("not included")] for name in sweep.failed]
     return [
         Heading("Provenance"),
         Code("\n".join(lines)),
-        Table(["Run", "MLflow run id", "Status"], runs),
+        Paragraph(
+            f"Every run, its MLflow id and status: [{APPENDIX}]({APPENDIX})."
+            + (
+                f" The HTML report and the per-run panels: MLflow report run {report_run}."
+                if report_run
+                else ""
+            )
+        ),
     ]
+
+
+def _runs_section(sweep: Sweep) -> list[Block]:
+    runs = [[Cell(r.run_name), Cell(r.run_id), Cell("FINISHED")] for r in sweep.runs.itertuples()]
+    runs += [[Cell(name), Cell("–"), Cell("not included")] for name in sweep.failed]
+    return [Heading("Runs"), Table(["Run", "MLflow run id", "Status"], runs)]
 
 
 def _wall_minutes(sweep: Sweep) -> str:
@@ -407,6 +542,7 @@ def _numbers(
         "experiment": sweep.experiment,
         "sweep_id": sweep.sweep_id,
         "command": command,
+        "commits": sorted(set(sweep.runs["git_sha"])),
         "tables": [
             {
                 "dataset": t.dataset,
@@ -428,6 +564,7 @@ def _numbers(
                             "subject_std": r.subject_std,
                             "average": r.average,
                             "subject_spread": r.subject_spread,
+                            "balanced_average": r.balanced_average,
                             "comparisons": {k: c.numbers() for k, c in r.comparisons.items()},
                         }
                     )

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import html
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,18 +54,28 @@ def to_markdown(blocks: list[Block]) -> str:
             case Heading(text, level):
                 out.append(f"{'#' * level} {text}")
             case Paragraph(text):
-                out.append(text)
+                out.append(_wrapped(text))
             case Table(header, body, caption):
                 rows = [header, ["---"] * len(header)]
                 rows += [[_md_cell(c) for c in row] for row in body]
                 out.append("\n".join("| " + " | ".join(r) + " |" for r in rows))
                 if caption:
-                    out.append(f"*{caption}*")
+                    out.append(_wrapped(f"*{caption}*"))
             case Image(path, caption):
                 out.append(f"![{caption}]({path.as_posix()})\n\n*{caption}*")
             case Code(text):
                 out.append(f"```\n{text}\n```")
     return "\n\n".join(out) + "\n"
+
+
+#: Prose lines of report.md wrap here: a diff of a regenerated report shows the sentence that
+#: changed, and no line of prose runs past a screen.
+PROSE_WIDTH = 100
+
+
+def _wrapped(text: str) -> str:
+    """A paragraph as lines of at most :data:`PROSE_WIDTH` (Markdown joins them again)."""
+    return textwrap.fill(text, PROSE_WIDTH, break_long_words=False, break_on_hyphens=False)
 
 
 def _md_cell(cell: Cell) -> str:

@@ -18,6 +18,7 @@ from PIL import Image
 
 from chatemg.intents import INTENTS
 from chatemg.report.ablation import REFERENCE, AblationPoint
+from chatemg.report.findings import CONTROL, Difference, Finding
 from chatemg.report.tables import (
     BASELINE_LABELS,
     CLASSIFIER_LABELS,
@@ -224,18 +225,77 @@ def forest_figure(rows: list[CombinedRow]) -> Figure:
     return figure
 
 
-def _interval(c: PairedComparison | CombinedComparison) -> list[list[float]]:
+def headline_figure(rows: list[Finding], combined: list[CombinedRow]) -> Figure:
+    """The headline as a forest plot: ChatEMG - Self (balanced) per headline row (accuracy,
+    and balanced accuracy where logged), with its 95 % interval, the margin shaded, each line
+    labelled with its verdict; and per classifier the combination over independent tables
+    (black diamond)."""
+    lines: list[tuple[str, PairedComparison | CombinedComparison | Difference, str]] = []
+    for f in rows:
+        where = f"{f.scenario}/{f.dataset}" + (f" ({f.variant})" if f.variant else "")
+        label = f"{CLASSIFIER_LABELS.get(f.classifier, f.classifier)} {where}"
+        lines.append((label, f.accuracy, f.accuracy.verdict))
+    for r in combined:
+        if (r.synthetic, r.baseline, r.metric, r.variant) == (
+            rows[0].synthetic if rows else "", CONTROL, "accuracy", "",
+        ):  # fmt: skip
+            label = f"{CLASSIFIER_LABELS.get(r.classifier, r.classifier)} combined"
+            lines.append((label, r.combined, str(r.verdict)))
+    figure = Figure(figsize=(7.5, 0.9 + 0.32 * max(len(lines), 1)))
+    ax = figure.add_subplot()
+    margin = 100 * (rows[0].margin if rows else 0.0)
+    ax.axvspan(-margin, margin, color="lightgray", alpha=0.5, label=f"margin ±{margin:g}")
+    for y, (label, c, verdict) in enumerate(lines):
+        pooled = label.endswith("combined")
+        ax.errorbar(
+            100 * c.estimate, y, xerr=_interval(c), fmt="D" if pooled else "o",
+            color="black" if pooled else VERDICT_COLOURS.get(verdict, "gray"), capsize=3,
+            markersize=6 if pooled else 4,
+        )  # fmt: skip
+        balanced = next(
+            (f.balanced for f in rows if not pooled and f.balanced is not None and
+             f.accuracy is c),
+            None,
+        )  # fmt: skip
+        if balanced is not None:
+            ax.errorbar(
+                100 * balanced.estimate, y + 0.3, xerr=_interval(balanced), fmt="s",
+                color=VERDICT_COLOURS.get(balanced.verdict, "gray"), capsize=2, markersize=3,
+                alpha=0.6,
+            )  # fmt: skip
+    ax.set_yticks(range(len(lines)))
+    ax.set_yticklabels([f"{label}: {verdict}" for label, _, verdict in lines], fontsize=8)
+    ax.set_ylim(len(lines) - 0.4, -0.6)
+    ax.axvline(0, color="gray", linewidth=1)
+    ax.set_xlabel(
+        f"ChatEMG - {CONTROL}: accuracy (pp), HL shift, 95 % CI (squares: balanced accuracy)",
+        fontsize=8,
+    )
+    ax.grid(axis="x", alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    figure.tight_layout()
+    return figure
+
+
+#: A verdict's colour in the headline figure.
+VERDICT_COLOURS = {
+    "helps": "tab:green", "hurts": "tab:red", "equivalent": "tab:blue",
+    "inconclusive": "tab:orange", "not testable": "gray",
+}  # fmt: skip
+
+
+def _interval(c: PairedComparison | CombinedComparison | Difference) -> list[list[float]]:
     """A comparison's interval as errorbar's ``xerr`` (percentage points either side)."""
     return [[100 * (c.estimate - c.ci_low)], [100 * (c.ci_high - c.estimate)]]
 
 
 def _p_label(row: CombinedRow) -> str:
-    """``p Holm 0.01`` (primary), ``p 0.03`` (secondary) or ``no test`` (it cannot reject)."""
+    """``hurts, p Holm 0.01`` (primary), ``p 0.03`` (secondary, two-sided) or ``no test``."""
     if not row.tested:
         return "no test"
     if row.p_holm is not None:
-        return f"p Holm {row.p_holm:.2g}"
-    return f"p {row.combined.p_stouffer:.2g}"
+        return f"{row.verdict}, p Holm {row.p_holm:.2g}"
+    return f"p {row.combined.p_two_sided:.2g}"
 
 
 #: The trivial generators came after tab10's ten colours were taken: colours of their own.

@@ -31,6 +31,7 @@ SETTINGS = (
     "budget.generator_block_size",  # sweeps from before the generators' context = window.length
     "budget.generator_train.max_steps",
     "budget.generator_train.batch_size", "budget.transformer_epochs", "trainer.threads", "seed",
+    "generator.model.name",
 )  # fmt: skip
 CELL_TAGS = ("dataset", "scenario", "method", "generator", "classifier")
 #: Overrides that choose the cell itself (``cell``: a method with its generator, see
@@ -45,9 +46,6 @@ REPLICATE_OVERRIDES = ("seed",)
 #: what it measures: a multirun that joins a sweep from another folder passes
 #: ``tracking.uri``, and its runs are the same cells as the ones it joined.
 BOOKKEEPING_OVERRIDES = ("tracking", "report", "hydra")
-#: The param a generator with weights (a network it trains) logs; augmentations and the
-#: trivial generators have none, so their rows report no generator seeds.
-GENERATOR_WEIGHTS_PARAM = "generator.model._target_"
 
 
 class ReportError(ChatEMGError):
@@ -155,7 +153,6 @@ def _run_row(run) -> dict[str, object]:
         "end_ms": run.info.end_time,
         "ablation_knob": tags.get("ablation_knob", ""),
         "ablation_value": tags.get("ablation_value", ""),
-        "generator_has_weights": bool(run.data.params.get(GENERATOR_WEIGHTS_PARAM)),
         **{f"params.{k}": run.data.params.get(k, "") for k in SETTINGS},
         **{f"metrics.{k}": v for k, v in run.data.metrics.items()},
     }

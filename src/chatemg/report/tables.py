@@ -7,11 +7,14 @@ subjects' mean +- std over their recordings (recording level) and the average ov
 For every synthetic generator X and every other row of the same classifier the table compares
 X with the row with the *subject* as the unit (:func:`chatemg.stats.pair_by_subject`, then
 :func:`chatemg.stats.paired_comparison`: Hodges-Lehmann shift with its exact signed-rank
-interval, d_z, one-sided signed-rank p-value). The table's *primary* family - ChatEMG (and
-its intent-conditioned variant) against Self, Self (balanced) and Fine-tune, every classifier
-- is Holm-corrected over its members only; every other comparison is *secondary* (estimate,
-interval, unadjusted p). A family that cannot reject at its number of subjects
-(:func:`chatemg.stats.can_reject`) runs no test: it shows its estimates and says why. The
+interval, d_z, signed-rank p-values both ways and the equivalence test at the report's
+margin), each pair once (a generator against a later one, ChatEMG first). The table's
+*primary* family - ChatEMG (and its intent-conditioned variant) against Self, Self (balanced)
+and Fine-tune, every classifier - is Holm-corrected over its members only and gets a verdict
+(:mod:`chatemg.verdict`); every other comparison is *secondary* (estimate, interval,
+unadjusted p, a verdict read on those and not a decision). A family that cannot reject at its
+number of subjects (:func:`chatemg.stats.can_reject`) runs no test: it shows its estimates
+and says why. The
 paper's own test, the unpaired one-sided rank-sum over recordings
 (:func:`chatemg.stats.ranksum_greater`), stays beside it, labelled as the paper's and never
 used for a decision. A table is a grid of :class:`Cell` so that Markdown, HTML and LaTeX
@@ -21,7 +24,7 @@ render the same numbers.
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -30,6 +33,8 @@ import pandas as pd
 from chatemg.intents import INTENTS
 from chatemg.report.sweep import Sweep
 from chatemg.stats import (
+    CONFIDENCE,
+    MARGIN,
     SIGNIFICANCE,
     CombinedComparison,
     PairedComparison,
@@ -44,15 +49,25 @@ from chatemg.stats import (
     summarize_subjects,
 )
 from chatemg.tracking import DISCRIMINATIVE_METRICS, QUALITY_METRICS
+from chatemg.verdict import Verdict, decide
 
 #: Seed of every bootstrap interval and Monte Carlo signed-rank test of a report.
 STATS_SEED = 0
-#: Per-recording metrics a table can show: the paper's (every query window) and the one on
-#: single-intent query windows only.
+#: Per-recording metrics a table can show: the paper's (every query window), the one on
+#: single-intent query windows only, and each one's balanced twin (mean per-intent recall).
 METRICS = {
     "accuracy": "all query windows",
     "accuracy_pure": "single-intent query windows",
+    "balanced_accuracy": "all query windows, balanced (mean per-intent recall)",
+    "balanced_accuracy_pure": "single-intent query windows, balanced (mean per-intent recall)",
 }
+#: Each metric's balanced twin, shown beside it in its table.
+BALANCED = {"accuracy": "balanced_accuracy", "accuracy_pure": "balanced_accuracy_pure"}
+#: A metric's part of a table's key and file name.
+METRIC_SUFFIX = {
+    "accuracy": "", "accuracy_pure": "pure", "balanced_accuracy": "balanced",
+    "balanced_accuracy_pure": "balanced-pure",
+}  # fmt: skip
 CLASSIFIER_ORDER = ("lda", "lda_svd", "rf", "transformer")
 CLASSIFIER_LABELS = {
     "lda": "LDA",  # Ledoit-Wolf shrinkage
@@ -73,8 +88,9 @@ GENERATOR_LABELS = {  # also the row order of tables and the colour order of fig
     "nearest": "Nearest",
     "chatemg_conditioned": "ChatEMG (conditioned)",
 }
-#: The generators whose comparisons with the baselines make a table's primary family.
-PRIMARY_GENERATORS = ("chatemg", "chatemg_conditioned")
+#: The generators whose comparisons with the baselines make a table's primary family: the
+#: ChatEMG method at any size, and its intent-conditioned variant.
+PRIMARY_GENERATORS = ("chatemg", "chatemg_conditioned", "chatemg_paper", "chatemg_tiny")
 BASELINE_LABELS = {  # the methods without a generator, in row order
     "self": "Self",
     "self_balanced": "Self (balanced)",
@@ -113,6 +129,7 @@ class AccuracyRow:
     seed_spread: float | None  # std (ddof 1) over seeds of the cell's average, seeds > 1
     accuracies: pd.Series  # per recording (mean over seeds), indexed by subject + pairing_keys
     comparisons: dict[str, Comparison]  # synthetic method label -> it against this row
+    balanced_average: float | None = None  # the same runs' average of the balanced twin
 
     @property
     def run_id(self) -> str:
@@ -125,27 +142,50 @@ class Comparison:
 
     paired: PairedComparison
     primary: bool  # a member of the table's primary family
-    tested: bool  # its family can reject at its number of subjects, so it is tested
-    p_holm: float | None  # Holm over the primary family; None when secondary or untested
+    tested: bool  # its family can reject (two-sided) at its number of subjects
+    p_holm: float | None  # two-sided, Holm over the primary family; None: secondary, untested
     p_ranksum: float  # the paper's unpaired rank-sum test over recordings (not a decision)
     n_recordings: int  # the recordings paired before averaging per subject
     differences: np.ndarray  # per subject, synthetic - row
     recordings: frozenset[str]  # "dataset/recording" of the paired recordings
+    equivalence_tested: bool = False  # its family can show equivalence at its n
+    p_equivalence_holm: float | None = None  # Holm over the primary family, like p_holm
 
     @property
     def p_value(self) -> float | None:
-        """The unadjusted subject-level p-value where the comparison is tested."""
+        """The unadjusted subject-level p-value (> 0) where the comparison is tested."""
         return self.paired.p_signed_rank if self.tested else None
+
+    @property
+    def verdict(self) -> Verdict:
+        """Its word by :func:`chatemg.verdict.decide`: on the Holm-adjusted p-values for a
+        primary comparison, on the unadjusted ones for a secondary one (not a decision)."""
+        paired = self.paired
+        two_sided = self.p_holm if self.primary else paired.p_two_sided
+        equivalence = self.p_equivalence_holm if self.primary else paired.p_equivalence
+        return decide(
+            two_sided if self.tested else None,
+            paired.p_signed_rank,
+            paired.p_signed_rank_less,
+            equivalence if self.equivalence_tested else None,
+        )
 
     def numbers(self) -> dict[str, object]:
         """The report.json fields (NaN effect as null; no p-value where no test is run)."""
+        tested, equivalence = self.tested, self.equivalence_tested
+        paired = self.paired
         return json_fields(
-            vars(self.paired)
+            vars(paired)
             | {
                 "p_signed_rank": self.p_value,
+                "p_signed_rank_less": paired.p_signed_rank_less if tested else None,
+                "p_two_sided": paired.p_two_sided if tested else None,
+                "p_equivalence": paired.p_equivalence if equivalence else None,
                 "n_recordings": self.n_recordings,
                 "primary": self.primary,
                 "p_holm": self.p_holm,
+                "p_equivalence_holm": self.p_equivalence_holm,
+                "verdict": str(self.verdict),
                 "p_ranksum": self.p_ranksum,
             }
         )
@@ -157,21 +197,26 @@ class PrimaryFamily:
 
     members: int
     n_subjects: int  # the most subjects of a member (the floor's most favourable case)
-    holm_floor: float  # the smallest Holm value the family can reach
-    tested: bool
+    holm_floor: float  # the smallest two-sided Holm value the family can reach
+    tested: bool  # helps / hurts can be decided
+    equivalence_floor: float = 1.0  # the smallest Holm value of its equivalence tests
+    equivalence_tested: bool = False
 
     def describe(self) -> str:
         """One line for the table's legend: the family, its floor, and whether it is tested."""
         if not self.members:
             return "No primary comparison (ChatEMG against a baseline) in this table."
-        floor = smallest_signed_rank_p(self.n_subjects)
+        floor = 2 * smallest_signed_rank_p(self.n_subjects)
         text = (
             f"Primary family: {self.members} comparisons (ChatEMG vs Self, Self (balanced),"
-            f" Fine-tune) over {self.n_subjects} subjects; smallest attainable p at this n"
-            f" {format_p(floor)}, smallest attainable Holm value {format_p(self.holm_floor)}"
+            f" Fine-tune) over {self.n_subjects} subjects; smallest attainable two-sided p at"
+            f" this n {format_p(floor)}, smallest attainable Holm value"
+            f" {format_p(self.holm_floor)} (equivalence: {format_p(self.equivalence_floor)})"
         )
         if self.tested:
             return text + "."
+        if self.equivalence_tested:
+            return text + f": helps / hurts cannot reject at {SIGNIFICANCE}, equivalence can."
         return text + f" >= {SIGNIFICANCE}: it cannot reject, so no test is run (estimates only)."
 
 
@@ -189,8 +234,8 @@ class AccuracyTable:
 
     @property
     def key(self) -> str:
-        pure = "pure" if self.metric == "accuracy_pure" else ""
-        return "-".join(filter(None, [self.scenario, self.dataset, slug(self.variant), pure]))
+        suffix = METRIC_SUFFIX[self.metric]
+        return "-".join(filter(None, [self.scenario, self.dataset, slug(self.variant), suffix]))
 
     @property
     def title(self) -> str:
@@ -214,116 +259,125 @@ class AccuracyTable:
 
     def header(self) -> list[str]:
         subjects = [f"S{i + 1}" for i in range(len(self.subjects))]
+        balanced = ["Balanced"] if self.metric in BALANCED else []
         spreads = ["SD subjects", "SD seeds"] if self.seeded else []
-        return ["Classifier", "Method", *subjects, "Average", *spreads, *self.p_headers()]
-
-    def p_headers(self) -> list[str]:
-        return [
-            header
-            for name in self.synthetic_methods
-            for header in (f"p subjects ({name} >)", f"p rank-sum, paper, recordings ({name} >)")
-        ]
+        return ["Classifier", "Method", *subjects, "Average", *balanced, *spreads]
 
     def grid(self, percent: bool = True) -> list[list[Cell]]:
-        """The table body: accuracy mean +- std (percent), p-values bold below 0.05."""
+        """The table body: each subject's mean (percent), the average over subjects (bold:
+        best of its classifier), the balanced twin's average where the runs logged it, and
+        the spreads. The per-recording std and every p-value are in report.json and the
+        comparisons."""
         scale = 100.0 if percent else 1.0
         best = self.best_rows()
         body = []
         for row in self.rows:
             cells = [Cell(CLASSIFIER_LABELS.get(row.classifier, row.classifier)), Cell(row.method)]
-            for subject in self.subjects:
-                if subject in row.subject_mean:
-                    mean, std = row.subject_mean[subject] * scale, row.subject_std[subject] * scale
-                    cells.append(Cell(f"{mean:.1f} ± {std:.1f}"))
-                else:
-                    cells.append(Cell("–"))
+            cells += [
+                Cell(f"{row.subject_mean[s] * scale:.1f}" if s in row.subject_mean else "–")
+                for s in self.subjects
+            ]
             is_best = (row.classifier, row.method) in best
             cells.append(Cell(f"{row.average * scale:.1f}", bold=is_best))
+            if self.metric in BALANCED:
+                cells.append(Cell(_spread(row.balanced_average, scale)))
             if self.seeded:
                 cells += [
                     Cell(_spread(row.subject_spread, scale)),
                     Cell(_spread(row.seed_spread, scale)),
                 ]
-            for name in self.synthetic_methods:
-                comparison = row.comparisons.get(name)
-                if comparison is None:
-                    cells += [Cell("–"), Cell("–")]
-                    continue
-                cells.append(p_cell(comparison))
-                p = comparison.p_ranksum
-                cells.append(Cell(format_p(p), bold=p < SIGNIFICANCE))
             body.append(cells)
         return body
 
     def legend(self) -> str:
         names = ", ".join(f"S{i + 1} = {s}" for i, s in enumerate(self.subjects))
+        balanced = (
+            f" Balanced = the same rows' average of {BALANCED[self.metric]} (mean per-intent"
+            " recall)."
+            if self.metric in BALANCED
+            else ""
+        )
         spreads = (
-            " SD subjects = std over subjects of their means; SD seeds = std over generator"
+            " SD subjects = std over subjects of their means; SD seeds = std over"
             " seeds of the row's average (rows with one seed: –)."
             if self.seeded
             else ""
         )
         return (
-            f"Query accuracy (%) on {METRICS[self.metric]} ({self.metric}) per"
-            f" intent-inferral subject, mean ± std over its recordings (recording level);"
-            f" Average = mean over subjects, bold = best of each classifier.{spreads}"
-            f" p subjects (X >) = one-sided Wilcoxon signed-rank p-value that method X beats"
-            f" the row, the subject the unit (each subject's paired recordings averaged first):"
-            f" Holm-adjusted over the table's primary family, or (in parentheses) unadjusted"
-            f" for a secondary comparison; n/t = no test, its family cannot reject at this n."
-            f" p rank-sum, paper, recordings (X >) = the paper's test, the unpaired one-sided"
-            f" rank-sum over the pooled recordings, uncorrected, not used for decisions"
-            f" (bold < {SIGNIFICANCE}). {self.family.describe()} {names}."
+            f"Query {self.metric} (%) on {METRICS[self.metric]} per intent-inferral subject,"
+            f" mean over its recordings (report.json: their std); Average = mean over"
+            f" subjects, bold = best of each classifier.{balanced}{spreads}"
+            f" {self.family.describe()} {names}."
         )
 
-    def comparison_grid(self, percent: bool = True) -> tuple[list[str], list[list[Cell]]]:
-        """Every comparison of the table: family, estimate, interval and the p-values."""
+    def comparison_grid(
+        self, percent: bool = True, keep: Callable[[AccuracyRow, str], bool] | None = None
+    ) -> tuple[list[str], list[list[Cell]]]:
+        """The table's comparisons (``keep(baseline row, synthetic label)``: which; default
+        all), one row per pair, synthetic minus baseline."""
         scale = 100.0 if percent else 1.0
-        header = [
-            "Classifier", "Synthetic", "Baseline", "Family", "Subjects (recordings)",
-            "Δ HL [CI] (coverage)", "Effect (d_z)", "p signed-rank", "p Holm",
-            "Smallest attainable p", "p rank-sum (paper, recordings)",
-        ]  # fmt: skip
         body = []
         for row in self.rows:
             for name, c in row.comparisons.items():
-                paired = c.paired
-                effect = "–" if np.isnan(paired.effect_size) else f"{paired.effect_size:+.2f}"
-                body.append(
-                    [
-                        Cell(CLASSIFIER_LABELS.get(row.classifier, row.classifier)),
-                        Cell(name),
-                        Cell(row.method),
-                        Cell("primary" if c.primary else "secondary"),
-                        Cell(f"{paired.n_subjects} ({c.n_recordings})"),
-                        Cell(estimate_text(paired, scale), bold=paired.ci_low > 0),
-                        Cell(effect),
-                        Cell(optional_p(c.p_value)),
-                        Cell(optional_p(c.p_holm), bold=(c.p_holm or 1.0) < SIGNIFICANCE),
-                        Cell(format_p(paired.p_floor)),
-                        Cell(format_p(c.p_ranksum)),
-                    ]
-                )
-        return header, body
+                if keep is None or keep(row, name):
+                    body.append(comparison_cells(
+                        CLASSIFIER_LABELS.get(row.classifier, row.classifier), name, row.method,
+                        c.primary, f"{c.paired.n_subjects} ({c.n_recordings})", c.paired,
+                        (c.p_value, c.paired.p_signed_rank_less if c.tested else None),
+                        c.p_holm if c.primary else None,
+                        c.p_equivalence_holm if c.primary else
+                        (c.paired.p_equivalence if c.equivalence_tested else None),
+                        c.verdict, scale,
+                    ))  # fmt: skip
+        return list(COMPARISON_HEADER), body
 
 
-def p_cell(comparison: Comparison) -> Cell:
-    """A comparison's p in the accuracy table: Holm for a primary one, (unadjusted) for a
-    secondary one, n/t where its family cannot reject."""
-    if not comparison.tested:
-        return Cell("n/t")
-    if comparison.primary:
-        p = float(comparison.p_holm)
-        return Cell(format_p(p), bold=p < SIGNIFICANCE)
-    return Cell(f"({format_p(comparison.paired.p_signed_rank)})")
+#: The columns of every comparisons table (per table and combined).
+COMPARISON_HEADER = (
+    "Classifier", "Synthetic", "Baseline", "Family", "Subjects", "Δ HL [95 % CI]",
+    "p >", "p <", "p Holm", "90 % CI", "p equiv.", "Verdict",
+)  # fmt: skip
+
+
+def comparison_cells(
+    classifier: str,
+    synthetic: str,
+    baseline: str,
+    primary: bool,
+    subjects: str,
+    c: PairedComparison | CombinedComparison,
+    one_sided: tuple[float | None, float | None],
+    p_holm: float | None,
+    p_equivalence: float | None,
+    verdict: Verdict,
+    scale: float,
+) -> list[Cell]:
+    """One row of a comparisons table: the shift with its 95 % interval, the one-sided p both
+    ways (unadjusted), the two-sided Holm value (primary only), the 90 % interval and the
+    equivalence p (Holm for a primary comparison) that decide equivalence, and the verdict."""
+    greater, less = one_sided
+    decided = verdict in (Verdict.HELPS, Verdict.HURTS, Verdict.EQUIVALENT) and primary
+    return [
+        Cell(classifier),
+        Cell(synthetic),
+        Cell(baseline),
+        Cell("primary" if primary else "secondary"),
+        Cell(subjects),
+        Cell(estimate_text(c, scale)),
+        Cell(optional_p(greater)),
+        Cell(optional_p(less)),
+        Cell(optional_p(p_holm), bold=(p_holm or 1.0) < SIGNIFICANCE),
+        Cell(f"[{c.equivalence_low * scale:+.1f}, {c.equivalence_high * scale:+.1f}]"),
+        Cell(optional_p(p_equivalence)),
+        Cell(str(verdict), bold=decided),
+    ]
 
 
 def estimate_text(c: PairedComparison | CombinedComparison, scale: float) -> str:
-    """``+5.1 [+1.2, +8.8] (96 %)``: the shift, its interval and the interval's coverage."""
-    return (
-        f"{c.estimate * scale:+.1f} [{c.ci_low * scale:+.1f}, {c.ci_high * scale:+.1f}]"
-        f" ({100 * c.ci_level:.0f} %)"
-    )
+    """``+5.1 [+1.2, +8.8]``: the shift and its interval, with the interval's exact coverage
+    where it falls short of 95 % (``(75 %)``: n <= 5 subjects cannot reach it)."""
+    text = f"{c.estimate * scale:+.1f} [{c.ci_low * scale:+.1f}, {c.ci_high * scale:+.1f}]"
+    return text if c.ci_level >= CONFIDENCE - 1e-9 else f"{text} ({100 * c.ci_level:.0f} %)"
 
 
 def optional_p(p: float | None) -> str:
@@ -350,18 +404,20 @@ def format_p(p: float) -> str:
     return f"{p:.2g}" if p >= 1e-3 else f"{p:.1e}"
 
 
-def accuracy_tables(sweep: Sweep) -> list[AccuracyTable]:
-    """One table per (dataset, scenario, variant, metric) of the sweep, in a stable order.
+def accuracy_tables(sweep: Sweep, margin: float = MARGIN) -> list[AccuracyTable]:
+    """One table per (dataset, scenario, variant, metric) of the sweep, in a stable order, its
+    equivalence tests at ``margin`` (accuracy units).
 
-    ``accuracy_pure`` tables exist where the runs recorded it (older runs did not).
+    ``accuracy_pure`` and the balanced tables exist where the runs recorded them (older runs
+    did not).
     """
     tables = []
     keys = ["dataset", "scenario", "variant"]
     for (dataset, scenario, variant), runs in sweep.runs.groupby(keys, sort=True):
+        results = sweep.recordings[sweep.recordings["run_id"].isin(runs["run_id"])]
         for metric in METRICS:
-            results = sweep.recordings[sweep.recordings["run_id"].isin(runs["run_id"])]
             if metric in results and results[metric].notna().any():
-                tables.append(_table(sweep, dataset, scenario, variant, runs, metric))
+                tables.append(_table(dataset, scenario, variant, runs, results, metric, margin))
     return tables
 
 
@@ -371,27 +427,34 @@ def pairing_keys(results: pd.DataFrame) -> list[str]:
 
 
 def _table(
-    sweep: Sweep, dataset: str, scenario: str, variant: str, runs: pd.DataFrame, metric: str
+    dataset: str,
+    scenario: str,
+    variant: str,
+    runs: pd.DataFrame,
+    results: pd.DataFrame,
+    metric: str,
+    margin: float,
 ) -> AccuracyTable:
-    results = sweep.recordings[sweep.recordings["run_id"].isin(runs["run_id"])]
     runs = runs.assign(
         label=[method_label(m, g) for m, g in zip(runs["method"], runs["generator"], strict=True)],
         order=[_row_order(r) for r in runs.itertuples()],
     ).sort_values("order")
     synthetic = tuple(dict.fromkeys(runs.loc[runs["method"] == "synthetic", "label"]))
     scored = run_scores(results, metric)
+    twin = BALANCED.get(metric)
+    balanced = run_scores(results, twin) if twin in results else {}
     cells = [
         cell
         for _, group in runs.groupby(["classifier", "label"], sort=False)
-        if (cell := _cell(group, scored)) is not None
+        if (cell := _cell(group, scored, balanced)) is not None
     ]
     found = [
-        (row, other, _compare(other, row, dataset))
+        (row, other, _compare(other, row, dataset, margin))
         for row in cells
         for other in cells
         if other.classifier == row.classifier
         and other.method in synthetic
-        and other.method != row.method
+        and _compared_to(other, row)
     ]
     found = [(row, other, c) for row, other, c in found if c is not None]
     rows, family = _with_primary_family(cells, found)
@@ -408,15 +471,23 @@ def _with_primary_family(
     """The rows with their comparisons (baseline row, synthetic row, comparison), the primary
     ones Holm-adjusted over their family where it can reject, and that family."""
     primary = [c for row, other, c in found if _is_primary(other, row)]
-    n = max((c.paired.n_subjects for c in primary), default=0)
-    tested = bool(primary) and can_reject(n, len(primary))
-    family = PrimaryFamily(len(primary), n, smallest_holm(n, len(primary)), tested)
-    adjusted = iter(holm(np.array([c.paired.p_signed_rank for c in primary])))
+    n, m = max((c.paired.n_subjects for c in primary), default=0), len(primary)
+    tested = bool(primary) and can_reject(n, m, sides=2)
+    equivalence = bool(primary) and can_reject(n, m)
+    family = PrimaryFamily(
+        m, n, smallest_holm(n, m, sides=2), tested, smallest_holm(n, m), equivalence
+    )
+    adjusted = iter(holm(np.array([c.paired.p_two_sided for c in primary])))
+    adjusted_equivalence = iter(holm(np.array([c.paired.p_equivalence for c in primary])))
     comparisons: dict[int, dict[str, Comparison]] = {id(row): {} for row in cells}
     for row, other, c in found:
         if _is_primary(other, row):
-            p_holm = float(next(adjusted))
-            c = replace(c, primary=True, tested=tested, p_holm=p_holm if tested else None)
+            p_holm, p_equivalence = float(next(adjusted)), float(next(adjusted_equivalence))
+            c = replace(
+                c, primary=True, tested=tested, p_holm=p_holm if tested else None,
+                equivalence_tested=equivalence,
+                p_equivalence_holm=p_equivalence if equivalence else None,
+            )  # fmt: skip
         comparisons[id(row)][other.method] = c
     return tuple(replace(row, comparisons=comparisons[id(row)]) for row in cells), family
 
@@ -436,9 +507,12 @@ def mean_over_runs(scored: dict[str, pd.Series], run_ids: Iterable[str]) -> pd.S
     return pd.concat([scored[r] for r in run_ids], axis=1).mean(axis=1)
 
 
-def _cell(runs: pd.DataFrame, scored: dict[str, pd.Series]) -> AccuracyRow | None:
-    """The row of one cell's runs (the same cell, one run per generator seed): per recording
-    the mean over seeds, then the subjects' means as in the paper. None without results."""
+def _cell(
+    runs: pd.DataFrame, scored: dict[str, pd.Series], balanced: dict[str, pd.Series]
+) -> AccuracyRow | None:
+    """The row of one cell's runs (the same cell, one run per seed): per recording the mean
+    over seeds, then the subjects' means as in the paper, and the same average of the
+    ``balanced`` twin where the runs have it. None without results."""
     per_run = {r: scored[r] for r in runs["run_id"] if r in scored and len(scored[r])}
     if not per_run:
         return None
@@ -447,7 +521,13 @@ def _cell(runs: pd.DataFrame, scored: dict[str, pd.Series]) -> AccuracyRow | Non
     summary = summarize_subjects(accuracies.rename("accuracy").reset_index())
     means = pd.Series(summary.mean)
     seeds = seed_column(runs[runs["run_id"].isin(per_run)])
-    trains = bool(first["method"] == "synthetic" and first.get("generator_has_weights", False))
+    synthetic = first["method"] == "synthetic"  # its windows are draws: seeds are replicates
+    twin = {r: balanced[r] for r in per_run if r in balanced and len(balanced[r])}
+    twin_average = (
+        summarize_subjects(mean_over_runs(twin, twin).rename("accuracy").reset_index()).average
+        if twin
+        else None
+    )
     return AccuracyRow(
         classifier=first["classifier"],
         method=first["label"],
@@ -458,10 +538,11 @@ def _cell(runs: pd.DataFrame, scored: dict[str, pd.Series]) -> AccuracyRow | Non
         subject_std=summary.std,
         average=summary.average,
         subject_spread=float(means.std(ddof=1)) if len(means) > 1 else float("nan"),
-        seeds=seeds.nunique() if trains else None,
-        seed_spread=_seed_spread(per_run, seeds) if trains and seeds.nunique() > 1 else None,
+        seeds=seeds.nunique() if synthetic else None,
+        seed_spread=_seed_spread(per_run, seeds) if synthetic and seeds.nunique() > 1 else None,
         accuracies=accuracies,
         comparisons={},
+        balanced_average=twin_average,
     )
 
 
@@ -485,19 +566,36 @@ def _is_primary(synthetic: AccuracyRow, baseline: AccuracyRow) -> bool:
     return synthetic.generator in PRIMARY_GENERATORS and not baseline.synthetic
 
 
-def _compare(synthetic: AccuracyRow, baseline: AccuracyRow, dataset: str) -> Comparison | None:
+def _compared_to(synthetic: AccuracyRow, other: AccuracyRow) -> bool:
+    """Whether the table compares ``synthetic`` with ``other``: every baseline, and a
+    generator only if it comes later (the primary generators first, then row order), so each
+    pair is one row, this generator minus that one."""
+    if not other.synthetic:
+        return True
+    return _pair_rank(synthetic) < _pair_rank(other)
+
+
+def _pair_rank(row: AccuracyRow) -> tuple[int, int]:
+    generators = list(GENERATOR_LABELS)
+    order = generators.index(row.generator) if row.generator in generators else 99
+    return (0 if row.generator in PRIMARY_GENERATORS else 1, order)
+
+
+def _compare(
+    synthetic: AccuracyRow, baseline: AccuracyRow, dataset: str, margin: float
+) -> Comparison | None:
     """``synthetic`` against ``baseline`` over the subjects both were scored on, as a
     secondary comparison (tested where one test can reject at its n); None with no pair."""
     pairs = pair_by_subject(synthetic.accuracies, baseline.accuracies)
     if not pairs.subjects:
         return None
-    paired = paired_comparison(pairs.synthetic, pairs.baseline, STATS_SEED)
+    paired = paired_comparison(pairs.synthetic, pairs.baseline, STATS_SEED, margin)
     level = "recording" if "recording" in pairs.recordings.names else "subject"
     names = pairs.recordings.get_level_values(level)
     return Comparison(
         paired=paired,
         primary=False,
-        tested=can_reject(paired.n_subjects),
+        tested=can_reject(paired.n_subjects, sides=2),
         p_holm=None,
         p_ranksum=ranksum_greater(
             synthetic.accuracies.to_numpy(float), baseline.accuracies.to_numpy(float)
@@ -505,6 +603,7 @@ def _compare(synthetic: AccuracyRow, baseline: AccuracyRow, dataset: str) -> Com
         n_recordings=len(pairs.recordings),
         differences=pairs.synthetic - pairs.baseline,
         recordings=frozenset(f"{dataset}/{name}" for name in names),
+        equivalence_tested=can_reject(paired.n_subjects),
     )
 
 
@@ -525,11 +624,26 @@ class CombinedRow:
     not_combined: dict[str, str]  # "scenario/dataset" -> why it is not in the combination
     combined: CombinedComparison
     tested: bool
-    p_holm: float | None  # Holm over the primary combined comparisons of one family
+    p_holm: float | None  # two-sided, Holm over the primary combined comparisons of one family
+    equivalence_tested: bool = False
+    p_equivalence_holm: float | None = None  # like p_holm
 
     @property
     def tables(self) -> list[str]:
         return list(self.per_table)
+
+    @property
+    def verdict(self) -> Verdict:
+        """As :attr:`Comparison.verdict`: adjusted for a primary row, unadjusted otherwise."""
+        c = self.combined
+        two_sided = self.p_holm if self.primary else c.p_two_sided
+        equivalence = self.p_equivalence_holm if self.primary else c.p_equivalence
+        return decide(
+            two_sided if self.tested else None,
+            c.p_stouffer,
+            c.p_stouffer_less,
+            equivalence if self.equivalence_tested else None,
+        )
 
     def numbers(self) -> dict[str, object]:
         return {
@@ -545,7 +659,12 @@ class CombinedRow:
             "per_table": {k: json_fields(vars(v)) for k, v in self.per_table.items()},
             **json_fields(vars(self.combined)),
             "p_stouffer": self.combined.p_stouffer if self.tested else None,
+            "p_stouffer_less": self.combined.p_stouffer_less if self.tested else None,
+            "p_two_sided": self.combined.p_two_sided if self.tested else None,
             "p_holm": self.p_holm,
+            "p_equivalence": self.combined.p_equivalence if self.equivalence_tested else None,
+            "p_equivalence_holm": self.p_equivalence_holm,
+            "verdict": str(self.verdict),
         }
 
 
@@ -566,14 +685,14 @@ def independent_tables(found: dict[str, Comparison]) -> tuple[list[str], dict[st
     return kept, left_out
 
 
-def combined_comparisons(tables: list[AccuracyTable]) -> list[CombinedRow]:
+def combined_comparisons(tables: list[AccuracyTable], margin: float = MARGIN) -> list[CombinedRow]:
     """Each comparison combined over the independent tables of one (simulated, variant,
-    metric).
+    metric), its equivalence test at ``margin``.
 
     Simulated and real tables never combine; neither do variants (a support budget is another
-    experiment) nor the two metrics; nor tables that share recordings
-    (:func:`independent_tables`). Holm then corrects over each family's primary combined
-    comparisons, where that family can reject; the others are secondary.
+    experiment) nor the metrics; nor tables that share recordings (:func:`independent_tables`).
+    Holm then corrects each family's primary combined comparisons, two-sided and for
+    equivalence, where that family can reject; the others are secondary.
     """
     groups: dict[tuple, dict[str, Comparison]] = {}
     for table in tables:
@@ -586,60 +705,55 @@ def combined_comparisons(tables: list[AccuracyTable]) -> list[CombinedRow]:
     pending = []
     for key, found in groups.items():
         kept, left_out = independent_tables(found)
-        combined = combine([found[w].differences for w in kept], STATS_SEED)
+        combined = combine([found[w].differences for w in kept], STATS_SEED, margin)
         primary = all(found[w].primary for w in kept)
         pending.append((key, primary, {w: found[w].paired for w in kept}, left_out, combined))
     families: dict[tuple, list[int]] = {}
     for index, (key, primary, *_) in enumerate(pending):
         if primary:
             families.setdefault(key[:3], []).append(index)
-    tested = [p[-1].p_floor < SIGNIFICANCE for p in pending]
-    adjusted: dict[int, float | None] = {}
+    tested = [2 * p[-1].p_floor < SIGNIFICANCE for p in pending]
+    equivalence = [can_reject(p[-1].n_subjects) for p in pending]
+    adjusted: dict[int, tuple[float | None, float | None]] = {}
     for members in families.values():
         floor = len(members) * min(pending[i][-1].p_floor for i in members)
-        can = floor < SIGNIFICANCE
-        p = holm(np.array([pending[i][-1].p_stouffer for i in members]))
-        for i, value in zip(members, p, strict=True):
-            tested[i] = can
-            adjusted[i] = float(value) if can else None
-    return [
-        CombinedRow(*key, primary, per_table, left_out, combined, tested[i], adjusted.get(i))
-        for i, (key, primary, per_table, left_out, combined) in enumerate(pending)
-    ]
+        can = 2 * floor < SIGNIFICANCE
+        can_equivalence = can_reject(min(pending[i][-1].n_subjects for i in members), len(members))
+        p = holm(np.array([pending[i][-1].p_two_sided for i in members]))
+        p_equivalence = holm(np.array([pending[i][-1].p_equivalence for i in members]))
+        for i, value, e in zip(members, p, p_equivalence, strict=True):
+            tested[i], equivalence[i] = can, can_equivalence
+            adjusted[i] = (float(value) if can else None, float(e) if can_equivalence else None)
+    rows = []
+    for i, (key, primary, per_table, left_out, combined) in enumerate(pending):
+        p_holm, p_equivalence_holm = adjusted.get(i, (None, None))
+        row = CombinedRow(*key, primary, per_table, left_out, combined, tested[i], p_holm)
+        rows.append(
+            replace(row, equivalence_tested=equivalence[i], p_equivalence_holm=p_equivalence_holm)
+        )
+    return rows
 
 
 def combined_grid(
     rows: list[CombinedRow], percent: bool = True
 ) -> tuple[list[str], list[list[Cell]]]:
-    """Header and body of the combined-comparison table."""
+    """Header and body of the combined-comparison table (the comparisons' columns, the tables
+    combined and the metric in front)."""
     scale = 100.0 if percent else 1.0
-    header = [
-        "Variant", "Metric", "Classifier", "Synthetic", "Baseline", "Family", "Tables",
-        "Subjects", "Δ HL [CI] (coverage)", "Effect (d_z)", "p Stouffer", "p Holm",
-        "Smallest attainable p",
-    ]  # fmt: skip
     body = []
     for row in rows:
         c = row.combined
-        effect = "–" if np.isnan(c.effect_size) else f"{c.effect_size:+.2f}"
-        body.append(
-            [
-                Cell(row.variant or "–"),
-                Cell(row.metric),
-                Cell(CLASSIFIER_LABELS.get(row.classifier, row.classifier)),
-                Cell(row.synthetic),
-                Cell(row.baseline),
-                Cell("primary" if row.primary else "secondary"),
-                Cell(", ".join(row.tables)),
-                Cell(str(c.n_subjects)),
-                Cell(estimate_text(c, scale), bold=c.ci_low > 0),
-                Cell(effect),
-                Cell(optional_p(c.p_stouffer if row.tested else None)),
-                Cell(optional_p(row.p_holm), bold=(row.p_holm or 1.0) < SIGNIFICANCE),
-                Cell(format_p(c.p_floor)),
-            ]
-        )
-    return header, body
+        cells = comparison_cells(
+            CLASSIFIER_LABELS.get(row.classifier, row.classifier), row.synthetic, row.baseline,
+            row.primary, f"{c.n_subjects} ({c.k} tables)", c,
+            (c.p_stouffer, c.p_stouffer_less) if row.tested else (None, None),
+            row.p_holm if row.primary else None,
+            row.p_equivalence_holm if row.primary else
+            (c.p_equivalence if row.equivalence_tested else None),
+            row.verdict, scale,
+        )  # fmt: skip
+        body.append([Cell(row.metric), *cells])
+    return ["Metric", *COMPARISON_HEADER], body
 
 
 def _classifier_rank(classifier: str) -> int:

@@ -1,0 +1,300 @@
+"""A report's first screen: the question, what was run, the headline table and its sentences.
+
+A reader opens report.md to learn whether ChatEMG's windows helped. The headline answers it
+once per (dataset, scenario, variant, classifier): Self (balanced) - the control with the
+synthetic method's equal windows per intent but no synthetic data - the best other method,
+ChatEMG, the difference ChatEMG - Self (balanced) with its interval and its verdict
+(:mod:`chatemg.verdict`), on accuracy and on balanced accuracy. The sentences under it are
+generated from those rows and the combined comparisons, never typed, so they change when the
+numbers do.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import pandas as pd
+
+from chatemg.report.sweep import Sweep
+from chatemg.report.tables import (
+    BALANCED,
+    BASELINE_LABELS,
+    CLASSIFIER_LABELS,
+    PRIMARY_GENERATORS,
+    AccuracyTable,
+    Cell,
+    CombinedRow,
+    Comparison,
+    method_label,
+)
+from chatemg.stats import CONFIDENCE, SIGNIFICANCE
+from chatemg.verdict import Verdict
+
+#: The control every headline row is read against.
+CONTROL = BASELINE_LABELS["self_balanced"]
+#: The paper's settings a run line sets beside the sweep's own (docs/method.md).
+PAPER = {"n_synthetic": "1000", "subjects": "5", "prompt": "150 -> 256"}
+QUESTION = (
+    "Does synthetic EMG from a generative model, prompted with a few seconds of a new"
+    " patient's data, make intent classifiers better than training on that data alone?"
+)
+
+
+@dataclass(frozen=True)
+class Difference:
+    """ChatEMG - Self (balanced) on one metric: the averages, the shift and the verdict."""
+
+    control: float
+    synthetic: float
+    estimate: float
+    ci_low: float
+    ci_high: float
+    ci_level: float
+    verdict: str
+
+    @classmethod
+    def of(cls, control: float, synthetic: float, c: Comparison) -> Difference:
+        p = c.paired
+        return cls(control, synthetic, p.estimate, p.ci_low, p.ci_high, p.ci_level, str(c.verdict))
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One headline row (report.json ``summary``); accuracies and shifts in 0..1."""
+
+    dataset: str
+    scenario: str
+    variant: str
+    simulated: bool
+    classifier: str
+    synthetic: str  # the generator read (ChatEMG, or its conditioned variant)
+    n_subjects: int
+    margin: float
+    best_other: str  # the best average among the other rows of the classifier
+    best_other_average: float
+    accuracy: Difference
+    balanced: Difference | None  # balanced accuracy, where the runs logged it
+
+    def numbers(self) -> dict[str, object]:
+        """The report.json entry: the accuracy fields at the top level (as the issue's
+        ``verdict``, ``estimate``, ``ci_low``, ``ci_high``, ``margin``), balanced beside."""
+        first = {k: v for k, v in vars(self).items() if k not in ("accuracy", "balanced")}
+        return (
+            first
+            | {"self_balanced": self.accuracy.control, self.synthetic: self.accuracy.synthetic}
+            | {k: v for k, v in vars(self.accuracy).items() if k not in ("control", "synthetic")}
+            | {"balanced_accuracy": vars(self.balanced) if self.balanced else None}
+        )
+
+
+def findings(tables: list[AccuracyTable], margin: float) -> list[Finding]:
+    """A headline row per classifier of every accuracy table that holds ChatEMG (or its
+    conditioned variant) and Self (balanced)."""
+    by_key = {(t.dataset, t.scenario, t.variant, t.metric): t for t in tables}
+    out = []
+    for table in tables:
+        if table.metric != "accuracy":
+            continue
+        twin = by_key.get((table.dataset, table.scenario, table.variant, BALANCED["accuracy"]))
+        for classifier in dict.fromkeys(r.classifier for r in table.rows):
+            row = _finding(table, twin, classifier, margin)
+            if row is not None:
+                out.append(row)
+    return out
+
+
+def _finding(
+    table: AccuracyTable, twin: AccuracyTable | None, classifier: str, margin: float
+) -> Finding | None:
+    read = _read(table, classifier)
+    if read is None:
+        return None
+    synthetic, control, comparison = read
+    others = [
+        r
+        for r in table.rows
+        if r.classifier == classifier and r.method not in (synthetic.method, CONTROL)
+    ]
+    best = max(others, key=lambda r: r.average, default=None)
+    balanced = None
+    if twin is not None and (twin_read := _read(twin, classifier)) is not None:
+        s, c, comp = twin_read
+        balanced = Difference.of(c.average, s.average, comp)
+    return Finding(
+        table.dataset, table.scenario, table.variant, table.simulated, classifier,
+        synthetic.method, comparison.paired.n_subjects, margin,
+        best.method if best else "–", best.average if best else float("nan"),
+        Difference.of(control.average, synthetic.average, comparison), balanced,
+    )  # fmt: skip
+
+
+def _read(table: AccuracyTable, classifier: str):
+    """(ChatEMG's row, Self (balanced)'s row, their comparison) of one classifier, or None."""
+    rows = [r for r in table.rows if r.classifier == classifier]
+    control = next((r for r in rows if r.method == CONTROL), None)
+    for generator in PRIMARY_GENERATORS:
+        label = method_label("synthetic", generator)
+        synthetic = next((r for r in rows if r.method == label), None)
+        if control is not None and synthetic is not None and label in control.comparisons:
+            return synthetic, control, control.comparisons[label]
+    return None
+
+
+def headline_grid(rows: list[Finding]) -> tuple[list[str], list[list[Cell]]]:
+    """The headline table: one line per finding, accuracies in %."""
+    header = [
+        "Data", "Scenario", "Classifier", "Subjects", CONTROL, "Best other", "ChatEMG",
+        "Δ vs Self (bal.) [95 % CI]", "Verdict", "Balanced: Δ [95 % CI]", "Verdict (bal.)",
+    ]  # fmt: skip
+    body = []
+    for f in rows:
+        scenario = f"{f.scenario} ({f.variant})" if f.variant else f.scenario
+        balanced = f.balanced
+        body.append(
+            [
+                Cell(
+                    f.dataset
+                    if not f.simulated or "simul" in f.dataset
+                    else f"{f.dataset} (SIMULATED)"
+                ),
+                Cell(scenario),
+                Cell(CLASSIFIER_LABELS.get(f.classifier, f.classifier)),
+                Cell(str(f.n_subjects)),
+                Cell(f"{100 * f.accuracy.control:.1f}"),
+                Cell(f"{f.best_other} {100 * f.best_other_average:.1f}"),
+                Cell(f"{100 * f.accuracy.synthetic:.1f}"),
+                Cell(_shift(f.accuracy)),
+                Cell(f.accuracy.verdict, bold=True),
+                Cell(_shift(balanced) if balanced else "–"),
+                Cell(balanced.verdict if balanced else "–", bold=balanced is not None),
+            ]
+        )
+    return header, body
+
+
+def _shift(d: Difference) -> str:
+    text = f"{100 * d.estimate:+.1f} [{100 * d.ci_low:+.1f}, {100 * d.ci_high:+.1f}]"
+    return text if d.ci_level >= CONFIDENCE - 1e-9 else f"{text} ({100 * d.ci_level:.0f} %)"
+
+
+def sentences(rows: list[Finding], combined: list[CombinedRow]) -> list[str]:
+    """Three to five sentences read off the headline rows and the combined comparisons."""
+    if not rows:
+        return [
+            f"No table holds both ChatEMG and {CONTROL}, so there is no headline; the tables"
+            " below compare what the sweep ran."
+        ]
+    margin = rows[0].margin
+    out = [
+        f"ChatEMG - {CONTROL} on accuracy: {_tally(f.accuracy.verdict for f in rows)} of"
+        f" {len(rows)} rows (margin ±{100 * margin:g} points; two-sided signed-rank test over"
+        f" subjects, Holm over each table's primary family, level {SIGNIFICANCE})."
+    ]
+    for classifier in dict.fromkeys(f.classifier for f in rows):
+        mine = [f for f in rows if f.classifier == classifier]
+        low = min(100 * f.accuracy.estimate for f in mine)
+        high = max(100 * f.accuracy.estimate for f in mine)
+        spread = f"{low:+.1f}" if len(mine) == 1 else f"from {low:+.1f} to {high:+.1f}"
+        text = f"{CLASSIFIER_LABELS.get(classifier, classifier)}: the shift is {spread} points"
+        pooled = _combined(combined, classifier, mine[0].synthetic, mine[0].simulated)
+        if pooled is not None and pooled.combined.k > 1:
+            c = pooled.combined
+            text += (
+                f"; combined over {c.n_subjects} subjects of {c.k} independent tables"
+                f" {100 * c.estimate:+.1f} [{100 * c.ci_low:+.1f}, {100 * c.ci_high:+.1f}],"
+                f" {pooled.verdict}"
+            )
+        out.append(text + ".")
+    beaten = [f for f in rows if f.best_other_average > f.accuracy.synthetic]
+    if beaten:
+        names = Counter(f.best_other for f in beaten).most_common()
+        listed = ", ".join(f"{name} in {n}" for name, n in names)
+        out.append(
+            f"A method other than ChatEMG and {CONTROL} has a higher average than ChatEMG in"
+            f" {len(beaten)} of {len(rows)} rows ({listed})."
+        )
+    else:
+        out.append(f"ChatEMG has the highest average of the other methods in all {len(rows)} rows.")
+    balanced = [f.balanced.verdict for f in rows if f.balanced is not None]
+    if balanced:
+        out.append(f"On balanced accuracy (mean per-intent recall): {_tally(balanced)}.")
+    return out
+
+
+def _tally(verdicts) -> str:
+    counts = Counter(verdicts)
+    order = [str(v) for v in Verdict]
+    return ", ".join(f"{counts[v]} {v}" for v in order if counts[v])
+
+
+def _combined(
+    rows: list[CombinedRow], classifier: str, synthetic: str, simulated: bool
+) -> CombinedRow | None:
+    """The combined ChatEMG - Self (balanced) accuracy row of a classifier (no variant)."""
+    return next(
+        (
+            r
+            for r in rows
+            if (r.classifier, r.synthetic, r.baseline, r.metric, r.variant, r.simulated)
+            == (classifier, synthetic, CONTROL, "accuracy", "", simulated)
+        ),
+        None,
+    )
+
+
+def run_line(sweep: Sweep) -> str:
+    """What was run, in one line, each setting beside the paper's where they differ."""
+    runs, recordings = sweep.runs, sweep.recordings
+    kind = "simulated" if sweep.simulated == {True} else "real"
+    scenarios = ", ".join(
+        f"{scenario} on {dataset} ({group['subject'].nunique()} subjects)"
+        for (scenario, dataset), group in recordings.groupby(["scenario", "dataset"], sort=True)
+    )
+    parts = [f"{kind} data: {scenarios} (paper: {PAPER['subjects']} held-out subjects)"]
+    n_synthetic = _values(runs, "n_synthetic", runs["method"] == "synthetic")
+    if n_synthetic:
+        parts.append(
+            f"{n_synthetic} synthetic windows per intent{_paper(n_synthetic, PAPER['n_synthetic'])}"
+        )
+        prompt = f"{_values(runs, 'prompt_length')} -> {_values(runs, 'window.length')}"
+        parts.append(f"prompts {prompt}{_paper(prompt, PAPER['prompt'])}")
+    trained = runs["method"].eq("synthetic") & runs["generator"].isin(PRIMARY_GENERATORS)
+    size = _values(runs, "generator.model.name", trained)
+    steps = _values(runs, "budget.generator_train.max_steps", trained)
+    if size or steps:
+        parts.append(
+            f"generator {size or 'default'} trained {steps or 'its recipe'} steps (paper:"
+            " paper-size model trained to convergence)"
+        )
+    seeds = _values(runs, "seed", runs["method"] == "synthetic")
+    if seeds:
+        parts.append(f"seeds {seeds}")
+    commits = sorted(set(runs["git_sha"]))
+    parts.append(
+        f"commit {commits[0]}"
+        if len(commits) == 1
+        else f"runs from {len(commits)} commits ({', '.join(commits)}): not one code version"
+    )
+    return "Run: " + "; ".join(parts) + "."
+
+
+def _values(runs: pd.DataFrame, key: str, where: pd.Series | None = None) -> str:
+    """The distinct values of a param over the chosen runs, joined ("" if none logged)."""
+    column = f"params.{key}"
+    if column not in runs:
+        return ""
+    chosen = runs[column] if where is None else runs.loc[where, column]
+    values = sorted({str(v) for v in chosen if v not in ("", None)}, key=_natural)
+    return ", ".join(values)
+
+
+def _natural(text: str) -> tuple[float, str]:
+    try:
+        return (float(text), text)
+    except ValueError:
+        return (float("inf"), text)
+
+
+def _paper(ours: str, paper: str) -> str:
+    return "" if ours == paper else f" (paper: {paper})"

@@ -1,0 +1,48 @@
+"""The decision rules a report reads a comparison by, stated once (docs/method.md section 8).
+
+A comparison (a synthetic method minus a baseline, the subject the unit) gets one word:
+
+- **helps**: the two-sided signed-rank test rejects after Holm over its family, the shift
+  above 0;
+- **hurts**: the same test rejects, the shift below 0;
+- **equivalent**: the paired equivalence test at the margin rejects after Holm over its
+  family (both one-sided tests: the exact 90 % signed-rank interval inside [-m, +m]);
+- **inconclusive**: none of these;
+- **not testable**: the family can reject neither way nor show equivalence at its number of
+  subjects (a test that cannot reject would only ever say "inconclusive").
+
+*Helps* and *hurts* are one two-sided family rather than two one-sided ones: two families at
+5 % each would let a comparison with no effect be called one or the other 10 % of the time.
+The price is a floor twice as high (2 / 2**n), so a family over 8 subjects holds at most 6
+comparisons. A significant shift smaller than the margin still reads *helps* or *hurts*: its
+interval says how small.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+from chatemg.stats import SIGNIFICANCE
+
+
+class Verdict(StrEnum):
+    HELPS = "helps"
+    HURTS = "hurts"
+    EQUIVALENT = "equivalent"
+    INCONCLUSIVE = "inconclusive"
+    NOT_TESTABLE = "not testable"
+
+
+def decide(
+    p_two_sided: float | None, p_greater: float, p_less: float, p_equivalence: float | None
+) -> Verdict:
+    """The verdict from a comparison's family-adjusted two-sided and equivalence p-values
+    (None where that family cannot reject at its n) and its one-sided p-values (the
+    direction)."""
+    if p_two_sided is None and p_equivalence is None:
+        return Verdict.NOT_TESTABLE
+    if p_two_sided is not None and p_two_sided < SIGNIFICANCE:
+        return Verdict.HELPS if p_greater < p_less else Verdict.HURTS
+    if p_equivalence is not None and p_equivalence < SIGNIFICANCE:
+        return Verdict.EQUIVALENT
+    return Verdict.INCONCLUSIVE
