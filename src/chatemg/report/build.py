@@ -148,7 +148,6 @@ def _build(
     blocks += _accuracy_section(tables, folder)
     blocks += _combined_section(combined, folder)
     blocks += _quality_section(quality, folder)
-    blocks += fidelity_section(sweep, quality, folder)
     ablation = ablation_points(sweep, margin)
     blocks += _ablation_section(ablation, folder)
     scaling = scaling_points(sweep)
@@ -157,6 +156,7 @@ def _build(
     blocks += _settings_section(sweep)
     panels = panel_runs(sweep)
     appendix = _appendix(sweep, tables, combined, title)
+    appendix += fidelity_section(sweep, quality, folder)
     report_run = None
     if html or run_figures:
         report_run = publish_extras(sweep, blocks + appendix, folder, panels, title, command, html)

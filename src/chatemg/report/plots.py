@@ -235,8 +235,8 @@ def headline_figure(rows: list[Finding], combined: list[CombinedRow]) -> Figure:
         where = f"{f.scenario}/{f.dataset}" + (f" ({f.variant})" if f.variant else "")
         label = f"{CLASSIFIER_LABELS.get(f.classifier, f.classifier)} {where}"
         lines.append((label, f.accuracy, f.accuracy.verdict))
-    for r in combined:
-        if (r.synthetic, r.baseline, r.metric, r.variant) == (
+    for r in combined:  # a combination of one table is that table's line again
+        if r.combined.k > 1 and (r.synthetic, r.baseline, r.metric, r.variant) == (
             rows[0].synthetic if rows else "", CONTROL, "accuracy", "",
         ):  # fmt: skip
             label = f"{CLASSIFIER_LABELS.get(r.classifier, r.classifier)} combined"
@@ -272,7 +272,7 @@ def headline_figure(rows: list[Finding], combined: list[CombinedRow]) -> Figure:
         fontsize=8,
     )
     ax.grid(axis="x", alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     figure.tight_layout()
     return figure
 
