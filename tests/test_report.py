@@ -124,7 +124,8 @@ def logged_params(cfg) -> dict[str, str]:
     """The params of a job's config the report reads, named as the app logs them (its
     flattened config): the seed, and the generator's network where it has one."""
     weights = OmegaConf.select(cfg, "generator.model._target_")
-    return {"seed": str(cfg.seed)} | ({"generator.model._target_": weights} if weights else {})
+    params = {"seed": str(cfg.seed), "window.single_intent": str(cfg.window.single_intent)}
+    return params | ({"generator.model._target_": weights} if weights else {})
 
 
 SELF = {"A": [0.5, 0.6], "B": [0.55, 0.7]}
@@ -207,6 +208,7 @@ def test_p_values_and_subject_means_are_recomputed_from_the_runs(log_run, store,
     assert by_method["Self"]["subject_mean"]["B"] == pytest.approx(0.625)
     means = [np.mean(v) for v in SELF6.values()]
     assert by_method["Self"]["subject_spread"] == pytest.approx(np.std(means, ddof=1))
+    assert table["protocol"] == "all_windows"
     assert table["primary_family"] == {
         "members": 1, "n_subjects": 6, "holm_floor": 2 / 64, "tested": True,
         "equivalence_floor": 1 / 64, "equivalence_tested": True,
@@ -324,7 +326,7 @@ def test_tables_sharing_recordings_are_not_combined(log_run, store, tmp_path):
     assert "Combined: condition/simulated. Not combined: subject/simulated (shares 12" in markdown
 
 
-def test_a_cell_averages_its_generator_seeds_and_shows_both_spreads(log_run, store, tmp_path):
+def test_a_cell_averages_its_generator_seeds_and_shows_their_spread(log_run, store, tmp_path):
     seeds = {seed: shifted(SELF6, {s: [0.1 * seed, 0.05] for s in SELF6}) for seed in range(3)}
     log_run("s1", method="self", classifier="lda", accuracies=SELF6)
     log_run("s1", method="synthetic", generator="jitter", classifier="lda", accuracies=SELF6)
@@ -350,7 +352,7 @@ def test_a_cell_averages_its_generator_seeds_and_shows_both_spreads(log_run, sto
     comparison = by_method["Self"]["comparisons"]["ChatEMG"]
     assert (comparison["n_subjects"], comparison["n_recordings"]) == (6, 12)  # seeds averaged
     markdown = (out / "report.md").read_text()
-    assert "| SD subjects | SD seeds |" in markdown
+    assert "| Average | Balanced | SD seeds |" in markdown
     assert f"| {100 * chatemg['seed_spread']:.1f} |" in markdown
 
 
@@ -782,3 +784,22 @@ def test_a_summary_figure_is_stored_with_a_palette_that_keeps_its_colours(tmp_pa
     assert image.mode == "P"
     colours = {rgb for _, rgb in image.convert("RGB").getcolors(maxcolors=256)}
     assert (31, 119, 180) in colours and (214, 39, 40) in colours  # the bars' own colours
+
+
+def test_each_window_protocol_gets_tables_of_its_own_and_says_which(log_run, store, tmp_path):
+    """Issue 36: the paper's released windowing (windows cut from single-intent runs) beside
+    chatemg's (every window, labelled by its last step): a variant each, named in the json."""
+    for single in ("false", "true"):
+        for method in ("self", "synthetic"):
+            log_run(
+                "s1", method=method, classifier="lda", accuracies=SELF,
+                generator="jitter" if method == "synthetic" else "none",
+                overrides=(f"window.single_intent={single}",),
+            )  # fmt: skip
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", store, "--out", str(out)]) == 0
+    tables = json.loads((out / "report.json").read_text())["tables"]
+    assert [(t["variant"], t["protocol"]) for t in tables] == [
+        ("window.single_intent=false", "all_windows"),
+        ("window.single_intent=true", "single_intent_runs"),
+    ]

@@ -527,6 +527,21 @@ def _runs_section(sweep: Sweep) -> list[Block]:
     return [Heading("Runs"), Table(["Run", "MLflow run id", "Status"], runs)]
 
 
+#: The window protocols a table's runs can follow (``window.single_intent``): every window of
+#: the recording labelled by its last step (chatemg's default), or windows cut from maximal
+#: single-intent runs only (the authors' released dataset class, ``filter_class``).
+PROTOCOLS = {"False": "all_windows", "True": "single_intent_runs"}
+
+
+def window_protocol(sweep: Sweep, table: AccuracyTable) -> str:
+    """The window protocol of a table's runs ("mixed" if they differ, "all_windows" for runs
+    from before the setting was logged)."""
+    ids = {run_id for row in table.rows for run_id in row.run_ids}
+    logged = sweep.runs.loc[sweep.runs["run_id"].isin(ids), "params.window.single_intent"]
+    found = {PROTOCOLS.get(str(v), "all_windows") for v in logged}
+    return found.pop() if len(found) == 1 else "mixed"
+
+
 def _wall_minutes(sweep: Sweep) -> str:
     span = (sweep.runs["end_ms"].max() - sweep.runs["start_ms"].min()) / 60_000
     return f"{span:.1f} min" if pd.notna(span) else "unknown"
@@ -551,6 +566,7 @@ def _numbers(
                 "simulated": t.simulated,
                 "subjects": list(t.subjects),
                 "metric": t.metric,
+                "protocol": window_protocol(sweep, t),
                 "primary_family": vars(t.family),
                 "rows": [
                     json_fields(

@@ -267,6 +267,13 @@ def run_line(sweep: Sweep) -> str:
             f"generator {size or 'default'} trained {steps or 'its recipe'} steps (paper:"
             " paper-size model trained to convergence)"
         )
+    protocol = _values(runs, "window.single_intent")
+    if protocol:
+        parts.append(
+            {"False": "every window, labelled by its last step",
+             "True": "windows cut from single-intent runs (the paper's released code)"}.get(
+                protocol, f"window.single_intent {protocol}")
+        )  # fmt: skip
     seeds = _values(runs, "seed", runs["method"] == "synthetic")
     if seeds:
         parts.append(f"seeds {seeds}")

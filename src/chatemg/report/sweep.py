@@ -31,7 +31,7 @@ SETTINGS = (
     "budget.generator_block_size",  # sweeps from before the generators' context = window.length
     "budget.generator_train.max_steps",
     "budget.generator_train.batch_size", "budget.transformer_epochs", "trainer.threads", "seed",
-    "generator.model.name",
+    "generator.model.name", "window.single_intent",
 )  # fmt: skip
 CELL_TAGS = ("dataset", "scenario", "method", "generator", "classifier")
 #: Overrides that choose the cell itself (``cell``: a method with its generator, see

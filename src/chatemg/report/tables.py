@@ -260,14 +260,14 @@ class AccuracyTable:
     def header(self) -> list[str]:
         subjects = [f"S{i + 1}" for i in range(len(self.subjects))]
         balanced = ["Balanced"] if self.metric in BALANCED else []
-        spreads = ["SD subjects", "SD seeds"] if self.seeded else []
+        spreads = ["SD seeds"] if self.seeded else []
         return ["Classifier", "Method", *subjects, "Average", *balanced, *spreads]
 
     def grid(self, percent: bool = True) -> list[list[Cell]]:
         """The table body: each subject's mean (percent), the average over subjects (bold:
         best of its classifier), the balanced twin's average where the runs logged it, and
-        the spreads. The per-recording std and every p-value are in report.json and the
-        comparisons."""
+        the seed-to-seed spread. The per-recording std, the subject-to-subject spread and
+        every p-value are in report.json and the comparisons."""
         scale = 100.0 if percent else 1.0
         best = self.best_rows()
         body = []
@@ -282,10 +282,7 @@ class AccuracyTable:
             if self.metric in BALANCED:
                 cells.append(Cell(_spread(row.balanced_average, scale)))
             if self.seeded:
-                cells += [
-                    Cell(_spread(row.subject_spread, scale)),
-                    Cell(_spread(row.seed_spread, scale)),
-                ]
+                cells.append(Cell(_spread(row.seed_spread, scale)))
             body.append(cells)
         return body
 
@@ -298,8 +295,8 @@ class AccuracyTable:
             else ""
         )
         spreads = (
-            " SD subjects = std over subjects of their means; SD seeds = std over"
-            " seeds of the row's average (rows with one seed: –)."
+            " SD seeds = std over seeds of the row's average (rows with one seed: –;"
+            " report.json: subject_spread, the std over subjects)."
             if self.seeded
             else ""
         )
