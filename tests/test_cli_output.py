@@ -1,12 +1,18 @@
 """What the commands show a person: addresses that open the runs table, progress that suits
 where the output goes (a bar on a terminal, one line per finished training in a log file)."""
 
+import importlib
+import importlib.metadata
 import logging
 import sys
 
 import numpy as np
+import pytest
 from mlflow.tracking import MlflowClient
 
+from chatemg.bench import app
+from chatemg.bench.app import main as bench_main
+from chatemg.cli.common import run_command
 from chatemg.generators.model import ChatEMG, preset
 from chatemg.generators.training import TrainConfig, train_generator
 from chatemg.lightning_support import progress
@@ -57,3 +63,47 @@ def test_off_a_terminal_a_training_is_one_log_line_and_no_frames(capsys, caplog,
     (line,) = [r.getMessage() for r in caplog.records if r.name == "chatemg.lightning_support"]
     assert line.startswith("generator training finished: 6 steps") and "val_loss" in line
     assert "\r" not in capsys.readouterr().out
+
+
+COMMANDS = {
+    "chatemg-adapt": "chatemg.cli.adapt", "chatemg-data": "chatemg.cli.data",
+    "chatemg-infer": "chatemg.cli.infer", "chatemg-models": "chatemg.cli.models",
+    "chatemg-report": "chatemg.cli.report",
+}  # fmt: skip
+
+
+def test_every_command_prints_its_version(capsys, monkeypatch):
+    version = importlib.metadata.version("chatemg")
+    for prog, module in COMMANDS.items():
+        with pytest.raises(SystemExit) as exit_info:
+            importlib.import_module(module).main(["--version"])
+        assert exit_info.value.code == 0
+        assert capsys.readouterr().out == f"{prog} {version}\n"
+    monkeypatch.setattr(sys, "argv", ["chatemg-bench", "--version"])
+    bench_main()  # answered before Hydra parses anything
+    assert capsys.readouterr().out == f"chatemg-bench {version}\n"
+
+
+def test_ctrl_c_is_one_line_and_exit_130(capsys, monkeypatch):
+    def interrupted():
+        raise KeyboardInterrupt
+
+    assert run_command("chatemg-report", interrupted) == 130
+    assert capsys.readouterr().err == "chatemg-report: interrupted\n"
+    monkeypatch.setattr(sys, "argv", ["chatemg-bench"])
+    monkeypatch.setattr(app, "bench", interrupted)
+    with pytest.raises(SystemExit) as exit_info:
+        bench_main()
+    assert exit_info.value.code == 130
+    assert capsys.readouterr().err == "chatemg-bench: interrupted\n"
+
+
+def test_the_benchmarks_help_names_its_config_groups(capsys, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["chatemg-bench", "--help"])
+    with pytest.raises(SystemExit):
+        bench_main()
+    shown = capsys.readouterr().out
+    assert "powered by Hydra" not in shown
+    for group in ("classifier:", "experiment:", "generator:", "method:", "scenario:"):
+        assert group in shown
+    assert "experiment=public" in shown and "$CHATEMG_DATA_DIR" in shown

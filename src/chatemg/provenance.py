@@ -7,6 +7,7 @@ when the working tree had uncommitted changes), so a number can be traced to the
 from __future__ import annotations
 
 import subprocess
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 _HERE = Path(__file__).resolve().parent
@@ -28,3 +29,12 @@ def git_sha(where: Path = _HERE) -> str:
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return f"{sha}-dirty" if dirty else sha
+
+
+def package_version() -> str:
+    """The installed chatemg's version (what ``--version`` prints), or ``unknown`` when the
+    package runs from a source tree that was never installed."""
+    try:
+        return version("chatemg")
+    except PackageNotFoundError:
+        return "unknown"

@@ -43,7 +43,7 @@ from chatemg.config import CONFIG_PATH
 from chatemg.errors import ChatEMGError
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
-from chatemg.provenance import git_sha
+from chatemg.provenance import git_sha, package_version
 from chatemg.stats import summarize_subjects
 from chatemg.synthesis import Quality
 from chatemg.tracking import (
@@ -300,8 +300,17 @@ def _terminate(signum: int, frame: object) -> None:
 
 
 def main() -> None:
+    """``chatemg-bench``: Hydra's app, with ``--version`` answered before Hydra parses, and
+    Ctrl-C as one line and exit status 130 (the interrupted job's run has ended FAILED)."""
+    if "--version" in sys.argv[1:]:
+        print(f"chatemg-bench {package_version()}")
+        return
     signal.signal(signal.SIGTERM, _terminate)
-    bench()
+    try:
+        bench()
+    except KeyboardInterrupt:
+        print("chatemg-bench: interrupted", file=sys.stderr)
+        sys.exit(130)
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
-from chatemg.cli.common import add_tracking_argument, run_command
+from chatemg.cli.common import add_tracking_argument, command_parser, run_command
 from chatemg.cli.recording_args import add_recording_arguments, read_recording
 from chatemg.cli.window_args import add_window_arguments, check_lengths, window_lengths
 from chatemg.config import group_option
@@ -55,7 +55,7 @@ DEFAULT_STORE = ".chatemg/generators"
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="chatemg-adapt", description=__doc__.splitlines()[0])
+    p = command_parser("chatemg-adapt", __doc__)
     add_recording_arguments(p)
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--run-id", help="MLflow run of a synthetic chatemg-bench job")

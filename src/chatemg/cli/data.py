@@ -14,7 +14,7 @@ import json
 import sys
 from collections.abc import Sequence
 
-from chatemg.cli.common import run_command
+from chatemg.cli.common import command_parser, run_command
 from chatemg.data.datasets import DATASETS, read_dataset
 from chatemg.errors import ChatEMGError
 from chatemg.intents import INTENTS
@@ -27,7 +27,7 @@ PROG = "chatemg-data"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    parser = command_parser(PROG, __doc__)
     commands = parser.add_subparsers(dest="command", required=True)
     for name, help_text in (
         ("inspect", "list the recordings of a dataset"),

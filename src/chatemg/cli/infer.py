@@ -14,7 +14,7 @@ import json
 import sys
 from pathlib import Path
 
-from chatemg.cli.common import add_tracking_argument, run_command
+from chatemg.cli.common import add_tracking_argument, command_parser, run_command
 from chatemg.cli.recording_args import add_recording_arguments, read_recording
 from chatemg.session.bundle import Bundle
 from chatemg.session.logged import bundle_folder
@@ -23,7 +23,7 @@ from chatemg.tracking import check_reachable
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="chatemg-infer", description=__doc__.splitlines()[0])
+    p = command_parser("chatemg-infer", __doc__)
     p.add_argument("bundle", help="a folder written by chatemg-adapt, or models:/NAME/VERSION")
     add_recording_arguments(p)
     p.add_argument("--every", type=int, default=1, help="predict every N steps (default 1)")

@@ -13,13 +13,13 @@ import argparse
 import json
 import sys
 
-from chatemg.cli.common import add_tracking_argument, run_command
+from chatemg.cli.common import add_tracking_argument, command_parser, run_command
 from chatemg.tracking import check_reachable
 from chatemg.zoo import SCORES, GeneratorVersion, crown, registered_generators
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="chatemg-models", description=__doc__.splitlines()[0])
+    p = command_parser("chatemg-models", __doc__)
     add_tracking_argument(p)
     commands = p.add_subparsers(dest="command", required=True)
     listing = commands.add_parser("list", help="the registered generators and their scores")

@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from chatemg.cli.common import add_tracking_argument, run_command
+from chatemg.cli.common import add_tracking_argument, command_parser, run_command
 from chatemg.report.build import write_report
 from chatemg.report.sweep import load_sweep
 from chatemg.stats import MARGIN
@@ -23,7 +23,7 @@ from chatemg.tracking import browse_line
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="chatemg-report", description=__doc__.splitlines()[0])
+    p = command_parser("chatemg-report", __doc__)
     add_tracking_argument(p)
     p.add_argument("--experiment", default="chatemg", help="MLflow experiment (default chatemg)")
     p.add_argument("--sweep-id", default=None, help="sweep to report (default: the latest)")

@@ -50,3 +50,22 @@ hydra:
   callbacks:
     tracking:
       _target_: chatemg.bench.callbacks.TrackingCallback
+  # `chatemg-bench --help`: the config groups and the commands to start from, not Hydra's
+  # default page ("app is powered by Hydra"); --hydra-help still shows Hydra's own flags.
+  help:
+    app_name: chatemg-bench
+    header: |
+      chatemg-bench: one benchmark cell (scenario, method, generator, classifier) per job, every
+      job an MLflow run; a multirun is a sweep that ends by writing its report (docs/reports.md).
+    footer: |
+      Examples:
+        chatemg-bench                                 # experiment=default on the simulator
+        chatemg-bench experiment=public               # the public stand-ins ($$CHATEMG_DATA_DIR)
+        chatemg-bench experiment=single scenario=subject method=synthetic generator=jitter
+      Each group's options are conf/<group>/*.yaml (src/chatemg/conf/README.md); override any
+      value with key=value, print the composed config with --cfg job.
+    template: |
+      ${hydra.help.header}
+      Config groups (pick one with group=option):
+      $APP_CONFIG_GROUPS
+      ${hydra.help.footer}
