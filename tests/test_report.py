@@ -803,3 +803,48 @@ def test_each_window_protocol_gets_tables_of_its_own_and_says_which(log_run, sto
         ("window.single_intent=false", "all_windows"),
         ("window.single_intent=true", "single_intent_runs"),
     ]
+
+
+#: Eight subjects: a family of two two-sided tests can reject (2 x 2/256 = 0.016).
+SELF8 = {s: [0.6 + 0.02 * i, 0.65 + 0.01 * i] for i, s in enumerate("ABCDEFGH")}
+
+
+def test_the_headline_can_say_hurts_and_equivalent_and_its_sentences_follow_the_numbers(
+    log_run, store, tmp_path
+):
+    """Issue 35: the tests can say "hurts" and "no different", not only "helps"."""
+    hurt = shifted(SELF8, {s: [-0.05 - 0.01 * i, -0.04] for i, s in enumerate(SELF8)})
+    wobble = [0.003, -0.003, 0.006, -0.006, 0.002, -0.002, 0.004, -0.005]  # no direction
+    same = shifted(SELF8, {s: [w, w] for s, w in zip(SELF8, wobble, strict=True)})
+    runs = (
+        ("lda", "self_balanced", "none", SELF8), ("lda", "synthetic", "chatemg", hurt),
+        ("rf", "self_balanced", "none", SELF8), ("rf", "synthetic", "chatemg", same),
+        ("rf", "synthetic", "persistence", shifted(SELF8, {s: [0.03, 0.03] for s in SELF8})),
+    )  # fmt: skip
+    for classifier, method, generator, accuracies in runs:
+        log_run("s1", method=method, classifier=classifier, generator=generator,
+            accuracies=accuracies, balanced=accuracies,
+        )  # fmt: skip
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", store, "--out", str(out)]) == 0
+    numbers = json.loads((out / "report.json").read_text())
+    lda, rf = numbers["summary"]
+    assert (lda["classifier"], lda["verdict"], rf["verdict"]) == ("lda", "hurts", "equivalent")
+    d = subject_differences(hurt, SELF8)
+    assert lda["estimate"] == pytest.approx(brute_force_hodges_lehmann(d))
+    assert lda["ci_high"] < 0 and lda["margin"] == 0.02
+    assert -0.02 < rf["ci_low"] < rf["ci_high"] < 0.02
+    assert rf["best_other"] == "Persistence" and lda["balanced_accuracy"]["verdict"] == "hurts"
+    assert numbers["commits"] == ["unknown"] or len(numbers["commits"]) == 1
+    markdown = (out / "report.md").read_text()
+    first = " ".join(markdown.splitlines()[:40])
+    assert "| LDA | 8 |" in first and "**hurts**" in first and "**equivalent**" in first
+    assert "1 hurts, 1 equivalent of 2 rows" in " ".join(first.split())
+    shift = f"LDA {100 * lda['estimate']:+.1f}; RF {100 * rf['estimate']:+.1f}."
+    assert shift in " ".join(first.split())
+    assert "Persistence in 1" in " ".join(first.split())
+    # a margin of 0.2 points no longer calls RF equivalent: the same numbers, another verdict
+    assert report_main(["--tracking-uri", store, "--out", str(out), "--margin", "0.2"]) == 0
+    numbers = json.loads((out / "report.json").read_text())
+    assert numbers["margin"] == 0.002 and numbers["summary"][1]["verdict"] == "inconclusive"
+    assert "--margin 0.2" in numbers["command"]

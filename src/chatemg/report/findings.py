@@ -191,21 +191,23 @@ def sentences(rows: list[Finding], combined: list[CombinedRow]) -> list[str]:
         f" {len(rows)} rows (margin ±{100 * margin:g} points; two-sided signed-rank test over"
         f" subjects, Holm over each table's primary family, level {SIGNIFICANCE})."
     ]
+    parts = []
     for classifier in dict.fromkeys(f.classifier for f in rows):
         mine = [f for f in rows if f.classifier == classifier]
         low = min(100 * f.accuracy.estimate for f in mine)
         high = max(100 * f.accuracy.estimate for f in mine)
-        spread = f"{low:+.1f}" if len(mine) == 1 else f"from {low:+.1f} to {high:+.1f}"
-        text = f"{CLASSIFIER_LABELS.get(classifier, classifier)}: the shift is {spread} points"
+        spread = f"{low:+.1f}" if len(mine) == 1 else f"{low:+.1f} to {high:+.1f}"
+        text = f"{CLASSIFIER_LABELS.get(classifier, classifier)} {spread}"
         pooled = _combined(combined, classifier, mine[0].synthetic, mine[0].simulated)
         if pooled is not None and pooled.combined.k > 1:
             c = pooled.combined
             text += (
-                f"; combined over {c.n_subjects} subjects of {c.k} independent tables"
+                f" (combined over {c.n_subjects} subjects of {c.k} independent tables"
                 f" {100 * c.estimate:+.1f} [{100 * c.ci_low:+.1f}, {100 * c.ci_high:+.1f}],"
-                f" {pooled.verdict}"
+                f" {pooled.verdict})"
             )
-        out.append(text + ".")
+        parts.append(text)
+    out.append(f"The shift per classifier, in points: {'; '.join(parts)}.")
     beaten = [f for f in rows if f.best_other_average > f.accuracy.synthetic]
     if beaten:
         names = Counter(f.best_other for f in beaten).most_common()
