@@ -84,10 +84,9 @@ EQUIVALENCE_CONFIDENCE = 1 - 2 * SIGNIFICANCE
 MARGIN = 0.02
 #: Accuracy differences (0..1) whose std is below this are all equal.
 SPREAD_TOLERANCE = 1e-12
-INTERVAL_METHOD = (
-    "Hodges-Lehmann, exact signed-rank 95 % interval (distribution-free; at n <= 5 subjects 95 %"
-    " is unattainable and the interval is the widest one, its coverage in ci_level)"
-)
+#: Named in every comparison of report.json; reports/README.md says the rest (at n <= 5
+#: subjects 95 % is unattainable and the interval is the widest one, its coverage in ci_level).
+INTERVAL_METHOD = "Hodges-Lehmann, exact signed-rank 95 % interval (coverage: ci_level)"
 
 
 @dataclass(frozen=True)

@@ -156,6 +156,7 @@ def _build(
     blocks += _settings_section(sweep)
     panels = panel_runs(sweep)
     appendix = _appendix(sweep, tables, combined, title)
+    appendix += _quality_appendix(quality)
     appendix += fidelity_section(sweep, quality, folder)
     report_run = None
     if html or run_figures:
@@ -174,7 +175,9 @@ def _build(
     if scaling:  # a scaling sweep: one point per trained model (chatemg.report.scaling)
         numbers["points"] = [vars(point) for point in scaling]
         numbers["correlation"] = [vars(c) for c in correlations]
-    (folder / "report.json").write_text(json.dumps(numbers, indent=1) + "\n", encoding="utf-8")
+    # indent 0: a line per value, so a regenerated report diffs by line, without the nesting
+    # blanks (a fifth of the file at 8 subjects x 3 scenarios x 4 metrics)
+    (folder / "report.json").write_text(json.dumps(numbers, indent=0) + "\n", encoding="utf-8")
 
 
 #: The second file of a report folder: what the first screen and the details leave out.
@@ -363,40 +366,61 @@ def combination_note(rows: list[CombinedRow]) -> str:
 
 
 def _quality_section(rows: list[QualityRow], folder: Path) -> list[Block]:
+    """The ChatEMG rows of the quality table (each beside its baselines) and the figure of
+    every generator; the appendix has every generator's rows."""
     if not rows:
         return []
-    header, body = quality_grid(rows)
-    caption = (
-        "Generator quality on real query windows of each intent, prompted with their first"
-        " `prompt_length` steps (the Settings list the value). NLL: teacher-forced"
-        " cross-entropy per value (nats) beside two floors fitted on the generator's training"
-        " chunks: a 'last value + histogram of one-step changes' predictor and the momentum"
-        " floor, the next change given the previous one (bold = below both)."
-        " Energy: energy score (Gneiting & Raftery 2007) of `quality_samples` completions per"
-        " prompt, generated steps, all channels, values / 999, a proper score that the true"
-        " distribution minimises; beside persistence (repeat the last prompt step), random"
-        " walks of real one-step changes and the nearest training windows' continuations (bold"
-        " = below persistence and the random walk). NRMSE: the paper's number, of one"
-        " completion: it carries the variance of the sample and of the real continuation, so"
-        " even a perfect sampler scores about sqrt(2) x a point forecast at the conditional"
-        " mean and need not beat persistence. Discr.: 5-fold cross-validated accuracy of a"
-        " random forest telling the generated steps of synthetic windows from real windows of"
-        " the same recordings (per-channel mean absolute value, waveform length, zero"
-        " crossings, slope-sign changes and the raw steps; all the run's recordings, equal"
-        " numbers from each, each recording's windows in one fold: 0.5 = indistinguishable,"
-        " 1 = always told apart; report.json holds its Wilson 95 % interval"
-        " as discriminative_ci_low/high), beside D floor (two halves of the real windows:"
-        " about 0.5 when the procedure is sound) and the same score for persistence and the"
-        " random walk on the same prompts (bold = below both). TSTR / TRTR: mean over subjects"
-        " of the query accuracy (%) of each classifier trained on N synthetic windows and on N"
-        " real support windows, the same N, on every intent-inferral recording."
-        " Augmentations perturb the real continuation: their scores measure how far they"
-        " stray from the real data, not forecasts."
+    shown = [r for r in rows if r.generator in PRIMARY_GENERATORS] or rows
+    header, body = quality_grid(shown)
+    caption = QUALITY_CAPTION + (
+        f" Rows of the other generators: [{APPENDIX}]({APPENDIX})."
+        if len(shown) < len(rows)
+        else ""
     )
     return _table_and_figure(
         "Synthetic data quality", Table(header, body, caption), quality_figure(rows),
         folder, "quality", "Energy score per intent, each generator beside the baselines",
     )  # fmt: skip
+
+
+def _quality_appendix(rows: list[QualityRow]) -> list[Block]:
+    """Every generator's quality rows, where the main table shows only ChatEMG's."""
+    if not rows or all(r.generator in PRIMARY_GENERATORS for r in rows):
+        return []
+    header, body = quality_grid(rows)
+    return [
+        Heading("Synthetic data quality, every generator"),
+        Table(header, body, QUALITY_CAPTION),
+    ]
+
+
+QUALITY_CAPTION = (
+    "Generator quality on real query windows of each intent, prompted with their first"
+    " `prompt_length` steps (the Settings list the value). NLL: teacher-forced"
+    " cross-entropy per value (nats) beside two floors fitted on the generator's training"
+    " chunks: a 'last value + histogram of one-step changes' predictor and the momentum"
+    " floor, the next change given the previous one (bold = below both)."
+    " Energy: energy score (Gneiting & Raftery 2007) of `quality_samples` completions per"
+    " prompt, generated steps, all channels, values / 999, a proper score that the true"
+    " distribution minimises; beside persistence (repeat the last prompt step), random"
+    " walks of real one-step changes and the nearest training windows' continuations (bold"
+    " = below persistence and the random walk). NRMSE: the paper's number, of one"
+    " completion: it carries the variance of the sample and of the real continuation, so"
+    " even a perfect sampler scores about sqrt(2) x a point forecast at the conditional"
+    " mean and need not beat persistence. Discr.: 5-fold cross-validated accuracy of a"
+    " random forest telling the generated steps of synthetic windows from real windows of"
+    " the same recordings (per-channel mean absolute value, waveform length, zero"
+    " crossings, slope-sign changes and the raw steps; all the run's recordings, equal"
+    " numbers from each, each recording's windows in one fold: 0.5 = indistinguishable,"
+    " 1 = always told apart; report.json holds its Wilson 95 % interval"
+    " as discriminative_ci_low/high), beside D floor (two halves of the real windows:"
+    " about 0.5 when the procedure is sound) and the same score for persistence and the"
+    " random walk on the same prompts (bold = below both). TSTR / TRTR: mean over subjects"
+    " of the query accuracy (%) of each classifier trained on N synthetic windows and on N"
+    " real support windows, the same N, on every intent-inferral recording."
+    " Augmentations perturb the real continuation: their scores measure how far they"
+    " stray from the real data, not forecasts."
+)
 
 
 def _ablation_section(points: list[AblationPoint], folder: Path) -> list[Block]:

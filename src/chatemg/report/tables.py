@@ -653,7 +653,7 @@ class CombinedRow:
             "primary": self.primary,
             "tables": self.tables,
             "not_combined": self.not_combined,
-            "per_table": {k: json_fields(vars(v)) for k, v in self.per_table.items()},
+            "per_table": {k: _table_entry(v) for k, v in self.per_table.items()},
             **json_fields(vars(self.combined)),
             "p_stouffer": self.combined.p_stouffer if self.tested else None,
             "p_stouffer_less": self.combined.p_stouffer_less if self.tested else None,
@@ -663,6 +663,17 @@ class CombinedRow:
             "p_equivalence_holm": self.p_equivalence_holm,
             "verdict": str(self.verdict),
         }
+
+
+#: What a combined entry repeats of each table's comparison (the tables hold the rest).
+PER_TABLE_FIELDS = (
+    "n_subjects", "estimate", "ci_low", "ci_high", "ci_level", "mean_difference",
+    "effect_size", "p_signed_rank", "p_signed_rank_less", "p_floor",
+)  # fmt: skip
+
+
+def _table_entry(c: PairedComparison) -> dict[str, object]:
+    return json_fields({k: getattr(c, k) for k in PER_TABLE_FIELDS})
 
 
 def independent_tables(found: dict[str, Comparison]) -> tuple[list[str], dict[str, str]]:
