@@ -206,6 +206,9 @@ def test_p_values_and_subject_means_are_recomputed_from_the_runs(log_run, store,
     assert "seeds" in by_method["ChatEMG"] and "seeds" not in by_method["Self"]
     assert by_method["ChatEMG"]["seeds"] == 1 and by_method["ChatEMG"]["seed_spread"] is None
     assert by_method["Self"]["subject_mean"]["B"] == pytest.approx(0.625)
+    assert by_method["Self"]["recordings"] == pytest.approx(
+        {f"{s}/r{i}": a for s, values in SELF6.items() for i, a in enumerate(values)}
+    )  # every scored recording's own number
     means = [np.mean(v) for v in SELF6.values()]
     assert by_method["Self"]["subject_spread"] == pytest.approx(np.std(means, ddof=1))
     assert table["protocol"] == "all_windows"
@@ -835,6 +838,8 @@ def test_the_headline_can_say_hurts_and_equivalent_and_its_sentences_follow_the_
     assert lda["ci_high"] < 0 and lda["margin"] == 0.02
     assert -0.02 < rf["ci_low"] < rf["ci_high"] < 0.02
     assert rf["best_other"] == "Persistence" and lda["balanced_accuracy"]["verdict"] == "hurts"
+    balanced = next(t for t in numbers["tables"] if t["metric"] == "balanced_accuracy")
+    assert balanced["rows"][0]["recordings"]["A/r1"] == pytest.approx(SELF8["A"][1])
     assert numbers["commits"] == ["unknown"] or len(numbers["commits"]) == 1
     markdown = (out / "report.md").read_text()
     first = " ".join(markdown.splitlines()[:40])

@@ -566,6 +566,15 @@ def window_protocol(sweep: Sweep, table: AccuracyTable) -> str:
     return found.pop() if len(found) == 1 else "mixed"
 
 
+def per_recording(values: pd.Series) -> dict[str, float]:
+    """A row's metric per scored recording (mean over its seeds), keyed by the recording's
+    pairing keys after the subject (``fold/recording`` where folds were recorded)."""
+    return {
+        "/".join(str(part) for part in key[1:]) if isinstance(key, tuple) else str(key): float(v)
+        for key, v in values.items()
+    }
+
+
 def _wall_minutes(sweep: Sweep) -> str:
     span = (sweep.runs["end_ms"].max() - sweep.runs["start_ms"].min()) / 60_000
     return f"{span:.1f} min" if pd.notna(span) else "unknown"
@@ -605,6 +614,7 @@ def _numbers(
                             "average": r.average,
                             "subject_spread": r.subject_spread,
                             "balanced_average": r.balanced_average,
+                            "recordings": per_recording(r.accuracies),
                             "comparisons": {k: c.numbers() for k, c in r.comparisons.items()},
                         }
                     )
