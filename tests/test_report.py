@@ -840,7 +840,7 @@ def test_the_headline_can_say_hurts_and_equivalent_and_its_sentences_follow_the_
     assert rf["best_other"] == "Persistence" and lda["balanced_accuracy"]["verdict"] == "hurts"
     balanced = next(t for t in numbers["tables"] if t["metric"] == "balanced_accuracy")
     assert balanced["rows"][0]["recordings"]["A/r1"] == pytest.approx(SELF8["A"][1])
-    assert numbers["commits"] == ["unknown"] or len(numbers["commits"]) == 1
+    assert len(numbers["commits"]) == 1 and not numbers["commits"][0].endswith("-dirty")
     markdown = (out / "report.md").read_text()
     first = " ".join(markdown.splitlines()[:40])
     assert "| LDA | 8 |" in first and "**hurts**" in first and "**equivalent**" in first

@@ -13,14 +13,22 @@ from pathlib import Path
 _HERE = Path(__file__).resolve().parent
 
 
+#: Outputs a sweep writes into the checkout itself (its report folder): changes there are no
+#: change of the code, and a multirun that joins a sweep after it wrote its report must not
+#: be marked dirty for it (issue 35: the public sweep's seeds 1-2 were).
+OUTPUT_PATHS = ("reports",)
+
+
 def git_sha(where: Path = _HERE) -> str:
-    """The commit checked out at ``where``, ``<sha>-dirty`` if modified, or ``unknown``."""
+    """The commit checked out at ``where``, ``<sha>-dirty`` if tracked files outside
+    :data:`OUTPUT_PATHS` are modified, or ``unknown``."""
     try:
         sha = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, check=True
         ).stdout.strip()
+        outputs = [f":(top,exclude){path}" for path in OUTPUT_PATHS]
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", ":(top)", *outputs],
             cwd=where,
             capture_output=True,
             text=True,

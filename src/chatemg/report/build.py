@@ -39,10 +39,12 @@ from chatemg.report.extras import RUN_FIGURES, PanelRun, panel_runs, publish_ext
 from chatemg.report.fidelity import fidelity_section
 from chatemg.report.findings import (
     CONTROL,
+    DIRTY,
     QUESTION,
     Finding,
     findings,
     headline_grid,
+    run_commits,
     run_line,
     sentences,
 )
@@ -590,7 +592,8 @@ def _numbers(
         "experiment": sweep.experiment,
         "sweep_id": sweep.sweep_id,
         "command": command,
-        "commits": sorted(set(sweep.runs["git_sha"])),
+        "commits": run_commits(sweep.runs),
+        "dirty_runs": int(sweep.runs["git_sha"].str.endswith(DIRTY).sum()),
         "tables": [
             {
                 "dataset": t.dataset,

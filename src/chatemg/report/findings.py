@@ -279,13 +279,26 @@ def run_line(sweep: Sweep) -> str:
     seeds = _values(runs, "seed", runs["method"] == "synthetic")
     if seeds:
         parts.append(f"seeds {seeds}")
-    commits = sorted(set(runs["git_sha"]))
+    commits = run_commits(runs)
+    dirty = int(runs["git_sha"].str.endswith(DIRTY).sum())
     parts.append(
         f"commit {commits[0]}"
         if len(commits) == 1
         else f"runs from {len(commits)} commits ({', '.join(commits)}): not one code version"
     )
+    if dirty:
+        parts.append(f"{dirty} of {len(runs)} runs from a checkout with uncommitted changes")
     return "Run: " + "; ".join(parts) + "."
+
+
+#: The mark :func:`chatemg.provenance.git_sha` puts on a commit run from a modified checkout.
+DIRTY = "-dirty"
+
+
+def run_commits(runs: pd.DataFrame) -> list[str]:
+    """The distinct git commits of the runs (a modified checkout's runs count under their
+    commit; the run line says how many were modified)."""
+    return sorted({str(sha).removesuffix(DIRTY) for sha in runs["git_sha"]})
 
 
 def _values(runs: pd.DataFrame, key: str, where: pd.Series | None = None) -> str:
