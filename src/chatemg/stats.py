@@ -132,6 +132,24 @@ def can_reject(n: int, m: int = 1, sides: int = 1) -> bool:
     return smallest_holm(n, m, sides) < SIGNIFICANCE
 
 
+def _signed_ranks(differences: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """The nonzero differences' ranks of |d| (ties share mid-ranks) and the statistic T+, the
+    positive ones' rank sum; None when no difference is nonzero (Wilcoxon's zeros dropped)."""
+    d = np.asarray(differences, dtype=float)
+    if d.size == 0 or not np.isfinite(d).all():
+        raise ValueError(f"the signed-rank test needs finite differences, got {d.tolist()}")
+    d = d[d != 0]
+    if d.size == 0:
+        return None
+    ranks = stats.rankdata(np.abs(d))
+    return ranks, float(ranks[d > 0].sum())
+
+
+def _sign_flips(n: int) -> np.ndarray:
+    """Every one of the 2**n sign patterns of n ranks, as rows of 0 / 1."""
+    return (np.arange(2**n)[:, None] >> np.arange(n)) & 1
+
+
 def signed_rank_greater(differences: np.ndarray, seed: int = 0) -> float:
     """One-sided Wilcoxon signed-rank p-value that ``differences`` lie above zero.
 
@@ -142,18 +160,13 @@ def signed_rank_greater(differences: np.ndarray, seed: int = 0) -> float:
     p-value then counts the observed statistic, so it is never 0). No nonzero difference
     means no evidence either way: p = 1.
     """
-    d = np.asarray(differences, dtype=float)
-    if d.size == 0 or not np.isfinite(d).all():
-        raise ValueError(f"the signed-rank test needs finite differences, got {d.tolist()}")
-    d = d[d != 0]
-    if d.size == 0:
+    ranked = _signed_ranks(differences)
+    if ranked is None:
         return 1.0
-    ranks = stats.rankdata(np.abs(d))
-    observed = ranks[d > 0].sum()
-    if d.size <= EXACT_MAX:  # every one of the 2**n sign patterns
-        signs = (np.arange(2**d.size)[:, None] >> np.arange(d.size)) & 1
-        return float(np.mean(signs @ ranks >= observed - 1e-9))
-    signs = np.random.default_rng(seed).random((N_FLIPS, d.size)) < 0.5
+    ranks, observed = ranked
+    if ranks.size <= EXACT_MAX:  # every one of the 2**n sign patterns
+        return float(np.mean(_sign_flips(ranks.size) @ ranks >= observed - 1e-9))
+    signs = np.random.default_rng(seed).random((N_FLIPS, ranks.size)) < 0.5
     return float((1 + np.sum(signs @ ranks >= observed - 1e-9)) / (1 + N_FLIPS))
 
 
@@ -167,19 +180,14 @@ def signed_rank_mid_p(differences: np.ndarray) -> float:
     values add to 1, so a table's probit z is symmetric and bounded by what its subjects can
     attain (:func:`attainable_z`) instead of clipped at an arbitrary floor.
     """
-    d = np.asarray(differences, dtype=float)
-    if d.size == 0 or not np.isfinite(d).all():
-        raise ValueError(f"the signed-rank test needs finite differences, got {d.tolist()}")
-    d = d[d != 0]
-    if d.size == 0:
+    ranked = _signed_ranks(differences)
+    if ranked is None:
         return 0.5
-    ranks = stats.rankdata(np.abs(d))
-    observed = ranks[d > 0].sum()
-    if d.size > EXACT_MAX:
+    ranks, observed = ranked
+    if ranks.size > EXACT_MAX:
         mean, var = ranks.sum() / 2, np.sum(ranks**2) / 4
         return float(stats.norm.sf((observed - mean) / np.sqrt(var)))
-    signs = (np.arange(2**d.size)[:, None] >> np.arange(d.size)) & 1
-    totals = signs @ ranks
+    totals = _sign_flips(ranks.size) @ ranks
     above = np.mean(totals > observed + 1e-9)
     equal = np.mean(np.abs(totals - observed) <= 1e-9)
     return float(above + equal / 2)
@@ -294,7 +302,6 @@ def paired_comparison(
         )
     d = synthetic - baseline
     estimate, low, high, level = hodges_lehmann(d)
-    _, equivalence_low, equivalence_high, _ = hodges_lehmann(d, EQUIVALENCE_CONFIDENCE)
     greater, less = signed_rank_greater(d, seed), signed_rank_greater(-d, seed)
     return PairedComparison(
         n_subjects=int(d.size),
@@ -308,11 +315,20 @@ def paired_comparison(
         p_floor=smallest_signed_rank_p(int(d.size)),
         p_signed_rank_less=less,
         p_two_sided=two_sided(greater, less),
-        margin=margin,
-        p_equivalence=equivalence_p(d, margin, seed),
-        equivalence_low=equivalence_low,
-        equivalence_high=equivalence_high,
+        **_equivalence(d, margin, seed),
     )
+
+
+def _equivalence(d: np.ndarray, margin: float, seed: int) -> dict[str, float]:
+    """The equivalence fields of a comparison: the margin, the test's p and the exact
+    EQUIVALENCE_CONFIDENCE interval it inverts."""
+    _, low, high, _ = hodges_lehmann(d, EQUIVALENCE_CONFIDENCE)
+    return {
+        "margin": margin,
+        "p_equivalence": equivalence_p(d, margin, seed),
+        "equivalence_low": low,
+        "equivalence_high": high,
+    }
 
 
 def holm(p_values: np.ndarray) -> np.ndarray:
@@ -400,7 +416,6 @@ def combine(samples: list[np.ndarray], seed: int = 0, margin: float = MARGIN) ->
     z = stouffer_z(mid_p, n)
     z_floor = stouffer_z(np.array([2.0 ** -(int(m) + 1) for m in n]), n)
     greater, less = float(stats.norm.sf(z)), float(stats.norm.cdf(z))
-    _, equivalence_low, equivalence_high, _ = hodges_lehmann(pooled, EQUIVALENCE_CONFIDENCE)
     return CombinedComparison(
         n_subjects=int(n.sum()),
         k=len(samples),
@@ -416,8 +431,5 @@ def combine(samples: list[np.ndarray], seed: int = 0, margin: float = MARGIN) ->
         z_floor=z_floor,
         p_stouffer_less=less,
         p_two_sided=two_sided(greater, less),
-        margin=margin,
-        p_equivalence=equivalence_p(pooled, margin, seed),
-        equivalence_low=equivalence_low,
-        equivalence_high=equivalence_high,
+        **_equivalence(pooled, margin, seed),
     )

@@ -160,15 +160,12 @@ class Comparison:
     def verdict(self) -> Verdict:
         """Its word by :func:`chatemg.verdict.decide`: on the Holm-adjusted p-values for a
         primary comparison, on the unadjusted ones for a secondary one (not a decision)."""
-        paired = self.paired
-        two_sided = self.p_holm if self.primary else paired.p_two_sided
-        equivalence = self.p_equivalence_holm if self.primary else paired.p_equivalence
-        return decide(
-            two_sided if self.tested else None,
-            paired.p_signed_rank,
-            paired.p_signed_rank_less,
-            equivalence if self.equivalence_tested else None,
-        )
+        p = self.paired
+        adjusted = (self.p_holm, self.p_equivalence_holm)
+        return read_verdict(
+            self.primary, (self.tested, self.equivalence_tested), adjusted,
+            (p.p_two_sided, p.p_equivalence), (p.p_signed_rank, p.p_signed_rank_less),
+        )  # fmt: skip
 
     def numbers(self) -> dict[str, object]:
         """The report.json fields (NaN effect as null; no p-value where no test is run)."""
@@ -189,6 +186,24 @@ class Comparison:
                 "p_ranksum": self.p_ranksum,
             }
         )
+
+
+def read_verdict(
+    primary: bool,
+    tested: tuple[bool, bool],
+    adjusted: tuple[float | None, float | None],
+    raw: tuple[float, float],
+    one_sided: tuple[float, float],
+) -> Verdict:
+    """A comparison's verdict (:func:`chatemg.verdict.decide`): ``tested`` = whether its
+    (two-sided, equivalence) families can reject; it reads the Holm-``adjusted`` (two-sided,
+    equivalence) p-values of a primary comparison and the ``raw`` ones of a secondary one."""
+    two_sided, equivalence = adjusted if primary else raw
+    return decide(
+        two_sided if tested[0] else None,
+        *one_sided,
+        equivalence if tested[1] else None,
+    )
 
 
 @dataclass(frozen=True)
@@ -633,14 +648,11 @@ class CombinedRow:
     def verdict(self) -> Verdict:
         """As :attr:`Comparison.verdict`: adjusted for a primary row, unadjusted otherwise."""
         c = self.combined
-        two_sided = self.p_holm if self.primary else c.p_two_sided
-        equivalence = self.p_equivalence_holm if self.primary else c.p_equivalence
-        return decide(
-            two_sided if self.tested else None,
-            c.p_stouffer,
-            c.p_stouffer_less,
-            equivalence if self.equivalence_tested else None,
-        )
+        adjusted = (self.p_holm, self.p_equivalence_holm)
+        return read_verdict(
+            self.primary, (self.tested, self.equivalence_tested), adjusted,
+            (c.p_two_sided, c.p_equivalence), (c.p_stouffer, c.p_stouffer_less),
+        )  # fmt: skip
 
     def numbers(self) -> dict[str, object]:
         return {
