@@ -16,19 +16,22 @@ from dataclasses import dataclass
 
 import pandas as pd
 
+from chatemg.report.ablation import value_order
 from chatemg.report.sweep import Sweep
 from chatemg.report.tables import (
     BALANCED,
     BASELINE_LABELS,
     CLASSIFIER_LABELS,
     PRIMARY_GENERATORS,
+    AccuracyRow,
     AccuracyTable,
     Cell,
     CombinedRow,
     Comparison,
+    estimate_text,
     method_label,
 )
-from chatemg.stats import CONFIDENCE, SIGNIFICANCE
+from chatemg.stats import SIGNIFICANCE
 from chatemg.verdict import Verdict
 
 #: The control every headline row is read against.
@@ -129,7 +132,9 @@ def _finding(
     )  # fmt: skip
 
 
-def _read(table: AccuracyTable, classifier: str):
+def _read(
+    table: AccuracyTable, classifier: str
+) -> tuple[AccuracyRow, AccuracyRow, Comparison] | None:
     """(ChatEMG's row, Self (balanced)'s row, their comparison) of one classifier, or None."""
     rows = [r for r in table.rows if r.classifier == classifier]
     control = next((r for r in rows if r.method == CONTROL), None)
@@ -164,18 +169,13 @@ def headline_grid(rows: list[Finding]) -> tuple[list[str], list[list[Cell]]]:
                 Cell(f"{100 * f.accuracy.control:.1f}"),
                 Cell(f"{f.best_other} {100 * f.best_other_average:.1f}"),
                 Cell(f"{100 * f.accuracy.synthetic:.1f}"),
-                Cell(_shift(f.accuracy)),
+                Cell(estimate_text(f.accuracy, 100.0)),
                 Cell(f.accuracy.verdict, bold=True),
-                Cell(_shift(balanced) if balanced else "–"),
+                Cell(estimate_text(balanced, 100.0) if balanced else "–"),
                 Cell(balanced.verdict if balanced else "–", bold=balanced is not None),
             ]
         )
     return header, body
-
-
-def _shift(d: Difference) -> str:
-    text = f"{100 * d.estimate:+.1f} [{100 * d.ci_low:+.1f}, {100 * d.ci_high:+.1f}]"
-    return text if d.ci_level >= CONFIDENCE - 1e-9 else f"{text} ({100 * d.ci_level:.0f} %)"
 
 
 def sentences(rows: list[Finding], combined: list[CombinedRow]) -> list[str]:
@@ -307,15 +307,8 @@ def _values(runs: pd.DataFrame, key: str, where: pd.Series | None = None) -> str
     if column not in runs:
         return ""
     chosen = runs[column] if where is None else runs.loc[where, column]
-    values = sorted({str(v) for v in chosen if v not in ("", None)}, key=_natural)
+    values = sorted({str(v) for v in chosen if v not in ("", None)}, key=value_order)
     return ", ".join(values)
-
-
-def _natural(text: str) -> tuple[float, str]:
-    try:
-        return (float(text), text)
-    except ValueError:
-        return (float("inf"), text)
 
 
 def _paper(ours: str, paper: str) -> str:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
+from typing import Protocol
 
 import numpy as np
 import pandas as pd
@@ -385,7 +386,16 @@ def comparison_cells(
     ]
 
 
-def estimate_text(c: PairedComparison | CombinedComparison, scale: float) -> str:
+class Shift(Protocol):
+    """What :func:`estimate_text` reads: a shift, its interval and the interval's coverage."""
+
+    estimate: float
+    ci_low: float
+    ci_high: float
+    ci_level: float
+
+
+def estimate_text(c: Shift, scale: float) -> str:
     """``+5.1 [+1.2, +8.8]``: the shift and its interval, with the interval's exact coverage
     where it falls short of 95 % (``(75 %)``: n <= 5 subjects cannot reach it)."""
     text = f"{c.estimate * scale:+.1f} [{c.ci_low * scale:+.1f}, {c.ci_high * scale:+.1f}]"
