@@ -217,7 +217,7 @@ BEFORE_TSTR = 0.855042016807  # of the first recording, where TSTR was scored th
 BEFORE_NRMSE = {"relax": 0.007308335138, "open": 0.009602401113, "close": 0.013631294177}
 
 
-@pytest.mark.parametrize("method", list(Method), ids=str)
+@pytest.mark.parametrize("method", list(BEFORE), ids=str)
 def test_run_cell_gives_the_numbers_it_gave_before(recordings, folds, method):
     result = run_cell(recordings, folds, spec_for(method), LDAClassifier, GeneratorSide(Jitter))
     table = result.recordings

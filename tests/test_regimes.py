@@ -10,15 +10,21 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from chatemg.bench.cell import CellSpec, QueryMode, balanced_accuracy, run_cell
-from chatemg.bench.methods import Method
+from chatemg.bench.methods import GeneratorSide, Method, per_intent_drawn
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.errors import ConfigError, ScenarioError, WindowError
+from chatemg.generators.augmentation import Jitter
 from chatemg.intents import INTENTS
 from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import make_folds
-from chatemg.protocol.splits import minimum_support_seconds, split_support_query, support_regions
-from chatemg.protocol.windows import WindowSpec, extract_windows
+from chatemg.protocol.splits import (
+    minimum_support_seconds,
+    oracle_split,
+    split_support_query,
+    support_regions,
+)
+from chatemg.protocol.windows import Windows, WindowSpec, extract_windows
 from chatemg.recording import SAMPLE_RATE_HZ
 
 from builders import bench
@@ -63,9 +69,9 @@ def test_a_budget_shorter_than_a_window_names_the_minimum(recordings):
         CellSpec(method=Method.SELF, support_seconds=0)
 
 
-def _cell(recordings, **spec_fields):
+def _cell(recordings, method=Method.SELF, **spec_fields):
     folds = make_folds(recordings, scenario_for("simulated", "condition"))
-    spec = CellSpec(Method.SELF, WindowSpec(64, 8), prompt_length=38, **spec_fields)
+    spec = CellSpec(method, WindowSpec(64, 8), prompt_length=38, **spec_fields)
     return run_cell(recordings, folds, spec, make_classifier=LDAClassifier)
 
 
@@ -191,3 +197,91 @@ def test_transfer_bad_input_is_one_line(tmp_path, myoarmband_root, csv_root, ove
     )  # fmt: skip
     assert result.returncode == 2
     assert message in result.stderr and "Traceback" not in result.stderr
+
+
+def test_the_oracle_split_holds_the_first_half_of_the_query_motions_out(recordings):
+    recording = recordings[recordings.ids[0]]
+    query = recording.motions[1:]
+    split = oracle_split(recording)
+    assert len(query) == 2 and split.extra == query[:1] and split.test == query[1:]
+    one_query_motion = replace(recording, motions=recording.motions[:2])
+    assert oracle_split(one_query_motion) is None
+
+
+class Kept(LDAClassifier):
+    """LDA that keeps the windows of each fit."""
+
+    fits: ClassVar[list[tuple[np.ndarray, np.ndarray]]] = []
+
+    def fit(self, x, y):
+        Kept.fits.append((np.array(x), np.array(y)))
+        return super().fit(x, y)
+
+
+def test_under_the_oracle_split_every_method_is_scored_on_the_later_part(recordings):
+    window = WindowSpec(64, 8)
+    for method in (Method.SELF, Method.ORACLE):
+        scored = _cell(recordings, method=method, query=QueryMode.ORACLE_SPLIT).recordings
+        assert len(scored) == 8
+        for row in scored.itertuples():
+            recording = recordings[row.recording]
+            test = extract_windows(recording, oracle_split(recording).test, window)
+            assert row.n_query == len(test) > 0
+
+
+def test_the_oracle_adds_held_out_real_windows_of_each_intent_never_scored(recordings):
+    folds = make_folds(recordings, scenario_for("simulated", "condition"))
+    spec = CellSpec(
+        Method.ORACLE, WindowSpec(64, 8), prompt_length=38, n_synthetic=25, seed=4,
+        query=QueryMode.ORACLE_SPLIT,
+    )  # fmt: skip
+    Kept.fits = []
+    scored = run_cell(recordings, folds, spec, make_classifier=Kept).recordings
+    assert (scored["n_synthetic"] == 25 * len(INTENTS)).all()  # every intent had 25 to give
+    for (x, y), row in zip(Kept.fits, scored.itertuples(), strict=True):
+        recording = recordings[row.recording]
+        split = oracle_split(recording)
+        support = split_support_query(recording, spec.window).support
+        assert len(x) == row.n_support + row.n_synthetic
+        np.testing.assert_array_equal(x[: len(support)], support.x)
+        pool = extract_windows(recording, split.extra, WindowSpec(64, 1, single_intent=True))
+        added = x[len(support) :]
+        assert {w.tobytes() for w in added} <= {w.tobytes() for w in pool.x}
+        test = extract_windows(recording, split.test, spec.window)
+        assert not {w.tobytes() for w in added} & {w.tobytes() for w in test.x}
+        assert [int((y[len(support) :] == i).sum()) for i in INTENTS] == [25] * 3
+
+
+def test_per_intent_drawn_gives_an_intent_with_fewer_all_it_has():
+    y = np.array([0] * 10 + [1] * 3 + [2] * 6, dtype=np.int8)
+    windows = Windows(np.arange(19)[:, None, None] * np.ones((1, 2, 8)), y, np.arange(19))
+    drawn = per_intent_drawn(windows, 5, seed=0)
+    assert [int((drawn.y == i).sum()) for i in range(3)] == [5, 3, 5]
+    assert len(set(drawn.ends)) == 13 and (np.diff(drawn.ends) > 0).all()  # none twice, in order
+
+
+def test_the_oracle_needs_the_oracle_split(recordings):
+    with pytest.raises(ConfigError, match=r"needs scenario\.query=oracle_split"):
+        _cell(recordings, method=Method.ORACLE)
+
+
+def test_under_the_oracle_split_tstr_has_its_real_reference_on_all_and_pure_windows(recordings):
+    folds = make_folds(recordings, scenario_for("simulated", "condition"))
+    spec = CellSpec(
+        Method.SYNTHETIC, WindowSpec(64, 8), prompt_length=38, n_synthetic=10, seed=4,
+        nrmse_windows=2, nrmse_recordings=0, query=QueryMode.ORACLE_SPLIT,
+    )  # fmt: skip
+    Kept.fits = []
+    scored = run_cell(recordings, folds, spec, Kept, GeneratorSide(Jitter)).recordings
+    controls = ["tstr", "trtr", "tstr_real", "tstr_pure", "trtr_pure", "tstr_real_pure"]
+    assert scored[controls].apply(lambda c: c.between(0, 1)).all().all()
+    (tx, _), (rx, _), (ox, _), _ = Kept.fits[:4]  # TSTR, TRTR, TSTR-real, then the classifier
+    assert len(tx) == len(rx) == len(ox) == 30  # the same N: every synthetic window
+    recording = recordings[scored["recording"].iloc[0]]
+    pool = extract_windows(
+        recording, oracle_split(recording).extra, WindowSpec(64, 1, single_intent=True)
+    )
+    assert {w.tobytes() for w in ox} <= {w.tobytes() for w in pool.x}
+    same = replace(spec, query=QueryMode.SAME_RECORDING)
+    plain = run_cell(recordings, folds, same, LDAClassifier, GeneratorSide(Jitter)).recordings
+    assert plain["tstr_real"].isna().all() and plain["tstr_pure"].between(0, 1).all()

@@ -28,7 +28,7 @@ from chatemg.generators.discriminative import Discrimination
 from chatemg.report.sweep import variants
 from chatemg.report.tables import format_p
 from chatemg.synthesis import DiscriminativeQuality, Quality
-from chatemg.tracking import DISCRIMINATIVE_METRICS, QUALITY_METRICS, job_run
+from chatemg.tracking import CONTROLS, DISCRIMINATIVE_METRICS, QUALITY_METRICS, job_run
 
 from builders import tracking_uri
 
@@ -95,7 +95,7 @@ def log_run(store, tmp_path, monkeypatch):
         choices = cfg.hydra.runtime.choices
         name = job_name(cfg, choices)
         per_intent = {k: v for k, v in (metrics or {}).items() if "/" in k}
-        controls = {k: v for k, v in (metrics or {}).items() if k in ("tstr", "trtr")}
+        controls = {k: v for k, v in (metrics or {}).items() if k in CONTROLS}
         rows = [
             {"subject": s, "recording": f"{s}/r{i}", "accuracy": a}
             | {"accuracy_pure": pure[s][i] if pure else float("nan")}  # as run_cell writes it
@@ -853,3 +853,37 @@ def test_the_headline_can_say_hurts_and_equivalent_and_its_sentences_follow_the_
     numbers = json.loads((out / "report.json").read_text())
     assert numbers["margin"] == 0.002 and numbers["summary"][1]["verdict"] == "inconclusive"
     assert "--margin 0.2" in numbers["command"]
+
+
+def test_the_oracle_bounds_any_generator_and_tstr_carries_its_real_reference(
+    log_run, store, tmp_path
+):
+    """Issue 36 item 2: Oracle (real) - Self (balanced) is the headroom; where its interval lies
+    below the margin the headline says no generator can help; quality rows carry tstr_real."""
+    gain = shifted(SELF8, {s: [0.06 + 0.01 * i, 0.05] for i, s in enumerate(SELF8)})
+    wobble = [0.003, -0.003, 0.006, -0.006, 0.002, -0.002, 0.004, -0.005]
+    flat = shifted(SELF8, {s: [w, w] for s, w in zip(SELF8, wobble, strict=True)})
+    quality = {"nll/open": 2.0, "tstr": 0.5, "tstr_real": 0.8, "tstr_real_pure": 0.9}
+    runs = (
+        ("lda", "self_balanced", SELF8, None), ("lda", "oracle", gain, None),
+        ("lda", "synthetic", flat, quality),
+        ("rf", "self_balanced", SELF8, None), ("rf", "oracle", flat, None),
+        ("rf", "synthetic", flat, quality),
+    )  # fmt: skip
+    for classifier, method, accuracies, metrics in runs:
+        log_run("s1", method=method, classifier=classifier, accuracies=accuracies, metrics=metrics)
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", store, "--out", str(out)]) == 0
+    numbers = json.loads((out / "report.json").read_text())
+    lda, rf = numbers["summary"]
+    assert lda["oracle"]["estimate"] == pytest.approx(
+        brute_force_hodges_lehmann(subject_differences(gain, SELF8))
+    )
+    assert lda["oracle"]["ci_low"] > 0.02 and rf["oracle"]["ci_high"] < 0.02
+    assert lda["best_other"] == rf["best_other"] == "–"  # the oracle is no method to pick
+    (row,) = numbers["quality"]
+    assert row["tstr_real"] == {"lda": 0.8, "rf": 0.8} and row["tstr"]["rf"] == 0.5
+    assert row["tstr_real_pure"] == {"lda": 0.9, "rf": 0.9} and row["trtr"] == {}
+    first = " ".join(" ".join((out / "report.md").read_text().splitlines()[:40]).split())
+    assert "| Oracle (real): Δ [95 % CI] |" in first
+    assert "in 1 of 2 rows its upper bound lies below the ±2-point margin" in first

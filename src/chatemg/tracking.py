@@ -60,6 +60,11 @@ DISCRIMINATIVE_METRICS = (
     "discriminative_floor", "discriminative_accuracy_persistence",
     "discriminative_accuracy_random_walk",
 )  # fmt: skip
+#: The per-recording controls of the synthetic method (``results/recordings.csv`` columns)
+#: logged as metrics, subjects averaged first: train on N synthetic windows, on N real support
+#: windows and (oracle split only) on N held-out real windows, test on real; on all query
+#: windows, then on the single-intent ones (the report reads them back).
+CONTROLS = ("tstr", "trtr", "tstr_real", "tstr_pure", "trtr_pure", "tstr_real_pure")
 
 #: The experiment's kind (training runs, not GenAI); 3.18's UI does not open on it, see RUNS_VIEW.
 EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")

@@ -47,6 +47,7 @@ from chatemg.provenance import git_sha, package_version
 from chatemg.stats import summarize_subjects
 from chatemg.synthesis import Quality
 from chatemg.tracking import (
+    CONTROLS,
     PARENT_TAG,
     QUALITY_METRICS,
     CurveLogger,
@@ -214,11 +215,6 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
         run.set_tags({"generators": json.dumps(result.generator_keys)})
     embed = cached_tsne(store, cfg.seed, int(cfg.tsne_max_iter))
     return log_result(run, result, spec, name, embed)
-
-
-#: The per-recording controls of the synthetic method (``results/recordings.csv`` columns)
-#: logged as metrics: train on synthetic / on as many real windows, test on real.
-CONTROLS = ("tstr", "trtr")
 
 
 def quality_metrics(intent: str, values: list[Quality]) -> dict[str, float]:

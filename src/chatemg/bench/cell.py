@@ -12,7 +12,10 @@ windows that match them, each beside its ``balanced_`` twin, the mean per-intent
 loses 8 points of accuracy but a third of balanced accuracy); the synthetic method adds, per
 recording, the query accuracy of its controls ``tstr`` (trained on N synthetic windows) and
 ``trtr`` (on N real support windows, the same N; NaN for the other methods), and per cell its
-generators' quality, discriminative score, reuse counts and training curves.
+generators' quality, discriminative score, reuse counts and training curves. Each control is
+also scored on the single-intent query windows (``<control>_pure``); under the oracle split
+(:attr:`QueryMode.ORACLE_SPLIT`) the synthetic method adds ``tstr_real``, trained on N real
+windows of the recording's held-out part: TSTR's reference that single-intent windows can reach.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from chatemg.classifiers import IntentClassifier
 from chatemg.errors import ConfigError, ScenarioError
 from chatemg.generators import TrainResult
 from chatemg.protocol.scenarios import Fold
-from chatemg.protocol.splits import SupportQuery, split_support_query
+from chatemg.protocol.splits import SupportQuery, oracle_split, split_support_query
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows, single_intent_mask
 from chatemg.recording import Recording, RecordingSet
 from chatemg.synthesis import DiscriminativeQuality, Quality
@@ -38,8 +41,21 @@ from chatemg.synthesis import DiscriminativeQuality, Quality
 RESULT_COLUMNS = (
     "fold", "subject", "session", "condition", "recording", "n_support", "n_synthetic",
     "n_query", "accuracy", "balanced_accuracy", "n_query_pure", "accuracy_pure",
-    "balanced_accuracy_pure", "tstr", "trtr",
+    "balanced_accuracy_pure", "tstr", "trtr", "tstr_real", "tstr_pure", "trtr_pure",
+    "tstr_real_pure",
 )  # fmt: skip
+#: Why a query mode found no recording to score, by mode (same_recording always has one: the
+#: split refuses a recording without a query).
+NOTHING_TO_SCORE = {
+    "later_recordings": "no intent-inferral recording has a later recording of its subject and"
+    " session to be scored on; the scenario needs two or more per session",
+    "oracle_split": "no intent-inferral recording has two or more motions after its support"
+    " motion, so none can hold part of its query out for the oracle",
+}
+NO_RECORDINGS = "the scenario names no intent-inferral recording"
+#: The stride of the oracle's pool of real windows: every single-intent window of the held-out
+#: part, so that it holds as many per intent as the synthetic method adds where it can.
+ORACLE_STRIDE = 1
 
 
 class QueryMode(StrEnum):
@@ -48,11 +64,16 @@ class QueryMode(StrEnum):
     ``same_recording`` (the paper): the motions after the support motion. ``later_recordings``:
     the later intent-inferral recordings of the same subject and session in the fold - a
     classifier trained at the start of a session and used afterwards; the session's last
-    recording then has no query and is not scored.
+    recording then has no query and is not scored. ``oracle_split``: the motions after the
+    support motion cut in two (:func:`~chatemg.protocol.splits.oracle_split`); every method is
+    scored on the later part, and the earlier part is held out as the oracle method's real
+    windows (:class:`~chatemg.bench.methods.OracleMethod`) and TSTR's real reference; a
+    recording with one query motion then has nothing to cut and is not scored.
     """
 
     SAME_RECORDING = "same_recording"
     LATER_RECORDINGS = "later_recordings"
+    ORACLE_SPLIT = "oracle_split"
 
 
 @dataclass(frozen=True)
@@ -112,6 +133,7 @@ class ScoredRecording:
     pure: np.ndarray
     seed: int  # of its sampling: fixed by its place in the folds, whatever order it is made in
     scores_generators: bool  # among the first ``nrmse_recordings``: generator quality too
+    extra: Windows | None = None  # the oracle split's held-out real windows (single-intent)
 
 
 def run_cell(
@@ -133,6 +155,9 @@ def run_cell(
     """
     result = CellResult(pd.DataFrame(columns=RESULT_COLUMNS))
     scored = list(scored_recordings(recordings, folds, spec))
+    if not scored:
+        why = NOTHING_TO_SCORE.get(spec.query, NO_RECORDINGS)
+        raise ScenarioError(f"query={spec.query}: {why}")
     method = training_method(Cell(recordings, folds, spec, make_classifier, result, generators))
     method.prepare(scored)
     rows = []
@@ -142,10 +167,11 @@ def run_cell(
         predicted = trained.classifier.predict(query.x)
         correct = predicted == query.y
         accuracy = float(np.mean(correct))
-        controls = {
-            name: float(np.mean(control.predict(query.x) == query.y))
-            for name, control in trained.controls.items()
-        }
+        controls = {}
+        for name, control in trained.controls.items():
+            hits = control.predict(query.x) == query.y
+            controls[name] = float(np.mean(hits))
+            controls[f"{name}_pure"] = float(np.mean(hits[pure])) if pure.any() else np.nan
         rows.append(
             {
                 "fold": item.fold.name,
@@ -162,15 +188,10 @@ def run_cell(
                 "accuracy_pure": float(np.mean(correct[pure])) if pure.any() else np.nan,
                 "balanced_accuracy_pure": balanced_accuracy(query.y[pure], predicted[pure]),
             }
-            | controls  # the method's TSTR and TRTR, if it has them; NaN otherwise
+            | controls  # the method's TSTR, TRTR (and real), if it has them; NaN otherwise
         )
         progress(f"{item.fold.name} {recording.id}: accuracy {accuracy:.3f}")
     method.finish()
-    if not rows:
-        raise ScenarioError(
-            f"query={spec.query}: no intent-inferral recording has a later recording of its"
-            " subject and session to be scored on; the scenario needs two or more per session"
-        )
     result.recordings = pd.DataFrame(rows, columns=RESULT_COLUMNS)
     return result
 
@@ -194,15 +215,33 @@ def scored_recordings(
         for rec_index, rec_id in enumerate(fold.infer_ids):
             recording = recordings[rec_id]
             split = split_support_query(recording, spec.window, spec.support_seconds)
-            query, pure = _query(recordings, fold, rec_id, split.query, spec)
+            extra = None
+            if spec.query is QueryMode.ORACLE_SPLIT:
+                query, pure, extra = _oracle_query(recording, spec.window)
+            else:
+                query, pure = _query(recordings, fold, rec_id, split.query, spec)
             if query is None:
                 continue
             yield ScoredRecording(
                 n_scored, fold, recording, split, query, pure,
                 seed=spec.seed + 1000 * fold_index + rec_index,
-                scores_generators=n_scored < spec.nrmse_recordings,
+                scores_generators=n_scored < spec.nrmse_recordings, extra=extra,
             )  # fmt: skip
             n_scored += 1
+
+
+def _oracle_query(
+    recording: Recording, window: WindowSpec
+) -> tuple[Windows | None, np.ndarray, Windows | None]:
+    """The oracle split's query (the later part's windows), which of them hold one intent, and
+    the held-out part's single-intent windows at :data:`ORACLE_STRIDE` (Nones: no split)."""
+    split = oracle_split(recording)
+    if split is None:
+        return None, np.zeros(0, dtype=bool), None
+    query = extract_windows(recording, split.test, window)
+    pool = WindowSpec(window.length, ORACLE_STRIDE, single_intent=True)
+    extra = extract_windows(recording, split.extra, pool)
+    return query, single_intent_mask(recording, query), extra
 
 
 def _query(

@@ -14,7 +14,10 @@ loops over the cell's recordings and asks it (:meth:`TrainingMethod.train`):
   windows (the ChatEMG method); its generators are fitted or loaded, and their windows made,
   before the first classifier trains (:meth:`TrainingMethod.prepare`); beside each recording's
   classifier it trains the two controls TSTR and TRTR, and once the cell is done it scores
-  whether its synthetic windows can be told from real ones (:meth:`TrainingMethod.finish`).
+  whether its synthetic windows can be told from real ones (:meth:`TrainingMethod.finish`);
+- ``oracle`` (:class:`OracleMethod`): the support set plus real windows of the same recording
+  that the query does not hold, as many per intent as the synthetic method adds: the perfect
+  generator of this context, whose gain bounds any generator's (scenario.query=oracle_split).
 
 A method is picked by its config name (:class:`Method`, ``conf/method/<name>.yaml``) through
 :data:`METHODS`; adding one is a class here, an entry there, a config file and its display
@@ -36,6 +39,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from chatemg.classifiers import IntentClassifier
+from chatemg.errors import ConfigError
 from chatemg.generators import IntentGenerator, TrainedGenerator, intent_models
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.scenarios import Fold
@@ -61,6 +65,7 @@ class Method(StrEnum):
     SELF_BALANCED = "self_balanced"
     FINETUNE = "finetune"
     SYNTHETIC = "synthetic"
+    ORACLE = "oracle"
 
     @property
     def reads_pool(self) -> bool:
@@ -314,7 +319,7 @@ class SyntheticMethod(TrainingMethod):
             real = single_intent_support(recording, spec.window.length, spec.support_seconds)
             result.examples["synthetic"] = (recording.id, real, item.query, synthetic)
         support = item.split.support
-        checks = controls(synthetic, support, item.seed, self.cell.make_classifier)
+        checks = controls(synthetic, support, item.seed, self.cell.make_classifier, item.extra)
         both = Windows.concatenate([support, synthetic], support.x.shape[1])
         classifier = self.cell.make_classifier().fit(both.x, both.y)
         return Trained(classifier, len(synthetic), checks)
@@ -328,17 +333,22 @@ def controls(
     support: Windows,
     seed: int,
     make_classifier: Callable[[], IntentClassifier],
+    real: Windows | None = None,
 ) -> dict[str, IntentClassifier]:
     """``tstr``: a fresh classifier on N synthetic windows; ``trtr``: one on N real support
-    windows, the same N (the smaller set's size), each drawn as evenly over the intents as it
-    allows (:func:`evenly_drawn`, seeded). Scored on the same query windows, the pair tells
-    what a synthetic window is worth against a real one, whatever the classifier; none when
-    there are no synthetic windows."""
-    n = min(len(synthetic), len(support))
+    windows; with ``real`` (the oracle split's held-out single-intent windows) ``tstr_real``:
+    one on N of those. The same N (the smallest set's size), each drawn as evenly over the
+    intents as it allows (:func:`evenly_drawn`, seeded). Scored on the same query windows,
+    they tell what a synthetic window is worth against a real one, whatever the classifier:
+    ``tstr_real`` is the reference TSTR can reach, since its windows are single-intent as the
+    synthetic ones are and TRTR's support windows are not; none when there are no synthetic
+    windows."""
+    sets = {"tstr": synthetic, "trtr": support} | ({"tstr_real": real} if real is not None else {})
+    n = min(len(w) for w in sets.values())
     if n == 0:
         return {}
-    sets = {"tstr": evenly_drawn(synthetic, n, seed), "trtr": evenly_drawn(support, n, seed)}
-    return {name: make_classifier().fit(w.x, w.y) for name, w in sets.items()}
+    drawn = {name: evenly_drawn(w, n, seed) for name, w in sets.items()}
+    return {name: make_classifier().fit(w.x, w.y) for name, w in drawn.items()}
 
 
 def synthetic_windows(
@@ -474,12 +484,49 @@ def _metric_prefix(text: str) -> str:
     return re.sub(r"[^\w\-. :/]", "-", text)
 
 
+class OracleMethod(TrainingMethod):
+    """*Oracle*: a fresh classifier on the support windows plus up to ``n_synthetic`` real
+    windows per intent from the recording's held-out part (the oracle split's earlier query
+    motions, never scored), drawn without replacement (:func:`per_intent_drawn`, seeded).
+
+    These are the windows a perfect generator of the new context would make: the same
+    recording, the same electrodes and day, single-intent as synthetic windows are. Its gain
+    over Self (balanced) is the headroom of the protocol - what any generator could add at
+    this count. An intent whose held-out part holds fewer windows gives all it has, and the
+    run's ``n_synthetic`` column says how many were added.
+    """
+
+    def train(self, item: ScoredRecording) -> Trained:
+        if item.extra is None:
+            raise ConfigError(
+                "method=oracle needs scenario.query=oracle_split: its real windows come from"
+                " the query motions held out of scoring"
+            )
+        added = per_intent_drawn(item.extra, self.cell.spec.n_synthetic, item.seed)
+        support = item.split.support
+        both = Windows.concatenate([support, added], support.x.shape[1])
+        return Trained(self.cell.make_classifier().fit(both.x, both.y), len(added))
+
+
+def per_intent_drawn(windows: Windows, n: int, seed: int) -> Windows:
+    """Up to ``n`` windows of each intent of ``windows`` (all of an intent with fewer), drawn
+    without replacement (seeded), in their order."""
+    rng = np.random.default_rng(seed)
+    picked = [
+        rng.choice(where, size=min(n, len(where)), replace=False)
+        for where in (np.flatnonzero(windows.y == label) for label in np.unique(windows.y))
+    ]
+    index = np.sort(np.concatenate([np.zeros(0, dtype=np.int64), *picked]))
+    return Windows(windows.x[index], windows.y[index], windows.ends[index])
+
+
 #: The method object of each config name.
 METHODS: dict[Method, type[TrainingMethod]] = {
     Method.SELF: SelfMethod,
     Method.SELF_BALANCED: BalancedSelfMethod,
     Method.FINETUNE: FineTuneMethod,
     Method.SYNTHETIC: SyntheticMethod,
+    Method.ORACLE: OracleMethod,
 }
 
 

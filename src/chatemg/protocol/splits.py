@@ -66,6 +66,32 @@ def query_regions(recording: Recording) -> tuple[Interval, ...]:
     return recording.motions[1:]
 
 
+@dataclass(frozen=True)
+class OracleSplit:
+    """A recording's query motions cut in two: ``extra`` (the first half, rounded down) and
+    ``test`` (the rest).
+
+    The oracle's windows come from ``extra`` and every method is scored on ``test``: real
+    windows of the new recording that no classifier sees while scored are what a perfect
+    generator of this context would make, so their gain over Self bounds any generator's.
+    The cut falls between motions, never inside one, so an extra window and a test window
+    share no sample.
+    """
+
+    extra: tuple[Interval, ...]
+    test: tuple[Interval, ...]
+
+
+def oracle_split(recording: Recording) -> OracleSplit | None:
+    """The split of :class:`OracleSplit`, or None where the recording has fewer than two
+    query motions (nothing to cut)."""
+    query = query_regions(recording)
+    if len(query) < 2:
+        return None
+    half = len(query) // 2
+    return OracleSplit(extra=query[:half], test=query[half:])
+
+
 def support_windows(
     recording: Recording, spec: WindowSpec = WindowSpec(), support_seconds: float | None = None
 ) -> Windows:

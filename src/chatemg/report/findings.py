@@ -19,6 +19,7 @@ import pandas as pd
 from chatemg.report.ablation import value_order
 from chatemg.report.sweep import Sweep
 from chatemg.report.tables import (
+    ADDED_WINDOWS_LABELS,
     BALANCED,
     BASELINE_LABELS,
     CLASSIFIER_LABELS,
@@ -36,6 +37,8 @@ from chatemg.verdict import Verdict
 
 #: The control every headline row is read against.
 CONTROL = BASELINE_LABELS["self_balanced"]
+#: The bound on any generator (held-out real windows), never a "best other method".
+ORACLE = ADDED_WINDOWS_LABELS["oracle"]
 #: The paper's settings a run line sets beside the sweep's own (docs/method.md).
 PAPER = {"n_synthetic": "1000", "subjects": "5", "prompt": "150 -> 256"}
 QUESTION = (
@@ -74,20 +77,23 @@ class Finding:
     synthetic: str  # the generator read (ChatEMG, or its conditioned variant)
     n_subjects: int
     margin: float
-    best_other: str  # the best average among the other rows of the classifier
+    best_other: str  # the best average among the other methods of the classifier
     best_other_average: float
     accuracy: Difference
     balanced: Difference | None  # balanced accuracy, where the runs logged it
+    oracle: Difference | None = None  # Oracle (real) - Self (balanced): the headroom
 
     def numbers(self) -> dict[str, object]:
         """The report.json entry: the accuracy fields at the top level (as the issue's
         ``verdict``, ``estimate``, ``ci_low``, ``ci_high``, ``margin``), balanced beside."""
-        first = {k: v for k, v in vars(self).items() if k not in ("accuracy", "balanced")}
+        nested = ("accuracy", "balanced", "oracle")
+        first = {k: v for k, v in vars(self).items() if k not in nested}
         return (
             first
             | {"self_balanced": self.accuracy.control, self.synthetic: self.accuracy.synthetic}
             | {k: v for k, v in vars(self.accuracy).items() if k not in ("control", "synthetic")}
             | {"balanced_accuracy": vars(self.balanced) if self.balanced else None}
+            | ({"oracle": vars(self.oracle)} if self.oracle else {})
         )
 
 
@@ -114,11 +120,14 @@ def _finding(
     if read is None:
         return None
     synthetic, control, comparison = read
-    others = [
-        r
-        for r in table.rows
-        if r.classifier == classifier and r.method not in (synthetic.method, CONTROL)
-    ]
+    mine = [r for r in table.rows if r.classifier == classifier]
+    others = [r for r in mine if r.method not in (synthetic.method, CONTROL, ORACLE)]
+    oracle = next((r for r in mine if r.method == ORACLE), None)
+    headroom = (
+        Difference.of(control.average, oracle.average, control.comparisons[ORACLE])
+        if oracle is not None and ORACLE in control.comparisons
+        else None
+    )
     best = max(others, key=lambda r: r.average, default=None)
     balanced = None
     if twin is not None and (twin_read := _read(twin, classifier)) is not None:
@@ -128,7 +137,7 @@ def _finding(
         table.dataset, table.scenario, table.variant, table.simulated, classifier,
         synthetic.method, comparison.paired.n_subjects, margin,
         best.method if best else "–", best.average if best else float("nan"),
-        Difference.of(control.average, synthetic.average, comparison), balanced,
+        Difference.of(control.average, synthetic.average, comparison), balanced, headroom,
     )  # fmt: skip
 
 
@@ -152,6 +161,9 @@ def headline_grid(rows: list[Finding]) -> tuple[list[str], list[list[Cell]]]:
         "Data", "Scenario", "Classifier", "Subjects", CONTROL, "Best other", "ChatEMG",
         "Δ vs Self (bal.) [95 % CI]", "Verdict", "Balanced: Δ [95 % CI]", "Verdict (bal.)",
     ]  # fmt: skip
+    with_oracle = any(f.oracle is not None for f in rows)
+    if with_oracle:
+        header.append(f"{ORACLE}: Δ [95 % CI]")
     body = []
     for f in rows:
         scenario = f"{f.scenario} ({f.variant})" if f.variant else f.scenario
@@ -167,15 +179,21 @@ def headline_grid(rows: list[Finding]) -> tuple[list[str], list[list[Cell]]]:
                 Cell(CLASSIFIER_LABELS.get(f.classifier, f.classifier)),
                 Cell(str(f.n_subjects)),
                 Cell(f"{100 * f.accuracy.control:.1f}"),
-                Cell(f"{f.best_other} {100 * f.best_other_average:.1f}"),
+                Cell(f"{f.best_other} {100 * f.best_other_average:.1f}" if others_ran(f) else "–"),
                 Cell(f"{100 * f.accuracy.synthetic:.1f}"),
                 Cell(estimate_text(f.accuracy, 100.0)),
                 Cell(f.accuracy.verdict, bold=True),
                 Cell(estimate_text(balanced, 100.0) if balanced else "–"),
                 Cell(balanced.verdict if balanced else "–", bold=balanced is not None),
             ]
+            + ([Cell(estimate_text(f.oracle, 100.0) if f.oracle else "–")] if with_oracle else [])
         )
     return header, body
+
+
+def others_ran(finding: Finding) -> bool:
+    """Whether the row's table held a method besides ChatEMG, Self (balanced) and the oracle."""
+    return not pd.isna(finding.best_other_average)
 
 
 def sentences(rows: list[Finding], combined: list[CombinedRow]) -> list[str]:
@@ -208,20 +226,49 @@ def sentences(rows: list[Finding], combined: list[CombinedRow]) -> list[str]:
             )
         parts.append(text)
     out.append(f"The shift per classifier, in points: {'; '.join(parts)}.")
-    beaten = [f for f in rows if f.best_other_average > f.accuracy.synthetic]
-    if beaten:
-        names = Counter(f.best_other for f in beaten).most_common()
-        listed = ", ".join(f"{name} in {n}" for name, n in names)
-        out.append(
-            f"A method other than ChatEMG and {CONTROL} has a higher average than ChatEMG in"
-            f" {len(beaten)} of {len(rows)} rows ({listed})."
-        )
-    else:
-        out.append(f"ChatEMG has the highest average of the other methods in all {len(rows)} rows.")
+    if any(others_ran(f) for f in rows):
+        out.append(_others_sentence(rows))
     balanced = [f.balanced.verdict for f in rows if f.balanced is not None]
     if balanced:
         out.append(f"On balanced accuracy (mean per-intent recall): {_tally(balanced)}.")
+    bounded = [f for f in rows if f.oracle is not None]
+    if bounded:
+        out.append(headroom_sentence(bounded))
     return out
+
+
+def _others_sentence(rows: list[Finding]) -> str:
+    """Whether a method other than ChatEMG and the control has the higher average."""
+    beaten = [f for f in rows if f.best_other_average > f.accuracy.synthetic]
+    if not beaten:
+        return f"ChatEMG has the highest average of the other methods in all {len(rows)} rows."
+    names = Counter(f.best_other for f in beaten).most_common()
+    listed = ", ".join(f"{name} in {n}" for name, n in names)
+    return (
+        f"A method other than ChatEMG and {CONTROL} has a higher average than ChatEMG in"
+        f" {len(beaten)} of {len(rows)} rows ({listed})."
+    )
+
+
+def headroom_sentence(rows: list[Finding]) -> str:
+    """What a perfect generator of the new context adds: Oracle (real) - Self (balanced), and
+    in how many rows its interval lies below the margin, where no generator can help."""
+    margin = 100 * rows[0].margin
+    capped = [f for f in rows if f.oracle is not None and 100 * f.oracle.ci_high < margin]
+    shifts = "; ".join(
+        f"{CLASSIFIER_LABELS.get(f.classifier, f.classifier)} {f.scenario}"
+        f" {estimate_text(f.oracle, 100.0)}"
+        for f in rows
+        if f.oracle is not None
+    )
+    verdict = (
+        f"in {len(capped)} of {len(rows)} rows its upper bound lies below the ±{margin:g}-point"
+        " margin: no generator can help there in this protocol at this window count"
+        if capped
+        else f"in none of the {len(rows)} rows does its interval lie below the ±{margin:g}-point"
+        " margin, so a good enough generator could still help"
+    )
+    return f"Headroom ({ORACLE} - {CONTROL}, points): {shifts}; {verdict}."
 
 
 def _tally(verdicts) -> str:

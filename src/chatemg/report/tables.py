@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -49,7 +49,7 @@ from chatemg.stats import (
     smallest_signed_rank_p,
     summarize_subjects,
 )
-from chatemg.tracking import DISCRIMINATIVE_METRICS, QUALITY_METRICS
+from chatemg.tracking import CONTROLS, DISCRIMINATIVE_METRICS, QUALITY_METRICS
 from chatemg.verdict import Verdict, decide
 
 #: Seed of every bootstrap interval and Monte Carlo signed-rank test of a report.
@@ -99,11 +99,21 @@ BASELINE_LABELS = {  # the methods without a generator, in row order
 }
 
 
+#: The methods that add windows to the support set without a generator, compared with every
+#: baseline as a generator is: the oracle's held-out real windows (the bound on any generator).
+ADDED_WINDOWS_LABELS = {"oracle": "Oracle (real)"}
+#: The methods whose rows add windows to the support set: their windows are draws (seeds
+#: are replicates) and the table compares them with every baseline.
+ADDS_WINDOWS = ("synthetic", *ADDED_WINDOWS_LABELS)
+
+
 def method_label(method: str, generator: str) -> str:
-    """``Self``, ``Self (balanced)``, ``Fine-tune``, or the synthetic method's generator
-    (``ChatEMG``, ...)."""
+    """``Self``, ``Self (balanced)``, ``Fine-tune``, ``Oracle (real)``, or the synthetic
+    method's generator (``ChatEMG``, ...)."""
     if method in BASELINE_LABELS:
         return BASELINE_LABELS[method]
+    if method in ADDED_WINDOWS_LABELS:
+        return ADDED_WINDOWS_LABELS[method]
     return GENERATOR_LABELS.get(generator, generator)
 
 
@@ -461,7 +471,7 @@ def _table(
         label=[method_label(m, g) for m, g in zip(runs["method"], runs["generator"], strict=True)],
         order=[_row_order(r) for r in runs.itertuples()],
     ).sort_values("order")
-    synthetic = tuple(dict.fromkeys(runs.loc[runs["method"] == "synthetic", "label"]))
+    synthetic = tuple(dict.fromkeys(runs.loc[runs["method"].isin(ADDS_WINDOWS), "label"]))
     scored = run_scores(results, metric)
     twin = BALANCED.get(metric)
     balanced = run_scores(results, twin) if twin in results else {}
@@ -543,7 +553,7 @@ def _cell(
     summary = summarize_subjects(accuracies.rename("accuracy").reset_index())
     means = pd.Series(summary.mean)
     seeds = seed_column(runs[runs["run_id"].isin(per_run)])
-    synthetic = first["method"] == "synthetic"  # its windows are draws: seeds are replicates
+    synthetic = first["method"] in ADDS_WINDOWS  # its windows are draws: seeds are replicates
     twin = {r: balanced[r] for r in per_run if r in balanced and len(balanced[r])}
     twin_average = (
         summarize_subjects(mean_over_runs(twin, twin).rename("accuracy").reset_index()).average
@@ -554,7 +564,7 @@ def _cell(
         classifier=first["classifier"],
         method=first["label"],
         generator=first["generator"],
-        synthetic=first["method"] == "synthetic",
+        synthetic=synthetic,
         run_ids=tuple(per_run),
         subject_mean=summary.mean,
         subject_std=summary.std,
@@ -807,7 +817,9 @@ class QualityRow:
     ``values[metric][intent]`` for the metrics of :data:`chatemg.tracking.QUALITY_METRICS`
     and :data:`chatemg.tracking.DISCRIMINATIVE_METRICS` the run logged; ``tstr`` and ``trtr``
     the query accuracy of each classifier trained on N synthetic windows and on N real support
-    windows, ``{classifier: accuracy}`` over the generator's runs that logged them.
+    windows, ``tstr_real`` (oracle split only) on N held-out real single-intent windows,
+    ``{classifier: accuracy}`` over the generator's runs that logged them; the ``_pure``
+    twins are the same classifiers on the single-intent query windows.
     """
 
     dataset: str
@@ -818,6 +830,10 @@ class QualityRow:
     values: dict[str, dict[str, float]]
     tstr: dict[str, float]
     trtr: dict[str, float]
+    tstr_real: dict[str, float] = field(default_factory=dict)
+    tstr_pure: dict[str, float] = field(default_factory=dict)
+    trtr_pure: dict[str, float] = field(default_factory=dict)
+    tstr_real_pure: dict[str, float] = field(default_factory=dict)
 
     def get(self, metric: str, intent: str) -> float:
         """The value, NaN when the run did not log it."""
@@ -845,10 +861,10 @@ def quality_rows(sweep: Sweep) -> list[QualityRow]:
                 key = f"metrics.{metric}/{intent.label}"
                 if key in per_seed and per_seed[key].notna().any():
                     values.setdefault(metric, {})[intent.label] = float(per_seed[key].mean())
-        tstr, trtr = (_by_classifier(group, f"metrics.{name}") for name in ("tstr", "trtr"))
+        controls = {name: _by_classifier(group, f"metrics.{name}") for name in CONTROLS}
         if values:
             rows.append(
-                QualityRow(dataset, scenario, variant, generator, run["run_id"], values, tstr, trtr)
+                QualityRow(dataset, scenario, variant, generator, run["run_id"], values, **controls)
             )
     return rows
 
@@ -901,6 +917,8 @@ def quality_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
     logged = {c for row in rows for c in (*row.tstr, *row.trtr)}
     classifiers = sorted(logged, key=lambda c: (_classifier_rank(c), c))
     header += [f"TSTR / TRTR {CLASSIFIER_LABELS.get(c, c)}" for c in classifiers]
+    real = [c for c in classifiers if any(c in row.tstr_real_pure for row in rows)]
+    header += [f"TSTR / real, single-intent {CLASSIFIER_LABELS.get(c, c)}" for c in real]
     body = []
     for row in rows:
         for intent in INTENTS:
@@ -919,6 +937,10 @@ def quality_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
             cells += [
                 Cell(f"{_percent(row.tstr.get(c))} / {_percent(row.trtr.get(c))}")
                 for c in classifiers
+            ]
+            cells += [
+                Cell(f"{_percent(row.tstr_pure.get(c))} / {_percent(row.tstr_real_pure.get(c))}")
+                for c in real
             ]
             body.append(cells)
     return header, body

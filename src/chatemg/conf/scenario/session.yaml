@@ -3,7 +3,8 @@
 # +scenario.spec.max_infer_per_subject=3 (a new key: note the +).
 name: session
 # protocol: keep the first N seconds of each intent's support samples (null: the whole first
-# motion); score on the same recording's later motions (the paper) or on later_recordings
+# motion); score on the same recording's later motions (the paper), on later_recordings, or
+# on oracle_split (the later half of them; the earlier half held out for method=oracle)
 support_seconds: null
 query: same_recording
 spec: {}
