@@ -24,7 +24,13 @@ from pathlib import Path
 import pandas as pd
 from matplotlib.figure import Figure
 
-from chatemg.report.ablation import AblationPoint, ablation_grid, ablation_note, ablation_points
+from chatemg.report.ablation import (
+    AblationPoint,
+    ablation_grid,
+    ablation_note,
+    ablation_points,
+    value_order,
+)
 from chatemg.report.document import (
     Block,
     Code,
@@ -484,13 +490,19 @@ def _panels_section(panels: list[PanelRun], report_run: str | None) -> list[Bloc
     ]
 
 
+def settings(sweep: Sweep) -> dict[str, list[str]]:
+    """Every value each protocol setting (:data:`SETTINGS`) took in the sweep's runs, in
+    order (report.json ``settings``; the Settings table); settings no run logged left out."""
+    values = {
+        key: sorted({str(v) for v in sweep.runs[f"params.{key}"] if v != ""}, key=value_order)
+        for key in SETTINGS
+    }
+    return {key: found for key, found in values.items() if found}
+
+
 def _settings_section(sweep: Sweep) -> list[Block]:
     """The protocol settings of the runs, and how far the sweep's generators were trained."""
-    rows = []
-    for key in SETTINGS:
-        values = sorted({str(v) for v in sweep.runs[f"params.{key}"] if v != ""})
-        if values:
-            rows.append([Cell(key), Cell(", ".join(values))])
+    rows = [[Cell(key), Cell(", ".join(values))] for key, values in settings(sweep).items()]
     adapted = sweep.recordings.groupby(["scenario", "dataset"], sort=True)
     for (scenario, dataset), results in adapted:
         text = (
@@ -594,6 +606,7 @@ def _numbers(
         "command": command,
         "commits": run_commits(sweep.runs),
         "dirty_runs": int(sweep.runs["git_sha"].str.endswith(DIRTY).sum()),
+        "settings": settings(sweep),
         "tables": [
             {
                 "dataset": t.dataset,
