@@ -31,6 +31,15 @@ retraining); then it is scored on real single-intent windows of the ``--heldout`
     .venv/bin/python benchmarks/generator_quality.py --dataset ciil \
         --root $CHATEMG_DATA_DIR/ciil --train condition=training \
         --heldout condition=trial_1 --json
+
+``--validate SCENARIO`` replaces ``--train`` / ``--heldout`` by the validation split recipes
+are chosen on (:mod:`chatemg.protocol.validation`, docs/method.md section 8): the scenario of
+``--experiment`` (its data, subjects and pool), fitted on three quarters of the generator
+pool's subjects and scored on the pool recordings of the rest, so no intent-inferral recording
+is read:
+
+    CHATEMG_DATA_DIR=... .venv/bin/python benchmarks/generator_quality.py --validate condition \
+        --json
 """
 
 from __future__ import annotations
@@ -46,6 +55,7 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from chatemg.bench.app import generator_config
+from chatemg.bench.sources import job_data
 from chatemg.config import compose_job
 from chatemg.data.datasets import read_dataset
 from chatemg.generators.fidelity import continuation_fidelity
@@ -59,6 +69,8 @@ from chatemg.generators.scores import (
     step_change_floor,
 )
 from chatemg.intents import INTENTS, Intent
+from chatemg.protocol.scenarios import make_folds
+from chatemg.protocol.validation import validation_split
 from chatemg.protocol.windows import chunk_windows, intent_chunks
 from chatemg.provenance import git_sha
 from chatemg.recording import RecordingSet
@@ -79,6 +91,17 @@ def heldout_windows(
     x = chunk_windows(chunks, length, stride=stride)
     pick = np.random.default_rng(seed).permutation(len(x))[:n]
     return x[np.sort(pick)]
+
+
+def validation_data(
+    experiment: str, scenario: str, seed: int
+) -> tuple[RecordingSet, RecordingSet, RecordingSet, str]:
+    """The experiment's recordings for ``scenario``, its pool's fit and validation parts
+    (:func:`chatemg.protocol.validation.validation_split`) and the dataset's name."""
+    cfg = compose_job([f"experiment={experiment}", f"scenario={scenario}"])
+    data = job_data(cfg)
+    split = validation_split(data.recordings, make_folds(data.recordings, data.scenario), seed)
+    return data.recordings, split.fit, split.validation, data.train_dataset
 
 
 def nll_scores(
@@ -150,6 +173,10 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     parser.add_argument("--root", default=None)
     parser.add_argument("--train", nargs="*", default=["condition=A"], help="key=value[,value]")
     parser.add_argument("--heldout", nargs="*", default=["condition=B"], help="key=value[,..]")
+    parser.add_argument(
+        "--validate", default=None, metavar="SCENARIO",
+        help="score on the validation split of the scenario's generator pool instead",
+    )  # fmt: skip
     parser.add_argument("--generator", default="chatemg", help="a conf/generator/ name")
     parser.add_argument(
         "--experiment", default="public", help="whose budget.generator_train trains the model"
@@ -169,9 +196,14 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     if args.threads:
         torch.set_num_threads(args.threads)
 
-    recordings = read_dataset(args.dataset, args.root)
-    train, heldout = recordings.select_pairs(args.train), recordings.select_pairs(args.heldout)
     job = compose_job([f"experiment={args.experiment}", f"generator={args.generator}"])
+    if args.validate:
+        chosen = validation_data(args.experiment, args.validate, args.seed)
+        recordings, train, heldout, dataset = chosen
+    else:
+        recordings = read_dataset(args.dataset, args.root)
+        train, heldout = recordings.select_pairs(args.train), recordings.select_pairs(args.heldout)
+        dataset = args.dataset
     config = generator_config(job)  # with the experiment's training budget, as its jobs
     OmegaConf.set_struct(config, False)  # overrides may name fields the YAML leaves at defaults
     config = OmegaConf.merge(config, OmegaConf.from_dotlist(args.set))
@@ -220,10 +252,12 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         if not args.json:
             print(intent.label, json.dumps(results[intent.label]))
     summary = {
-        "dataset": args.dataset,
+        "dataset": dataset,
         "simulated": recordings.simulated,
-        "train": args.train,
-        "heldout": args.heldout,
+        "validate": args.validate,
+        "train": args.train if not args.validate else sorted({r.subject for r in train}),
+        "heldout": args.heldout if not args.validate else sorted({r.subject for r in heldout}),
+        "heldout_recordings": list(heldout.ids),
         "generator": args.generator,
         "experiment": args.experiment,
         "train_config": OmegaConf.to_container(config.train, resolve=True),

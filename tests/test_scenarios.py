@@ -8,6 +8,7 @@ from chatemg.data.datasets import read_dataset
 from chatemg.errors import ScenarioError
 from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import ScenarioSpec, check_fold, make_folds
+from chatemg.protocol.validation import validation_split
 
 
 @pytest.fixture(scope="module")
@@ -111,3 +112,23 @@ def test_the_fold_check_refuses_a_shared_pool_holding_an_evaluated_subject(simul
         check_fold(simulated, spec, leaky, {"S1", "S2"})
     with pytest.raises(ScenarioError, match="generator_pool must be one of"):
         replace(spec, generator_pool="everyone")
+
+
+def test_recipes_are_chosen_on_a_split_of_the_pool_that_reads_no_inferral_recording():
+    recordings = read_dataset("simulated", n_subjects=8, recordings_per_condition=1)
+    held_out = {"held_out_subjects": ["S1", "S2", "S3", "S4"]}
+    for scenario, fields in (("condition", {}), ("session", {}), ("subject", held_out)):
+        folds = make_folds(recordings, scenario_for("simulated", scenario, **fields))
+        split = validation_split(recordings, folds, seed=0)
+        pool = {i for fold in folds for i in fold.pool_ids}
+        infer = {i for fold in folds for i in fold.infer_ids}
+        assert set(split.fit.ids) | set(split.validation.ids) == pool
+        assert not (set(split.fit.ids) | set(split.validation.ids)) & infer
+        fit_subjects = {r.subject for r in split.fit}
+        assert set(split.subjects) == {r.subject for r in split.validation}
+        assert not fit_subjects & set(split.subjects)
+        assert len(split.subjects) == round(0.25 * len(fit_subjects | set(split.subjects)))
+    assert validation_split(recordings, folds, seed=1).subjects != split.subjects
+    every_subject_evaluated = make_folds(recordings, scenario_for("simulated", "subject"))
+    with pytest.raises(ScenarioError, match="a validation split needs two"):
+        validation_split(recordings, every_subject_evaluated, seed=0)
