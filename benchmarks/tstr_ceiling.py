@@ -30,7 +30,6 @@ import argparse
 import json
 import subprocess
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
@@ -40,36 +39,15 @@ from chatemg.bench.app import cell_spec
 from chatemg.bench.cell import CellSpec, ScoredRecording, scored_recordings
 from chatemg.bench.methods import Method
 from chatemg.bench.sources import job_data
+from chatemg.bench.stored import StoredSynthesis
 from chatemg.config import compose_job
 from chatemg.generators.scores import persistence_forecast
-from chatemg.intents import Intent
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import Windows
-from chatemg.synthesis import single_intent_support, synthesize
-from chatemg.zoo import GeneratorStore, load_generators
+from chatemg.synthesis import single_intent_support
+from chatemg.zoo import GeneratorStore
 
 TRAINING_SETS = ("support", "single_intent", "persistence")
-
-
-@dataclass(frozen=True)
-class StoredSynthesis:
-    """Where a run's synthetic windows are: its store and each fold's generator keys."""
-
-    store: GeneratorStore
-    keys: dict[str, dict[str, str]]  # fold -> intent label -> reuse key
-
-    def windows(self, item: ScoredRecording, spec: CellSpec) -> Windows:
-        """The recording's synthetic windows, as the run's cell made them (same seed)."""
-        keys = {Intent[label.upper()]: key for label, key in self.keys[item.fold.name].items()}
-        folders = {intent: self.store.get(key) for intent, key in keys.items()}
-        if any(folder is None for folder in folders.values()):
-            raise SystemExit(f"{self.store.root}: not every key of fold {item.fold.name} stored")
-        generators = load_generators(folders)
-        return synthesize(
-            item.recording, generators, spec.n_synthetic, spec.window.length,
-            spec.prompt_length, item.seed, self.store, keys,
-            support_seconds=spec.support_seconds,
-        )  # fmt: skip
 
 
 def training_sets(

@@ -1,5 +1,5 @@
 """The benchmark app: one Hydra job per cell (scenario, method, generator, classifier)."""
 
-# the app; and the cell's protocol (which recordings a cell scores, on which windows), which
-# benchmarks measure outside a tracked job
-__all__ = ["app", "cell", "methods", "sources"]
+# the app; and the cell's protocol (which recordings a cell scores, on which windows) and a
+# run's stored windows, which benchmarks measure outside a tracked job
+__all__ = ["app", "cell", "methods", "sources", "stored"]
