@@ -46,10 +46,9 @@ from chatemg.bench.cell import CellSpec, QueryMode, ScoredRecording, scored_reco
 from chatemg.bench.methods import Method, per_intent_drawn
 from chatemg.bench.sources import job_data
 from chatemg.bench.stored import StoredSynthesis
-from chatemg.classifiers.base import flatten_scaled
-from chatemg.classifiers.shrinkage import ShrinkageLDA
+from chatemg.classifiers import ShrinkageLDA, flatten_scaled
 from chatemg.config import compose_job
-from chatemg.generators.trivial import Persistence
+from chatemg.generators import Persistence
 from chatemg.intents import INTENTS
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import Windows

@@ -10,10 +10,12 @@ from chatemg.classifiers.base import (
     IntentClassifier,
     check_labels,
     check_windows,
+    flatten_scaled,
     scale_to_unit,
 )
 from chatemg.classifiers.forest import RandomForestIntentClassifier
 from chatemg.classifiers.linear import LDAClassifier
+from chatemg.classifiers.shrinkage import ShrinkageLDA
 from chatemg.classifiers.transformer import FitResult, TransformerClassifier, validation_split
 
 __all__ = [
@@ -22,9 +24,11 @@ __all__ = [
     "IntentClassifier",
     "LDAClassifier",
     "RandomForestIntentClassifier",
+    "ShrinkageLDA",
     "TransformerClassifier",
     "check_labels",
     "check_windows",
+    "flatten_scaled",
     "scale_to_unit",
     "validation_split",
 ]
