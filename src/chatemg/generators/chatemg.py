@@ -32,6 +32,7 @@ from chatemg.generators.training import TrainConfig, TrainResult, train_generato
 
 WEIGHTS = "model.pt"
 CONFIG = "config.json"
+SNAPSHOTS = "snapshots"  # a run's raw weights at train.snapshot_steps: step_<s>.pt
 
 
 class TwoBranchGenerator(TrainedGenerator):
@@ -45,6 +46,17 @@ class TwoBranchGenerator(TrainedGenerator):
     def __post_init__(self) -> None:
         self.network: TwoBranchBackbone | None = None
         self.result: TrainResult | None = None
+        self.snapshots: dict[int, dict[str, torch.Tensor]] = {}  # filled by fit, saved
+        chosen = self.chosen_snapshot()
+        if chosen is not None and chosen not in self.train.snapshot_steps:
+            raise ValueError(
+                f"snapshot {chosen} is not among train.snapshot_steps {self.train.snapshot_steps}"
+            )
+
+    def chosen_snapshot(self) -> int | None:
+        """The step of the training run whose raw weights this generator is (None: the
+        run's best weights); a subclass with a ``snapshot`` field chooses one."""
+        return getattr(self, "snapshot", None)
 
     @abstractmethod
     def _build(self) -> TwoBranchBackbone:
@@ -58,8 +70,11 @@ class TwoBranchGenerator(TrainedGenerator):
         (N * n_per_prompt, length, 8) tokens, prompt-major."""
 
     def settings(self) -> dict[str, Any]:
-        """Everything that determines the trained model (part of the reuse key)."""
-        return {"model": asdict(self.model), "train": asdict(self.train)}
+        """Everything that determines the trained model (part of the reuse key); a snapshot
+        is a model of its own (the run without it is the one trained)."""
+        chosen = self.chosen_snapshot()
+        snapshot = {"snapshot": chosen} if chosen is not None else {}
+        return {"model": asdict(self.model), "train": asdict(self.train)} | snapshot
 
     def context_length(self) -> int:
         """The network's ``block_size``: the steps it attends over."""
@@ -79,10 +94,26 @@ class TwoBranchGenerator(TrainedGenerator):
         torch.manual_seed(seed)  # the initial weights are part of what the seed fixes
         network = self._build()
         self._start_from(network, chunks)
+        self.snapshots = {}
         self.result = train_generator(
-            network, chunks, self.train, seed, logger=logger, checkpoint_dir=checkpoint_dir
-        )
+            network, chunks, self.train, seed, logger=logger, checkpoint_dir=checkpoint_dir,
+            snapshots=self.snapshots,
+        )  # fmt: skip
         self.network = network.to(self.device).eval()
+        if self.chosen_snapshot() is not None:
+            self._use_snapshot(self.snapshots.get(self.chosen_snapshot()), "the training run")
+
+    def _use_snapshot(self, state: dict[str, torch.Tensor] | None, where: str) -> None:
+        """The network takes the chosen snapshot's weights, or a ValueError says it is not in
+        ``where`` (an early stop before its step leaves it out)."""
+        if state is None:
+            raise ValueError(
+                f"{where} has no snapshot at step {self.chosen_snapshot()} (it ran"
+                f" {self.result.steps if self.result else '?'} steps; raise train.patience so"
+                " that a dose-response run reaches its last snapshot)"
+            )
+        self.network.load_state_dict(state)
+        self.network.to(self.device).eval()
 
     def _start_from(self, network: TwoBranchBackbone, chunks: Sequence[np.ndarray]) -> None:
         """Data-dependent initialisation before training; none unless a subclass adds one."""
@@ -115,14 +146,27 @@ class TwoBranchGenerator(TrainedGenerator):
         torch.save(self.network.state_dict(), directory / WEIGHTS)
         result = asdict(self.result) if self.result else None
         (directory / CONFIG).write_text(json.dumps({"model": asdict(self.model), "result": result}))
+        if self.snapshots:
+            (directory / SNAPSHOTS).mkdir()
+            for step, state in self.snapshots.items():
+                torch.save(state, directory / SNAPSHOTS / f"step_{step}.pt")
 
     def load(self, directory: Path) -> None:
+        """The saved weights; with a chosen snapshot and a run's folder that holds it, that
+        snapshot's (a snapshot's own folder holds its weights as the saved ones)."""
         network = self._build()
         state = torch.load(directory / WEIGHTS, map_location="cpu", weights_only=True)
         network.load_state_dict(state)
         saved = json.loads((directory / CONFIG).read_text())
         self.result = TrainResult(**saved["result"]) if saved["result"] else None
         self.network = network.to(self.device).eval()
+        runs = directory / SNAPSHOTS
+        if self.chosen_snapshot() is not None and runs.is_dir():
+            path = runs / f"step_{self.chosen_snapshot()}.pt"
+            kept = (
+                torch.load(path, map_location="cpu", weights_only=True) if path.is_file() else None
+            )
+            self._use_snapshot(kept, str(directory))
 
 
 @dataclass
@@ -138,6 +182,9 @@ class ChatEMGGenerator(TwoBranchGenerator):
     compile: CompileMode = "off"  # the decoding step: see sampling.sample
     completions_per_prompt: int = 16
     device: str = "cpu"
+    # a step of train.snapshot_steps: this generator is the run's raw weights at that step
+    # (a dose-response point); None: the run's best weights
+    snapshot: int | None = None
 
     def _build(self) -> ChatEMG:
         return ChatEMG(self.model)

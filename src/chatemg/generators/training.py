@@ -73,11 +73,19 @@ class TrainConfig:
     precision: str = "32-true"
     progress_bar: bool = True
     extra_trainer_args: dict[str, Any] = field(default_factory=dict)
+    # the optimiser steps at which the raw weights are kept besides the best ones (0: the
+    # initialised network, before any step): one run's points of a dose-response, each a
+    # model of its own (ChatEMGGenerator.snapshot)
+    snapshot_steps: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "betas", tuple(self.betas))  # configs deliver lists
+        object.__setattr__(self, "snapshot_steps", tuple(sorted(set(self.snapshot_steps))))
         if self.warmup_fraction is not None and not 0 <= self.warmup_fraction < 1:
             raise ValueError(f"warmup_fraction must lie in [0, 1), got {self.warmup_fraction}")
+        outside = [s for s in self.snapshot_steps if not 0 <= s <= self.max_steps]
+        if outside:
+            raise ValueError(f"snapshot_steps {outside} lie outside 0..max_steps={self.max_steps}")
 
     @property
     def warmup(self) -> int:
@@ -229,6 +237,27 @@ class ChunkDataModule(L.LightningDataModule):
         return len(self.val_set) > 0
 
 
+class StepSnapshots(L.Callback):
+    """The network's weights (CPU copies) at each of ``steps``: 0 before the first optimiser
+    step, ``s`` once ``s`` steps are done."""
+
+    def __init__(self, steps: Sequence[int]) -> None:
+        self.steps = set(steps)
+        self.states: dict[int, dict[str, torch.Tensor]] = {}
+
+    def _keep(self, step: int, module: L.LightningModule) -> None:
+        if step in self.steps and step not in self.states:
+            self.states[step] = {
+                k: v.detach().cpu().clone() for k, v in module.model.state_dict().items()
+            }
+
+    def on_train_start(self, trainer: L.Trainer, module: L.LightningModule) -> None:
+        self._keep(trainer.global_step, module)
+
+    def on_train_batch_end(self, trainer: L.Trainer, module: L.LightningModule, *_: Any) -> None:
+        self._keep(trainer.global_step, module)
+
+
 class GeneratorModule(L.LightningModule):
     """Any generator network ``model(x, targets) -> (output, loss)`` with ``param_groups``;
     a batch with a third tensor (the windows' intents) goes in as ``intent=``."""
@@ -293,10 +322,13 @@ def train_generator(
     logger: Any = False,
     work_dir: Path | None = None,
     checkpoint_dir: Path | None = None,
+    snapshots: dict[int, dict[str, torch.Tensor]] | None = None,
 ) -> TrainResult:
     """Train ``model`` in place on ``chunks``; it ends holding the best validation weights.
 
     ``chunks`` are one intent's, or :class:`IntentChunks` for an intent-conditioned model.
+    ``snapshots`` receives the raw weights at each of ``config.snapshot_steps`` the run
+    reached (an early stop leaves the later ones out).
 
     With a ``checkpoint_dir``, the best and the last checkpoint of every validation are kept
     there, and a run that finds a ``last.ckpt`` left by an interrupted one resumes from it
@@ -317,6 +349,9 @@ def train_generator(
         root = Path(checkpoint_dir) if checkpoint_dir is not None else Path(tmp)
         bar, progress_lines = progress(config.progress_bar, "generator training")
         callbacks: list[L.Callback] = [history, *progress_lines]
+        kept = StepSnapshots(config.snapshot_steps)
+        if config.snapshot_steps:
+            callbacks.append(kept)
         checkpoint = None
         if data.has_validation:
             checkpoint = ModelCheckpoint(
@@ -347,6 +382,8 @@ def train_generator(
         resume, resumed_from = _resumable(root / "last.ckpt") if checkpoint_dir else (None, None)
         trainer.fit(module, datamodule=data, ckpt_path=resume)
         best, losses, steps = None, list(history.losses), int(trainer.global_step)
+        if snapshots is not None:
+            snapshots.update(kept.states)
         if checkpoint is not None and checkpoint.best_model_path:
             state = torch.load(checkpoint.best_model_path, map_location="cpu", weights_only=False)
             module.load_state_dict(state["state_dict"])

@@ -16,6 +16,7 @@ before anything trains, and a model trained here is published to it.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import warnings
 from collections.abc import Mapping, Sequence
@@ -112,6 +113,8 @@ def fit_or_load_model(
     if store is None or not isinstance(generator, TrainedGenerator):
         generator.fit(training, seed, logger)
         return False
+    if getattr(generator, "snapshot", None) is not None:
+        return _snapshot_of_run(model, chunks, seed, store, provenance, logger, remote)
     key = model_key(model, chunks, seed)
     with store.training_lock(key):  # a parallel job training the same model: wait for it
         folder = store.get(key)
@@ -136,6 +139,34 @@ def fit_or_load_model(
         if remote is not None:
             remote.publish(key, folder, generator)
     return False
+
+
+def _snapshot_of_run(
+    model: IntentModel,
+    chunks: Mapping[Intent, Sequence[np.ndarray]],
+    seed: int,
+    store: GeneratorStore,
+    provenance: Mapping[str, Any] | None,
+    logger: Any,
+    remote: RemoteModels | None,
+) -> bool:
+    """A snapshot (a step of one training run, the generator's ``snapshot``) is stored as a
+    model of its own under its key, so its windows and its reuse work as any model's. Absent,
+    it is taken from the run's entry, the run trained first where it is not stored: every
+    snapshot of a run shares that one training. True when the run was loaded, not trained."""
+    generator = model.generator
+    key = model_key(model, chunks, seed)
+    with store.training_lock(key):
+        folder = store.get(key)
+        if folder is not None:
+            generator.load(folder)
+            return True
+        run = dataclasses.replace(model, generator=dataclasses.replace(generator, snapshot=None))
+        reused = fit_or_load_model(run, chunks, seed, store, provenance, logger, remote)
+        generator.load(store.get(model_key(run, chunks, seed)))
+        meta = {**_entry_meta(model, key, seed), **(provenance or {})}
+        store.put(key, meta, generator.save)
+    return reused
 
 
 def _entry_meta(model: IntentModel, key: str, seed: int) -> dict[str, Any]:
