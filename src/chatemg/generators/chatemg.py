@@ -74,7 +74,10 @@ class TwoBranchGenerator(TrainedGenerator):
         is a model of its own (the run without it is the one trained)."""
         chosen = self.chosen_snapshot()
         snapshot = {"snapshot": chosen} if chosen is not None else {}
-        return {"model": asdict(self.model), "train": asdict(self.train)} | snapshot
+        train = asdict(self.train)
+        if not train["snapshot_steps"]:  # a run without snapshots keeps the key it always had
+            del train["snapshot_steps"]
+        return {"model": asdict(self.model), "train": train} | snapshot
 
     def context_length(self) -> int:
         """The network's ``block_size``: the steps it attends over."""

@@ -33,6 +33,11 @@ train:
   warmup_steps: ${oc.select:budget.generator_train.warmup_steps,50}
   val_every_steps: ${oc.select:budget.generator_train.val_every_steps,100}
   val_batches: ${oc.select:budget.generator_train.val_batches,20}
+  patience: ${oc.select:budget.generator_train.patience,3}
+  # a dose-response's steps (experiment=scaling): the run's raw weights kept at each
+  snapshot_steps: ${oc.select:budget.generator_train.snapshot_steps,[]}
+# which of those steps this job's generator is (null: the run's best weights)
+snapshot: ${oc.select:budget.generator_snapshot,null}
 temperature: 0.8
 top_k: 200
 # the decoding step (chatemg.generators.sampling.sample): "off" the eager one; "on" the

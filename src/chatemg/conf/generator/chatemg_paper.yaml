@@ -15,9 +15,11 @@ train:
   warmup_steps: ${oc.select:budget.generator_train.warmup_steps,500}
   val_every_steps: ${oc.select:budget.generator_train.val_every_steps,500}
   val_batches: ${oc.select:budget.generator_train.val_batches,50}
-  patience: 5
+  patience: ${oc.select:budget.generator_train.patience,5}
+  snapshot_steps: ${oc.select:budget.generator_train.snapshot_steps,[]}  # see chatemg.yaml
   flip: true
   accelerator: auto
+snapshot: ${oc.select:budget.generator_snapshot,null}
 temperature: 0.8
 top_k: 200
 max_cache_bytes: 4294967296

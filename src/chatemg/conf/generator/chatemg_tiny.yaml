@@ -15,7 +15,9 @@ train:
   warmup_steps: ${oc.select:budget.generator_train.warmup_steps,5}
   val_every_steps: ${oc.select:budget.generator_train.val_every_steps,10}
   val_batches: ${oc.select:budget.generator_train.val_batches,2}
-  patience: 2
+  patience: ${oc.select:budget.generator_train.patience,2}
+  snapshot_steps: ${oc.select:budget.generator_train.snapshot_steps,[]}  # see chatemg.yaml
   progress_bar: false
+snapshot: ${oc.select:budget.generator_snapshot,null}
 temperature: 0.8
 top_k: 200
