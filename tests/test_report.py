@@ -769,8 +769,8 @@ def test_the_quality_table_names_each_variants_generator(log_run, store, tmp_pat
     assert report_main(["--tracking-uri", store, "--out", str(out)]) == 0
     rows = _markdown_rows((out / "report.md").read_text(), "| Dataset | Scenario | Generator |")
     assert {(row[2], row[4]) for row in rows} == {
-        ("ChatEMG (generator.temperature=0.6)", "2.000"),
-        ("ChatEMG (generator.temperature=1.0)", "2.300"),
+        ("ChatEMG (temperature=0.6)", "2.000"),
+        ("ChatEMG (temperature=1.0)", "2.300"),
     }
 
 

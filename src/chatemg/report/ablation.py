@@ -113,7 +113,7 @@ def ablation_points(sweep: Sweep, margin: float = stats.MARGIN) -> list[Ablation
         if not is_self and baseline is not None:
             point |= _against_self(values, baseline, margin)
         fields.append(point)
-    _test_if_possible([f for f in fields if "estimate" in f])
+    holm_verdicts([f for f in fields if "estimate" in f])
     points = [AblationPoint(**(dict.fromkeys(COMPARED) | f)) for f in fields]
     knobs = list(dict.fromkeys(p.knob for p in points))
     return sorted(points, key=lambda p: (knobs.index(p.knob), value_order(p.value), p.classifier))
@@ -121,9 +121,17 @@ def ablation_points(sweep: Sweep, margin: float = stats.MARGIN) -> list[Ablation
 
 def _against_self(values: pd.Series, baseline: pd.Series, margin: float) -> dict[str, object]:
     """A point against Self, the subject the unit (the p-values kept until the family is
-    known to be able to reject)."""
+    known to be able to reject), the paper's rank-sum over recordings beside."""
     pairs = stats.pair_by_subject(values, baseline)
-    paired = stats.paired_comparison(pairs.synthetic, pairs.baseline, STATS_SEED, margin)
+    ranksum = stats.ranksum_greater(values.to_numpy(float), baseline.to_numpy(float))
+    return compare_with_self(pairs.synthetic, pairs.baseline, margin) | {"p_ranksum": ranksum}
+
+
+def compare_with_self(
+    synthetic: np.ndarray, baseline: np.ndarray, margin: float
+) -> dict[str, object]:
+    """Paired per-subject accuracies against Self's: the fields :func:`holm_verdicts` reads."""
+    paired = stats.paired_comparison(synthetic, baseline, STATS_SEED, margin)
     return {
         "n_subjects": paired.n_subjects,
         "estimate": paired.estimate,
@@ -133,7 +141,6 @@ def _against_self(values: pd.Series, baseline: pd.Series, margin: float) -> dict
         "mean_difference": paired.mean_difference,
         "p_floor": paired.p_floor,
         "p_signed_rank": paired.p_signed_rank,
-        "p_ranksum": stats.ranksum_greater(values.to_numpy(float), baseline.to_numpy(float)),
         "p_signed_rank_less": paired.p_signed_rank_less,
         "p_two_sided": paired.p_two_sided,
         "margin": margin,
@@ -141,7 +148,7 @@ def _against_self(values: pd.Series, baseline: pd.Series, margin: float) -> dict
     }
 
 
-def _test_if_possible(compared: list[dict[str, object]]) -> None:
+def holm_verdicts(compared: list[dict[str, object]]) -> None:
     """Holm over the compared points where their family can reject; else drop every p-value:
     a test that cannot reject is not run (the points stay estimates with intervals)."""
     n, m = max((int(f["n_subjects"]) for f in compared), default=0), len(compared)

@@ -32,6 +32,7 @@ from chatemg.report.ablation import (
     value_order,
 )
 from chatemg.report.document import (
+    FIRST_SCREEN_WIDTH,
     Block,
     Code,
     Heading,
@@ -41,6 +42,7 @@ from chatemg.report.document import (
     to_latex,
     to_markdown,
 )
+from chatemg.report.dose import dose_fits, dose_points, dose_section, dose_summary
 from chatemg.report.extras import RUN_FIGURES, PanelRun, panel_runs, publish_extras
 from chatemg.report.fidelity import fidelity_section
 from chatemg.report.findings import (
@@ -62,7 +64,6 @@ from chatemg.report.plots import (
     quality_figure,
     save,
 )
-from chatemg.report.scaling import rank_correlations, scaling_points, scaling_section
 from chatemg.report.sweep import SETTINGS, ReportError, Sweep
 from chatemg.report.tables import (
     METRIC_SUFFIX,
@@ -148,19 +149,20 @@ def _build(
     combined = combined_comparisons(tables, margin)
     quality = quality_rows(sweep)
     headline = findings(tables, margin)
+    levels, models, anchors = dose_points(sweep)
+    fits = dose_fits(levels)
+    dose_rows = dose_summary(levels, anchors, margin)
     title = title_of(sweep)
     (folder / "tables").mkdir()
     blocks: list[Block] = [Heading(title, 1)]
-    blocks += _findings_section(sweep, headline, combined, folder)
+    dose = dose_section(levels, models, anchors, fits, dose_rows, folder, FIRST_SCREEN_WIDTH)
+    blocks += _findings_section(sweep, headline, combined, folder, dose)
     blocks += [Heading("Details"), Paragraph(_summary(sweep))]
     blocks += _accuracy_section(tables, folder)
     blocks += _combined_section(combined, folder)
     blocks += _quality_section(quality, folder)
     ablation = ablation_points(sweep, margin)
     blocks += _ablation_section(ablation, folder)
-    scaling = scaling_points(sweep)
-    correlations = rank_correlations(scaling)
-    blocks += scaling_section(scaling, correlations, folder)
     blocks += _settings_section(sweep)
     panels = panel_runs(sweep)
     appendix = _appendix(sweep, tables, combined, title)
@@ -176,13 +178,15 @@ def _build(
     (folder / APPENDIX).write_text(to_markdown(appendix), encoding="utf-8")
     numbers = _numbers(sweep, tables, quality, command)
     numbers["margin"] = margin
-    numbers["summary"] = [row.numbers() for row in headline]
+    # the headline's rows, and a scaling sweep's points against Self (balanced)
+    numbers["summary"] = [row.numbers() for row in headline] + dose_rows
     numbers["report_run_id"] = report_run
     numbers["combined"] = [row.numbers() for row in combined]
     numbers["ablation"] = [vars(point) for point in ablation]
-    if scaling:  # a scaling sweep: one point per trained model (chatemg.report.scaling)
-        numbers["points"] = [vars(point) for point in scaling]
-        numbers["correlation"] = [vars(c) for c in correlations]
+    if levels:  # a scaling sweep's dose-response (chatemg.report.dose)
+        numbers["points"] = [vars(point) for point in [*levels, *models, *anchors]]
+        for key in ("trend", "mixed_model", "zero_crossing"):
+            numbers[key] = {fit.classifier: getattr(fit, key) for fit in fits}
     # indent 0: a line per value, so a regenerated report diffs by line, without the nesting
     # blanks (a fifth of the file at 8 subjects x 3 scenarios x 4 metrics)
     (folder / "report.json").write_text(json.dumps(numbers, indent=0) + "\n", encoding="utf-8")
@@ -195,13 +199,19 @@ GLOSSARY = "../README.md"
 
 
 def _findings_section(
-    sweep: Sweep, headline: list[Finding], combined: list[CombinedRow], folder: Path
+    sweep: Sweep,
+    headline: list[Finding],
+    combined: list[CombinedRow],
+    folder: Path,
+    dose: list[Block],
 ) -> list[Block]:
-    """The first screen: the question, what was run, the headline, its sentences, its figure."""
+    """The first screen: the question, what was run, a scaling sweep's ``dose``-response,
+    the headline, its sentences, its figure."""
     blocks: list[Block] = [
         Heading("Findings"),
-        Paragraph(f"**Question.** {QUESTION}"),
-        Paragraph(run_line(sweep)),
+        Paragraph(f"**Question.** {QUESTION}", FIRST_SCREEN_WIDTH),
+        Paragraph(run_line(sweep), FIRST_SCREEN_WIDTH),
+        *dose,
     ]
     if headline:
         header, body = headline_grid(headline)
@@ -213,8 +223,8 @@ def _findings_section(
             f" ±{margin:g} points. Details, p-values and every other comparison below and in"
             f" [{APPENDIX}]({APPENDIX})."
         )
-        blocks.append(Table(header, body, caption))
-    blocks.append(Paragraph(" ".join(sentences(headline, combined))))
+        blocks.append(Table(header, body, caption, FIRST_SCREEN_WIDTH))
+    blocks.append(Paragraph(" ".join(sentences(headline, combined)), FIRST_SCREEN_WIDTH))
     if headline:
         png = save(headline_figure(headline, combined), folder / "figures", "headline")
         blocks.append(Image(png.relative_to(folder), f"ChatEMG - {CONTROL} per row, verdicts"))
@@ -267,13 +277,15 @@ def _accuracy_section(tables: list[AccuracyTable], folder: Path) -> list[Block]:
     """Each accuracy table with its main comparisons (every table's LaTeX file too), then
     the summary figures."""
     blocks: list[Block] = [Heading("Query accuracy")]
+    first = True  # the first table shown explains its columns in full, the later refer to it
     for table in tables:
         header, body = table.header(), table.grid()
         stem = _table_stem(table, tables)
         latex = to_latex(header, body, f"{table.title}. {table.legend()}", f"tab:{stem}")
         (folder / "tables" / f"{stem}.tex").write_text(latex, encoding="utf-8")
         if table.metric == SHOWN_METRIC:
-            blocks += _table_blocks(table, _shown)
+            blocks += _table_blocks(table, _shown, first)
+            first = False
     for metric, what in FIGURE_METRICS.items():
         shown = [t for t in tables if t.metric == metric]
         if shown:
@@ -283,13 +295,15 @@ def _accuracy_section(tables: list[AccuracyTable], folder: Path) -> list[Block]:
     return blocks
 
 
-def _table_blocks(table: AccuracyTable, keep=None) -> list[Block]:
-    """A table, its legend, and the comparisons ``keep`` chooses (all by default)."""
+def _table_blocks(table: AccuracyTable, keep=None, first: bool = True) -> list[Block]:
+    """A table, its legend, and the comparisons ``keep`` chooses (all by default); the
+    captions in full for the ``first`` table of a section, then brief."""
     blocks: list[Block] = [Heading(table.title, 3)]
-    blocks.append(Table(table.header(), table.grid(), table.legend()))
+    blocks.append(Table(table.header(), table.grid(), table.legend(brief=not first)))
     header, body = table.comparison_grid(keep=keep)
     if body:
-        blocks.append(Table(header, body, COMPARISON_CAPTION))
+        caption = COMPARISON_CAPTION if first else COMPARISON_CAPTION_AGAIN
+        blocks.append(Table(header, body, caption))
     return blocks
 
 
@@ -305,27 +319,44 @@ COMPARISON_CAPTION = (
 )
 
 
+#: The comparisons' caption under every table after the first of a section.
+COMPARISON_CAPTION_AGAIN = (
+    "Paired comparisons as under the first table: synthetic minus baseline over subjects,"
+    " Δ HL with its exact interval, verdict by the rules in reports/README.md."
+)
+
+
 def _combined_section(rows: list[CombinedRow], folder: Path) -> list[Block]:
-    """The main combined comparisons (accuracy and balanced accuracy) and the forest plot."""
-    shown = [
+    """The main combined comparisons (accuracy and balanced accuracy) that pool two tables or
+    more (one table's are its own comparisons, above) and the forest plot."""
+    main = [
         r
         for r in rows
         if r.metric in ("accuracy", "balanced_accuracy")
         and (r.synthetic in PRIMARY_LABELS or r.baseline == CONTROL)
     ]
-    if not shown:
+    if not main:
         return []
-    header, body = combined_grid(shown)
     blocks: list[Block] = [Heading("Comparisons combined over scenarios and datasets")]
-    blocks.append(Table(header, body, COMBINED_CAPTION))
+    shown = [r for r in main if r.combined.k > 1]
+    if shown:
+        header, body = combined_grid(shown)
+        blocks.append(Table(header, body, COMBINED_CAPTION))
+    else:
+        blocks.append(Paragraph(NOTHING_COMBINED))
     blocks.append(Paragraph(combination_note(rows)))
-    for metric in dict.fromkeys(r.metric for r in shown):
+    for metric in dict.fromkeys(r.metric for r in main):
         stem = "forest" if metric == "accuracy" else f"forest-{metric.replace('_', '-')}"
         png = save(forest_figure([r for r in rows if r.metric == metric]), folder / "figures", stem)
         blocks.append(Image(png.relative_to(folder), f"Forest plot of the comparisons ({metric})"))
     return blocks
 
 
+NOTHING_COMBINED = (
+    "No two tables of one variant and metric have disjoint recordings, so no comparison is"
+    " pooled: each table's comparisons above are the findings, and the forest plot draws them."
+    " The appendix lists every pair and metric."
+)
 COMBINED_CAPTION = (
     "Each comparison over the tables (scenarios, datasets) of one variant and metric whose"
     " recordings are disjoint: Δ HL over all their subjects with its exact 95 % interval;"
@@ -350,8 +381,8 @@ def _appendix(
             f" [reports/README.md]({GLOSSARY})."
         ),
     ]
-    for table in tables:
-        blocks += _table_blocks(table)
+    for index, table in enumerate(tables):
+        blocks += _table_blocks(table, first=index == 0)
     if combined:
         header, body = combined_grid(combined)
         blocks += [Heading("Every combined comparison"), Table(header, body, COMBINED_CAPTION)]

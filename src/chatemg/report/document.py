@@ -21,9 +21,18 @@ class Heading:
     level: int = 2
 
 
+#: Prose lines of report.md wrap here: a diff of a regenerated report shows the sentence that
+#: changed, and no line of prose runs past a screen.
+PROSE_WIDTH = 100
+#: The first screen's prose (question, run line, headline caption, sentences) wraps wider, so
+#: that a headline of many rows still fits its 40 lines with its figure (lines stay under 400).
+FIRST_SCREEN_WIDTH = 300
+
+
 @dataclass(frozen=True)
 class Paragraph:
     text: str
+    width: int = PROSE_WIDTH
 
 
 @dataclass(frozen=True)
@@ -31,6 +40,7 @@ class Table:
     header: list[str]
     body: list[list[Cell]]
     caption: str = ""
+    width: int = PROSE_WIDTH  # of the caption's lines
 
 
 @dataclass(frozen=True)
@@ -53,14 +63,14 @@ def to_markdown(blocks: list[Block]) -> str:
         match block:
             case Heading(text, level):
                 out.append(f"{'#' * level} {text}")
-            case Paragraph(text):
-                out.append(_wrapped(text))
-            case Table(header, body, caption):
+            case Paragraph(text, width):
+                out.append(_wrapped(text, width))
+            case Table(header, body, caption, width):
                 rows = [header, ["---"] * len(header)]
                 rows += [[_md_cell(c) for c in row] for row in body]
                 out.append("\n".join("| " + " | ".join(r) + " |" for r in rows))
                 if caption:
-                    out.append(_wrapped(f"*{caption}*"))
+                    out.append(_wrapped(f"*{caption}*", width))
             case Image(path, caption):
                 out.append(f"![{caption}]({path.as_posix()})\n\n*{caption}*")
             case Code(text):
@@ -68,14 +78,9 @@ def to_markdown(blocks: list[Block]) -> str:
     return "\n\n".join(out) + "\n"
 
 
-#: Prose lines of report.md wrap here: a diff of a regenerated report shows the sentence that
-#: changed, and no line of prose runs past a screen.
-PROSE_WIDTH = 100
-
-
-def _wrapped(text: str) -> str:
-    """A paragraph as lines of at most :data:`PROSE_WIDTH` (Markdown joins them again)."""
-    return textwrap.fill(text, PROSE_WIDTH, break_long_words=False, break_on_hyphens=False)
+def _wrapped(text: str, width: int = PROSE_WIDTH) -> str:
+    """A paragraph as lines of at most ``width`` (Markdown joins them again)."""
+    return textwrap.fill(text, width, break_long_words=False, break_on_hyphens=False)
 
 
 def _md_cell(cell: Cell) -> str:

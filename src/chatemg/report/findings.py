@@ -30,6 +30,7 @@ from chatemg.report.tables import (
     CombinedRow,
     Comparison,
     estimate_text,
+    in_brackets,
     method_label,
 )
 from chatemg.stats import SIGNIFICANCE
@@ -166,7 +167,7 @@ def headline_grid(rows: list[Finding]) -> tuple[list[str], list[list[Cell]]]:
         header.append(f"{ORACLE}: Δ [95 % CI]")
     body = []
     for f in rows:
-        scenario = f"{f.scenario} ({f.variant})" if f.variant else f.scenario
+        scenario = f.scenario + in_brackets(f.variant)
         balanced = f.balanced
         body.append(
             [

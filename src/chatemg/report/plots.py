@@ -26,7 +26,9 @@ from chatemg.report.tables import (
     AccuracyTable,
     CombinedRow,
     QualityRow,
+    in_brackets,
     method_label,
+    variant_text,
 )
 from chatemg.stats import CombinedComparison, PairedComparison
 
@@ -232,7 +234,7 @@ def headline_figure(rows: list[Finding], combined: list[CombinedRow]) -> Figure:
     (black diamond)."""
     lines: list[tuple[str, PairedComparison | CombinedComparison | Difference, str]] = []
     for f in rows:
-        where = f"{f.scenario}/{f.dataset}" + (f" ({f.variant})" if f.variant else "")
+        where = f"{f.scenario}/{f.dataset}" + in_brackets(f.variant)
         label = f"{CLASSIFIER_LABELS.get(f.classifier, f.classifier)} {where}"
         lines.append((label, f.accuracy, f.accuracy.verdict))
     for r in combined:  # a combination of one table is that table's line again
@@ -363,8 +365,4 @@ def _variant_lines(variant: str) -> str:
     Panels sit side by side: one override per line, without the group prefix, keeps their
     titles from running into each other.
     """
-    lines = []
-    for override in filter(None, (part.strip() for part in variant.split(","))):
-        key, _, value = override.partition("=")
-        lines.append(f"\n{key.split('.')[-1]}={value}")
-    return "".join(lines)
+    return "".join(f"\n{part}" for part in variant_text(variant).split(", ") if part)

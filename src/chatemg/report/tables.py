@@ -266,7 +266,7 @@ class AccuracyTable:
     @property
     def title(self) -> str:
         kind = "SIMULATED" if self.simulated else "real"
-        variant = f"; {self.variant}" if self.variant else ""
+        variant = f"; {variant_text(self.variant)}" if self.variant else ""
         what = "" if self.metric == "accuracy" else f", {METRICS[self.metric]}"
         return f"{self.scenario} adaptation: {self.dataset} ({kind} data{variant}){what}"
 
@@ -312,8 +312,12 @@ class AccuracyTable:
             body.append(cells)
         return body
 
-    def legend(self) -> str:
+    def legend(self, brief: bool = False) -> str:
+        """What the table's columns are, its primary family and its subjects; ``brief``: the
+        family and the subjects alone (the columns as an earlier table explained them)."""
         names = ", ".join(f"S{i + 1} = {s}" for i, s in enumerate(self.subjects))
+        if brief:
+            return f"Columns as in the first table. {self.family.describe()} {names}."
         balanced = (
             f" Balanced = the same rows' average of {BALANCED[self.metric]} (mean per-intent"
             " recall)."
@@ -904,9 +908,16 @@ def _percent(value: float | None) -> str:
     return "–" if value is None else f"{100 * value:.1f}"
 
 
-def in_brackets(text: str) -> str:
-    """`` (text)`` to append to a name, or nothing for empty ``text`` (a sweep's variant)."""
-    return f" ({text})" if text else ""
+def variant_text(variant: str) -> str:
+    """A variant ("scenario.query=x, scenario.support_seconds=1.3") as a reader reads it:
+    each override without its config group ("query=x, support_seconds=1.3")."""
+    overrides = (part.strip().partition("=") for part in variant.split(",") if part.strip())
+    return ", ".join(f"{key.split('.')[-1]}={value}" for key, _, value in overrides)
+
+
+def in_brackets(variant: str) -> str:
+    """`` (variant)`` to append to a name (:func:`variant_text`), or nothing for none."""
+    return f" ({variant_text(variant)})" if variant else ""
 
 
 def quality_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:

@@ -19,4 +19,6 @@ train:
   warmup_steps: ${oc.select:budget.generator_train.warmup_steps,50}
   val_every_steps: ${oc.select:budget.generator_train.val_every_steps,100}
   val_batches: ${oc.select:budget.generator_train.val_batches,20}
+  patience: ${oc.select:budget.generator_train.patience,3}
+  snapshot_steps: ${oc.select:budget.generator_train.snapshot_steps,[]}  # see chatemg.yaml
 temperature: 1.0

@@ -1,0 +1,418 @@
+"""The dose-response section: downstream gain against generator quality (experiment=scaling).
+
+A scaling sweep keeps one training run per seed at several steps (``budget.generator_snapshot``
+on each job: 0, the untrained momentum chain, up to the longest run) and scores every snapshot
+downstream beside Self (balanced), with the anchors - random walk, persistence, nearest and the
+oracle's held-out real windows - on the same axis. Whether a better generator buys accuracy,
+and how good it must be to stop losing, is read here:
+
+- **quality**, a score every point has: the energy-score skill against persistence,
+  ``1 - energy / energy_persistence`` per intent, averaged over intents (0 = persistence,
+  1 = the real continuation; the oracle, whose windows are real, sits at 1 by definition); the
+  NLL gap to the momentum floor where the point has a likelihood;
+- **gain** per subject: its accuracy (a subject's recordings averaged, a level's seeds
+  averaged before that: generator seeds are replicates, never matched to a seed of Self) minus
+  Self (balanced) with the same classifier;
+- per classifier, over the levels (anchors stand beside them, outside every fit): a **trend**
+  over subjects (each subject's Spearman correlation of gain with quality, then a two-sided
+  signed-rank test of those correlations), a **mixed model** ``gain ~ quality + (1 | subject)``
+  (statsmodels, REML) with a subject-cluster bootstrap interval of its slope, and the quality
+  **q\\*** where the fitted gain crosses zero, with the same bootstrap's interval, or "not
+  identifiable" and why (no trend, or a crossing beyond what was measured or past the oracle);
+- each level and anchor against Self (balanced) with the verdict rules of the ablation points
+  (:mod:`chatemg.report.ablation`), which report.json's ``summary`` carries.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from scipy.stats import spearmanr
+
+from chatemg import stats
+from chatemg.intents import INTENTS
+from chatemg.report.ablation import compare_with_self, holm_verdicts
+from chatemg.report.document import Block, Image, Paragraph, Table
+from chatemg.report.plots import save
+from chatemg.report.sweep import Sweep
+from chatemg.report.tables import (
+    CLASSIFIER_LABELS,
+    PRIMARY_GENERATORS,
+    STATS_SEED,
+    Cell,
+    mean_over_runs,
+    method_label,
+    run_scores,
+)
+
+SNAPSHOT = "params.budget.generator_snapshot"
+CONTROL = "self_balanced"
+ORACLE = "oracle"
+ANCHOR_GENERATORS = ("random_walk", "persistence", "nearest")
+#: Subject-cluster bootstrap resamples of the mixed model.
+RESAMPLES = 300
+#: The fewest levels a trend or a model is fitted over.
+MIN_LEVELS = 3
+
+
+@dataclass(frozen=True)
+class DosePoint:
+    """A level (one snapshot step, its seeds averaged), one model (a step and a seed), or an
+    anchor; its quality and, per classifier, its gain per subject over Self (balanced)."""
+
+    name: str
+    anchor: str | None  # the anchor's name; None for the trained generator's points
+    step: int | None
+    seed: int | None  # None for a level (every seed) and the anchors
+    seeds: int
+    skill: float | None
+    nll_gap: float | None
+    gain: dict[str, dict[str, float]]  # classifier -> subject -> accuracy - Self (balanced)
+    mean_gain: dict[str, float]
+    run_ids: list[str]
+
+
+@dataclass(frozen=True)
+class DoseFit:
+    """One classifier's dose-response over the levels."""
+
+    classifier: str
+    n_subjects: int
+    n_levels: int
+    trend: dict[str, float | None]  # median rho over subjects, its signed-rank p (two-sided)
+    mixed_model: dict[str, float | None]  # slope, its interval, intercept
+    zero_crossing: dict[str, object]  # value and interval, or None with the reason
+
+
+def _skill(runs: pd.DataFrame) -> float | None:
+    """Energy-score skill against persistence, mean over the intents the runs scored."""
+    skills = []
+    for intent in INTENTS:
+        energy = f"metrics.energy/{intent.label}"
+        persistence = f"metrics.energy_persistence/{intent.label}"
+        if energy in runs and persistence in runs and runs[energy].notna().any():
+            skills.append(1 - runs[energy].mean() / runs[persistence].mean())
+    return float(np.mean(skills)) if skills else None
+
+
+def _nll_gap(runs: pd.DataFrame) -> float | None:
+    """Mean over intents of the NLL minus the momentum floor (None without an NLL)."""
+    gaps = []
+    for intent in INTENTS:
+        nll, floor = (f"metrics.{m}/{intent.label}" for m in ("nll", "nll_floor_momentum"))
+        if nll in runs and floor in runs and runs[nll].notna().any():
+            gaps.append(runs[nll].mean() - runs[floor].mean())
+    return float(np.mean(gaps)) if gaps else None
+
+
+def _gains(
+    runs: pd.DataFrame, scores: dict[str, pd.Series], controls: dict[str, pd.Series]
+) -> dict[str, dict[str, float]]:
+    """Per classifier, per subject: the runs' accuracy (seeds averaged per recording) minus
+    the control's."""
+    out = {}
+    for classifier, mine in runs.groupby("classifier"):
+        control = controls.get(str(classifier))
+        ids = [r for r in mine["run_id"] if r in scores]
+        if control is None or not ids:
+            continue
+        pairs = stats.pair_by_subject(mean_over_runs(scores, ids), control)
+        gains = pairs.synthetic - pairs.baseline
+        out[str(classifier)] = dict(zip(pairs.subjects, gains, strict=True))
+    return out
+
+
+def _point(
+    name: str,
+    anchor: str | None,
+    step: int | None,
+    seed: int | None,
+    runs: pd.DataFrame,
+    scores: dict[str, pd.Series],
+    controls: dict[str, pd.Series],
+    skill: float | None = None,
+) -> DosePoint:
+    """The point of ``runs``: their quality (``skill`` where it is known, the oracle's) and
+    their gain over the controls."""
+    gain = _gains(runs, scores, controls)
+    seeds = int(runs["params.seed"].nunique()) if "params.seed" in runs else 1
+    return DosePoint(
+        name, anchor, step, seed, seeds, _skill(runs) if skill is None else skill,
+        _nll_gap(runs), gain, {c: float(np.mean(list(g.values()))) for c, g in gain.items()},
+        list(runs["run_id"]),
+    )  # fmt: skip
+
+
+def dose_points(sweep: Sweep) -> tuple[list[DosePoint], list[DosePoint], list[DosePoint]]:
+    """The sweep's levels, models and anchors (all empty for a sweep without snapshots)."""
+    runs = sweep.runs
+    if SNAPSHOT not in runs:
+        return [], [], []
+    steps = pd.to_numeric(runs[SNAPSHOT], errors="coerce")
+    trained = (runs["method"] == "synthetic") & runs["generator"].isin(PRIMARY_GENERATORS)
+    models = runs[trained & steps.notna()].assign(step=steps[trained & steps.notna()].astype(int))
+    if models.empty:
+        return [], [], []
+    scores = run_scores(sweep.recordings, "accuracy")
+    controls = {
+        str(c): mean_over_runs(scores, [r for r in g["run_id"] if r in scores])
+        for c, g in runs[runs["method"] == CONTROL].groupby("classifier")
+    }
+    label = method_label("synthetic", str(models["generator"].iloc[0]))
+    levels, each = [], []
+    for step, level in models.groupby("step", sort=True):
+        name = f"{label} step {step}"
+        levels.append(_point(name, None, int(step), None, level, scores, controls))
+        for seed, model in level.groupby("params.seed", sort=True):
+            each.append(_point(f"{label} step {step} seed {seed}", None, int(step), int(seed),
+                               model, scores, controls))  # fmt: skip
+    anchors = []
+    for generator in ANCHOR_GENERATORS:
+        mine = runs[(runs["method"] == "synthetic") & (runs["generator"] == generator)]
+        if not mine.empty:
+            name = method_label("synthetic", generator)
+            anchors.append(_point(name, name, None, None, mine, scores, controls))
+    oracle = runs[runs["method"] == ORACLE]
+    if not oracle.empty:
+        name = method_label(ORACLE, "none")
+        anchors.append(_point(name, name, None, None, oracle, scores, controls, skill=1.0))
+    return levels, each, anchors
+
+
+def dose_fits(levels: list[DosePoint]) -> list[DoseFit]:
+    """Per classifier: trend, mixed model and zero crossing over the levels."""
+    classifiers = list(dict.fromkeys(c for p in levels for c in p.gain))
+    return [_fit(levels, c) for c in classifiers]
+
+
+def _frame(levels: list[DosePoint], classifier: str) -> pd.DataFrame:
+    """One row per (subject, level): its quality and gain."""
+    return pd.DataFrame(
+        {"subject": s, "quality": p.skill, "gain": g}
+        for p in levels
+        if p.skill is not None
+        for s, g in p.gain.get(classifier, {}).items()
+    )
+
+
+def _mixed(frame: pd.DataFrame) -> tuple[float, float] | None:
+    """(intercept, slope) of gain ~ quality + (1 | subject) by REML, None where it fails."""
+    from statsmodels.formula.api import mixedlm  # heavy: only where a dose-response is read
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # convergence chatter on near-singular resamples
+        try:
+            fit = mixedlm("gain ~ quality", frame, groups=frame["subject"]).fit(reml=True)
+        except (ValueError, np.linalg.LinAlgError):
+            return None
+    intercept, slope = float(fit.params["Intercept"]), float(fit.params["quality"])
+    return (intercept, slope) if np.isfinite([intercept, slope]).all() else None
+
+
+def _fit(levels: list[DosePoint], classifier: str) -> DoseFit:
+    frame = _frame(levels, classifier)
+    subjects = sorted(frame["subject"].unique()) if len(frame) else []
+    n_levels = frame["quality"].nunique() if len(frame) else 0
+    empty = DoseFit(classifier, len(subjects), n_levels, {}, {}, {"value": None})
+    if n_levels < MIN_LEVELS or len(subjects) < 2:
+        reason = f"{n_levels} quality levels and {len(subjects)} subjects: too few to fit"
+        return DoseFit(**{**vars(empty), "zero_crossing": {"value": None, "reason": reason}})
+    trend = _trend(frame)
+    fitted = _mixed(frame)
+    if fitted is None:
+        reason = "the mixed model did not fit"
+        return DoseFit(classifier, len(subjects), n_levels, trend, {},
+                       {"value": None, "reason": reason})  # fmt: skip
+    intercept, slope = fitted
+    draws = _bootstrap(frame, subjects)
+    low, high = np.percentile(draws[:, 1], [2.5, 97.5]) if len(draws) else (np.nan, np.nan)
+    mixed = {"intercept": intercept, "slope": slope, "slope_ci_low": float(low),
+             "slope_ci_high": float(high), "resamples": len(draws)}  # fmt: skip
+    return DoseFit(
+        classifier, len(subjects), n_levels, trend, mixed,
+        _crossing(intercept, slope, draws, frame["quality"], low, high),
+    )  # fmt: skip
+
+
+def _trend(frame: pd.DataFrame) -> dict[str, float | None]:
+    """Each subject's Spearman correlation of gain with quality, their median, and the
+    two-sided signed-rank p that they centre on 0 (None where no subject's gain varies)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a constant gain has no rank correlation: NaN
+        rhos = np.array(
+            [spearmanr(g["quality"], g["gain"]).statistic for _, g in frame.groupby("subject")]
+        )
+    rhos = rhos[np.isfinite(rhos)]
+    if rhos.size == 0:
+        return {"median_rho": None, "p_two_sided": None, "n_subjects": 0}
+    greater = stats.signed_rank_greater(rhos, STATS_SEED)
+    less = stats.signed_rank_greater(-rhos, STATS_SEED)
+    return {
+        "median_rho": float(np.median(rhos)),
+        "p_two_sided": stats.two_sided(greater, less),
+        "n_subjects": int(rhos.size),
+    }
+
+
+def _bootstrap(frame: pd.DataFrame, subjects: list[str]) -> np.ndarray:
+    """(intercept, slope) of the mixed model on subject-cluster resamples (a drawn subject
+    twice is two subjects), seeded; failed fits left out."""
+    rng = np.random.default_rng(STATS_SEED)
+    by_subject = {s: g for s, g in frame.groupby("subject")}
+    draws = []
+    for _ in range(RESAMPLES):
+        picked = rng.choice(subjects, size=len(subjects), replace=True)
+        resample = pd.concat(
+            [by_subject[s].assign(subject=f"{s}#{i}") for i, s in enumerate(picked)]
+        )
+        fitted = _mixed(resample)
+        if fitted is not None:
+            draws.append(fitted)
+    return np.array(draws).reshape(-1, 2)
+
+
+def _crossing(
+    intercept: float, slope: float, draws: np.ndarray, quality: pd.Series, low: float, high: float
+) -> dict[str, object]:
+    """q* where the fitted gain is 0, with the bootstrap's interval, or None and why."""
+    if not low > 0 and not high < 0:
+        return {"value": None, "reason": "no trend: the slope's 95 % interval includes 0"}
+    value = -intercept / slope
+    lowest, highest = float(quality.min()), float(quality.max())
+    reach = (lowest - (highest - lowest), 1.0)  # the measured range widened once, the oracle
+    if not reach[0] <= value <= reach[1]:
+        where = "past the oracle's skill of 1" if value > 1 else "far below the measured range"
+        return {"value": None, "estimate": value,
+                "reason": f"the fitted crossing q* = {value:.2f} lies {where}"}  # fmt: skip
+    crossings = -draws[:, 0] / draws[:, 1]
+    ci = np.percentile(crossings[np.isfinite(crossings)], [2.5, 97.5])
+    return {"value": value, "ci_low": float(ci[0]), "ci_high": float(ci[1])}
+
+
+def dose_summary(
+    levels: list[DosePoint], anchors: list[DosePoint], margin: float
+) -> list[dict[str, object]]:
+    """Each level and anchor against Self (balanced), per classifier, the subject the unit,
+    with the ablation points' verdict rules (Holm over them where they can reject)."""
+    rows = []
+    for point in [*levels, *anchors]:
+        for classifier, gain in point.gain.items():
+            g = np.array(list(gain.values()))
+            compared = compare_with_self(g, np.zeros_like(g), margin)
+            rows.append({"name": point.name, "anchor": point.anchor, "step": point.step,
+                         "classifier": classifier, "skill": point.skill} | compared)  # fmt: skip
+    holm_verdicts(rows)
+    return rows
+
+
+def _signed(value: float | None, scale: float = 100.0, spec: str = "+.1f") -> str:
+    return "–" if value is None or not np.isfinite(value) else format(scale * value, spec)
+
+
+def dose_grid(rows: list[dict[str, object]]) -> tuple[list[str], list[list[Cell]]]:
+    """One line per point and classifier: quality, gain over Self (balanced) and verdict."""
+    header = ["Point", "Classifier", "Skill", "Subjects", "Δ vs Self (bal.) [95 % CI]", "Verdict"]
+    body = [
+        [
+            Cell(str(r["name"])), Cell(CLASSIFIER_LABELS.get(r["classifier"], r["classifier"])),
+            Cell(_signed(r["skill"], 1.0, ".3f")), Cell(str(r["n_subjects"])),
+            Cell(f"{_signed(r['estimate'])} [{_signed(r['ci_low'])}, {_signed(r['ci_high'])}]"),
+            Cell(str(r["verdict"]), bold=True),
+        ]
+        for r in rows
+    ]  # fmt: skip
+    return header, body
+
+
+def dose_sentence(fits: list[DoseFit]) -> str:
+    """The measured relationship per classifier, in one sentence."""
+    parts = []
+    for f in fits:
+        label = CLASSIFIER_LABELS.get(f.classifier, f.classifier)
+        if not f.mixed_model:
+            parts.append(f"{label}: {f.zero_crossing.get('reason', 'no fit')}")
+            continue
+        m, z, t = f.mixed_model, f.zero_crossing, f.trend
+        slope = (f"slope {_signed(m['slope'])} points per unit of skill"
+                 f" [{_signed(m['slope_ci_low'])}, {_signed(m['slope_ci_high'])}]")  # fmt: skip
+        crossing = (
+            f"q* = {z['value']:.2f} [{z['ci_low']:.2f}, {z['ci_high']:.2f}]"
+            if z.get("value") is not None
+            else f"q* not identifiable ({z['reason']})"
+        )
+        trend = (
+            f"per-subject trend median ρ {t['median_rho']:+.2f} (p {t['p_two_sided']:.2g})"
+            if t.get("median_rho") is not None
+            else "no subject's gain varies with quality"
+        )
+        parts.append(f"{label}: {slope}, {trend}, {crossing}")
+    return (
+        "Dose-response over the trained generator's snapshots (gain ~ skill + (1 | subject),"
+        f" subject-cluster bootstrap of {RESAMPLES}): " + "; ".join(parts) + "."
+    )
+
+
+def dose_figure(levels, each, anchors, fits) -> Figure:
+    """Gain over Self (balanced) against skill, one panel per classifier: the models (one
+    line per seed through its steps), the levels' means, the anchors, the fitted line."""
+    classifiers = [f.classifier for f in fits]
+    figure = Figure(figsize=(5.0 * max(1, len(classifiers)), 4.4))
+    axes = figure.subplots(1, max(1, len(classifiers)), squeeze=False).ravel()
+    for ax, fit in zip(axes, fits, strict=False):
+        c = fit.classifier
+        for seed in sorted({p.seed for p in each}):
+            mine = [p for p in each if p.seed == seed and c in p.mean_gain]
+            mine = sorted((p for p in mine if p.skill is not None), key=lambda p: p.step)
+            ax.plot([p.skill for p in mine], [100 * p.mean_gain[c] for p in mine], "o-",
+                    color="C2", alpha=0.35, linewidth=1)  # fmt: skip
+        for p in levels:
+            if c in p.mean_gain and p.skill is not None:
+                ax.scatter(p.skill, 100 * p.mean_gain[c], color="C2", s=40, zorder=3)
+                ax.annotate(str(p.step), (p.skill, 100 * p.mean_gain[c]), xytext=(3, 3),
+                            textcoords="offset points", fontsize=7)  # fmt: skip
+        for i, p in enumerate(anchors):
+            if c in p.mean_gain and p.skill is not None:
+                ax.scatter(p.skill, 100 * p.mean_gain[c], marker="s", color=f"C{4 + i}",
+                           label=p.anchor, zorder=3)  # fmt: skip
+        if fit.mixed_model:
+            xs = np.linspace(min(0.0, *(p.skill for p in levels if p.skill is not None)), 1.0, 50)
+            m = fit.mixed_model
+            ax.plot(xs, 100 * (m["intercept"] + m["slope"] * xs), color="black", linewidth=1)
+        ax.axhline(0, color="gray", linewidth=1)
+        ax.set_title(CLASSIFIER_LABELS.get(c, c), fontsize=10)
+        ax.set_xlabel("energy-score skill vs persistence (1 = real)")
+        ax.set_ylabel("accuracy - Self (balanced) (points)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    figure.tight_layout()
+    return figure
+
+
+CAPTION = (
+    "Each snapshot level (its seeds averaged) and anchor against Self (balanced), the subject"
+    " the unit: Hodges-Lehmann shift with its exact interval and the ablation points' verdict"
+    " rules (reports/README.md). Skill = 1 - energy / energy of persistence, mean over intents"
+    " (the oracle's windows are real: 1)."
+)
+
+
+def dose_section(
+    levels: list[DosePoint], each: list[DosePoint], anchors: list[DosePoint],
+    fits: list[DoseFit], rows: list[dict[str, object]], folder: Path, width: int,
+) -> list[Block]:  # fmt: skip
+    """A scaling sweep's findings (its first screen): the sentence, the table, the figure,
+    prose wrapped at ``width``; nothing for a sweep without snapshots."""
+    if not levels:
+        return []
+    header, body = dose_grid(rows)
+    png = save(dose_figure(levels, each, anchors, fits), folder / "figures", "dose")
+    return [
+        Paragraph(dose_sentence(fits), width),
+        Table(header, body, CAPTION, width),
+        Image(png.relative_to(folder), "Gain over Self (balanced) against skill"),
+    ]

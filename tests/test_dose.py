@@ -1,0 +1,154 @@
+"""experiment=scaling and its dose-response: the job grid, and the points, trend, mixed model
+and zero crossing the report computes from runs in the shape MLflow gives them.
+
+The runs are constructed frames (:class:`chatemg.report.sweep.Sweep`) whose variants the
+report's own :func:`~chatemg.report.sweep.variants` makes from the overrides a job carries,
+so nothing trains and nothing is logged.
+"""
+
+import itertools
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from chatemg.config import compose_job
+from chatemg.report import dose
+from chatemg.report.build import write_report
+from chatemg.report.dose import SNAPSHOT, dose_fits, dose_points, dose_summary
+from chatemg.report.sweep import SETTINGS, Sweep, variants
+from test_experiments import sweep_params, swept
+
+STEPS, SEEDS, CLASSIFIERS = (0, 50, 200, 800), (0, 1, 2), ("lda", "rf")
+SUBJECTS = ("A", "B", "C", "D", "E", "F")
+SKILL = {0: 0.05, 50: 0.10, 200: 0.20, 800: 0.30}  # a snapshot's energy skill
+ANCHORS = {"random_walk": 0.08, "persistence": 0.0, "nearest": -0.2}
+
+
+@pytest.fixture(autouse=True)
+def fewer_resamples(monkeypatch):
+    """The bootstrap's 300 refits take a minute a report; 40 give the same slope and an
+    interval wide enough for these tests."""
+    monkeypatch.setattr(dose, "RESAMPLES", 40)
+
+
+def test_the_sweep_is_four_snapshots_by_three_seeds_of_one_run_per_seed():
+    params = sweep_params("scaling")
+    keys = list(params)
+    jobs = [dict(zip(keys, values, strict=True)) for values in
+            itertools.product(*(swept(k, params[k]) for k in keys))]  # fmt: skip
+    grid = {(int(j["budget.generator_snapshot"]), int(j["seed"]), j["classifier"]) for j in jobs}
+    assert grid == set(itertools.product(STEPS, SEEDS, CLASSIFIERS)) and len(jobs) == 24
+    assert [int(j["seed"]) for j in jobs[:3]] == [0, 1, 2]  # the runs train side by side
+    cfg = compose_job(["experiment=scaling", "+cell=synthetic_chatemg_conditioned"])
+    assert cfg.generator.train.snapshot_steps == list(STEPS) and cfg.generator.snapshot == 800
+    assert cfg.generator.train.max_steps == 800 and cfg.generator.train.patience == 1000
+    assert cfg.scenario.query == "oracle_split" and cfg.report.out == "reports/scaling"
+
+
+def accuracy(subject: str, index: int) -> float:
+    return 0.6 + 0.03 * SUBJECTS.index(subject) + 0.01 * index
+
+
+def gain_of(skill: float, subject: str, slope: float) -> float:
+    """Linear in skill with a subject offset: the mixed model's slope is ``slope``."""
+    return -0.05 + slope * skill + 0.01 * SUBJECTS.index(subject)
+
+
+def quality(skill: float) -> dict[str, float]:
+    """Energy and persistence per intent with 1 - energy / persistence = ``skill``."""
+    out = {}
+    for intent in ("relax", "open", "close"):
+        out |= {f"metrics.energy_persistence/{intent}": 1.0, f"metrics.energy/{intent}": 1 - skill}
+    return (
+        out
+        | {f"metrics.nll/{i}": 2.0 - skill for i in ("relax", "open", "close")}
+        | {f"metrics.nll_floor_momentum/{i}": 2.0 for i in ("relax", "open", "close")}
+    )
+
+
+def dose_sweep(slope: float = 0.4) -> Sweep:
+    """A scaling sweep's runs: the snapshots, the anchors, the oracle and the control."""
+    rows, tags, recordings = [], [], []
+
+    def add(run_id, method, generator, classifier, seed, step, metrics, gain):
+        rows.append({
+            "run_id": run_id, "run_name": run_id, "dataset": "myoarmband", "scenario": "condition",
+            "method": method, "generator": generator, "classifier": classifier,
+            "simulated": False, "git_sha": "0" * 40, "command": "chatemg-bench experiment=scaling",
+            "start_ms": 0, "end_ms": 60_000, "ablation_knob": "", "ablation_value": "",
+            **{f"params.{key}": "" for key in SETTINGS}, "params.seed": str(seed),
+            SNAPSHOT: str(step), **metrics,
+        })  # fmt: skip
+        tags.append(json.dumps([f"budget.generator_snapshot={step}"]))
+        recordings.extend(
+            {"run_id": run_id, "subject": s, "recording": f"{s}/r{i}", "dataset": "myoarmband",
+             "scenario": "condition", "accuracy": accuracy(s, i) + gain(s)}
+            for s in SUBJECTS for i in range(2)
+        )  # fmt: skip
+
+    for classifier in CLASSIFIERS:
+        for step, seed in itertools.product(STEPS, SEEDS):
+            skill = SKILL[step]
+            add(f"m-{classifier}-{step}-{seed}", "synthetic", "chatemg_conditioned", classifier,
+                seed, step, quality(skill), lambda s, k=skill: gain_of(k, s, slope))  # fmt: skip
+        for generator, skill in ANCHORS.items():
+            add(f"a-{classifier}-{generator}", "synthetic", generator, classifier, 0, None,
+                quality(skill), lambda s, k=skill: gain_of(k, s, slope))  # fmt: skip
+        add(f"o-{classifier}", "oracle", "none", classifier, 0, None, {}, lambda s: 0.03)
+        add(f"c-{classifier}", "self_balanced", "none", classifier, 0, None, {}, lambda s: 0.0)
+    runs = pd.DataFrame(rows).assign(variant=variants(tags))
+    results = pd.DataFrame(recordings).merge(
+        runs[["run_id", "variant", "method", "classifier", "generator"]], on="run_id"
+    )
+    return Sweep("sqlite:///mlflow.db", "chatemg", "dose-test", runs, results, ())
+
+
+def test_levels_models_and_anchors_carry_their_skill_and_their_gain_per_subject():
+    levels, models, anchors = dose_points(dose_sweep())
+    assert [p.step for p in levels] == list(STEPS) and len(models) == 12
+    assert [p.skill for p in levels] == pytest.approx([SKILL[s] for s in STEPS])
+    assert {p.anchor for p in anchors} == {"Random walk", "Persistence", "Nearest", "Oracle (real)"}
+    oracle = next(p for p in anchors if p.anchor == "Oracle (real)")
+    assert oracle.skill == 1.0 and oracle.gain["rf"]["B"] == pytest.approx(0.03)
+    top = levels[-1]
+    assert top.gain["lda"]["C"] == pytest.approx(gain_of(SKILL[800], "C", 0.4))
+    assert top.nll_gap == pytest.approx(-SKILL[800]) and top.seeds == 3
+
+
+def test_the_mixed_model_finds_the_slope_and_the_gain_crosses_zero_where_it_must():
+    levels, _, _ = dose_points(dose_sweep(slope=0.4))
+    (lda, _) = dose_fits(levels)
+    assert lda.mixed_model["slope"] == pytest.approx(0.4, abs=1e-6)
+    assert lda.mixed_model["slope_ci_low"] > 0 and lda.trend["median_rho"] == pytest.approx(1.0)
+    assert lda.trend["p_two_sided"] == pytest.approx(2 / 2 ** len(SUBJECTS))
+    # the mean gain -0.05 + 0.025 + 0.4 q is 0 at q = 0.0625
+    assert lda.zero_crossing["value"] == pytest.approx(0.025 / 0.4, abs=1e-6)
+    assert lda.zero_crossing["ci_low"] <= lda.zero_crossing["value"] <= lda.zero_crossing["ci_high"]
+
+
+def test_a_flat_dose_response_has_no_zero_crossing_and_says_why():
+    levels, _, _ = dose_points(dose_sweep(slope=0.0))
+    (lda, _) = dose_fits(levels)
+    assert lda.zero_crossing["value"] is None
+    assert "includes 0" in lda.zero_crossing["reason"]
+
+
+def test_a_scaling_sweeps_report_opens_with_its_dose_response(tmp_path):
+    out = write_report(dose_sweep(), tmp_path / "scaling").parent
+    numbers = json.loads((out / "report.json").read_text())
+    anchors = {p["anchor"] for p in numbers["points"] if p["anchor"]}
+    assert anchors == {"Random walk", "Persistence", "Nearest", "Oracle (real)"}
+    assert len([p for p in numbers["points"] if p["seed"] is not None]) == 12
+    assert set(numbers["trend"]) == set(numbers["mixed_model"]) == set(CLASSIFIERS)
+    assert numbers["zero_crossing"]["lda"]["value"] == pytest.approx(0.0625, abs=1e-6)
+    summary = numbers["summary"]
+    assert len(summary) == 2 * (len(STEPS) + 4) and all("verdict" in e for e in summary)
+    first = "\n".join((out / "report.md").read_text().splitlines()[:40])
+    assert "Dose-response over the trained generator's snapshots" in first
+    assert "](figures/dose.png)" in first and "| Verdict |" in first
+    levels, _, anchors = dose_points(dose_sweep())
+    rows = dose_summary(levels, anchors, 0.02)
+    expected = np.median([gain_of(0.05, s, 0.4) for s in SUBJECTS])
+    assert rows[0]["estimate"] == pytest.approx(expected, abs=0.01)
