@@ -201,7 +201,7 @@ def test_p_values_and_subject_means_are_recomputed_from_the_runs(log_run, store,
     # n = 6: P(T+ <= 0) = 1/64 <= 0.025 < P(T+ <= 1) = 2/64, so the extreme Walsh averages
     assert (comparison["ci_low"], comparison["ci_high"]) == pytest.approx((walsh[0], walsh[-1]))
     assert comparison["ci_level"] == pytest.approx(1 - 2 / 64)
-    assert comparison["interval_method"].startswith("Hodges-Lehmann, exact signed-rank 95 %")
+    assert numbers["interval_method"].startswith("Hodges-Lehmann, exact signed-rank 95 %")
     assert by_method["ChatEMG"]["comparisons"] == {}
     assert "seeds" in by_method["ChatEMG"] and "seeds" not in by_method["Self"]
     assert by_method["ChatEMG"]["seeds"] == 1 and by_method["ChatEMG"]["seed_spread"] is None

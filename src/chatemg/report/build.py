@@ -81,7 +81,7 @@ from chatemg.report.tables import (
     quality_grid,
     quality_rows,
 )
-from chatemg.stats import MARGIN
+from chatemg.stats import INTERVAL_METHOD, MARGIN
 from chatemg.tracking import portable_uri
 
 
@@ -187,9 +187,21 @@ def _build(
         numbers["points"] = [vars(point) for point in [*levels, *models, *anchors]]
         for key in ("trend", "mixed_model", "zero_crossing"):
             numbers[key] = {fit.classifier: getattr(fit, key) for fit in fits}
+    numbers = without_key(numbers, "interval_method") | {"interval_method": INTERVAL_METHOD}
     # indent 0: a line per value, so a regenerated report diffs by line, without the nesting
     # blanks (a fifth of the file at 8 subjects x 3 scenarios x 4 metrics)
     (folder / "report.json").write_text(json.dumps(numbers, indent=0) + "\n", encoding="utf-8")
+
+
+def without_key(value: object, key: str) -> object:
+    """``value`` with ``key`` dropped from every mapping in it: a constant every comparison
+    carries (the interval method) is stated once at report.json's top instead, a tenth of a
+    report with many variants."""
+    if isinstance(value, dict):
+        return {k: without_key(v, key) for k, v in value.items() if k != key}
+    if isinstance(value, list):
+        return [without_key(v, key) for v in value]
+    return value
 
 
 #: The second file of a report folder: what the first screen and the details leave out.
