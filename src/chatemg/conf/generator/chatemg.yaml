@@ -10,6 +10,8 @@
 # both ablation points), no dropout, peak learning rate 3e-3 (1e-2 overfits from the prior's start within 100
 # steps), 2.5% of the steps warming up, and batches of 8 (more, smaller steps beat fewer,
 # larger ones at the same windows seen).
+# Re-chosen on a validation split of the pool, no intent-inferral recording read (docs/method.md
+# "Choosing a recipe"; benchmarks/generator_quality.md): unchanged.
 # Its step budget is the experiment's (budget.generator_train) where one sets it.
 _target_: chatemg.generators.chatemg.ChatEMGGenerator
 _convert_: all
