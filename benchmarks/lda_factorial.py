@@ -33,7 +33,6 @@ import argparse
 import json
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -45,7 +44,7 @@ from chatemg.bench.app import cell_spec
 from chatemg.bench.cell import CellSpec, QueryMode, ScoredRecording, scored_recordings
 from chatemg.bench.methods import Method, per_intent_drawn
 from chatemg.bench.sources import job_data
-from chatemg.bench.stored import StoredSynthesis
+from chatemg.bench.stored import StoredSynthesis, add_store_arguments, stored_from
 from chatemg.classifiers import ShrinkageLDA, flatten_scaled
 from chatemg.config import compose_job
 from chatemg.generators import Persistence
@@ -55,7 +54,6 @@ from chatemg.protocol.windows import Windows
 from chatemg.provenance import git_sha
 from chatemg.stats import hodges_lehmann
 from chatemg.synthesis import synthesize
-from chatemg.zoo import GeneratorStore
 
 WEIGHTS = (0.1, 0.3, 1.0, 3.0)
 FIXED_SHRINKAGE = (0.1, 0.5, 0.9)
@@ -223,15 +221,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--experiment", default="oracle")
     parser.add_argument("--scenario", default="condition")
-    parser.add_argument("--store", type=Path, help="the store the run made ChatEMG's windows in")
-    parser.add_argument("--keys", help="that run's generators tag (JSON)")
+    add_store_arguments(parser)
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args(argv)
-    if (args.store is None) != (args.keys is None):
-        parser.error("--store and --keys go together")
-    stored = (
-        StoredSynthesis(GeneratorStore(args.store), json.loads(args.keys)) if args.keys else None
-    )
+    stored = stored_from(parser, args)
     overrides = [f"experiment={args.experiment}", f"scenario={args.scenario}", "+cell=self"]
     cfg = compose_job([*overrides, f"scenario.query={QueryMode.ORACLE_SPLIT}"])
     data = job_data(cfg)

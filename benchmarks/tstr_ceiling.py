@@ -30,7 +30,6 @@ import argparse
 import json
 import subprocess
 from collections.abc import Callable
-from pathlib import Path
 
 import pandas as pd
 from hydra.utils import instantiate
@@ -39,13 +38,12 @@ from chatemg.bench.app import cell_spec
 from chatemg.bench.cell import CellSpec, ScoredRecording, scored_recordings
 from chatemg.bench.methods import Method
 from chatemg.bench.sources import job_data
-from chatemg.bench.stored import StoredSynthesis
+from chatemg.bench.stored import StoredSynthesis, add_store_arguments, stored_from
 from chatemg.config import compose_job
 from chatemg.generators.scores import persistence_forecast
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import Windows
 from chatemg.synthesis import single_intent_support
-from chatemg.zoo import GeneratorStore
 
 TRAINING_SETS = ("support", "single_intent", "persistence")
 
@@ -84,14 +82,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--experiment", default="public")
     parser.add_argument("--scenario", default="session")
     parser.add_argument("--classifier", default="lda")
-    parser.add_argument("--store", type=Path, help="the store a run made its windows in")
-    parser.add_argument("--keys", help="that run's generators tag (JSON)")
+    add_store_arguments(parser)
     args = parser.parse_args(argv)
-    if (args.store is None) != (args.keys is None):
-        parser.error("--store and --keys go together")
-    stored = (
-        StoredSynthesis(GeneratorStore(args.store), json.loads(args.keys)) if args.keys else None
-    )
+    stored = stored_from(parser, args)
     overrides = [f"experiment={args.experiment}", f"scenario={args.scenario}"]
     cfg = compose_job([*overrides, f"classifier={args.classifier}", "+cell=self"])
     data = job_data(cfg)

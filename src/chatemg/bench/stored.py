@@ -7,7 +7,10 @@ store; the windows come back as the run's cell made them, for the same recording
 
 from __future__ import annotations
 
+import argparse
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 from chatemg.bench.cell import CellSpec, ScoredRecording
 from chatemg.intents import Intent
@@ -36,3 +39,21 @@ class StoredSynthesis:
             spec.prompt_length, item.seed, self.store, keys,
             support_seconds=spec.support_seconds,
         )  # fmt: skip
+
+
+def add_store_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--store`` and ``--keys``: where a benchmark reads a run's synthetic windows."""
+    parser.add_argument("--store", type=Path, help="the store a run made its windows in")
+    parser.add_argument("--keys", help="that run's generators tag (JSON)")
+
+
+def stored_from(
+    parser: argparse.ArgumentParser, args: argparse.Namespace
+) -> StoredSynthesis | None:
+    """The run's stored windows the arguments name (None without them); refused, through the
+    parser, where only one of the two is given."""
+    if (args.store is None) != (args.keys is None):
+        parser.error("--store and --keys go together")
+    if args.keys is None:
+        return None
+    return StoredSynthesis(GeneratorStore(args.store), json.loads(args.keys))
