@@ -11,6 +11,7 @@ cannot run fails here.
 import pytest
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from mlflow.tracking import MlflowClient
+from omegaconf import OmegaConf
 
 from chatemg.bench.app import job_name
 from chatemg.conf import SYNTHETIC  # importing it makes the groups (before listing)
@@ -83,6 +84,11 @@ def tiny_jobs() -> list:
         cfg = compose_job(overrides)
         if "by_scenario" in cfg.data:  # data=public routes scenarios to the public datasets
             overrides.append("~data.by_scenario")
+        if OmegaConf.select(cfg, "budget.generator_train.snapshot_steps"):  # within the 2 steps
+            overrides += [
+                "budget.generator_train.snapshot_steps=[0,2]",
+                "budget.generator_snapshot=2",
+            ]
         jobs.append(pytest.param(overrides, id=experiment))
     return jobs
 
