@@ -235,7 +235,9 @@ def test_p_values_and_subject_means_are_recomputed_from_the_runs(log_run, store,
     ) in markdown
     assert "| adapted to: condition on simulated | 6 subjects, 12 recordings |" in markdown
     assert "smallest attainable two-sided p at this n 0.031" in " ".join(markdown.split())
-    assert (tmp_path / "r" / "figures" / "forest.png").stat().st_size > DRAWN_PNG_BYTES
+    # one table pools nothing: no forest, the headline figure draws its comparison
+    assert not (tmp_path / "r" / "figures" / "forest.png").exists()
+    assert "no forest plot is drawn" in " ".join(markdown.split())
 
 
 def test_holm_runs_over_the_primary_family_and_stouffer_over_disjoint_scenarios(
@@ -304,6 +306,7 @@ def test_holm_runs_over_the_primary_family_and_stouffer_over_disjoint_scenarios(
     )
     assert combined["verdict"] == "helps"
     assert all(c["p_holm"] is None for c in numbers["combined"] if not c["primary"])
+    assert (tmp_path / "r" / "figures" / "forest.png").stat().st_size > DRAWN_PNG_BYTES  # pooled
 
 
 def test_tables_sharing_recordings_are_not_combined(log_run, store, tmp_path):
@@ -537,7 +540,7 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
     assert (out / "figures" / "headline.png").stat().st_size > DRAWN_PNG_BYTES
     assert (out / "tables" / "condition-pure.tex").is_file()  # accuracy_pure has its table
     assert (out / "tables" / "condition-balanced.tex").is_file()
-    assert (out / "figures" / "forest.png").stat().st_size > DRAWN_PNG_BYTES
+    assert not (out / "figures" / "forest.png").exists()  # one scenario: nothing pooled
     assert "\\toprule" in (out / "tables" / "condition.tex").read_text()
 
     # the multirun wrote the same report itself when it ended

@@ -357,7 +357,7 @@ def _combined_section(rows: list[CombinedRow], folder: Path) -> list[Block]:
     else:
         blocks.append(Paragraph(NOTHING_COMBINED))
     blocks.append(Paragraph(combination_note(rows)))
-    for metric in dict.fromkeys(r.metric for r in main):
+    for metric in dict.fromkeys(r.metric for r in shown):  # a forest draws a combination
         stem = "forest" if metric == "accuracy" else f"forest-{metric.replace('_', '-')}"
         png = save(forest_figure([r for r in rows if r.metric == metric]), folder / "figures", stem)
         blocks.append(Image(png.relative_to(folder), f"Forest plot of the comparisons ({metric})"))
@@ -366,8 +366,8 @@ def _combined_section(rows: list[CombinedRow], folder: Path) -> list[Block]:
 
 NOTHING_COMBINED = (
     "No two tables of one variant and metric have disjoint recordings, so no comparison is"
-    " pooled: each table's comparisons above are the findings, and the forest plot draws them."
-    " The appendix lists every pair and metric."
+    " pooled and no forest plot is drawn: each table's comparisons above are the findings, and"
+    " figures/headline.png draws ChatEMG's. The appendix lists every pair and metric."
 )
 COMBINED_CAPTION = (
     "Each comparison over the tables (scenarios, datasets) of one variant and metric whose"
