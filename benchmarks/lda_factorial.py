@@ -62,23 +62,26 @@ SELF = "means real, covariance real (Self)"
 
 @dataclass(frozen=True)
 class Fit:
-    """An LDA's parts: class means, priors and the pooled covariance it whitens with."""
+    """An LDA's parts: class means, priors and the pooled covariance it whitens with (its
+    Cholesky factor kept, as every cell that borrows the covariance solves with it)."""
 
     means: np.ndarray
     priors: np.ndarray
     covariance: np.ndarray
+    factor: tuple[np.ndarray, bool]
 
     @classmethod
     def of(cls, features: np.ndarray, y: np.ndarray, shrinkage: float | str) -> Fit:
         model = ShrinkageLDA(shrinkage).fit(features, y)
-        return cls(model.means_, model.priors_, model.covariance_)
+        factor = cho_factor(model.covariance_, lower=True)
+        return cls(model.means_, model.priors_, model.covariance_, factor)
 
-    def accuracy(self, covariance_from: Fit, x: np.ndarray, y: np.ndarray) -> float:
-        """Accuracy of the LDA with these means and priors and ``covariance_from``'s
-        covariance on windows ``x`` (features) labelled ``y``."""
-        coef = cho_solve(cho_factor(covariance_from.covariance, lower=True), self.means.T).T
+    def predict(self, covariance_from: Fit, x: np.ndarray) -> np.ndarray:
+        """Intents of windows ``x`` (features) by the LDA with these means and priors and
+        ``covariance_from``'s covariance."""
+        coef = cho_solve(covariance_from.factor, self.means.T).T
         intercept = -0.5 * np.sum(self.means * coef, axis=1) + np.log(self.priors)
-        return float(np.mean(np.argmax(x @ coef.T + intercept, axis=1) == y))
+        return np.argmax(x @ coef.T + intercept, axis=1)
 
 
 def weighted(windows: Windows, weight: float, seed: int) -> Windows:
@@ -141,10 +144,10 @@ def recording_cells(
     extra = extra_windows(source, item, spec, stored)
 
     def scored(cell: str, means: Fit, covariance: Fit) -> dict[str, object]:
+        correct = means.predict(covariance, x) == y
         return {
             "subject": item.recording.subject, "recording": item.recording.id, "cell": cell,
-            "accuracy": means.accuracy(covariance, x, y),
-            "accuracy_pure": means.accuracy(covariance, x[pure], y[pure]),
+            "accuracy": float(correct.mean()), "accuracy_pure": float(correct[pure].mean()),
         }  # fmt: skip
 
     def both(windows: Windows) -> tuple[np.ndarray, np.ndarray]:
