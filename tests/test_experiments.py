@@ -72,7 +72,7 @@ def test_a_sweep_that_pairs_generators_runs_each_baseline_once():
 
 def test_the_ablation_sweep_runs_every_point_once():
     points = swept("+ablation", sweep_params("ablation")["+ablation"])
-    assert sorted(points) == group_options("ablation") and len(points) == 28
+    assert sorted(points) == group_options("ablation") and len(points) == 29
 
 
 def tiny_jobs() -> list:

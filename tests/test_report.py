@@ -600,9 +600,12 @@ def test_smoke_report_numbers_match_the_runs(smoke_sweep, tmp_path):
     assert re.search(r"sweep id\s+: \S+", (tmp_path / "r" / "report.md").read_text())
 
 
-def test_an_ablation_sweep_reports_each_knob_against_self(log_run, store, tmp_path):
+def test_an_ablation_sweep_reports_each_knob_against_the_control(log_run, store, tmp_path):
     uri = store
-    runs = [("reference", "self", "self", SELF), ("temperature", "1.0", "synthetic", SYNTHETIC)]
+    unbalanced = {"A": [0.5, 0.55], "B": [0.6, 0.6]}
+    runs = [("reference", "self_balanced", "self_balanced", SELF)]
+    runs.append(("reference", "self", "self", unbalanced))
+    runs.append(("temperature", "1.0", "synthetic", SYNTHETIC))
     runs.append(("temperature", "0.6", "synthetic", {"A": [0.4, 0.5], "B": [0.6, 0.65]}))
     for knob, value, method, accuracies in runs:
         nrmse = {"nrmse/open": 0.2, "nrmse_persistence/open": 0.3, "nrmse/close": 0.4}
@@ -610,38 +613,61 @@ def test_an_ablation_sweep_reports_each_knob_against_self(log_run, store, tmp_pa
         log_run(
             "s1", method=method, classifier="lda", accuracies=accuracies,
             overrides=(f"+ablation={knob}_{value}",),
-            metrics=None if method == "self" else nrmse,
+            metrics=None if method.startswith("self") else nrmse,
         )  # fmt: skip
     out = tmp_path / "r"
     assert report_main(["--tracking-uri", uri, "--out", str(out)]) == 0
     points = json.loads((out / "report.json").read_text())["ablation"]
     assert [(p["knob"], p["value"]) for p in points] == [
-        ("reference", "self"), ("temperature", "0.6"), ("temperature", "1.0"),
+        ("reference", "self"), ("reference", "self_balanced"), ("temperature", "0.6"),
+        ("temperature", "1.0"),
     ]  # fmt: skip
+    assert {p["control"] for p in points} == {"self_balanced"}
+    control, hot = points[1], points[3]
     pooled = [a for values in SYNTHETIC.values() for a in values]
-    assert points[0]["p_over_self"] is None and points[0]["nrmse"] is None
-    assert points[0]["estimate"] is None
+    assert control["p_over_self"] is None and control["nrmse"] is None
+    assert control["estimate"] is None and control["verdict"] is None
+    # Self itself is read against the control: what balancing the intents is worth
+    assert points[0]["estimate"] is not None and points[0]["nrmse"] is None
     # the subject the unit: temperature 1.0 gains 0.3 on A and 0.225 on B (shift 0.2625,
-    # interval [0.225, 0.3]); 2 subjects give a two-sided p >= 1/2 and 2 points a Holm floor of
+    # interval [0.225, 0.3]); 2 subjects give a two-sided p >= 1/2 and 3 points a Holm floor of
     # 1, so no test is run: no p-value at all, the estimates with their intervals
-    assert points[2]["n_subjects"] == 2 and points[2]["estimate"] == pytest.approx(0.2625)
-    assert (points[2]["ci_low"], points[2]["ci_high"]) == pytest.approx((0.225, 0.3))
-    assert points[2]["p_floor"] == pytest.approx(1 / 4)
-    assert points[2]["holm_floor"] == pytest.approx(1.0) and points[2]["tested"] is False
-    assert points[2]["verdict"] == "not testable" and points[0]["verdict"] is None
-    for point in points[1:]:
+    assert hot["n_subjects"] == 2 and hot["estimate"] == pytest.approx(0.2625)
+    assert (hot["ci_low"], hot["ci_high"]) == pytest.approx((0.225, 0.3))
+    assert hot["p_floor"] == pytest.approx(1 / 4)
+    assert hot["holm_floor"] == pytest.approx(1.0) and hot["tested"] is False
+    assert hot["verdict"] == "not testable"
+    for point in (points[0], *points[2:]):
         assert point["p_over_self"] is point["p_signed_rank"] is point["p_ranksum"] is None
-    assert points[2]["accuracy"] == pytest.approx(np.mean(pooled))
-    assert points[2]["nrmse"] == pytest.approx(0.3)
+    assert hot["accuracy"] == pytest.approx(np.mean(pooled))
+    assert hot["nrmse"] == pytest.approx(0.3)
     assert (out / "figures" / "ablation.png").stat().st_size > DRAWN_PNG_BYTES
     markdown = (out / "report.md").read_text()
-    assert "## Design choices (ablation)" in markdown
+    first, details = markdown.split("## Details")
+    assert "## Design choices (ablation)" in details
     assert "| temperature | 1.0 | 85.0 ± 7.9 | +26.2 [+22.5, +30.0] | not testable | 0.300 |" in (
-        markdown
+        details
     )
-    prose = " ".join(markdown.split())
+    assert "LDA Δ Self (bal.) [CI]" in details
+    prose = " ".join(details.split())
     assert "Smallest attainable p at this n (2 subjects): 0.25" in prose
     assert "so no test is run" in prose
+    # findings first: the points' verdicts, shifts and figure before the details
+    assert "](figures/ablation.png)" in first
+    assert "| temperature=1.0 | +26.2 [+22.5, +30.0] | not testable |" in first
+    first = " ".join(first.split())
+    assert "against Self (bal.) with the same classifier, over 2 subjects: 3 not testable of 3" in (
+        first
+    )
+    assert "LDA from temperature=0.6" in first and "to temperature=1.0 +26.2" in first
+    assert "wholly above zero: 1 of 3 (LDA temperature=1.0)" in first
+    summary = json.loads((out / "report.json").read_text())["summary"]
+    assert [(e["name"], e["verdict"]) for e in summary] == [
+        ("reference=self", "not testable"), ("temperature=0.6", "not testable"),
+        ("temperature=1.0", "not testable"),
+    ]  # fmt: skip
+    assert summary[2]["estimate"] == pytest.approx(0.2625) and summary[2]["margin"] == 0.02
+    assert {e["baseline"] for e in summary} == {"self_balanced"}
 
 
 def synthetic_run_with_a_panel(log_run, store, tmp_path) -> str:

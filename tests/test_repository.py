@@ -53,7 +53,8 @@ def test_a_findings_first_report_opens_with_its_verdicts(folder):
     markdown = (folder / "report.md").read_text(encoding="utf-8")
     lines = markdown.splitlines()
     first = "\n".join(lines[:FIRST_SCREEN])
-    assert "## Findings" in first and "| Verdict |" in first and "](figures/headline.png)" in first
+    assert "## Findings" in first and "](figures/" in first
+    assert re.search(r"^\|.*\bverdict\b.*\|$", first, re.IGNORECASE | re.MULTILINE), "no verdicts"
     assert len(markdown.encode()) < MAX_REPORT_MD_BYTES
     assert max(len(line) for line in lines) <= MAX_LINE
     summary = _numbers(folder)["summary"]

@@ -5,6 +5,7 @@
 # have a value that is the baseline's own, so their rows in the report hold the baseline too.
 # Values are quoted: they are the tags' text ("on", not YAML's true).
 reference:  # what every other point is read against
+  "self_balanced": {/method: self_balanced}  # the control: Self, its intents equal in number
   "self": {/method: self}  # no synthetic data: the Self baseline
   "jitter": {/generator: jitter}  # jitter augmentation instead of a generator
 rotation:

@@ -2,9 +2,10 @@
 
 An ablation sweep (``experiment=ablation``) runs one design choice at a time, the points of
 ``conf/ablation_points.yaml`` (``+ablation=<knob>_<value>``), and every run carries
-``ablation_knob`` and ``ablation_value`` tags. Runs of the knob ``reference`` (Self, jitter)
-are the baselines every other point is read against: each point is compared with Self of the
-same classifier with the subject as the unit (Hodges-Lehmann shift over the subjects' mean
+``ablation_knob`` and ``ablation_value`` tags. Runs of the knob ``reference`` (Self
+(balanced), Self, jitter) are the baselines every other point is read against: each point is
+compared with the control, Self (balanced) of the same classifier (Self in sweeps that did not
+run it), with the subject as the unit (Hodges-Lehmann shift over the subjects' mean
 differences, its exact signed-rank interval, two-sided signed-rank p-value and equivalence
 p-value each Holm-adjusted over the table's points, and the verdict they give by
 :mod:`chatemg.verdict`), the paper's unpaired rank-sum p-value beside it. An ablation has few
@@ -34,6 +35,12 @@ from chatemg.report.tables import (
 from chatemg.verdict import decide
 
 REFERENCE = "reference"
+#: The reference values a point is compared with, the first a sweep ran: Self (balanced), the
+#: suite's control (synthetic windows add as many per intent, so a gain over Self alone may be
+#: only the balance), else Self (ablation sweeps before the control was a point).
+CONTROLS = ("self_balanced", "self")
+#: Their labels in the tables.
+CONTROL_LABELS = {"self_balanced": "Self (bal.)", "self": "Self"}
 #: The fields of a point compared with Self (all None for the Self reference itself).
 COMPARED = (
     "n_subjects", "estimate", "ci_low", "ci_high", "ci_level", "mean_difference", "p_floor",
@@ -54,6 +61,7 @@ class AblationPoint:
     value: str
     classifier: str
     run_id: str
+    control: str  # the reference value compared with (CONTROLS)
     accuracy: float  # recording level: mean over intent-inferral recordings
     accuracy_std: float
     nrmse: float | None  # mean over intents (None for runs without synthetic data)
@@ -91,21 +99,24 @@ def ablation_points(sweep: Sweep, margin: float = stats.MARGIN) -> list[Ablation
         run_id: group.set_index(keys)["accuracy"]
         for run_id, group in sweep.recordings.groupby("run_id")
     }
+    references = set(runs.loc[runs["ablation_knob"] == REFERENCE, "ablation_value"])
+    control = next((value for value in CONTROLS if value in references), CONTROLS[0])
     selfs = {
         run["classifier"]: accuracies[run["run_id"]]
         for _, run in runs.iterrows()
-        if (run["ablation_knob"], run["ablation_value"]) == (REFERENCE, "self")
+        if (run["ablation_knob"], run["ablation_value"]) == (REFERENCE, control)
     }
     fields = []
     for _, run in runs.iterrows():  # rows keep the metrics' names ("metrics.nrmse/open")
         values = accuracies[run["run_id"]]
-        is_self = (run["ablation_knob"], run["ablation_value"]) == (REFERENCE, "self")
+        is_self = (run["ablation_knob"], run["ablation_value"]) == (REFERENCE, control)
         baseline = selfs.get(run["classifier"])
         point = {
             "knob": run["ablation_knob"],
             "value": run["ablation_value"],
             "classifier": run["classifier"],
             "run_id": run["run_id"],
+            "control": control,
             "accuracy": float(values.mean()),
             "accuracy_std": float(values.std(ddof=0)),
             "nrmse": _mean_nrmse(run),
@@ -208,7 +219,10 @@ def ablation_grid(points: list[AblationPoint]) -> tuple[list[str], list[list[Cel
     header = ["Knob", "Value"]
     for classifier in classifiers:
         label = CLASSIFIER_LABELS.get(classifier, classifier)
-        header += [f"{label} accuracy", f"{label} Δ Self [CI]", f"{label} verdict (p Holm)"]
+        header += [
+            f"{label} accuracy", f"{label} Δ {control_label(points)} [CI]",
+            f"{label} verdict (p Holm)",
+        ]  # fmt: skip
     header.append("NRMSE")
     body = []
     for knob, value in dict.fromkeys((p.knob, p.value) for p in points):
@@ -235,6 +249,48 @@ def _point_cells(point: AblationPoint | None) -> list[Cell]:
     p = point.p_over_self
     verdict = point.verdict if p is None else f"{point.verdict} ({format_p(p)})"
     return [accuracy, Cell(shift), Cell(verdict, bold=p is not None and p < SIGNIFICANCE)]
+
+
+def ablation_summary(points: list[AblationPoint]) -> list[dict[str, object]]:
+    """report.json's ``summary`` of an ablation sweep: each point compared with Self, per
+    classifier, with its verdict (the Self reference itself is no entry)."""
+    fields = ("knob", "value", "classifier", "n_subjects", "estimate", "ci_low", "ci_high")
+    return [
+        {"name": point_name(p), "baseline": p.control} | {f: getattr(p, f) for f in fields}
+        | {"margin": p.margin, "verdict": p.verdict}
+        for p in points
+        if p.estimate is not None
+    ]  # fmt: skip
+
+
+def control_label(points: list[AblationPoint]) -> str:
+    """The label of what the points are compared with."""
+    return CONTROL_LABELS[points[0].control] if points else CONTROL_LABELS[CONTROLS[0]]
+
+
+def point_name(point: AblationPoint) -> str:
+    return f"{point.knob}={point.value}"
+
+
+def ablation_headline_grid(points: list[AblationPoint]) -> tuple[list[str], list[list[Cell]]]:
+    """The first screen's table: one row per compared point, per classifier its shift over
+    Self [interval] and verdict (accuracies and NRMSE are the details' grid)."""
+    compared = [p for p in points if p.estimate is not None]
+    classifiers = list(dict.fromkeys(p.classifier for p in compared))
+    header = ["Point"]
+    for classifier in classifiers:
+        label = CLASSIFIER_LABELS.get(classifier, classifier)
+        header += [f"{label} Δ {control_label(points)} [CI]", f"{label} verdict"]
+    body = []
+    for name in dict.fromkeys(point_name(p) for p in compared):
+        row = [Cell(name)]
+        for classifier in classifiers:
+            point = next(
+                (p for p in compared if (point_name(p), p.classifier) == (name, classifier)), None
+            )
+            row += [Cell("–")] * 2 if point is None else _point_cells(point)[1:]
+        body.append(row)
+    return header, body
 
 
 def _mean_nrmse(run: pd.Series) -> float | None:

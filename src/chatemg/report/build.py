@@ -27,8 +27,11 @@ from matplotlib.figure import Figure
 from chatemg.report.ablation import (
     AblationPoint,
     ablation_grid,
+    ablation_headline_grid,
     ablation_note,
     ablation_points,
+    ablation_summary,
+    control_label,
     value_order,
 )
 from chatemg.report.document import (
@@ -50,6 +53,7 @@ from chatemg.report.findings import (
     DIRTY,
     QUESTION,
     Finding,
+    ablation_sentences,
     findings,
     headline_grid,
     run_commits,
@@ -156,13 +160,14 @@ def _build(
     (folder / "tables").mkdir()
     blocks: list[Block] = [Heading(title, 1)]
     dose = dose_section(levels, models, anchors, fits, dose_rows, folder, FIRST_SCREEN_WIDTH)
-    blocks += _findings_section(sweep, headline, combined, folder, dose)
+    ablation = ablation_points(sweep, margin)
+    first = dose + _ablation_findings(ablation, folder)
+    blocks += _findings_section(sweep, headline, combined, folder, first)
     blocks += [Heading("Details"), Paragraph(_summary(sweep))]
     blocks += _accuracy_section(tables, folder)
     blocks += _combined_section(combined, folder)
     blocks += _quality_section(quality, folder)
-    ablation = ablation_points(sweep, margin)
-    blocks += _ablation_section(ablation, folder)
+    blocks += _ablation_section(ablation)
     blocks += _settings_section(sweep)
     panels = panel_runs(sweep)
     appendix = _appendix(sweep, tables, combined, title)
@@ -178,8 +183,10 @@ def _build(
     (folder / APPENDIX).write_text(to_markdown(appendix), encoding="utf-8")
     numbers = _numbers(sweep, tables, quality, command)
     numbers["margin"] = margin
-    # the headline's rows, and a scaling sweep's points against Self (balanced)
-    numbers["summary"] = [row.numbers() for row in headline] + dose_rows
+    # the headline's rows, a scaling sweep's points against Self (balanced), an ablation's
+    # points against Self
+    summary = [row.numbers() for row in headline] + dose_rows + ablation_summary(ablation)
+    numbers["summary"] = summary
     numbers["report_run_id"] = report_run
     numbers["combined"] = [row.numbers() for row in combined]
     numbers["ablation"] = [vars(point) for point in ablation]
@@ -215,15 +222,15 @@ def _findings_section(
     headline: list[Finding],
     combined: list[CombinedRow],
     folder: Path,
-    dose: list[Block],
+    first: list[Block],
 ) -> list[Block]:
-    """The first screen: the question, what was run, a scaling sweep's ``dose``-response,
-    the headline, its sentences, its figure."""
+    """The first screen: the question, what was run, the ``first`` findings of a scaling or
+    ablation sweep, the headline, its sentences, its figure."""
     blocks: list[Block] = [
         Heading("Findings"),
         Paragraph(f"**Question.** {QUESTION}", FIRST_SCREEN_WIDTH),
         Paragraph(run_line(sweep), FIRST_SCREEN_WIDTH),
-        *dose,
+        *first,
     ]
     if headline:
         header, body = headline_grid(headline)
@@ -236,7 +243,8 @@ def _findings_section(
             f" [{APPENDIX}]({APPENDIX})."
         )
         blocks.append(Table(header, body, caption, FIRST_SCREEN_WIDTH))
-    blocks.append(Paragraph(" ".join(sentences(headline, combined)), FIRST_SCREEN_WIDTH))
+    if headline or not first:
+        blocks.append(Paragraph(" ".join(sentences(headline, combined)), FIRST_SCREEN_WIDTH))
     if headline:
         png = save(headline_figure(headline, combined), folder / "figures", "headline")
         blocks.append(Image(png.relative_to(folder), f"ChatEMG - {CONTROL} per row, verdicts"))
@@ -474,24 +482,47 @@ QUALITY_CAPTION = (
 )
 
 
-def _ablation_section(points: list[AblationPoint], folder: Path) -> list[Block]:
+def _ablation_findings(points: list[AblationPoint], folder: Path) -> list[Block]:
+    """An ablation sweep's first screen: its sentences, its figure, each point's shift over
+    Self with its verdict (the accuracies and NRMSE are the details' grid)."""
+    sentences_ = ablation_sentences(points)
+    if not sentences_:
+        return []
+    header, body = ablation_headline_grid(points)
+    compared = [p for p in points if p.ci_level is not None]
+    control = control_label(points)
+    caption = (
+        f"Δ {control} = Hodges-Lehmann shift of the point over {control} with the same"
+        " classifier, the subject the unit (percentage points), with its exact signed-rank"
+        f" interval (coverage {100 * min(p.ci_level for p in compared):.0f} % or more at"
+        f" {max(p.n_subjects for p in compared)} subjects); verdict by the rules in"
+        f" [reports/README.md]({GLOSSARY}#verdicts). Accuracies, p-values and NRMSE in the"
+        " details below."
+    )
+    png = save(ablation_figure(points), folder / "figures", "ablation")
+    return [
+        Paragraph(" ".join(sentences_), FIRST_SCREEN_WIDTH),
+        Image(png.relative_to(folder), "Accuracy and NRMSE against each design choice"),
+        Table(header, body, caption, FIRST_SCREEN_WIDTH),
+    ]
+
+
+def _ablation_section(points: list[AblationPoint]) -> list[Block]:
     if not points:
         return []
     header, body = ablation_grid(points)
+    control = control_label(points)
     caption = (
         "One design choice at a time (every other setting the sweep's baseline). Accuracy ="
-        " mean ± std over intent-inferral recordings (%, recording level); Δ Self ="
-        " Hodges-Lehmann shift over Self with the same classifier, the subject the unit (each"
+        f" mean ± std over intent-inferral recordings (%, recording level); Δ {control} ="
+        f" Hodges-Lehmann shift over {control} with the same classifier, the subject the unit (each"
         " subject's paired recordings averaged), percentage points, with its exact signed-rank"
         " interval (report.json: its coverage, ci_level); verdict (p Holm) = the verdict by the"
         " rules of reports/README.md, with the two-sided Wilcoxon signed-rank p-value over"
         " subjects Holm-adjusted over the table's points where they can be tested (bold <"
         " 0.05); NRMSE = mean over intents of the generated steps. " + ablation_note(points)
     )
-    return _table_and_figure(
-        "Design choices (ablation)", Table(header, body, caption), ablation_figure(points),
-        folder, "ablation", "Accuracy and NRMSE against each design choice",
-    )  # fmt: skip
+    return [Heading("Design choices (ablation)"), Table(header, body, caption)]
 
 
 def _table_and_figure(

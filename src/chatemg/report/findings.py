@@ -16,7 +16,13 @@ from dataclasses import dataclass
 
 import pandas as pd
 
-from chatemg.report.ablation import value_order
+from chatemg.report.ablation import (
+    AblationPoint,
+    ablation_note,
+    control_label,
+    point_name,
+    value_order,
+)
 from chatemg.report.sweep import Sweep
 from chatemg.report.tables import (
     ADDED_WINDOWS_LABELS,
@@ -270,6 +276,53 @@ def headroom_sentence(rows: list[Finding]) -> str:
         " margin, so a good enough generator could still help"
     )
     return f"Headroom ({ORACLE} - {CONTROL}, points): {shifts}; {verdict}."
+
+
+def ablation_sentences(points: list[AblationPoint]) -> list[str]:
+    """An ablation sweep's findings: the verdicts' tally, each classifier's lowest and highest
+    point against the control, the points whose interval excludes zero, and whether any test
+    ran."""
+    compared = [p for p in points if p.estimate is not None]
+    if not compared:
+        return []
+    n, control = max(int(p.n_subjects) for p in compared), control_label(points)
+    out = [
+        f"Each design choice against {control} with the same classifier, over {n} subjects:"
+        f" {_tally(p.verdict for p in compared)} of {len(compared)} points (margin"
+        f" ±{100 * compared[0].margin:g} points)."
+    ]
+    parts = []
+    for classifier in dict.fromkeys(p.classifier for p in compared):
+        mine = sorted((p for p in compared if p.classifier == classifier), key=lambda p: p.estimate)
+        low, high = mine[0], mine[-1]
+        parts.append(
+            f"{CLASSIFIER_LABELS.get(classifier, classifier)} from {point_name(low)}"
+            f" {estimate_text(low, 100.0)} to {point_name(high)} {estimate_text(high, 100.0)}"
+        )
+    out.append(f"The shift over {control}, in points: {'; '.join(parts)}.")
+    below = [p for p in compared if p.ci_high < 0]
+    above = [p for p in compared if p.ci_low > 0]
+    out.append(
+        f"Intervals wholly below zero: {_listed(below, compared)}; wholly above zero:"
+        f" {_listed(above, compared)}."
+    )
+    out.append(ablation_note(points))
+    return out
+
+
+def _listed(chosen: list[AblationPoint], of: list[AblationPoint], most: int = 6) -> str:
+    """``2 of 26 (LDA a=1, RF b=2)``, or the points left out where they are fewer (``all but
+    ...``), names given only while there are at most ``most`` of them."""
+    text = f"{len(chosen)} of {len(of)}"
+    others = [p for p in of if p not in chosen]
+    named, prefix = (others, "all but ") if len(others) < len(chosen) else (chosen, "")
+    if not named or len(named) > most:
+        return text
+    return f"{text} ({prefix}{', '.join(_labelled(p) for p in named)})"
+
+
+def _labelled(point: AblationPoint) -> str:
+    return f"{CLASSIFIER_LABELS.get(point.classifier, point.classifier)} {point_name(point)}"
 
 
 def _tally(verdicts) -> str:

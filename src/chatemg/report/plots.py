@@ -117,8 +117,8 @@ def quality_figure(rows: list[QualityRow]) -> Figure:
 
 def ablation_figure(points: list[AblationPoint]) -> Figure:
     """One panel per knob: accuracy per value and classifier (error bars: std over
-    recordings), the references as horizontal lines (Self dashed, jitter dotted), and the
-    NRMSE of each value as grey bars on a right-hand axis."""
+    recordings), the references as horizontal lines (Self (balanced) dash-dotted, Self
+    dashed, jitter dotted), and the NRMSE of each value as grey bars on a right-hand axis."""
     knobs = [k for k in dict.fromkeys(p.knob for p in points) if k != REFERENCE]
     classifiers = list(dict.fromkeys(p.classifier for p in points))
     colours = {c: f"C{i}" for i, c in enumerate(classifiers)}
@@ -144,7 +144,7 @@ def ablation_figure(points: list[AblationPoint]) -> Figure:
                 yerr=[100 * mine[values[i]].accuracy_std for i in xs],
                 marker="o", capsize=3, color=colours[classifier], label=f"{label} synthetic",
             )  # fmt: skip
-            for reference, style in (("self", "--"), ("jitter", ":")):
+            for reference, style in (("self_balanced", "-."), ("self", "--"), ("jitter", ":")):
                 if (reference, classifier) in references:
                     ax.axhline(
                         100 * references[(reference, classifier)], linestyle=style,
@@ -158,7 +158,8 @@ def ablation_figure(points: list[AblationPoint]) -> Figure:
         ax.grid(axis="y", alpha=0.3)
     _panel_legend(figure, axes, fontsize=9)
     figure.suptitle(
-        "Generator design choices: query accuracy (lines; dashed Self, dotted jitter)\n"
+        "Generator design choices: query accuracy (lines; dash-dot Self (balanced),"
+        " dashed Self, dotted jitter)\n"
         "and NRMSE of the synthetic continuations (grey bars)",
         fontsize=10,
     )

@@ -5,7 +5,8 @@
 # (64 steps, 38-step prompts; prompt knob 13/25/38 = the paper's 50/100/150 of 256 scaled to
 # the window). Knobs: rotation augmentation, flip, temperature, top-k, prompt length,
 # n_synthetic, generator size, value embeddings (smooth/learned), step prior (on/off), and
-# kl_weight of the variational generator; references Self and jitter. The sweep runs every
+# kl_weight of the variational generator; references Self (balanced), the control every point
+# is read against, Self and jitter. The sweep runs every
 # point (+ablation=glob(*); name some to run fewer, e.g. +ablation=reference_self,step_prior_off).
 # Each knob's runs are tagged ablation_knob / ablation_value, and the report draws
 # accuracy and NRMSE against each knob. Cut to fit about an hour on 2 CPU cores: 3 subjects
