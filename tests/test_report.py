@@ -649,6 +649,9 @@ def test_an_ablation_sweep_reports_each_knob_against_the_control(log_run, store,
         details
     )
     assert "LDA Δ Self (bal.) [CI]" in details
+    # each point's accuracy table is the appendix's: the grid holds their numbers
+    assert "| Classifier | Method |" not in markdown
+    assert "| Classifier | Method |" in (out / "appendix.md").read_text()
     prose = " ".join(details.split())
     assert "Smallest attainable p at this n (2 subjects): 0.25" in prose
     assert "so no test is run" in prose

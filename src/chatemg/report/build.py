@@ -164,7 +164,7 @@ def _build(
     first = dose + _ablation_findings(ablation, folder)
     blocks += _findings_section(sweep, headline, combined, folder, first)
     blocks += [Heading("Details"), Paragraph(_summary(sweep))]
-    blocks += _accuracy_section(tables, folder)
+    blocks += _accuracy_section(tables, folder, per_table=not ablation)
     blocks += _combined_section(combined, folder)
     blocks += _quality_section(quality, folder)
     blocks += _ablation_section(ablation)
@@ -293,17 +293,27 @@ def _shown(row: AccuracyRow, synthetic: str) -> bool:
 PRIMARY_LABELS = {method_label("synthetic", g) for g in PRIMARY_GENERATORS}
 
 
-def _accuracy_section(tables: list[AccuracyTable], folder: Path) -> list[Block]:
+def _accuracy_section(
+    tables: list[AccuracyTable], folder: Path, per_table: bool = True
+) -> list[Block]:
     """Each accuracy table with its main comparisons (every table's LaTeX file too), then
-    the summary figures."""
+    the summary figures. Not ``per_table`` (an ablation, whose design-choices grid holds each
+    point's accuracy), the tables are the appendix's only."""
     blocks: list[Block] = [Heading("Query accuracy")]
+    if not per_table:
+        blocks.append(
+            Paragraph(
+                f"Each point's accuracy table is in [{APPENDIX}]({APPENDIX}); the design"
+                " choices' grid below holds every point's accuracy and its shift."
+            )
+        )
     first = True  # the first table shown explains its columns in full, the later refer to it
     for table in tables:
         header, body = table.header(), table.grid()
         stem = _table_stem(table, tables)
         latex = to_latex(header, body, f"{table.title}. {table.legend()}", f"tab:{stem}")
         (folder / "tables" / f"{stem}.tex").write_text(latex, encoding="utf-8")
-        if table.metric == SHOWN_METRIC:
+        if per_table and table.metric == SHOWN_METRIC:
             blocks += _table_blocks(table, _shown, first)
             first = False
     for metric, what in FIGURE_METRICS.items():
