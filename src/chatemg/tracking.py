@@ -27,6 +27,7 @@ from lightning.pytorch.loggers import MLFlowLogger
 from mlflow.entities import Dataset, DatasetInput, InputTag, Metric, Param, RunTag
 from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
+from sqlalchemy.exc import IntegrityError
 
 from chatemg.errors import TrackingError
 from chatemg.provenance import git_sha
@@ -67,6 +68,8 @@ DISCRIMINATIVE_METRICS = (
 CONTROLS = ("tstr", "trtr", "tstr_real", "tstr_pure", "trtr_pure", "tstr_real_pure")
 
 #: The experiment's kind (training runs, not GenAI); 3.18's UI does not open on it, see RUNS_VIEW.
+#: Tries to log a run's datasets (a parallel job may insert the same dataset at once).
+DATASET_ATTEMPTS = 3
 EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
 PARENT_TAG = "mlflow.parentRunId"
 DATA_CONTEXT_TAG = "mlflow.data.context"  # "training" / "evaluation", as mlflow.log_input sets
@@ -225,12 +228,24 @@ class JobRun:
         self.client.log_figure(self.run_id, figure, artifact_file)
 
     def log_datasets(self, datasets: Mapping[str, Dataset]) -> None:
-        """Log datasets as the run's inputs, each under its context (``training``, ...)."""
+        """Log datasets as the run's inputs, each under its context (``training``, ...).
+
+        The store keeps one row per dataset of an experiment, inserted by the first run that
+        names it, and checks for it before inserting without a lock: two parallel jobs that
+        start together both insert it, and the second fails on the unique key (seen at a
+        scaling sweep's first two jobs). The loser finds the row inserted when it tries again.
+        """
         inputs = [
             DatasetInput(dataset, [InputTag(DATA_CONTEXT_TAG, context)])
             for context, dataset in datasets.items()
         ]
-        self.client.log_inputs(self.run_id, datasets=inputs)
+        for attempt in range(1, DATASET_ATTEMPTS + 1):
+            try:
+                self.client.log_inputs(self.run_id, datasets=inputs)
+                return
+            except (MlflowException, IntegrityError) as exc:
+                if "unique constraint" not in str(exc).lower() or attempt == DATASET_ATTEMPTS:
+                    raise
 
     def end(self, status: str) -> None:
         # MLflow would print two addresses per run on a server, of the UI's GenAI page: the
