@@ -3,16 +3,28 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# the lock: every package of the tested environment at its version (pip-tools' pip-compile
+# from pyproject.toml, `make lock`); installs go through it, so two clones run the same code
+LOCK := constraints.txt
+FLOORS := .floors-venv
 
-.PHONY: install test test-slow test-all bench lint clean
+.PHONY: install lock test test-slow test-all test-floors bench lint clean
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --upgrade pip
-	$(BIN)/pip install -e '.[test]'
+	$(BIN)/pip install -c $(LOCK) -e '.[test]'
 	touch $(STAMP)
+
+# regenerate the lock after a change of pyproject.toml's dependencies (newest releases that
+# satisfy it; torch stays the 2.13.0 CPU build that pyproject pins)
+lock:
+	$(PYTHON) -m venv .lock-venv
+	.lock-venv/bin/pip install --quiet pip-tools
+	.lock-venv/bin/pip-compile --quiet --upgrade --extra test --strip-extras \
+		--no-emit-index-url --no-emit-find-links --output-file $(LOCK) pyproject.toml
 
 lint: install
 	$(BIN)/ruff check .
@@ -29,8 +41,17 @@ test-slow: install
 test-all: install lint
 	$(BIN)/pytest -m '' --durations=15
 
+# the floors pyproject.toml states, installed and tested: every direct dependency at its lowest
+# allowed release (the ">=" of each; torch stays 2.13.0), the default suite run on them
+test-floors:
+	rm -rf $(FLOORS)
+	$(PYTHON) -m venv $(FLOORS)
+	sed -n 's/^ *"\([A-Za-z0-9_.-]*\)>=\([0-9.]*\)[,"].*/\1==\2/p' pyproject.toml > $(FLOORS)/floors.txt
+	$(FLOORS)/bin/pip install -c $(FLOORS)/floors.txt -e '.[test]'
+	$(FLOORS)/bin/pytest -n 2 -q
+
 bench: install
 	$(BIN)/chatemg-bench
 
 clean:
-	rm -rf $(VENV) build src/*.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) .lock-venv $(FLOORS) build src/*.egg-info .pytest_cache .ruff_cache
