@@ -25,6 +25,7 @@ from chatemg.bench.methods import Method
 from chatemg.cli.report import main as report_main
 from chatemg.config import compose_job
 from chatemg.generators.discriminative import Discrimination
+from chatemg.report import build
 from chatemg.report.sweep import variants
 from chatemg.report.tables import format_p
 from chatemg.synthesis import DiscriminativeQuality, Quality
@@ -216,13 +217,8 @@ def test_p_values_and_subject_means_are_recomputed_from_the_runs(log_run, store,
         "members": 1, "n_subjects": 6, "holm_floor": 2 / 64, "tested": True,
         "equivalence_floor": 1 / 64, "equivalence_tested": True,
     }  # fmt: skip
-    (combined,) = numbers["combined"]
-    assert (combined["classifier"], combined["synthetic"], combined["baseline"]) == (
-        "lda", "ChatEMG", "Self",
-    )  # fmt: skip
-    assert combined["tables"] == ["condition/simulated"] and combined["not_combined"] == {}
-    assert combined["p_stouffer"] == pytest.approx(1 / 128)  # one table: its own mid-p
-    assert combined["p_holm"] == pytest.approx(2 / 128) and combined["verdict"] == "helps"
+    # one table pools nothing: its comparisons are the table's, report.json repeats none
+    assert numbers["combined"] == []
     markdown = (tmp_path / "r" / "report.md").read_text()
     assert "SIMULATED" in markdown.splitlines()[0]
     row = "| LDA | Self | 55.0 | 62.5 | 61.0 | 68.0 | 45.0 | 70.0 | 60.2 | – |"
@@ -362,6 +358,24 @@ def test_a_cell_averages_its_generator_seeds_and_shows_their_spread(log_run, sto
     assert f"| {100 * chatemg['seed_spread']:.1f} |" in markdown
 
 
+def test_a_report_over_its_budget_leaves_the_comparisons_to_the_appendix(
+    log_run, store, tmp_path, monkeypatch
+):
+    for method, accuracies in (("self", SELF), ("synthetic", SYNTHETIC)):
+        log_run("s1", method=method, classifier="lda", accuracies=accuracies,
+            generator="chatemg" if method == "synthetic" else "none")  # fmt: skip
+    comparisons = "| Classifier | Synthetic | Baseline |"
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", store, "--out", str(out)]) == 0
+    assert comparisons in (out / "report.md").read_text()
+    monkeypatch.setattr(build, "REPORT_MD_BUDGET", 1000)
+    assert report_main(["--tracking-uri", store, "--out", str(out)]) == 0
+    markdown = (out / "report.md").read_text()
+    assert comparisons not in markdown and "| Classifier | Method |" in markdown
+    assert "paired comparisons are in [appendix.md]" in " ".join(markdown.split())
+    assert comparisons in (out / "appendix.md").read_text()
+
+
 def test_pure_accuracy_gets_tables_and_comparisons_of_its_own(log_run, store, tmp_path):
     uri = store
     self_pure = {"A": [0.7, 0.8], "B": [0.75, 0.9]}
@@ -388,7 +402,7 @@ def test_pure_accuracy_gets_tables_and_comparisons_of_its_own(log_run, store, tm
     assert comparison["p_signed_rank"] is None and comparison["p_holm"] is None
     assert comparison["p_floor"] == pytest.approx(1 / 4)
     assert pure_table["primary_family"]["tested"] is False
-    assert {c["metric"] for c in numbers["combined"]} == {"accuracy", "accuracy_pure"}
+    assert numbers["combined"] == []  # one table per metric pools nothing
     for name in ("tables/condition.tex", "tables/condition-pure.tex", "figures/accuracy-pure.png"):
         assert (out / name).is_file(), name
     assert "single-intent query windows" in (out / "report.md").read_text()  # its figure

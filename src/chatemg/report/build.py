@@ -164,11 +164,12 @@ def _build(
     first = dose + _ablation_findings(ablation, folder)
     blocks += _findings_section(sweep, headline, combined, folder, first)
     blocks += [Heading("Details"), Paragraph(_summary(sweep))]
-    blocks += _accuracy_section(tables, folder, per_table=not ablation)
-    blocks += _combined_section(combined, folder)
-    blocks += _quality_section(quality, folder)
-    blocks += _ablation_section(ablation)
-    blocks += _settings_section(sweep)
+    accuracy = _accuracy_section(tables, folder, APPENDIX_ONLY if ablation else WITH_COMPARISONS)
+    rest = _combined_section(combined, folder) + _quality_section(quality, folder)
+    rest += _ablation_section(ablation) + _settings_section(sweep)
+    if len(to_markdown(blocks + accuracy + rest).encode()) > REPORT_MD_BUDGET:
+        accuracy = _accuracy_section(tables, folder, TABLES_ONLY)
+    blocks += accuracy + rest
     panels = panel_runs(sweep)
     appendix = _appendix(sweep, tables, combined, title)
     appendix += _quality_appendix(quality)
@@ -188,7 +189,8 @@ def _build(
     summary = [row.numbers() for row in headline] + dose_rows + ablation_summary(ablation)
     numbers["summary"] = summary
     numbers["report_run_id"] = report_run
-    numbers["combined"] = [row.numbers() for row in combined]
+    # a combination of one table repeats that table's comparisons (its p the table's mid-p)
+    numbers["combined"] = [row.numbers() for row in combined if row.combined.k > 1]
     numbers["ablation"] = [vars(point) for point in ablation]
     if levels:  # a scaling sweep's dose-response (chatemg.report.dose)
         numbers["points"] = [vars(point) for point in [*levels, *models, *anchors]]
@@ -293,18 +295,33 @@ def _shown(row: AccuracyRow, synthetic: str) -> bool:
 PRIMARY_LABELS = {method_label("synthetic", g) for g in PRIMARY_GENERATORS}
 
 
-def _accuracy_section(
-    tables: list[AccuracyTable], folder: Path, per_table: bool = True
-) -> list[Block]:
-    """Each accuracy table with its main comparisons (every table's LaTeX file too), then
-    the summary figures. Not ``per_table`` (an ablation, whose design-choices grid holds each
-    point's accuracy), the tables are the appendix's only."""
+#: What report.md shows of each accuracy table: the table with its main comparisons; the
+#: table alone (a report over its budget: the comparisons are the appendix's, the headline
+#: holds the primary ones); nothing (an ablation, whose design-choices grid holds each point's
+#: accuracy). The appendix always holds every table with every comparison.
+WITH_COMPARISONS, TABLES_ONLY, APPENDIX_ONLY = "with comparisons", "tables only", "appendix only"
+#: report.md's size before its provenance (issue 35: a report a reader opens is under 40 KB;
+#: the provenance adds about 1 KB)
+REPORT_MD_BUDGET = 38_000
+
+
+def _accuracy_section(tables: list[AccuracyTable], folder: Path, shown: str) -> list[Block]:
+    """Each accuracy table as ``shown`` says (every table's LaTeX file too), then the summary
+    figures."""
     blocks: list[Block] = [Heading("Query accuracy")]
-    if not per_table:
+    if shown == APPENDIX_ONLY:
         blocks.append(
             Paragraph(
                 f"Each point's accuracy table is in [{APPENDIX}]({APPENDIX}); the design"
                 " choices' grid below holds every point's accuracy and its shift."
+            )
+        )
+    if shown == TABLES_ONLY:
+        blocks.append(
+            Paragraph(
+                f"Each table's paired comparisons are in [{APPENDIX}]({APPENDIX}) (this file"
+                " would pass its 40 KB budget with them); the headline holds ChatEMG's against"
+                f" {CONTROL}."
             )
         )
     first = True  # the first table shown explains its columns in full, the later refer to it
@@ -313,8 +330,8 @@ def _accuracy_section(
         stem = _table_stem(table, tables)
         latex = to_latex(header, body, f"{table.title}. {table.legend()}", f"tab:{stem}")
         (folder / "tables" / f"{stem}.tex").write_text(latex, encoding="utf-8")
-        if per_table and table.metric == SHOWN_METRIC:
-            blocks += _table_blocks(table, _shown, first)
+        if shown != APPENDIX_ONLY and table.metric == SHOWN_METRIC:
+            blocks += _table_blocks(table, _shown, first, shown == WITH_COMPARISONS)
             first = False
     for metric, what in FIGURE_METRICS.items():
         shown = [t for t in tables if t.metric == metric]
@@ -325,11 +342,15 @@ def _accuracy_section(
     return blocks
 
 
-def _table_blocks(table: AccuracyTable, keep=None, first: bool = True) -> list[Block]:
-    """A table, its legend, and the comparisons ``keep`` chooses (all by default); the
-    captions in full for the ``first`` table of a section, then brief."""
+def _table_blocks(
+    table: AccuracyTable, keep=None, first: bool = True, comparisons: bool = True
+) -> list[Block]:
+    """A table, its legend, and (``comparisons``) those ``keep`` chooses (all by default);
+    the captions in full for the ``first`` table of a section, then brief."""
     blocks: list[Block] = [Heading(table.title, 3)]
     blocks.append(Table(table.header(), table.grid(), table.legend(brief=not first)))
+    if not comparisons:
+        return blocks
     header, body = table.comparison_grid(keep=keep)
     if body:
         caption = COMPARISON_CAPTION if first else COMPARISON_CAPTION_AGAIN
@@ -413,8 +434,9 @@ def _appendix(
     ]
     for index, table in enumerate(tables):
         blocks += _table_blocks(table, first=index == 0)
-    if combined:
-        header, body = combined_grid(combined)
+    pooled = [row for row in combined if row.combined.k > 1]  # one table's are its own
+    if pooled:
+        header, body = combined_grid(pooled)
         blocks += [Heading("Every combined comparison"), Table(header, body, COMBINED_CAPTION)]
     return blocks
 
