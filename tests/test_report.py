@@ -901,6 +901,31 @@ def test_the_headline_can_say_hurts_and_equivalent_and_its_sentences_follow_the_
     assert "--margin 0.2" in numbers["command"]
 
 
+def test_a_family_too_large_for_its_subjects_says_so_beside_its_inconclusive_rows(
+    log_run, store, tmp_path
+):
+    """9 primary comparisons (ChatEMG vs Self, Self (balanced), Fine-tune x 3 classifiers) over
+    8 subjects: the smallest Holm value is 9 x 2 / 2^8 = 0.07, so an interval wholly below zero
+    still reads inconclusive, and the first screen says why."""
+    hurt = shifted(SELF8, {s: [-0.05 - 0.01 * i, -0.04] for i, s in enumerate(SELF8)})
+    for classifier in ("lda", "lda_svd", "rf"):
+        for method, accuracies in (
+            ("self", SELF8), ("self_balanced", SELF8), ("finetune", SELF8), ("synthetic", hurt),
+        ):  # fmt: skip
+            log_run("s1", method=method, classifier=classifier, accuracies=accuracies,
+                generator="chatemg" if method == "synthetic" else "none")  # fmt: skip
+    out = tmp_path / "r"
+    assert report_main(["--tracking-uri", store, "--out", str(out)]) == 0
+    summary = json.loads((out / "report.json").read_text())["summary"]
+    assert len(summary) == 3 and all(e["ci_high"] < 0 for e in summary)
+    assert {e["verdict"] for e in summary} == {"inconclusive"}
+    assert {e["tested"] for e in summary} == {False}
+    assert summary[0]["holm_floor"] == pytest.approx(9 * 2 / 2**8)
+    first = " ".join(" ".join((out / "report.md").read_text().splitlines()[:40]).split())
+    assert "In 3 of 3 rows the primary family is too large for its subjects" in first
+    assert "(smallest attainable Holm value 0.07 >= 0.05)" in first
+
+
 def test_the_oracle_bounds_any_generator_and_tstr_carries_its_real_reference(
     log_run, store, tmp_path
 ):

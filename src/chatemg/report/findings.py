@@ -89,6 +89,10 @@ class Finding:
     accuracy: Difference
     balanced: Difference | None  # balanced accuracy, where the runs logged it
     oracle: Difference | None = None  # Oracle (real) - Self (balanced): the headroom
+    # whether the table's primary family can reject helps / hurts at its size, and the
+    # smallest Holm value it can reach (equivalence may be decidable where these are not)
+    tested: bool = True
+    holm_floor: float = 0.0
 
     def numbers(self) -> dict[str, object]:
         """The report.json entry: the accuracy fields at the top level (as the issue's
@@ -145,6 +149,7 @@ def _finding(
         synthetic.method, comparison.paired.n_subjects, margin,
         best.method if best else "–", best.average if best else float("nan"),
         Difference.of(control.average, synthetic.average, comparison), balanced, headroom,
+        table.family.tested, table.family.holm_floor,
     )  # fmt: skip
 
 
@@ -235,6 +240,15 @@ def sentences(rows: list[Finding], combined: list[CombinedRow]) -> list[str]:
     out.append(f"The shift per classifier, in points: {'; '.join(parts)}.")
     if any(others_ran(f) for f in rows):
         out.append(_others_sentence(rows))
+    untested = [f for f in rows if not f.tested]
+    if untested:
+        out.append(
+            f"In {len(untested)} of {len(rows)} rows the primary family is too large for its"
+            " subjects to reject helps or hurts (smallest attainable Holm value"
+            f" {min(f.holm_floor for f in untested):.2g} >= {SIGNIFICANCE}): there an interval"
+            " wholly below or above zero still reads inconclusive, and only equivalence can be"
+            " decided."
+        )
     balanced = [f.balanced.verdict for f in rows if f.balanced is not None]
     if balanced:
         out.append(f"On balanced accuracy (mean per-intent recall): {_tally(balanced)}.")
