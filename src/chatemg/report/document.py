@@ -25,8 +25,9 @@ class Heading:
 #: changed, and no line of prose runs past a screen.
 PROSE_WIDTH = 100
 #: The first screen's prose (question, run line, headline caption, sentences) wraps wider, so
-#: that a headline of many rows still fits its 40 lines with its figure (lines stay under 400).
-FIRST_SCREEN_WIDTH = 300
+#: that a headline of many rows (paper_public: 20) still fits its 40 lines with its figure
+#: (lines stay under the 400 characters of a committed report).
+FIRST_SCREEN_WIDTH = 390
 
 
 @dataclass(frozen=True)
