@@ -18,6 +18,9 @@
 #   chatemg-bench experiment=paper_public
 #   CHATEMG_JOIN_SWEEP=<its sweep id> chatemg-bench experiment=paper_public \
 #     classifier=transformer n_synthetic=50
+# (reports/paper joined the transformer for Self, Self (balanced), ChatEMG and persistence only,
+# +cell=synthetic_chatemg,self_balanced,self,synthetic_persistence: 8 jobs of ~9 min a worker,
+# the time left; the main sweep and that join took 119 min together on 2 cores)
 defaults:
   - public
 
