@@ -152,3 +152,9 @@ def test_a_scaling_sweeps_report_opens_with_its_dose_response(tmp_path):
     rows = dose_summary(levels, anchors, 0.02)
     expected = np.median([gain_of(0.05, s, 0.4) for s in SUBJECTS])
     assert rows[0]["estimate"] == pytest.approx(expected, abs=0.01)
+
+
+def test_the_sweep_loader_keeps_the_snapshot_param_the_dose_response_reads():
+    """The loader keeps the SETTINGS params only; a dose read off a param it drops finds no
+    snapshot in a real sweep (the first scaling sweep's report had no dose-response)."""
+    assert SNAPSHOT.removeprefix("params.") in SETTINGS

@@ -32,6 +32,7 @@ SETTINGS = (
     "budget.generator_train.max_steps",
     "budget.generator_train.batch_size", "budget.transformer_epochs", "trainer.threads", "seed",
     "generator.model.name", "window.single_intent",
+    "budget.generator_snapshot",  # a scaling sweep's snapshot step (chatemg.report.dose)
 )  # fmt: skip
 CELL_TAGS = ("dataset", "scenario", "method", "generator", "classifier")
 #: Overrides that choose the cell itself (``cell``: a method with its generator, see
