@@ -67,9 +67,9 @@ DISCRIMINATIVE_METRICS = (
 #: windows, then on the single-intent ones (the report reads them back).
 CONTROLS = ("tstr", "trtr", "tstr_real", "tstr_pure", "trtr_pure", "tstr_real_pure")
 
-#: The experiment's kind (training runs, not GenAI); 3.18's UI does not open on it, see RUNS_VIEW.
 #: Tries to log a run's datasets (a parallel job may insert the same dataset at once).
 DATASET_ATTEMPTS = 3
+#: The experiment's kind (training runs, not GenAI); 3.18's UI does not open on it, see RUNS_VIEW.
 EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
 PARENT_TAG = "mlflow.parentRunId"
 DATA_CONTEXT_TAG = "mlflow.data.context"  # "training" / "evaluation", as mlflow.log_input sets

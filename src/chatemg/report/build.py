@@ -164,11 +164,13 @@ def _build(
     first = dose + _ablation_findings(ablation, folder)
     blocks += _findings_section(sweep, headline, combined, folder, first)
     blocks += [Heading("Details"), Paragraph(_summary(sweep))]
-    accuracy = _accuracy_section(tables, folder, APPENDIX_ONLY if ablation else WITH_COMPARISONS)
+    figures = _accuracy_files(tables, folder)
+    shown = APPENDIX_ONLY if ablation else WITH_COMPARISONS
+    accuracy = _accuracy_section(tables, shown, figures)
     rest = _combined_section(combined, folder) + _quality_section(quality, folder)
     rest += _ablation_section(ablation) + _settings_section(sweep)
     if len(to_markdown(blocks + accuracy + rest).encode()) > REPORT_MD_BUDGET:
-        accuracy = _accuracy_section(tables, folder, TABLES_ONLY)
+        accuracy = _accuracy_section(tables, TABLES_ONLY, figures)
     blocks += accuracy + rest
     panels = panel_runs(sweep)
     appendix = _appendix(sweep, tables, combined, title)
@@ -190,7 +192,7 @@ def _build(
     numbers["summary"] = summary
     numbers["report_run_id"] = report_run
     # a combination of one table repeats that table's comparisons (its p the table's mid-p)
-    numbers["combined"] = [row.numbers() for row in combined if row.combined.k > 1]
+    numbers["combined"] = [row.numbers() for row in combined if row.pooled]
     numbers["ablation"] = [vars(point) for point in ablation]
     if levels:  # a scaling sweep's dose-response (chatemg.report.dose)
         numbers["points"] = [vars(point) for point in [*levels, *models, *anchors]]
@@ -305,9 +307,28 @@ WITH_COMPARISONS, TABLES_ONLY, APPENDIX_ONLY = "with comparisons", "tables only"
 REPORT_MD_BUDGET = 38_000
 
 
-def _accuracy_section(tables: list[AccuracyTable], folder: Path, shown: str) -> list[Block]:
-    """Each accuracy table as ``shown`` says (every table's LaTeX file too), then the summary
-    figures."""
+def _accuracy_files(tables: list[AccuracyTable], folder: Path) -> list[Block]:
+    """Every table's LaTeX file, and the summary figures (returned as blocks): written once,
+    whatever report.md shows of the tables."""
+    for table in tables:
+        stem = _table_stem(table, tables)
+        latex = to_latex(
+            table.header(), table.grid(), f"{table.title}. {table.legend()}", f"tab:{stem}"
+        )
+        (folder / "tables" / f"{stem}.tex").write_text(latex, encoding="utf-8")
+    figures: list[Block] = []
+    for metric, what in FIGURE_METRICS.items():
+        drawn = [t for t in tables if t.metric == metric]
+        if drawn:
+            png = save(accuracy_figure(drawn), folder / "figures", metric.replace("_", "-"))
+            figures.append(
+                Image(png.relative_to(folder), f"Query accuracy per scenario and method{what}")
+            )
+    return figures
+
+
+def _accuracy_section(tables: list[AccuracyTable], shown: str, figures: list[Block]) -> list[Block]:
+    """Each accuracy table as ``shown`` says, then the summary ``figures``."""
     blocks: list[Block] = [Heading("Query accuracy")]
     if shown == APPENDIX_ONLY:
         blocks.append(
@@ -324,22 +345,11 @@ def _accuracy_section(tables: list[AccuracyTable], folder: Path, shown: str) -> 
                 f" {CONTROL}."
             )
         )
-    first = True  # the first table shown explains its columns in full, the later refer to it
-    for table in tables:
-        header, body = table.header(), table.grid()
-        stem = _table_stem(table, tables)
-        latex = to_latex(header, body, f"{table.title}. {table.legend()}", f"tab:{stem}")
-        (folder / "tables" / f"{stem}.tex").write_text(latex, encoding="utf-8")
-        if shown != APPENDIX_ONLY and table.metric == SHOWN_METRIC:
-            blocks += _table_blocks(table, _shown, first, shown == WITH_COMPARISONS)
-            first = False
-    for metric, what in FIGURE_METRICS.items():
-        shown = [t for t in tables if t.metric == metric]
-        if shown:
-            png = save(accuracy_figure(shown), folder / "figures", metric.replace("_", "-"))
-            alt = f"Query accuracy per scenario and method{what}"
-            blocks.append(Image(png.relative_to(folder), alt))
-    return blocks
+    if shown != APPENDIX_ONLY:
+        # the first table shown explains its columns in full, the later refer to it
+        for index, table in enumerate(t for t in tables if t.metric == SHOWN_METRIC):
+            blocks += _table_blocks(table, _shown, index == 0, shown == WITH_COMPARISONS)
+    return blocks + figures
 
 
 def _table_blocks(
@@ -389,7 +399,7 @@ def _combined_section(rows: list[CombinedRow], folder: Path) -> list[Block]:
     if not main:
         return []
     blocks: list[Block] = [Heading("Comparisons combined over scenarios and datasets")]
-    shown = [r for r in main if r.combined.k > 1]
+    shown = [r for r in main if r.pooled]
     if shown:
         header, body = combined_grid(shown)
         blocks.append(Table(header, body, COMBINED_CAPTION))
@@ -434,7 +444,7 @@ def _appendix(
     ]
     for index, table in enumerate(tables):
         blocks += _table_blocks(table, first=index == 0)
-    pooled = [row for row in combined if row.combined.k > 1]  # one table's are its own
+    pooled = [row for row in combined if row.pooled]  # one table's are its own
     if pooled:
         header, body = combined_grid(pooled)
         blocks += [Heading("Every combined comparison"), Table(header, body, COMBINED_CAPTION)]

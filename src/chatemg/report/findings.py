@@ -229,7 +229,7 @@ def sentences(rows: list[Finding], combined: list[CombinedRow]) -> list[str]:
         spread = f"{low:+.1f}" if len(mine) == 1 else f"{low:+.1f} to {high:+.1f}"
         text = f"{CLASSIFIER_LABELS.get(classifier, classifier)} {spread}"
         pooled = _combined(combined, classifier, mine[0].synthetic, mine[0].simulated)
-        if pooled is not None and pooled.combined.k > 1:
+        if pooled is not None and pooled.pooled:
             c = pooled.combined
             text += (
                 f" (combined over {c.n_subjects} subjects of {c.k} independent tables"

@@ -239,7 +239,7 @@ def headline_figure(rows: list[Finding], combined: list[CombinedRow]) -> Figure:
         label = f"{CLASSIFIER_LABELS.get(f.classifier, f.classifier)} {where}"
         lines.append((label, f.accuracy, f.accuracy.verdict))
     for r in combined:  # a combination of one table is that table's line again
-        if r.combined.k > 1 and (r.synthetic, r.baseline, r.metric, r.variant) == (
+        if r.pooled and (r.synthetic, r.baseline, r.metric, r.variant) == (
             rows[0].synthetic if rows else "", CONTROL, "accuracy", "",
         ):  # fmt: skip
             label = f"{CLASSIFIER_LABELS.get(r.classifier, r.classifier)} combined"

@@ -665,6 +665,12 @@ class CombinedRow:
     p_equivalence_holm: float | None = None  # like p_holm
 
     @property
+    def pooled(self) -> bool:
+        """Whether it combines two tables or more (one table's combination is that table's
+        own comparison again)."""
+        return self.combined.k > 1
+
+    @property
     def tables(self) -> list[str]:
         return list(self.per_table)
 
