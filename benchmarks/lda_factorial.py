@@ -41,9 +41,10 @@ from sklearn.covariance import ledoit_wolf
 from sklearn.preprocessing import StandardScaler
 
 from chatemg.bench.app import cell_spec
-from chatemg.bench.cell import CellSpec, QueryMode, ScoredRecording, scored_recordings
-from chatemg.bench.methods import Method, per_intent_drawn
+from chatemg.bench.cell import scored_recordings
+from chatemg.bench.methods import SelfMethod, per_intent_drawn
 from chatemg.bench.sources import job_data
+from chatemg.bench.spec import CellSpec, QueryMode, ScoredRecording
 from chatemg.bench.stored import StoredSynthesis, add_store_arguments, stored_from
 from chatemg.classifiers import ShrinkageLDA, flatten_scaled
 from chatemg.config import compose_job
@@ -231,7 +232,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     overrides = [f"experiment={args.experiment}", f"scenario={args.scenario}", "+cell=self"]
     cfg = compose_job([*overrides, f"scenario.query={QueryMode.ORACLE_SPLIT}"])
     data = job_data(cfg)
-    spec = cell_spec(cfg, Method.SELF)  # the run's own: windows, prompts, seeds, count
+    spec = cell_spec(cfg, SelfMethod)  # the run's own: windows, prompts, seeds, count
     items = list(
         scored_recordings(data.recordings, make_folds(data.recordings, data.scenario), spec)
     )

@@ -34,10 +34,11 @@ from collections.abc import Callable
 import pandas as pd
 from hydra.utils import instantiate
 
-from chatemg.bench.app import cell_spec
-from chatemg.bench.cell import CellSpec, ScoredRecording, scored_recordings
-from chatemg.bench.methods import Method
+from chatemg.bench.app import cell_spec, classifier_config
+from chatemg.bench.cell import scored_recordings
+from chatemg.bench.methods import SelfMethod
 from chatemg.bench.sources import job_data
+from chatemg.bench.spec import CellSpec, ScoredRecording
 from chatemg.bench.stored import StoredSynthesis, add_store_arguments, stored_from
 from chatemg.config import compose_job
 from chatemg.generators.scores import persistence_forecast
@@ -88,10 +89,10 @@ def main(argv: list[str] | None = None) -> None:
     overrides = [f"experiment={args.experiment}", f"scenario={args.scenario}"]
     cfg = compose_job([*overrides, f"classifier={args.classifier}", "+cell=self"])
     data = job_data(cfg)
-    spec = cell_spec(cfg, Method.SELF)  # the job's own: same windows, prompts, seeds
+    spec = cell_spec(cfg, SelfMethod)  # the job's own: same windows, prompts, seeds
     folds = make_folds(data.recordings, data.scenario)
     rows = pd.DataFrame(
-        recording_scores(item, spec, lambda: instantiate(cfg.classifier), stored)
+        recording_scores(item, spec, lambda: instantiate(classifier_config(cfg)), stored)
         for item in scored_recordings(data.recordings, folds, spec)
     )
     by_subject = rows.groupby("subject").mean(numeric_only=True)

@@ -17,9 +17,9 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from chatemg.bench import figures
-from chatemg.bench.app import cell_name
-from chatemg.bench.methods import Method
+from chatemg.bench.app import cell_name, method_class
 from chatemg.bench.sources import data_source
+from chatemg.bench.spec import TrainingMethod
 from chatemg.config import compose_job, group_options
 from chatemg.tracking import DISCRIMINATIVE_METRICS
 from chatemg.zoo.store import TRAINING, GeneratorStore
@@ -37,7 +37,7 @@ GROUPS = ["data", "scenario", "generator", "classifier", "method", "trainer", "e
 def test_every_config_composes(override):
     first = ["experiment=single"] if not override.startswith("experiment=") else []
     cfg = compose_job([*first, override], with_hydra=True)
-    assert cfg.method.name in set(Method)
+    assert issubclass(method_class(cfg), TrainingMethod)
     assert cfg.hydra.runtime.choices["generator"]
 
 

@@ -15,8 +15,9 @@ import torch
 from hydra.utils import instantiate
 from mlflow.tracking import MlflowClient
 
-from chatemg.bench.cell import CellResult, CellSpec
-from chatemg.bench.methods import GeneratorSide, Method, fit_generators
+from chatemg.bench.cell import CellResult
+from chatemg.bench.methods import SyntheticMethod, fit_generators
+from chatemg.bench.spec import CellSpec, GeneratorSide
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.cli.adapt import main as adapt_main
 from chatemg.data.simulated import SimulatorConfig, simulate
@@ -95,7 +96,7 @@ def fold(recordings):
 
 def fit_fold(recordings, fold, store):
     """``fit_generators`` of the synthetic method for ``fold``, and the result it counts in."""
-    spec = CellSpec(Method.SYNTHETIC, WINDOW, prompt_length=PROMPT, seed=3)
+    spec = CellSpec(SyntheticMethod, WINDOW, prompt_length=PROMPT, seed=3)
     result = CellResult(pd.DataFrame())
     side = GeneratorSide(tiny, store, config=CONFIG)
     made = fit_generators(recordings.subset(fold.pool_ids), fold, spec, side, result)

@@ -5,7 +5,7 @@ import pytest
 from hydra.utils import instantiate
 
 from chatemg.bench.app import generator_config
-from chatemg.conf import SYNTHETIC, options  # importing it makes the groups (before listing)
+from chatemg.conf import options  # importing it makes the groups (before listing)
 from chatemg.config import compose_job, group_option, group_options
 from chatemg.report.sweep import variants
 
@@ -15,13 +15,14 @@ TRAINED = [g for g in group_options("generator") if "train" in group_option("gen
 
 
 @pytest.mark.parametrize("cell", group_options("cell"))
-def test_a_cell_is_a_method_and_for_the_synthetic_method_its_generator(cell):
+def test_a_cell_is_a_method_and_for_a_method_that_takes_one_its_generator(cell):
     cfg = compose_job(["experiment=single", f"+cell={cell}"], with_hydra=True)
     choices = cfg.hydra.runtime.choices
-    paired = cell.startswith(f"{SYNTHETIC}_")
-    generator = cell.removeprefix(f"{SYNTHETIC}_") if paired else "chatemg"  # bench.yaml's
-    assert (choices.method, choices.generator) == (SYNTHETIC if paired else cell, generator)
+    paired = cell.startswith("synthetic_")  # the one method whose file says takes_generator
+    generator = cell.removeprefix("synthetic_") if paired else "chatemg"  # bench.yaml's
+    assert (choices.method, choices.generator) == ("synthetic" if paired else cell, generator)
     assert cfg.method.name == choices.method
+    assert bool(cfg.method.get("takes_generator")) == (choices.method == "synthetic")
 
 
 def test_the_cells_are_every_method_and_the_synthetic_method_with_every_generator():

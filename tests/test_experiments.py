@@ -14,7 +14,6 @@ from mlflow.tracking import MlflowClient
 from omegaconf import OmegaConf
 
 from chatemg.bench.app import job_name
-from chatemg.conf import SYNTHETIC  # importing it makes the groups (before listing)
 from chatemg.config import _hydra, compose_job, group_options
 
 from builders import bench, tracking_uri
@@ -65,7 +64,7 @@ def test_every_value_a_sweep_chooses_is_an_option_of_its_group(experiment):
 def test_a_sweep_that_pairs_generators_runs_each_baseline_once():
     for experiment in ("public", "headroom"):
         cells = swept("+cell", sweep_params(experiment)["+cell"])
-        baselines = [c for c in cells if not c.startswith(f"{SYNTHETIC}_")]
+        baselines = [c for c in cells if not c.startswith("synthetic_")]
         assert sorted(baselines) == ["finetune", "self", "self_balanced"], experiment
         assert {"synthetic_chatemg", "synthetic_jitter"} <= set(cells)
 

@@ -9,8 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from chatemg.bench.cell import CellSpec, run_cell
-from chatemg.bench.methods import GeneratorSide, Method
+from chatemg.bench.cell import run_cell
+from chatemg.bench.methods import SyntheticMethod
+from chatemg.bench.spec import CellSpec, GeneratorSide
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.data.datasets import read_dataset
 from chatemg.generators.interface import TrainedGenerator
@@ -92,7 +93,7 @@ def test_a_shared_pool_trains_once_for_every_fold_and_the_next_experiment_reuses
     subject = scenario_for("simulated", "subject", held_out_subjects=("S1", "S2"))
     folds = make_folds(recordings, replace(subject, max_infer_per_subject=1))
     store = GeneratorStore(tmp_path)
-    spec = CellSpec(Method.SYNTHETIC, n_synthetic=5, nrmse_windows=4, nrmse_recordings=1,
+    spec = CellSpec(SyntheticMethod, n_synthetic=5, nrmse_windows=4, nrmse_recordings=1,
                     quality_samples=2)  # fmt: skip
     side = GeneratorSide(CountingGenerator, store)
     CountingGenerator.fits = 0
@@ -116,7 +117,7 @@ def test_two_jobs_of_one_scenario_share_its_training_and_get_the_numbers_of_one_
     recordings = read_dataset("simulated", n_subjects=2, recordings_per_condition=1)
     session = scenario_for("simulated", "session", max_infer_per_subject=1)
     folds = make_folds(recordings, session)
-    spec = CellSpec(Method.SYNTHETIC, n_synthetic=5, nrmse_windows=4, nrmse_recordings=1,
+    spec = CellSpec(SyntheticMethod, n_synthetic=5, nrmse_windows=4, nrmse_recordings=1,
                     quality_samples=2)  # fmt: skip
     alone = run_cell(recordings, folds, spec, LDAClassifier, GeneratorSide(SlowCountingGenerator))
     store, results = GeneratorStore(tmp_path / "shared"), [None, None]

@@ -4,8 +4,9 @@ weight dial draws or repeats the extra windows."""
 import numpy as np
 import pytest
 
-from chatemg.bench.cell import CellSpec, QueryMode, scored_recordings
-from chatemg.bench.methods import Method
+from chatemg.bench.cell import scored_recordings
+from chatemg.bench.methods import SelfMethod
+from chatemg.bench.spec import CellSpec, QueryMode
 from chatemg.classifiers.base import flatten_scaled
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.data.simulated import SimulatorConfig, simulate
@@ -21,7 +22,7 @@ def item():
     recordings = simulate(SimulatorConfig(n_subjects=2, recordings_per_condition=1))
     folds = make_folds(recordings, scenario_for("simulated", "condition"))
     spec = CellSpec(
-        Method.SELF, WindowSpec(64, 8), prompt_length=38, n_synthetic=10,
+        SelfMethod, WindowSpec(64, 8), prompt_length=38, n_synthetic=10,
         query=QueryMode.ORACLE_SPLIT,
     )  # fmt: skip
     return spec, next(iter(scored_recordings(recordings, folds, spec)))

@@ -3,23 +3,18 @@
 from typing import ClassVar
 
 import numpy as np
-import pandas as pd
 import pytest
 
-from chatemg.bench.cell import CellResult, CellSpec, run_cell, scored_recordings
+from chatemg.bench.cell import run_cell, scored_recordings
 from chatemg.bench.methods import (
-    METHODS,
     BalancedSelfMethod,
-    Cell,
     FineTuneMethod,
-    GeneratorSide,
-    Method,
     SelfMethod,
     SyntheticMethod,
     balanced,
     evenly_drawn,
-    training_method,
 )
+from chatemg.bench.spec import Cell, CellSpec, GeneratorSide, TrainingMethod
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.generators.augmentation import Jitter
@@ -63,18 +58,17 @@ def folds(recordings):
     return make_folds(recordings, scenario_for("simulated", "condition"))
 
 
-def spec_for(method: Method, **fields) -> CellSpec:
+def spec_for(method: type[TrainingMethod], **fields) -> CellSpec:
     fields = {"n_synthetic": 20, "nrmse_windows": 4, "nrmse_recordings": 1} | fields
     return CellSpec(method, WINDOW, prompt_length=38, quality_samples=2, seed=3, **fields)
 
 
-def method_and_items(recordings, folds, method: Method, generators=None):
+def method_and_items(recordings, folds, method: type[TrainingMethod], generators=None):
     spec = spec_for(method)
     items = list(scored_recordings(recordings, folds, spec))
-    result = CellResult(pd.DataFrame())
-    cell = Cell(recordings, folds, spec, Spy, result, generators)
+    cell = Cell(recordings, folds, spec, Spy, generators)
     Spy.calls = []
-    return training_method(cell), items, result
+    return method(cell), items
 
 
 def assert_windows_equal(x, y, windows: Windows) -> None:
@@ -82,16 +76,20 @@ def assert_windows_equal(x, y, windows: Windows) -> None:
     np.testing.assert_array_equal(y, windows.y)
 
 
-def test_every_method_name_has_an_object_and_a_config():
-    from chatemg.config import group_options
+def test_every_method_config_names_its_class():
+    from chatemg.bench.app import method_class
+    from chatemg.config import compose_job, group_options
 
-    assert set(METHODS) == set(Method)
-    assert {m.value for m in Method} <= set(group_options("method"))
-    assert {m for m in Method if m.reads_pool} == {Method.FINETUNE, Method.SYNTHETIC}
+    classes = {
+        name: method_class(compose_job(["experiment=single", f"method={name}"]))
+        for name in group_options("method")
+    }
+    assert classes["self"] is SelfMethod and classes["synthetic"] is SyntheticMethod
+    assert {n for n, c in classes.items() if c.reads_pool} == {"finetune", "synthetic"}
 
 
 def test_self_trains_a_fresh_classifier_on_the_support_set(recordings, folds):
-    method, items, _ = method_and_items(recordings, folds, Method.SELF)
+    method, items = method_and_items(recordings, folds, SelfMethod)
     assert type(method) is SelfMethod
     for item in items[:2]:
         Spy.calls = []
@@ -139,7 +137,7 @@ def test_evenly_drawn_shares_the_windows_between_intents_as_their_counts_allow()
 
 
 def test_balanced_self_trains_on_the_support_set_every_intent_equally_often(recordings, folds):
-    method, items, _ = method_and_items(recordings, folds, Method.SELF_BALANCED)
+    method, items = method_and_items(recordings, folds, BalancedSelfMethod)
     assert type(method) is BalancedSelfMethod
     item = items[0]
     support = item.split.support
@@ -160,7 +158,7 @@ def test_finetune_pretrains_once_per_pool_and_adapts_on_each_support_set(recordi
     three = simulate(SimulatorConfig(n_subjects=3, recordings_per_condition=1))
     subjects = sorted({r.subject for r in three})
     shared = make_folds(three, scenario_for("simulated", "subject", held_out_subjects=subjects[:2]))
-    method, items, _ = method_and_items(three, shared, Method.FINETUNE)
+    method, items = method_and_items(three, shared, FineTuneMethod)
     assert type(method) is FineTuneMethod
     assert len({item.fold.name for item in items}) == 2  # two folds, one pool
     for item in items:
@@ -174,15 +172,17 @@ def test_finetune_pretrains_once_per_pool_and_adapts_on_each_support_set(recordi
 
 
 def test_synthetic_trains_on_the_support_set_then_the_synthetic_windows(recordings, folds):
-    method, items, result = method_and_items(
-        recordings, folds, Method.SYNTHETIC, GeneratorSide(Jitter)
-    )
+    method, items = method_and_items(recordings, folds, SyntheticMethod, GeneratorSide(Jitter))
     assert type(method) is SyntheticMethod
-    method.prepare(items)
-    assert result.generators_trained == 3 * len(folds) and not result.generator_keys[folds[0].name]
+    prepared = method.prepare(items)
+    assert prepared.generators_trained == 3 * len(folds)
+    assert not prepared.generator_keys[folds[0].name]  # augmentations are never stored
+    quality = {}
     for item in items[:2]:
         Spy.calls = []
         trained = method.train(item)
+        quality |= trained.quality
+        assert (trained.example is not None) == (item.index == 0)  # the sample figure's
         expected = synthesize(
             item.recording, {intent: Jitter() for intent in INTENTS}, 20, WINDOW.length, 38,
             item.seed,
@@ -196,22 +196,22 @@ def test_synthetic_trains_on_the_support_set_then_the_synthetic_windows(recordin
         assert_windows_equal(tx, ty, expected)
         assert_windows_equal(rx, ry, evenly_drawn(support, len(expected), item.seed))
         assert set(trained.controls) == {"tstr", "trtr"}
-    assert set(result.quality) == {i.label for i in INTENTS}  # from the scored recording
-    assert not result.discrimination  # scored once every recording is in (finish)
+    assert set(quality) == {i.label for i in INTENTS}  # from the scored recording
+    assert set(method.finish()) == {i.label for i in INTENTS}  # once every recording is in
 
 
 def test_the_synthetic_method_needs_a_generator(recordings, folds):
     with pytest.raises(ValueError, match="needs a generator"):
-        method_and_items(recordings, folds, Method.SYNTHETIC)
+        method_and_items(recordings, folds, SyntheticMethod)
 
 
 # What run_cell gave before the methods were objects (commit 99f2e5b), LDA, seed 3, Jitter for
 # the synthetic method; self_balanced's numbers are its own, from when it was added.
 BEFORE = {
-    Method.SELF: [0.739495798319, 0.786585365854, 0.645491803279, 0.769874476987],
-    Method.FINETUNE: [0.632352941176, 0.741869918699, 0.637295081967, 0.721757322176],
-    Method.SYNTHETIC: [0.716386554622, 0.764227642276, 0.631147540984, 0.734309623431],
-    Method.SELF_BALANCED: [0.733193277311, 0.764227642276, 0.627049180328, 0.740585774059],
+    SelfMethod: [0.739495798319, 0.786585365854, 0.645491803279, 0.769874476987],
+    FineTuneMethod: [0.632352941176, 0.741869918699, 0.637295081967, 0.721757322176],
+    SyntheticMethod: [0.716386554622, 0.764227642276, 0.631147540984, 0.734309623431],
+    BalancedSelfMethod: [0.733193277311, 0.764227642276, 0.627049180328, 0.740585774059],
 }
 BEFORE_TSTR = 0.855042016807  # of the first recording, where TSTR was scored then
 BEFORE_NRMSE = {"relax": 0.007308335138, "open": 0.009602401113, "close": 0.013631294177}
@@ -223,7 +223,7 @@ def test_run_cell_gives_the_numbers_it_gave_before(recordings, folds, method):
     table = result.recordings
     assert table["accuracy"].tolist() == pytest.approx(BEFORE[method], abs=1e-11)
     assert table["n_support"].tolist() == [262, 257, 256, 268]
-    synthetic = method is Method.SYNTHETIC
+    synthetic = method is SyntheticMethod
     assert table["n_synthetic"].tolist() == [60 * synthetic] * 4
     if synthetic:
         assert table["tstr"].iloc[0] == pytest.approx(BEFORE_TSTR, abs=1e-11)

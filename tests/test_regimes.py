@@ -9,8 +9,15 @@ import pandas as pd
 import pytest
 from mlflow.tracking import MlflowClient
 
-from chatemg.bench.cell import CellSpec, QueryMode, balanced_accuracy, run_cell
-from chatemg.bench.methods import GeneratorSide, Method, per_intent_drawn
+from chatemg.bench.cell import balanced_accuracy, run_cell
+from chatemg.bench.methods import (
+    FineTuneMethod,
+    OracleMethod,
+    SelfMethod,
+    SyntheticMethod,
+    per_intent_drawn,
+)
+from chatemg.bench.spec import CellSpec, GeneratorSide, QueryMode
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.errors import ConfigError, ScenarioError, WindowError
@@ -66,10 +73,10 @@ def test_a_budget_shorter_than_a_window_names_the_minimum(recordings):
     split = split_support_query(recording, WindowSpec(256), support_seconds=minimum)
     assert [int((split.support.y == i).sum()) for i in INTENTS] == [1, 1, 1]
     with pytest.raises(ConfigError, match="support_seconds must be > 0"):
-        CellSpec(method=Method.SELF, support_seconds=0)
+        CellSpec(method=SelfMethod, support_seconds=0)
 
 
-def _cell(recordings, method=Method.SELF, **spec_fields):
+def _cell(recordings, method=SelfMethod, **spec_fields):
     folds = make_folds(recordings, scenario_for("simulated", "condition"))
     spec = CellSpec(method, WindowSpec(64, 8), prompt_length=38, **spec_fields)
     return run_cell(recordings, folds, spec, make_classifier=LDAClassifier)
@@ -128,7 +135,7 @@ class GroupSpy(LDAClassifier):
 
 def test_finetune_pretrains_with_each_window_grouped_by_its_recording(recordings):
     folds = make_folds(recordings, scenario_for("simulated", "condition"))[:1]
-    spec = CellSpec(Method.FINETUNE, WindowSpec(64, 8), prompt_length=38, pretrain_stride=32)
+    spec = CellSpec(FineTuneMethod, WindowSpec(64, 8), prompt_length=38, pretrain_stride=32)
     GroupSpy.seen = []
     run_cell(recordings, folds, spec, make_classifier=GroupSpy)
     (groups,) = GroupSpy.seen
@@ -144,7 +151,7 @@ def test_finetune_pretrains_once_on_the_shared_pool_for_every_fold():
     subjects = sorted({r.subject for r in three})
     spec_shared = scenario_for("simulated", "subject", held_out_subjects=subjects[:2])
     folds = make_folds(three, spec_shared)
-    spec = CellSpec(Method.FINETUNE, WindowSpec(64, 8), prompt_length=38, pretrain_stride=32)
+    spec = CellSpec(FineTuneMethod, WindowSpec(64, 8), prompt_length=38, pretrain_stride=32)
     GroupSpy.seen = []
     run_cell(three, folds, spec, make_classifier=GroupSpy)
     (groups,) = GroupSpy.seen  # one pre-training serves both folds
@@ -220,7 +227,7 @@ class Kept(LDAClassifier):
 
 def test_under_the_oracle_split_every_method_is_scored_on_the_later_part(recordings):
     window = WindowSpec(64, 8)
-    for method in (Method.SELF, Method.ORACLE):
+    for method in (SelfMethod, OracleMethod):
         scored = _cell(recordings, method=method, query=QueryMode.ORACLE_SPLIT).recordings
         assert len(scored) == 8
         for row in scored.itertuples():
@@ -232,7 +239,7 @@ def test_under_the_oracle_split_every_method_is_scored_on_the_later_part(recordi
 def test_the_oracle_adds_held_out_real_windows_of_each_intent_never_scored(recordings):
     folds = make_folds(recordings, scenario_for("simulated", "condition"))
     spec = CellSpec(
-        Method.ORACLE, WindowSpec(64, 8), prompt_length=38, n_synthetic=25, seed=4,
+        OracleMethod, WindowSpec(64, 8), prompt_length=38, n_synthetic=25, seed=4,
         query=QueryMode.ORACLE_SPLIT,
     )  # fmt: skip
     Kept.fits = []
@@ -262,13 +269,13 @@ def test_per_intent_drawn_gives_an_intent_with_fewer_all_it_has():
 
 def test_the_oracle_needs_the_oracle_split(recordings):
     with pytest.raises(ConfigError, match=r"needs scenario\.query=oracle_split"):
-        _cell(recordings, method=Method.ORACLE)
+        _cell(recordings, method=OracleMethod)
 
 
 def test_under_the_oracle_split_tstr_has_its_real_reference_on_all_and_pure_windows(recordings):
     folds = make_folds(recordings, scenario_for("simulated", "condition"))
     spec = CellSpec(
-        Method.SYNTHETIC, WindowSpec(64, 8), prompt_length=38, n_synthetic=10, seed=4,
+        SyntheticMethod, WindowSpec(64, 8), prompt_length=38, n_synthetic=10, seed=4,
         nrmse_windows=2, nrmse_recordings=0, query=QueryMode.ORACLE_SPLIT,
     )  # fmt: skip
     Kept.fits = []

@@ -18,10 +18,10 @@ from mlflow.tracking import MlflowClient
 from omegaconf import OmegaConf
 from scipy import stats
 
-from chatemg.bench.app import job_name, job_tags, log_result
+from chatemg.bench.app import job_name, job_tags, log_result, method_class
 from chatemg.bench.callbacks import SWEEP_ENV
-from chatemg.bench.cell import CellResult, CellSpec
-from chatemg.bench.methods import Method
+from chatemg.bench.cell import CellResult
+from chatemg.bench.spec import CellSpec
 from chatemg.cli.report import main as report_main
 from chatemg.config import compose_job
 from chatemg.generators.discriminative import Discrimination
@@ -113,7 +113,7 @@ def log_run(store, tmp_path, monkeypatch):
         ):
             run.log_params(logged_params(cfg))
             if results:
-                log_result(run, result, CellSpec(Method(cfg.method.name)), name)
+                log_result(run, result, CellSpec(method_class(cfg)), name)
             if status != "FINISHED":
                 raise RuntimeError("the job failed")
         return run.run_id

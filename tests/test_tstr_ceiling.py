@@ -4,8 +4,9 @@ import json
 
 import numpy as np
 
-from chatemg.bench.cell import CellSpec, scored_recordings
-from chatemg.bench.methods import Method
+from chatemg.bench.cell import scored_recordings
+from chatemg.bench.methods import SelfMethod
+from chatemg.bench.spec import CellSpec
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import make_folds
@@ -18,7 +19,7 @@ def test_single_intent_windows_hold_one_intent_and_persistence_holds_the_prompts
     module = load_benchmark("tstr_ceiling")
     recordings = simulate(SimulatorConfig(n_subjects=2, recordings_per_condition=1))
     folds = make_folds(recordings, scenario_for("simulated", "condition"))
-    spec = CellSpec(method=Method.SELF, window=WindowSpec(64, 8), prompt_length=38)
+    spec = CellSpec(method=SelfMethod, window=WindowSpec(64, 8), prompt_length=38)
     item = next(iter(scored_recordings(recordings, folds, spec)))
     sets = module.training_sets(item, spec, stored=None)
     pure, held = sets["single_intent"], sets["persistence"]

@@ -14,7 +14,7 @@ from contextlib import contextmanager
 
 from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 import chatemg.conf  # noqa: F401  (adds the made groups, cell and ablation, before any listing)
 from chatemg.errors import ConfigError
@@ -22,6 +22,10 @@ from chatemg.errors import ConfigError
 CONFIG_MODULE = "chatemg.conf"
 CONFIG_PATH = f"pkg://{CONFIG_MODULE}"
 PRIMARY_CONFIG = "bench"
+#: The block of a method's, generator's or classifier's config that says how reports show it
+#: (``label``, ``order``, ...): the bench tags each run with it, and it is never passed to the
+#: class the rest of the config builds (:func:`buildable`).
+DISPLAY = "display"
 
 
 @contextmanager
@@ -41,8 +45,14 @@ def group_options(group: str) -> list[str]:
         return sorted(instance.config_loader().get_group_options(group))
 
 
+def buildable(node: DictConfig) -> DictConfig:
+    """``node`` without its :data:`DISPLAY` block: what ``instantiate`` builds its object from."""
+    return OmegaConf.masked_copy(node, [k for k in node if k != DISPLAY])
+
+
 def group_option(group: str, name: str) -> DictConfig:
-    """``<group>/<name>`` as Hydra composes it, unresolved (its interpolations need a root).
+    """``<group>/<name>`` as Hydra composes it, unresolved (its interpolations need a root),
+    without its :data:`DISPLAY` block (:func:`buildable`): ready to instantiate.
 
     Raises :class:`ConfigError` naming the group's options when ``name`` is not one of them.
     """
@@ -50,7 +60,7 @@ def group_option(group: str, name: str) -> DictConfig:
         options = sorted(instance.config_loader().get_group_options(group))
         if name not in options:
             raise ConfigError(f"{group}={name!r} is not a config; use one of {', '.join(options)}")
-        return compose(config_name=f"{group}/{name}")[group]  # Hydra's default package
+        return buildable(compose(config_name=f"{group}/{name}")[group])  # Hydra's default package
 
 
 def compose_job(overrides: list[str], with_hydra: bool = False) -> DictConfig:

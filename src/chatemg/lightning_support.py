@@ -14,8 +14,12 @@ import time
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import lightning as L
+from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 
 log = logging.getLogger(__name__)
 
@@ -98,3 +102,54 @@ class FinishedLine(L.Callback):
             "%s finished: %d steps, %d epochs%s (%.0f s)",
             self.stage, trainer.global_step, trainer.current_epoch, shown, seconds,
         )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Training:
+    """A trainer built by :func:`early_stopping_trainer` and the callbacks read after its fit."""
+
+    trainer: L.Trainer
+    history: ValLossHistory
+    checkpoint: ModelCheckpoint | None  # None: nothing to validate on, so nothing kept
+
+
+def early_stopping_trainer(
+    *,
+    root: Path | str,
+    validating: bool,
+    patience: int,
+    stage: str,
+    progress_bar: bool,
+    extra_callbacks: tuple[L.Callback, ...] = (),
+    checkpoint_args: dict[str, Any] | None = None,
+    **trainer_args: Any,
+) -> Training:
+    """A quiet Lightning trainer that keeps the best ``val_loss`` weights and stops after
+    ``patience`` validations without a better one, as every training here does.
+
+    Without validation data (``validating`` false) it neither validates, checkpoints nor
+    stops early. ``checkpoint_args`` reach :class:`ModelCheckpoint` (what else to save),
+    ``trainer_args`` the trainer (its length, devices, precision, logger...): what differs
+    between a classifier and a generator is said there, and nothing else is written twice.
+    """
+    history = ValLossHistory()
+    bar, progress_lines = progress(progress_bar, stage)
+    callbacks: list[L.Callback] = [history, *progress_lines, *extra_callbacks]
+    checkpoint = None
+    if validating:
+        checkpoint = ModelCheckpoint(
+            dirpath=root, monitor="val_loss", save_top_k=1, **(checkpoint_args or {})
+        )
+        callbacks += [checkpoint, EarlyStopping(monitor="val_loss", patience=patience)]
+    trainer_args.setdefault("logger", False)
+    trainer_args.setdefault("default_root_dir", root)
+    trainer = L.Trainer(
+        limit_val_batches=1.0 if validating else 0,
+        num_sanity_val_steps=0,
+        callbacks=callbacks,
+        enable_checkpointing=validating,
+        enable_progress_bar=bar,
+        enable_model_summary=False,
+        **trainer_args,
+    )
+    return Training(trainer, history, checkpoint)

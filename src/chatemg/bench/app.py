@@ -26,21 +26,21 @@ import numpy as np
 import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
-from hydra.utils import instantiate
+from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from chatemg.bench.callbacks import PARENT_ENV, sweep_id
-from chatemg.bench.cell import CellResult, CellSpec, QueryMode, run_cell
+from chatemg.bench.cell import CellResult, run_cell
 from chatemg.bench.figures import (
     cached_tsne,
     learning_curves_figure,
     samples_figure,
     tsne_figure,
 )
-from chatemg.bench.methods import GeneratorSide, Method
 from chatemg.bench.sources import dataset_names, dataset_tag, job_data
-from chatemg.config import CONFIG_PATH
-from chatemg.errors import ChatEMGError
+from chatemg.bench.spec import CellSpec, GeneratorSide, QueryMode, TrainingMethod
+from chatemg.config import CONFIG_PATH, DISPLAY, buildable
+from chatemg.errors import ChatEMGError, ConfigError
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha, package_version
@@ -58,14 +58,38 @@ from chatemg.tracking import (
 )
 from chatemg.zoo import GeneratorStore, ModelRegistry
 
+NO_GENERATOR = "none"  # the generator tag of a method that takes none
 log = logging.getLogger(__name__)  # Hydra sends it to the console and to each job's log file
 OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)
 
 
 def cell_name(scenario: str, method: str, generator: str, classifier: str) -> str:
-    """``<scenario>/<method>[<generator>]/<classifier>``; only synthetic names a generator."""
-    middle = f"{method}[{generator}]" if method == Method.SYNTHETIC else method
+    """``<scenario>/<method>[<generator>]/<classifier>``; only a method that takes a generator
+    names one (``generator`` is ``none`` otherwise)."""
+    middle = f"{method}[{generator}]" if generator != NO_GENERATOR else method
     return f"{scenario}/{middle}/{classifier}"
+
+
+def method_class(cfg: DictConfig) -> type[TrainingMethod]:
+    """The class ``conf/method/<name>.yaml`` names as its ``class``; a :class:`ConfigError`
+    when it names none, or something that is not a :class:`TrainingMethod`."""
+    dotted = cfg.method.get("class")
+    try:
+        found = get_class(dotted) if dotted else None
+    except (ImportError, ValueError) as exc:
+        raise ConfigError(f"method {cfg.method.name}: class {dotted!r} not found ({exc})") from None
+    if not (isinstance(found, type) and issubclass(found, TrainingMethod)):
+        raise ConfigError(
+            f"method {cfg.method.name}: 'class' must name a chatemg.bench.spec.TrainingMethod"
+            f" subclass, got {dotted!r}"
+        )
+    return found
+
+
+def generator_name(cfg: DictConfig, choices: Mapping[str, Any]) -> str:
+    """The job's generator option, or ``none`` for a method that takes no generator."""
+    takes = bool(cfg.method.get("takes_generator", False))
+    return str(choices.get("generator", NO_GENERATOR)) if takes else NO_GENERATOR
 
 
 def generator_config(cfg: DictConfig) -> DictConfig:
@@ -74,9 +98,10 @@ def generator_config(cfg: DictConfig) -> DictConfig:
     The model generators' configs read the experiment's training budget
     (``budget.generator_train``) and the job's ``window.length`` (``conf/generator/*.yaml``);
     resolving them here, where the job's config is whole, keeps those values in a copy that is
-    merged or instantiated on its own. Augmentations, which do not train, get no trainer.
+    merged or instantiated on its own (its display block left out). Augmentations, which do
+    not train, get no trainer.
     """
-    node = OmegaConf.create(OmegaConf.to_container(cfg.generator, resolve=True))
+    node = buildable(OmegaConf.create(OmegaConf.to_container(cfg.generator, resolve=True)))
     if "train" in node:
         node.train.accelerator = cfg.trainer.accelerator
         node.train.devices = cfg.trainer.devices
@@ -85,11 +110,30 @@ def generator_config(cfg: DictConfig) -> DictConfig:
     return node
 
 
+def classifier_config(cfg: DictConfig) -> DictConfig:
+    """The job's classifier config, resolved and without its display block: what each of the
+    cell's classifiers is instantiated from."""
+    return buildable(OmegaConf.create(OmegaConf.to_container(cfg.classifier, resolve=True)))
+
+
+def display_tags(cfg: DictConfig, generator: str) -> dict[str, str]:
+    """``<part>_<key>`` for each entry of the method's, generator's and classifier's display
+    blocks (``method_label``, ``generator_order``, ...): what reports show a run's rows by,
+    read from the run itself."""
+    parts = {"method": cfg.method, "classifier": cfg.classifier}
+    if generator != NO_GENERATOR:
+        parts["generator"] = cfg.generator
+    tags = {}
+    for part, node in parts.items():
+        for key, value in (node.get(DISPLAY) or {}).items():
+            tags[f"{part}_{key}"] = str(value).lower() if isinstance(value, bool) else str(value)
+    return tags
+
+
 def job_name(cfg: DictConfig, choices: Mapping[str, Any]) -> str:
     """The job's MLflow run name: its cell, and the ablation point it varies if any."""
-    method = Method(cfg.method.name)
-    generator = choices.get("generator", "none") if method is Method.SYNTHETIC else "none"
-    name = cell_name(cfg.scenario.name, method, generator, choices["classifier"])
+    generator = generator_name(cfg, choices)
+    name = cell_name(cfg.scenario.name, cfg.method.name, generator, choices["classifier"])
     ablation = cfg.get("ablation")  # set by +ablation=<knob>_<value> (conf/ablation_points.yaml)
     return name if ablation is None else f"{name} ({ablation.knob}={ablation.value})"
 
@@ -99,15 +143,15 @@ def job_tags(cfg: DictConfig, choices: Mapping[str, Any], overrides: list[str]) 
 
     Raises :class:`ChatEMGError` when the data config names no dataset it can read.
     """
-    method = Method(cfg.method.name)
+    generator = generator_name(cfg, choices)
     train_dataset, infer_dataset = dataset_names(cfg)
     tags = {
         "dataset": dataset_tag(train_dataset, infer_dataset),
         "train_dataset": train_dataset,
         "infer_dataset": infer_dataset,
         "scenario": cfg.scenario.name,
-        "method": method.value,
-        "generator": choices.get("generator", "none") if method is Method.SYNTHETIC else "none",
+        "method": cfg.method.name,
+        "generator": generator,
         "classifier": choices["classifier"],
         "sweep_id": cfg.sweep_id,
         "simulated": str("simulated" in (train_dataset, infer_dataset)).lower(),
@@ -119,6 +163,7 @@ def job_tags(cfg: DictConfig, choices: Mapping[str, Any], overrides: list[str]) 
     ablation = cfg.get("ablation")
     if ablation is not None:  # which design choice this run varies, for the report's figure
         tags |= {"ablation_knob": str(ablation.knob), "ablation_value": str(ablation.value)}
+    tags |= display_tags(cfg, generator)
     tags |= source_tags("chatemg-bench")
     if os.environ.get(PARENT_ENV):  # a sweep's job: a child of the sweep's run
         tags[PARENT_TAG] = os.environ[PARENT_ENV]
@@ -139,7 +184,7 @@ def run_job(cfg: DictConfig) -> float | None:
     started = time.perf_counter()
     try:
         with job_run(cfg.tracking.uri, cfg.tracking.experiment, name, tags) as run:
-            accuracy = _run_tracked(cfg, Method(cfg.method.name), run, name)
+            accuracy = _run_tracked(cfg, method_class(cfg), run, name)
     except Exception as exc:
         return _failed(name, exc, multirun)
     log.info("[done] %s: accuracy %.3f (%.0f s)", name, accuracy, time.perf_counter() - started)
@@ -157,7 +202,7 @@ def _failed(name: str, exc: Exception, multirun: bool) -> None:
     raise exc
 
 
-def cell_spec(cfg: DictConfig, method: Method) -> CellSpec:
+def cell_spec(cfg: DictConfig, method: type[TrainingMethod]) -> CellSpec:
     """What a job's cell runs, from its composed config (benchmarks that replay a cell's
     protocol outside a tracked job take the same)."""
     return CellSpec(
@@ -175,7 +220,7 @@ def cell_spec(cfg: DictConfig, method: Method) -> CellSpec:
     )
 
 
-def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> float:
+def _run_tracked(cfg: DictConfig, method: type[TrainingMethod], run: JobRun, name: str) -> float:
     if cfg.trainer.threads:
         torch.set_num_threads(int(cfg.trainer.threads))
     container = OmegaConf.to_container(cfg, resolve=True)
@@ -189,6 +234,7 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
     run.log_datasets(data.datasets(folds, method.reads_pool))
     spec = cell_spec(cfg, method)
     generator_cfg = generator_config(cfg)
+    classifier_cfg = classifier_config(cfg)
     store = GeneratorStore(cfg.store)
 
     def make_generator() -> Any:
@@ -207,7 +253,7 @@ def _run_tracked(cfg: DictConfig, method: Method, run: JobRun, name: str) -> flo
         recordings,
         folds,
         spec,
-        make_classifier=lambda: instantiate(cfg.classifier),
+        make_classifier=lambda: instantiate(classifier_cfg),
         generators=generators,  # what the synthetic method trains or loads; others ignore it
         progress=lambda line: log.info("  %s %s", name, line),
     )

@@ -22,18 +22,17 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from enum import StrEnum
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from chatemg.bench.methods import Cell, GeneratorSide, Method, training_method
+from chatemg.bench.spec import Cell, CellSpec, GeneratorSide, QueryMode, ScoredRecording
 from chatemg.classifiers import IntentClassifier
-from chatemg.errors import ConfigError, ScenarioError
+from chatemg.errors import ScenarioError
 from chatemg.generators import TrainResult
 from chatemg.protocol.scenarios import Fold
-from chatemg.protocol.splits import SupportQuery, oracle_split, split_support_query
+from chatemg.protocol.splits import oracle_split, split_support_query
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows, single_intent_mask
 from chatemg.recording import Recording, RecordingSet
 from chatemg.synthesis import DiscriminativeQuality, Quality
@@ -58,54 +57,6 @@ NO_RECORDINGS = "the scenario names no intent-inferral recording"
 ORACLE_STRIDE = 1
 
 
-class QueryMode(StrEnum):
-    """Where a recording's classifier is scored.
-
-    ``same_recording`` (the paper): the motions after the support motion. ``later_recordings``:
-    the later intent-inferral recordings of the same subject and session in the fold - a
-    classifier trained at the start of a session and used afterwards; the session's last
-    recording then has no query and is not scored. ``oracle_split``: the motions after the
-    support motion cut in two (:func:`~chatemg.protocol.splits.oracle_split`); every method is
-    scored on the later part, and the earlier part is held out as the oracle method's real
-    windows (:class:`~chatemg.bench.methods.OracleMethod`) and TSTR's real reference; a
-    recording with one query motion then has nothing to cut and is not scored.
-    """
-
-    SAME_RECORDING = "same_recording"
-    LATER_RECORDINGS = "later_recordings"
-    ORACLE_SPLIT = "oracle_split"
-
-
-@dataclass(frozen=True)
-class CellSpec:
-    """What one cell runs, besides the data and the model factories."""
-
-    method: Method
-    window: WindowSpec = WindowSpec()
-    prompt_length: int = 150
-    n_synthetic: int = 1000
-    pretrain_stride: int = 32
-    nrmse_windows: int = 100
-    nrmse_recordings: int = 3
-    quality_samples: int = 8  # completions per quality prompt (the energy score needs >= 2)
-    seed: int = 0
-    support_seconds: float | None = None
-    query: QueryMode = QueryMode.SAME_RECORDING
-
-    def __post_init__(self) -> None:
-        if self.support_seconds is not None and self.support_seconds <= 0:
-            raise ConfigError(f"support_seconds must be > 0, got {self.support_seconds}")
-        if self.quality_samples < 1:
-            raise ConfigError(f"quality_samples must be >= 1, got {self.quality_samples}")
-        if self.n_synthetic < 0:
-            raise ConfigError(f"n_synthetic must be >= 0, got {self.n_synthetic}")
-        if not 0 < self.prompt_length < self.window.length:
-            raise ConfigError(
-                f"prompt_length ({self.prompt_length}) must lie between 0 and window.length"
-                f" ({self.window.length}), exclusive"
-            )
-
-
 @dataclass
 class CellResult:
     """Per-recording accuracies and, for the synthetic method, generator quality per intent:
@@ -119,21 +70,6 @@ class CellResult:
     examples: dict[str, Any] = field(default_factory=dict)
     generator_keys: dict[str, dict[str, str]] = field(default_factory=dict)  # fold -> intent
     curves: dict[str, TrainResult] = field(default_factory=dict)  # "<fold> <intent>" -> result
-
-
-@dataclass(frozen=True)
-class ScoredRecording:
-    """One intent-inferral recording the cell scores, at ``index`` in the cell's order."""
-
-    index: int
-    fold: Fold
-    recording: Recording
-    split: SupportQuery
-    query: Windows
-    pure: np.ndarray
-    seed: int  # of its sampling: fixed by its place in the folds, whatever order it is made in
-    scores_generators: bool  # among the first ``nrmse_recordings``: generator quality too
-    extra: Windows | None = None  # the oracle split's held-out real windows (single-intent)
 
 
 def run_cell(
@@ -153,17 +89,27 @@ def run_cell(
     LDA and RF cells) share the generators' training and sampling instead of one waiting for
     the other. The numbers do not depend on who made what.
     """
-    result = CellResult(pd.DataFrame(columns=RESULT_COLUMNS))
     scored = list(scored_recordings(recordings, folds, spec))
     if not scored:
         why = NOTHING_TO_SCORE.get(spec.query, NO_RECORDINGS)
         raise ScenarioError(f"query={spec.query}: {why}")
-    method = training_method(Cell(recordings, folds, spec, make_classifier, result, generators))
-    method.prepare(scored)
+    method = spec.method(Cell(recordings, folds, spec, make_classifier, generators))
+    prepared = method.prepare(scored)
+    result = CellResult(
+        pd.DataFrame(columns=RESULT_COLUMNS),
+        generators_reused=prepared.generators_reused,
+        generators_trained=prepared.generators_trained,
+        generator_keys={fold: dict(keys) for fold, keys in prepared.generator_keys.items()},
+        curves=dict(prepared.curves),
+    )
     rows = []
     for item in scored:
         recording, query, pure = item.recording, item.query, item.pure
         trained = method.train(item)
+        for label, score in trained.quality.items():
+            result.quality.setdefault(label, []).append(score)
+        if trained.example is not None and "synthetic" not in result.examples:
+            result.examples["synthetic"] = trained.example
         predicted = trained.classifier.predict(query.x)
         correct = predicted == query.y
         accuracy = float(np.mean(correct))
@@ -191,7 +137,7 @@ def run_cell(
             | controls  # the method's TSTR, TRTR (and real), if it has them; NaN otherwise
         )
         progress(f"{item.fold.name} {recording.id}: accuracy {accuracy:.3f}")
-    method.finish()
+    result.discrimination = method.finish()
     result.recordings = pd.DataFrame(rows, columns=RESULT_COLUMNS)
     return result
 

@@ -1,7 +1,8 @@
 """The ways of training a classifier for a new recording (docs/method.md section 6), as objects.
 
 Each method says what a recording's classifier trains on; :func:`chatemg.bench.cell.run_cell`
-loops over the cell's recordings and asks it (:meth:`TrainingMethod.train`):
+loops over the cell's recordings and asks it
+(:meth:`~chatemg.bench.spec.TrainingMethod.train`), and merges what it returns:
 
 - ``self`` (:class:`SelfMethod`): the support set alone;
 - ``self_balanced`` (:class:`BalancedSelfMethod`): the support set with every intent counting
@@ -19,123 +20,47 @@ loops over the cell's recordings and asks it (:meth:`TrainingMethod.train`):
   that the query does not hold, as many per intent as the synthetic method adds: the perfect
   generator of this context, whose gain bounds any generator's (scenario.query=oracle_split).
 
-A method is picked by its config name (:class:`Method`, ``conf/method/<name>.yaml``) through
-:data:`METHODS`; adding one is a class here, an entry there, a config file and its display
-name (``chatemg.report.tables.BASELINE_LABELS``).
+A method is picked by its config (``conf/method/<name>.yaml``), whose ``class`` names its
+class: adding one is a subclass of :class:`~chatemg.bench.spec.TrainingMethod` (here or in any
+importable module) and that file, which also holds the label and order reports show.
 """
 
 from __future__ import annotations
 
 import copy
 import re
-from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import suppress
 from dataclasses import dataclass, field
-from enum import StrEnum
-from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from tqdm.auto import tqdm
 
+from chatemg.bench.spec import (
+    Cell,
+    CellSpec,
+    GeneratorSide,
+    Prepared,
+    ScoredRecording,
+    Trained,
+    TrainingMethod,
+)
 from chatemg.classifiers import IntentClassifier
 from chatemg.errors import ConfigError
-from chatemg.generators import IntentGenerator, TrainedGenerator, intent_models
+from chatemg.generators import IntentGenerator, TrainedGenerator, TrainResult, intent_models
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.scenarios import Fold
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows, intent_chunks
 from chatemg.recording import RecordingSet
 from chatemg.synthesis import (
     DiscriminativePool,
+    DiscriminativeQuality,
     Quality,
     continuation_quality,
     single_intent_support,
     synthesize,
 )
-from chatemg.zoo import GeneratorStore, RemoteModels, StoreBusy, fit_or_load_model, model_key
-
-if TYPE_CHECKING:  # the cell runs the methods; they only read its types
-    from chatemg.bench.cell import CellResult, CellSpec, ScoredRecording
-
-
-class Method(StrEnum):
-    """A method's name, as configs (``method.name``), run tags and reports spell it."""
-
-    SELF = "self"
-    SELF_BALANCED = "self_balanced"
-    FINETUNE = "finetune"
-    SYNTHETIC = "synthetic"
-    ORACLE = "oracle"
-
-    @property
-    def reads_pool(self) -> bool:
-        """Whether its classifier or generators learn from the fold's pool (other recordings)."""
-        return METHODS[self].reads_pool
-
-
-@dataclass(frozen=True)
-class GeneratorSide:
-    """How the synthetic method gets its generators.
-
-    ``make`` builds one untrained generator; ``store`` keeps trained models and their windows
-    for reuse; ``config`` (the generator's config, e.g. Hydra's) is stored with each trained
-    generator, so that ``chatemg-adapt`` can rebuild it from the store alone; ``remote`` (the
-    tracking server's registry) serves generators the store lacks and receives those trained;
-    ``logger`` gives a Lightning logger for a metric prefix (the training curves).
-    """
-
-    make: Callable[[], IntentGenerator]
-    store: GeneratorStore | None = None
-    config: Mapping[str, Any] | None = None
-    remote: RemoteModels | None = None
-    logger: Callable[[str], Any] | None = None
-
-
-@dataclass(frozen=True)
-class Cell:
-    """What a method reads (the cell's data, spec and factories) and where it records."""
-
-    recordings: RecordingSet
-    folds: Sequence[Fold]
-    spec: CellSpec
-    make_classifier: Callable[[], IntentClassifier]
-    result: CellResult
-    generators: GeneratorSide | None = None
-
-
-@dataclass(frozen=True)
-class Trained:
-    """A recording's classifier and the number of synthetic windows among what it learnt;
-    ``controls`` are further classifiers the cell scores on the same query windows, by the
-    result column their accuracy goes to (the synthetic method's ``tstr`` and ``trtr``)."""
-
-    classifier: IntentClassifier
-    n_synthetic: int = 0
-    controls: Mapping[str, IntentClassifier] = field(default_factory=dict)
-
-
-class TrainingMethod(ABC):
-    """One cell's way of training each recording's classifier (one object per cell)."""
-
-    #: Whether the classifier or the generators learn from the fold's pool (its recordings
-    #: are then the run's training dataset).
-    reads_pool: ClassVar[bool] = False
-
-    def __init__(self, cell: Cell) -> None:
-        self.cell = cell
-
-    def prepare(self, scored: Sequence[ScoredRecording]) -> None:
-        """What the method makes before the first recording's classifier (default: nothing);
-        ``scored`` are the recordings the cell will ask :meth:`train` for, in order."""
-        return None
-
-    @abstractmethod
-    def train(self, item: ScoredRecording) -> Trained:
-        """The classifier of one recording, trained by this method (never on its query)."""
-
-    def finish(self) -> None:
-        """What the method records once every recording is trained (default: nothing)."""
-        return None
+from chatemg.zoo import GeneratorStore, StoreBusy, fit_or_load_model, model_key
 
 
 class SelfMethod(TrainingMethod):
@@ -253,11 +178,15 @@ def pretraining_windows(train: RecordingSet, spec: CellSpec) -> tuple[Windows, n
 @dataclass(frozen=True)
 class FoldGenerators:
     """A fold's fitted generators, their reuse keys and training chunks, per intent (the
-    intents of one conditioned model share its key)."""
+    intents of one conditioned model share its key); how many of its models were reused from
+    a store or the registry and how many trained, and their training curves by intent label."""
 
     generators: dict[Intent, IntentGenerator]
     keys: dict[Intent, str | None]
     chunks: dict[Intent, list[np.ndarray]]
+    reused: int = 0
+    trained: int = 0
+    curves: dict[str, TrainResult] = field(default_factory=dict)
 
 
 class SyntheticMethod(TrainingMethod):
@@ -273,7 +202,7 @@ class SyntheticMethod(TrainingMethod):
     (:func:`controls`): train on synthetic, test on real (TSTR) beside train on real, test on
     real (TRTR). Every recording's windows go to the discriminative score, which
     :meth:`finish` computes once on them all (:class:`~chatemg.synthesis.DiscriminativePool`).
-    What it learns of the generators is recorded in the cell's result.
+    What it learns of the generators it returns, for the cell's result.
     """
 
     reads_pool = True
@@ -287,45 +216,48 @@ class SyntheticMethod(TrainingMethod):
         self.qualities: dict[int, dict[str, Quality]] = {}  # by ScoredRecording.index
         self.pool = DiscriminativePool(cell.spec.window.length, cell.spec.prompt_length)
 
-    def prepare(self, scored: Sequence[ScoredRecording]) -> None:
-        cell, result = self.cell, self.cell.result
+    def prepare(self, scored: Sequence[ScoredRecording]) -> Prepared:
+        cell = self.cell
+        keys, curves, reused, trained = {}, {}, 0, 0
         for fold in cell.folds:
-            made = fit_generators(
-                cell.recordings.subset(fold.pool_ids), fold, cell.spec, self.side, result
-            )
+            made = fit_generators(cell.recordings.subset(fold.pool_ids), fold, cell.spec, self.side)
             self.fitted[fold.name] = made
-            result.generator_keys[fold.name] = {
+            keys[fold.name] = {
                 intent.label: key for intent, key in made.keys.items() if key is not None
             }
+            reused, trained = reused + made.reused, trained + made.trained
+            for label, curve in made.curves.items():
+                if curve not in curves.values():  # a shared pool's model: once
+                    curves[f"{fold.name} {label}"] = curve
         stored = any(key is not None for made in self.fitted.values() for key in made.keys.values())
         if self.side.store is not None and stored:  # augmentations' windows are never stored
             self.qualities = make_windows_busy_last(scored, self.fitted, cell.spec, self.side.store)
+        return Prepared(keys, reused, trained, curves)
 
     def train(self, item: ScoredRecording) -> Trained:
-        spec, result, store = self.cell.spec, self.cell.result, self.side.store
+        spec, store = self.cell.spec, self.side.store
         made = self.fitted[item.fold.name]
         synthetic = synthetic_windows(item, made, spec, store)  # read back from a store
+        quality = {}
         if item.scores_generators:
             quality = (
                 self.qualities[item.index]
                 if item.index in self.qualities
                 else generator_quality(item, made, spec, store)
             )
-            for label, score in quality.items():
-                result.quality.setdefault(label, []).append(score)
         self.pool.add(item.recording, synthetic, made.chunks, item.seed)
-        if "synthetic" not in result.examples:
-            recording = item.recording
+        recording, support = item.recording, item.split.support
+        example = None
+        if item.index == 0:  # the cell's sample figure shows its first recording
             real = single_intent_support(recording, spec.window.length, spec.support_seconds)
-            result.examples["synthetic"] = (recording.id, real, item.query, synthetic)
-        support = item.split.support
+            example = (recording.id, real, item.query, synthetic)
         checks = controls(synthetic, support, item.seed, self.cell.make_classifier, item.extra)
         both = Windows.concatenate([support, synthetic], support.x.shape[1])
         classifier = self.cell.make_classifier().fit(both.x, both.y)
-        return Trained(classifier, len(synthetic), checks)
+        return Trained(classifier, len(synthetic), checks, quality, example)
 
-    def finish(self) -> None:
-        self.cell.result.discrimination = self.pool.scores(self.cell.spec.seed)
+    def finish(self) -> dict[str, DiscriminativeQuality]:
+        return self.pool.scores(self.cell.spec.seed)
 
 
 def controls(
@@ -417,14 +349,14 @@ def make_windows_busy_last(
 
 
 def fit_generators(
-    train: RecordingSet, fold: Fold, spec: CellSpec, side: GeneratorSide, result: CellResult
+    train: RecordingSet, fold: Fold, spec: CellSpec, side: GeneratorSide
 ) -> FoldGenerators:
     """Every intent's generator, fitted on ``train`` or loaded: one model per intent, or one
     intent-conditioned model for all (:func:`~chatemg.generators.intent_models`), fitted,
     stored and counted once, whose per-intent views the rest of the cell uses. With a store,
     first each model no other job is training, then (waiting) those another job was (as
     :func:`make_windows_busy_last` does for windows). Counts reused and trained models and
-    keeps each newly seen training curve in ``result``."""
+    keeps each model's training curve."""
     chunks = {intent: _training_chunks(train, fold, spec, intent) for intent in INTENTS}
     models = intent_models(side.make, INTENTS)
     provenance = {
@@ -450,19 +382,17 @@ def fit_generators(
     for index in range(len(models)):
         if index not in reused:
             fit(index, side.store)
-    generators, keys = {}, {}
-    for index, model in enumerate(models):  # counted and recorded in order, whoever finished first
-        result.generators_reused += reused[index]
-        result.generators_trained += not reused[index]
+    generators, keys, curves = {}, {}, {}
+    for model in models:  # recorded in order, whoever finished first
         curve = model.generator.training_result()
-        fresh = curve not in result.curves.values()  # a shared pool's model: once
-        if curve is not None and curve.val_losses and fresh:
-            result.curves[f"{fold.name} {model.label}"] = curve
+        if curve is not None and curve.val_losses:
+            curves[model.label] = curve
         trained = isinstance(model.generator, TrainedGenerator)
         key = model_key(model, chunks, spec.seed) if trained else None
         generators |= model.views()
         keys |= dict.fromkeys(model.intents, key)
-    return FoldGenerators(generators, keys, chunks)
+    n_reused = sum(reused.values())
+    return FoldGenerators(generators, keys, chunks, n_reused, len(models) - n_reused, curves)
 
 
 def _training_chunks(
@@ -518,18 +448,3 @@ def per_intent_drawn(windows: Windows, n: int, seed: int) -> Windows:
     ]
     index = np.sort(np.concatenate([np.zeros(0, dtype=np.int64), *picked]))
     return Windows(windows.x[index], windows.y[index], windows.ends[index])
-
-
-#: The method object of each config name.
-METHODS: dict[Method, type[TrainingMethod]] = {
-    Method.SELF: SelfMethod,
-    Method.SELF_BALANCED: BalancedSelfMethod,
-    Method.FINETUNE: FineTuneMethod,
-    Method.SYNTHETIC: SyntheticMethod,
-    Method.ORACLE: OracleMethod,
-}
-
-
-def training_method(cell: Cell) -> TrainingMethod:
-    """The method object ``cell.spec.method`` names, for this cell."""
-    return METHODS[cell.spec.method](cell)

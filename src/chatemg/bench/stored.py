@@ -12,7 +12,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from chatemg.bench.cell import CellSpec, ScoredRecording
+from chatemg.bench.spec import CellSpec, ScoredRecording
 from chatemg.intents import Intent
 from chatemg.protocol.windows import Windows
 from chatemg.synthesis import synthesize

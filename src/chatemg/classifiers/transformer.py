@@ -37,13 +37,12 @@ from typing import Any, Literal
 import lightning as L
 import numpy as np
 import torch
-from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 from torch import nn
 from torch.nn import functional as F
 from torch.utils.data import DataLoader, Dataset
 
 from chatemg.classifiers.base import N_CLASSES, IntentClassifier
-from chatemg.lightning_support import ValLossHistory, progress, quiet_lightning
+from chatemg.lightning_support import early_stopping_trainer, quiet_lightning
 from chatemg.recording import N_CHANNELS, VALUE_MAX
 
 #: The head width the fused attention kernel is given at least. PyTorch's CPU flash kernel
@@ -374,34 +373,24 @@ class TransformerClassifier(IntentClassifier):
             val_loader = DataLoader(
                 val_set, batch_size=self.predict_batch_size, collate_fn=_identity_collate
             )
-        history = ValLossHistory()
         module = ClassifierModule(network, lr, self.weight_decay, self.betas)
         with quiet_lightning(), tempfile.TemporaryDirectory() as tmp:
             L.seed_everything(self.seed, workers=True, verbose=False)
-            bar, progress_lines = progress(self.progress_bar, "transformer training")
-            callbacks: list[L.Callback] = [history, *progress_lines]
-            checkpoint = None
-            if val_set is not None:
-                checkpoint = ModelCheckpoint(
-                    dirpath=tmp, monitor="val_loss", save_top_k=1, save_weights_only=True
-                )
-                callbacks += [checkpoint, EarlyStopping(monitor="val_loss", patience=patience)]
-            trainer = L.Trainer(
+            training = early_stopping_trainer(
+                root=tmp,
+                validating=val_set is not None,
+                patience=patience,
+                stage="transformer training",
+                progress_bar=self.progress_bar,
+                checkpoint_args={"save_weights_only": True},
                 max_epochs=max_epochs,
-                limit_val_batches=1.0 if val_set is not None else 0,
-                num_sanity_val_steps=0,
                 gradient_clip_val=self.grad_clip,
                 accelerator=self.accelerator,
                 devices=self.devices,
                 precision=self.precision,
-                logger=False,
-                callbacks=callbacks,
-                enable_checkpointing=checkpoint is not None,
-                enable_progress_bar=bar,
-                enable_model_summary=False,
                 deterministic=self.deterministic,
-                default_root_dir=tmp,
             )
+            trainer, checkpoint = training.trainer, training.checkpoint
             trainer.fit(module, train_loader, val_loader)
             best = None
             if checkpoint is not None and checkpoint.best_model_path:
@@ -413,7 +402,7 @@ class TransformerClassifier(IntentClassifier):
         network.eval()
         return FitResult(
             best_val_loss=best,
-            val_losses=tuple(history.losses),
+            val_losses=tuple(training.history.losses),
             epochs=int(trainer.current_epoch),
             n_train=len(train_index),
             n_val=len(val_index),

@@ -5,10 +5,11 @@ composition (the app, ``chatemg.config``, the tests) before any override names t
 their options first thing in a process (``group_options("cell")``) needs this package imported
 beforehand: Hydra lists from a copy of its config store taken before it reads any file.
 
-- ``cell``: a benchmark cell's method and, for the synthetic method, its generator, so one
-  sweep pairs each generator with the synthetic method only (``+cell=synthetic_jitter,self``):
-  ``<method>`` for every ``method/`` option and ``synthetic_<generator>`` for every
-  ``generator/`` option. A new method or generator has its cell without an edit here.
+- ``cell``: a benchmark cell's method and, for a method that takes a generator, its generator,
+  so one sweep pairs each generator with such a method only (``+cell=synthetic_jitter,self``):
+  ``<method>`` for every ``method/`` option and ``<method>_<generator>`` for every ``generator/``
+  option and every method whose file says ``takes_generator: true``. A new method or
+  generator has its cell without an edit here.
 - ``ablation``: experiment=ablation's points, one list (``ablation_points.yaml``): the option
   ``<knob>_<value>`` sets what that point changes over the experiment's baseline and tags the
   run with the knob and the value (``ablation.knob`` / ``ablation.value``).
@@ -23,9 +24,6 @@ import yaml
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
-#: The one method that trains on a generator's windows (chatemg.bench.methods), so the cells
-#: pair it with every generator; the other methods need none.
-SYNTHETIC = "synthetic"
 _HERE = resources.files(__name__)
 
 
@@ -44,12 +42,19 @@ def _store(group: str, name: str, choices: dict[str, str], values: dict[str, Any
     ConfigStore.instance().store(group=group, name=name, node=node, package="_global_")
 
 
+def _yaml(group: str, name: str) -> dict[str, Any]:
+    """The mapping ``<group>/<name>.yaml`` writes (read as a file: no composition yet)."""
+    text = _HERE.joinpath(group, f"{name}.yaml").read_text(encoding="utf-8")
+    return yaml.safe_load(text) or {}
+
+
 def _cells() -> None:
     for method in options("method"):
         _store("cell", method, {"method": method}, {})
-    for generator in options("generator"):
-        choices = {"method": SYNTHETIC, "generator": generator}
-        _store("cell", f"{SYNTHETIC}_{generator}", choices, {})
+        if _yaml("method", method).get("takes_generator"):
+            for generator in options("generator"):
+                choices = {"method": method, "generator": generator}
+                _store("cell", f"{method}_{generator}", choices, {})
 
 
 def _ablation_points() -> None:

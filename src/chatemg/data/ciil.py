@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from chatemg.data.envelope import MedianFilter, MyoEnvelope
-from chatemg.data.raw_myo import capture_from_raw, complete_cycles, conversion_meta
+from chatemg.data.raw_myo import conversion_meta, cycle_captures
 from chatemg.data.stitch import recording_from_cycles
 from chatemg.errors import DataError
 from chatemg.intents import Intent
@@ -93,16 +93,7 @@ def _read_folder(
         for intent, wanted in CLASS_OF_INTENT.items():
             if klass == wanted:
                 by_rep[rep][intent] = path
-    reps = complete_cycles(by_rep)
-    if not reps:
-        raise DataError(folder, "no complete motion (no rep has rest, open and close files)")
-    captures = [
-        {
-            intent: capture_from_raw(path, read_rep_csv(path), envelope, filtering)
-            for intent, path in files.items()
-        }
-        for _, files in reps
-    ]
+    captures = cycle_captures(folder, by_rep, read_rep_csv, envelope, filtering)
     return recording_from_cycles(
         rec_id=f"{subject}/{folder.name}",
         dataset=DATASET,

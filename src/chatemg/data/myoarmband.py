@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from chatemg.data.envelope import MedianFilter, MyoEnvelope
-from chatemg.data.raw_myo import capture_from_raw, complete_cycles, conversion_meta
+from chatemg.data.raw_myo import conversion_meta, cycle_captures
 from chatemg.data.stitch import recording_from_cycles
 from chatemg.errors import DataError
 from chatemg.intents import Intent
@@ -92,16 +92,7 @@ def _read_block(
         for intent, gesture in GESTURE_OF_INTENT.items():
             if index % N_GESTURES == gesture:
                 by_cycle[index // N_GESTURES][intent] = path
-    cycles = complete_cycles(by_cycle)
-    if not cycles:
-        raise DataError(block, "no complete motion (no cycle has rest, open and close files)")
-    captures = [
-        {
-            intent: capture_from_raw(path, read_dat(path), envelope, filtering)
-            for intent, path in files.items()
-        }
-        for _, files in cycles
-    ]
+    captures = cycle_captures(block, by_cycle, read_dat, envelope, filtering)
     return recording_from_cycles(
         rec_id=f"{part}/{subject}/{block.name}",
         dataset=DATASET,

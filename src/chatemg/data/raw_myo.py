@@ -6,7 +6,7 @@ data recipe asks, so that DC removal and filter edges never mix two captures.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -32,21 +32,31 @@ def check_raw(path: Path, raw: np.ndarray) -> np.ndarray:
     return raw
 
 
-def capture_from_raw(
-    path: Path, raw: np.ndarray, envelope: MyoEnvelope, filtering: MedianFilter
-) -> Capture:
-    """One file's envelope as a capture named by its file name."""
-    return Capture(name=path.name, envelope=filtering(envelope(check_raw(path, raw))))
-
-
 def conversion_meta(envelope: MyoEnvelope, filtering: MedianFilter) -> dict[str, object]:
     """Every parameter of the raw-to-envelope conversion, for the recording's metadata."""
     return {"conversion": {"envelope": envelope.params(), "median_filter": filtering.params()}}
 
 
-def complete_cycles(
+def cycle_captures(
+    folder: Path,
     files: Mapping[int, Mapping[Intent, Path]],
-) -> list[tuple[int, Mapping[Intent, Path]]]:
-    """Cycles (repetitions) that have a file for every intent, in cycle order."""
+    read: Callable[[Path], np.ndarray],
+    envelope: MyoEnvelope,
+    filtering: MedianFilter,
+) -> list[dict[Intent, Capture]]:
+    """The captures of every cycle (repetition) of ``folder`` that has a file for every intent,
+    in cycle order, each file read by ``read`` and converted on its own; a folder without one
+    complete cycle is a :class:`DataError`: a recording needs at least one whole motion."""
     needed = {Intent.RELAX, Intent.OPEN, Intent.CLOSE}
-    return [(c, files[c]) for c in sorted(files) if needed <= set(files[c])]
+    complete = [files[c] for c in sorted(files) if needed <= set(files[c])]
+    if not complete:
+        raise DataError(folder, "no complete motion (no cycle has rest, open and close files)")
+    return [
+        {
+            intent: Capture(
+                name=path.name, envelope=filtering(envelope(check_raw(path, read(path))))
+            )
+            for intent, path in cycle.items()
+        }
+        for cycle in complete
+    ]

@@ -23,9 +23,10 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from chatemg.generators.channels import rotate_channels
 from chatemg.generators.interface import TrainedGenerator, check_windows
 from chatemg.generators.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone, preset
-from chatemg.generators.sampling import CategoricalDraw, sample
+from chatemg.generators.sampling import CategoricalDraw, Draw, sample
 from chatemg.generators.scores import momentum_floor, step_change_log_probs
 from chatemg.generators.static_decoder import CompileMode
 from chatemg.generators.training import TrainConfig, TrainResult, train_generator
@@ -37,11 +38,15 @@ SNAPSHOTS = "snapshots"  # a run's raw weights at train.snapshot_steps: step_<s>
 
 class TwoBranchGenerator(TrainedGenerator):
     """A generator around one two-branch network; subclasses are dataclasses with the fields
-    ``model`` (the network's config), ``train`` (a :class:`TrainConfig`) and ``device``."""
+    ``model`` (the network's config), ``train`` (a :class:`TrainConfig`), ``device`` and the
+    decoding settings ``max_batch``, ``max_cache_bytes`` and ``compile``."""
 
     model: ChatEMGConfig
     train: TrainConfig
     device: str
+    max_batch: int | None
+    max_cache_bytes: int
+    compile: CompileMode
 
     def __post_init__(self) -> None:
         self.network: TwoBranchBackbone | None = None
@@ -63,11 +68,27 @@ class TwoBranchGenerator(TrainedGenerator):
         """A freshly initialised network for ``self.model``."""
 
     @abstractmethod
+    def _draw(self) -> Draw:
+        """How a next value is drawn from the network's outputs (the sampling settings)."""
+
     def _sample(
         self, prompts: torch.Tensor, length: int, generator: torch.Generator, n_per_prompt: int
     ) -> torch.Tensor:
         """Complete ``prompts`` (N, P, 8) on the device ``n_per_prompt`` times each to
-        (N * n_per_prompt, length, 8) tokens, prompt-major."""
+        (N * n_per_prompt, length, 8) tokens, prompt-major, with the subclass's draw and the
+        decoding settings every two-branch generator has (``max_batch``, ``max_cache_bytes``,
+        ``compile``)."""
+        return sample(
+            self.network,
+            prompts,
+            length,
+            self._draw(),
+            generator=generator,
+            n_per_prompt=n_per_prompt,
+            max_batch=self.max_batch,
+            max_cache_bytes=self.max_cache_bytes,
+            compile=self.compile,
+        )
 
     def settings(self) -> dict[str, Any]:
         """Everything that determines the trained model (part of the reuse key); a snapshot
@@ -226,11 +247,10 @@ class ChatEMGGenerator(TwoBranchGenerator):
             raise ValueError(
                 f"windows must be (N, 2..{self.model.block_size + 1}, 8), got {tuple(x.shape)}"
             )
-        channels = torch.arange(x.shape[2])
         total, count = 0.0, 0
         self.network.eval()
         for r in range(x.shape[2]):
-            rotated = x[:, :, (channels + r) % x.shape[2]]
+            rotated = rotate_channels(x, r)
             for part in rotated.to(self.device).split(batch_size):
                 logits, _ = self.network(part[:, :-1])
                 total += float(
@@ -242,17 +262,5 @@ class ChatEMGGenerator(TwoBranchGenerator):
                 count += part[:, 1:, 0].numel()
         return total / count
 
-    def _sample(
-        self, prompts: torch.Tensor, length: int, generator: torch.Generator, n_per_prompt: int
-    ) -> torch.Tensor:
-        return sample(
-            self.network,
-            prompts,
-            length,
-            CategoricalDraw(self.temperature, self.top_k),
-            generator=generator,
-            n_per_prompt=n_per_prompt,
-            max_batch=self.max_batch,
-            max_cache_bytes=self.max_cache_bytes,
-            compile=self.compile,
-        )
+    def _draw(self) -> CategoricalDraw:
+        return CategoricalDraw(self.temperature, self.top_k)

@@ -60,6 +60,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from chatemg.generators.attention import attend, merge
+from chatemg.generators.channels import rotation_orders
 from chatemg.generators.cost import BRANCHES
 from chatemg.generators.model import MLP, Block, Branch, CausalSelfAttention, TwoBranchBackbone
 
@@ -174,7 +175,7 @@ class RotationDecoder:
         self.table = torch.cat([model.wte.weight, model.wte_context.weight, zero_row])
         pad = self.table.size(0) - 1
         # bag slot j of rotation r: which channel it reads, and its row offset in the table
-        rot = (torch.arange(n)[:, None] + torch.arange(n)) % n  # (r, j) -> (j + r) % n
+        rot = rotation_orders(n)  # (r, j) -> (j + r) % n
         self_channel = torch.zeros(n, n, dtype=torch.long)
         self_channel[:, 0] = torch.arange(n)
         self_offset = torch.full((n, n), pad)

@@ -30,12 +30,13 @@ from typing import Any
 import lightning as L
 import numpy as np
 import torch
-from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
+from lightning.pytorch.callbacks import ModelCheckpoint
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
+from chatemg.generators.channels import rotation_orders
 from chatemg.generators.scores import step_change_floor
-from chatemg.lightning_support import ValLossHistory, progress, quiet_lightning
+from chatemg.lightning_support import early_stopping_trainer, quiet_lightning
 from chatemg.recording import N_CHANNELS
 
 
@@ -141,12 +142,8 @@ class ChunkWindows(Dataset):
             self.intents = torch.from_numpy(np.repeat(per_chunk, [len(s) for s in starts]))
         self.variants = rotations * (2 if flip else 1)
         self.rotations = rotations
-        channels = torch.arange(N_CHANNELS)
-        orders = [(channels + r) % N_CHANNELS for r in range(rotations)]
-        if flip:
-            orders += [(channels.flip(0) + r) % N_CHANNELS for r in range(rotations)]
         # orders[v] lists the source channel of each output channel for variant v
-        self.orders = torch.stack(orders) if orders else torch.zeros(0, N_CHANNELS, dtype=int)
+        self.orders = rotation_orders(N_CHANNELS, rotations, flip)
 
     def __len__(self) -> int:
         return int(self.starts.numel()) * self.variants
@@ -344,44 +341,35 @@ def train_generator(
         )
     L.seed_everything(seed, workers=True, verbose=False)
     data = ChunkDataModule(chunks, model.config.block_size, config, seed)
-    history = ValLossHistory()
     with tempfile.TemporaryDirectory(dir=work_dir) as tmp, quiet_lightning():
         root = Path(checkpoint_dir) if checkpoint_dir is not None else Path(tmp)
-        bar, progress_lines = progress(config.progress_bar, "generator training")
-        callbacks: list[L.Callback] = [history, *progress_lines]
         kept = StepSnapshots(config.snapshot_steps)
-        if config.snapshot_steps:
-            callbacks.append(kept)
-        checkpoint = None
-        if data.has_validation:
-            checkpoint = ModelCheckpoint(
-                dirpath=root, monitor="val_loss", save_top_k=1, save_last=checkpoint_dir is not None
-            )
-            callbacks += [checkpoint, EarlyStopping(monitor="val_loss", patience=config.patience)]
-        trainer = L.Trainer(
+        training = early_stopping_trainer(
+            root=root,
+            validating=data.has_validation,
+            patience=config.patience,
+            stage="generator training",
+            progress_bar=config.progress_bar,
+            extra_callbacks=(kept,) if config.snapshot_steps else (),
+            checkpoint_args={"save_last": checkpoint_dir is not None},
             max_steps=config.max_steps,
             val_check_interval=config.val_every_steps if data.has_validation else None,
             check_val_every_n_epoch=None,
-            limit_val_batches=1.0 if data.has_validation else 0,
-            num_sanity_val_steps=0,
             gradient_clip_val=config.grad_clip,
             accelerator=config.accelerator,
             devices=config.devices,
             strategy=config.strategy,
             precision=config.precision,
             logger=logger,
-            callbacks=callbacks,
-            enable_checkpointing=checkpoint is not None,
-            enable_progress_bar=bar,
-            enable_model_summary=False,
             deterministic=True,
             default_root_dir=tmp,
             **config.extra_trainer_args,
         )
+        trainer, checkpoint = training.trainer, training.checkpoint
         module = GeneratorModule(model, config)
         resume, resumed_from = _resumable(root / "last.ckpt") if checkpoint_dir else (None, None)
         trainer.fit(module, datamodule=data, ckpt_path=resume)
-        best, losses, steps = None, list(history.losses), int(trainer.global_step)
+        best, losses, steps = None, list(training.history.losses), int(trainer.global_step)
         if snapshots is not None:
             snapshots.update(kept.states)
         if checkpoint is not None and checkpoint.best_model_path:

@@ -38,7 +38,7 @@ from torch.nn import functional as F
 
 from chatemg.generators.chatemg import TwoBranchGenerator
 from chatemg.generators.model import ChatEMGConfig, TwoBranchBackbone, preset
-from chatemg.generators.sampling import Draw, sample
+from chatemg.generators.sampling import Draw
 from chatemg.generators.static_decoder import CompileMode
 from chatemg.generators.training import TrainConfig
 
@@ -180,17 +180,5 @@ class VariationalGenerator(TwoBranchGenerator):
     def sampling_settings(self) -> dict[str, Any]:
         return {"temperature": self.temperature}
 
-    def _sample(
-        self, prompts: torch.Tensor, length: int, generator: torch.Generator, n_per_prompt: int
-    ) -> torch.Tensor:
-        return sample(
-            self.network,
-            prompts,
-            length,
-            GaussianDraw(self.temperature, self.network.value_max),
-            generator=generator,
-            n_per_prompt=n_per_prompt,
-            max_batch=self.max_batch,
-            max_cache_bytes=self.max_cache_bytes,
-            compile=self.compile,
-        )
+    def _draw(self) -> GaussianDraw:
+        return GaussianDraw(self.temperature, self.network.value_max)

@@ -5,3 +5,6 @@ _target_: chatemg.classifiers.linear.LDAClassifier
 shrinkage: auto
 mean_weight: 1.0
 seed: ${seed}
+display:
+  label: LDA
+  order: 10

@@ -5,3 +5,6 @@ _target_: chatemg.classifiers.linear.LDAClassifier
 shrinkage: null
 mean_weight: 1.0
 seed: ${seed}
+display:
+  label: LDA (SVD)
+  order: 20

@@ -5,3 +5,6 @@ n_estimators: 100
 adapt_trees: 100
 n_jobs: 1
 seed: ${seed}
+display:
+  label: RF
+  order: 30

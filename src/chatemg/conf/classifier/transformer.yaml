@@ -9,3 +9,6 @@ batch_size: 64
 accelerator: ${trainer.accelerator}
 devices: ${trainer.devices}
 seed: ${seed}
+display:
+  label: Transformer
+  order: 40

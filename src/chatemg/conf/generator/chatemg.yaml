@@ -46,3 +46,8 @@ top_k: 200
 # static-shape step compiled once per chunk shape and block (generators.static_decoder); "auto"
 # the compiled one for calls large enough to repay the compile
 compile: "off"
+display:
+  label: ChatEMG
+  order: 10
+  primary: true  # a ChatEMG model: its comparisons make a table's primary family
+  colour: C2

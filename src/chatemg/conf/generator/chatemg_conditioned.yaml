@@ -11,3 +11,8 @@ defaults:
 _target_: chatemg.generators.conditioned.ConditionedChatEMGGenerator
 model:
   n_intents: 3
+display:
+  label: ChatEMG (conditioned)
+  order: 110
+  primary: true  # a ChatEMG model: its comparisons make a table's primary family
+  colour: C9

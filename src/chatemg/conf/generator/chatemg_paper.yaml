@@ -27,3 +27,8 @@ max_cache_bytes: 4294967296
 # static-shape step compiled once per chunk shape and block (generators.static_decoder); "auto"
 # the compiled one for calls large enough to repay the compile
 compile: "off"
+display:
+  label: ChatEMG (paper size)
+  order: 60
+  primary: true  # a ChatEMG model: its comparisons make a table's primary family
+  colour: C7

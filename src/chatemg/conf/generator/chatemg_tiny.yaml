@@ -21,3 +21,8 @@ train:
 snapshot: ${oc.select:budget.generator_snapshot,null}
 temperature: 0.8
 top_k: 200
+display:
+  label: ChatEMG (tiny)
+  order: 70
+  primary: true  # a ChatEMG model: its comparisons make a table's primary family
+  colour: C8

@@ -4,3 +4,7 @@ _target_: chatemg.generators.augmentation.Jitter
 sigma: 8.0
 scale_sigma: 0.1
 ramp_steps: 10
+display:
+  label: Jitter
+  order: 30
+  colour: C4

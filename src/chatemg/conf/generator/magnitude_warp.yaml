@@ -2,3 +2,7 @@
 _target_: chatemg.generators.augmentation.MagnitudeWarp
 sigma: 0.2
 knots: 4
+display:
+  label: Magnitude warp
+  order: 40
+  colour: C5

@@ -6,3 +6,7 @@
 _target_: chatemg.generators.trivial.Nearest
 k: 8
 stride: 4
+display:
+  label: Nearest
+  order: 100
+  colour: maroon  # a trivial generator: one fixed colour, the bar to clear

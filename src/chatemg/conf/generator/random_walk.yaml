@@ -3,3 +3,7 @@
 # one sequence per completion, clipped to 0..999), the energy score's random-walk baseline.
 # Its fitted state, the pool, is stored and registered like a trained model.
 _target_: chatemg.generators.trivial.RandomWalk
+display:
+  label: Random walk
+  order: 90
+  colour: goldenrod  # a trivial generator: one fixed colour, the bar to clear

@@ -2,3 +2,7 @@
 _target_: chatemg.generators.augmentation.TimeWarp
 sigma: 0.2
 knots: 4
+display:
+  label: Time warp
+  order: 50
+  colour: C6

@@ -22,3 +22,7 @@ train:
   patience: ${oc.select:budget.generator_train.patience,3}
   snapshot_steps: ${oc.select:budget.generator_train.snapshot_steps,[]}  # see chatemg.yaml
 temperature: 1.0
+display:
+  label: Variational
+  order: 20
+  colour: C3
