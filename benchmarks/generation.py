@@ -14,11 +14,11 @@ In one run, on one model, one set of random prompts and one machine:
 - the cached sampler at a *realistic grouping* (``--prompts`` prompts x ``--completions``
   completions each, what the benchmark app and ``chatemg-adapt`` ask for) and at ``--batch``
   prompts with one completion each: ``windows_per_s``, the ``roofline_windows_per_s`` that the
-  analytic bytes and FLOPs per window (:mod:`chatemg.generators.cost`) allow at the measured
-  bandwidth and matmul rate, ``efficiency`` = achieved / roofline, and ``speedup`` over the
+  analytic bytes and FLOPs per window (:mod:`chatemg.generators.decoding.cost`) allow at the
+  measured bandwidth and matmul rate, ``efficiency`` = achieved / roofline, and ``speedup`` over the
   oracle per window;
 - with ``--compile on`` (or ``auto``, where a grouping is large enough), the compiled
-  static-shape step (:mod:`chatemg.generators.static_decoder`) at each grouping:
+  static-shape step (:mod:`chatemg.generators.decoding.static_decoder`) at each grouping:
   ``compile_seconds``, what its first call takes beyond a compiled call, with inductor's disk
   cache empty (a fresh temporary folder: what a machine pays once), and ``warm_seconds``,
   the same after the in-process compile state is dropped with that disk cache filled (what
@@ -48,9 +48,14 @@ from typing import Any
 import torch
 
 from chatemg.generators import PRESETS, CategoricalDraw, ChatEMG, preset, sample
-from chatemg.generators.cost import Grouping, roofline_windows_per_s, window_bytes, window_flops
-from chatemg.generators.sampling import ChunkPlan, memory_budget
-from chatemg.generators.static_decoder import COMPILE_MODES, use_compiler
+from chatemg.generators.decoding.cost import (
+    Grouping,
+    roofline_windows_per_s,
+    window_bytes,
+    window_flops,
+)
+from chatemg.generators.decoding.sampling import ChunkPlan, memory_budget
+from chatemg.generators.decoding.static_decoder import COMPILE_MODES, use_compiler
 from chatemg.provenance import git_sha
 
 

@@ -6,7 +6,7 @@ intent's single-intent chunks of the ``--train`` recordings (wall time, steps an
 validation-loss curve are reported; with ``--store`` a model trained before is loaded
 instead, so sampling settings such as ``--set temperature=0.5`` can be compared without
 retraining); then it is scored on real single-intent windows of the ``--heldout`` recordings
-(:mod:`chatemg.generators.scores`):
+(:mod:`chatemg.generators.scoring.scores`):
 
 - ``nll``: teacher-forced cross-entropy per value on ``--nll-windows`` held-out windows,
   beside ``nll_floor``, the "last value + one-step-change histogram" predictor fitted on the
@@ -19,7 +19,7 @@ retraining); then it is scored on real single-intent windows of the ``--heldout`
   one-step changes and the nearest training windows' continuations;
 - ``nrmse`` of the first completion (normaliser 999) beside persistence's: the paper's
   number, which a perfect sampler cannot push below persistence on held segments;
-- ``fidelity``: :func:`chatemg.generators.fidelity.continuation_fidelity` of the completions
+- ``fidelity``: :func:`chatemg.generators.scoring.fidelity.continuation_fidelity` of the completions
   against the real continuations (generated, and ``_real``; ``reversion`` against the training
   chunks' mean level), and ``baselines``: the energy score and fidelity of persistence, the
   random walks and the nearest training continuations on the same prompts, the trivial
@@ -58,8 +58,8 @@ from chatemg.bench.app import generator_config
 from chatemg.bench.sources import job_data
 from chatemg.config import compose_job
 from chatemg.data.datasets import read_dataset
-from chatemg.generators.fidelity import continuation_fidelity
-from chatemg.generators.scores import (
+from chatemg.generators.scoring.fidelity import continuation_fidelity
+from chatemg.generators.scoring.scores import (
     continuation_scores,
     energy_score,
     momentum_floor,

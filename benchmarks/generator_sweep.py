@@ -4,7 +4,7 @@ Each ``--variant`` is a space-separated list of config overrides (``train.lr=3e-
 model.dropout=0``) applied on top of ``--generator`` and ``--set``; every variant trains one
 intent's model on the ``--train`` recordings and is scored by its cross-entropy per value on
 ``--windows`` held-out windows of the ``--heldout`` recordings, beside the step-change floor
-(:mod:`chatemg.generators.scores`) on the same windows. One JSON line per variant. This is
+(:mod:`chatemg.generators.scoring.scores`) on the same windows. One JSON line per variant. This is
 how the CPU recipe's learning rate, warmup, dropout and batch size were chosen
 (``benchmarks/generator_sweep.md``)::
 
@@ -26,7 +26,7 @@ from omegaconf import OmegaConf
 
 from chatemg.config import group_option
 from chatemg.data.datasets import read_dataset
-from chatemg.generators.scores import step_change_floor
+from chatemg.generators.scoring.scores import step_change_floor
 from chatemg.intents import INTENTS
 from chatemg.protocol.windows import chunk_windows, intent_chunks
 

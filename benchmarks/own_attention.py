@@ -39,7 +39,7 @@ from pathlib import Path
 
 import torch
 
-from chatemg.generators.static_decoder import attend_written
+from chatemg.generators.decoding.static_decoder import attend_written
 from chatemg.provenance import git_sha
 
 sys.path.insert(0, str(Path(__file__).parent))  # the sibling script, run or loaded from a test

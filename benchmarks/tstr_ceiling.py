@@ -41,7 +41,7 @@ from chatemg.bench.sources import job_data
 from chatemg.bench.spec import CellSpec, ScoredRecording
 from chatemg.bench.stored import StoredSynthesis, add_store_arguments, stored_from
 from chatemg.config import compose_job
-from chatemg.generators.scores import persistence_forecast
+from chatemg.generators.scoring.scores import persistence_forecast
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import Windows
 from chatemg.synthesis import single_intent_support

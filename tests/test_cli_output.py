@@ -13,8 +13,8 @@ from mlflow.tracking import MlflowClient
 from chatemg.bench import app
 from chatemg.bench.app import main as bench_main
 from chatemg.cli.common import run_command
-from chatemg.generators.model import ChatEMG, preset
-from chatemg.generators.training import TrainConfig, train_generator
+from chatemg.generators.networks.model import ChatEMG, preset
+from chatemg.generators.networks.training import TrainConfig, train_generator
 from chatemg.lightning_support import progress
 from chatemg.tracking import browse_line, runs_url
 

@@ -9,9 +9,10 @@ import textwrap
 import pytest
 import torch
 
-from chatemg.generators import ChatEMG, preset, sample, static_decoder
-from chatemg.generators.decoder import RotationDecoder
-from chatemg.generators.sampling import CategoricalDraw
+from chatemg.generators import ChatEMG, preset, sample
+from chatemg.generators.decoding import static_decoder
+from chatemg.generators.decoding.decoder import RotationDecoder
+from chatemg.generators.decoding.sampling import CategoricalDraw
 
 P, LENGTH = 6, 20
 
@@ -100,8 +101,9 @@ PROBE = textwrap.dedent(
     """
     import json, sys
     import torch
-    from chatemg.generators import ChatEMG, preset, sample, static_decoder
-    from chatemg.generators.sampling import CategoricalDraw
+    from chatemg.generators import ChatEMG, preset, sample
+    from chatemg.generators.decoding import static_decoder
+    from chatemg.generators.decoding.sampling import CategoricalDraw
 
     calls = []
 

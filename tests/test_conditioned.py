@@ -22,9 +22,9 @@ from chatemg.classifiers.linear import LDAClassifier
 from chatemg.cli.adapt import main as adapt_main
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.generators.conditioned import ConditionedChatEMGGenerator
-from chatemg.generators.model import ChatEMG, preset
-from chatemg.generators.sampling import CategoricalDraw, sample
-from chatemg.generators.training import (
+from chatemg.generators.decoding.sampling import CategoricalDraw, sample
+from chatemg.generators.networks.model import ChatEMG, preset
+from chatemg.generators.networks.training import (
     ChunkWindows,
     GeneratorModule,
     IntentChunks,
@@ -44,7 +44,7 @@ from builders import tracking_uri
 
 WINDOW, PROMPT = WindowSpec(64, 8), 38
 TRAIN = {
-    "_target_": "chatemg.generators.training.TrainConfig",
+    "_target_": "chatemg.generators.networks.training.TrainConfig",
     "max_steps": 4, "batch_size": 4, "warmup_steps": 1, "val_every_steps": 2, "val_batches": 1,
     "rotations": 2, "progress_bar": False,
 }  # fmt: skip
@@ -53,7 +53,7 @@ CONFIG = {
     "_target_": "chatemg.generators.conditioned.ConditionedChatEMGGenerator",
     "_convert_": "all",
     "model": {
-        "_target_": "chatemg.generators.model.preset",
+        "_target_": "chatemg.generators.networks.model.preset",
         "name": "chatemg_tiny", "n_intents": 3, "step_prior": True,
     },
     "train": TRAIN,

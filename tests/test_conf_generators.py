@@ -6,7 +6,7 @@ from hydra.utils import instantiate
 
 from chatemg.config import group_option, group_options
 from chatemg.generators.interface import IntentGenerator
-from chatemg.generators.model import PRESETS, preset
+from chatemg.generators.networks.model import PRESETS, preset
 
 NAMES = group_options("generator")
 

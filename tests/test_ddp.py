@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 import torch
 
-from chatemg.generators import training
-from chatemg.generators.model import ChatEMG, preset
-from chatemg.generators.training import TrainConfig, train_generator
+from chatemg.generators.networks import training
+from chatemg.generators.networks.model import ChatEMG, preset
+from chatemg.generators.networks.training import TrainConfig, train_generator
 from chatemg.lightning_support import ValLossHistory
 
 from builders import run_bench

@@ -11,11 +11,12 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from chatemg.generators import ChatEMG, preset, rotate_channels, static_decoder
-from chatemg.generators.attention import attend, attend_portable, merge
-from chatemg.generators.decoder import RotationDecoder, _gelu_tanh_
-from chatemg.generators.model import TwoBranchBackbone
-from chatemg.generators.sampling import Draw, _row_pool, kth_largest, sample
+from chatemg.generators import ChatEMG, preset, rotate_channels
+from chatemg.generators.decoding import static_decoder
+from chatemg.generators.decoding.attention import attend, attend_portable, merge
+from chatemg.generators.decoding.decoder import RotationDecoder, _gelu_tanh_
+from chatemg.generators.decoding.sampling import Draw, _row_pool, kth_largest, sample
+from chatemg.generators.networks.model import TwoBranchBackbone
 from chatemg.generators.variational import VariationalEMG, variational_preset
 
 

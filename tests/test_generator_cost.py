@@ -4,14 +4,14 @@ from dataclasses import replace
 
 import pytest
 
-from chatemg.generators.cost import (
+from chatemg.generators.decoding.cost import (
     Grouping,
     cache_bytes_per_sample,
     roofline_windows_per_s,
     window_bytes,
     window_flops,
 )
-from chatemg.generators.model import ChatEMGConfig
+from chatemg.generators.networks.model import ChatEMGConfig
 
 # One layer, one head, width 2, two channels, three values: every term countable by hand.
 # Prompt 2 steps completed to 4: the prefill predicts step 2, one decoding step (the token at

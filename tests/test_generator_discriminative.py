@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from chatemg.generators.discriminative import (
+from chatemg.generators.scoring.discriminative import (
     THRESHOLD,
     control_features,
     discriminative_accuracy,

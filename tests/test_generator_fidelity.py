@@ -10,7 +10,7 @@ import pytest
 from PIL import Image as PilImage
 
 from chatemg.bench.figures import prompt_pairs, samples_figure
-from chatemg.generators.fidelity import PER_CHANNEL, continuation_fidelity
+from chatemg.generators.scoring.fidelity import PER_CHANNEL, continuation_fidelity
 from chatemg.protocol.windows import Windows
 from chatemg.report.document import Image
 from chatemg.report.fidelity import SAMPLES_ARTIFACT, fidelity_grid, fidelity_section

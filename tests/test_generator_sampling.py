@@ -10,9 +10,9 @@ from chatemg.generators import (
     rotate_channels,
     sample,
     sample_next,
-    static_decoder,
 )
-from chatemg.generators.sampling import CategoricalDraw, Draw
+from chatemg.generators.decoding import static_decoder
+from chatemg.generators.decoding.sampling import CategoricalDraw, Draw
 
 P, LENGTH = 12, 40  # a short prompt and completion, so the naive oracle runs in milliseconds
 

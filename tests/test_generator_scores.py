@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from chatemg.generators.chatemg import ChatEMGGenerator
-from chatemg.generators.model import ChatEMG, preset, smooth_value_features
-from chatemg.generators.scores import (
+from chatemg.generators.networks.model import ChatEMG, preset, smooth_value_features
+from chatemg.generators.scoring.scores import (
     energy_score,
     momentum_floor,
     nearest_continuations,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from mlflow.tracking import MlflowClient
 
-from chatemg.generators.scores import step_change_floor
+from chatemg.generators.scoring.scores import step_change_floor
 from chatemg.generators.trivial import Nearest, Persistence, RandomWalk
 from chatemg.intents import Intent
 from chatemg.protocol.windows import chunk_windows

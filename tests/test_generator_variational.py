@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from chatemg.generators.sampling import sample
-from chatemg.generators.training import TrainConfig, train_generator
+from chatemg.generators.decoding.sampling import sample
+from chatemg.generators.networks.training import TrainConfig, train_generator
 from chatemg.generators.variational import (
     GaussianDraw,
     VariationalEMG,

@@ -1,13 +1,16 @@
 """Layers point one way, and packages are entered by their door: read from the import statements.
 
-Every part of ``chatemg`` has a floor; a module imports only parts on floors below its own, so
-no import runs back up and parts on one floor (generators and classifiers, session and report)
-know nothing of each other. The readers (``data``) know nothing of the protocol that splits
-what they read; the generators know nothing of where trained models are kept (``zoo``).
+The rules, and the drawing of the floors, are docs/architecture.md's; this file holds the
+package to them. Every part of ``chatemg`` has a floor; a module imports only parts on floors
+below its own, so no import runs back up and parts on one floor (generators and classifiers,
+session and report) know nothing of each other. The readers (``data``) know nothing of the
+protocol that splits what they read; the generators know nothing of where trained models are
+kept (``zoo``), and inside them each room (scoring, networks, decoding) imports only rooms
+below its own.
 
 Code outside a package (other packages, ``benchmarks/``) imports its face (``__init__``) or the
-submodules that the face names in ``__all__``. Tests are exempt: a unit test reaches the module
-it tests, private helpers included.
+submodules that the face names in ``__all__``, and so on through each sub-package's face. Tests
+are exempt: a unit test reaches the module it tests, private helpers included.
 """
 
 import ast
@@ -77,7 +80,8 @@ def test_the_data_layer_does_not_import_the_protocol():
 
 
 def doors(package: str) -> set[str]:
-    """The names a package's face lists in ``__all__``."""
+    """The names a package's face lists in ``__all__`` (``package``: ``zoo`` or, for a
+    sub-package, ``generators/scoring``)."""
     tree = ast.parse((PACKAGE / package / "__init__.py").read_text(encoding="utf-8"))
     for node in tree.body:
         if isinstance(node, ast.Assign) and any(
@@ -92,14 +96,72 @@ OUTSIDE = sources() + sorted((ROOT / "benchmarks").glob("*.py"))
 
 @pytest.mark.parametrize("path", OUTSIDE, ids=lambda p: str(p.relative_to(ROOT)))
 def test_code_outside_a_package_enters_by_its_door(path):
-    inside = part_of(path) if path.is_relative_to(PACKAGE) else None
+    """Through every door on the way: ``chatemg.generators.scoring.scores`` needs ``scoring``
+    in the generators' face and ``scores`` in the scoring face."""
+    here = path.relative_to(PACKAGE).parts[:-1] if path.is_relative_to(PACKAGE) else ()
     for module in imports(path):
         parts = module.split(".")
-        if parts[0] != "chatemg" or len(parts) < 3 or parts[1] == inside:
+        if parts[0] != "chatemg":
             continue
-        assert parts[2] in doors(parts[1]), (
-            f"{path.relative_to(ROOT)} imports {module}: not in chatemg.{parts[1]}.__all__"
-        )
+        for depth in range(1, len(parts) - 1):
+            package = parts[1 : depth + 1]
+            if tuple(package) == tuple(here[:depth]) or not (PACKAGE.joinpath(*package)).is_dir():
+                continue  # inside that package, or a module rather than a package
+            assert parts[depth + 1] in doors("/".join(package)), (
+                f"{path.relative_to(ROOT)} imports {module}: not in"
+                f" chatemg.{'.'.join(package)}.__all__"
+            )
+
+
+#: The rooms of ``generators/`` (docs/architecture.md, rule 3), lowest first; its top-level
+#: modules (the generators themselves) stand above them all.
+GENERATOR_ROOMS = ["scoring", "networks", "decoding"]
+
+
+def room_of(path: Path) -> int:
+    """A ``generators/`` module's room floor (the top level above every room)."""
+    part = path.relative_to(PACKAGE / "generators").parts
+    return GENERATOR_ROOMS.index(part[0]) if len(part) > 1 else len(GENERATOR_ROOMS)
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted((PACKAGE / "generators").rglob("*.py")),
+    ids=lambda p: str(p.relative_to(PACKAGE)),
+)
+def test_the_generators_rooms_import_only_rooms_below_their_own(path):
+    if path.name == "__init__.py":
+        return
+    me = room_of(path)
+    for module in imports(path):
+        parts = module.split(".")
+        if parts[:2] != ["chatemg", "generators"] or len(parts) < 3:
+            continue
+        if parts[2] in GENERATOR_ROOMS:
+            other = GENERATOR_ROOMS.index(parts[2])
+            assert other <= me, f"{path.relative_to(PACKAGE)} imports {module}"
+        else:  # a top-level module: only the top level imports those
+            assert me == len(GENERATOR_ROOMS), f"{path.relative_to(PACKAGE)} imports {module}"
+
+
+def test_generators_has_its_rooms():
+    rooms = {p.name for p in (PACKAGE / "generators").iterdir() if (p / "__init__.py").is_file()}
+    assert rooms == set(GENERATOR_ROOMS)
+
+
+def test_the_cell_and_the_methods_know_nothing_of_each_other():
+    """They share ``bench/spec.py``; a method returns what it computed and the cell merges it."""
+    cell, methods = PACKAGE / "bench" / "cell.py", PACKAGE / "bench" / "methods.py"
+    assert "chatemg.bench.methods" not in imports(cell)
+    assert "chatemg.bench.cell" not in imports(methods)
+    spec = imports(PACKAGE / "bench" / "spec.py")
+    assert not [m for m in spec if m.startswith("chatemg.bench")]  # a leaf of bench
+
+
+def test_the_architecture_page_names_every_part():
+    page = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    assert {part for part in FLOOR if part not in page} == set()
+    assert {room for room in GENERATOR_ROOMS if room not in page} == set()
 
 
 def test_the_multirun_callback_imports_the_report_stack_only_when_it_writes_one():

@@ -19,7 +19,7 @@ from chatemg.classifiers.linear import LDAClassifier
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.generators.augmentation import Jitter
 from chatemg.generators.chatemg import ChatEMGGenerator
-from chatemg.generators.model import preset
+from chatemg.generators.networks.model import preset
 from chatemg.generators.variational import VariationalGenerator, variational_preset
 from chatemg.intents import INTENTS
 from chatemg.protocol.dataset_scenarios import scenario_for

@@ -24,7 +24,7 @@ from chatemg.bench.cell import CellResult
 from chatemg.bench.spec import CellSpec
 from chatemg.cli.report import main as report_main
 from chatemg.config import compose_job
-from chatemg.generators.discriminative import Discrimination
+from chatemg.generators.scoring.discriminative import Discrimination
 from chatemg.report import build
 from chatemg.report.sweep import variants
 from chatemg.report.tables import format_p

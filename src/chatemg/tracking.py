@@ -32,8 +32,8 @@ from sqlalchemy.exc import IntegrityError
 from chatemg.errors import TrackingError
 from chatemg.provenance import git_sha
 
-#: The measures of ``chatemg.generators.fidelity`` a synthetic job logs per intent (fields of
-#: :class:`chatemg.synthesis.Quality`, metrics ``fidelity/<name>/<intent>``): the memory, size
+#: The measures of ``chatemg.generators.scoring.fidelity`` a synthetic job logs per intent (fields
+#: of :class:`chatemg.synthesis.Quality`, metrics ``fidelity/<name>/<intent>``): the memory, size
 #: and spread of the generated one-step changes beside the real ones, and what is lost across
 #: channels. ``benchmarks/generator_quality.py`` prints them all.
 FIDELITY_FIELDS = (

@@ -2,4 +2,4 @@
 
 # the app; and the cell's protocol (which recordings a cell scores, on which windows) and a
 # run's stored windows, which benchmarks measure outside a tracked job
-__all__ = ["app", "cell", "methods", "sources", "stored"]
+__all__ = ["app", "cell", "methods", "sources", "spec", "stored"]

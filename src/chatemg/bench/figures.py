@@ -158,7 +158,7 @@ def samples_figure(
 def learning_curves_figure(curves: dict[str, TrainResult], title: str) -> Figure:
     """Validation loss per step of each trained generator, its step-change floor dashed.
 
-    The floor (:func:`chatemg.generators.scores.step_change_floor` fitted on the training
+    The floor (:func:`chatemg.generators.scoring.scores.step_change_floor` fitted on the training
     split, scored on the validation chunks) is what "the next value is near this one" alone
     achieves: a curve above it has not learned more than that.
     """

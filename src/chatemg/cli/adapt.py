@@ -33,7 +33,7 @@ from chatemg.config import group_option
 from chatemg.data.lineage import recordings_dataset
 from chatemg.errors import ChatEMGError, ConfigError
 from chatemg.generators import ChatEMGGenerator, IntentGenerator
-from chatemg.generators.static_decoder import COMPILE_MODES
+from chatemg.generators.decoding.static_decoder import COMPILE_MODES
 from chatemg.intents import INTENTS, Intent
 from chatemg.mlflow_models import resolve_version
 from chatemg.protocol.windows import WindowSpec

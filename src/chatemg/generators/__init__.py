@@ -1,20 +1,19 @@
-"""Generators of synthetic EMG: the ChatEMG networks, their training, sampling and scores.
+"""Generators of synthetic EMG: the generators themselves, and their rooms by role.
 
-The door for code outside this package: the interface every generator has
-(:class:`IntentGenerator`), the ChatEMG model and its presets, the intent-conditioned model
+The generators (this level): the interface every one has (:class:`IntentGenerator`), the
+ChatEMG model and its presets, the intent-conditioned model
 (:class:`ConditionedChatEMGGenerator`) and the models a fold trains (:class:`IntentModel`,
-:func:`intent_models`), the trivial generators it is
-compared with (:class:`Persistence`, :class:`RandomWalk`, :class:`Nearest`), and the
-modules named in ``__all__`` - ``scores`` (how close samples are to real data),
-``fidelity`` (how they differ from it, measure by measure), ``discriminative`` (whether a
-classifier tells them apart), ``sampling`` and ``cost`` (the decoder's memory plan and
-roofline, which the generation benchmark measures) and ``static_decoder`` (the compiled
-step's switch, which it times). Trained models are kept by
+:func:`intent_models`), the trivial generators it is compared with (:class:`Persistence`,
+:class:`RandomWalk`, :class:`Nearest`), the variational and augmentation ones (their
+configs name them). Their rooms, each a sub-package with its own face (docs/architecture.md,
+rule 3): ``scoring`` (how close samples are to real data, how they differ, whether a
+classifier tells them apart), ``networks`` (the two-branch networks, channel rotations and
+training) and ``decoding`` (the key-value-cache decoder, its compiled step, sampling and the
+memory plan and roofline the generation benchmark measures). Trained models are kept by
 :mod:`chatemg.zoo`, not here.
 """
 
-from chatemg.generators import cost, discriminative, fidelity, sampling, scores, static_decoder
-from chatemg.generators.channels import flip_channels, rotate_channels, rotation_order
+from chatemg.generators import decoding, networks, scoring
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.conditioned import (
     ConditionedChatEMGGenerator,
@@ -22,13 +21,14 @@ from chatemg.generators.conditioned import (
     SharedIntentModel,
     intent_models,
 )
-from chatemg.generators.cost import cache_bytes_per_sample
-from chatemg.generators.decoder import RotationDecoder
+from chatemg.generators.decoding.cost import cache_bytes_per_sample
+from chatemg.generators.decoding.decoder import RotationDecoder
+from chatemg.generators.decoding.sampling import CategoricalDraw, Draw, sample, sample_next
 from chatemg.generators.interface import IntentGenerator, TrainedGenerator
-from chatemg.generators.model import PRESETS, ChatEMG, ChatEMGConfig, preset
-from chatemg.generators.sampling import CategoricalDraw, Draw, sample, sample_next
-from chatemg.generators.scores import nrmse, persistence_forecast
-from chatemg.generators.training import IntentChunks, TrainResult
+from chatemg.generators.networks.channels import flip_channels, rotate_channels, rotation_order
+from chatemg.generators.networks.model import PRESETS, ChatEMG, ChatEMGConfig, preset
+from chatemg.generators.networks.training import IntentChunks, TrainResult
+from chatemg.generators.scoring.scores import nrmse, persistence_forecast
 from chatemg.generators.trivial import Nearest, Persistence, RandomWalk
 
 __all__ = [
@@ -50,11 +50,10 @@ __all__ = [
     "TrainResult",
     "TrainedGenerator",
     "cache_bytes_per_sample",
-    "cost",
-    "discriminative",
-    "fidelity",
+    "decoding",
     "flip_channels",
     "intent_models",
+    "networks",
     "nrmse",
     "persistence_forecast",
     "preset",
@@ -62,7 +61,5 @@ __all__ = [
     "rotation_order",
     "sample",
     "sample_next",
-    "sampling",
-    "scores",
-    "static_decoder",
+    "scoring",
 ]

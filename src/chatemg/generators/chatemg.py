@@ -1,9 +1,9 @@
 """ChatEMG behind the benchmark's generator interface: train with Lightning, sample cached.
 
 One :class:`ChatEMGGenerator` is one intent's model. ``fit`` trains it on the intent's chunks
-(:mod:`chatemg.generators.training`); ``complete`` prompts it with the first ``prompt_length``
-steps of real windows and samples the rest with the key-value-cached sampler
-(:func:`chatemg.generators.sampling.sample`, checked against the reference algorithm).
+(:mod:`chatemg.generators.networks.training`); ``complete`` prompts it with the first
+``prompt_length`` steps of real windows and samples the rest with the key-value-cached sampler
+(:func:`chatemg.generators.decoding.sampling.sample`, checked against the reference algorithm).
 
 :class:`TwoBranchGenerator` is what it shares with the variational alternative
 (:class:`chatemg.generators.variational.VariationalGenerator`): seeded training, completion,
@@ -23,13 +23,13 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from chatemg.generators.channels import rotate_channels
+from chatemg.generators.decoding.sampling import CategoricalDraw, Draw, sample
+from chatemg.generators.decoding.static_decoder import CompileMode
 from chatemg.generators.interface import TrainedGenerator, check_windows
-from chatemg.generators.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone, preset
-from chatemg.generators.sampling import CategoricalDraw, Draw, sample
-from chatemg.generators.scores import momentum_floor, step_change_log_probs
-from chatemg.generators.static_decoder import CompileMode
-from chatemg.generators.training import TrainConfig, TrainResult, train_generator
+from chatemg.generators.networks.channels import rotate_channels
+from chatemg.generators.networks.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone, preset
+from chatemg.generators.networks.training import TrainConfig, TrainResult, train_generator
+from chatemg.generators.scoring.scores import momentum_floor, step_change_log_probs
 
 WEIGHTS = "model.pt"
 CONFIG = "config.json"
@@ -238,7 +238,7 @@ class ChatEMGGenerator(TwoBranchGenerator):
         ``windows`` is ``(N, L <= block_size + 1, 8)``; every channel takes its turn at index 0
         (the rotations generation uses), and every step after the first is predicted from the
         steps before it: the same targets as
-        :meth:`~chatemg.generators.scores.StepChangeFloor.nll` on the same windows.
+        :meth:`~chatemg.generators.scoring.scores.StepChangeFloor.nll` on the same windows.
         """
         if self.network is None:
             raise RuntimeError(f"{type(self).__name__}.nll() before fit() or load()")

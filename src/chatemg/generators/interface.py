@@ -20,7 +20,7 @@ import numpy as np
 from chatemg.recording import N_CHANNELS, VALUE_MAX
 
 if TYPE_CHECKING:  # the training module pulls in Lightning; the interface needs only the type
-    from chatemg.generators.training import TrainResult
+    from chatemg.generators.networks.training import TrainResult
 
 
 class IntentGenerator(ABC):
@@ -83,7 +83,7 @@ class IntentGenerator(ABC):
         """Teacher-forced negative log-likelihood (nats per predicted value) of real windows
         ``(N, L <= context_length() + 1, 8)``, or None: this generator has no likelihood.
 
-        Comparable with :meth:`~chatemg.generators.scores.StepChangeFloor.nll` on the same
+        Comparable with :meth:`~chatemg.generators.scoring.scores.StepChangeFloor.nll` on the same
         windows, which is why only a generator with a categorical likelihood over the
         envelope's integers answers.
         """

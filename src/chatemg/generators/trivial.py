@@ -12,8 +12,8 @@ continuation a reader can name, the baselines of the energy score (docs/method.m
 - :class:`Nearest` takes the real continuation of a training-pool window whose prompt is
   closest: real bursts and plateaus, someone else's.
 
-The last two sample with :func:`chatemg.generators.scores.random_walk` and
-:func:`~chatemg.generators.scores.nearest_continuations`, the functions that score every
+The last two sample with :func:`chatemg.generators.scoring.scores.random_walk` and
+:func:`~chatemg.generators.scoring.scores.nearest_continuations`, the functions that score every
 generator's energy beside these baselines, so a generator's downstream row and the energy
 baseline of the same name describe one sampler (the nearest baseline takes the ``m`` nearest
 continuations in order, the generator draws each from the ``k`` nearest). Their fitted
@@ -37,7 +37,7 @@ from chatemg.generators.interface import (
     check_windows,
     require_chunks,
 )
-from chatemg.generators.scores import (
+from chatemg.generators.scoring.scores import (
     nearest_continuations,
     persistence_forecast,
     random_walk,

@@ -5,7 +5,7 @@ of logits over the 1000 values the head predicts a mean and a log-variance of th
 channel 0 in normalised units ``u = v / 999 * 2 - 1``. The self branch keeps its own token
 embedding: there is no LM head to tie it to.
 
-Training (``forward(idx, targets)``, the contract :class:`~chatemg.generators.training.
+Training (``forward(idx, targets)``, the contract :class:`~chatemg.generators.networks.training.
 GeneratorModule` uses) draws ``z = mu + exp(logvar / 2) * eps`` (the reparameterisation trick)
 and minimises ``reconstruction + kl_weight * KL``: the mean squared error between ``z`` and the
 normalised target, plus ``KL(N(mu, sigma^2) || N(0, 1))``, both averaged over all B * T steps.
@@ -21,7 +21,7 @@ samples without variety); a large one pulls mu to 0 and sigma to 1, i.e. samples
 Sampling draws from the predicted Gaussian (variance scaled by ``temperature``: the Gaussian
 analogue of a softmax temperature, ``N(mu, sigma^2)^(1 / T)`` is ``N(mu, T sigma^2)``), maps
 back to ``0..999``, rounds and clips: a :class:`GaussianDraw`, which the one sampler
-(:func:`~chatemg.generators.sampling.sample`, cached or the reference) takes in place of
+(:func:`~chatemg.generators.decoding.sampling.sample`, cached or the reference) takes in place of
 ChatEMG's categorical draw. :class:`VariationalGenerator` puts the model behind the
 benchmark's generator interface.
 """
@@ -37,10 +37,10 @@ from torch import nn
 from torch.nn import functional as F
 
 from chatemg.generators.chatemg import TwoBranchGenerator
-from chatemg.generators.model import ChatEMGConfig, TwoBranchBackbone, preset
-from chatemg.generators.sampling import Draw
-from chatemg.generators.static_decoder import CompileMode
-from chatemg.generators.training import TrainConfig
+from chatemg.generators.decoding.sampling import Draw
+from chatemg.generators.decoding.static_decoder import CompileMode
+from chatemg.generators.networks.model import ChatEMGConfig, TwoBranchBackbone, preset
+from chatemg.generators.networks.training import TrainConfig
 
 
 @dataclass(frozen=True)
@@ -58,8 +58,8 @@ class VariationalConfig(ChatEMGConfig):
 
 
 def variational_preset(name: str, **overrides: Any) -> VariationalConfig:
-    """ChatEMG's preset ``name`` (:data:`~chatemg.generators.model.PRESETS`) as a variational
-    configuration, with fields (``kl_weight`` among them) optionally overridden."""
+    """ChatEMG's preset ``name`` (:data:`~chatemg.generators.networks.model.PRESETS`) as a
+    variational configuration, with fields (``kl_weight`` among them) optionally overridden."""
     return VariationalConfig(**{**asdict(preset(name)), **overrides})
 
 
@@ -134,7 +134,7 @@ class GaussianDraw(Draw):
 
     ``temperature`` scales the variance (0: the rounded mean, deterministic). One standard
     normal per (sample, new step, channel), drawn up front like
-    :class:`~chatemg.generators.sampling.CategoricalDraw`'s uniforms. ``value_max``: the
+    :class:`~chatemg.generators.decoding.sampling.CategoricalDraw`'s uniforms. ``value_max``: the
     model's (:attr:`VariationalEMG.value_max`).
     """
 

@@ -1,9 +1,9 @@
 """The report's fidelity section: how generated continuations differ from the real ones.
 
 The quality table says whether a generator beats its baselines; this one says why not
-(docs/method.md section 8, :mod:`chatemg.generators.fidelity`): each measure of the generated
-steps beside the same measure of the real continuations of the same prompts, and the NLL beside
-the momentum floor, which a model that reads its context must go below. One summary panel per
+(docs/method.md section 8, :mod:`chatemg.generators.scoring.fidelity`): each measure of the
+generated steps beside the same measure of the real continuations of the same prompts, and the NLL
+beside the momentum floor, which a model that reads its context must go below. One summary panel per
 dataset (the ChatEMG run's ``figures/samples.png``: real against generated continuations, all
 8 channels) is copied from MLflow, so the eye can check what the numbers say.
 """

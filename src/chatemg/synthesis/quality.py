@@ -1,11 +1,11 @@
 """How good a generator's continuations are, on one recording's real query windows.
 
 The paper's NRMSE of the generated part against the real continuation beside the persistence
-forecast, and the proper scores of :mod:`chatemg.generators.scores` beside their baselines; the
-teacher-forced NLL where the generator has one (:meth:`IntentGenerator.nll`) beside both
-floors; and the fidelity measures of :mod:`chatemg.generators.fidelity`, on the same windows.
-Whether a classifier tells the synthetic windows from real ones is scored once per cell, on all
-its recordings (:class:`DiscriminativePool`, :mod:`chatemg.generators.discriminative`).
+forecast, and the proper scores of :mod:`chatemg.generators.scoring.scores` beside their baselines;
+the teacher-forced NLL where the generator has one (:meth:`IntentGenerator.nll`) beside both
+floors; and the fidelity measures of :mod:`chatemg.generators.scoring.fidelity`, on the same
+windows. Whether a classifier tells the synthetic windows from real ones is scored once per cell, on
+all its recordings (:class:`DiscriminativePool`, :mod:`chatemg.generators.scoring.discriminative`).
 """
 
 from __future__ import annotations
@@ -17,14 +17,14 @@ from functools import partial
 import numpy as np
 
 from chatemg.generators import IntentGenerator
-from chatemg.generators.discriminative import (
+from chatemg.generators.scoring.discriminative import (
     Discrimination,
     discriminative_accuracy,
     discriminative_floor,
     scorable,
 )
-from chatemg.generators.fidelity import continuation_fidelity
-from chatemg.generators.scores import (
+from chatemg.generators.scoring.fidelity import continuation_fidelity
+from chatemg.generators.scoring.scores import (
     continuation_scores,
     momentum_floor,
     persistence_forecast,
@@ -43,14 +43,14 @@ from chatemg.zoo import GeneratorStore, chunks_digest, content_key
 class Quality:
     """A generator's scores on one recording's query windows of one intent, with baselines.
 
-    See :mod:`chatemg.generators.scores`: ``nll`` (None for a generator without a likelihood)
-    beside the step-change ``nll_floor``; energy scores of ``samples`` completions per prompt
-    beside persistence, random walks and nearest training continuations; the paper's NRMSE of
+    See :mod:`chatemg.generators.scoring.scores`: ``nll`` (None for a generator without a
+    likelihood) beside the step-change ``nll_floor``; energy scores of ``samples`` completions per
+    prompt beside persistence, random walks and nearest training continuations; the paper's NRMSE of
     one completion. (Whether a classifier tells synthetic windows from real ones is scored
     over all of a cell's recordings at once: :class:`DiscriminativePool`.)
     ``nll_floor_momentum`` is the stronger floor that also knows the previous change; the
     fields of :data:`chatemg.tracking.FIDELITY_FIELDS` are those of
-    :func:`~chatemg.generators.fidelity.continuation_fidelity` (generated, and real as
+    :func:`~chatemg.generators.scoring.fidelity.continuation_fidelity` (generated, and real as
     ``_real``), the measures that say why a generator misses its baselines.
     """
 
@@ -138,7 +138,7 @@ _POOLED = ("real", "generator", "persistence", "random_walk", "groups")
 class DiscriminativeQuality:
     """How well a classifier tells one intent's synthetic windows from real ones, beside the
     floor (two halves of the real windows) and the trivial generators, persistence and a random
-    walk, prompted as the generator was (:mod:`chatemg.generators.discriminative`)."""
+    walk, prompted as the generator was (:mod:`chatemg.generators.scoring.discriminative`)."""
 
     generator: Discrimination
     floor: Discrimination
@@ -162,7 +162,7 @@ class DiscriminativePool:
     generated parts do not overlap (256-step windows of the public data: about 3 per intent
     and recording on CIIL, 11 on the Myo Armband Dataset), and windows cut closer share
     generated steps. Scored with each recording as a group
-    (:func:`~chatemg.generators.discriminative.discriminative_accuracy`): a fold holds out
+    (:func:`~chatemg.generators.scoring.discriminative.discriminative_accuracy`): a fold holds out
     whole recordings, so no window is scored by a neighbour, by its own prompt's other
     completions, or (for an augmentation) by the real window it perturbs.
 
@@ -209,8 +209,8 @@ class DiscriminativePool:
 
     def scores(self, seed: int) -> dict[str, DiscriminativeQuality]:
         """Per intent label, the scores of the pooled windows (seeded); an intent with too few
-        windows for the floor's halves (:func:`~chatemg.generators.discriminative.scorable`) is
-        left out."""
+        windows for the floor's halves (:func:`~chatemg.generators.scoring.discriminative.scorable`)
+        is left out."""
         out = {}
         for intent, sets in self.windows.items():
             real, generator, persistence, walks, groups = (np.concatenate(sets[k]) for k in _POOLED)

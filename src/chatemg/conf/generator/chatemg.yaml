@@ -16,7 +16,7 @@
 _target_: chatemg.generators.chatemg.ChatEMGGenerator
 _convert_: all
 model:
-  _target_: chatemg.generators.model.preset
+  _target_: chatemg.generators.networks.model.preset
   name: chatemg
   block_size: ${oc.select:window.length,256}  # the contexts it learns: the job's windows
   value_embedding: smooth
@@ -24,7 +24,7 @@ model:
   momentum_reach: 20
   dropout: 0.0
 train:
-  _target_: chatemg.generators.training.TrainConfig
+  _target_: chatemg.generators.networks.training.TrainConfig
   rotations: 8
   flip: false
   lr: 3.0e-3
@@ -42,7 +42,7 @@ train:
 snapshot: ${oc.select:budget.generator_snapshot,null}
 temperature: 0.8
 top_k: 200
-# the decoding step (chatemg.generators.sampling.sample): "off" the eager one; "on" the
+# the decoding step (chatemg.generators.decoding.sampling.sample): "off" the eager one; "on" the
 # static-shape step compiled once per chunk shape and block (generators.static_decoder); "auto"
 # the compiled one for calls large enough to repay the compile
 compile: "off"

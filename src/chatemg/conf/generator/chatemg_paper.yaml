@@ -4,11 +4,11 @@
 _target_: chatemg.generators.chatemg.ChatEMGGenerator
 _convert_: all
 model:
-  _target_: chatemg.generators.model.preset
+  _target_: chatemg.generators.networks.model.preset
   name: chatemg_paper
   block_size: ${oc.select:window.length,256}  # the contexts it learns: the job's windows
 train:
-  _target_: chatemg.generators.training.TrainConfig
+  _target_: chatemg.generators.networks.training.TrainConfig
   # the step budget: the experiment's (budget.generator_train), else this recipe's
   max_steps: ${oc.select:budget.generator_train.max_steps,20000}
   batch_size: ${oc.select:budget.generator_train.batch_size,64}
@@ -23,7 +23,7 @@ snapshot: ${oc.select:budget.generator_snapshot,null}
 temperature: 0.8
 top_k: 200
 max_cache_bytes: 4294967296
-# the decoding step (chatemg.generators.sampling.sample): "off" the eager one; "on" the
+# the decoding step (chatemg.generators.decoding.sampling.sample): "off" the eager one; "on" the
 # static-shape step compiled once per chunk shape and block (generators.static_decoder); "auto"
 # the compiled one for calls large enough to repay the compile
 compile: "off"

@@ -3,11 +3,11 @@
 _target_: chatemg.generators.chatemg.ChatEMGGenerator
 _convert_: all
 model:
-  _target_: chatemg.generators.model.preset
+  _target_: chatemg.generators.networks.model.preset
   name: chatemg_tiny
   block_size: ${oc.select:window.length,256}  # the contexts it learns: the job's windows
 train:
-  _target_: chatemg.generators.training.TrainConfig
+  _target_: chatemg.generators.networks.training.TrainConfig
   lr: 3.0e-3
   # the step budget: the experiment's (budget.generator_train), else this recipe's
   max_steps: ${oc.select:budget.generator_train.max_steps,30}

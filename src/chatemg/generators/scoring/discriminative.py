@@ -21,7 +21,8 @@ with the procedure). 0.5 = indistinguishable, 1.0 = always told apart. What it t
   (:class:`Discrimination`); the reason for it rather than a t interval over the 5 folds'
   accuracies is on :func:`discriminative_accuracy`.
 
-Windows are ``(N, T, 8)`` integers 0..999, as everywhere in :mod:`chatemg.generators.scores`.
+Windows are ``(N, T, 8)`` integers 0..999, as everywhere in
+:mod:`chatemg.generators.scoring.scores`.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """How generated continuations differ from the real ones, measure by measure, per channel.
 
-The proper scores of :mod:`chatemg.generators.scores` say *whether* a generator is worse than a
-random walk; these say *how* (docs/method.md section 8): a sampler whose continuations are too
-smooth, too narrow, memoryless or pulled towards another level fails the energy score for
+The proper scores of :mod:`chatemg.generators.scoring.scores` say *whether* a generator is worse
+than a random walk; these say *how* (docs/method.md section 8): a sampler whose continuations are
+too smooth, too narrow, memoryless or pulled towards another level fails the energy score for
 different reasons, and each reason has a different fix. Each measure is taken on the generated
 part of the windows (steps ``prompt_length ..``) of the generated set and, as its ``_real``
 twin, of the real continuations of the same prompts:

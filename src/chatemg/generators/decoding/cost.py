@@ -1,6 +1,6 @@
 """What generating one window costs the machine: bytes moved and arithmetic, by hand count.
 
-The cached sampler (:mod:`chatemg.generators.sampling`) is judged against the hardware: a
+The cached sampler (:mod:`chatemg.generators.decoding.sampling`) is judged against the hardware: a
 roofline says how many windows per second the algorithm *as configured* could reach if it moved
 its bytes at the machine's memory bandwidth and did its arithmetic at its dense matmul rate,
 whichever takes longer. These functions are that algorithm's bill, per generated window.
@@ -20,7 +20,7 @@ nothing survives in the processor's caches between steps: every key and value it
 own generated positions once), the new position's keys and values written, the outputs
 (written and read once), and the weights (read once per step for the whole chunk of
 ``chunk_windows`` windows). Attention scores are not traffic: on CPU the fused attention
-kernel keeps them in per-thread blocks (:mod:`chatemg.generators.attention`). The prefill
+kernel keeps them in per-thread blocks (:mod:`chatemg.generators.decoding.attention`). The prefill
 writes and reads its prompt's keys and values once. A key or value takes ``cache_itemsize``
 bytes; activations are float32.
 """
@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from chatemg.generators.model import ChatEMGConfig
+from chatemg.generators.networks.model import ChatEMGConfig
 
 BRANCHES = 2  # self, context: the leading axis of every stacked weight and activation
 ACTIVATION_BYTES = 4  # float32 outputs and weights

@@ -34,8 +34,8 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
-from chatemg.generators.channels import rotation_orders
-from chatemg.generators.scores import step_change_floor
+from chatemg.generators.networks.channels import rotation_orders
+from chatemg.generators.scoring.scores import step_change_floor
 from chatemg.lightning_support import early_stopping_trainer, quiet_lightning
 from chatemg.recording import N_CHANNELS
 
@@ -304,7 +304,7 @@ class TrainResult:
     val_losses: tuple[float, ...]
     steps: int
     resumed_from_step: int | None = None  # where an interrupted run was picked up, if it was
-    # the step-change floor (chatemg.generators.scores) fitted on the training split and
+    # the step-change floor (chatemg.generators.scoring.scores) fitted on the training split and
     # scored on the validation chunks: the line a validation curve must go below
     val_floor: float | None = None
     val_every_steps: int | None = None  # the steps between the validation losses

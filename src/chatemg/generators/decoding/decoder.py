@@ -7,13 +7,13 @@ row's keys and values, written in place, so a new step costs one token per row i
 whole sequence.
 
 A decoding step moves about as many bytes as it does arithmetic (on a CPU the two take
-similar times, :mod:`chatemg.generators.cost` counts both and benchmarks/generation.md has the
-measurements): single-query attention reads every cached key and value once per step.
+similar times, :mod:`chatemg.generators.decoding.cost` counts both and benchmarks/generation.md has
+the measurements): single-query attention reads every cached key and value once per step.
 Completions of one prompt share the prompt's keys and values, so those are computed once
 (:meth:`prefill`), stored once (:meth:`new_prefix`) and read once per step for all the
 completions decoded together (:meth:`step`); only each completion's generated positions are
 their own (:meth:`new_suffix`). At 16 completions per prompt this cuts the bytes per window ~3x
-for the CPU preset, 150-step prompts completed to 256 (:func:`~chatemg.generators.cost.
+for the CPU preset, 150-step prompts completed to 256 (:func:`~chatemg.generators.decoding.cost.
 window_bytes`'s count).
 
 The weights are rearranged once, when the decoder is built, to make every op count:
@@ -29,10 +29,11 @@ position still computes keys and values for the cache, but only the last positio
 through attention and the MLP: its output is the only one generation needs.
 
 The decoder runs the backbone every two-branch network shares
-(:class:`~chatemg.generators.model.TwoBranchBackbone`) and ends with the model's own final
-projection, :meth:`~chatemg.generators.model.TwoBranchBackbone.readout`: ChatEMG's tied LM head
-(logits over the vocabulary) or the variational model's mean and log-variance. What is done with
-those outputs (the per-step draw) is the sampler's business (:mod:`chatemg.generators.sampling`).
+(:class:`~chatemg.generators.networks.model.TwoBranchBackbone`) and ends with the model's own final
+projection, :meth:`~chatemg.generators.networks.model.TwoBranchBackbone.readout`: ChatEMG's tied LM
+head (logits over the vocabulary) or the variational model's mean and log-variance. What is done
+with those outputs (the per-step draw) is the sampler's business
+(:mod:`chatemg.generators.decoding.sampling`).
 
 Why a second forward pass instead of the model's own blocks: those run one branch at a time,
 keep no cache, and normalise before every Linear; a cached step through them would need
@@ -59,10 +60,16 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from chatemg.generators.attention import attend, merge
-from chatemg.generators.channels import rotation_orders
-from chatemg.generators.cost import BRANCHES
-from chatemg.generators.model import MLP, Block, Branch, CausalSelfAttention, TwoBranchBackbone
+from chatemg.generators.decoding.attention import attend, merge
+from chatemg.generators.decoding.cost import BRANCHES
+from chatemg.generators.networks.channels import rotation_orders
+from chatemg.generators.networks.model import (
+    MLP,
+    Block,
+    Branch,
+    CausalSelfAttention,
+    TwoBranchBackbone,
+)
 
 #: How a decoding step stores a layer's new keys and values and attends to its generated
 #: positions: ``(kv_s, new, q) -> (y, lse)`` (:meth:`RotationDecoder.decode`).
@@ -307,14 +314,14 @@ class RotationDecoder:
 
         ``prefix`` (:meth:`new_prefix`) holds the p prompts, ``suffix`` (:meth:`new_suffix`)
         the completions' positions before ``t``; this step's keys and values are written into
-        it. Shared-prefix attention (:mod:`chatemg.generators.attention`): each head's m
+        it. Shared-prefix attention (:mod:`chatemg.generators.decoding.attention`): each head's m
         queries attend to their prompt's keys in one pass, so the prompt is read once per
         step, not once per completion; each row's query attends to its own positions; the two
         merge by their log-sum-exps into exactly single-sequence attention.
 
         The generated positions so far are a slice whose length grows with ``t``, so every
         step has other shapes: right for eager execution, not for a compiler, which
-        :mod:`chatemg.generators.static_decoder` serves with the same pass at fixed shapes.
+        :mod:`chatemg.generators.decoding.static_decoder` serves with the same pass at fixed shapes.
         """
         own = t - prefix.size(-2)  # this step's place among the generated positions
 

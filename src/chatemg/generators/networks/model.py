@@ -203,7 +203,7 @@ class TwoBranchBackbone(nn.Module):
     A subclass defines :meth:`_make_readout` (register the final projection; it runs before the
     weights are initialised, so every layer gets the same init), :meth:`readout` (latent
     ``(..., n_embd)`` -> outputs ``(..., n_outputs)``), :attr:`n_outputs` and ``forward``.
-    The cached sampler (:class:`~chatemg.generators.decoder.RotationDecoder`) works for any
+    The cached sampler (:class:`~chatemg.generators.decoding.decoder.RotationDecoder`) works for any
     subclass: it runs the backbone itself and ends with the model's :meth:`readout`.
     """
 
@@ -363,14 +363,14 @@ class ChatEMG(TwoBranchBackbone):
     ``step_logits[row, v - u + vocab - 1]``, one learned number per change. Started at the
     training chunks' log-histogram of one-step changes (:meth:`start_step_prior`), the
     untrained model is the "last value + one-step-change histogram" predictor (the
-    ``nll_floor`` of :mod:`chatemg.generators.scores`) up to its small random head, so training
-    spends its steps on what the context adds instead of rediscovering the shape of a step.
+    ``nll_floor`` of :mod:`chatemg.generators.scoring.scores`) up to its small random head, so
+    training spends its steps on what the context adds instead of rediscovering the shape of a step.
 
     With ``momentum_reach`` > 0 the row is the previous change (clipped to the reach), one row
     of change logits per previous change: real envelopes move in bursts, so a +5 is likely
     followed by a +5, and a network whose prior ignores the previous change must learn that
     at every value separately (the diagnosis in ``benchmarks/generator_quality.md``: 400 steps
-    did not teach it). Started at :func:`~chatemg.generators.scores.momentum_floor`, the
+    did not teach it). Started at :func:`~chatemg.generators.scoring.scores.momentum_floor`, the
     untrained model is the momentum floor.
     """
 
@@ -404,8 +404,8 @@ class ChatEMG(TwoBranchBackbone):
         """Set ``step_logits`` to ``log_probs`` (:attr:`prior_rows`, 2 * vocab - 1): log
         p(change) for changes ``-(vocab - 1) .. vocab - 1`` after each previous change, or
         (2 * vocab - 1,), the same for every previous change
-        (:func:`chatemg.generators.scores.step_change_log_probs`, the rows of
-        :func:`~chatemg.generators.scores.momentum_floor` but its last)."""
+        (:func:`chatemg.generators.scoring.scores.step_change_log_probs`, the rows of
+        :func:`~chatemg.generators.scoring.scores.momentum_floor` but its last)."""
         if not self.config.step_prior:
             raise ValueError("start_step_prior() needs a model with step_prior=True")
         shape = tuple(self.step_logits.shape)

@@ -5,10 +5,10 @@ reference code's and the correctness oracle: for every new step, run the model o
 sequence once per channel rotation (rotation ``r`` puts channel ``r`` first and so predicts
 it), draw the channels' next values, append them as one step. The default (``cached=True``)
 produces the same samples through a key-value cache
-(:class:`~chatemg.generators.decoder.RotationDecoder`): one batched pass over all rotations,
-the prompt prefilled once for all of its completions, then one token per row and step.
+(:class:`~chatemg.generators.decoding.decoder.RotationDecoder`): one batched pass over all
+rotations, the prompt prefilled once for all of its completions, then one token per row and step.
 
-Both work for any :class:`~chatemg.generators.model.TwoBranchBackbone`; two things are
+Both work for any :class:`~chatemg.generators.networks.model.TwoBranchBackbone`; two things are
 pluggable. The *final projection* is the model's own ``readout`` (ChatEMG: the tied LM head ->
 logits; the variational model: a Linear -> mean and log-variance), used by the reference
 algorithm through ``model.next_output`` and by the decoder directly. The *per-step draw* is a
@@ -24,8 +24,8 @@ and a sample does not depend on how the batch is chunked or on which other promp
 The cache has two decoding steps, picked by ``compile`` (``generator.compile``): the eager one
 (``off``, the default) and a static-shape one compiled once per chunk shape and block of
 positions (``on``; ``auto`` where the call repays the compile),
-:mod:`chatemg.generators.static_decoder`. Their outputs agree up to float rounding, so their
-samples differ only where a draw is a near-tie.
+:mod:`chatemg.generators.decoding.static_decoder`. Their outputs agree up to float rounding, so
+their samples differ only where a draw is a near-tie.
 """
 
 from __future__ import annotations
@@ -42,12 +42,12 @@ from functools import cache, partial
 import numpy as np
 import torch
 
-from chatemg.generators import static_decoder
-from chatemg.generators.channels import rotate_channels
-from chatemg.generators.cost import kv_bytes_per_position
-from chatemg.generators.decoder import RotationDecoder
-from chatemg.generators.model import ChatEMGConfig, TwoBranchBackbone
-from chatemg.generators.static_decoder import CompileMode
+from chatemg.generators.decoding import static_decoder
+from chatemg.generators.decoding.cost import kv_bytes_per_position
+from chatemg.generators.decoding.decoder import RotationDecoder
+from chatemg.generators.decoding.static_decoder import CompileMode
+from chatemg.generators.networks.channels import rotate_channels
+from chatemg.generators.networks.model import ChatEMGConfig, TwoBranchBackbone
 
 Samples = torch.Tensor | tuple[torch.Tensor, torch.Tensor]
 
@@ -313,9 +313,9 @@ def _complete(
 
 
 def _static_step(decoder: RotationDecoder, length: int) -> Step:
-    """The compiled static step (:mod:`~chatemg.generators.static_decoder`) as a :data:`Step`:
-    position ``t`` passed as a 0-d tensor and the suffix as the block of it written so far,
-    so that steps differ in their graph only from block to block."""
+    """The compiled static step (:mod:`~chatemg.generators.decoding.static_decoder`) as a
+    :data:`Step`: position ``t`` passed as a 0-d tensor and the suffix as the block of it written so
+    far, so that steps differ in their graph only from block to block."""
     step = static_decoder.compiled_step()
     positions = torch.arange(length, device=decoder.table.device)
 
@@ -426,7 +426,7 @@ def _sample_cached(
     completions (shared-prefix attention, :meth:`RotationDecoder.step`). Samples are decoded
     in chunks (:class:`ChunkPlan`) of at most ``max_batch`` samples whose caches and
     activations fit in :func:`memory_budget` (``max_cache_bytes`` at most), by the eager
-    step or, where ``compile`` says so (:func:`~chatemg.generators.static_decoder.
+    step or, where ``compile`` says so (:func:`~chatemg.generators.decoding.static_decoder.
     use_compiler`), the compiled static one.
     """
     prompts = _checked(model, prompts, length, n_per_prompt)
@@ -477,10 +477,10 @@ def sample(
 
     ``compile`` (``generator.compile``) picks the cache's step: ``off``, the eager one;
     ``on``, the static-shape step compiled once per chunk shape and block
-    (:mod:`chatemg.generators.static_decoder`), whose outputs equal the eager step's up to
+    (:mod:`chatemg.generators.decoding.static_decoder`), whose outputs equal the eager step's up to
     float rounding, so its samples differ only where a draw is a near-tie; ``auto``, the
     compiled one for calls large enough to repay the compile
-    (:func:`~chatemg.generators.static_decoder.use_compiler`). ``off`` never imports the
+    (:func:`~chatemg.generators.decoding.static_decoder.use_compiler`). ``off`` never imports the
     compiler.
     """
     if not cached:

@@ -1,13 +1,13 @@
 """The decoder's step at fixed shapes, so that ``torch.compile`` compiles it a few times per chunk.
 
-The eager step (:meth:`~chatemg.generators.decoder.RotationDecoder.step`) attends to a slice of
-the generated positions that grows by one every step, and reads its position embedding with a
-Python int: a compiler sees a new graph at every step and recompiles for every step index
+The eager step (:meth:`~chatemg.generators.decoding.decoder.RotationDecoder.step`) attends to a
+slice of the generated positions that grows by one every step, and reads its position embedding with
+a Python int: a compiler sees a new graph at every step and recompiles for every step index
 (what the sampling issue's profile found). Here, as in PyTorch's gpt-fast and Hugging Face's
 static key-value cache, the step takes its position as a 0-d tensor, writes its keys and
 values into the suffix (preallocated at full capacity, every completion position) at that
 position, and attends under a mask of the positions written so far. The pass itself is the
-decoder's own (:meth:`~chatemg.generators.decoder.RotationDecoder.decode`): only the
+decoder's own (:meth:`~chatemg.generators.decoding.decoder.RotationDecoder.decode`): only the
 own-position attention differs.
 
 Two things decide whether the compiled step is fast, both measured on the ``chatemg`` preset
@@ -49,7 +49,7 @@ from typing import Literal
 
 import torch
 
-from chatemg.generators.decoder import RotationDecoder
+from chatemg.generators.decoding.decoder import RotationDecoder
 
 CompileMode = Literal["auto", "on", "off"]
 COMPILE_MODES: tuple[str, ...] = ("auto", "on", "off")
@@ -114,8 +114,8 @@ def new_static_suffix(
     positions: int,
     storage: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """:meth:`~chatemg.generators.decoder.RotationDecoder.new_suffix`, zeroed: what the masked
-    attention reads at positions not yet written must be finite."""
+    """:meth:`~chatemg.generators.decoding.decoder.RotationDecoder.new_suffix`, zeroed: what the
+    masked attention reads at positions not yet written must be finite."""
     return decoder.new_suffix(n_prompts, n_completions, positions, storage).zero_()
 
 
@@ -131,8 +131,8 @@ def suffix_window(suffix: torch.Tensor, own: int) -> tuple[torch.Tensor, ...]:
 def attend_written(
     q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, written: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """:func:`~chatemg.generators.attention.attend` over the positions where ``written`` (Lk,)
-    is true, in plain ops (a compiler fuses the mask into the softmax): the others get a score
+    """:func:`~chatemg.generators.decoding.attention.attend` over the positions where ``written``
+    (Lk,) is true, in plain ops (a compiler fuses the mask into the softmax): the others get a score
     of -inf, so an exact zero weight."""
     scores = torch.matmul(q, k.mT).masked_fill_(~written, float("-inf"))
     lse = scores.logsumexp(dim=-1)
@@ -147,8 +147,8 @@ def static_step(
     prefix: torch.Tensor,
     suffix: Sequence[torch.Tensor],
 ) -> torch.Tensor:
-    """:meth:`~chatemg.generators.decoder.RotationDecoder.step` with the position ``t`` a 0-d
-    int64 tensor and ``suffix`` the :func:`suffix_window` at ``t`` of a
+    """:meth:`~chatemg.generators.decoding.decoder.RotationDecoder.step` with the position ``t`` a
+    0-d int64 tensor and ``suffix`` the :func:`suffix_window` at ``t`` of a
     :func:`new_static_suffix`: the same outputs, from shapes that change once per block."""
     own = (t - prefix.size(-2)).view(1)  # this step's place among the generated positions
     written = torch.arange(suffix[0].size(-2), device=t.device) <= own  # (capacity,)

@@ -1,0 +1,12 @@
+"""Completing prompts with a trained two-branch network, fast: the rooms' top floor below the
+generators themselves.
+
+``decoder``: the inference-only network with a key-value cache over the channel rotations
+(``attention`` its two-set attention); ``static_decoder``: its step at fixed shapes for
+``torch.compile``; ``sampling``: the sampler and its memory plan; ``cost``: bytes and FLOPs per
+window, which the generation benchmark holds the decoder to.
+"""
+
+from chatemg.generators.decoding import attention, cost, decoder, sampling, static_decoder
+
+__all__ = ["attention", "cost", "decoder", "sampling", "static_decoder"]
