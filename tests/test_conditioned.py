@@ -9,13 +9,11 @@ store like per-intent models. Tiny preset, a few training steps: seconds per tes
 import json
 
 import numpy as np
-import pandas as pd
 import pytest
 import torch
 from hydra.utils import instantiate
 from mlflow.tracking import MlflowClient
 
-from chatemg.bench.cell import CellResult
 from chatemg.bench.methods import SyntheticMethod, fit_generators
 from chatemg.bench.spec import CellSpec, GeneratorSide
 from chatemg.classifiers.linear import LDAClassifier
@@ -95,20 +93,19 @@ def fold(recordings):
 
 
 def fit_fold(recordings, fold, store):
-    """``fit_generators`` of the synthetic method for ``fold``, and the result it counts in."""
+    """``fit_generators`` of the synthetic method for ``fold`` (it counts what it reused and
+    trained)."""
     spec = CellSpec(SyntheticMethod, WINDOW, prompt_length=PROMPT, seed=3)
-    result = CellResult(pd.DataFrame())
     side = GeneratorSide(tiny, store, config=CONFIG)
-    made = fit_generators(recordings.subset(fold.pool_ids), fold, spec, side, result)
-    return made, result
+    return fit_generators(recordings.subset(fold.pool_ids), fold, spec, side)
 
 
 @pytest.fixture(scope="module")
 def fitted(recordings, fold, tmp_path_factory):
     """A fold's conditioned model, trained into a fresh store."""
     store = GeneratorStore(tmp_path_factory.mktemp("conditioned") / "store")
-    made, result = fit_fold(recordings, fold, store)
-    return store, made, result
+    made = fit_fold(recordings, fold, store)
+    return store, made
 
 
 def test_batches_carry_each_windows_intent_and_unlabelled_ones_stay_pairs():
@@ -182,18 +179,18 @@ def test_each_view_keeps_the_prompt_and_samples_as_the_folded_network(trained):
 
 
 def test_one_store_entry_serves_every_intent_and_a_second_fit_loads_it(recordings, fold, fitted):
-    store, made, result = fitted
-    assert (result.generators_trained, result.generators_reused) == (1, 0)
+    store, made = fitted
+    assert (made.trained, made.reused) == (1, 0)
     (key,) = set(made.keys.values())  # one model's key for the three intents
     entries = [p for p in store.root.iterdir() if not p.name.startswith(".")]
     assert entries == [store.root / key]
     meta = json.loads((store.root / key / META).read_text())
     assert meta["intents"] == [i.label for i in INTENTS] and meta["config"] == CONFIG
     assert served_intents(store.root / key) == INTENTS
-    assert list(result.curves) == [f"{fold.name} relax-open-close"]
+    assert list(made.curves) == ["relax-open-close"]  # the cell's result prefixes the fold
 
-    again, second = fit_fold(recordings, fold, store)
-    assert (second.generators_trained, second.generators_reused) == (0, 1)
+    again = fit_fold(recordings, fold, store)
+    assert (again.trained, again.reused) == (0, 1)
     assert again.keys == made.keys
     real = np.random.default_rng(2).integers(0, 999, size=(1, WINDOW.length, 8))
     for intent in INTENTS:
@@ -204,7 +201,7 @@ def test_one_store_entry_serves_every_intent_and_a_second_fit_loads_it(recording
 
 
 def test_a_stored_conditioned_model_adapts_a_simulated_recording(recordings, fitted):
-    store, made, _ = fitted
+    store, made = fitted
     folder = store.get(made.keys[Intent.OPEN])
     generators = load_generators(dict.fromkeys(INTENTS, folder))
     recording = recordings[recordings.ids[-1]]
@@ -217,7 +214,7 @@ def test_a_stored_conditioned_model_adapts_a_simulated_recording(recordings, fit
 def test_chatemg_adapt_loads_a_conditioned_model_named_for_every_intent(
     recordings, fitted, tmp_path, capsys
 ):
-    store, made, _ = fitted
+    store, made = fitted
     key = made.keys[Intent.RELAX]
     keys = ",".join(f"{i.label}={key}" for i in INTENTS)
     args = [recordings.ids[-1], "--dataset", "simulated", "--generator-keys", keys,
@@ -231,7 +228,7 @@ def test_chatemg_adapt_loads_a_conditioned_model_named_for_every_intent(
 
 
 def test_the_registered_model_generates_the_intent_it_is_asked_for(fitted):
-    store, made, _ = fitted
+    store, made = fitted
     model = _load_pyfunc(str(store.get(made.keys[Intent.CLOSE])))
     prompts = np.random.default_rng(3).integers(0, 999, size=(2, PROMPT, 8))
     out = model.predict(prompts, {"intent": "close", "length": WINDOW.length, "seed": 4})
@@ -242,7 +239,7 @@ def test_the_registered_model_generates_the_intent_it_is_asked_for(fitted):
 
 
 def test_registered_once_and_fetched_elsewhere_it_gives_every_intent(fitted, tmp_path):
-    store, made, _ = fitted
+    store, made = fitted
     key = made.keys[Intent.OPEN]
     uri = tracking_uri(tmp_path)
     client = MlflowClient(tracking_uri=uri)
