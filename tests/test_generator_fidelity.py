@@ -12,6 +12,7 @@ from PIL import Image as PilImage
 from chatemg.bench.figures import prompt_pairs, samples_figure
 from chatemg.generators.fidelity import PER_CHANNEL, continuation_fidelity
 from chatemg.protocol.windows import Windows
+from chatemg.report.display import Display
 from chatemg.report.document import Image
 from chatemg.report.fidelity import SAMPLES_ARTIFACT, fidelity_grid, fidelity_section
 from chatemg.report.tables import QualityRow
@@ -135,7 +136,7 @@ def test_the_report_table_bolds_a_matching_ac1_and_an_nll_below_the_momentum_flo
     for metric in ("step_size", "step_size_real", "std", "std_real", "ks_changes"):
         values[f"fidelity/{metric}"] = {"open": 1.0, "close": 1.0}
     row = _quality_row(values)
-    header, body = fidelity_grid([row])
+    header, body = fidelity_grid([row], Display())
     assert [cells[3].text for cells in body] == ["open", "close"]  # relax logged nothing
     ac1, nll = header.index("AC1 changes"), header.index("NLL (momentum floor)")
     assert [cells[ac1].bold for cells in body] == [True, False]
@@ -153,9 +154,11 @@ def test_the_report_copies_each_datasets_samples_panel_from_its_chatemg_run(tmp_
     values = {"fidelity/step_size": {"open": 1.0}}
     rows = [_quality_row(values, generator="jitter", run_id="no-such-run")]
     rows.append(_quality_row(values, run_id=run.run_id))
-    blocks = fidelity_section(SimpleNamespace(tracking_uri=uri), rows, tmp_path / "report")
+    blocks = fidelity_section(
+        SimpleNamespace(tracking_uri=uri), rows, tmp_path / "report", Display()
+    )
     images = [b for b in blocks if isinstance(b, Image)]
     assert [str(i.path) for i in images] == ["figures/samples-ciil.png"]  # ChatEMG's, not jitter's
     with PilImage.open(tmp_path / "report" / images[0].path) as png:
         assert png.mode == "P"  # stored with a palette, as the report's own figures
-    assert fidelity_section(SimpleNamespace(tracking_uri=uri), [], tmp_path) == []
+    assert fidelity_section(SimpleNamespace(tracking_uri=uri), [], tmp_path, Display()) == []

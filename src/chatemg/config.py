@@ -63,6 +63,24 @@ def group_option(group: str, name: str) -> DictConfig:
         return buildable(compose(config_name=f"{group}/{name}")[group])  # Hydra's default package
 
 
+def display_of(group: str, name: str) -> dict[str, str]:
+    """The :data:`DISPLAY` block of ``<group>/<name>`` as Hydra composes it, each value as the
+    bench tags it (:func:`display_text`: ``{"label": "Oracle (real)", "order": "60",
+    "adds_windows": "true", ...}``); empty where the option has none or is no option of the
+    group (a name from an older checkout)."""
+    with _hydra() as instance:
+        if name not in instance.config_loader().get_group_options(group):
+            return {}
+        node = compose(config_name=f"{group}/{name}")[group].get(DISPLAY)
+        block = OmegaConf.to_container(node, resolve=True) if node else {}
+        return {str(key): display_text(value) for key, value in block.items()}
+
+
+def display_text(value: object) -> str:
+    """A display value as a run's tag holds it: ``true`` / ``false`` for a flag, else its text."""
+    return str(value).lower() if isinstance(value, bool) else str(value)
+
+
 def compose_job(overrides: list[str], with_hydra: bool = False) -> DictConfig:
     """The benchmark's root config with ``overrides``, as ``chatemg-bench`` would compose it.
 

@@ -66,6 +66,9 @@ DISCRIMINATIVE_METRICS = (
 #: windows and (oracle split only) on N held-out real windows, test on real; on all query
 #: windows, then on the single-intent ones (the report reads them back).
 CONTROLS = ("tstr", "trtr", "tstr_real", "tstr_pure", "trtr_pure", "tstr_real_pure")
+#: The ``generator`` tag of a run whose method takes no generator (reports tell the rows that
+#: show a generator by it).
+NO_GENERATOR = "none"
 
 #: Tries to log a run's datasets (a parallel job may insert the same dataset at once).
 DATASET_ATTEMPTS = 3

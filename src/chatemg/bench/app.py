@@ -39,7 +39,7 @@ from chatemg.bench.figures import (
 )
 from chatemg.bench.sources import dataset_names, dataset_tag, job_data
 from chatemg.bench.spec import CellSpec, GeneratorSide, QueryMode, TrainingMethod
-from chatemg.config import CONFIG_PATH, DISPLAY, buildable
+from chatemg.config import CONFIG_PATH, DISPLAY, buildable, display_text
 from chatemg.errors import ChatEMGError, ConfigError
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
@@ -48,6 +48,7 @@ from chatemg.stats import summarize_subjects
 from chatemg.synthesis import Quality
 from chatemg.tracking import (
     CONTROLS,
+    NO_GENERATOR,
     PARENT_TAG,
     QUALITY_METRICS,
     CurveLogger,
@@ -58,7 +59,6 @@ from chatemg.tracking import (
 )
 from chatemg.zoo import GeneratorStore, ModelRegistry
 
-NO_GENERATOR = "none"  # the generator tag of a method that takes none
 log = logging.getLogger(__name__)  # Hydra sends it to the console and to each job's log file
 OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)
 
@@ -126,7 +126,7 @@ def display_tags(cfg: DictConfig, generator: str) -> dict[str, str]:
     tags = {}
     for part, node in parts.items():
         for key, value in (node.get(DISPLAY) or {}).items():
-            tags[f"{part}_{key}"] = str(value).lower() if isinstance(value, bool) else str(value)
+            tags[f"{part}_{key}"] = display_text(value)
     return tags
 
 

@@ -2,16 +2,17 @@
 
 An ablation sweep (``experiment=ablation``) runs one design choice at a time, the points of
 ``conf/ablation_points.yaml`` (``+ablation=<knob>_<value>``), and every run carries
-``ablation_knob`` and ``ablation_value`` tags. Runs of the knob ``reference`` (Self
-(balanced), Self, jitter) are the baselines every other point is read against: each point is
-compared with the control, Self (balanced) of the same classifier (Self in sweeps that did not
-run it), with the subject as the unit (Hodges-Lehmann shift over the subjects' mean
-differences, its exact signed-rank interval, two-sided signed-rank p-value and equivalence
-p-value each Holm-adjusted over the table's points, and the verdict they give by
-:mod:`chatemg.verdict`), the paper's unpaired rank-sum p-value beside it. An ablation has few
-subjects and many points: where the smallest Holm value the points can reach
-(:func:`chatemg.stats.smallest_holm`) is not below the significance level, no test is run at
-all and the points are estimates with intervals ("not testable"), which the table says.
+``ablation_knob`` and ``ablation_value`` tags. Runs of the knob ``reference`` (Self (balanced),
+Self, jitter) are the baselines every other point is read against: each point is compared with
+the control, Self (balanced) of the same classifier (the reference of a method without a
+generator first in order, Self, in sweeps that did not run it), with the subject as the unit
+(Hodges-Lehmann shift over the subjects' mean differences, its exact signed-rank interval,
+two-sided signed-rank p-value and equivalence p-value each Holm-adjusted over the table's
+points, and the verdict they give by :mod:`chatemg.verdict`), the paper's unpaired rank-sum
+p-value beside it. An ablation has few subjects and many points: where the smallest Holm value
+the points can reach (:func:`chatemg.stats.smallest_holm`) is not below the significance level,
+no test is run at all and the points are estimates with intervals ("not testable"), which the
+table says.
 """
 
 from __future__ import annotations
@@ -23,24 +24,21 @@ import pandas as pd
 
 from chatemg import stats
 from chatemg.intents import INTENTS
+from chatemg.report.display import Display
 from chatemg.report.sweep import Sweep
 from chatemg.report.tables import (
-    CLASSIFIER_LABELS,
     SIGNIFICANCE,
     STATS_SEED,
     Cell,
     format_p,
     pairing_keys,
 )
+from chatemg.tracking import NO_GENERATOR
 from chatemg.verdict import decide
 
+#: The knob whose values (``conf/ablation_points.yaml``: a method's name, or a generator's)
+#: are what every other point is read against.
 REFERENCE = "reference"
-#: The reference values a point is compared with, the first a sweep ran: Self (balanced), the
-#: suite's control (synthetic windows add as many per intent, so a gain over Self alone may be
-#: only the balance), else Self (ablation sweeps before the control was a point).
-CONTROLS = ("self_balanced", "self")
-#: Their labels in the tables.
-CONTROL_LABELS = {"self_balanced": "Self (bal.)", "self": "Self"}
 #: The fields of a point compared with Self (all None for the Self reference itself).
 COMPARED = (
     "n_subjects", "estimate", "ci_low", "ci_high", "ci_level", "mean_difference", "p_floor",
@@ -61,7 +59,7 @@ class AblationPoint:
     value: str
     classifier: str
     run_id: str
-    control: str  # the reference value compared with (CONTROLS)
+    control: str  # the reference value compared with (the control method's name, _control)
     accuracy: float  # recording level: mean over intent-inferral recordings
     accuracy_std: float
     nrmse: float | None  # mean over intents (None for runs without synthetic data)
@@ -99,8 +97,7 @@ def ablation_points(sweep: Sweep, margin: float = stats.MARGIN) -> list[Ablation
         run_id: group.set_index(keys)["accuracy"]
         for run_id, group in sweep.recordings.groupby("run_id")
     }
-    references = set(runs.loc[runs["ablation_knob"] == REFERENCE, "ablation_value"])
-    control = next((value for value in CONTROLS if value in references), CONTROLS[0])
+    control = _control(runs[runs["ablation_knob"] == REFERENCE], sweep.display)
     selfs = {
         run["classifier"]: accuracies[run["run_id"]]
         for _, run in runs.iterrows()
@@ -128,6 +125,19 @@ def ablation_points(sweep: Sweep, margin: float = stats.MARGIN) -> list[Ablation
     points = [AblationPoint(**(dict.fromkeys(COMPARED) | f)) for f in fields]
     knobs = list(dict.fromkeys(p.knob for p in points))
     return sorted(points, key=lambda p: (knobs.index(p.knob), value_order(p.value), p.classifier))
+
+
+def _control(references: pd.DataFrame, display: Display) -> str:
+    """The reference value the points are compared with: the suite's control (Self
+    (balanced): synthetic windows add as many per intent, so a gain over Self alone may be
+    only the balance), else, in sweeps from before it was a point, the reference of the first
+    method in order that takes no generator (Self)."""
+    baselines = references[references["generator"] == NO_GENERATOR]
+    ranked = sorted(
+        zip(baselines["method"], baselines["ablation_value"], strict=True),
+        key=lambda pair: (pair[0] != display.control, display.order("method", pair[0])),
+    )
+    return str(ranked[0][1]) if ranked else str(display.control)
 
 
 def _against_self(values: pd.Series, baseline: pd.Series, margin: float) -> dict[str, object]:
@@ -212,15 +222,17 @@ def value_order(value: str) -> tuple[int, float, str]:
         return (2 if value == "none" else 1, 0.0, value)
 
 
-def ablation_grid(points: list[AblationPoint]) -> tuple[list[str], list[list[Cell]]]:
+def ablation_grid(
+    points: list[AblationPoint], display: Display
+) -> tuple[list[str], list[list[Cell]]]:
     """Rows knob x value; per classifier the accuracy (%), the shift over Self with its
     interval, and its Holm-adjusted p where the points are tested; the NRMSE."""
     classifiers = list(dict.fromkeys(p.classifier for p in points))
     header = ["Knob", "Value"]
     for classifier in classifiers:
-        label = CLASSIFIER_LABELS.get(classifier, classifier)
+        label = display.classifier(classifier)
         header += [
-            f"{label} accuracy", f"{label} Δ {control_label(points)} [CI]",
+            f"{label} accuracy", f"{label} Δ {control_label(points, display)} [CI]",
             f"{label} verdict (p Holm)",
         ]  # fmt: skip
     header.append("NRMSE")
@@ -263,24 +275,28 @@ def ablation_summary(points: list[AblationPoint]) -> list[dict[str, object]]:
     ]  # fmt: skip
 
 
-def control_label(points: list[AblationPoint]) -> str:
-    """The label of what the points are compared with."""
-    return CONTROL_LABELS[points[0].control] if points else CONTROL_LABELS[CONTROLS[0]]
+def control_label(points: list[AblationPoint], display: Display) -> str:
+    """The short label of what the points are compared with (a reference value is the name
+    of the method it runs)."""
+    control = points[0].control if points else display.control
+    return display.short("method", control) if control else display.control_short
 
 
 def point_name(point: AblationPoint) -> str:
     return f"{point.knob}={point.value}"
 
 
-def ablation_headline_grid(points: list[AblationPoint]) -> tuple[list[str], list[list[Cell]]]:
+def ablation_headline_grid(
+    points: list[AblationPoint], display: Display
+) -> tuple[list[str], list[list[Cell]]]:
     """The first screen's table: one row per compared point, per classifier its shift over
     Self [interval] and verdict (accuracies and NRMSE are the details' grid)."""
     compared = [p for p in points if p.estimate is not None]
     classifiers = list(dict.fromkeys(p.classifier for p in compared))
     header = ["Point"]
     for classifier in classifiers:
-        label = CLASSIFIER_LABELS.get(classifier, classifier)
-        header += [f"{label} Δ {control_label(points)} [CI]", f"{label} verdict"]
+        label = display.classifier(classifier)
+        header += [f"{label} Δ {control_label(points, display)} [CI]", f"{label} verdict"]
     body = []
     for name in dict.fromkeys(point_name(p) for p in compared):
         row = [Cell(name)]

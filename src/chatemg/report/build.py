@@ -19,6 +19,7 @@ import re
 import shlex
 import shutil
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -34,6 +35,7 @@ from chatemg.report.ablation import (
     control_label,
     value_order,
 )
+from chatemg.report.display import Display
 from chatemg.report.document import (
     FIRST_SCREEN_WIDTH,
     Block,
@@ -49,7 +51,6 @@ from chatemg.report.dose import dose_fits, dose_points, dose_section, dose_summa
 from chatemg.report.extras import RUN_FIGURES, PanelRun, panel_runs, publish_extras
 from chatemg.report.fidelity import fidelity_section
 from chatemg.report.findings import (
-    CONTROL,
     DIRTY,
     QUESTION,
     Finding,
@@ -71,7 +72,6 @@ from chatemg.report.plots import (
 from chatemg.report.sweep import SETTINGS, ReportError, Sweep
 from chatemg.report.tables import (
     METRIC_SUFFIX,
-    PRIMARY_GENERATORS,
     AccuracyRow,
     AccuracyTable,
     Cell,
@@ -81,7 +81,6 @@ from chatemg.report.tables import (
     combined_comparisons,
     combined_grid,
     json_fields,
-    method_label,
     quality_grid,
     quality_rows,
 )
@@ -149,6 +148,7 @@ def title_of(sweep: Sweep) -> str:
 def _build(
     sweep: Sweep, folder: Path, command: str, html: bool, run_figures: bool, margin: float
 ) -> None:
+    display = sweep.display
     tables = accuracy_tables(sweep, margin)
     combined = combined_comparisons(tables, margin)
     quality = quality_rows(sweep)
@@ -159,23 +159,26 @@ def _build(
     title = title_of(sweep)
     (folder / "tables").mkdir()
     blocks: list[Block] = [Heading(title, 1)]
-    dose = dose_section(levels, models, anchors, fits, dose_rows, folder, FIRST_SCREEN_WIDTH)
+    dose = dose_section(
+        levels, models, anchors, fits, dose_rows, folder, FIRST_SCREEN_WIDTH, display
+    )
     ablation = ablation_points(sweep, margin)
-    first = dose + _ablation_findings(ablation, folder)
+    first = dose + _ablation_findings(ablation, folder, display)
     blocks += _findings_section(sweep, headline, combined, folder, first)
     blocks += [Heading("Details"), Paragraph(_summary(sweep))]
     figures = _accuracy_files(tables, folder)
     shown = APPENDIX_ONLY if ablation else WITH_COMPARISONS
-    accuracy = _accuracy_section(tables, shown, figures)
-    rest = _combined_section(combined, folder) + _quality_section(quality, folder)
-    rest += _ablation_section(ablation) + _settings_section(sweep)
+    accuracy = _accuracy_section(tables, shown, figures, display)
+    rest = _combined_section(combined, folder, display, primary_labels(tables))
+    rest += _quality_section(quality, folder, display)
+    rest += _ablation_section(ablation, display) + _settings_section(sweep)
     if len(to_markdown(blocks + accuracy + rest).encode()) > REPORT_MD_BUDGET:
-        accuracy = _accuracy_section(tables, TABLES_ONLY, figures)
+        accuracy = _accuracy_section(tables, TABLES_ONLY, figures, display)
     blocks += accuracy + rest
     panels = panel_runs(sweep)
     appendix = _appendix(sweep, tables, combined, title)
-    appendix += _quality_appendix(quality)
-    appendix += fidelity_section(sweep, quality, folder)
+    appendix += _quality_appendix(quality, display)
+    appendix += fidelity_section(sweep, quality, folder, display)
     report_run = None
     if html or run_figures:
         report_run = publish_extras(sweep, blocks + appendix, folder, panels, title, command, html)
@@ -230,6 +233,8 @@ def _findings_section(
 ) -> list[Block]:
     """The first screen: the question, what was run, the ``first`` findings of a scaling or
     ablation sweep, the headline, its sentences, its figure."""
+    display = sweep.display
+    control = display.control_label
     blocks: list[Block] = [
         Heading("Findings"),
         Paragraph(f"**Question.** {QUESTION}", FIRST_SCREEN_WIDTH),
@@ -237,21 +242,22 @@ def _findings_section(
         *first,
     ]
     if headline:
-        header, body = headline_grid(headline)
+        header, body = headline_grid(headline, display)
         margin = 100 * headline[0].margin
         caption = (
             f"Accuracy (%) averaged over subjects; Δ = Hodges-Lehmann shift of ChatEMG -"
-            f" {CONTROL} over subjects (percentage points) with its exact 95 % interval;"
+            f" {control} over subjects (percentage points) with its exact 95 % interval;"
             f" verdict by the rules in [reports/README.md]({GLOSSARY}#verdicts), margin"
             f" ±{margin:g} points. Details, p-values and every other comparison below and in"
             f" [{APPENDIX}]({APPENDIX})."
         )
         blocks.append(Table(header, body, caption, FIRST_SCREEN_WIDTH))
     if headline or not first:
-        blocks.append(Paragraph(" ".join(sentences(headline, combined)), FIRST_SCREEN_WIDTH))
+        text = " ".join(sentences(headline, combined, display))
+        blocks.append(Paragraph(text, FIRST_SCREEN_WIDTH))
     if headline:
-        png = save(headline_figure(headline, combined), folder / "figures", "headline")
-        blocks.append(Image(png.relative_to(folder), f"ChatEMG - {CONTROL} per row, verdicts"))
+        png = save(headline_figure(headline, combined, display), folder / "figures", "headline")
+        blocks.append(Image(png.relative_to(folder), f"ChatEMG - {control} per row, verdicts"))
     blocks.append(Paragraph(f"Every statistic is defined in [reports/README.md]({GLOSSARY})."))
     return blocks
 
@@ -288,13 +294,16 @@ FIGURE_METRICS = {
 }
 
 
-def _shown(row: AccuracyRow, synthetic: str) -> bool:
-    """The comparisons report.md lists: the primary generators against every row, and every
-    generator against Self (balanced); the appendix has every pair."""
-    return synthetic in PRIMARY_LABELS or row.method == CONTROL
+def primary_labels(tables: list[AccuracyTable]) -> set[str]:
+    """The labels of the rows whose generators make the primary family (ChatEMG's)."""
+    return {row.method for table in tables for row in table.rows if row.primary}
 
 
-PRIMARY_LABELS = {method_label("synthetic", g) for g in PRIMARY_GENERATORS}
+def _shown(table: AccuracyTable) -> Callable[[AccuracyRow, str], bool]:
+    """Which comparisons of ``table`` report.md lists: the primary generators against every
+    row, and every generator against Self (balanced); the appendix has every pair."""
+    primary, control = primary_labels([table]), table.display.control_label
+    return lambda row, synthetic: synthetic in primary or row.method == control
 
 
 #: What report.md shows of each accuracy table: the table with its main comparisons; the
@@ -327,7 +336,9 @@ def _accuracy_files(tables: list[AccuracyTable], folder: Path) -> list[Block]:
     return figures
 
 
-def _accuracy_section(tables: list[AccuracyTable], shown: str, figures: list[Block]) -> list[Block]:
+def _accuracy_section(
+    tables: list[AccuracyTable], shown: str, figures: list[Block], display: Display
+) -> list[Block]:
     """Each accuracy table as ``shown`` says, then the summary ``figures``."""
     blocks: list[Block] = [Heading("Query accuracy")]
     if shown == APPENDIX_ONLY:
@@ -342,13 +353,13 @@ def _accuracy_section(tables: list[AccuracyTable], shown: str, figures: list[Blo
             Paragraph(
                 f"Each table's paired comparisons are in [{APPENDIX}]({APPENDIX}) (this file"
                 " would pass its 40 KB budget with them); the headline holds ChatEMG's against"
-                f" {CONTROL}."
+                f" {display.control_label}."
             )
         )
     if shown != APPENDIX_ONLY:
         # the first table shown explains its columns in full, the later refer to it
         for index, table in enumerate(t for t in tables if t.metric == SHOWN_METRIC):
-            blocks += _table_blocks(table, _shown, index == 0, shown == WITH_COMPARISONS)
+            blocks += _table_blocks(table, _shown(table), index == 0, shown == WITH_COMPARISONS)
     return blocks + figures
 
 
@@ -387,28 +398,32 @@ COMPARISON_CAPTION_AGAIN = (
 )
 
 
-def _combined_section(rows: list[CombinedRow], folder: Path) -> list[Block]:
+def _combined_section(
+    rows: list[CombinedRow], folder: Path, display: Display, primary: set[str]
+) -> list[Block]:
     """The main combined comparisons (accuracy and balanced accuracy) that pool two tables or
-    more (one table's are its own comparisons, above) and the forest plot."""
+    more (one table's are its own comparisons, above) and the forest plot; ``primary`` the
+    labels of the primary family's generators."""
     main = [
         r
         for r in rows
         if r.metric in ("accuracy", "balanced_accuracy")
-        and (r.synthetic in PRIMARY_LABELS or r.baseline == CONTROL)
+        and (r.synthetic in primary or r.baseline == display.control_label)
     ]
     if not main:
         return []
     blocks: list[Block] = [Heading("Comparisons combined over scenarios and datasets")]
     shown = [r for r in main if r.pooled]
     if shown:
-        header, body = combined_grid(shown)
+        header, body = combined_grid(shown, display)
         blocks.append(Table(header, body, COMBINED_CAPTION))
     else:
         blocks.append(Paragraph(NOTHING_COMBINED))
     blocks.append(Paragraph(combination_note(rows)))
     for metric in dict.fromkeys(r.metric for r in shown):  # a forest draws a combination
         stem = "forest" if metric == "accuracy" else f"forest-{metric.replace('_', '-')}"
-        png = save(forest_figure([r for r in rows if r.metric == metric]), folder / "figures", stem)
+        figure = forest_figure([r for r in rows if r.metric == metric], display)
+        png = save(figure, folder / "figures", stem)
         blocks.append(Image(png.relative_to(folder), f"Forest plot of the comparisons ({metric})"))
     return blocks
 
@@ -446,7 +461,7 @@ def _appendix(
         blocks += _table_blocks(table, first=index == 0)
     pooled = [row for row in combined if row.pooled]  # one table's are its own
     if pooled:
-        header, body = combined_grid(pooled)
+        header, body = combined_grid(pooled, sweep.display)
         blocks += [Heading("Every combined comparison"), Table(header, body, COMBINED_CAPTION)]
     return blocks
 
@@ -466,29 +481,29 @@ def combination_note(rows: list[CombinedRow]) -> str:
     return text
 
 
-def _quality_section(rows: list[QualityRow], folder: Path) -> list[Block]:
+def _quality_section(rows: list[QualityRow], folder: Path, display: Display) -> list[Block]:
     """The ChatEMG rows of the quality table (each beside its baselines) and the figure of
     every generator; the appendix has every generator's rows."""
     if not rows:
         return []
-    shown = [r for r in rows if r.generator in PRIMARY_GENERATORS] or rows
-    header, body = quality_grid(shown)
+    shown = [r for r in rows if display.primary(r.generator)] or rows
+    header, body = quality_grid(shown, display)
     caption = QUALITY_CAPTION + (
         f" Rows of the other generators: [{APPENDIX}]({APPENDIX})."
         if len(shown) < len(rows)
         else ""
     )
     return _table_and_figure(
-        "Synthetic data quality", Table(header, body, caption), quality_figure(rows),
+        "Synthetic data quality", Table(header, body, caption), quality_figure(rows, display),
         folder, "quality", "Energy score per intent, each generator beside the baselines",
     )  # fmt: skip
 
 
-def _quality_appendix(rows: list[QualityRow]) -> list[Block]:
+def _quality_appendix(rows: list[QualityRow], display: Display) -> list[Block]:
     """Every generator's quality rows, where the main table shows only ChatEMG's."""
-    if not rows or all(r.generator in PRIMARY_GENERATORS for r in rows):
+    if not rows or all(display.primary(r.generator) for r in rows):
         return []
-    header, body = quality_grid(rows)
+    header, body = quality_grid(rows, display)
     return [
         Heading("Synthetic data quality, every generator"),
         Table(header, body, QUALITY_CAPTION),
@@ -524,15 +539,15 @@ QUALITY_CAPTION = (
 )
 
 
-def _ablation_findings(points: list[AblationPoint], folder: Path) -> list[Block]:
+def _ablation_findings(points: list[AblationPoint], folder: Path, display: Display) -> list[Block]:
     """An ablation sweep's first screen: its sentences, its figure, each point's shift over
     Self with its verdict (the accuracies and NRMSE are the details' grid)."""
-    sentences_ = ablation_sentences(points)
+    sentences_ = ablation_sentences(points, display)
     if not sentences_:
         return []
-    header, body = ablation_headline_grid(points)
+    header, body = ablation_headline_grid(points, display)
     compared = [p for p in points if p.ci_level is not None]
-    control = control_label(points)
+    control = control_label(points, display)
     caption = (
         f"Δ {control} = Hodges-Lehmann shift of the point over {control} with the same"
         " classifier, the subject the unit (percentage points), with its exact signed-rank"
@@ -541,7 +556,7 @@ def _ablation_findings(points: list[AblationPoint], folder: Path) -> list[Block]
         f" [reports/README.md]({GLOSSARY}#verdicts). Accuracies, p-values and NRMSE in the"
         " details below."
     )
-    png = save(ablation_figure(points), folder / "figures", "ablation")
+    png = save(ablation_figure(points, display), folder / "figures", "ablation")
     return [
         Paragraph(" ".join(sentences_), FIRST_SCREEN_WIDTH),
         Image(png.relative_to(folder), "Accuracy and NRMSE against each design choice"),
@@ -549,11 +564,11 @@ def _ablation_findings(points: list[AblationPoint], folder: Path) -> list[Block]
     ]
 
 
-def _ablation_section(points: list[AblationPoint]) -> list[Block]:
+def _ablation_section(points: list[AblationPoint], display: Display) -> list[Block]:
     if not points:
         return []
-    header, body = ablation_grid(points)
-    control = control_label(points)
+    header, body = ablation_grid(points, display)
+    control = control_label(points, display)
     caption = (
         "One design choice at a time (every other setting the sweep's baseline). Accuracy ="
         f" mean ± std over intent-inferral recordings (%, recording level); Δ {control} ="

@@ -2,9 +2,9 @@
 
 A scaling sweep keeps one training run per seed at several steps (``budget.generator_snapshot``
 on each job: 0, the untrained momentum chain, up to the longest run) and scores every snapshot
-downstream beside Self (balanced), with the anchors - random walk, persistence, nearest and the
-oracle's held-out real windows - on the same axis. Whether a better generator buys accuracy,
-and how good it must be to stop losing, is read here:
+downstream beside Self (balanced), with the anchors - the sweep's other generators (random
+walk, persistence, nearest) and the oracle's held-out real windows - on the same axis. Whether
+a better generator buys accuracy, and how good it must be to stop losing, is read here:
 
 - **quality**, a score every point has: the energy-score skill against persistence,
   ``1 - energy / energy_persistence`` per intent, averaged over intents (0 = persistence,
@@ -37,23 +37,14 @@ from scipy.stats import spearmanr
 from chatemg import stats
 from chatemg.intents import INTENTS
 from chatemg.report.ablation import compare_with_self, holm_verdicts
+from chatemg.report.display import Display
 from chatemg.report.document import Block, Image, Paragraph, Table
 from chatemg.report.plots import save
 from chatemg.report.sweep import Sweep
-from chatemg.report.tables import (
-    CLASSIFIER_LABELS,
-    PRIMARY_GENERATORS,
-    STATS_SEED,
-    Cell,
-    mean_over_runs,
-    method_label,
-    run_scores,
-)
+from chatemg.report.tables import STATS_SEED, Cell, mean_over_runs, run_scores
+from chatemg.tracking import NO_GENERATOR
 
 SNAPSHOT = "params.budget.generator_snapshot"
-CONTROL = "self_balanced"
-ORACLE = "oracle"
-ANCHOR_GENERATORS = ("random_walk", "persistence", "nearest")
 #: Subject-cluster bootstrap resamples of the mixed model.
 RESAMPLES = 300
 #: The fewest levels a trend or a model is fitted over.
@@ -150,20 +141,20 @@ def _point(
 
 def dose_points(sweep: Sweep) -> tuple[list[DosePoint], list[DosePoint], list[DosePoint]]:
     """The sweep's levels, models and anchors (all empty for a sweep without snapshots)."""
-    runs = sweep.runs
+    runs, display = sweep.runs, sweep.display
     if SNAPSHOT not in runs:
         return [], [], []
     steps = pd.to_numeric(runs[SNAPSHOT], errors="coerce")
-    trained = (runs["method"] == "synthetic") & runs["generator"].isin(PRIMARY_GENERATORS)
+    trained = runs["generator"].map(display.primary).astype(bool)
     models = runs[trained & steps.notna()].assign(step=steps[trained & steps.notna()].astype(int))
     if models.empty:
         return [], [], []
     scores = run_scores(sweep.recordings, "accuracy")
     controls = {
         str(c): mean_over_runs(scores, [r for r in g["run_id"] if r in scores])
-        for c, g in runs[runs["method"] == CONTROL].groupby("classifier")
+        for c, g in runs[runs["method"] == display.control].groupby("classifier")
     }
-    label = method_label("synthetic", str(models["generator"].iloc[0]))
+    label = display.label("generator", str(models["generator"].iloc[0]))
     levels, each = [], []
     for step, level in models.groupby("step", sort=True):
         name = f"{label} step {step}"
@@ -171,15 +162,16 @@ def dose_points(sweep: Sweep) -> tuple[list[DosePoint], list[DosePoint], list[Do
         for seed, model in level.groupby("params.seed", sort=True):
             each.append(_point(f"{label} step {step} seed {seed}", None, int(step), int(seed),
                                model, scores, controls))  # fmt: skip
-    anchors = []
-    for generator in ANCHOR_GENERATORS:
-        mine = runs[(runs["method"] == "synthetic") & (runs["generator"] == generator)]
-        if not mine.empty:
-            name = method_label("synthetic", generator)
-            anchors.append(_point(name, name, None, None, mine, scores, controls))
-    oracle = runs[runs["method"] == ORACLE]
+    anchors = []  # the other generators, in display order, then the oracle
+    others = runs[~trained & (runs["generator"] != NO_GENERATOR)]
+    ordered = sorted(set(others["generator"]), key=lambda g: (display.order("generator", g), g))
+    for generator in ordered:
+        name = display.label("generator", generator)
+        mine = others[others["generator"] == generator]
+        anchors.append(_point(name, name, None, None, mine, scores, controls))
+    oracle = runs[runs["method"] == display.bound]
     if not oracle.empty:
-        name = method_label(ORACLE, "none")
+        name = display.label("method", display.bound)
         anchors.append(_point(name, name, None, None, oracle, scores, controls, skill=1.0))
     return levels, each, anchors
 
@@ -314,12 +306,15 @@ def _signed(value: float | None, scale: float = 100.0, spec: str = "+.1f") -> st
     return "–" if value is None or not np.isfinite(value) else format(scale * value, spec)
 
 
-def dose_grid(rows: list[dict[str, object]]) -> tuple[list[str], list[list[Cell]]]:
+def dose_grid(
+    rows: list[dict[str, object]], display: Display
+) -> tuple[list[str], list[list[Cell]]]:
     """One line per point and classifier: quality, gain over Self (balanced) and verdict."""
-    header = ["Point", "Classifier", "Skill", "Subjects", "Δ vs Self (bal.) [95 % CI]", "Verdict"]
+    shift = f"Δ vs {display.control_short} [95 % CI]"
+    header = ["Point", "Classifier", "Skill", "Subjects", shift, "Verdict"]
     body = [
         [
-            Cell(str(r["name"])), Cell(CLASSIFIER_LABELS.get(r["classifier"], r["classifier"])),
+            Cell(str(r["name"])), Cell(display.classifier(str(r["classifier"]))),
             Cell(_signed(r["skill"], 1.0, ".3f")), Cell(str(r["n_subjects"])),
             Cell(f"{_signed(r['estimate'])} [{_signed(r['ci_low'])}, {_signed(r['ci_high'])}]"),
             Cell(str(r["verdict"]), bold=True),
@@ -329,11 +324,11 @@ def dose_grid(rows: list[dict[str, object]]) -> tuple[list[str], list[list[Cell]
     return header, body
 
 
-def dose_sentence(fits: list[DoseFit]) -> str:
+def dose_sentence(fits: list[DoseFit], display: Display) -> str:
     """The measured relationship per classifier, in one sentence."""
     parts = []
     for f in fits:
-        label = CLASSIFIER_LABELS.get(f.classifier, f.classifier)
+        label = display.classifier(f.classifier)
         if not f.mixed_model:
             parts.append(f"{label}: {f.zero_crossing.get('reason', 'no fit')}")
             continue
@@ -357,7 +352,7 @@ def dose_sentence(fits: list[DoseFit]) -> str:
     )
 
 
-def dose_figure(levels, each, anchors, fits) -> Figure:
+def dose_figure(levels, each, anchors, fits, display: Display) -> Figure:
     """Gain over Self (balanced) against skill, one panel per classifier: the models (one
     line per seed through its steps), the levels' means, the anchors, the fitted line."""
     classifiers = [f.classifier for f in fits]
@@ -384,9 +379,9 @@ def dose_figure(levels, each, anchors, fits) -> Figure:
             m = fit.mixed_model
             ax.plot(xs, 100 * (m["intercept"] + m["slope"] * xs), color="black", linewidth=1)
         ax.axhline(0, color="gray", linewidth=1)
-        ax.set_title(CLASSIFIER_LABELS.get(c, c), fontsize=10)
+        ax.set_title(display.classifier(c), fontsize=10)
         ax.set_xlabel("energy-score skill vs persistence (1 = real)")
-        ax.set_ylabel("accuracy - Self (balanced) (points)")
+        ax.set_ylabel(f"accuracy - {display.control_label} (points)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     figure.tight_layout()
@@ -404,15 +399,16 @@ CAPTION = (
 def dose_section(
     levels: list[DosePoint], each: list[DosePoint], anchors: list[DosePoint],
     fits: list[DoseFit], rows: list[dict[str, object]], folder: Path, width: int,
+    display: Display,
 ) -> list[Block]:  # fmt: skip
     """A scaling sweep's findings (its first screen): the sentence, the table, the figure,
     prose wrapped at ``width``; nothing for a sweep without snapshots."""
     if not levels:
         return []
-    header, body = dose_grid(rows)
-    png = save(dose_figure(levels, each, anchors, fits), folder / "figures", "dose")
+    header, body = dose_grid(rows, display)
+    png = save(dose_figure(levels, each, anchors, fits, display), folder / "figures", "dose")
     return [
-        Paragraph(dose_sentence(fits), width),
+        Paragraph(dose_sentence(fits, display), width),
         Table(header, body, CAPTION, width),
         Image(png.relative_to(folder), "Gain over Self (balanced) against skill"),
     ]

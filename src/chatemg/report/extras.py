@@ -17,8 +17,8 @@ from pathlib import Path
 from chatemg.provenance import git_sha
 from chatemg.report.document import Block, Heading, Image, to_html
 from chatemg.report.sweep import Sweep, download_figure
-from chatemg.report.tables import in_brackets, method_label, slug
-from chatemg.tracking import job_run
+from chatemg.report.tables import in_brackets, slug
+from chatemg.tracking import NO_GENERATOR, job_run
 
 RUN_FIGURES = (
     ("figures/tsne.png", "t-SNE of channels 1 and 2: synthetic windows and real query windows"),
@@ -43,14 +43,14 @@ class PanelRun:
 
 def panel_runs(sweep: Sweep) -> list[PanelRun]:
     """One synthetic run per (dataset, scenario, variant, generator), first by name."""
-    synthetic = sweep.runs[sweep.runs["method"] == "synthetic"].sort_values("run_name")
+    synthetic = sweep.runs[sweep.runs["generator"] != NO_GENERATOR].sort_values("run_name")
     panels = []
     keys = ["dataset", "scenario", "variant", "generator"]
     for (dataset, scenario, variant, generator), group in synthetic.groupby(keys, sort=True):
         run = group.iloc[0]
         where = f"{scenario} on {dataset}" + in_brackets(variant)
         stem = "-".join(filter(None, [scenario, dataset, slug(variant), generator]))
-        label = f"{where}, {method_label('synthetic', generator)}"
+        label = f"{where}, {sweep.display.label('generator', generator)}"
         panels.append(PanelRun(label, stem, run["run_id"], run["run_name"]))
     return panels
 

@@ -17,10 +17,11 @@ import numpy as np
 from PIL import Image as PilImage
 
 from chatemg.intents import INTENTS
+from chatemg.report.display import Display
 from chatemg.report.document import Block, Heading, Image, Table
 from chatemg.report.plots import save_palette_png
 from chatemg.report.sweep import Sweep, download_figure
-from chatemg.report.tables import Cell, QualityRow, in_brackets, method_label
+from chatemg.report.tables import Cell, QualityRow, in_brackets
 
 SAMPLES_ARTIFACT = "figures/samples.png"
 #: The lag-1 autocorrelation of the generated changes counts as matching the real one within this.
@@ -57,7 +58,7 @@ def _logged(row: QualityRow, intent: str) -> bool:
     return not np.isnan(row.get("fidelity/step_size", intent))
 
 
-def fidelity_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
+def fidelity_grid(rows: list[QualityRow], display: Display) -> tuple[list[str], list[list[Cell]]]:
     """Header and body: one line per (generator, intent) of the rows that logged fidelity."""
     header = ["Dataset", "Scenario", "Generator", "Intent", *(c[0] for c in FIDELITY_COLUMNS)]
     header.append("NLL (momentum floor)")
@@ -70,7 +71,7 @@ def fidelity_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
             cells = [
                 Cell(row.dataset),
                 Cell(row.scenario),
-                Cell(method_label("synthetic", row.generator) + in_brackets(row.variant)),
+                Cell(display.label("generator", row.generator) + in_brackets(row.variant)),
                 Cell(label),
             ]
             for _, metric, twin, tolerance in FIDELITY_COLUMNS:
@@ -87,11 +88,16 @@ def fidelity_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
     return header, body
 
 
-def _sample_panels(sweep: Sweep, rows: list[QualityRow], folder: Path) -> list[Block]:
-    """Per dataset, the samples panel of its first ChatEMG row's run (of its first row when
-    none is ChatEMG), as ``figures/samples-<dataset>.png``; none where the run has no panel."""
+def _sample_panels(
+    sweep: Sweep, rows: list[QualityRow], folder: Path, display: Display
+) -> list[Block]:
+    """Per dataset, the samples panel of its first ChatEMG row's run (a primary generator's,
+    the first in display order; of its first row when none is primary), as
+    ``figures/samples-<dataset>.png``; none where the run has no panel."""
     chosen: dict[str, QualityRow] = {}
-    for row in sorted(rows, key=lambda r: r.generator != "chatemg"):
+    primary_first = [r for r in rows if display.primary(r.generator)]
+    primary_first.sort(key=lambda r: display.order("generator", r.generator))
+    for row in primary_first + [r for r in rows if not display.primary(r.generator)]:
         chosen.setdefault(row.dataset, row)
     blocks: list[Block] = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -103,22 +109,24 @@ def _sample_panels(sweep: Sweep, rows: list[QualityRow], folder: Path) -> list[B
                 png = save_palette_png(image, folder / "figures", f"samples-{dataset}")
             where = f"{row.scenario} on {dataset}{in_brackets(row.variant)}"
             alt = (
-                f"{method_label('synthetic', row.generator)}, {where}: all 8 channels of real"
+                f"{display.label('generator', row.generator)}, {where}: all 8 channels of real"
                 " (faint) and generated continuations of a few support prompts per intent"
             )
             blocks.append(Image(png.relative_to(folder), alt))
     return blocks
 
 
-def fidelity_section(sweep: Sweep, rows: list[QualityRow], folder: Path) -> list[Block]:
+def fidelity_section(
+    sweep: Sweep, rows: list[QualityRow], folder: Path, display: Display
+) -> list[Block]:
     """The section: its table and the per-dataset sample panels (nothing if no run logged
     fidelity measures, as sweeps from before them did)."""
-    header, body = fidelity_grid(rows)
+    header, body = fidelity_grid(rows, display)
     if not body:
         return []
     shown = [r for r in rows if any(_logged(r, intent.label) for intent in INTENTS)]
     return [
         Heading("Fidelity of the generated continuations"),
         Table(header, body, CAPTION),
-        *_sample_panels(sweep, shown, folder),
+        *_sample_panels(sweep, shown, folder, display),
     ]

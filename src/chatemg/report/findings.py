@@ -23,13 +23,10 @@ from chatemg.report.ablation import (
     point_name,
     value_order,
 )
+from chatemg.report.display import Display
 from chatemg.report.sweep import Sweep
 from chatemg.report.tables import (
-    ADDED_WINDOWS_LABELS,
     BALANCED,
-    BASELINE_LABELS,
-    CLASSIFIER_LABELS,
-    PRIMARY_GENERATORS,
     AccuracyRow,
     AccuracyTable,
     Cell,
@@ -37,15 +34,11 @@ from chatemg.report.tables import (
     Comparison,
     estimate_text,
     in_brackets,
-    method_label,
 )
 from chatemg.stats import SIGNIFICANCE
+from chatemg.tracking import NO_GENERATOR
 from chatemg.verdict import Verdict
 
-#: The control every headline row is read against.
-CONTROL = BASELINE_LABELS["self_balanced"]
-#: The bound on any generator (held-out real windows), never a "best other method".
-ORACLE = ADDED_WINDOWS_LABELS["oracle"]
 #: The paper's settings a run line sets beside the sweep's own (docs/method.md).
 PAPER = {"n_synthetic": "1000", "subjects": "5", "prompt": "150 -> 256"}
 QUESTION = (
@@ -131,12 +124,13 @@ def _finding(
     if read is None:
         return None
     synthetic, control, comparison = read
+    bound = table.display.bound_label  # the oracle: the headroom, never a "best other method"
     mine = [r for r in table.rows if r.classifier == classifier]
-    others = [r for r in mine if r.method not in (synthetic.method, CONTROL, ORACLE)]
-    oracle = next((r for r in mine if r.method == ORACLE), None)
+    others = [r for r in mine if r.method not in (synthetic.method, control.method, bound)]
+    oracle = next((r for r in mine if r.method == bound), None)
     headroom = (
-        Difference.of(control.average, oracle.average, control.comparisons[ORACLE])
-        if oracle is not None and ORACLE in control.comparisons
+        Difference.of(control.average, oracle.average, control.comparisons[bound])
+        if oracle is not None and bound in control.comparisons
         else None
     )
     best = max(others, key=lambda r: r.average, default=None)
@@ -156,26 +150,28 @@ def _finding(
 def _read(
     table: AccuracyTable, classifier: str
 ) -> tuple[AccuracyRow, AccuracyRow, Comparison] | None:
-    """(ChatEMG's row, Self (balanced)'s row, their comparison) of one classifier, or None."""
+    """(ChatEMG's row, Self (balanced)'s row, their comparison) of one classifier, or None:
+    the first primary row (in table order) compared with the control."""
     rows = [r for r in table.rows if r.classifier == classifier]
-    control = next((r for r in rows if r.method == CONTROL), None)
-    for generator in PRIMARY_GENERATORS:
-        label = method_label("synthetic", generator)
-        synthetic = next((r for r in rows if r.method == label), None)
-        if control is not None and synthetic is not None and label in control.comparisons:
-            return synthetic, control, control.comparisons[label]
+    control = next((r for r in rows if r.method == table.display.control_label), None)
+    if control is None:
+        return None
+    for synthetic in rows:
+        if synthetic.primary and synthetic.method in control.comparisons:
+            return synthetic, control, control.comparisons[synthetic.method]
     return None
 
 
-def headline_grid(rows: list[Finding]) -> tuple[list[str], list[list[Cell]]]:
+def headline_grid(rows: list[Finding], display: Display) -> tuple[list[str], list[list[Cell]]]:
     """The headline table: one line per finding, accuracies in %."""
     header = [
-        "Data", "Scenario", "Classifier", "Subjects", CONTROL, "Best other", "ChatEMG",
-        "Δ vs Self (bal.) [95 % CI]", "Verdict", "Balanced: Δ [95 % CI]", "Verdict (bal.)",
+        "Data", "Scenario", "Classifier", "Subjects", display.control_label, "Best other",
+        "ChatEMG", f"Δ vs {display.control_short} [95 % CI]", "Verdict",
+        "Balanced: Δ [95 % CI]", "Verdict (bal.)",
     ]  # fmt: skip
     with_oracle = any(f.oracle is not None for f in rows)
     if with_oracle:
-        header.append(f"{ORACLE}: Δ [95 % CI]")
+        header.append(f"{display.bound_label}: Δ [95 % CI]")
     body = []
     for f in rows:
         scenario = f.scenario + in_brackets(f.variant)
@@ -188,7 +184,7 @@ def headline_grid(rows: list[Finding]) -> tuple[list[str], list[list[Cell]]]:
                     else f"{f.dataset} (SIMULATED)"
                 ),
                 Cell(scenario),
-                Cell(CLASSIFIER_LABELS.get(f.classifier, f.classifier)),
+                Cell(display.classifier(f.classifier)),
                 Cell(str(f.n_subjects)),
                 Cell(f"{100 * f.accuracy.control:.1f}"),
                 Cell(f"{f.best_other} {100 * f.best_other_average:.1f}" if others_ran(f) else "–"),
@@ -208,16 +204,17 @@ def others_ran(finding: Finding) -> bool:
     return not pd.isna(finding.best_other_average)
 
 
-def sentences(rows: list[Finding], combined: list[CombinedRow]) -> list[str]:
+def sentences(rows: list[Finding], combined: list[CombinedRow], display: Display) -> list[str]:
     """Three to five sentences read off the headline rows and the combined comparisons."""
+    control = display.control_label
     if not rows:
         return [
-            f"No table holds both ChatEMG and {CONTROL}, so there is no headline; the tables"
+            f"No table holds both ChatEMG and {control}, so there is no headline; the tables"
             " below compare what the sweep ran."
         ]
     margin = rows[0].margin
     out = [
-        f"ChatEMG - {CONTROL} on accuracy: {_tally(f.accuracy.verdict for f in rows)} of"
+        f"ChatEMG - {control} on accuracy: {_tally(f.accuracy.verdict for f in rows)} of"
         f" {len(rows)} rows (margin ±{100 * margin:g} points; two-sided signed-rank test over"
         f" subjects, Holm over each table's primary family, level {SIGNIFICANCE})."
     ]
@@ -227,8 +224,8 @@ def sentences(rows: list[Finding], combined: list[CombinedRow]) -> list[str]:
         low = min(100 * f.accuracy.estimate for f in mine)
         high = max(100 * f.accuracy.estimate for f in mine)
         spread = f"{low:+.1f}" if len(mine) == 1 else f"{low:+.1f} to {high:+.1f}"
-        text = f"{CLASSIFIER_LABELS.get(classifier, classifier)} {spread}"
-        pooled = _combined(combined, classifier, mine[0].synthetic, mine[0].simulated)
+        text = f"{display.classifier(classifier)} {spread}"
+        pooled = _combined(combined, classifier, mine[0].synthetic, mine[0].simulated, control)
         if pooled is not None and pooled.pooled:
             c = pooled.combined
             text += (
@@ -239,7 +236,7 @@ def sentences(rows: list[Finding], combined: list[CombinedRow]) -> list[str]:
         parts.append(text)
     out.append(f"The shift per classifier, in points: {'; '.join(parts)}.")
     if any(others_ran(f) for f in rows):
-        out.append(_others_sentence(rows))
+        out.append(_others_sentence(rows, control))
     untested = [f for f in rows if not f.tested]
     if untested:
         out.append(
@@ -254,11 +251,11 @@ def sentences(rows: list[Finding], combined: list[CombinedRow]) -> list[str]:
         out.append(f"On balanced accuracy (mean per-intent recall): {_tally(balanced)}.")
     bounded = [f for f in rows if f.oracle is not None]
     if bounded:
-        out.append(headroom_sentence(bounded))
+        out.append(headroom_sentence(bounded, display))
     return out
 
 
-def _others_sentence(rows: list[Finding]) -> str:
+def _others_sentence(rows: list[Finding], control: str) -> str:
     """Whether a method other than ChatEMG and the control has the higher average."""
     beaten = [f for f in rows if f.best_other_average > f.accuracy.synthetic]
     if not beaten:
@@ -266,19 +263,18 @@ def _others_sentence(rows: list[Finding]) -> str:
     names = Counter(f.best_other for f in beaten).most_common()
     listed = ", ".join(f"{name} in {n}" for name, n in names)
     return (
-        f"A method other than ChatEMG and {CONTROL} has a higher average than ChatEMG in"
+        f"A method other than ChatEMG and {control} has a higher average than ChatEMG in"
         f" {len(beaten)} of {len(rows)} rows ({listed})."
     )
 
 
-def headroom_sentence(rows: list[Finding]) -> str:
+def headroom_sentence(rows: list[Finding], display: Display) -> str:
     """What a perfect generator of the new context adds: Oracle (real) - Self (balanced), and
     in how many rows its interval lies below the margin, where no generator can help."""
     margin = 100 * rows[0].margin
     capped = [f for f in rows if f.oracle is not None and 100 * f.oracle.ci_high < margin]
     shifts = "; ".join(
-        f"{CLASSIFIER_LABELS.get(f.classifier, f.classifier)} {f.scenario}"
-        f" {estimate_text(f.oracle, 100.0)}"
+        f"{display.classifier(f.classifier)} {f.scenario} {estimate_text(f.oracle, 100.0)}"
         for f in rows
         if f.oracle is not None
     )
@@ -289,17 +285,19 @@ def headroom_sentence(rows: list[Finding]) -> str:
         else f"in none of the {len(rows)} rows does its interval lie below the ±{margin:g}-point"
         " margin, so a good enough generator could still help"
     )
-    return f"Headroom ({ORACLE} - {CONTROL}, points): {shifts}; {verdict}."
+    return (
+        f"Headroom ({display.bound_label} - {display.control_label}, points): {shifts}; {verdict}."
+    )
 
 
-def ablation_sentences(points: list[AblationPoint]) -> list[str]:
+def ablation_sentences(points: list[AblationPoint], display: Display) -> list[str]:
     """An ablation sweep's findings: the verdicts' tally, each classifier's lowest and highest
     point against the control, the points whose interval excludes zero, and whether any test
     ran."""
     compared = [p for p in points if p.estimate is not None]
     if not compared:
         return []
-    n, control = max(int(p.n_subjects) for p in compared), control_label(points)
+    n, control = max(int(p.n_subjects) for p in compared), control_label(points, display)
     out = [
         f"Each design choice against {control} with the same classifier, over {n} subjects:"
         f" {_tally(p.verdict for p in compared)} of {len(compared)} points (margin"
@@ -310,21 +308,23 @@ def ablation_sentences(points: list[AblationPoint]) -> list[str]:
         mine = sorted((p for p in compared if p.classifier == classifier), key=lambda p: p.estimate)
         low, high = mine[0], mine[-1]
         parts.append(
-            f"{CLASSIFIER_LABELS.get(classifier, classifier)} from {point_name(low)}"
+            f"{display.classifier(classifier)} from {point_name(low)}"
             f" {estimate_text(low, 100.0)} to {point_name(high)} {estimate_text(high, 100.0)}"
         )
     out.append(f"The shift over {control}, in points: {'; '.join(parts)}.")
     below = [p for p in compared if p.ci_high < 0]
     above = [p for p in compared if p.ci_low > 0]
     out.append(
-        f"Intervals wholly below zero: {_listed(below, compared)}; wholly above zero:"
-        f" {_listed(above, compared)}."
+        f"Intervals wholly below zero: {_listed(below, compared, display)}; wholly above zero:"
+        f" {_listed(above, compared, display)}."
     )
     out.append(ablation_note(points))
     return out
 
 
-def _listed(chosen: list[AblationPoint], of: list[AblationPoint], most: int = 6) -> str:
+def _listed(
+    chosen: list[AblationPoint], of: list[AblationPoint], display: Display, most: int = 6
+) -> str:
     """``2 of 26 (LDA a=1, RF b=2)``, or the points left out where they are fewer (``all but
     ...``), names given only while there are at most ``most`` of them."""
     text = f"{len(chosen)} of {len(of)}"
@@ -332,11 +332,11 @@ def _listed(chosen: list[AblationPoint], of: list[AblationPoint], most: int = 6)
     named, prefix = (others, "all but ") if len(others) < len(chosen) else (chosen, "")
     if not named or len(named) > most:
         return text
-    return f"{text} ({prefix}{', '.join(_labelled(p) for p in named)})"
+    return f"{text} ({prefix}{', '.join(_labelled(p, display) for p in named)})"
 
 
-def _labelled(point: AblationPoint) -> str:
-    return f"{CLASSIFIER_LABELS.get(point.classifier, point.classifier)} {point_name(point)}"
+def _labelled(point: AblationPoint, display: Display) -> str:
+    return f"{display.classifier(point.classifier)} {point_name(point)}"
 
 
 def _tally(verdicts) -> str:
@@ -346,7 +346,7 @@ def _tally(verdicts) -> str:
 
 
 def _combined(
-    rows: list[CombinedRow], classifier: str, synthetic: str, simulated: bool
+    rows: list[CombinedRow], classifier: str, synthetic: str, simulated: bool, control: str
 ) -> CombinedRow | None:
     """The combined ChatEMG - Self (balanced) accuracy row of a classifier (no variant)."""
     return next(
@@ -354,7 +354,7 @@ def _combined(
             r
             for r in rows
             if (r.classifier, r.synthetic, r.baseline, r.metric, r.variant, r.simulated)
-            == (classifier, synthetic, CONTROL, "accuracy", "", simulated)
+            == (classifier, synthetic, control, "accuracy", "", simulated)
         ),
         None,
     )
@@ -369,14 +369,15 @@ def run_line(sweep: Sweep) -> str:
         for (scenario, dataset), group in recordings.groupby(["scenario", "dataset"], sort=True)
     )
     parts = [f"{kind} data: {scenarios} (paper: {PAPER['subjects']} held-out subjects)"]
-    n_synthetic = _values(runs, "n_synthetic", runs["method"] == "synthetic")
+    generated = runs["generator"] != NO_GENERATOR  # the runs of a method that takes one
+    n_synthetic = _values(runs, "n_synthetic", generated)
     if n_synthetic:
         parts.append(
             f"{n_synthetic} synthetic windows per intent{_paper(n_synthetic, PAPER['n_synthetic'])}"
         )
         prompt = f"{_values(runs, 'prompt_length')} -> {_values(runs, 'window.length')}"
         parts.append(f"prompts {prompt}{_paper(prompt, PAPER['prompt'])}")
-    trained = runs["method"].eq("synthetic") & runs["generator"].isin(PRIMARY_GENERATORS)
+    trained = runs["generator"].map(sweep.display.primary).astype(bool)
     size = _values(runs, "generator.model.name", trained)
     steps = _values(runs, "budget.generator_train.max_steps", trained)
     if size or steps:
@@ -391,7 +392,7 @@ def run_line(sweep: Sweep) -> str:
              "True": "windows cut from single-intent runs (the paper's released code)"}.get(
                 protocol, f"window.single_intent {protocol}")
         )  # fmt: skip
-    seeds = _values(runs, "seed", runs["method"] == "synthetic")
+    seeds = _values(runs, "seed", generated)
     if seeds:
         parts.append(f"seeds {seeds}")
     commits = run_commits(runs)

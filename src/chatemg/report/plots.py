@@ -18,16 +18,13 @@ from PIL import Image
 
 from chatemg.intents import INTENTS
 from chatemg.report.ablation import REFERENCE, AblationPoint
-from chatemg.report.findings import CONTROL, Difference, Finding
+from chatemg.report.display import Display
+from chatemg.report.findings import Difference, Finding
 from chatemg.report.tables import (
-    BASELINE_LABELS,
-    CLASSIFIER_LABELS,
-    GENERATOR_LABELS,
     AccuracyTable,
     CombinedRow,
     QualityRow,
     in_brackets,
-    method_label,
     variant_text,
 )
 from chatemg.stats import CombinedComparison, PairedComparison
@@ -37,7 +34,7 @@ def accuracy_figure(tables: list[AccuracyTable]) -> Figure:
     """One panel per table: bars = average over subjects, error bars = std of subject means."""
     figure, axes = _panels(len(tables))
     methods = list(dict.fromkeys(r.method for t in tables for r in t.rows))
-    colours = {m: method_colour(m) for m in methods}
+    colours = {r.method: r.colour for t in tables for r in t.rows}
     for ax, table in zip(axes, tables, strict=False):
         classifiers = list(dict.fromkeys(r.classifier for r in table.rows))
         width = 0.8 / len(methods)
@@ -55,7 +52,7 @@ def accuracy_figure(tables: list[AccuracyTable]) -> Figure:
                     errors.append(100 * means.std())
             ax.bar(xs, heights, width, yerr=errors, capsize=2, color=colours[method], label=method)
         ax.set_xticks(range(len(classifiers)))
-        ax.set_xticklabels([CLASSIFIER_LABELS.get(c, c) for c in classifiers])
+        ax.set_xticklabels([table.display.classifier(c) for c in classifiers])
         ax.set_ylim(0, 100)
         ax.set_ylabel("query accuracy (%)")
         kind = "simulated" if table.simulated else "real"
@@ -80,7 +77,7 @@ def accuracy_figure(tables: list[AccuracyTable]) -> Figure:
     return figure
 
 
-def quality_figure(rows: list[QualityRow]) -> Figure:
+def quality_figure(rows: list[QualityRow], display: Display) -> Figure:
     """One panel per (dataset, scenario): each generator's energy score per intent beside the
     three baselines (persistence, random walk, nearest training continuation)."""
     panels = list(dict.fromkeys((r.dataset, r.scenario, r.variant) for r in rows))
@@ -94,14 +91,15 @@ def quality_figure(rows: list[QualityRow]) -> Figure:
         group = [
             r for r in rows if (r.dataset, r.scenario, r.variant) == (dataset, scenario, variant)
         ]
-        series = [(method_label("synthetic", r.generator), r, "energy", None) for r in group]
+        series = [(r.generator, r, "energy", None) for r in group]
         series += [(name, group[0], metric, hatch) for name, metric, hatch in baselines]
         width = 0.8 / len(series)
         for j, (name, row, metric, hatch) in enumerate(series):
             xs = [i - 0.4 + width * (j + 0.5) for i in range(len(INTENTS))]
             heights = [row.get(metric, intent.label) for intent in INTENTS]
-            colour = "lightgray" if hatch else method_colour(name)
-            ax.bar(xs, heights, width, color=colour, hatch=hatch, edgecolor="black", label=name)
+            colour = "lightgray" if hatch else display.colour("generator", name)
+            label = name if hatch else display.label("generator", name)
+            ax.bar(xs, heights, width, color=colour, hatch=hatch, edgecolor="black", label=label)
         ax.set_xticks(range(len(INTENTS)))
         ax.set_xticklabels([intent.label for intent in INTENTS])
         ax.set_ylabel("energy score of the generated steps")
@@ -115,14 +113,16 @@ def quality_figure(rows: list[QualityRow]) -> Figure:
     return figure
 
 
-def ablation_figure(points: list[AblationPoint]) -> Figure:
+def ablation_figure(points: list[AblationPoint], display: Display) -> Figure:
     """One panel per knob: accuracy per value and classifier (error bars: std over
-    recordings), the references as horizontal lines (Self (balanced) dash-dotted, Self
-    dashed, jitter dotted), and the NRMSE of each value as grey bars on a right-hand axis."""
+    recordings), the references as horizontal lines (:func:`reference_styles`: Self
+    (balanced) dash-dotted, Self dashed, jitter dotted), and the NRMSE of each value as grey
+    bars on a right-hand axis."""
     knobs = [k for k in dict.fromkeys(p.knob for p in points) if k != REFERENCE]
     classifiers = list(dict.fromkeys(p.classifier for p in points))
     colours = {c: f"C{i}" for i, c in enumerate(classifiers)}
     references = {(p.value, p.classifier): p.accuracy for p in points if p.knob == REFERENCE}
+    styles = reference_styles([p.value for p in points if p.knob == REFERENCE], display)
     figure, axes = _panels(len(knobs), per_row=4)
     for ax, knob in zip(axes, knobs, strict=True):
         values = list(dict.fromkeys(p.value for p in points if p.knob == knob))
@@ -138,13 +138,13 @@ def ablation_figure(points: list[AblationPoint]) -> Figure:
         for classifier in classifiers:
             mine = {p.value: p for p in points if p.knob == knob and p.classifier == classifier}
             xs = [i for i, v in enumerate(values) if v in mine]
-            label = CLASSIFIER_LABELS.get(classifier, classifier)
+            label = display.classifier(classifier)
             ax.errorbar(
                 xs, [100 * mine[values[i]].accuracy for i in xs],
                 yerr=[100 * mine[values[i]].accuracy_std for i in xs],
                 marker="o", capsize=3, color=colours[classifier], label=f"{label} synthetic",
             )  # fmt: skip
-            for reference, style in (("self_balanced", "-."), ("self", "--"), ("jitter", ":")):
+            for reference, (style, _) in styles.items():
                 if (reference, classifier) in references:
                     ax.axhline(
                         100 * references[(reference, classifier)], linestyle=style,
@@ -157,9 +157,9 @@ def ablation_figure(points: list[AblationPoint]) -> Figure:
         ax.set_title(knob, fontsize=9)
         ax.grid(axis="y", alpha=0.3)
     _panel_legend(figure, axes, fontsize=9)
+    lines = ", ".join(f"{LINE_NAMES[style]} {name}" for style, name in styles.values())
     figure.suptitle(
-        "Generator design choices: query accuracy (lines; dash-dot Self (balanced),"
-        " dashed Self, dotted jitter)\n"
+        f"Generator design choices: query accuracy (lines; {lines})\n"
         "and NRMSE of the synthetic continuations (grey bars)",
         fontsize=10,
     )
@@ -167,7 +167,27 @@ def ablation_figure(points: list[AblationPoint]) -> Figure:
     return figure
 
 
-def forest_figure(rows: list[CombinedRow]) -> Figure:
+#: The line styles of an ablation's references, in their order, and how a title names them.
+LINE_NAMES = {"-.": "dash-dot", "--": "dashed", ":": "dotted"}
+
+
+def reference_styles(values: list[str], display: Display) -> dict[str, tuple[str, str]]:
+    """Each reference value of an ablation (``conf/ablation_points.yaml``: a method's name, or
+    a generator's) -> its line style and its name in the title: the control first, then the
+    other methods in their order, then the generators (the value itself)."""
+
+    def rank(value: str) -> tuple[bool, bool, int]:
+        method = bool(display.block("method", value))
+        return (value != display.control, not method, display.order("method", value))
+
+    ordered = sorted(dict.fromkeys(values), key=rank)[: len(LINE_NAMES)]
+    return {
+        v: (style, display.label("method", v) if display.block("method", v) else v)
+        for v, style in zip(ordered, LINE_NAMES, strict=False)
+    }
+
+
+def forest_figure(rows: list[CombinedRow], display: Display) -> Figure:
     """The paired comparisons as a forest plot (MOABB's meta-analysis plot, per comparison).
 
     One panel per (variant, synthetic method), one line per (classifier, baseline): the
@@ -203,11 +223,7 @@ def forest_figure(rows: list[CombinedRow]) -> Figure:
             )  # fmt: skip
         ax.set_yticks([y + 0.5 for y in range(len(mine))])
         ax.set_yticklabels(
-            [
-                f"{CLASSIFIER_LABELS.get(r.classifier, r.classifier)} vs {r.baseline}"
-                f"\n({_p_label(r)})"
-                for r in mine
-            ],
+            [f"{display.classifier(r.classifier)} vs {r.baseline}\n({_p_label(r)})" for r in mine],
             fontsize=8,
         )
         ax.set_ylim(len(mine), 0)
@@ -228,7 +244,7 @@ def forest_figure(rows: list[CombinedRow]) -> Figure:
     return figure
 
 
-def headline_figure(rows: list[Finding], combined: list[CombinedRow]) -> Figure:
+def headline_figure(rows: list[Finding], combined: list[CombinedRow], display: Display) -> Figure:
     """The headline as a forest plot: ChatEMG - Self (balanced) per headline row (accuracy,
     and balanced accuracy where logged), with its 95 % interval, the margin shaded, each line
     labelled with its verdict; and per classifier the combination over independent tables
@@ -236,13 +252,13 @@ def headline_figure(rows: list[Finding], combined: list[CombinedRow]) -> Figure:
     lines: list[tuple[str, PairedComparison | CombinedComparison | Difference, str]] = []
     for f in rows:
         where = f"{f.scenario}/{f.dataset}" + in_brackets(f.variant)
-        label = f"{CLASSIFIER_LABELS.get(f.classifier, f.classifier)} {where}"
+        label = f"{display.classifier(f.classifier)} {where}"
         lines.append((label, f.accuracy, f.accuracy.verdict))
     for r in combined:  # a combination of one table is that table's line again
         if r.pooled and (r.synthetic, r.baseline, r.metric, r.variant) == (
-            rows[0].synthetic if rows else "", CONTROL, "accuracy", "",
+            rows[0].synthetic if rows else "", display.control_label, "accuracy", "",
         ):  # fmt: skip
-            label = f"{CLASSIFIER_LABELS.get(r.classifier, r.classifier)} combined"
+            label = f"{display.classifier(r.classifier)} combined"
             lines.append((label, r.combined, str(r.verdict)))
     figure = Figure(figsize=(7.5, 0.9 + 0.32 * max(len(lines), 1)))
     ax = figure.add_subplot()
@@ -271,7 +287,8 @@ def headline_figure(rows: list[Finding], combined: list[CombinedRow]) -> Figure:
     ax.set_ylim(len(lines) - 0.4, -0.6)
     ax.axvline(0, color="gray", linewidth=1)
     ax.set_xlabel(
-        f"ChatEMG - {CONTROL}: accuracy (pp), HL shift, 95 % CI (squares: balanced accuracy)",
+        f"ChatEMG - {display.control_label}: accuracy (pp), HL shift, 95 % CI (squares:"
+        " balanced accuracy)",
         fontsize=8,
     )
     ax.grid(axis="x", alpha=0.3)
@@ -299,24 +316,6 @@ def _p_label(row: CombinedRow) -> str:
     if row.p_holm is not None:
         return f"{row.verdict}, p Holm {row.p_holm:.2g}"
     return f"p {row.combined.p_two_sided:.2g}"
-
-
-#: The trivial generators came after tab10's ten colours were taken: colours of their own.
-TRIVIAL_COLOURS = {
-    GENERATOR_LABELS["persistence"]: "navy",
-    GENERATOR_LABELS["random_walk"]: "goldenrod",
-    GENERATOR_LABELS["nearest"]: "maroon",
-}
-
-
-def method_colour(label: str) -> str:
-    """One colour per method label in every figure (Self blue, ChatEMG green, ...)."""
-    if label in TRIVIAL_COLOURS:
-        return TRIVIAL_COLOURS[label]
-    generators = [g for g in GENERATOR_LABELS.values() if g not in TRIVIAL_COLOURS]
-    order = [BASELINE_LABELS["self"], BASELINE_LABELS["finetune"], *generators]
-    order.append(BASELINE_LABELS["self_balanced"])  # last: the older methods keep their colours
-    return f"C{order.index(label) % 10}" if label in order else "black"
 
 
 def _panels(n: int, per_row: int = 3) -> tuple[Figure, list]:

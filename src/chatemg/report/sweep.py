@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
@@ -19,6 +19,7 @@ from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 
 from chatemg.errors import ChatEMGError, TrackingError
+from chatemg.report.display import Display, display_tags
 from chatemg.tracking import check_reachable, first_line
 
 RESULTS_ARTIFACT = "results/recordings.csv"
@@ -55,14 +56,21 @@ class ReportError(ChatEMGError):
 
 @dataclass(frozen=True)
 class Sweep:
-    """One sweep's FINISHED runs (one row each) and their per-recording results."""
+    """One sweep's FINISHED runs (one row each) and their per-recording results; ``display``
+    how the report shows their methods, generators and classifiers (by default read from the
+    runs' display tags, :meth:`Display.of`)."""
 
     tracking_uri: str
     experiment: str
     sweep_id: str
-    runs: pd.DataFrame  # run_id, run_name, CELL_TAGS, simulated, git_sha, command, metrics.*
+    runs: pd.DataFrame  # run_id, run_name, CELL_TAGS, display tags, simulated, ..., metrics.*
     recordings: pd.DataFrame  # run_id, CELL_TAGS, subject, recording, accuracy, ...
     failed: tuple[str, ...]  # "<run name> (<status>)" of the sweep's runs that did not finish
+    display: Display = field(default=None, compare=False)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if self.display is None:
+            object.__setattr__(self, "display", Display.of(self.runs))
 
     @property
     def simulated(self) -> set[bool]:
@@ -147,6 +155,7 @@ def _run_row(run) -> dict[str, object]:
         "run_id": run.info.run_id,
         "run_name": run.info.run_name,
         **{tag: tags.get(tag, "") for tag in CELL_TAGS},
+        **display_tags(tags),  # method_label, generator_order, ... (none on older runs)
         "simulated": tags.get("simulated") == "true",
         "git_sha": tags.get("git_sha", "unknown"),
         "command": tags.get("command", ""),

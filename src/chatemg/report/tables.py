@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 
 from chatemg.intents import INTENTS
+from chatemg.report.display import NEUTRAL_COLOUR, Display
 from chatemg.report.sweep import Sweep
 from chatemg.stats import (
     CONFIDENCE,
@@ -49,7 +50,7 @@ from chatemg.stats import (
     smallest_signed_rank_p,
     summarize_subjects,
 )
-from chatemg.tracking import CONTROLS, DISCRIMINATIVE_METRICS, QUALITY_METRICS
+from chatemg.tracking import CONTROLS, DISCRIMINATIVE_METRICS, NO_GENERATOR, QUALITY_METRICS
 from chatemg.verdict import Verdict, decide
 
 #: Seed of every bootstrap interval and Monte Carlo signed-rank test of a report.
@@ -69,52 +70,6 @@ METRIC_SUFFIX = {
     "accuracy": "", "accuracy_pure": "pure", "balanced_accuracy": "balanced",
     "balanced_accuracy_pure": "balanced-pure",
 }  # fmt: skip
-CLASSIFIER_ORDER = ("lda", "lda_svd", "rf", "transformer")
-CLASSIFIER_LABELS = {
-    "lda": "LDA",  # Ledoit-Wolf shrinkage
-    "lda_svd": "LDA (SVD)",  # the paper's, unregularised
-    "rf": "RF",
-    "transformer": "Transformer",
-}
-GENERATOR_LABELS = {  # also the row order of tables and the colour order of figures
-    "chatemg": "ChatEMG",
-    "variational": "Variational",
-    "jitter": "Jitter",
-    "magnitude_warp": "Magnitude warp",
-    "time_warp": "Time warp",
-    "chatemg_paper": "ChatEMG (paper size)",
-    "chatemg_tiny": "ChatEMG (tiny)",
-    "persistence": "Persistence",  # the trivial generators (issue 28), the bars to clear
-    "random_walk": "Random walk",
-    "nearest": "Nearest",
-    "chatemg_conditioned": "ChatEMG (conditioned)",
-}
-#: The generators whose comparisons with the baselines make a table's primary family: the
-#: ChatEMG method at any size, and its intent-conditioned variant.
-PRIMARY_GENERATORS = ("chatemg", "chatemg_conditioned", "chatemg_paper", "chatemg_tiny")
-BASELINE_LABELS = {  # the methods without a generator, in row order
-    "self": "Self",
-    "self_balanced": "Self (balanced)",
-    "finetune": "Fine-tune",
-}
-
-
-#: The methods that add windows to the support set without a generator, compared with every
-#: baseline as a generator is: the oracle's held-out real windows (the bound on any generator).
-ADDED_WINDOWS_LABELS = {"oracle": "Oracle (real)"}
-#: The methods whose rows add windows to the support set: their windows are draws (seeds
-#: are replicates) and the table compares them with every baseline.
-ADDS_WINDOWS = ("synthetic", *ADDED_WINDOWS_LABELS)
-
-
-def method_label(method: str, generator: str) -> str:
-    """``Self``, ``Self (balanced)``, ``Fine-tune``, ``Oracle (real)``, or the synthetic
-    method's generator (``ChatEMG``, ...)."""
-    if method in BASELINE_LABELS:
-        return BASELINE_LABELS[method]
-    if method in ADDED_WINDOWS_LABELS:
-        return ADDED_WINDOWS_LABELS[method]
-    return GENERATOR_LABELS.get(generator, generator)
 
 
 @dataclass(frozen=True)
@@ -141,6 +96,9 @@ class AccuracyRow:
     accuracies: pd.Series  # per recording (mean over seeds), indexed by subject + pairing_keys
     comparisons: dict[str, Comparison]  # synthetic method label -> it against this row
     balanced_average: float | None = None  # the same runs' average of the balanced twin
+    primary: bool = False  # its generator's comparisons make the table's primary family
+    order: tuple = ()  # its place within its classifier (Display.row_order)
+    colour: str = NEUTRAL_COLOUR  # in every figure
 
     @property
     def run_id(self) -> str:
@@ -257,6 +215,7 @@ class AccuracyTable:
     rows: tuple[AccuracyRow, ...]
     metric: str = "accuracy"
     family: PrimaryFamily = PrimaryFamily(0, 0, 1.0, False)
+    display: Display = field(default_factory=Display, compare=False, repr=False)
 
     @property
     def key(self) -> str:
@@ -298,7 +257,7 @@ class AccuracyTable:
         best = self.best_rows()
         body = []
         for row in self.rows:
-            cells = [Cell(CLASSIFIER_LABELS.get(row.classifier, row.classifier)), Cell(row.method)]
+            cells = [Cell(self.display.classifier(row.classifier)), Cell(row.method)]
             cells += [
                 Cell(f"{row.subject_mean[s] * scale:.1f}" if s in row.subject_mean else "–")
                 for s in self.subjects
@@ -348,7 +307,7 @@ class AccuracyTable:
             for name, c in row.comparisons.items():
                 if keep is None or keep(row, name):
                     body.append(comparison_cells(
-                        CLASSIFIER_LABELS.get(row.classifier, row.classifier), name, row.method,
+                        self.display.classifier(row.classifier), name, row.method,
                         c.primary, f"{c.paired.n_subjects} ({c.n_recordings})", c.paired,
                         (c.p_value, c.paired.p_signed_rank_less if c.tested else None),
                         c.p_holm if c.primary else None,
@@ -453,7 +412,9 @@ def accuracy_tables(sweep: Sweep, margin: float = MARGIN) -> list[AccuracyTable]
         results = sweep.recordings[sweep.recordings["run_id"].isin(runs["run_id"])]
         for metric in METRICS:
             if metric in results and results[metric].notna().any():
-                tables.append(_table(dataset, scenario, variant, runs, results, metric, margin))
+                tables.append(
+                    _table(dataset, scenario, variant, runs, results, metric, margin, sweep.display)
+                )
     return tables
 
 
@@ -470,19 +431,25 @@ def _table(
     results: pd.DataFrame,
     metric: str,
     margin: float,
+    display: Display,
 ) -> AccuracyTable:
+    cells = list(zip(runs["method"], runs["generator"], strict=True))
     runs = runs.assign(
-        label=[method_label(m, g) for m, g in zip(runs["method"], runs["generator"], strict=True)],
-        order=[_row_order(r) for r in runs.itertuples()],
+        label=[display.row_label(m, g) for m, g in cells],
+        order=[
+            (display.classifier_rank(c), display.row_order(m, g))
+            for c, (m, g) in zip(runs["classifier"], cells, strict=True)
+        ],
     ).sort_values("order")
-    synthetic = tuple(dict.fromkeys(runs.loc[runs["method"].isin(ADDS_WINDOWS), "label"]))
+    adds = runs["method"].map(display.adds_windows).astype(bool)
+    synthetic = tuple(dict.fromkeys(runs.loc[adds, "label"]))
     scored = run_scores(results, metric)
     twin = BALANCED.get(metric)
     balanced = run_scores(results, twin) if twin in results else {}
     cells = [
         cell
         for _, group in runs.groupby(["classifier", "label"], sort=False)
-        if (cell := _cell(group, scored, balanced)) is not None
+        if (cell := _cell(group, scored, balanced, display)) is not None
     ]
     found = [
         (row, other, _compare(other, row, dataset, margin))
@@ -497,7 +464,7 @@ def _table(
     subjects = tuple(sorted({s for row in rows for s in row.subject_mean}))
     simulated = bool(runs["simulated"].iloc[0])
     return AccuracyTable(
-        dataset, scenario, variant, simulated, subjects, synthetic, rows, metric, family
+        dataset, scenario, variant, simulated, subjects, synthetic, rows, metric, family, display
     )
 
 
@@ -544,7 +511,10 @@ def mean_over_runs(scored: dict[str, pd.Series], run_ids: Iterable[str]) -> pd.S
 
 
 def _cell(
-    runs: pd.DataFrame, scored: dict[str, pd.Series], balanced: dict[str, pd.Series]
+    runs: pd.DataFrame,
+    scored: dict[str, pd.Series],
+    balanced: dict[str, pd.Series],
+    display: Display,
 ) -> AccuracyRow | None:
     """The row of one cell's runs (the same cell, one run per seed): per recording the mean
     over seeds, then the subjects' means as in the paper, and the same average of the
@@ -557,7 +527,7 @@ def _cell(
     summary = summarize_subjects(accuracies.rename("accuracy").reset_index())
     means = pd.Series(summary.mean)
     seeds = seed_column(runs[runs["run_id"].isin(per_run)])
-    synthetic = first["method"] in ADDS_WINDOWS  # its windows are draws: seeds are replicates
+    synthetic = display.adds_windows(first["method"])  # its windows are draws: seeds replicate
     twin = {r: balanced[r] for r in per_run if r in balanced and len(balanced[r])}
     twin_average = (
         summarize_subjects(mean_over_runs(twin, twin).rename("accuracy").reset_index()).average
@@ -579,6 +549,9 @@ def _cell(
         accuracies=accuracies,
         comparisons={},
         balanced_average=twin_average,
+        primary=display.primary(first["generator"]),
+        order=display.row_order(first["method"], first["generator"]),
+        colour=display.row_colour(first["method"], first["generator"]),
     )
 
 
@@ -599,7 +572,7 @@ def _seed_spread(per_run: dict[str, pd.Series], seeds: pd.Series) -> float:
 
 
 def _is_primary(synthetic: AccuracyRow, baseline: AccuracyRow) -> bool:
-    return synthetic.generator in PRIMARY_GENERATORS and not baseline.synthetic
+    return synthetic.primary and not baseline.synthetic
 
 
 def _compared_to(synthetic: AccuracyRow, other: AccuracyRow) -> bool:
@@ -611,10 +584,8 @@ def _compared_to(synthetic: AccuracyRow, other: AccuracyRow) -> bool:
     return _pair_rank(synthetic) < _pair_rank(other)
 
 
-def _pair_rank(row: AccuracyRow) -> tuple[int, int]:
-    generators = list(GENERATOR_LABELS)
-    order = generators.index(row.generator) if row.generator in generators else 99
-    return (0 if row.generator in PRIMARY_GENERATORS else 1, order)
+def _pair_rank(row: AccuracyRow) -> tuple[int, tuple]:
+    return (0 if row.primary else 1, row.order)
 
 
 def _compare(
@@ -785,7 +756,7 @@ def combined_comparisons(tables: list[AccuracyTable], margin: float = MARGIN) ->
 
 
 def combined_grid(
-    rows: list[CombinedRow], percent: bool = True
+    rows: list[CombinedRow], display: Display, percent: bool = True
 ) -> tuple[list[str], list[list[Cell]]]:
     """Header and body of the combined-comparison table (the comparisons' columns, the tables
     combined and the metric in front)."""
@@ -794,7 +765,7 @@ def combined_grid(
     for row in rows:
         c = row.combined
         cells = comparison_cells(
-            CLASSIFIER_LABELS.get(row.classifier, row.classifier), row.synthetic, row.baseline,
+            display.classifier(row.classifier), row.synthetic, row.baseline,
             row.primary, f"{c.n_subjects} ({c.k} tables)", c,
             (c.p_stouffer, c.p_stouffer_less) if row.tested else (None, None),
             row.p_holm if row.primary else None,
@@ -804,20 +775,6 @@ def combined_grid(
         )  # fmt: skip
         body.append([Cell(row.metric), *cells])
     return ["Metric", *COMPARISON_HEADER], body
-
-
-def _classifier_rank(classifier: str) -> int:
-    """A classifier's place in tables: :data:`CLASSIFIER_ORDER`, unknown ones last."""
-    return CLASSIFIER_ORDER.index(classifier) if classifier in CLASSIFIER_ORDER else 99
-
-
-def _row_order(run) -> tuple[int, int, str]:
-    classifier = _classifier_rank(run.classifier)
-    baselines = list(BASELINE_LABELS)
-    method = baselines.index(run.method) if run.method in baselines else len(baselines)
-    generators = list(GENERATOR_LABELS)
-    generator = generators.index(run.generator) if run.generator in generators else 99
-    return (classifier, method * 100 + generator, run.generator)
 
 
 @dataclass(frozen=True)
@@ -859,7 +816,7 @@ def quality_rows(sweep: Sweep) -> list[QualityRow]:
     names the first run. TSTR and TRTR depend on the classifier: they come from each
     classifier's run.
     """
-    runs = sweep.runs[sweep.runs["method"] == "synthetic"].sort_values("run_name")
+    runs = sweep.runs[sweep.runs["generator"] != NO_GENERATOR].sort_values("run_name")
     rows = []
     keys = ["dataset", "scenario", "variant", "generator"]
     for (dataset, scenario, variant, generator), group in runs.groupby(keys, sort=True):
@@ -926,16 +883,16 @@ def in_brackets(variant: str) -> str:
     return f" ({variant_text(variant)})" if variant else ""
 
 
-def quality_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
+def quality_grid(rows: list[QualityRow], display: Display) -> tuple[list[str], list[list[Cell]]]:
     """Header and body of the quality table: one line per (generator, intent); a variant's
     generator is named with its overrides (an ablation sweep's knobs all run "ChatEMG"). The
     last columns are TSTR / TRTR (%), one per classifier of the sweep."""
     header = ["Dataset", "Scenario", "Generator", "Intent", *(c[0] for c in QUALITY_COLUMNS)]
     logged = {c for row in rows for c in (*row.tstr, *row.trtr)}
-    classifiers = sorted(logged, key=lambda c: (_classifier_rank(c), c))
-    header += [f"TSTR / TRTR {CLASSIFIER_LABELS.get(c, c)}" for c in classifiers]
+    classifiers = sorted(logged, key=display.classifier_rank)
+    header += [f"TSTR / TRTR {display.classifier(c)}" for c in classifiers]
     real = [c for c in classifiers if any(c in row.tstr_real_pure for row in rows)]
-    header += [f"TSTR / real, single-intent {CLASSIFIER_LABELS.get(c, c)}" for c in real]
+    header += [f"TSTR / real, single-intent {display.classifier(c)}" for c in real]
     body = []
     for row in rows:
         for intent in INTENTS:
@@ -944,7 +901,7 @@ def quality_grid(rows: list[QualityRow]) -> tuple[list[str], list[list[Cell]]]:
             cells = [
                 Cell(row.dataset),
                 Cell(row.scenario),
-                Cell(method_label("synthetic", row.generator) + in_brackets(row.variant)),
+                Cell(display.label("generator", row.generator) + in_brackets(row.variant)),
                 Cell(intent.label),
             ]
             for _, metric, baselines in QUALITY_COLUMNS:

@@ -4,6 +4,7 @@ name: oracle
 class: chatemg.bench.methods.OracleMethod
 display:
   label: Oracle (real)
-  order: 40
+  order: 60  # after the synthetic method's rows
   adds_windows: true  # a draw of windows: compared with every baseline, seeds replicate
+  bound: true  # real windows of the new context: the bound on any generator (the headroom)
   colour: black

@@ -5,5 +5,7 @@ name: self_balanced
 class: chatemg.bench.methods.BalancedSelfMethod
 display:
   label: Self (balanced)
+  short: Self (bal.)  # where a column header names it
   order: 20
+  control: true  # what a report reads every other row against (its headline)
   colour: C0
