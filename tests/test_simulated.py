@@ -10,7 +10,13 @@ from sklearn.neighbors import NearestCentroid
 
 from chatemg.data.envelope import MedianFilter
 from chatemg.data.motions import find_motions, label_runs
-from chatemg.data.simulated import SimulatorConfig, read_simulated, simulate
+from chatemg.data.simulated import (
+    EXAMPLE,
+    SimulatorConfig,
+    example_windows,
+    read_simulated,
+    simulate,
+)
 from chatemg.errors import ChatEMGError
 from chatemg.intents import Intent
 from chatemg.recording import (
@@ -190,3 +196,25 @@ def test_params_are_loggable() -> None:
     config = SimulatorConfig(sessions=[1, 2], condition_effects=[["B", 40, 0.8]])
     assert config.params()["sessions"] == ("1", "2") and config.params()["seed"] == 0
     assert config == SimulatorConfig() and hash(config) == hash(SimulatorConfig())
+
+
+def test_example_windows_start_where_their_intent_is_cued() -> None:
+    """A logged model's input example: the same envelope integers every time, cut where the
+    model's intent is cued (anywhere for none named)."""
+    recording = simulate(EXAMPLE)[0]
+    windows = example_windows(3, 32, [Intent.CLOSE])
+    assert windows.shape == (3, 32, 8) and windows.dtype == np.int64
+    starts = [_find(recording.envelope, w) for w in windows]
+    assert all(recording.labels[s] == Intent.CLOSE for s in starts) and len(set(starts)) == 3
+    np.testing.assert_array_equal(windows, example_windows(3, 32, [Intent.CLOSE]))
+    assert example_windows(2, 256).shape == (2, 256, 8)
+    with pytest.raises(ValueError, match="no 1 windows"):
+        example_windows(1, recording.n_samples + 1)
+
+
+def _find(envelope: np.ndarray, window: np.ndarray) -> int:
+    """The first sample at which ``window`` is ``envelope``'s run."""
+    n = len(window)
+    return next(
+        i for i in range(len(envelope) - n + 1) if np.array_equal(envelope[i : i + n], window)
+    )

@@ -61,6 +61,7 @@ recordings leaves the existing ones unchanged.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import asdict, dataclass, fields
 from enum import IntEnum
 from pathlib import Path
@@ -428,3 +429,25 @@ def read_simulated(
     except ValueError as error:
         raise ChatEMGError(f"simulated: {error}") from None
     return simulate(config, filtering=filtering)
+
+
+#: The one short recording that logged models' input examples are cut from (a model's example
+#: is stored with it and shown to every user: it must never be a patient's data).
+EXAMPLE = SimulatorConfig(
+    n_subjects=1, sessions=("1",), conditions=("A",), recordings_per_condition=1,
+    motions_per_recording=1,
+)  # fmt: skip
+
+
+def example_windows(n: int, length: int, intents: Collection[Intent] = ()) -> np.ndarray:
+    """``n`` int64 windows ``(n, length, 8)`` of the :data:`EXAMPLE` recording, spread over
+    the samples where one of ``intents`` is cued (over the whole recording when none is named):
+    envelope integers as a logged model's input example."""
+    recording = simulate(EXAMPLE)[0]
+    fits = recording.labels[: max(recording.n_samples - length + 1, 0)]
+    cued = np.isin(fits, [int(i) for i in intents]) if intents else np.ones(fits.size, bool)
+    starts = np.flatnonzero(cued)
+    if n < 1 or not starts.size:
+        raise ValueError(f"no {n} windows of {length} steps in the example recording")
+    picked = starts[np.linspace(0, starts.size - 1, n).astype(int)]
+    return np.stack([recording.envelope[s : s + length] for s in picked]).astype(np.int64)
