@@ -249,8 +249,9 @@ def test_registered_once_and_fetched_elsewhere_it_gives_every_intent(fitted, tmp
     folder = store.get(key)
     registry = ModelRegistry(uri, run, "simulated", "chatemg_conditioned")
     registry.publish(key, folder, load_entry(folder))
-    (version,) = client.search_model_versions("name LIKE 'chatemg-simulated-%'")
-    assert version.name.endswith("-chatemg_conditioned-relax-open-close")
+    (version,) = client.search_model_versions("name LIKE 'chatemg-generator-simulated-%'")
+    assert version.name == "chatemg-generator-simulated-relax-open-close"
+    assert version.tags["generator"] == "chatemg_conditioned"
     fetched = ModelRegistry(uri).fetch(key, GeneratorStore(tmp_path / "elsewhere"))
     generators = load_generators(dict.fromkeys(INTENTS, fetched))
     real = np.random.default_rng(4).integers(0, 999, size=(1, WINDOW.length, 8))

@@ -160,7 +160,7 @@ def test_registered_and_fetched_elsewhere_gives_the_same_completions(name, tmp_p
     trained = make()
     fit_or_load(trained, chunks, Intent.OPEN, 0, GeneratorStore(tmp_path / "a"), provenance,
                 remote=registry)  # fmt: skip
-    (version,) = client.search_model_versions(f"name = 'chatemg-constructed-condition-{name}-open'")
+    (version,) = client.search_model_versions("name = 'chatemg-generator-constructed-open'")
     elsewhere = make()
     fetcher = ModelRegistry(uri)  # fetch only, into an empty store
     assert fit_or_load(elsewhere, chunks, Intent.OPEN, 0, GeneratorStore(tmp_path / "b"),

@@ -1,21 +1,28 @@
 """MLflow as its users expect it: sweeps as parent runs, datasets, generators and bundles as
-registered models that travel through the tracking server."""
+registered models that travel through the tracking server, one model per role with versions."""
 
 import json
 import shutil
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
 from mlflow.tracking import MlflowClient
 
 from chatemg.cli.models import main as models_main
-from chatemg.zoo.registry import KEY_TAG, complete_prompts, entry_meta
-from chatemg.zoo.reuse import load_entry
+from chatemg.generators.trivial import Nearest, RandomWalk
+from chatemg.intents import Intent
+from chatemg.zoo.registry import KEY_TAG, ModelRegistry, complete_prompts, entry_meta
+from chatemg.zoo.reuse import fit_or_load, load_entry
 from chatemg.zoo.store import GeneratorStore, StoreIntegrityError
 
-GENERATOR = "chatemg-simulated-condition-all-chatemg_tiny-{}"
+from builders import tracking_uri
+
+GENERATOR = "chatemg-generator-simulated-{}"  # one registered model per dataset and intent
+ROLE = "chatemg-generator-constructed-open"
+TRIVIAL = "chatemg.generators.trivial"
 
 
 def smoke_uri(smoke_sweep) -> str:
@@ -61,6 +68,7 @@ def test_the_smoke_sweeps_generators_are_registered_models_of_the_runs_that_trai
     run = client.get_run(version.run_id)
     assert run.data.tags["method"] == "synthetic" and run.data.metrics["generators_trained"] == 3
     assert version.tags["intent"] == "open" and version.tags["pool"] == "condition-all"
+    assert version.tags["generator"] == "chatemg_tiny"
     assert int(version.tags["steps"]) > 0
     key = version.tags[KEY_TAG]
     folder, _ = smoke_sweep
@@ -168,3 +176,59 @@ def test_models_command_lists_generators_and_crowns_one_champion_per_intent(
     for intent in ("relax", "open", "close"):
         champion = client.get_model_version_by_alias(GENERATOR.format(intent), "champion")
         assert int(champion.version) == 1
+
+
+def register(uri: str, experiment: str, store: GeneratorStore, made, config, kind, pool) -> str:
+    """Generator ``made`` (of ``kind``, rebuilt from ``config``) fitted on a small pool of
+    intent open, stored and published by a run of its own to the model of its role (dataset
+    ``constructed``); the run's id."""
+    client = MlflowClient(tracking_uri=uri)
+    run = client.create_run(experiment).info.run_id
+    rng = np.random.default_rng(0)
+    chunks = [rng.integers(10, 60, size=(300, 8)).astype(np.int16) for _ in range(4)]
+    registry = ModelRegistry(uri, run, "constructed", kind)
+    provenance = {"config": config, "scenario": pool}
+    fit_or_load(made, chunks, Intent.OPEN, 0, store, provenance, remote=registry)
+    return run
+
+
+@pytest.fixture(scope="module")
+def roles(tmp_path_factory):
+    """Two trivial generators of one dataset and intent (other kinds, other pools): their
+    tracking URI and the runs that registered them."""
+    folder = tmp_path_factory.mktemp("roles")
+    uri = tracking_uri(folder)
+    client = MlflowClient(tracking_uri=uri)
+    experiment = client.create_experiment("roles", artifact_location=str(folder / "artifacts"))
+    store = GeneratorStore(folder / "store")
+    runs = [
+        register(uri, experiment, store, made, config, kind, pool)
+        for made, config, kind, pool in (
+            (RandomWalk(), {"_target_": f"{TRIVIAL}.RandomWalk"}, "random_walk", "condition"),
+            (Nearest(k=3), {"_target_": f"{TRIVIAL}.Nearest", "k": 3}, "nearest", "session"),
+        )
+    ]  # fmt: skip
+    return uri, runs
+
+
+def test_the_generators_of_one_role_are_versions_of_one_model_and_the_champion_moves(roles, capsys):
+    """A role (dataset, intent) is one registered model whatever pool or kind trained its
+    versions; ``@champion`` is an alias among those versions and moves when scores change."""
+    uri, runs = roles
+    client = MlflowClient(tracking_uri=uri)
+    assert [m.name for m in client.search_registered_models()] == [ROLE]
+    versions = client.search_model_versions(f"name = '{ROLE}'")
+    assert {int(v.version): (v.tags["generator"], v.tags["pool"]) for v in versions} == {
+        1: ("random_walk", "condition"),
+        2: ("nearest", "session"),
+    }
+    for run, energy in zip(runs, (2.0, 1.0), strict=True):
+        client.log_metric(run, "energy/open", energy)
+    assert models_main(["--tracking-uri", uri, "champion"]) == 0
+    assert int(client.get_model_version_by_alias(ROLE, "champion").version) == 2
+    time.sleep(0.01)  # the later value is the run's metric (MLflow keeps the latest)
+    client.log_metric(runs[0], "energy/open", 0.5)
+    assert models_main(["--tracking-uri", uri, "champion"]) == 0
+    assert int(client.get_model_version_by_alias(ROLE, "champion").version) == 1
+    assert capsys.readouterr().out.count(f"models:/{ROLE}@champion") == 2
+    assert client.get_registered_model(ROLE).aliases == {"champion": 1}  # one holder

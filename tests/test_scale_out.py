@@ -71,7 +71,7 @@ def test_train_on_one_machine_adapt_and_infer_on_another_through_the_server(
         assert not (lab / "mlartifacts").exists()
         client = MlflowClient(tracking_uri=uri)
         registered = {m.name for m in mlflow.search_registered_models()}
-        generators = {f"chatemg-simulated-condition-all-chatemg_tiny-{i}" for i in INTENTS}
+        generators = {f"chatemg-generator-simulated-{i}" for i in INTENTS}
         assert generators <= registered
         shutil.rmtree(lab / "store")
 
@@ -90,8 +90,7 @@ def test_train_on_one_machine_adapt_and_infer_on_another_through_the_server(
         assert len(keys) == 3  # fetched from the server, checked, cached
         assert not (lab / "store").exists()
         shutil.rmtree(clinic / "cache")
-        models = ",".join(f"{i}=models:/chatemg-simulated-condition-all-chatemg_tiny-{i}/1"
-                          for i in INTENTS)  # fmt: skip
+        models = ",".join(f"{i}=models:/chatemg-generator-simulated-{i}/1" for i in INTENTS)
         by_model = ["S1/session1/B/rec1", "--generators", models, "--out", "b2"]
         assert adapt_main([*by_model, *common]) == 0, capsys.readouterr().err
         printed = capsys.readouterr().out

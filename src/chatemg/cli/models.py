@@ -1,10 +1,12 @@
 """``chatemg-models``: the registered generators, and the champion of each dataset and intent.
 
-``chatemg-models list`` prints every registered generator version with its pool, training
-steps, held-out scores (from the run that trained it) and aliases; ``chatemg-models champion``
-sets the ``champion`` alias (``--alias``) on the version with the best held-out score
-(``--score``, default the energy score; lower is better) per (dataset, intent), so
-``chatemg-adapt --generators relax=models:/NAME@champion,...`` names the best known model.
+Generators are registered one model per role, ``chatemg-generator-<dataset>-<intent>``, a
+version per trained generator (:mod:`chatemg.zoo.registry`). ``chatemg-models list`` prints
+every version with its pool, training steps, held-out scores (from the run that trained it) and
+aliases; ``chatemg-models champion`` sets the ``champion`` alias (``--alias``) on each model's
+version with the best held-out score (``--score``, default the energy score; lower is better),
+so ``chatemg-adapt --generators relax=models:/chatemg-generator-DATASET-relax@champion,...``
+names the best known generators.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ def parser() -> argparse.ArgumentParser:
     listing = commands.add_parser("list", help="the registered generators and their scores")
     listing.add_argument("--dataset", help="only this dataset's generators")
     listing.add_argument("--json", action="store_true", help="one JSON object per line")
-    champion = commands.add_parser("champion", help="alias the best version per dataset, intent")
+    champion = commands.add_parser("champion", help="alias the best version of each model")
     champion.add_argument("--score", default="energy", choices=SCORES)
     champion.add_argument("--alias", default="champion")
     return p

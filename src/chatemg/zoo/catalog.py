@@ -1,11 +1,11 @@
-"""The registered generators as a table, and the ``champion`` alias on the best of each kind.
+"""The registered generators as a table, and the ``champion`` alias on the best of each role.
 
 Each registered version (:mod:`chatemg.zoo.registry`) carries its dataset, pool,
 intent, generator and training steps as tags; its held-out scores are the metrics its source
 run logged for that intent (``nll/<intent>``, ``energy/<intent>``, the baselines' energy
-beside them). Lower is better for both scores, so the champion of a (dataset, intent) is the
-version with the lowest score among every registered generator of that dataset and intent;
-exactly one version per (dataset, intent) holds the alias.
+beside them). Lower is better for both scores, so the champion of a role (a registered model:
+one dataset and intent) is its version with the lowest score, whatever pool or generator made
+it; MLflow keeps an alias on one version of a model, so crowning another moves it.
 """
 
 from __future__ import annotations
@@ -78,25 +78,23 @@ def registered_generators(uri: str) -> list[GeneratorVersion]:
 
 
 def crown(uri: str, score: str = "energy", alias: str = "champion") -> list[GeneratorVersion]:
-    """Set ``alias`` on the best version per (dataset, intent) by ``score``; the winners.
+    """Set ``alias`` on the best version of each registered generator by ``score``; the winners.
 
-    A (dataset, intent) none of whose versions has the score keeps no champion: an unscored
-    model is not crowned by default. The alias is taken off every other model of the group.
+    A model none of whose versions has the score keeps the champion it had (none, at first):
+    an unscored model is not crowned by default.
     """
     if score not in SCORES:
         raise ChatEMGError(f"unknown score {score!r}; use one of {', '.join(SCORES)}")
     client = MlflowClient(tracking_uri=uri)
-    groups: dict[tuple[str, str], list[GeneratorVersion]] = {}
+    roles: dict[str, list[GeneratorVersion]] = {}
     for g in registered_generators(uri):
-        groups.setdefault((g.dataset, g.intent), []).append(g)
+        roles.setdefault(g.name, []).append(g)
     winners = []
-    for group in groups.values():
-        scored = [g for g in group if math.isfinite(g.scores.get(score, math.nan))]
+    for versions in roles.values():
+        scored = [g for g in versions if math.isfinite(g.scores.get(score, math.nan))]
         if not scored:
             continue
-        best = min(scored, key=lambda g: (g.scores[score], g.name, -g.version))
-        for name in {g.name for g in group if alias in g.aliases and g.name != best.name}:
-            client.delete_registered_model_alias(name, alias)
+        best = min(scored, key=lambda g: (g.scores[score], -g.version))
         client.set_registered_model_alias(best.name, alias, str(best.version))
         winners.append(best)
     return winners

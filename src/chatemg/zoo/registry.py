@@ -4,16 +4,27 @@ A lab trains where the compute is and adapts where the patient is; the local
 :class:`~chatemg.zoo.store.GeneratorStore` is a cache in front of the tracking server.
 Every generator a benchmark job trains is logged as a ``pyfunc`` model of that job's run (the
 store entry as its data: weights, config, data-pool provenance, validation curve) and
-registered as ``chatemg-<dataset>-<pool>-<generator>-<intent>``; the version carries the
-store's content key as a tag. A key missing locally is looked up by that tag, downloaded
-(through the server's artifact proxy when it has one) and checked against the key before the
-store adopts it.
+registered as a new version of the model of its role.
+
+One registered model per role, its versions the candidates for it. A role is what a clinic
+asks the registry for: the generator of one intent for one dataset's patients,
+``chatemg-generator-<dataset>-<intent>`` (a conditioned model serves every intent:
+``...-relax-open-close``). Pool, generator kind, seed and training steps are the version's
+tags, with the store's content key; so ``@champion`` (``chatemg-models champion``) is an alias
+among the versions of one model and ``models:/chatemg-generator-<dataset>-open@champion``
+always names the best known generator of that role. The dataset is in the name, not a tag: a
+generator of one dataset's envelopes does not fit another's patients, and an alias is unique
+only within one model, so one champion per (dataset, intent) takes one model per (dataset,
+intent). The generator kind is a tag, not in the name: the champion is chosen across kinds.
+
+A key missing locally is looked up by its content-key tag among the versions of every model,
+downloaded (through the server's artifact proxy when it has one) and checked against the key
+before the store adopts it.
 
 As a model, a generator takes prompts ``(N, P, 8)`` of envelope integers and returns windows
 ``(N, length, 8)`` whose first ``P`` steps are the prompts; ``length``, ``seed`` and the
-sampling settings are the model's parameters. An intent-conditioned model (one entry for every
-intent, registered as ``...-relax-open-close``) also takes ``intent``, the label of the intent
-to generate.
+sampling settings are the model's parameters. A conditioned model also takes ``intent``, the
+label of the intent to generate.
 """
 
 from __future__ import annotations
@@ -51,9 +62,10 @@ DEFAULT_LENGTH = 256
 INTENT_PARAM = "intent"  # which intent a conditioned model generates
 
 
-def registered_name(dataset: str, pool: str, generator: str, intent: str) -> str:
-    """``chatemg-<dataset>-<pool>-<generator>-<intent>``, in the characters MLflow UIs keep."""
-    name = "-".join(["chatemg", dataset, pool, generator, intent])
+def registered_name(dataset: str, intent: str) -> str:
+    """The model of a role: ``chatemg-generator-<dataset>-<intent>``, in the characters MLflow
+    UIs keep."""
+    name = "-".join(["chatemg-generator", dataset, intent])
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-")
 
 
@@ -137,8 +149,9 @@ def signature(generator: IntentGenerator, intents: Sequence[str] = ()) -> ModelS
 class ModelRegistry:
     """The tracking server's registry as the store's remote (``reuse.RemoteModels``).
 
-    ``run_id`` is the run that logs what it trains (None: fetch only); ``dataset`` and
-    ``generator`` name the registered models, with the pool each entry's provenance gives.
+    ``run_id`` is the run that logs what it trains (None: fetch only); ``dataset`` names the
+    registered models (with each entry's intent), ``generator`` is tagged on their versions
+    with the pool each entry's provenance gives.
     """
 
     uri: str
@@ -168,10 +181,10 @@ class ModelRegistry:
             self.uri, self.run_id, folder,
             data_name=DATA_NAME, loader_module=__name__,
             signature=signature(generator, meta.get("intents", ())),
-            register_as=registered_name(self.dataset, pool or "pool", self.generator, intent),
+            register_as=registered_name(self.dataset, intent),
             tags=tags, metadata={**tags, "val_losses": list(getattr(result, "val_losses", ()))},
-            description=f"ChatEMG-protocol generator of intent {intent}, trained on"
-            f" {self.dataset} pool {pool} ({self.generator}).",
+            description=f"ChatEMG-protocol generators of intent {intent} for {self.dataset};"
+            " a version per trained generator (pool, generator and seed in its tags).",
         )  # fmt: skip
 
     def fetch(self, key: str, store: GeneratorStore) -> Path | None:
