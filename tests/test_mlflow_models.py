@@ -1,20 +1,37 @@
 """MLflow as its users expect it: sweeps as parent runs, datasets, generators and bundles as
-registered models that travel through the tracking server, one model per role with versions."""
+registered models that travel through the tracking server, one model per role with versions,
+served outside this checkout."""
 
 import json
+import os
 import shutil
 import subprocess
 import sys
 import time
+from pathlib import Path
 
+import mlflow
 import numpy as np
 import pytest
+from hydra.utils import instantiate
+from mlflow.models import Model
 from mlflow.tracking import MlflowClient
+from omegaconf import OmegaConf
 
+from chatemg import mlflow_models
 from chatemg.cli.models import main as models_main
+from chatemg.config import group_option
+from chatemg.data.simulated import example_windows
 from chatemg.generators.trivial import Nearest, RandomWalk
 from chatemg.intents import Intent
-from chatemg.zoo.registry import KEY_TAG, ModelRegistry, complete_prompts, entry_meta
+from chatemg.zoo.registry import (
+    EXAMPLE_PROMPT_LENGTH,
+    EXAMPLE_PROMPTS,
+    KEY_TAG,
+    ModelRegistry,
+    complete_prompts,
+    entry_meta,
+)
 from chatemg.zoo.reuse import fit_or_load, load_entry
 from chatemg.zoo.store import GeneratorStore, StoreIntegrityError
 
@@ -22,6 +39,7 @@ from builders import tracking_uri
 
 GENERATOR = "chatemg-generator-simulated-{}"  # one registered model per dataset and intent
 ROLE = "chatemg-generator-constructed-open"
+ROOT = Path(__file__).resolve().parents[1]
 TRIVIAL = "chatemg.generators.trivial"
 
 
@@ -192,6 +210,12 @@ def register(uri: str, experiment: str, store: GeneratorStore, made, config, kin
     return run
 
 
+def download(uri: str, artifact_uri: str, destination: Path) -> Path:
+    """A registered model's files (or one of them) from the store ``uri``."""
+    with mlflow_models.tracking_uri(uri):  # models:/ URIs resolve on the fluent registry
+        return Path(mlflow.artifacts.download_artifacts(artifact_uri, dst_path=str(destination)))
+
+
 @pytest.fixture(scope="module")
 def roles(tmp_path_factory):
     """Two trivial generators of one dataset and intent (other kinds, other pools): their
@@ -232,3 +256,79 @@ def test_the_generators_of_one_role_are_versions_of_one_model_and_the_champion_m
     assert int(client.get_model_version_by_alias(ROLE, "champion").version) == 1
     assert capsys.readouterr().out.count(f"models:/{ROLE}@champion") == 2
     assert client.get_registered_model(ROLE).aliases == {"champion": 1}  # one holder
+
+
+def test_a_logged_generator_carries_its_code_its_pins_and_a_simulated_input_example(
+    roles, tmp_path
+):
+    uri, _ = roles
+    local = download(uri, f"models:/{ROLE}/1", tmp_path)
+    assert (local / "code" / "chatemg" / "zoo" / "registry.py").is_file()
+    assert not list((local / "code").rglob("__pycache__"))
+    pins = (local / "requirements.txt").read_text().split()
+    assert "torch==2.13.0" in pins and not [p for p in pins if p.startswith("chatemg")]
+    assert all("==" in p for p in pins if not p.startswith("-"))
+    example = Model.load(local).load_input_example(local)
+    expected = example_windows(EXAMPLE_PROMPTS, EXAMPLE_PROMPT_LENGTH, [Intent.OPEN])
+    np.testing.assert_array_equal(example, expected)
+
+
+def fresh_env(**extra: str) -> dict[str, str]:
+    """This process's environment without what would put chatemg (or this venv) on a path."""
+    drop = ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")
+    return {k: v for k, v in os.environ.items() if k not in drop} | extra
+
+
+@pytest.mark.slow
+def test_a_registered_generator_is_served_by_mlflow_models_predict_from_a_fresh_venv(tmp_path):
+    """Outside this checkout: a ChatEMG generator trained, registered and crowned here is
+    served by ``mlflow models predict`` in a new venv that has only the model's requirements
+    (installed through the lock), not chatemg: the model brings its own code."""
+    uri = tracking_uri(tmp_path)
+    client = MlflowClient(tracking_uri=uri)
+    experiment = client.create_experiment("fresh", artifact_location=str(tmp_path / "artifacts"))
+    config = OmegaConf.to_container(group_option("generator", "chatemg_tiny"), resolve=True)
+    config["model"]["block_size"] = 64
+    config["train"] |= {"max_steps": 4, "val_every_steps": 2, "batch_size": 4}
+    store = GeneratorStore(tmp_path / "store")
+    run = register(uri, experiment, store, instantiate(config), config, "chatemg_tiny", "condition")
+    client.log_metric(run, "energy/open", 1.0)
+    assert models_main(["--tracking-uri", uri, "champion"]) == 0
+    model_uri = f"models:/{ROLE}@champion"
+
+    def artifact(name: str) -> Path:
+        return download(uri, f"{model_uri}/{name}", tmp_path)
+
+    venv = tmp_path / "fresh"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, env=fresh_env())
+    python = str(venv / "bin" / "python")
+    started = time.monotonic()
+    pip = subprocess.run(
+        [python, "-m", "pip", "install", "--quiet", "--no-compile", "-r",
+         str(artifact("requirements.txt")), "-c", str(ROOT / "constraints.txt")],
+        capture_output=True, text=True, env=fresh_env(), cwd=tmp_path, timeout=1200,
+    )  # fmt: skip
+    assert pip.returncode == 0, pip.stderr[-3000:]
+    print(f"pip install of the model's requirements: {time.monotonic() - started:.0f} s")
+    missing = subprocess.run(
+        [python, "-c", "import chatemg"], capture_output=True, text=True, env=fresh_env(),
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert missing.returncode == 1 and "No module named 'chatemg'" in missing.stderr
+
+    served = subprocess.run(
+        [str(venv / "bin" / "mlflow"), "models", "predict", "-m", model_uri,
+         "-i", str(artifact("serving_input_example.json")), "-t", "json",
+         "-o", str(tmp_path / "out.json"), "--env-manager", "local"],
+        capture_output=True, text=True, cwd=tmp_path, timeout=600,
+        env=fresh_env(MLFLOW_TRACKING_URI=uri, MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR="false",
+                      PATH=f"{venv / 'bin'}{os.pathsep}{os.environ['PATH']}"),
+    )  # fmt: skip
+    assert served.returncode == 0, served.stderr[-3000:]
+    windows = np.array(json.loads((tmp_path / "out.json").read_text())["predictions"])
+    prompts = example_windows(EXAMPLE_PROMPTS, EXAMPLE_PROMPT_LENGTH, [Intent.OPEN])
+    assert windows.shape == (EXAMPLE_PROMPTS, 64, 8)  # the default length: the model's context
+    np.testing.assert_array_equal(windows[:, :EXAMPLE_PROMPT_LENGTH], prompts)
+    assert windows.min() >= 0 and windows.max() <= 999
+    (entry,) = [p for p in store.root.iterdir() if (p / "meta.json").is_file()]
+    np.testing.assert_array_equal(windows, complete_prompts(load_entry(entry), prompts, 64))

@@ -3,10 +3,16 @@
 chatemg's trained artifacts are folders that load with chatemg's own code (a generator's store
 entry, a classifier bundle). As MLflow models they are ``pyfunc`` models with a
 ``loader_module``: the folder is the model's ``data/<name>``, and loading calls the module's
-``_load_pyfunc(path)`` - no pickled code travels with the model. The logged model belongs to
-the run that made it (its experiment, its lineage) and gets a registered version, so the UI's
-Models page lists it and any machine that reaches the server can fetch it by
-``models:/NAME/VERSION`` or ``models:/NAME@ALIAS``.
+``_load_pyfunc(path)``. The model carries that code: the ``chatemg`` package's source is its
+``code/chatemg`` (``code_paths``), which pyfunc puts first on ``sys.path`` when it loads, and
+its ``requirements.txt`` pins the third-party packages that code imports. No index serves
+chatemg, so a pin of chatemg itself could never be installed; carried as source, a model runs
+with the code that trained it wherever its requirements are installed (``mlflow models
+predict`` in a fresh environment), a newer chatemg beside it included. An input example (cut
+from the embedded simulator by the caller: never a patient's data) shows a user the input's
+shape. The logged model belongs to the run that made it (its experiment, its lineage) and gets
+a registered version, so the UI's Models page lists it and any machine that reaches the server
+can fetch it by ``models:/NAME/VERSION`` or ``models:/NAME@ALIAS``.
 """
 
 from __future__ import annotations
@@ -15,7 +21,6 @@ import os
 import re
 import shutil
 import tempfile
-import warnings
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from importlib.metadata import version
@@ -23,11 +28,13 @@ from pathlib import Path
 from typing import Any
 
 import mlflow
+import numpy as np
 from mlflow.entities.model_registry import ModelVersion
 from mlflow.exceptions import MlflowException
 from mlflow.models import Model, ModelSignature
 from mlflow.tracking import MlflowClient
 
+import chatemg
 from chatemg.errors import ChatEMGError
 from chatemg.tracking import first_line
 
@@ -38,9 +45,20 @@ class ModelURIError(ChatEMGError):
     """A model URI that names nothing usable on the tracking server."""
 
 
+#: The distributions the loader modules' code imports (``chatemg.zoo.registry``'s chain for a
+#: generator, ``chatemg.session.logged``'s for a bundle); their own dependencies follow them.
+#: A slow test (``tests/test_mlflow_models.py``) installs only these in a new venv and serves.
+LOADING_PACKAGES = (
+    "torch", "numpy", "mlflow", "hydra-core", "lightning", "scikit-learn", "scipy", "pandas",
+    "filelock",
+)  # fmt: skip
+
+
 def requirements() -> list[str]:
-    """The pins a serving environment needs (stated: inferring them would load the model)."""
-    return [f"{package}=={version(package)}" for package in ("chatemg", "torch", "mlflow")]
+    """The pins a serving environment needs, at the versions installed here (stated: inferring
+    them would load the model). Public versions: ``torch==2.13.0``, not its ``+cpu`` build tag,
+    so that a GPU machine's index can serve the same release."""
+    return [f"{package}=={version(package).split('+')[0]}" for package in LOADING_PACKAGES]
 
 
 @contextmanager
@@ -62,6 +80,7 @@ def log_folder_model(
     data_name: str,
     loader_module: str,
     signature: ModelSignature,
+    input_example: np.ndarray | tuple[np.ndarray, dict[str, Any]],
     register_as: str,
     tags: Mapping[str, str],
     metadata: Mapping[str, Any] | None = None,
@@ -80,19 +99,19 @@ def log_folder_model(
     with tracking_uri(uri), tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / data_name  # becomes the model's data/<data_name>
         shutil.copytree(folder, data)
-        with warnings.catch_warnings():  # an input example would be a real patient's data
-            warnings.filterwarnings("ignore", message=".*input example was not provided.*")
-            info = Model.log(
-                artifact_path=None,
-                flavor=mlflow.pyfunc,
-                run_id=run_id,
-                model_id=logged.model_id,
-                loader_module=loader_module,
-                data_path=str(data),
-                signature=signature,
-                pip_requirements=requirements(),
-                metadata=dict(metadata or {}),
-            )
+        info = Model.log(
+            artifact_path=None,
+            flavor=mlflow.pyfunc,
+            run_id=run_id,
+            model_id=logged.model_id,
+            loader_module=loader_module,
+            data_path=str(data),
+            code_paths=[str(Path(chatemg.__file__).parent)],  # the model's code/chatemg
+            signature=signature,
+            input_example=input_example,
+            pip_requirements=requirements(),
+            metadata=dict(metadata or {}),
+        )
         registered = mlflow.register_model(info.model_uri, register_as, tags=dict(tags))
     if description:
         client.update_registered_model(register_as, description)

@@ -3,8 +3,10 @@
 The bundle folder (classifier, window length, label map, preprocessing recipe, decision rule
 of the stream replay) is the model's data; the model predicts intents of windows
 ``(N, window_length, 8)``. It is logged by the ``chatemg-adapt`` run that trained it and
-registered (default name ``chatemg-bundle-<dataset>-<subject>-<classifier>``), so the clinic
-laptop that drives the orthosis needs only the server's address and the model's name.
+registered (default name ``chatemg-bundle-<dataset>-<subject>-<classifier>``: one model per
+patient and classifier, a version per adaptation), so the clinic laptop that drives the
+orthosis needs only the server's address and the model's name. Its input example is a few
+windows of a simulated recording: the patient's own windows must not travel with the model.
 """
 
 from __future__ import annotations
@@ -20,11 +22,13 @@ from mlflow.entities.model_registry import ModelVersion
 from mlflow.models import ModelSignature
 from mlflow.types import Schema, TensorSpec
 
+from chatemg.data.simulated import example_windows
 from chatemg.mlflow_models import download_model_folder, log_folder_model
 from chatemg.recording import N_CHANNELS
 from chatemg.session.bundle import Bundle
 
 DATA_NAME = "bundle"
+EXAMPLE_WINDOWS = 3
 MODEL_SCHEMES = ("models:/",)
 
 
@@ -65,6 +69,7 @@ def log_bundle(
         uri, run_id, folder,
         data_name=DATA_NAME, loader_module=__name__,
         signature=ModelSignature(Schema([windows]), Schema([intents])),
+        input_example=example_windows(EXAMPLE_WINDOWS, bundle.window_length),
         register_as=register_as, tags=tags,
         metadata={**tags, "labels": {str(k): v for k, v in bundle.labels.items()}},
         description="Intent classifier adapted with chatemg-adapt; chatemg-infer replays a"

@@ -24,7 +24,8 @@ before the store adopts it.
 As a model, a generator takes prompts ``(N, P, 8)`` of envelope integers and returns windows
 ``(N, length, 8)`` whose first ``P`` steps are the prompts; ``length``, ``seed`` and the
 sampling settings are the model's parameters. A conditioned model also takes ``intent``, the
-label of the intent to generate.
+label of the intent to generate. The input example is a few prompts of a simulated recording
+where the model's intent is cued.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ from mlflow.models import ModelSignature
 from mlflow.tracking import MlflowClient
 from mlflow.types import ParamSchema, ParamSpec, Schema, TensorSpec
 
+from chatemg.data.simulated import example_windows
 from chatemg.generators import IntentGenerator
 from chatemg.intents import Intent
 from chatemg.mlflow_models import (
@@ -53,13 +55,14 @@ from chatemg.mlflow_models import (
     resolve_version,
 )
 from chatemg.recording import N_CHANNELS
-from chatemg.zoo.reuse import load_views
+from chatemg.zoo.reuse import load_views, served_intents
 from chatemg.zoo.store import META, GeneratorStore
 
 DATA_NAME = "generator"  # the store entry inside the model: data/generator
 KEY_TAG = "content_key"
 DEFAULT_LENGTH = 256
 INTENT_PARAM = "intent"  # which intent a conditioned model generates
+EXAMPLE_PROMPTS, EXAMPLE_PROMPT_LENGTH = 3, 32  # the input example: (3, 32, 8)
 
 
 def registered_name(dataset: str, intent: str) -> str:
@@ -132,10 +135,12 @@ def complete_prompts(
 
 
 def signature(generator: IntentGenerator, intents: Sequence[str] = ()) -> ModelSignature:
-    """Prompts in, windows out (both int64 ``(N, *, 8)``); length, seed, sampling as params,
-    and the intent for a model that serves several ``intents``."""
+    """Prompts in, windows out (both int64 ``(N, *, 8)``); length (by default the generator's
+    context, else ``DEFAULT_LENGTH``), seed, sampling as params, and the intent for a model
+    that serves several ``intents``."""
     tensor = TensorSpec(np.dtype(np.int64), (-1, -1, N_CHANNELS))
-    params = [ParamSpec("length", "long", DEFAULT_LENGTH), ParamSpec("seed", "long", 0)]
+    length = generator.context_length() or DEFAULT_LENGTH
+    params = [ParamSpec("length", "long", length), ParamSpec("seed", "long", 0)]
     if len(intents) > 1:
         params.append(ParamSpec(INTENT_PARAM, "string", ""))  # no default: one must be named
     for name, value in generator.sampling_settings().items():
@@ -181,6 +186,7 @@ class ModelRegistry:
             self.uri, self.run_id, folder,
             data_name=DATA_NAME, loader_module=__name__,
             signature=signature(generator, meta.get("intents", ())),
+            input_example=input_example(folder),
             register_as=registered_name(self.dataset, intent),
             tags=tags, metadata={**tags, "val_losses": list(getattr(result, "val_losses", ()))},
             description=f"ChatEMG-protocol generators of intent {intent} for {self.dataset};"
@@ -197,6 +203,14 @@ class ModelRegistry:
             return None
         newest = max(versions, key=lambda v: int(v.version))
         return fetch_model(self.uri, f"models:/{newest.name}/{newest.version}", store, key)
+
+
+def input_example(folder: Path) -> np.ndarray | tuple[np.ndarray, dict[str, str]]:
+    """A few simulated prompts where the entry's (first) intent is cued; a conditioned model's
+    example names that intent (its ``intent`` parameter has no default)."""
+    intents = served_intents(folder)
+    prompts = example_windows(EXAMPLE_PROMPTS, EXAMPLE_PROMPT_LENGTH, intents[:1])
+    return prompts if len(intents) == 1 else (prompts, {INTENT_PARAM: intents[0].label})
 
 
 def entry_meta(folder: Path) -> dict[str, Any]:
