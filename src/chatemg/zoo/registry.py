@@ -4,16 +4,28 @@ A lab trains where the compute is and adapts where the patient is; the local
 :class:`~chatemg.zoo.store.GeneratorStore` is a cache in front of the tracking server.
 Every generator a benchmark job trains is logged as a ``pyfunc`` model of that job's run (the
 store entry as its data: weights, config, data-pool provenance, validation curve) and
-registered as ``chatemg-<dataset>-<pool>-<generator>-<intent>``; the version carries the
-store's content key as a tag. A key missing locally is looked up by that tag, downloaded
-(through the server's artifact proxy when it has one) and checked against the key before the
-store adopts it.
+registered as a new version of the model of its role.
+
+One registered model per role, its versions the candidates for it. A role is what a clinic
+asks the registry for: the generator of one intent for one dataset's patients,
+``chatemg-generator-<dataset>-<intent>`` (a conditioned model serves every intent:
+``...-relax-open-close``). Pool, generator kind, seed and training steps are the version's
+tags, with the store's content key; so ``@champion`` (``chatemg-models champion``) is an alias
+among the versions of one model and ``models:/chatemg-generator-<dataset>-open@champion``
+always names the best known generator of that role. The dataset is in the name, not a tag: a
+generator of one dataset's envelopes does not fit another's patients, and an alias is unique
+only within one model, so one champion per (dataset, intent) takes one model per (dataset,
+intent). The generator kind is a tag, not in the name: the champion is chosen across kinds.
+
+A key missing locally is looked up by its content-key tag among the versions of every model,
+downloaded (through the server's artifact proxy when it has one) and checked against the key
+before the store adopts it.
 
 As a model, a generator takes prompts ``(N, P, 8)`` of envelope integers and returns windows
 ``(N, length, 8)`` whose first ``P`` steps are the prompts; ``length``, ``seed`` and the
-sampling settings are the model's parameters. An intent-conditioned model (one entry for every
-intent, registered as ``...-relax-open-close``) also takes ``intent``, the label of the intent
-to generate.
+sampling settings are the model's parameters. A conditioned model also takes ``intent``, the
+label of the intent to generate. The input example is a few prompts of a simulated recording
+where the model's intent is cued.
 """
 
 from __future__ import annotations
@@ -32,6 +44,7 @@ from mlflow.models import ModelSignature
 from mlflow.tracking import MlflowClient
 from mlflow.types import ParamSchema, ParamSpec, Schema, TensorSpec
 
+from chatemg.data.simulated import example_windows
 from chatemg.generators import IntentGenerator
 from chatemg.intents import Intent
 from chatemg.mlflow_models import (
@@ -42,18 +55,20 @@ from chatemg.mlflow_models import (
     resolve_version,
 )
 from chatemg.recording import N_CHANNELS
-from chatemg.zoo.reuse import load_views
+from chatemg.zoo.reuse import load_views, served_intents
 from chatemg.zoo.store import META, GeneratorStore
 
 DATA_NAME = "generator"  # the store entry inside the model: data/generator
 KEY_TAG = "content_key"
 DEFAULT_LENGTH = 256
 INTENT_PARAM = "intent"  # which intent a conditioned model generates
+EXAMPLE_PROMPTS, EXAMPLE_PROMPT_LENGTH = 3, 32  # the input example: (3, 32, 8)
 
 
-def registered_name(dataset: str, pool: str, generator: str, intent: str) -> str:
-    """``chatemg-<dataset>-<pool>-<generator>-<intent>``, in the characters MLflow UIs keep."""
-    name = "-".join(["chatemg", dataset, pool, generator, intent])
+def registered_name(dataset: str, intent: str) -> str:
+    """The model of a role: ``chatemg-generator-<dataset>-<intent>``, in the characters MLflow
+    UIs keep."""
+    name = "-".join(["chatemg-generator", dataset, intent])
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-")
 
 
@@ -120,10 +135,12 @@ def complete_prompts(
 
 
 def signature(generator: IntentGenerator, intents: Sequence[str] = ()) -> ModelSignature:
-    """Prompts in, windows out (both int64 ``(N, *, 8)``); length, seed, sampling as params,
-    and the intent for a model that serves several ``intents``."""
+    """Prompts in, windows out (both int64 ``(N, *, 8)``); length (by default the generator's
+    context, else ``DEFAULT_LENGTH``), seed, sampling as params, and the intent for a model
+    that serves several ``intents``."""
     tensor = TensorSpec(np.dtype(np.int64), (-1, -1, N_CHANNELS))
-    params = [ParamSpec("length", "long", DEFAULT_LENGTH), ParamSpec("seed", "long", 0)]
+    length = generator.context_length() or DEFAULT_LENGTH
+    params = [ParamSpec("length", "long", length), ParamSpec("seed", "long", 0)]
     if len(intents) > 1:
         params.append(ParamSpec(INTENT_PARAM, "string", ""))  # no default: one must be named
     for name, value in generator.sampling_settings().items():
@@ -137,8 +154,9 @@ def signature(generator: IntentGenerator, intents: Sequence[str] = ()) -> ModelS
 class ModelRegistry:
     """The tracking server's registry as the store's remote (``reuse.RemoteModels``).
 
-    ``run_id`` is the run that logs what it trains (None: fetch only); ``dataset`` and
-    ``generator`` name the registered models, with the pool each entry's provenance gives.
+    ``run_id`` is the run that logs what it trains (None: fetch only); ``dataset`` names the
+    registered models (with each entry's intent), ``generator`` is tagged on their versions
+    with the pool each entry's provenance gives.
     """
 
     uri: str
@@ -168,10 +186,11 @@ class ModelRegistry:
             self.uri, self.run_id, folder,
             data_name=DATA_NAME, loader_module=__name__,
             signature=signature(generator, meta.get("intents", ())),
-            register_as=registered_name(self.dataset, pool or "pool", self.generator, intent),
+            input_example=input_example(folder),
+            register_as=registered_name(self.dataset, intent),
             tags=tags, metadata={**tags, "val_losses": list(getattr(result, "val_losses", ()))},
-            description=f"ChatEMG-protocol generator of intent {intent}, trained on"
-            f" {self.dataset} pool {pool} ({self.generator}).",
+            description=f"ChatEMG-protocol generators of intent {intent} for {self.dataset};"
+            " a version per trained generator (pool, generator and seed in its tags).",
         )  # fmt: skip
 
     def fetch(self, key: str, store: GeneratorStore) -> Path | None:
@@ -184,6 +203,14 @@ class ModelRegistry:
             return None
         newest = max(versions, key=lambda v: int(v.version))
         return fetch_model(self.uri, f"models:/{newest.name}/{newest.version}", store, key)
+
+
+def input_example(folder: Path) -> np.ndarray | tuple[np.ndarray, dict[str, str]]:
+    """A few simulated prompts where the entry's (first) intent is cued; a conditioned model's
+    example names that intent (its ``intent`` parameter has no default)."""
+    intents = served_intents(folder)
+    prompts = example_windows(EXAMPLE_PROMPTS, EXAMPLE_PROMPT_LENGTH, intents[:1])
+    return prompts if len(intents) == 1 else (prompts, {INTENT_PARAM: intents[0].label})
 
 
 def entry_meta(folder: Path) -> dict[str, Any]:
