@@ -334,6 +334,19 @@ class TransformerClassifier(IntentClassifier):
         )
         self.network_ = network
 
+    def network_arrays(self) -> dict[str, np.ndarray]:
+        """The trained network's weights as named arrays (a bundle stores them without pickle)."""
+        return {k: v.detach().cpu().numpy() for k, v in self.network_.state_dict().items()}
+
+    def load_network_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        """Rebuild the network from :meth:`network_arrays` (its length is the position table's)."""
+        network = IntentTransformer(
+            arrays["position"].shape[0], self.d_model, self.n_heads, self.ffn_hidden,
+            self.mlp_hidden, self.dropout, self.min_head_width,
+        )  # fmt: skip
+        network.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in arrays.items()})
+        self.network_ = network.eval()
+
     @torch.no_grad()
     def _predict_proba(self, x: np.ndarray) -> np.ndarray:
         network = self.network_.eval()

@@ -1,18 +1,27 @@
 """A classifier bundle: everything a device needs to turn an envelope stream into intents.
 
-A bundle is one folder: ``classifier.pkl`` (the trained classifier object) and
-``bundle.json`` (what was trained on what: the window length, the label map, the
-preprocessing recipe the envelope must follow, the generators' provenance, the adaptation's
-timings). A bundle written on one machine loads in a fresh process on another one with the
-same chatemg installed and predicts the same intents. ``classifier.pkl`` is a pickle: load
-bundles you made or trust, as with any pickled model.
+A bundle is one folder: ``classifier.skops`` (the trained classifier, written by skops, no
+pickle), for the transformer ``network.npz`` (its weights as plain arrays), and ``bundle.json``
+(what was trained on what: the window length, the label map, the preprocessing recipe the
+envelope must follow, the generators' provenance, the adaptation's timings, and the SHA-256 of
+every classifier file). A bundle written on one machine loads in a fresh process on another
+one with the same chatemg installed and predicts the same intents.
+
+Loading runs no code from the folder: each classifier file must match the SHA-256 that
+``bundle.json`` records (an altered or truncated file is refused), ``classifier.skops`` may hold
+only the types of :data:`TRUSTED_TYPES` besides skops' own trusted ones (any other type is
+refused before anything is built), and the weights load with ``allow_pickle=False``. Format 1
+bundles (a pickled ``classifier.pkl``) are refused with a line saying to re-run
+``chatemg-adapt``. ``chatemg-export`` turns a bundle into what a controller loads (JSON, C,
+ONNX; :mod:`chatemg.session.export`).
 """
 
 from __future__ import annotations
 
+import copy
+import hashlib
 import json
 import os
-import pickle
 import shutil
 import tempfile
 from dataclasses import asdict, dataclass, field
@@ -20,16 +29,32 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import skops.io as sio
 
-from chatemg.classifiers import IntentClassifier
+from chatemg.classifiers import IntentClassifier, TransformerClassifier
 from chatemg.errors import ChatEMGError
 from chatemg.intents import INTENTS
 from chatemg.recording import N_CHANNELS
 
-FORMAT = 1
-MODEL_FILE = "classifier.pkl"
+FORMAT = 2
+MODEL_FILE = "classifier.skops"
+NETWORK_FILE = "network.npz"
 META_FILE = "bundle.json"
+OLD_MODEL_FILE = "classifier.pkl"  # format 1, refused
 LABELS = {int(i): i.label for i in INTENTS}
+#: The types ``classifier.skops`` may hold beyond skops' defaults (numpy, scikit-learn's
+#: estimators, builtins): the benchmark's classifiers and what they are made of.
+TRUSTED_TYPES = frozenset(
+    {
+        "chatemg.classifiers.linear.LDAClassifier",
+        "chatemg.classifiers.shrinkage.ShrinkageLDA",
+        "chatemg.classifiers.forest.RandomForestIntentClassifier",
+        "chatemg.classifiers.transformer.TransformerClassifier",
+        "chatemg.classifiers.transformer.FitResult",
+        "sklearn.tree._tree.Tree",
+    }
+)
+RERUN = "re-run chatemg-adapt to write a new bundle"
 
 
 class BundleError(ChatEMGError):
@@ -64,9 +89,8 @@ class Bundle:
         folder.parent.mkdir(parents=True, exist_ok=True)
         staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
         try:
-            with open(staging / MODEL_FILE, "wb") as handle:
-                pickle.dump(self.classifier, handle, protocol=pickle.HIGHEST_PROTOCOL)
-            meta = {"format": FORMAT, **asdict(self)}
+            files = _write_classifier(self.classifier, staging)
+            meta = {"format": FORMAT, **asdict(self), "files": files}
             del meta["classifier"]
             (staging / META_FILE).write_text(json.dumps(meta, indent=2, default=str))
             if folder.exists():
@@ -79,19 +103,23 @@ class Bundle:
     @staticmethod
     def load(folder: Path) -> Bundle:
         folder = Path(folder)
-        if not (folder / META_FILE).is_file() or not (folder / MODEL_FILE).is_file():
-            raise BundleError(f"{folder}: not a chatemg bundle (no {META_FILE} / {MODEL_FILE})")
+        if not (folder / META_FILE).is_file():
+            raise BundleError(f"{folder}: not a chatemg bundle (no {META_FILE})")
         try:
             meta = json.loads((folder / META_FILE).read_text())
-            with open(folder / MODEL_FILE, "rb") as handle:
-                classifier = pickle.load(handle)
-        except (OSError, ValueError, pickle.UnpicklingError, EOFError) as exc:
+        except (OSError, ValueError) as exc:
             problem = f"{type(exc).__name__}: {exc}"
             raise BundleError(f"{folder}: unreadable bundle ({problem})") from None
-        if meta.get("format") != FORMAT:
-            raise BundleError(f"{folder}: bundle format {meta.get('format')}, expected {FORMAT}")
+        version = meta.get("format") if isinstance(meta, dict) else None
+        if version == 1:
+            raise BundleError(
+                f"{folder}: bundle format 1 keeps a pickled {OLD_MODEL_FILE}, which chatemg no"
+                f" longer loads (unpickling can run code); {RERUN}"
+            )
+        if version != FORMAT:
+            raise BundleError(f"{folder}: bundle format {version}, expected {FORMAT}")
         return Bundle(
-            classifier=classifier,
+            classifier=_read_classifier(folder, meta.get("files")),
             classifier_name=meta["classifier_name"],
             window_length=int(meta["window_length"]),
             preprocessing=meta["preprocessing"],
@@ -99,3 +127,62 @@ class Bundle:
             summary=meta["summary"],
             labels={int(k): v for k, v in meta["labels"].items()},
         )
+
+
+def sha256(path: Path) -> str:
+    """The hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _write_classifier(classifier: IntentClassifier, folder: Path) -> dict[str, str]:
+    """``classifier.skops`` (and a transformer's ``network.npz``); their SHA-256 by name."""
+    names = [MODEL_FILE]
+    if isinstance(classifier, TransformerClassifier):
+        np.savez(folder / NETWORK_FILE, **classifier.network_arrays())
+        names.append(NETWORK_FILE)
+        classifier = copy.copy(classifier)  # the weights travel as arrays, not as torch objects
+        classifier.network_ = None
+        classifier._pretrained_state = None  # a bundle predicts; it is not adapted again
+    sio.dump(classifier, folder / MODEL_FILE)
+    return {name: sha256(folder / name) for name in names}
+
+
+def _read_classifier(folder: Path, files: Any) -> IntentClassifier:
+    """The classifier of a bundle folder, once its files match their recorded SHA-256."""
+    if not isinstance(files, dict) or MODEL_FILE not in files:
+        raise BundleError(f"{folder}: {META_FILE} records no SHA-256 of {MODEL_FILE}; {RERUN}")
+    for name, digest in files.items():
+        if name not in (MODEL_FILE, NETWORK_FILE):
+            raise BundleError(f"{folder}: {META_FILE} names an unknown classifier file {name!r}")
+        if not (folder / name).is_file():
+            raise BundleError(f"{folder}: not a complete chatemg bundle (no {name})")
+        if sha256(folder / name) != digest:
+            raise BundleError(
+                f"{folder}: {name} does not match the SHA-256 {META_FILE} records (altered or"
+                f" corrupted); refusing to load it, {RERUN}"
+            )
+    path = folder / MODEL_FILE
+    try:
+        untrusted = set(sio.get_untrusted_types(file=path))
+        if untrusted - TRUSTED_TYPES:
+            raise BundleError(
+                f"{folder}: {MODEL_FILE} holds types chatemg does not trust"
+                f" ({', '.join(sorted(untrusted - TRUSTED_TYPES))}); refusing to load it"
+            )
+        classifier = sio.load(path, trusted=sorted(untrusted))
+        if not isinstance(classifier, IntentClassifier):
+            raise BundleError(f"{folder}: {MODEL_FILE} holds no intent classifier")
+        if isinstance(classifier, TransformerClassifier):
+            with np.load(folder / NETWORK_FILE, allow_pickle=False) as arrays:
+                classifier.load_network_arrays(dict(arrays))
+    except BundleError:
+        raise
+    except Exception as exc:  # a damaged archive fails in many ways; each is one line
+        raise BundleError(
+            f"{folder}: unreadable bundle ({type(exc).__name__}: {exc})".splitlines()[0]
+        ) from None
+    return classifier
