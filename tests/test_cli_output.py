@@ -5,6 +5,8 @@ import importlib
 import importlib.metadata
 import logging
 import sys
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -68,8 +70,15 @@ def test_off_a_terminal_a_training_is_one_log_line_and_no_frames(capsys, caplog,
 COMMANDS = {
     "chatemg-adapt": "chatemg.cli.adapt", "chatemg-data": "chatemg.cli.data",
     "chatemg-infer": "chatemg.cli.infer", "chatemg-models": "chatemg.cli.models",
-    "chatemg-report": "chatemg.cli.report",
+    "chatemg-report": "chatemg.cli.report", "chatemg-export": "chatemg.cli.export",
 }  # fmt: skip
+
+
+def test_every_console_script_is_a_command_checked_here():
+    scripts = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+    entries = scripts["project"]["scripts"]
+    assert set(entries) == {*COMMANDS, "chatemg-bench"}
+    assert all(entries[prog] == f"{module}:main" for prog, module in COMMANDS.items())
 
 
 def test_every_command_prints_its_version(capsys, monkeypatch):

@@ -59,7 +59,7 @@ def trained(name, envelope, labels):
             .pretrain(px, py)
             .adapt(x[:150][keep], y[:150][keep])
         )
-    return tiny_transformer().fit(x, y)
+    return tiny_transformer(max_epochs=4, lr=3e-3, val_fraction=0.0).fit(x, y)
 
 
 @pytest.fixture(scope="module")
@@ -149,12 +149,6 @@ def test_the_json_export_is_for_lda_only(saved, tmp_path, capsys):
     assert export_main([str(folder), "--format", "json", "--out", str(tmp_path / "x.json")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "use --format onnx" in err
-
-
-def test_the_export_answers_version(capsys):
-    with pytest.raises(SystemExit) as done:
-        export_main(["--version"])
-    assert done.value.code == 0 and capsys.readouterr().out.startswith("chatemg-export ")
 
 
 def copy_of(folder, tmp_path):

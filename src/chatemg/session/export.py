@@ -37,7 +37,7 @@ from chatemg.recording import N_CHANNELS, VALUE_MAX
 from chatemg.session.bundle import Bundle, BundleError
 
 FORMATS = ("json", "c", "onnx")
-OPSET = 17  # onnxruntime 1.17 onwards runs it; torch.onnx and skl2onnx both write it
+OPSET = 17  # torch.onnx's TorchScript exporter and skl2onnx both write it; onnxruntime runs it
 ML_OPSET = 3  # ai.onnx.ml, the tree ensembles'
 ABSENT_INTERCEPT = -1e30  # an intent the LDA never saw: never the argmax
 JSON_FORMAT = "chatemg-lda-export-1"
