@@ -14,7 +14,7 @@ import skops.io as sio
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.cli.export import main as export_main
 from chatemg.cli.infer import main as infer_main
-from chatemg.session.bundle import Bundle, BundleError, sha256
+from chatemg.session.bundle import Bundle, BundleError, _own_class, sha256
 from chatemg.session.export import lda_predict
 
 from builders import (
@@ -212,3 +212,12 @@ def test_a_bundle_without_recorded_hashes_is_refused(saved, tmp_path):
     (copy / "bundle.json").write_text(json.dumps(meta))
     with pytest.raises(BundleError, match="records no SHA-256"):
         Bundle.load(copy)
+
+
+def test_only_classes_the_classifiers_package_defines_are_trusted():
+    assert _own_class("chatemg.classifiers.linear.LDAClassifier")
+    assert _own_class("chatemg.classifiers.shrinkage.ShrinkageLDA")
+    assert not _own_class("chatemg.classifiers.transformer.DataLoader")  # imported, not defined
+    assert not _own_class("chatemg.classifiers.linear.np")
+    assert not _own_class("chatemg.classifiersx.Payload")
+    assert not _own_class("chatemg.session.bundle.Bundle")

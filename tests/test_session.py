@@ -10,9 +10,12 @@ import pytest
 
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.cli.adapt import main as adapt_main
+from chatemg.cli.export import main as export_main
 from chatemg.cli.infer import main as infer_main
+from chatemg.data.datasets import read_dataset
 from chatemg.intents import Intent
 from chatemg.session.bundle import Bundle, BundleError
+from chatemg.session.export import lda_predict
 from chatemg.session.stream import orthosis_state, replay
 
 from builders import envelope_for, protocol_labels
@@ -132,6 +135,18 @@ def test_adapt_then_infer_end_to_end(trained_run, csv_root, tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["predictions"] > 1000 and 0 <= summary["accuracy"] <= 1
     assert out.is_file()
+
+    # the registered bundle (the MLflow model adapt logged) exports as the folder predicts
+    bundle_uri = next(w for w in printed.split() if w.startswith("models:/chatemg-bundle"))
+    exported = tmp_path / "p01.json"
+    export = [bundle_uri, "--format", "json", "--out", str(exported),
+              "--tracking-uri", f"sqlite:///{folder}/m.db"]  # fmt: skip
+    assert export_main(export) == 0, capsys.readouterr().err
+    spec, bundle = json.loads(exported.read_text()), Bundle.load(tmp_path / "bundle")
+    assert spec["preprocessing"] == meta["preprocessing"] and (tmp_path / "p01.h").is_file()
+    envelope = read_dataset("chatemg_csv", recording)[0].envelope
+    windows = np.stack([envelope[s : s + 64] for s in range(0, len(envelope) - 64, 50)])
+    np.testing.assert_array_equal(lda_predict(spec, windows), bundle.predict(windows))
 
 
 def test_adapt_window_flags_win_over_the_runs_lengths(trained_run, csv_root, tmp_path, capsys):

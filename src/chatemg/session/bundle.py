@@ -9,10 +9,11 @@ one with the same chatemg installed and predicts the same intents.
 
 Loading runs no code from the folder: each classifier file must match the SHA-256 that
 ``bundle.json`` records (an altered or truncated file is refused), ``classifier.skops`` may hold
-only the types of :data:`TRUSTED_TYPES` besides skops' own trusted ones (any other type is
-refused before anything is built), and the weights load with ``allow_pickle=False``. Format 1
-bundles (a pickled ``classifier.pkl``) are refused with a line saying to re-run
-``chatemg-adapt``. ``chatemg-export`` turns a bundle into what a controller loads (JSON, C,
+only classes defined in :data:`TRUSTED_PACKAGE` (and :data:`TRUSTED_TYPES`) besides skops'
+own trusted ones (any other type is refused before anything is built), and the weights load
+with ``allow_pickle=False``. Format 1 bundles (a pickled ``classifier.pkl``) are refused with a
+line saying to re-run ``chatemg-adapt``. ``chatemg-export`` turns a bundle into what a
+controller loads (JSON, C,
 ONNX; :mod:`chatemg.session.export`).
 """
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import importlib
 import json
 import os
 import shutil
@@ -42,18 +44,12 @@ NETWORK_FILE = "network.npz"
 META_FILE = "bundle.json"
 OLD_MODEL_FILE = "classifier.pkl"  # format 1, refused
 LABELS = {int(i): i.label for i in INTENTS}
-#: The types ``classifier.skops`` may hold beyond skops' defaults (numpy, scikit-learn's
-#: estimators, builtins): the benchmark's classifiers and what they are made of.
-TRUSTED_TYPES = frozenset(
-    {
-        "chatemg.classifiers.linear.LDAClassifier",
-        "chatemg.classifiers.shrinkage.ShrinkageLDA",
-        "chatemg.classifiers.forest.RandomForestIntentClassifier",
-        "chatemg.classifiers.transformer.TransformerClassifier",
-        "chatemg.classifiers.transformer.FitResult",
-        "sklearn.tree._tree.Tree",
-    }
-)
+#: The package whose own classes ``classifier.skops`` may hold beyond skops' defaults (numpy,
+#: scikit-learn's estimators, builtins): the benchmark's classifiers and what they are made of
+#: (a classifier added there is trusted without a list to update).
+TRUSTED_PACKAGE = "chatemg.classifiers"
+#: Other types trusted by name: what scikit-learn's trees are made of.
+TRUSTED_TYPES = frozenset({"sklearn.tree._tree.Tree"})
 RERUN = "re-run chatemg-adapt to write a new bundle"
 
 
@@ -138,6 +134,18 @@ def sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+def _own_class(name: str) -> bool:
+    """Whether ``name`` (``module.Class``) is a class defined in :data:`TRUSTED_PACKAGE`."""
+    module, _, attribute = name.rpartition(".")
+    if not (module == TRUSTED_PACKAGE or module.startswith(TRUSTED_PACKAGE + ".")):
+        return False
+    try:
+        found = getattr(importlib.import_module(module), attribute)
+    except (ImportError, AttributeError):
+        return False
+    return isinstance(found, type) and found.__module__ == module
+
+
 def _write_classifier(classifier: IntentClassifier, folder: Path) -> dict[str, str]:
     """``classifier.skops`` (and a transformer's ``network.npz``); their SHA-256 by name."""
     names = [MODEL_FILE]
@@ -168,10 +176,11 @@ def _read_classifier(folder: Path, files: Any) -> IntentClassifier:
     path = folder / MODEL_FILE
     try:
         untrusted = set(sio.get_untrusted_types(file=path))
-        if untrusted - TRUSTED_TYPES:
+        refused = sorted(t for t in untrusted if t not in TRUSTED_TYPES and not _own_class(t))
+        if refused:
             raise BundleError(
                 f"{folder}: {MODEL_FILE} holds types chatemg does not trust"
-                f" ({', '.join(sorted(untrusted - TRUSTED_TYPES))}); refusing to load it"
+                f" ({', '.join(refused)}); refusing to load it"
             )
         classifier = sio.load(path, trusted=sorted(untrusted))
         if not isinstance(classifier, IntentClassifier):
