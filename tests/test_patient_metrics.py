@@ -1,0 +1,104 @@
+"""Onset latency and false activations on hand-made streams whose answers are worked out here."""
+
+import math
+
+import numpy as np
+import pytest
+
+from chatemg.intents import Intent
+from chatemg.session.patient_metrics import PatientMetrics, orthosis_states, patient_metrics
+from chatemg.session.stream import orthosis_state
+
+R, O, C, N = int(Intent.RELAX), int(Intent.OPEN), int(Intent.CLOSE), int(Intent.NONE)
+
+
+def runs(*pieces):
+    return np.concatenate([[label] * n for label, n in pieces]).astype(np.int64)
+
+
+def test_a_clean_motion_every_step():
+    # relax 0-9, open 10-19, relax 20-29, close 30-39; the hand opens at 13 and closes at 33
+    labels = runs((R, 10), (O, 10), (R, 10), (C, 10))
+    states = runs((R, 13), (O, 20), (C, 7))
+    m = patient_metrics(labels, np.arange(40), states)
+    assert m.latencies_ms == (30.0, 30.0)  # 3 steps at 100 Hz, for open and for close
+    assert m.onset_latency_ms == 30.0 and m.missed_onsets == 0
+    # steady: relax 10 + open 13..19 (7) + relax 10 + close 33..39 (7) = 34 steps
+    assert m.steady_steps == 34 and m.false_activations == 0
+    assert m.false_activations_per_min == 0.0
+
+
+def test_a_false_activation_in_relax_and_a_missed_close():
+    labels = runs((R, 20), (O, 20), (R, 20), (C, 20))  # T = 80
+    steps = np.arange(3, 80, 4)  # 3, 7, ..., 79: 20 predictions
+    intents = [R, R, C, R, R, O, O, R, O, R, R, C, O, R, R, R, O, R, O, R]
+    states = orthosis_states(np.array(intents))
+    m = patient_metrics(labels, steps, states)
+    # open reached at 23 (3 steps after the change at 20); close never reached: a miss
+    assert m.latencies_ms == (30.0,) and m.missed_onsets == 1
+    # false: the close at 11 in the first relax (expected relax), the close at 47 in the relax
+    # after open (expected open); the switch back to open at 51 is not one
+    assert m.false_activations == 2
+    # steady: first relax 3..19 (17, from the first prediction) + open 23..39 (17) + relax 20
+    assert m.steady_steps == 54
+    assert m.false_activations_per_min == pytest.approx(2 / (54 / 100 / 60))
+
+
+def test_a_change_to_relax_is_no_onset_and_an_intent_already_held_is_reached_at_once():
+    labels = runs((O, 5), (R, 5), (O, 5))
+    m = patient_metrics(labels, np.arange(15), np.full(15, O))
+    assert m.latencies_ms == (0.0,)  # one onset (the second open), reached at its first step
+    assert m.missed_onsets == 0 and m.steady_steps == 15 and m.false_activations == 0
+
+
+def test_none_labels_are_no_steady_time_and_the_median_is_over_reached_onsets():
+    # close 0-3, none 4-5, open 6-9 (reached at 8: 20 ms), relax 10-11, close 12-15 (at 15: 30)
+    labels = runs((C, 4), (N, 2), (O, 4), (R, 2), (C, 4))
+    states = runs((C, 8), (O, 7), (C, 1))
+    m = patient_metrics(labels, np.arange(16), states)
+    assert m.latencies_ms == (20.0, 30.0) and m.onset_latency_ms == 25.0
+    assert m.steady_steps == 4 + 2 + 2 + 1  # close, open 8-9, relax, close 15
+    # the first switch (relax -> close at step 0) goes to the first run's expected close
+    assert m.false_activations == 0
+
+
+def test_a_switch_after_reaching_an_intent_is_false_and_sample_rate_scales_the_times():
+    labels = runs((R, 4), (O, 8))
+    states = runs((R, 5), (O, 3), (C, 4))  # opens at 5, closes at 8 inside the open run
+    m = patient_metrics(labels, np.arange(12), states, sample_rate=50)
+    assert m.latencies_ms == (20.0,)  # 1 step at 50 Hz
+    assert m.false_activations == 1 and m.steady_steps == 4 + 7
+    assert m.false_activations_per_min == pytest.approx(1 / (11 / 50 / 60))
+
+
+def test_nothing_measured_is_nan_and_streams_pool():
+    empty = patient_metrics(runs((R, 5)), np.zeros(0, dtype=np.int64), np.zeros(0))
+    assert math.isnan(empty.onset_latency_ms) and math.isnan(empty.false_activations_per_min)
+    a = PatientMetrics((10.0,), 1, 1, 600)
+    b = PatientMetrics((30.0, 40.0), 0, 2, 5400)
+    pooled = PatientMetrics.pool([a, b])
+    assert pooled.onset_latency_ms == 30.0 and pooled.missed_onsets == 1
+    assert pooled.false_activations_per_min == pytest.approx(3.0)  # 3 over 60 s at 100 Hz
+    assert pooled.summary() == {
+        "onset_latency_ms": 30.0,
+        "missed_onsets": 1,
+        "false_activations_per_min": pytest.approx(3.0),
+    }
+
+
+def test_orthosis_states_follow_the_rule():
+    intents = np.array([R, O, R, C, R, R, O])
+    expected, state = [], Intent.RELAX
+    for i in intents:
+        state = orthosis_state(state, Intent(int(i)))
+        expected.append(int(state))
+    assert orthosis_states(intents).tolist() == expected == [R, O, O, C, C, C, O]
+
+
+@pytest.mark.parametrize(
+    "steps, states",
+    [(np.array([0, 0]), np.array([R, R])), (np.array([5]), np.array([R])), (np.arange(2), [R])],
+)
+def test_bad_streams_are_refused(steps, states):
+    with pytest.raises(ValueError):
+        patient_metrics(np.zeros(5, dtype=np.int64), steps, np.asarray(states))
