@@ -6,6 +6,7 @@ import sys
 
 import mlflow
 import numpy as np
+import pandas as pd
 import pytest
 
 from chatemg.classifiers.linear import LDAClassifier
@@ -13,6 +14,7 @@ from chatemg.cli.adapt import main as adapt_main
 from chatemg.cli.infer import main as infer_main
 from chatemg.intents import Intent
 from chatemg.session.bundle import Bundle, BundleError
+from chatemg.session.patient_metrics import patient_metrics
 from chatemg.session.stream import orthosis_state, replay
 
 from builders import envelope_for, protocol_labels
@@ -131,7 +133,34 @@ def test_adapt_then_infer_end_to_end(trained_run, csv_root, tmp_path, capsys):
     assert infer_main([str(tmp_path / "bundle"), str(recording), "--out", str(out), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["predictions"] > 1000 and 0 <= summary["accuracy"] <= 1
+    assert {"onset_latency_ms", "missed_onsets", "false_activations_per_min"} <= set(summary)
     assert out.is_file()
+
+
+def test_infer_prints_what_a_patient_feels(bundle, csv_root, tmp_path, capsys):
+    """The replay's onset latency, misses and false activations, in JSON and in the text line,
+    equal the metrics of its own prediction table."""
+    bundle, _, _ = bundle
+    bundle.save(tmp_path / "b")
+    recording, out = csv_root / "P01" / "rec1.csv", tmp_path / "pred.csv"
+    args = [str(tmp_path / "b"), str(recording), "--every", "4", "--out", str(out)]
+    assert infer_main([*args, "--json"]) == 0, capsys.readouterr().err
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    table = pd.read_csv(out)
+    labels = protocol_labels()
+    expected = patient_metrics(labels, table["step"], table["state"])
+    # 6 changes to open or close (3 motions), every one reached or missed
+    assert len(expected.latencies_ms) + expected.missed_onsets == 6
+    assert summary["missed_onsets"] == expected.missed_onsets
+    assert summary["onset_latency_ms"] == pytest.approx(expected.onset_latency_ms)
+    assert summary["false_activations_per_min"] == pytest.approx(
+        expected.false_activations_per_min
+    )
+    assert 0 < summary["onset_latency_ms"] < 1000  # the cue-aligned envelope moves at once
+    assert infer_main(args) == 0
+    line = capsys.readouterr().out
+    assert f"onset latency {expected.onset_latency_ms:.0f} ms" in line
+    assert f"({expected.missed_onsets} missed), false activations" in line
 
 
 def test_adapt_window_flags_win_over_the_runs_lengths(trained_run, csv_root, tmp_path, capsys):

@@ -11,13 +11,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
 from chatemg.cli.common import add_tracking_argument, command_parser, run_command
 from chatemg.cli.recording_args import add_recording_arguments, read_recording
+from chatemg.intents import Intent
 from chatemg.session.bundle import Bundle
 from chatemg.session.logged import bundle_folder
+from chatemg.session.patient_metrics import patient_metrics
 from chatemg.session.stream import replay
 from chatemg.tracking import check_reachable
 
@@ -45,11 +48,13 @@ def main(argv: list[str] | None = None) -> int:
         result = replay(bundle, recording.envelope, recording.labels, args.every)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         result.predictions.to_csv(args.out, index=False)
+        felt = felt_metrics(recording.labels, result.predictions)
         summary = {
             "recording": recording.id,
             "predictions": len(result.predictions),
             "accuracy": result.accuracy,
             "latency_ms": result.latency_ms(),
+            **felt,
             "out": str(args.out),
         }
         if args.json:
@@ -59,11 +64,29 @@ def main(argv: list[str] | None = None) -> int:
             latency = result.latency_ms()
             print(
                 f"{recording.id}: {len(result.predictions)} predictions, accuracy {accuracy},"
-                f" latency median {latency['median']:.2f} ms (p95 {latency['p95']:.2f} ms);"
-                f" wrote {args.out}"
+                f" latency median {latency['median']:.2f} ms (p95 {latency['p95']:.2f} ms),"
+                f" onset latency {_shown(felt['onset_latency_ms'], '.0f', ' ms')}"
+                f" ({_shown(felt['missed_onsets'], 'd', '')} missed), false activations"
+                f" {_shown(felt['false_activations_per_min'], '.2f', '/min')}; wrote {args.out}"
             )
 
     return run_command("chatemg-infer", body)
+
+
+def felt_metrics(labels, predictions) -> dict[str, float | int | None]:
+    """``onset_latency_ms``, ``missed_onsets`` and ``false_activations_per_min`` of the replay
+    (docs/sessions.md, "What a patient feels"); None each where the recording has no labels or
+    there is nothing to measure."""
+    if labels is None or not (labels != int(Intent.NONE)).any():
+        return dict.fromkeys(("onset_latency_ms", "missed_onsets", "false_activations_per_min"))
+    metrics = patient_metrics(
+        labels, predictions["step"].to_numpy(), predictions["state"].to_numpy()
+    ).summary()
+    return {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in metrics.items()}
+
+
+def _shown(value: float | int | None, spec: str, unit: str) -> str:
+    return "n/a" if value is None else f"{value:{spec}}{unit}"
 
 
 if __name__ == "__main__":
