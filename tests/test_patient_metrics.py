@@ -9,7 +9,7 @@ from chatemg.intents import Intent
 from chatemg.session.patient_metrics import PatientMetrics, orthosis_states, patient_metrics
 from chatemg.session.stream import orthosis_state
 
-R, O, C, N = int(Intent.RELAX), int(Intent.OPEN), int(Intent.CLOSE), int(Intent.NONE)
+R, OP, C, N = int(Intent.RELAX), int(Intent.OPEN), int(Intent.CLOSE), int(Intent.NONE)
 
 
 def runs(*pieces):
@@ -18,8 +18,8 @@ def runs(*pieces):
 
 def test_a_clean_motion_every_step():
     # relax 0-9, open 10-19, relax 20-29, close 30-39; the hand opens at 13 and closes at 33
-    labels = runs((R, 10), (O, 10), (R, 10), (C, 10))
-    states = runs((R, 13), (O, 20), (C, 7))
+    labels = runs((R, 10), (OP, 10), (R, 10), (C, 10))
+    states = runs((R, 13), (OP, 20), (C, 7))
     m = patient_metrics(labels, np.arange(40), states)
     assert m.latencies_ms == (30.0, 30.0)  # 3 steps at 100 Hz, for open and for close
     assert m.onset_latency_ms == 30.0 and m.missed_onsets == 0
@@ -29,9 +29,9 @@ def test_a_clean_motion_every_step():
 
 
 def test_a_false_activation_in_relax_and_a_missed_close():
-    labels = runs((R, 20), (O, 20), (R, 20), (C, 20))  # T = 80
+    labels = runs((R, 20), (OP, 20), (R, 20), (C, 20))  # T = 80
     steps = np.arange(3, 80, 4)  # 3, 7, ..., 79: 20 predictions
-    intents = [R, R, C, R, R, O, O, R, O, R, R, C, O, R, R, R, O, R, O, R]
+    intents = [R, R, C, R, R, OP, OP, R, OP, R, R, C, OP, R, R, R, OP, R, OP, R]
     states = orthosis_states(np.array(intents))
     m = patient_metrics(labels, steps, states)
     # open reached at 23 (3 steps after the change at 20); close never reached: a miss
@@ -45,16 +45,16 @@ def test_a_false_activation_in_relax_and_a_missed_close():
 
 
 def test_a_change_to_relax_is_no_onset_and_an_intent_already_held_is_reached_at_once():
-    labels = runs((O, 5), (R, 5), (O, 5))
-    m = patient_metrics(labels, np.arange(15), np.full(15, O))
+    labels = runs((OP, 5), (R, 5), (OP, 5))
+    m = patient_metrics(labels, np.arange(15), np.full(15, OP))
     assert m.latencies_ms == (0.0,)  # one onset (the second open), reached at its first step
     assert m.missed_onsets == 0 and m.steady_steps == 15 and m.false_activations == 0
 
 
 def test_none_labels_are_no_steady_time_and_the_median_is_over_reached_onsets():
     # close 0-3, none 4-5, open 6-9 (reached at 8: 20 ms), relax 10-11, close 12-15 (at 15: 30)
-    labels = runs((C, 4), (N, 2), (O, 4), (R, 2), (C, 4))
-    states = runs((C, 8), (O, 7), (C, 1))
+    labels = runs((C, 4), (N, 2), (OP, 4), (R, 2), (C, 4))
+    states = runs((C, 8), (OP, 7), (C, 1))
     m = patient_metrics(labels, np.arange(16), states)
     assert m.latencies_ms == (20.0, 30.0) and m.onset_latency_ms == 25.0
     assert m.steady_steps == 4 + 2 + 2 + 1  # close, open 8-9, relax, close 15
@@ -63,8 +63,8 @@ def test_none_labels_are_no_steady_time_and_the_median_is_over_reached_onsets():
 
 
 def test_a_switch_after_reaching_an_intent_is_false_and_sample_rate_scales_the_times():
-    labels = runs((R, 4), (O, 8))
-    states = runs((R, 5), (O, 3), (C, 4))  # opens at 5, closes at 8 inside the open run
+    labels = runs((R, 4), (OP, 8))
+    states = runs((R, 5), (OP, 3), (C, 4))  # opens at 5, closes at 8 inside the open run
     m = patient_metrics(labels, np.arange(12), states, sample_rate=50)
     assert m.latencies_ms == (20.0,)  # 1 step at 50 Hz
     assert m.false_activations == 1 and m.steady_steps == 4 + 7
@@ -87,12 +87,12 @@ def test_nothing_measured_is_nan_and_streams_pool():
 
 
 def test_orthosis_states_follow_the_rule():
-    intents = np.array([R, O, R, C, R, R, O])
+    intents = np.array([R, OP, R, C, R, R, OP])
     expected, state = [], Intent.RELAX
     for i in intents:
         state = orthosis_state(state, Intent(int(i)))
         expected.append(int(state))
-    assert orthosis_states(intents).tolist() == expected == [R, O, O, C, C, C, O]
+    assert orthosis_states(intents).tolist() == expected == [R, OP, OP, C, C, C, OP]
 
 
 @pytest.mark.parametrize(
