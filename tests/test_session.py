@@ -153,9 +153,7 @@ def test_infer_prints_what_a_patient_feels(bundle, csv_root, tmp_path, capsys):
     assert len(expected.latencies_ms) + expected.missed_onsets == 6
     assert summary["missed_onsets"] == expected.missed_onsets
     assert summary["onset_latency_ms"] == pytest.approx(expected.onset_latency_ms)
-    assert summary["false_activations_per_min"] == pytest.approx(
-        expected.false_activations_per_min
-    )
+    assert summary["false_activations_per_min"] == pytest.approx(expected.false_activations_per_min)
     assert 0 < summary["onset_latency_ms"] < 1000  # the cue-aligned envelope moves at once
     assert infer_main(args) == 0
     line = capsys.readouterr().out

@@ -30,7 +30,7 @@ from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from chatemg.bench.callbacks import PARENT_ENV, sweep_id
-from chatemg.bench.cell import CellResult, run_cell
+from chatemg.bench.cell import FELT, CellResult, run_cell
 from chatemg.bench.figures import (
     cached_tsne,
     learning_curves_figure,
@@ -217,6 +217,7 @@ def cell_spec(cfg: DictConfig, method: type[TrainingMethod]) -> CellSpec:
         seed=cfg.seed,
         support_seconds=cfg.scenario.get("support_seconds"),
         query=QueryMode(cfg.scenario.get("query", QueryMode.SAME_RECORDING)),
+        stream_every=cfg.get("stream_every", CellSpec.stream_every),
     )
 
 
@@ -296,7 +297,7 @@ def log_result(
         "generators_reused": result.generators_reused,
     }
     metrics |= {f"accuracy/{subject}": value for subject, value in summary.mean.items()}
-    for metric in ("balanced_accuracy", "accuracy_pure", "balanced_accuracy_pure"):
+    for metric in ("balanced_accuracy", "accuracy_pure", "balanced_accuracy_pure", *FELT):
         if metric in table and table[metric].notna().any():  # over recordings that have it
             metrics[metric] = float(table[metric].mean())
     for intent, values in result.quality.items():

@@ -16,6 +16,12 @@ generators' quality, discriminative score, reuse counts and training curves. Eac
 also scored on the single-intent query windows (``<control>_pure``); under the oracle split
 (:attr:`QueryMode.ORACLE_SPLIT`) the synthetic method adds ``tstr_real``, trained on N real
 windows of the recording's held-out part: TSTR's reference that single-intent windows can reach.
+
+On continuous recordings (one span: the simulator, the authors' CSV format; not the public
+datasets' recordings stitched from per-gesture files) each recording also gets what a patient
+feels (:data:`FELT`, :mod:`chatemg.session.patient_metrics`): the stretch its query windows
+were cut from is replayed through its classifier and the orthosis rule, predicting every
+``stream_every`` steps from the stretch's first full window on; NaN for the others.
 """
 
 from __future__ import annotations
@@ -26,23 +32,32 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from numpy.lib.stride_tricks import sliding_window_view
 
 from chatemg.bench.spec import Cell, CellSpec, GeneratorSide, QueryMode, ScoredRecording
 from chatemg.classifiers import IntentClassifier
 from chatemg.errors import ScenarioError
 from chatemg.generators import TrainResult
 from chatemg.protocol.scenarios import Fold
-from chatemg.protocol.splits import oracle_split, split_support_query
+from chatemg.protocol.splits import oracle_split, query_regions, split_support_query
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows, single_intent_mask
-from chatemg.recording import Recording, RecordingSet
+from chatemg.recording import Interval, Recording, RecordingSet
+from chatemg.session.patient_metrics import (
+    NAN_SUMMARY,
+    PatientMetrics,
+    orthosis_states,
+    patient_metrics,
+)
 from chatemg.synthesis import DiscriminativeQuality, Quality
 
 RESULT_COLUMNS = (
     "fold", "subject", "session", "condition", "recording", "n_support", "n_synthetic",
     "n_query", "accuracy", "balanced_accuracy", "n_query_pure", "accuracy_pure",
     "balanced_accuracy_pure", "tstr", "trtr", "tstr_real", "tstr_pure", "trtr_pure",
-    "tstr_real_pure",
+    "tstr_real_pure", "onset_latency_ms", "missed_onsets", "false_activations_per_min",
 )  # fmt: skip
+#: What a patient feels, per recording (continuous recordings only; NaN for the others).
+FELT = tuple(NAN_SUMMARY)
 #: Why a query mode found no recording to score, by mode (same_recording always has one: the
 #: split refuses a recording without a query).
 NOTHING_TO_SCORE = {
@@ -135,11 +150,49 @@ def run_cell(
                 "balanced_accuracy_pure": balanced_accuracy(query.y[pure], predicted[pure]),
             }
             | controls  # the method's TSTR, TRTR (and real), if it has them; NaN otherwise
+            | felt(trained.classifier, item.streams, spec.window.length, spec.stream_every)
         )
         progress(f"{item.fold.name} {recording.id}: accuracy {accuracy:.3f}")
     result.discrimination = method.finish()
     result.recordings = pd.DataFrame(rows, columns=RESULT_COLUMNS)
     return result
+
+
+def felt(
+    classifier: IntentClassifier,
+    streams: tuple[tuple[Recording, Interval], ...],
+    length: int,
+    every: int,
+) -> dict[str, float]:
+    """What a patient feels over ``streams`` (pooled), each replayed through ``classifier``
+    and the orthosis rule as :func:`chatemg.session.stream.replay` does (a window ending at
+    every ``every``-th step, from the first full one); NaN each without a stream."""
+    parts = []
+    for recording, (start, stop) in streams:
+        envelope, labels = recording.envelope[start:stop], recording.labels[start:stop]
+        if len(envelope) < length:
+            continue
+        ends = np.arange(length - 1, len(envelope), every)
+        windows = sliding_window_view(envelope, length, axis=0)[ends - (length - 1)]
+        intents = classifier.predict(windows.transpose(0, 2, 1))  # (n, 8, L) -> (n, L, 8)
+        parts.append(patient_metrics(labels, ends, orthosis_states(intents)))
+    if not parts:
+        return dict(NAN_SUMMARY)
+    return PatientMetrics.pool(parts).summary()
+
+
+def continuous(recording: Recording) -> bool:
+    """Whether the recording is one continuous capture (a single span), so that a replay of
+    it is what a device streamed; stitched files have a span per motion or per file."""
+    return recording.spans == ((0, recording.n_samples),)
+
+
+def _streams(pieces: list[tuple[Recording, tuple[Interval, ...]]]) -> tuple:
+    """Each recording's query regions as one stretch, first start to last stop; none at all
+    unless every recording is continuous."""
+    if not pieces or not all(continuous(r) for r, _ in pieces):
+        return ()
+    return tuple((r, (regions[0][0], regions[-1][1])) for r, regions in pieces if regions)
 
 
 def balanced_accuracy(truth: np.ndarray, predicted: np.ndarray) -> float:
@@ -164,14 +217,18 @@ def scored_recordings(
             extra = None
             if spec.query is QueryMode.ORACLE_SPLIT:
                 query, pure, extra = _oracle_query(recording, spec.window)
+                cut = oracle_split(recording)
+                pieces = [(recording, cut.test)] if cut is not None else []
             else:
                 query, pure = _query(recordings, fold, rec_id, split.query, spec)
+                pieces = _query_pieces(recordings, fold, rec_id, spec)
             if query is None:
                 continue
             yield ScoredRecording(
                 n_scored, fold, recording, split, query, pure,
                 seed=spec.seed + 1000 * fold_index + rec_index,
                 scores_generators=n_scored < spec.nrmse_recordings, extra=extra,
+                streams=_streams(pieces),
             )  # fmt: skip
             n_scored += 1
 
@@ -190,6 +247,26 @@ def _oracle_query(
     return query, single_intent_mask(recording, query), extra
 
 
+def _later(recordings: RecordingSet, fold: Fold, rec_id: str) -> list[Recording]:
+    """The fold's intent-inferral recordings after ``rec_id`` of its subject and session."""
+    this = recordings[rec_id]
+    ids = list(fold.infer_ids)
+    return [
+        recordings[i]
+        for i in ids[ids.index(rec_id) + 1 :]
+        if (recordings[i].subject, recordings[i].session) == (this.subject, this.session)
+    ]
+
+
+def _query_pieces(
+    recordings: RecordingSet, fold: Fold, rec_id: str, spec: CellSpec
+) -> list[tuple[Recording, tuple[Interval, ...]]]:
+    """Where the query windows of :func:`_query` come from: (recording, its regions)."""
+    if spec.query is QueryMode.SAME_RECORDING:
+        return [(recordings[rec_id], query_regions(recordings[rec_id]))]
+    return [(r, r.motions) for r in _later(recordings, fold, rec_id)]
+
+
 def _query(
     recordings: RecordingSet, fold: Fold, rec_id: str, same: Windows, spec: CellSpec
 ) -> tuple[Windows | None, np.ndarray]:
@@ -198,12 +275,7 @@ def _query(
     this = recordings[rec_id]
     if spec.query is QueryMode.SAME_RECORDING:
         return same, single_intent_mask(this, same)
-    ids = list(fold.infer_ids)
-    later = [
-        recordings[i]
-        for i in ids[ids.index(rec_id) + 1 :]
-        if (recordings[i].subject, recordings[i].session) == (this.subject, this.session)
-    ]
+    later = _later(recordings, fold, rec_id)
     if not later:
         return None, np.zeros(0, dtype=bool)
     parts = [extract_windows(r, r.motions, spec.window) for r in later]

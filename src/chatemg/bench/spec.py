@@ -64,8 +64,11 @@ class CellSpec:
     seed: int = 0
     support_seconds: float | None = None
     query: QueryMode = QueryMode.SAME_RECORDING
+    stream_every: int = 4  # the query's replay through the orthosis rule predicts every N steps
 
     def __post_init__(self) -> None:
+        if self.stream_every < 1:
+            raise ConfigError(f"stream_every must be >= 1, got {self.stream_every}")
         if self.support_seconds is not None and self.support_seconds <= 0:
             raise ConfigError(f"support_seconds must be > 0, got {self.support_seconds}")
         if self.quality_samples < 1:
@@ -92,6 +95,9 @@ class ScoredRecording:
     seed: int  # of its sampling: fixed by its place in the folds, whatever order it is made in
     scores_generators: bool  # among the first ``nrmse_recordings``: generator quality too
     extra: Windows | None = None  # the oracle split's held-out real windows (single-intent)
+    #: the stretches the query windows were cut from, each replayed as a stream for what a
+    #: patient feels: (recording, (start, stop)); empty where one is not a continuous capture
+    streams: tuple[tuple[Recording, tuple[int, int]], ...] = ()
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,10 @@ pretrain_stride: 32
 nrmse_windows: 100
 nrmse_recordings: 3
 quality_samples: 8  # completions per quality prompt: the energy score compares them
+# What a patient feels (docs/sessions.md): on continuous recordings the query is replayed through
+# each recording's classifier and the orthosis rule, predicting every stream_every steps (4 =
+# 40 ms at 100 Hz, a quarter of the windows of predicting every step: keeps cells cheap).
+stream_every: 4
 tsne_max_iter: 1000  # the t-SNE figure's iterations (sklearn's default; 250 is its least)
 # An experiment cuts training to its machine with `budget`: transformer_epochs and
 # generator_train.{max_steps,batch_size,warmup_steps,val_every_steps,val_batches}, which
