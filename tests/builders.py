@@ -25,6 +25,7 @@ import pandas as pd
 import torch
 
 from chatemg.classifiers import (
+    FeatureLDAClassifier,
     IntentClassifier,
     LDAClassifier,
     RandomForestIntentClassifier,
@@ -274,6 +275,7 @@ def small_forest(**kwargs) -> RandomForestIntentClassifier:
 CLASSIFIERS: dict[str, Callable[..., IntentClassifier]] = {
     "lda": LDAClassifier,
     "lda_shrinkage": lambda **kw: LDAClassifier(shrinkage="auto", **kw),
+    "lda_features": lambda **kw: FeatureLDAClassifier(shrinkage="auto", **kw),
     "rf": small_forest,
     "transformer": tiny_transformer,
 }

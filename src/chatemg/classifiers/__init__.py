@@ -1,4 +1,5 @@
-"""Intent classifiers of the benchmark (LDA, random forest, transformer) behind one interface.
+"""Intent classifiers of the benchmark (LDA on the raw window or on its features, random forest,
+transformer) behind one interface.
 
 Each takes windows ``(N, L, 8)`` of envelope integers ``0..999`` and intents ``0 relax, 1 open,
 2 close``; ``fit`` is *Self*/*ChatEMG* training, ``pretrain`` + ``adapt`` is *Fine-tune*
@@ -13,6 +14,7 @@ from chatemg.classifiers.base import (
     flatten_scaled,
     scale_to_unit,
 )
+from chatemg.classifiers.features import FeatureLDAClassifier, window_features
 from chatemg.classifiers.forest import RandomForestIntentClassifier
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.classifiers.shrinkage import ShrinkageLDA
@@ -20,6 +22,7 @@ from chatemg.classifiers.transformer import FitResult, TransformerClassifier, va
 
 __all__ = [
     "CLASSES",
+    "FeatureLDAClassifier",
     "FitResult",
     "IntentClassifier",
     "LDAClassifier",
@@ -31,4 +34,5 @@ __all__ = [
     "flatten_scaled",
     "scale_to_unit",
     "validation_split",
+    "window_features",
 ]

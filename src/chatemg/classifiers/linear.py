@@ -87,16 +87,21 @@ class LDAClassifier(IntentClassifier):
             return LinearDiscriminantAnalysis(solver="svd", priors=priors)
         return ShrinkageLDA(self.shrinkage, priors)
 
+    def _features(self, x: np.ndarray) -> np.ndarray:
+        """What the discriminant sees of windows ``(N, L, 8)``: here the flattened scaled
+        window; :class:`~chatemg.classifiers.features.FeatureLDAClassifier` its features."""
+        return flatten_scaled(x)
+
     def _fit(self, x: np.ndarray, y: np.ndarray) -> None:
         self._pre_x = self._pre_y = self._pre_groups = None
-        self.model_ = self._estimator().fit(flatten_scaled(x), y)
+        self.model_ = self._estimator().fit(self._features(x), y)
 
     def _pretrain(self, x: np.ndarray, y: np.ndarray, groups: np.ndarray) -> None:
         self._fit(x, y)
         self._pre_x, self._pre_y, self._pre_groups = x, y, groups
 
     def _adapt(self, x: np.ndarray, y: np.ndarray) -> None:
-        pre, sup = flatten_scaled(self._pre_x), flatten_scaled(x)
+        pre, sup = self._features(self._pre_x), self._features(x)
         (pre_means, pre_priors), (sup_means, sup_priors) = (
             _class_stats(pre, self._pre_y),
             _class_stats(sup, y),
@@ -118,7 +123,7 @@ class LDAClassifier(IntentClassifier):
         self.model_ = self._estimator(priors[present] / priors[present].sum()).fit(features, labels)
 
     def _predict_proba(self, x: np.ndarray) -> np.ndarray:
-        return expand_proba(self.model_.predict_proba(flatten_scaled(x)), self.model_.classes_)
+        return expand_proba(self.model_.predict_proba(self._features(x)), self.model_.classes_)
 
 
 def _recentre(
