@@ -48,16 +48,16 @@ def runs(tmp_path: Path):
     return table[table["tags.sweep_id"].notna()] if "tags.sweep_id" in table else table
 
 
-def test_smoke_experiment_records_twelve_complete_runs(smoke_sweep):
+def test_smoke_experiment_records_sixteen_complete_runs(smoke_sweep):
     tmp_path, result = smoke_sweep
     assert result.returncode == 0, result.stderr[-3000:]
     table = runs(tmp_path)
-    assert len(table) == 12 and set(table["status"]) == {"FINISHED"}
+    assert len(table) == 16 and set(table["status"]) == {"FINISHED"}
     names = set(table["tags.mlflow.runName"])
     assert "condition/synthetic[chatemg_tiny]/rf" in names and "condition/self/lda" in names
     assert set(table["tags.simulated"]) == {"true"} and table["tags.sweep_id"].nunique() == 1
     assert set(table["tags.method"]) == {"self", "self_balanced", "finetune", "synthetic"}
-    assert set(table["tags.classifier"]) == {"lda", "rf", "transformer"}
+    assert set(table["tags.classifier"]) == {"lda", "lda_features", "rf", "transformer"}
     assert table["metrics.accuracy"].between(0, 1).all()
     assert table.filter(like="metrics.accuracy/").notna().all().all()
     synthetic = table[table["tags.method"] == "synthetic"]
@@ -82,7 +82,7 @@ def test_smoke_experiment_records_twelve_complete_runs(smoke_sweep):
     assert (
         synthetic["metrics.generators_trained"] + synthetic["metrics.generators_reused"] == 3
     ).all()
-    assert synthetic["metrics.generators_reused"].sum() == 6  # trained once, reused twice
+    assert synthetic["metrics.generators_reused"].sum() == 9  # trained once, reused 3 times
     client = MlflowClient(tracking_uri=f"sqlite:///{tmp_path}/m.db")
     run_id = synthetic["run_id"].iloc[0]
     artifacts = {

@@ -2,12 +2,15 @@
 
 import math
 
+import mlflow
 import numpy as np
+import pandas as pd
 import pytest
+from mlflow.tracking import MlflowClient
 
 from chatemg.classifiers.features import FeatureLDAClassifier, ssc, window_features
 
-from builders import make_windows
+from builders import bench, make_windows
 
 
 def hand_window() -> np.ndarray:
@@ -57,3 +60,24 @@ def test_the_classifier_sees_the_features_and_checks_its_settings():
     for bad in (("MAV", "ZC"), (), ("RMS", "RMS")):
         with pytest.raises(ValueError, match="features must be distinct names"):
             FeatureLDAClassifier(features=bad)
+
+
+def test_lda_features_runs_a_smoke_job(tmp_path):
+    """``classifier=lda_features`` composes in ``experiment=smoke`` and one of its jobs (Self,
+    no generators) finishes; its per-recording table has what a patient feels, since the
+    simulator's recordings are continuous. The whole smoke sweep runs it with every method."""
+    result = bench(
+        tmp_path, "experiment=smoke", "hydra.mode=RUN", "method=self", "classifier=lda_features"
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path}/m.db")
+    (run,) = (row for _, row in mlflow.search_runs(experiment_names=["chatemg"]).iterrows())
+    assert run["status"] == "FINISHED" and run["tags.classifier"] == "lda_features"
+    assert run["tags.classifier_label"] == "LDA (features)"
+    assert run["metrics.accuracy"] > 0.5  # chance is 1/3
+    path = MlflowClient(tracking_uri=f"sqlite:///{tmp_path}/m.db").download_artifacts(
+        run["run_id"], "results/recordings.csv", str(tmp_path)
+    )
+    table = pd.read_csv(path)
+    assert np.isfinite(table[["onset_latency_ms", "false_activations_per_min"]]).all().all()
+    assert run["metrics.onset_latency_ms"] == pytest.approx(table["onset_latency_ms"].mean())

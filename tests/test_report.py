@@ -536,19 +536,20 @@ def test_report_of_the_smoke_sweep(smoke_sweep):
     assert not list(out.rglob("*.html")) and not list(out.rglob("*.pdf"))
     markdown = (out / "report.md").read_text()
     rows = _markdown_rows(markdown, "| Classifier | Method |")
-    assert len(rows) == 12 and len({(r[0], r[1]) for r in rows}) == 12
+    assert len(rows) == 16 and len({(r[0], r[1]) for r in rows}) == 16
     for row in rows:  # ..., S3, Average, Balanced
         assert 0 <= float(row[-2]) <= 100 and 0 <= float(row[-1]) <= 100
     # the first screen: findings, the headline (3 subjects: no family can reject), its figure
     first = markdown.splitlines()[:40]
     assert "## Findings" in first and "![" in "\n".join(first)
     headline = _markdown_rows(markdown, "| Data | Scenario | Classifier |")
-    assert [r[2] for r in headline] == ["LDA", "RF", "Transformer"]
+    assert [r[2] for r in headline] == ["LDA", "LDA (features)", "RF", "Transformer"]
     assert {r[8] for r in headline} == {r[10] for r in headline} == {"not testable"}
     assert max(len(line) for line in markdown.splitlines()) <= 400
     summary = json.loads((out / "report.json").read_text())["summary"]
     assert [(e["classifier"], e["verdict"]) for e in summary] == [
-        ("lda", "not testable"), ("rf", "not testable"), ("transformer", "not testable"),
+        ("lda", "not testable"), ("lda_features", "not testable"), ("rf", "not testable"),
+        ("transformer", "not testable"),
     ]  # fmt: skip
     assert all(e["balanced_accuracy"]["verdict"] == "not testable" for e in summary)
     assert (out / "figures" / "headline.png").stat().st_size > DRAWN_PNG_BYTES

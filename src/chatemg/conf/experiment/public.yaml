@@ -1,12 +1,13 @@
 # @package _global_
 # The public stand-ins under $CHATEMG_DATA_DIR (data=public: condition and subject on
-# myoarmband, session on ciil), LDA and random forest x self/self_balanced/finetune/synthetic
+# myoarmband, session on ciil), LDA on the window, LDA on its features (lda_features: the field's
+# standard baseline, issue 39) and random forest x self/self_balanced/finetune/synthetic
 # with the chatemg and jitter generators and the trivial ones it must beat downstream too
-# (persistence, random_walk, nearest: issue 28): 48 jobs at seed 0, then seeds 1 and 2 of
+# (persistence, random_walk, nearest: issue 28): 72 jobs at seed 0, then seeds 1 and 2 of
 # every cell whose windows are random draws - ChatEMG, jitter, random walk, nearest (issue 25:
 # a generator's own variance enters every interval; issue 35: the trivial generators and
 # jitter get the same seeds as ChatEMG, or ChatEMG's seed-averaged row would be compared with
-# one draw of theirs) - as 48 more jobs that join the sweep (Hydra's sweeper runs one product;
+# one draw of theirs) - as 72 more jobs that join the sweep (Hydra's sweeper runs one product;
 # seeds of the deterministic cells would add jobs that only repeat a number). Both commands
 # from one commit, so the report holds one (issue 35 item 6):
 #   chatemg-bench experiment=public
@@ -18,9 +19,11 @@
 # 8 subjects adapted to in every scenario (of 18 myoarmband / 21 ciil; the paper: 5 held-out
 # subjects), 2 intent-inferral recordings each (the subject is the unit of every test: with 8
 # subjects the smallest one-sided signed-rank p is 1/256).
-# Cut to fit a session on 2 CPU cores (measured at one seed: 45 min from a fresh store for 48
-# jobs, sweep 20261218-074544-e25481, 37 of them ChatEMG's training and sampling, which the
-# seeds multiply; the paper: 1000 synthetic windows per intent, fully trained generators):
+# Cut to fit a session on 2 CPU cores (measured at one seed before lda_features: 45 min from a
+# fresh store for 48 jobs, sweep 20261218-074544-e25481, 37 of them ChatEMG's training and
+# sampling, which the seeds multiply; lda_features' 24 jobs reuse the generators and windows
+# the others make and fit a 32-feature LDA; the paper: 1000 synthetic windows per intent, fully
+# trained generators):
 # 50 synthetic windows per intent, generator quality on 20 query windows per intent of 2
 # recordings (8 completions each for the energy score), generators trained for 400 steps of
 # batch 8, one set per scenario
@@ -88,5 +91,5 @@ hydra:
     # generator (chatemg/conf/__init__.py), so the baselines run once, not once per generator.
     params:
       +cell: synthetic_chatemg,synthetic_jitter,synthetic_random_walk,synthetic_nearest,synthetic_persistence,finetune,self,self_balanced
-      classifier: lda,rf
+      classifier: lda,lda_features,rf
       scenario: condition,session,subject

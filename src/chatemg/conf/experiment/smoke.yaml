@@ -1,8 +1,8 @@
 # @package _global_
 # The smallest study that exercises everything: simulator (3 subjects, one recording per
 # condition), the condition scenario, a tiny generator, 30 synthetic windows per intent,
-# all classifiers x methods (12 jobs, Self (balanced) among them so the report has its
-# headline). Used by the tests, so it is cut to run in about a
+# the four classifiers (LDA on the window and on its features, RF, transformer) x methods
+# (16 jobs, Self (balanced) among them so the report has its headline). Used by the tests, so it is cut to run in about a
 # minute on 2 cores: 64-step windows and prompts, so 64-step generator contexts (training a
 # model on 256-step contexts was most of its time), 2 completions per quality prompt, 3
 # transformer epochs, t-SNE at sklearn's least 250 iterations. The paper's 256/150 windows are
@@ -31,5 +31,5 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      classifier: lda,rf,transformer
+      classifier: lda,lda_features,rf,transformer
       method: self,self_balanced,finetune,synthetic
