@@ -610,7 +610,7 @@ def test_smoke_report_numbers_match_the_runs(smoke_sweep, tmp_path):
             assert comparison["verdict"] == "not testable"
             assert comparison["p_floor"] == pytest.approx(2.0 ** -len(per_subject))
             checked += 1
-    assert checked == 9  # Self, Self (balanced) and Fine-tune for each of the 3 classifiers
+    assert checked == 12  # Self, Self (balanced) and Fine-tune for each of the 4 classifiers
     assert np.isfinite([r["average"] for r in rows]).all()
     assert re.search(r"sweep id\s+: \S+", (tmp_path / "r" / "report.md").read_text())
 
