@@ -15,7 +15,7 @@ from chatemg.classifiers.linear import LDAClassifier
 from chatemg.cli.export import main as export_main
 from chatemg.cli.infer import main as infer_main
 from chatemg.session.bundle import Bundle, BundleError, _own_class, sha256
-from chatemg.session.export import lda_predict
+from chatemg.session.export import export, lda_predict
 
 from builders import (
     envelope_for,
@@ -221,3 +221,17 @@ def test_only_classes_the_classifiers_package_defines_are_trusted():
     assert not _own_class("chatemg.classifiers.linear.np")
     assert not _own_class("chatemg.classifiersx.Payload")
     assert not _own_class("chatemg.session.bundle.Bundle")
+
+
+def test_an_lda_on_window_features_is_not_exported_as_a_window_lda(recording, tmp_path):
+    """``lda_features`` is an LDAClassifier whose coefficients weigh features, not samples:
+    the window formula would predict wrong intents, so every format refuses it in one line."""
+    from chatemg.classifiers.features import FeatureLDAClassifier
+
+    envelope, labels, _ = recording
+    x, y = training_set(envelope, labels)
+    folder = tmp_path / "bundle"
+    Bundle(FeatureLDAClassifier().fit(x, y), "lda_features", LENGTH, {}).save(folder)
+    for fmt in ("json", "onnx"):
+        with pytest.raises(BundleError, match=r"lda_features|FeatureLDAClassifier"):
+            export(Bundle.load(folder), fmt, tmp_path / f"out.{fmt}")

@@ -66,9 +66,18 @@ def lda_weights(classifier: LDAClassifier) -> tuple[np.ndarray, np.ndarray]:
     return coef, intercepts
 
 
+def reads_raw_windows(classifier: object) -> bool:
+    """Whether ``classifier`` is an LDA on the scaled, flattened window itself, which is all
+    the JSON formula and the hand-built ONNX graph compute: a subclass that fits on features
+    of the window (``lda_features``) would be exported wrong, so it is not exported."""
+    return isinstance(classifier, LDAClassifier) and (
+        type(classifier)._features is LDAClassifier._features
+    )
+
+
 def lda_spec(bundle: Bundle) -> dict[str, Any]:
     """The JSON export of an LDA bundle (see module doc)."""
-    if not isinstance(bundle.classifier, LDAClassifier):
+    if not reads_raw_windows(bundle.classifier):
         raise BundleError(
             f"the json and c exports are for LDA bundles; this one is"
             f" {bundle.classifier_name!r}: use --format onnx"
@@ -176,7 +185,7 @@ def onnx_model(bundle: Bundle) -> Any:
     classifier = bundle.classifier
     if isinstance(classifier, TransformerClassifier):
         model = _transformer_onnx(classifier, bundle.window_length)
-    elif isinstance(classifier, LDAClassifier):
+    elif reads_raw_windows(classifier):
         model = _lda_onnx(*lda_weights(classifier), bundle.window_length)
     elif isinstance(classifier, RandomForestIntentClassifier):
         model = _forest_onnx(classifier, bundle.window_length)
