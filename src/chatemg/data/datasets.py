@@ -11,8 +11,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from chatemg.data.causal import CausalMedianFilter, CausalMyoEnvelope
 from chatemg.data.chatemg_csv import read_chatemg_csv
 from chatemg.data.ciil import read_ciil
+from chatemg.data.envelope import MedianFilter
 from chatemg.data.myoarmband import read_myoarmband
 from chatemg.data.simulated import read_simulated
 from chatemg.errors import ChatEMGError
@@ -30,6 +32,7 @@ class DatasetInfo:
     citation: str
     needs_root: bool = True
     stitches: bool = False
+    raw_myo: bool = False  # converts raw Myo files (takes ``envelope=``, a MyoEnvelope)
 
 
 DATASETS: dict[str, DatasetInfo] = {
@@ -52,6 +55,7 @@ DATASETS: dict[str, DatasetInfo] = {
             "Côté-Allard et al., Deep learning for electromyographic hand gesture signal"
             " classification using transfer learning, IEEE TNSRE 27(4), 2019.",
             stitches=True,
+            raw_myo=True,
         ),
         DatasetInfo(
             "ciil",
@@ -59,6 +63,7 @@ DATASETS: dict[str, DatasetInfo] = {
             "CIIL ElectrodeShift dataset, LibEMG (Eddy et al., LibEMG: an open source library"
             " to facilitate the exploration of myoelectric control, IEEE Access, 2023).",
             stitches=True,
+            raw_myo=True,
         ),
     )
 }
@@ -77,9 +82,25 @@ def dataset_info(name: str) -> DatasetInfo:
         ) from None
 
 
-def read_dataset(name: str, root: str | Path | None = None, **options: Any) -> RecordingSet:
-    """Read dataset ``name`` from ``root`` with reader ``options`` (envelope, filtering, ...)."""
+def causal_options(name: str, median: bool = True) -> dict[str, Any]:
+    """Reader options for the causal preprocessing (:mod:`chatemg.data.causal`): the causal
+    median filter (``median=False``: none, for a stream that applies it itself) and, for raw
+    Myo readers, the running DC."""
+    options: dict[str, Any] = {"filtering": CausalMedianFilter() if median else MedianFilter(1)}
+    if dataset_info(name).raw_myo:
+        options["envelope"] = CausalMyoEnvelope()
+    return options
+
+
+def read_dataset(
+    name: str, root: str | Path | None = None, *, causal: bool = False, **options: Any
+) -> RecordingSet:
+    """Read dataset ``name`` from ``root`` with reader ``options`` (envelope, filtering, ...);
+    ``causal=True``: with the causal preprocessing (:func:`causal_options`) instead of the
+    offline one."""
     info = dataset_info(name)
+    if causal:
+        options = {**causal_options(name), **options}
     if info.needs_root and root is None:
         raise ChatEMGError(f"dataset {name!r} needs a root folder")
     return info.reader(root, **options)

@@ -45,13 +45,17 @@ class MyoEnvelope:
     def __call__(self, raw: np.ndarray) -> np.ndarray:
         x = np.asarray(raw, dtype=np.float64)
         if self.remove_dc:
-            x = x - x.mean(axis=0, keepdims=True)
+            x = x - self.dc(x)
         x = np.abs(x) if self.statistic == "mean" else x * x
         smoothed = causal_moving_mean(x, self.window)
         if self.statistic == "rms":
             smoothed = np.sqrt(smoothed)
         decimated = smoothed[self.phase :: self.decimation]
         return np.clip(np.rint(decimated * self.gain), 0, VALUE_MAX).astype(np.int16)
+
+    def dc(self, x: np.ndarray) -> np.ndarray:
+        """The DC estimate subtracted from ``x``: each channel's mean over the whole file."""
+        return x.mean(axis=0, keepdims=True)
 
     def params(self) -> dict[str, Any]:
         return asdict(self)

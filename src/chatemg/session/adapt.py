@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from chatemg.classifiers import IntentClassifier
+from chatemg.data.causal import StreamRecipe
 from chatemg.generators import IntentGenerator
 from chatemg.intents import Intent
 from chatemg.protocol.splits import support_windows
@@ -62,7 +63,7 @@ def adapt(
         classifier=classifier,
         classifier_name=settings.classifier_name,
         window_length=settings.window.length,
-        preprocessing=dict(recording.meta.get("conversion", {})),
+        preprocessing=preprocessing_of(recording),
         generators=dict(generator_provenance or {}),
         summary={
             "recording": recording.id,
@@ -76,3 +77,11 @@ def adapt(
             "seconds": seconds,
         },
     )
+
+
+def preprocessing_of(recording: Recording) -> dict[str, Any]:
+    """The recording's conversion (raw readers) and the causal stream recipe that matches it."""
+    conversion = dict(recording.meta.get("conversion", {}))
+    kernel = conversion.get("median_filter", {}).get("kernel", recording.meta.get("median_kernel"))
+    recipe = StreamRecipe(median_kernel=int(kernel or 9), envelope=conversion.get("envelope"))
+    return {**conversion, "stream": recipe.params()}

@@ -2,9 +2,10 @@
 
 A bundle is one folder: ``classifier.pkl`` (the trained classifier object) and
 ``bundle.json`` (what was trained on what: the window length, the label map, the
-preprocessing recipe the envelope must follow, the generators' provenance, the adaptation's
-timings). A bundle written on one machine loads in a fresh process on another one with the
-same chatemg installed and predicts the same intents. ``classifier.pkl`` is a pickle: load
+preprocessing recipe the envelope must follow, the causal recipe a stream goes through
+(:meth:`Bundle.stream_recipe`), the generators' provenance, the adaptation's timings). A
+bundle written on one machine loads in a fresh process on another one with the same chatemg
+installed and predicts the same intents. ``classifier.pkl`` is a pickle: load
 bundles you made or trust, as with any pickled model.
 """
 
@@ -22,6 +23,8 @@ from typing import Any
 import numpy as np
 
 from chatemg.classifiers import IntentClassifier
+from chatemg.data.causal import StreamRecipe
+from chatemg.data.envelope import MyoEnvelope
 from chatemg.errors import ChatEMGError
 from chatemg.intents import INTENTS
 from chatemg.recording import N_CHANNELS
@@ -57,6 +60,23 @@ class Bundle:
                 f" channels, got {windows.shape[1:]}"
             )
         return self.classifier.predict(windows)
+
+    def stream_recipe(self, raw: bool = False) -> StreamRecipe:
+        """The causal preprocessing a stream of this bundle goes through (``chatemg.data.causal``):
+        ``preprocessing["stream"]`` when the bundle records it, else the causal counterpart of
+        its recorded median filter (kernel 9 when it records none). ``raw=True``: the stream
+        carries raw Myo samples, converted by the bundle's recorded envelope recipe (the
+        readers' default when it records none) with the running DC."""
+        recorded = self.preprocessing.get("stream")
+        if recorded:
+            recipe = StreamRecipe.from_params(recorded)
+        else:
+            kernel = self.preprocessing.get("median_filter", {}).get("kernel", 9)
+            recipe = StreamRecipe(median_kernel=int(kernel))
+        if raw:
+            envelope = recipe.envelope or self.preprocessing.get("envelope")
+            return StreamRecipe("raw", recipe.median_kernel, envelope or MyoEnvelope().params())
+        return recipe
 
     def save(self, folder: Path) -> Path:
         """Write the bundle to ``folder`` (built beside it, then renamed into place)."""

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from chatemg.data.causal import CausalStream
 from chatemg.intents import Intent
 from chatemg.recording import N_CHANNELS, SAMPLE_RATE_HZ
 from chatemg.session.bundle import Bundle, BundleError
@@ -48,13 +49,65 @@ class StreamResult:
         }
 
 
+class Predictor:
+    """The loop's state: :meth:`push` one stream sample, get the prediction row it completes.
+
+    With ``stream`` (the bundle's causal preprocessing, :mod:`chatemg.data.causal`) each input
+    sample goes through it first and the classifier sees only what it returns; without it the
+    samples are the envelope the classifier takes. Replay and live input share this class.
+    """
+
+    def __init__(self, bundle: Bundle, every: int = 1, stream: CausalStream | None = None):
+        if every < 1:
+            raise BundleError(f"predictions every {every} steps: must be >= 1")
+        self.bundle, self.every, self.stream = bundle, every, stream
+        self.buffer: deque[np.ndarray] = deque(maxlen=bundle.window_length)
+        self.state = Intent.RELAX
+        self.step = -1  # the index of the last envelope sample
+
+    def push(self, sample: np.ndarray, label: int = int(Intent.NONE)) -> list[dict]:
+        sample = np.asarray(sample)
+        if sample.shape != (N_CHANNELS,):
+            raise BundleError(
+                f"the stream must have {N_CHANNELS} channels per step, got {sample.shape}"
+            )
+        rows = []
+        for value in self.stream.push(sample) if self.stream is not None else [sample]:
+            self.step += 1
+            self.buffer.append(value)
+            length = self.bundle.window_length
+            if len(self.buffer) < length or (self.step - (length - 1)) % self.every:
+                continue
+            window = np.stack(self.buffer)[None]
+            started = time.perf_counter()
+            intent = Intent(int(self.bundle.predict(window)[0]))
+            latency = (time.perf_counter() - started) * 1000.0
+            self.state = orthosis_state(self.state, intent)
+            rows.append(
+                {
+                    "step": self.step,
+                    "time_s": self.step / SAMPLE_RATE_HZ,
+                    "intent": int(intent),
+                    "state": int(self.state),
+                    "label": int(label),
+                    "latency_ms": latency,
+                }
+            )
+        return rows
+
+
 def replay(
     bundle: Bundle,
     envelope: np.ndarray,
     labels: np.ndarray | None = None,
     every: int = 1,
+    stream: CausalStream | None = None,
 ) -> StreamResult:
-    """Stream ``envelope`` ``(T, 8)`` through ``bundle``, predicting every ``every`` steps."""
+    """Stream ``envelope`` ``(T, 8)`` through ``bundle``, predicting every ``every`` steps.
+
+    With ``stream`` the samples pass through it one by one (``envelope`` is then the stream's
+    input, e.g. an unfiltered envelope; ``labels`` index its output samples).
+    """
     envelope = np.asarray(envelope)
     length = bundle.window_length
     if envelope.ndim != 2 or envelope.shape[1] != N_CHANNELS:
@@ -66,28 +119,13 @@ def replay(
             f"the stream has {len(envelope)} steps, fewer than one window of {length}"
             f" ({length / SAMPLE_RATE_HZ:.2f} s at {SAMPLE_RATE_HZ} Hz)"
         )
-    if every < 1:
-        raise BundleError(f"predictions every {every} steps: must be >= 1")
-    buffer: deque[np.ndarray] = deque(maxlen=length)
-    state = Intent.RELAX
+    predictor = Predictor(bundle, every, stream)
     rows = []
-    for step, sample in enumerate(envelope):
-        buffer.append(sample)
-        if len(buffer) < length or (step - (length - 1)) % every:
-            continue
-        window = np.stack(buffer)[None]
-        started = time.perf_counter()
-        intent = Intent(int(bundle.predict(window)[0]))
-        latency = (time.perf_counter() - started) * 1000.0
-        state = orthosis_state(state, intent)
-        rows.append(
-            {
-                "step": step,
-                "time_s": step / SAMPLE_RATE_HZ,
-                "intent": int(intent),
-                "state": int(state),
-                "label": int(labels[step]) if labels is not None else int(Intent.NONE),
-                "latency_ms": latency,
-            }
-        )
-    return StreamResult(pd.DataFrame(rows))
+    for sample in envelope:
+        step = predictor.step + 1
+        label = int(labels[step]) if labels is not None and step < len(labels) else Intent.NONE
+        rows += predictor.push(sample, int(label))
+    return StreamResult(pd.DataFrame(rows, columns=COLUMNS))
+
+
+COLUMNS = ["step", "time_s", "intent", "state", "label", "latency_ms"]
