@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chatemg.classifiers.linear import LDAClassifier
+from chatemg.classifiers import LDAClassifier
 from chatemg.data.datasets import read_dataset
 from chatemg.errors import ChatEMGError
 from chatemg.protocol.splits import split_support_query

@@ -79,6 +79,10 @@ class CausalMyoEnvelope(MyoEnvelope):
         return {**asdict(self), "dc": "cumulative running mean"}
 
 
+#: the readers' raw Myo recipe (:class:`MyoEnvelope`'s defaults), for a stream of raw samples
+MYO_ENVELOPE = MyoEnvelope().params()
+
+
 def median_filter_of(params: dict[str, Any]) -> CausalMedianFilter:
     """The causal counterpart of a recorded median filter's parameters (kernel kept)."""
     return CausalMedianFilter(kernel=int(params.get("kernel", MedianFilter().kernel)))

@@ -23,8 +23,7 @@ from typing import Any
 import numpy as np
 
 from chatemg.classifiers import IntentClassifier
-from chatemg.data.causal import StreamRecipe
-from chatemg.data.envelope import MyoEnvelope
+from chatemg.data.causal import MYO_ENVELOPE, StreamRecipe
 from chatemg.errors import ChatEMGError
 from chatemg.intents import INTENTS
 from chatemg.recording import N_CHANNELS
@@ -75,7 +74,7 @@ class Bundle:
             recipe = StreamRecipe(median_kernel=int(kernel))
         if raw:
             envelope = recipe.envelope or self.preprocessing.get("envelope")
-            return StreamRecipe("raw", recipe.median_kernel, envelope or MyoEnvelope().params())
+            return StreamRecipe("raw", recipe.median_kernel, envelope or MYO_ENVELOPE)
         return recipe
 
     def save(self, folder: Path) -> Path:
