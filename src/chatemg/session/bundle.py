@@ -3,7 +3,8 @@
 A bundle is one folder: ``classifier.skops`` (the trained classifier, written by skops, no
 pickle), for the transformer ``network.npz`` (its weights as plain arrays), and ``bundle.json``
 (what was trained on what: the window length, the label map, the preprocessing recipe the
-envelope must follow, the generators' provenance, the adaptation's timings, and the SHA-256 of
+envelope must follow, the causal recipe a stream goes through (:meth:`Bundle.stream_recipe`),
+the generators' provenance, the adaptation's timings, and the SHA-256 of
 every classifier file). A bundle written on one machine loads in a fresh process on another
 one with the same chatemg installed and predicts the same intents.
 
@@ -34,6 +35,7 @@ import numpy as np
 import skops.io as sio
 
 from chatemg.classifiers import IntentClassifier, TransformerClassifier
+from chatemg.data.causal import MYO_ENVELOPE, StreamRecipe
 from chatemg.errors import ChatEMGError
 from chatemg.intents import INTENTS
 from chatemg.recording import N_CHANNELS
@@ -78,6 +80,23 @@ class Bundle:
                 f" channels, got {windows.shape[1:]}"
             )
         return self.classifier.predict(windows)
+
+    def stream_recipe(self, raw: bool = False) -> StreamRecipe:
+        """The causal preprocessing a stream of this bundle goes through (``chatemg.data.causal``):
+        ``preprocessing["stream"]`` when the bundle records it, else the causal counterpart of
+        its recorded median filter (kernel 9 when it records none). ``raw=True``: the stream
+        carries raw Myo samples, converted by the bundle's recorded envelope recipe (the
+        readers' default when it records none) with the running DC."""
+        recorded = self.preprocessing.get("stream")
+        if recorded:
+            recipe = StreamRecipe.from_params(recorded)
+        else:
+            kernel = self.preprocessing.get("median_filter", {}).get("kernel", 9)
+            recipe = StreamRecipe(median_kernel=int(kernel))
+        if raw:
+            envelope = recipe.envelope or self.preprocessing.get("envelope")
+            return StreamRecipe("raw", recipe.median_kernel, envelope or MYO_ENVELOPE)
+        return recipe
 
     def save(self, folder: Path) -> Path:
         """Write the bundle to ``folder`` (built beside it, then renamed into place)."""
