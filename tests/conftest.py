@@ -22,7 +22,14 @@ from chatemg.intents import Intent
 from builders import BenchResult, bench, envelope_for, protocol_labels, raw_myo, write_authors_csv
 
 if os.environ.get("PYTEST_XDIST_WORKER"):
-    torch.set_num_threads(1)  # one thread per xdist worker: two workers share the two cores
+    # one thread per xdist worker: two workers share the two cores. torch's, and also BLAS's
+    # and OpenMP's (LDA's SVD, the forests): two threads per worker oversubscribe the cores,
+    # and OpenBLAS's spinning threads then make an LDA fit several times slower. The
+    # variables reach the processes a test starts and any library loaded later.
+    torch.set_num_threads(1)
+    threadpool_limits(1)
+    for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(variable, "1")
 
 
 @pytest.fixture
