@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import importlib.util
 import io
 import logging
@@ -31,6 +32,7 @@ from chatemg.classifiers import (
     TransformerClassifier,
 )
 from chatemg.intents import Intent
+from chatemg.synthesis.quality import DiscriminativePool
 
 RATE = 100
 #: Overrides that make a synthetic test job cheap without skipping a stage: 64-step windows,
@@ -184,6 +186,45 @@ def bench(folder: Path, *args: str, env: dict[str, str] | None = None) -> BenchR
         GlobalHydra.instance().clear()
         logging.getLogger().handlers.clear()  # Hydra's job handlers wrote to our buffers
     return BenchResult(code, out.getvalue(), err.getvalue())
+
+
+#: Discriminative scores by a digest of their pool and seed (:func:`pooled_scores_once`).
+_POOLED_SCORES: dict[str, object] = {}
+
+
+@contextlib.contextmanager
+def pooled_scores_once() -> Iterator[None]:
+    """In the block, each distinct pool of windows has its discriminative scores computed once
+    per test process (:data:`_POOLED_SCORES`), and read back after.
+
+    The smoke sweep's synthetic jobs (one per classifier) pool the same windows (the same
+    generators, synthetic draws and seeds: the classifier does not enter), as does a rerun of
+    its synthetic job on a copy of its store; their scores (5-fold forests, a third of the
+    sweep's time) are a function of the pool and the seed alone, so the first job's serve the
+    others. Every metric stays what the job computes on its own (the slow
+    test_same_config_and_seed_give_identical_metrics runs the job outside the block and checks
+    it).
+    """
+    scored = _POOLED_SCORES
+    compute = DiscriminativePool.scores
+
+    def scores(pool: DiscriminativePool, seed: int):
+        digest = hashlib.blake2b(repr((pool.length, pool.prompt_length, seed)).encode())
+        for intent, sets in sorted(pool.windows.items()):
+            for name, windows in sorted(sets.items()):
+                for x in windows:
+                    digest.update(repr((intent, name, x.shape, x.dtype.str)).encode())
+                    digest.update(np.ascontiguousarray(x).tobytes())
+        key = digest.hexdigest()
+        if key not in scored:
+            scored[key] = compute(pool, seed)
+        return scored[key]
+
+    DiscriminativePool.scores = scores
+    try:
+        yield
+    finally:
+        DiscriminativePool.scores = compute
 
 
 def wait_for(

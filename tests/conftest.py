@@ -19,7 +19,15 @@ from threadpoolctl import threadpool_limits
 
 from chatemg.intents import Intent
 
-from builders import BenchResult, bench, envelope_for, protocol_labels, raw_myo, write_authors_csv
+from builders import (
+    BenchResult,
+    bench,
+    envelope_for,
+    pooled_scores_once,
+    protocol_labels,
+    raw_myo,
+    write_authors_csv,
+)
 
 if os.environ.get("PYTEST_XDIST_WORKER"):
     # one thread per xdist worker: two workers share the two cores. torch's, and also BLAS's
@@ -101,7 +109,8 @@ def smoke_sweep(tmp_path_factory, worker_id) -> tuple[Path, BenchResult]:
     with FileLock(root / "smoke.lock"):
         if not done.is_file():
             folder.mkdir(exist_ok=True)
-            result = bench(folder, "experiment=smoke")
+            with pooled_scores_once():
+                result = bench(folder, "experiment=smoke")
             done.write_text(json.dumps(dataclasses.asdict(result)))
     return folder, BenchResult(**json.loads(done.read_text()))
 

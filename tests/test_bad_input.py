@@ -18,6 +18,7 @@ from builders import (
     bench,
     envelope_for,
     free_port,
+    pooled_scores_once,
     protocol_labels,
     run_bench,
     tracking_uri,
@@ -117,7 +118,9 @@ def test_a_corrupt_generator_in_the_store_is_retrained(smoke_sweep, tmp_path):
     weights = sorted((tmp_path / "store").glob("*/model.pt"))
     assert len(weights) == 3
     weights[0].write_bytes(b"not a checkpoint")
-    with pytest.warns(RuntimeWarning, match="stored generator unreadable"):
+    # the sweep's own windows again (the retrained generator is the same model): their
+    # discriminative scores are read back where this process scored them for the sweep
+    with pytest.warns(RuntimeWarning, match="stored generator unreadable"), pooled_scores_once():
         result = bench(tmp_path, *SMOKE_SYNTHETIC_JOB)
     assert result.returncode == 0, result.stderr[-2000:]
     mlflow.set_tracking_uri(tracking_uri(tmp_path))
