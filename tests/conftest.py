@@ -17,6 +17,7 @@ import torch
 from filelock import FileLock
 from threadpoolctl import threadpool_limits
 
+from chatemg.generators import discriminative
 from chatemg.intents import Intent
 
 from builders import (
@@ -113,6 +114,14 @@ def smoke_sweep(tmp_path_factory, worker_id) -> tuple[Path, BenchResult]:
                 result = bench(folder, "experiment=smoke")
             done.write_text(json.dumps(dataclasses.asdict(result)))
     return folder, BenchResult(**json.loads(done.read_text()))
+
+
+@pytest.fixture
+def few_discriminative_trees(monkeypatch):
+    """Discriminative scores by forests of 5 trees, not 50, for a test of a cell that scores
+    its pool (5-fold forests per intent and set: most of such a test's time) and reads nothing
+    of the score beyond its presence. test_generator_discriminative tests the score itself."""
+    monkeypatch.setattr(discriminative, "TREES", 5)
 
 
 @pytest.fixture

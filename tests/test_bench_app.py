@@ -78,6 +78,7 @@ def test_smoke_experiment_records_twelve_complete_runs(smoke_sweep):
     assert (low <= synthetic["metrics.discriminative_accuracy/close"]).all()
     assert (synthetic["metrics.discriminative_accuracy/close"] <= high).all() and (high <= 1).all()
     # every classifier scores the same windows with the same seed: one discriminative score
+    # (the sweep's pooled_scores_once serves a score again only to the same windows and seed)
     assert synthetic["metrics.discriminative_accuracy/open"].nunique() == 1
     assert (
         synthetic["metrics.generators_trained"] + synthetic["metrics.generators_reused"] == 3

@@ -218,7 +218,9 @@ BEFORE_NRMSE = {"relax": 0.007308335138, "open": 0.009602401113, "close": 0.0136
 
 
 @pytest.mark.parametrize("method", list(BEFORE), ids=str)
-def test_run_cell_gives_the_numbers_it_gave_before(recordings, folds, method):
+def test_run_cell_gives_the_numbers_it_gave_before(
+    recordings, folds, method, few_discriminative_trees
+):
     result = run_cell(recordings, folds, spec_for(method), LDAClassifier, GeneratorSide(Jitter))
     table = result.recordings
     assert table["accuracy"].tolist() == pytest.approx(BEFORE[method], abs=1e-11)

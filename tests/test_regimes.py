@@ -265,7 +265,9 @@ def test_the_oracle_needs_the_oracle_split(recordings):
         _cell(recordings, method=Method.ORACLE)
 
 
-def test_under_the_oracle_split_tstr_has_its_real_reference_on_all_and_pure_windows(recordings):
+def test_under_the_oracle_split_tstr_has_its_real_reference_on_all_and_pure_windows(
+    recordings, few_discriminative_trees
+):
     folds = make_folds(recordings, scenario_for("simulated", "condition"))
     spec = CellSpec(
         Method.SYNTHETIC, WindowSpec(64, 8), prompt_length=38, n_synthetic=10, seed=4,
