@@ -28,9 +28,10 @@ ANCHORS = {"random_walk": 0.08, "persistence": 0.0, "nearest": -0.2}
 
 @pytest.fixture(autouse=True)
 def fewer_resamples(monkeypatch):
-    """The bootstrap's 300 refits take a minute a report; 40 give the same slope and an
-    interval wide enough for these tests."""
-    monkeypatch.setattr(dose, "RESAMPLES", 40)
+    """The bootstrap's 300 refits take a minute a report. These sweeps' gains are linear in
+    skill plus a subject offset, so every subject resample refits the same slope: 10 take the
+    bootstrap's path as 300 do (0.07 s a mixed-model fit)."""
+    monkeypatch.setattr(dose, "RESAMPLES", 10)
 
 
 def test_the_sweep_is_four_snapshots_by_three_seeds_of_one_run_per_seed():
