@@ -17,12 +17,28 @@ import torch
 from filelock import FileLock
 from threadpoolctl import threadpool_limits
 
+from chatemg.generators import discriminative
 from chatemg.intents import Intent
 
-from builders import BenchResult, bench, envelope_for, protocol_labels, raw_myo, write_authors_csv
+from builders import (
+    BenchResult,
+    bench,
+    envelope_for,
+    pooled_scores_once,
+    protocol_labels,
+    raw_myo,
+    write_authors_csv,
+)
 
 if os.environ.get("PYTEST_XDIST_WORKER"):
-    torch.set_num_threads(1)  # one thread per xdist worker: two workers share the two cores
+    # one thread per xdist worker: two workers share the two cores. torch's, and also BLAS's
+    # and OpenMP's (LDA's SVD, the forests): two threads per worker oversubscribe the cores,
+    # and OpenBLAS's spinning threads then make an LDA fit several times slower. The
+    # variables reach the processes a test starts and any library loaded later.
+    torch.set_num_threads(1)
+    threadpool_limits(1)
+    for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(variable, "1")
 
 
 @pytest.fixture
@@ -94,9 +110,18 @@ def smoke_sweep(tmp_path_factory, worker_id) -> tuple[Path, BenchResult]:
     with FileLock(root / "smoke.lock"):
         if not done.is_file():
             folder.mkdir(exist_ok=True)
-            result = bench(folder, "experiment=smoke")
+            with pooled_scores_once():
+                result = bench(folder, "experiment=smoke")
             done.write_text(json.dumps(dataclasses.asdict(result)))
     return folder, BenchResult(**json.loads(done.read_text()))
+
+
+@pytest.fixture
+def few_discriminative_trees(monkeypatch):
+    """Discriminative scores by forests of 5 trees, not 50, for a test of a cell that scores
+    its pool (5-fold forests per intent and set: most of such a test's time) and reads nothing
+    of the score beyond its presence. test_generator_discriminative tests the score itself."""
+    monkeypatch.setattr(discriminative, "TREES", 5)
 
 
 @pytest.fixture

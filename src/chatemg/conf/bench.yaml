@@ -26,10 +26,10 @@ quality_samples: 8  # completions per quality prompt: the energy score compares 
 # 40 ms at 100 Hz, a quarter of the windows of predicting every step: keeps cells cheap).
 stream_every: 4
 tsne_max_iter: 1000  # the t-SNE figure's iterations (sklearn's default; 250 is its least)
-# An experiment cuts training to its machine with `budget`: transformer_epochs and
-# generator_train.{max_steps,batch_size,warmup_steps,val_every_steps,val_batches}, which
-# conf/classifier/transformer.yaml and the generators that train read (augmentations have
-# nothing to train). Model generators learn contexts of window.length steps.
+# An experiment cuts training to its machine with `budget`: transformer_epochs, forest_trees
+# and generator_train.{max_steps,batch_size,warmup_steps,val_every_steps,val_batches}, which
+# conf/classifier/{transformer,rf}.yaml and the generators that train read (augmentations
+# have nothing to train). Model generators learn contexts of window.length steps.
 
 tracking:
   uri: ${oc.env:MLFLOW_TRACKING_URI,sqlite:///mlflow.db}
