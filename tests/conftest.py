@@ -17,7 +17,7 @@ import torch
 from filelock import FileLock
 from threadpoolctl import threadpool_limits
 
-from chatemg.generators import discriminative
+from chatemg.generators.scoring import discriminative
 from chatemg.intents import Intent
 
 from builders import (
