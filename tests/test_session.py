@@ -1,6 +1,7 @@
 """The one-session protocol: chatemg-adapt -> bundle -> chatemg-infer, and their pieces."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -130,7 +131,10 @@ def test_adapt_then_infer_end_to_end(trained_run, csv_root, tmp_path, capsys):
     assert set(meta["summary"]["seconds"]) == {"load", "support", "generate", "train", "total"}
     adapt_runs = mlflow.search_runs(experiment_names=["chatemg-adapt"])
     this = adapt_runs[~adapt_runs["run_id"].isin(earlier)]
-    assert list(this["status"]) == ["FINISHED"]
+    # this adapt's own run, by the link it printed: the other workers' tests adapt from the
+    # same run in the same store meanwhile
+    (mine,) = set(re.findall(r"runs/([0-9a-f]{32})", printed))
+    assert list(this.loc[this["run_id"] == mine, "status"]) == ["FINISHED"]
 
     out = tmp_path / "pred.csv"
     assert infer_main([str(tmp_path / "bundle"), str(recording), "--out", str(out), "--json"]) == 0
