@@ -30,10 +30,11 @@ lint: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-# two pytest-xdist workers (the 2 cores); --durations keeps the slowest tests in sight (the
-# goal for the default suite is 3 minutes on 2 cores)
+# two pytest-xdist workers (the 2 cores), each test sent to the worker that is free but the
+# smoke sweep's, which share one worker (tests/conftest.py); --durations keeps the slowest
+# tests in sight (the goal for the default suite is 150 s on 2 cores)
 test: install lint
-	$(BIN)/pytest -n 2 --durations=15
+	$(BIN)/pytest -n 2 --dist loadgroup --durations=15
 
 test-slow: install
 	$(BIN)/pytest -m slow --durations=10
@@ -48,7 +49,7 @@ test-floors:
 	$(PYTHON) -m venv $(FLOORS)
 	sed -n 's/^ *"\([A-Za-z0-9_.-]*\)>=\([0-9.]*\)[,"].*/\1==\2/p' pyproject.toml > $(FLOORS)/floors.txt
 	$(FLOORS)/bin/pip install -c $(FLOORS)/floors.txt -e '.[test]'
-	$(FLOORS)/bin/pytest -n 2 -q
+	$(FLOORS)/bin/pytest -n 2 --dist loadgroup -q
 
 bench: install
 	$(BIN)/chatemg-bench

@@ -96,6 +96,16 @@ def shared_data() -> Path:
     return path
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The tests of the smoke sweep run on one xdist worker (``make test``: ``--dist
+    loadgroup``), one after the other, while the other worker runs the rest: a worker never
+    waits on the sweep's lock (the sweep is a minute), and the sweep's scores are in the
+    process that reruns its synthetic job (:func:`~builders.pooled_scores_once`)."""
+    for item in items:
+        if "smoke_sweep" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("smoke_sweep"))
+
+
 @pytest.fixture(scope="session")
 def smoke_sweep(tmp_path_factory, worker_id) -> tuple[Path, BenchResult]:
     """The smoke experiment, run once per test session in-process: (its folder, its result).

@@ -22,8 +22,9 @@ nrmse_windows: 100
 nrmse_recordings: 3
 quality_samples: 8  # completions per quality prompt: the energy score compares them
 tsne_max_iter: 1000  # the t-SNE figure's iterations (sklearn's default; 250 is its least)
-# An experiment cuts training to its machine with `budget`: transformer_epochs, forest_trees
-# and generator_train.{max_steps,batch_size,warmup_steps,val_every_steps,val_batches}, which
+# An experiment cuts training to its machine with `budget`: transformer_epochs,
+# transformer_adapt_epochs, forest_trees and
+# generator_train.{max_steps,batch_size,warmup_steps,val_every_steps,val_batches}, which
 # conf/classifier/{transformer,rf}.yaml and the generators that train read (augmentations
 # have nothing to train). Model generators learn contexts of window.length steps.
 

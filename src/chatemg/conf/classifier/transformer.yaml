@@ -4,6 +4,7 @@ _target_: chatemg.classifiers.transformer.TransformerClassifier
 d_model: 32
 n_heads: 4
 max_epochs: ${oc.select:budget.transformer_epochs,100}
+adapt_max_epochs: ${oc.select:budget.transformer_adapt_epochs,50}  # Fine-tune's
 patience: 5
 batch_size: 64
 accelerator: ${trainer.accelerator}
