@@ -75,27 +75,27 @@ def test_the_ablation_sweep_runs_every_point_once():
     assert sorted(points) == group_options("ablation") and len(points) == 29
 
 
-def tiny_jobs() -> list:
-    """Per experiment, its first job's overrides at the tiny size (the launches run with the
-    slow suite: a job that trains generators takes seconds even at this size)."""
-    jobs = []
-    for experiment in EXPERIMENTS:
-        overrides = [f"experiment={experiment}", *first_job(experiment), *TINY]
-        cfg = compose_job(overrides)
-        if "by_scenario" in cfg.data:  # data=public routes scenarios to the public datasets
-            overrides.append("~data.by_scenario")
-        if OmegaConf.select(cfg, "budget.generator_train.snapshot_steps"):  # within the 2 steps
-            overrides += [
-                "budget.generator_train.snapshot_steps=[0,2]",
-                "budget.generator_snapshot=2",
-            ]
-        jobs.append(pytest.param(overrides, id=experiment))
-    return jobs
+def tiny_job(experiment: str) -> list[str]:
+    """The experiment's first job's overrides at the tiny size (composed when its slow test
+    runs, not when every worker collects the default suite: 22 compositions, ~5 s a worker)."""
+    overrides = [f"experiment={experiment}", *first_job(experiment), *TINY]
+    cfg = compose_job(overrides)
+    if "by_scenario" in cfg.data:  # data=public routes scenarios to the public datasets
+        overrides.append("~data.by_scenario")
+    if OmegaConf.select(cfg, "budget.generator_train.snapshot_steps"):  # within the 2 steps
+        overrides += [
+            "budget.generator_train.snapshot_steps=[0,2]",
+            "budget.generator_snapshot=2",
+        ]
+    return overrides
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("overrides", tiny_jobs())
-def test_every_experiment_runs_its_first_job_at_a_tiny_size(overrides, tmp_path):
+@pytest.mark.parametrize("experiment", EXPERIMENTS)
+def test_every_experiment_runs_its_first_job_at_a_tiny_size(experiment, tmp_path):
+    """Per experiment, its first job at the tiny size (with the slow suite: a job that trains
+    generators takes seconds even at this size)."""
+    overrides = tiny_job(experiment)
     result = bench(tmp_path, *overrides)
     assert result.returncode == 0, result.stderr[-3000:]
     (run,) = MlflowClient(tracking_uri(tmp_path)).search_runs(["1"])  # chatemg's experiment
