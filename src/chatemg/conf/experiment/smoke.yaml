@@ -5,9 +5,8 @@
 # (16 jobs, Self (balanced) among them so the report has its headline). Used by the tests, so
 # it is cut to run in about a minute on 2 cores: 64-step windows and prompts, so 64-step
 # generator contexts (training a model on 256-step contexts was most of its time), 2
-# completions per quality prompt, 1 transformer epoch (2 to
-# adapt), 25 trees per forest, t-SNE at
-# sklearn's least 250 iterations. The paper's 256/150 windows are what every other
+# completions per quality prompt, 1 transformer epoch (2 to adapt), 25 trees per forest,
+# t-SNE at sklearn's least 250 iterations. The paper's 256/150 windows are what every other
 # experiment runs.
 defaults:
   - override /data: simulated
