@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from chatemg.generators.networks import training
+from chatemg import lightning_support
 from chatemg.generators.networks.model import ChatEMG, preset
 from chatemg.generators.networks.training import TrainConfig, train_generator
 from chatemg.lightning_support import ValLossHistory
@@ -61,7 +61,8 @@ class RankRecord(ValLossHistory):
 
 @pytest.mark.slow
 def test_generator_trains_on_two_ddp_processes(tmp_path, monkeypatch):
-    monkeypatch.setattr(training, "ValLossHistory", lambda: RankRecord(tmp_path))
+    # the trainer factory every training shares builds the history (early_stopping_trainer)
+    monkeypatch.setattr(lightning_support, "ValLossHistory", lambda: RankRecord(tmp_path))
     model = ChatEMG(preset("chatemg_tiny", block_size=64))
     before = {k: v.clone() for k, v in model.state_dict().items()}
     config = TrainConfig(
