@@ -32,6 +32,7 @@ from chatemg.classifiers import (
     RandomForestIntentClassifier,
     TransformerClassifier,
 )
+from chatemg.config import compose_job
 from chatemg.intents import Intent
 from chatemg.synthesis.quality import DiscriminativePool
 
@@ -42,6 +43,17 @@ SHORT_WINDOWS = ("window.length=64", "prompt_length=38")
 #: The smoke sweep's synthetic LDA job on its own: a test that runs it beside a copy of the
 #: shared smoke sweep's store reuses its generators and synthetic windows (same content keys).
 SMOKE_SYNTHETIC_JOB = ("experiment=smoke", "hydra.mode=RUN", "method=synthetic", "classifier=lda")
+
+
+@functools.cache
+def smoke_job_count() -> int:
+    """How many jobs the smoke sweep launches, read from its sweeper's grid, so a test that
+    counts the sweep's runs follows the experiment when a classifier or method joins it."""
+    params = compose_job(["experiment=smoke"], with_hydra=True).hydra.sweeper.params
+    count = 1
+    for values in params.values():
+        count *= len(str(values).split(","))
+    return count
 
 
 def protocol_labels(

@@ -24,7 +24,7 @@ from chatemg.config import compose_job, group_options
 from chatemg.tracking import DISCRIMINATIVE_METRICS
 from chatemg.zoo.store import TRAINING, GeneratorStore
 
-from builders import SHORT_WINDOWS, SMOKE_SYNTHETIC_JOB, bench, bench_env, wait_for
+from builders import SHORT_WINDOWS, SMOKE_SYNTHETIC_JOB, bench, bench_env, smoke_job_count, wait_for
 
 RF_SELF_FLOOR = 0.7  # measured 0.842 on the smoke sweep (chance 1/3)
 TINY = ["data.options.n_subjects=2", "data.options.recordings_per_condition=1", "tsne_max_iter=250"]
@@ -48,11 +48,11 @@ def runs(tmp_path: Path):
     return table[table["tags.sweep_id"].notna()] if "tags.sweep_id" in table else table
 
 
-def test_smoke_experiment_records_sixteen_complete_runs(smoke_sweep):
+def test_smoke_experiment_records_one_complete_run_per_job(smoke_sweep):
     tmp_path, result = smoke_sweep
     assert result.returncode == 0, result.stderr[-3000:]
     table = runs(tmp_path)
-    assert len(table) == 16 and set(table["status"]) == {"FINISHED"}
+    assert len(table) == smoke_job_count() and set(table["status"]) == {"FINISHED"}
     names = set(table["tags.mlflow.runName"])
     assert "condition/synthetic[chatemg_tiny]/rf" in names and "condition/self/lda" in names
     assert set(table["tags.simulated"]) == {"true"} and table["tags.sweep_id"].nunique() == 1

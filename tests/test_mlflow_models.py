@@ -35,7 +35,7 @@ from chatemg.zoo.registry import (
 from chatemg.zoo.reuse import fit_or_load, load_entry
 from chatemg.zoo.store import GeneratorStore, StoreIntegrityError
 
-from builders import tracking_uri
+from builders import smoke_job_count, tracking_uri
 
 GENERATOR = "chatemg-generator-simulated-{}"  # one registered model per dataset and intent
 ROLE = "chatemg-generator-constructed-open"
@@ -57,8 +57,9 @@ def test_each_smoke_job_is_a_child_of_its_sweep_run_with_datasets_and_a_commit(s
     runs = client.search_runs([experiment.experiment_id], max_results=100)
     (parent,) = [r for r in runs if "sweep_parent" in r.data.tags]
     jobs = [r for r in runs if "sweep_id" in r.data.tags]
-    assert len(jobs) == 16 and parent.info.status == "FINISHED"
-    assert parent.data.metrics["runs_finished"] == 16 and parent.data.metrics["wall_seconds"] > 0
+    assert len(jobs) == smoke_job_count() and parent.info.status == "FINISHED"
+    assert parent.data.metrics["runs_finished"] == len(jobs)
+    assert parent.data.metrics["wall_seconds"] > 0
     report = {a.path for a in client.list_artifacts(parent.info.run_id, "report")}
     assert {"report/report.md", "report/report.json"} <= report
     for job in jobs:

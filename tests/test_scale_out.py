@@ -1,6 +1,6 @@
 """Scale-out: launchers compose, parallel jobs share one SQLite store, a real tracking server.
 
-The end-to-end tests are slow-marked: each runs the smoke experiment (12 jobs).
+The end-to-end tests are slow-marked: each runs the smoke experiment.
 """
 
 import json
@@ -14,7 +14,7 @@ from chatemg.cli.adapt import main as adapt_main
 from chatemg.cli.infer import main as infer_main
 from chatemg.config import compose_job
 
-from builders import mlflow_server, run_bench
+from builders import mlflow_server, run_bench, smoke_job_count
 
 INTENTS = ("relax", "open", "close")
 
@@ -34,7 +34,7 @@ def test_launchers_compose(launcher, target):
 def check_smoke_runs(uri: str) -> None:
     mlflow.set_tracking_uri(uri)
     runs = mlflow.search_runs(experiment_names=["chatemg"], filter_string="tags.sweep_id LIKE '%'")
-    assert len(runs) == 12 and set(runs["status"]) == {"FINISHED"}
+    assert len(runs) == smoke_job_count() and set(runs["status"]) == {"FINISHED"}
     assert runs["tags.sweep_id"].nunique() == 1
     client = MlflowClient(tracking_uri=uri)
     for run_id in runs["run_id"]:
