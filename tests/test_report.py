@@ -5,7 +5,9 @@ hand-made tracking stores check the statistics and every bad input quickly.
 """
 
 import contextlib
+import copy
 import dataclasses
+import functools
 import json
 import re
 from pathlib import Path
@@ -15,7 +17,7 @@ import pandas as pd
 import pytest
 from mlflow.artifacts import download_artifacts
 from mlflow.tracking import MlflowClient
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 from scipy import stats
 
 from chatemg.bench.app import job_name, job_tags, log_result
@@ -92,7 +94,7 @@ def log_run(store, tmp_path, monkeypatch):
         chosen = [f"method={method}", f"classifier={classifier}", f"scenario={scenario}"]
         chosen += [f"data={dataset}", *overrides]
         chosen += [f"generator={generator}"] if method == "synthetic" else []
-        cfg = compose_job(["experiment=single", *chosen], with_hydra=True)
+        cfg = copy.deepcopy(composed(tuple(chosen)))
         choices = cfg.hydra.runtime.choices
         name = job_name(cfg, choices)
         per_intent = {k: v for k, v in (metrics or {}).items() if "/" in k}
@@ -119,6 +121,13 @@ def log_run(store, tmp_path, monkeypatch):
         return run.run_id
 
     return log
+
+
+@functools.cache
+def composed(chosen: tuple[str, ...]) -> DictConfig:
+    """A logged job's config, composed once per test process: a Hydra composition takes
+    ~0.2 s and these tests log the same few jobs over and over (75 runs, 41 configs)."""
+    return compose_job(["experiment=single", *chosen], with_hydra=True)
 
 
 def logged_params(cfg) -> dict[str, str]:
