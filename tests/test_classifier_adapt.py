@@ -43,7 +43,9 @@ def test_adapt_recovers_the_shifted_recording(name, domains):
 
 @pytest.mark.parametrize("name", CLASSIFIERS)
 def test_adapt_starts_from_the_pretrained_state_every_time(name, domains):
-    classifier = CLASSIFIERS[name]().pretrain(*domains["pretrain"])
+    # a transformer trained 2 epochs each way: any adapt from another state predicts otherwise
+    settings = {"max_epochs": 2, "adapt_max_epochs": 2} if name == "transformer" else {}
+    classifier = CLASSIFIERS[name](**settings).pretrain(*domains["pretrain"])
     once = classifier.adapt(*domains["support"]).predict_proba(domains["query"][0])
     classifier.adapt(*make_windows(60, seed=9))  # another recording's support set
     again = classifier.adapt(*domains["support"]).predict_proba(domains["query"][0])

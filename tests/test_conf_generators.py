@@ -33,10 +33,14 @@ def test_model_configs_are_the_presets():
 
 
 def test_tiny_generator_fits_and_keeps_prompts():
-    generator = instantiate(group_option("generator", "chatemg_tiny"))
+    # 5 of the recipe's 30 steps (6 s of 256-step contexts on one thread): the same training
+    # code runs, and what is checked is the decoding
+    generator = instantiate(group_option("generator", "chatemg_tiny"), train={"max_steps": 5})
+    assert generator.train.lr == 3e-3  # the rest of the recipe's training stays
     rng = np.random.default_rng(0)
     chunks = [rng.integers(10, 60, size=(400, 8)).astype(np.int16) for _ in range(4)]
     generator.fit(chunks, seed=0)
+    assert generator.training_result().steps == 5
     windows = np.stack([chunks[0][:256], chunks[1][:256]])
     out = generator.complete(windows, 150, seed=0)
     assert out.shape == (2, 256, 8)
