@@ -2,7 +2,7 @@
 
 Every case runs the app through its Hydra entry point (in-process) and must exit with status
 2, say what is wrong in one line naming the file or config key, print no traceback, and leave
-no MLflow run RUNNING; one contract test checks the same in the shell, in a subprocess.
+no MLflow run RUNNING; one contract test (slow) checks the same in the shell, in a subprocess.
 (Readers' bad files are catalogued beside their readers: test_chatemg_csv, test_myoarmband,
 test_ciil; the report's in test_report.)
 """
@@ -79,11 +79,16 @@ def check_bad_input(result, tmp_path: Path, message: str) -> None:
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_bad_config(tmp_path, case):
     args, message = CASES[case]
-    check_bad_input(bench(tmp_path, *args), tmp_path, message)
+    result = bench(tmp_path, *args)
+    check_bad_input(result, tmp_path, message)
+    assert result.stderr.strip().splitlines()[-1].startswith("[failed]")
 
 
+@pytest.mark.slow
 def test_the_shell_sees_exit_2_one_line_and_no_traceback(tmp_path):
-    """The contract, as a user's shell sees it: the real process, its status and stderr."""
+    """The contract, as a user's shell sees it: the real process, its status and stderr (with
+    the slow suite: a fresh interpreter imports torch, Lightning and MLflow, ~12 CPU s; the
+    default suite checks the same in-process, test_bad_config)."""
     args, message = CASES["missing-data-root"]
     result = run_bench(tmp_path, *args)
     check_bad_input(result, tmp_path, message)
