@@ -10,27 +10,21 @@ import dataclasses
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
 import pytest
-import torch
 from filelock import FileLock
-from threadpoolctl import threadpool_limits
 
-from chatemg.generators.scoring import discriminative
-from chatemg.intents import Intent
+if TYPE_CHECKING:
+    from builders import BenchResult
 
-from builders import (
-    BenchResult,
-    bench,
-    envelope_for,
-    pooled_scores_once,
-    protocol_labels,
-    raw_myo,
-    write_authors_csv,
-)
-
+# Only light imports at the top: under pytest-xdist the controller loads this file too, and
+# importing torch, Lightning and MLflow there (~9 s, builders' imports) delays starting the
+# workers, which import them anyway. The fixtures import what they use.
 if os.environ.get("PYTEST_XDIST_WORKER"):
+    import torch
+    from threadpoolctl import threadpool_limits
+
     # one thread per xdist worker: two workers share the two cores. torch's, and also BLAS's
     # and OpenMP's (LDA's SVD, the forests): two threads per worker oversubscribe the cores,
     # and OpenBLAS's spinning threads then make an LDA fit several times slower. The
@@ -44,6 +38,10 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
 @pytest.fixture
 def myoarmband_root(tmp_path: Path) -> Path:
     """Two subjects x two blocks x 2 cycles in the Myo Armband layout (all 7 gestures)."""
+    from chatemg.intents import Intent
+
+    from builders import raw_myo
+
     root = tmp_path / "MyoArmbandDataset"
     intent_of = {0: Intent.RELAX, 6: Intent.OPEN, 5: Intent.CLOSE}
     for s, subject in enumerate(("Female0", "Male0")):
@@ -60,6 +58,12 @@ def myoarmband_root(tmp_path: Path) -> Path:
 @pytest.fixture
 def ciil_root(tmp_path: Path) -> Path:
     """Two subjects: ``training`` with 3 reps, ``trial_1`` with 2 reps, 5 classes, 600 rows."""
+    import numpy as np
+
+    from chatemg.intents import Intent
+
+    from builders import raw_myo
+
     root = tmp_path / "CIILData" / "ElectrodeShift"
     intent_of = {2: Intent.RELAX, 1: Intent.OPEN, 0: Intent.CLOSE}
     for s in range(2):
@@ -77,6 +81,8 @@ def ciil_root(tmp_path: Path) -> Path:
 @pytest.fixture
 def csv_root(tmp_path: Path) -> Path:
     """A lab's folder of authors'-format CSVs: two patients, one recording each (3 motions)."""
+    from builders import envelope_for, protocol_labels, write_authors_csv
+
     root = tmp_path / "patients"
     labels = protocol_labels()
     for p, patient in enumerate(("P01", "P02")):
@@ -96,13 +102,19 @@ def shared_data() -> Path:
     return path
 
 
+@pytest.hookimpl(tryfirst=True)  # before ``-m`` deselects by the markers added here
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The tests of the smoke sweep run on one xdist worker (``make test``: ``--dist
-    loadgroup``), one after the other, while the other worker runs the rest: a worker never
-    waits on the sweep's lock (the sweep is a minute), and the sweep's scores are in the
-    process that reruns its synthetic job (:func:`~builders.pooled_scores_once`)."""
+    """A test that reads the smoke sweep is slow-marked: the sweep is a 16-job multirun, a
+    minute of one worker, so it is the default suite's end-to-end test no longer but the slow
+    suite's, which CI also runs (``make test-slow``); the default suite keeps its assertions
+    at the unit level (the report from runs logged by the app's own code, one job of the app,
+    a corrupt store entry retrained). Its tests share one xdist worker (``--dist loadgroup``)
+    where a run spreads them (``make test-all -n 2``), so no worker waits on the sweep's lock,
+    and the sweep's scores stay in the process that reruns its synthetic job
+    (:func:`~builders.pooled_scores_once`)."""
     for item in items:
         if "smoke_sweep" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.slow)
             item.add_marker(pytest.mark.xdist_group("smoke_sweep"))
 
 
@@ -114,6 +126,8 @@ def smoke_sweep(tmp_path_factory, worker_id) -> tuple[Path, BenchResult]:
     (and must not change its store). Under pytest-xdist the first worker to ask runs it and the
     others wait on a file lock and read the same folder and result.
     """
+    from builders import BenchResult, bench, pooled_scores_once
+
     base = tmp_path_factory.getbasetemp()
     root = base if worker_id == "master" else base.parent
     folder, done = root / "smoke", root / "smoke.json"
@@ -131,12 +145,17 @@ def few_discriminative_trees(monkeypatch):
     """Discriminative scores by forests of 5 trees, not 50, for a test of a cell that scores
     its pool (5-fold forests per intent and set: most of such a test's time) and reads nothing
     of the score beyond its presence. test_generator_discriminative tests the score itself."""
+    from chatemg.generators.scoring import discriminative
+
     monkeypatch.setattr(discriminative, "TREES", 5)
 
 
 @pytest.fixture
 def one_thread():
     """Shared 2-core machines: BLAS and torch threads oversubscribe and slow down ~10x."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     with threadpool_limits(1):

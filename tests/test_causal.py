@@ -76,8 +76,9 @@ def _infer(bundle, csv, out, *extra) -> pd.DataFrame:
 
 def test_causality_black_box_a_recording_and_its_first_half(causal_bundle, tmp_path, capsys):
     """chatemg-infer --causal on a recording and on its first half: identical predictions on
-    the common samples (the offline path's last 4 samples of the half see no future)."""
-    labels = protocol_labels()
+    the common samples (the offline path's last 4 samples of the half see no future); two
+    motions, 42 s: every sample is a prediction, so the test's time is the recording's length."""
+    labels = protocol_labels(motions=2)
     emg = envelope_for(labels, seed=2)
     half = len(labels) // 2
     full = write_authors_csv(tmp_path / "full" / "rec.csv", labels, emg)
@@ -98,15 +99,15 @@ def test_causality_black_box_a_recording_and_its_first_half(causal_bundle, tmp_p
 
 @pytest.mark.realdata
 def test_causality_on_a_held_out_public_recording(shared_data, causal_bundle, tmp_path):
-    """The black-box check on a Myo Armband recording (causal DC, unfiltered), as a CSV."""
+    """The black-box check on a Myo Armband recording (causal DC, unfiltered), as a CSV: its
+    first 30 s (every sample is a prediction) and their first half."""
     options = {"envelope": CausalMyoEnvelope(), "filtering": MedianFilter(1)}
     recordings = read_dataset("myoarmband", shared_data / "myoarmband", **options)
     recording = recordings[recordings.ids[-1]]
-    half = len(recording.labels) // 2
-    full = write_authors_csv(tmp_path / "f" / "r.csv", recording.labels, recording.envelope)
-    first = write_authors_csv(
-        tmp_path / "h" / "r.csv", recording.labels[:half], recording.envelope[:half]
-    )
+    labels, envelope = recording.labels[:3000], recording.envelope[:3000]
+    half = len(labels) // 2
+    full = write_authors_csv(tmp_path / "f" / "r.csv", labels, envelope)
+    first = write_authors_csv(tmp_path / "h" / "r.csv", labels[:half], envelope[:half])
     whole = _infer(causal_bundle, full, tmp_path / "full.csv", "--causal")
     part = _infer(causal_bundle, first, tmp_path / "half.csv", "--causal")
     common = whole[whole["step"] <= part["step"].max()].reset_index(drop=True)

@@ -1,6 +1,8 @@
 """The config groups made, not written (cell, ablation), and the one way an experiment sets its
 generators' training budget and context."""
 
+import functools
+
 import pytest
 from hydra.utils import instantiate
 
@@ -10,8 +12,14 @@ from chatemg.config import compose_job, group_option, group_options
 from chatemg.report.sweep import variants
 
 EXPERIMENTS = group_options("experiment")
-#: The generators that train (a ``train`` node): the ones a budget and a context apply to.
-TRAINED = [g for g in group_options("generator") if "train" in group_option("generator", g)]
+
+
+@functools.cache
+def trained_generators() -> list[str]:
+    """The generators that train (a ``train`` node): the ones a budget and a context apply to.
+    Composed when a test asks, once per process, not while each xdist worker collects (11
+    compositions, ~3 s)."""
+    return [g for g in group_options("generator") if "train" in group_option("generator", g)]
 
 
 @pytest.mark.parametrize("cell", group_options("cell"))
@@ -66,15 +74,13 @@ def test_an_ablation_point_makes_the_config_its_old_file_made():
     assert none.generator.top_k is None and none.ablation.value == "none"
 
 
-def budgeted() -> list[str]:
-    """The experiments that cut their generators' training."""
-    configs = {e: compose_job([f"experiment={e}"]) for e in EXPERIMENTS}
-    return [e for e, cfg in configs.items() if "generator_train" in cfg.get("budget", {})]
-
-
-@pytest.mark.parametrize("experiment", budgeted())
+@pytest.mark.parametrize("experiment", EXPERIMENTS)
 def test_an_experiments_budget_and_window_reach_every_generator_that_trains(experiment):
-    for generator in TRAINED:
+    # every experiment is a case and the ones that cut no training skip: which ones do is
+    # known only composed, and composing each while collecting cost every worker ~5 s
+    if "generator_train" not in compose_job([f"experiment={experiment}"]).get("budget", {}):
+        pytest.skip(f"experiment={experiment} sets no generator training budget")
+    for generator in trained_generators():
         cfg = compose_job([f"experiment={experiment}", f"generator={generator}"])
         built = instantiate(generator_config(cfg))
         budget = cfg.budget.generator_train
