@@ -39,7 +39,12 @@ from chatemg.mlflow_models import resolve_version
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha
 from chatemg.recording import RecordingSet
-from chatemg.session.adapt import AdaptSettings, adapt
+from chatemg.session.adapt import (
+    PAPER_WINDOWS_PER_INTENT,
+    AdaptSettings,
+    adapt,
+    default_windows_per_intent,
+)
 from chatemg.session.logged import bundle_name, log_bundle
 from chatemg.tracking import browse_line, check_reachable, job_run, source_tags
 from chatemg.zoo import (
@@ -72,7 +77,16 @@ def parser() -> argparse.ArgumentParser:
         "--model-name", help="register the bundle as (default chatemg-bundle-DATASET-SUBJECT-CLF)"
     )
     p.add_argument("--classifier", default="lda", help="conf/classifier option (lda, rf, ...)")
-    p.add_argument("--n-synthetic", type=int, default=1000, help="windows per intent")
+    count = p.add_mutually_exclusive_group()
+    count.add_argument(
+        "--n-synthetic", type=int, default=None,
+        help="windows per intent (default: the classifier's count in conf/session_windows.yaml,"
+        " chosen from the measured dose of windows in reports/paper)",
+    )  # fmt: skip
+    count.add_argument(
+        "--paper-windows", action="store_true",
+        help=f"the paper's {PAPER_WINDOWS_PER_INTENT} windows per intent",
+    )  # fmt: skip
     p.add_argument("--support-seconds", type=float, default=None, help="support budget")
     add_window_arguments(p)
     p.add_argument("--seed", type=int, default=0)
@@ -81,7 +95,7 @@ def parser() -> argparse.ArgumentParser:
         choices=COMPILE_MODES,
         default="auto",
         help="the ChatEMG generators' decoding step (generator.compile): auto compiles it"
-        " where the call repays a compile, as a session's 1000 windows per intent do",
+        " where the call repays a compile, as the paper's 1000 windows per intent do",
     )
     p.add_argument("--out", type=Path, required=True, help="bundle folder to write")
     add_tracking_argument(p)
@@ -101,6 +115,18 @@ def classifier_config(name: str, seed: int) -> DictConfig:
         raise ConfigError(f"--classifier: {exc}") from None
     root = {"seed": seed, "trainer": {"accelerator": "cpu", "devices": 1}}
     return OmegaConf.create({**root, "classifier": classifier}).classifier
+
+
+def windows_per_intent(args: argparse.Namespace) -> int:
+    """``--n-synthetic``, else the paper's count with ``--paper-windows``, else the classifier's
+    count chosen from data (:func:`~chatemg.session.adapt.default_windows_per_intent`)."""
+    if args.n_synthetic is not None:
+        if args.n_synthetic < 1:
+            raise ConfigError(f"--n-synthetic {args.n_synthetic}: must be >= 1")
+        return args.n_synthetic
+    if args.paper_windows:
+        return PAPER_WINDOWS_PER_INTENT
+    return default_windows_per_intent(args.classifier)
 
 
 def _parse_pairs(text: str) -> dict[str, str]:
@@ -203,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         load_seconds = time.perf_counter() - started
         settings = AdaptSettings(
             classifier_name=args.classifier,
-            n_synthetic=args.n_synthetic,
+            n_synthetic=windows_per_intent(args),
             window=WindowSpec(window.value),
             prompt_length=prompt.value,
             support_seconds=args.support_seconds,

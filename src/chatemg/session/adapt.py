@@ -4,6 +4,9 @@ The new recording's first open-relax-close motion (optionally only its first
 ``support_seconds`` of each intent) is the support set; each intent's generator completes
 ``n_synthetic`` prompts drawn from it; the classifier is trained on support + synthetic
 windows. Every stage is timed, because the point is that this fits in a hospital session.
+
+How many windows per intent a session makes unless told is chosen from data per classifier
+(:func:`default_windows_per_intent`): generating them is most of the patient's wait.
 """
 
 from __future__ import annotations
@@ -11,7 +14,10 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from importlib import resources
 from typing import Any
+
+import yaml
 
 from chatemg.classifiers import IntentClassifier
 from chatemg.data.causal import StreamRecipe
@@ -23,11 +29,29 @@ from chatemg.recording import Recording
 from chatemg.session.bundle import Bundle
 from chatemg.synthesis import synthesize
 
+#: The paper's synthetic windows per intent (``chatemg-adapt --paper-windows``).
+PAPER_WINDOWS_PER_INTENT = 1000
+
+
+def session_windows_table() -> dict[str, Any]:
+    """``conf/session_windows.yaml``: the counts per classifier read off a measured dose of
+    windows (the report it names; :mod:`chatemg.report.window_count` is the rule)."""
+    text = resources.files("chatemg.conf").joinpath("session_windows.yaml").read_text("utf-8")
+    return yaml.safe_load(text)
+
+
+def default_windows_per_intent(classifier_name: str) -> int:
+    """The windows per intent a session with ``classifier_name`` makes unless told: the
+    smallest count within the margin of the best in the measured dose, or the paper's for a
+    classifier the dose did not measure."""
+    table = session_windows_table()
+    return int(table["per_classifier"].get(classifier_name, table["unmeasured"]))
+
 
 @dataclass(frozen=True)
 class AdaptSettings:
     classifier_name: str
-    n_synthetic: int = 1000
+    n_synthetic: int = PAPER_WINDOWS_PER_INTENT
     window: WindowSpec = WindowSpec()
     prompt_length: int = 150
     support_seconds: float | None = None
