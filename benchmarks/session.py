@@ -1,8 +1,12 @@
 """Time the one-session protocol: load, generate, train and first prediction, per classifier.
 
 For each classifier, ``chatemg-adapt``'s work on one simulated recording (support = its first
-motion, ``--n-synthetic`` windows per intent from the CPU generator) is timed stage by stage,
-then the bundle's first streamed prediction. Generators are freshly initialised: sampling
+motion, synthetic windows per intent from the CPU generator) is timed stage by stage, then the
+bundle's first streamed prediction, at two counts side by side: ``default``, the classifier's
+count chosen from the measured dose of windows (``conf/session_windows.yaml``, what
+``chatemg-adapt`` makes unless told), and ``paper``, the paper's 1000 (``--paper-windows``);
+``--n-synthetic N`` times one count of its own instead. Each adaptation is set against the
+session's goals (:data:`GOALS`, seconds). Generators are freshly initialised: sampling
 and training costs do not depend on what the weights learned. ``scaling`` times the
 generation of one intent for several ``n_synthetic`` and prompt lengths. The paper-size
 generator runs where a GPU is present (or with ``--paper`` on CPU, slowly).
@@ -31,7 +35,12 @@ from chatemg.generators import ChatEMGGenerator
 from chatemg.generators.decoding.static_decoder import COMPILE_MODES
 from chatemg.intents import INTENTS, Intent
 from chatemg.provenance import git_sha
-from chatemg.session.adapt import AdaptSettings, adapt
+from chatemg.session.adapt import (
+    PAPER_WINDOWS_PER_INTENT,
+    AdaptSettings,
+    adapt,
+    default_windows_per_intent,
+)
 from chatemg.session.stream import replay
 from chatemg.synthesis import synthesize
 
@@ -49,6 +58,22 @@ def untrained_generator(name: str, device: str, compile: str) -> ChatEMGGenerato
 def classifier_factory(name: str, seed: int):
     config = classifier_config(name, seed)
     return lambda: instantiate(config)
+
+
+#: Seconds an adaptation may take per classifier (issue 40): at the default count, and at the
+#: paper's count.
+GOALS = {
+    "default": {"lda": 60.0, "rf": 60.0, "transformer": 120.0},
+    "paper": {"lda": 90.0, "rf": 90.0, "transformer": 150.0},
+}
+
+
+def window_counts(n_synthetic: int | None, classifier: str) -> dict[str, int]:
+    """The counts one classifier is timed at: ``--n-synthetic``'s alone, else the default
+    and the paper's."""
+    if n_synthetic is not None:
+        return {str(n_synthetic): n_synthetic}
+    return {"default": default_windows_per_intent(classifier), "paper": PAPER_WINDOWS_PER_INTENT}
 
 
 def time_adapt(
@@ -82,7 +107,10 @@ def time_generation(
 def main(argv: list[str] | None = None) -> dict[str, object]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--classifiers", default="lda,rf,transformer")
-    parser.add_argument("--n-synthetic", type=int, default=1000)
+    parser.add_argument(
+        "--n-synthetic", type=int, default=None,
+        help="time this count per intent only (default: the default count and the paper's)",
+    )  # fmt: skip
     parser.add_argument("--scaling-n", default="100,1000,5000")
     parser.add_argument("--scaling-prompt", default="50,100,150")
     parser.add_argument("--paper", action="store_true", help="paper-size generator on CPU too")
@@ -102,19 +130,27 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     generators = {"chatemg": "cpu"}
     if device == "cuda" or args.paper:
         generators["chatemg_paper"] = device
-    stage_seconds: dict[str, dict[str, dict[str, float]]] = {}
+    stage_seconds: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
+    counts: dict[str, dict[str, int]] = {}
     for generator, where in generators.items():
         stage_seconds[generator] = {}
         for classifier in args.classifiers.split(","):
-            stages = time_adapt(
-                recording, generator, where, classifier, args.n_synthetic, args.seed, args.compile
-            )
-            stage_seconds[generator][classifier] = stages
-            print(f"{generator} on {where}, {classifier}: " + ", ".join(
-                f"{k} {v:.2f} s" for k, v in stages.items()), flush=True)  # fmt: skip
+            for label, n in window_counts(args.n_synthetic, classifier).items():
+                counts.setdefault(label, {})[classifier] = n
+                stages = time_adapt(
+                    recording, generator, where, classifier, n, args.seed, args.compile
+                )
+                stage_seconds[generator].setdefault(label, {})[classifier] = stages
+                times = ", ".join(f"{k} {v:.2f} s" for k, v in stages.items())
+                print(f"{generator} on {where}, {classifier}, {n} per intent ({label}): {times}")
     adapt_seconds = {
-        c: s["load"] + s["support"] + s["generate"] + s["train"]
-        for c, s in stage_seconds["chatemg"].items()
+        label: {c: s["load"] + s["support"] + s["generate"] + s["train"] for c, s in by_clf.items()}
+        for label, by_clf in stage_seconds["chatemg"].items()
+    }
+    within_goals = {
+        label: {c: seconds <= GOALS[label][c] for c, seconds in by_clf.items() if c in GOALS[label]}
+        for label, by_clf in adapt_seconds.items()
+        if label in GOALS
     }
     scaling = {"n_synthetic": {}, "prompt_length": {}}
     generation = partial(time_generation, recording, "cpu", seed=args.seed, compile=args.compile)
@@ -130,9 +166,11 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "device": device,
         "threads": torch.get_num_threads(),
         "load_average": os.getloadavg(),
-        "n_synthetic": args.n_synthetic,
+        "n_synthetic": counts,
         "compile": args.compile,
         "adapt_seconds": adapt_seconds,
+        "goals": GOALS,
+        "within_goals": within_goals,
         "stage_seconds": stage_seconds,
         "scaling": scaling,
     }
