@@ -30,12 +30,15 @@ lint: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-# two pytest-xdist workers (the 2 cores), each test sent to the worker that is free but the
-# smoke sweep's, which share one worker (tests/conftest.py); --durations keeps the slowest
-# tests in sight (the goal for the default suite is 150 s on 2 cores)
+# two pytest-xdist workers (the 2 cores), each test sent to the worker that is free (the smoke
+# sweep's tests, which would share one worker, are slow-marked: tests/conftest.py);
+# --durations keeps the slowest tests in sight (the goal for the default suite is 150 s on 2
+# cores)
 test: install lint
 	$(BIN)/pytest -n 2 --dist loadgroup --durations=15
 
+# the end-to-end tests: the smoke sweep and what reads it, a resume after a kill, joblib, a real
+# mlflow server, DDP, a fresh venv serving a registered model
 test-slow: install
 	$(BIN)/pytest -m slow --durations=10
 
