@@ -69,7 +69,10 @@ def test_the_score_ranks_a_generator_by_how_much_of_its_output_differs():
     assert 0.5 < half.ci_low < half.accuracy < half.ci_high < worst.accuracy
 
 
-def test_unequal_sets_are_cut_to_the_smaller_one_and_a_seed_fixes_the_score():
+def test_unequal_sets_are_cut_to_the_smaller_one_and_a_seed_fixes_the_score(
+    few_discriminative_trees,
+):
+    # what is asserted (the count, a seed's repeat, seeds differing) holds for any forest size
     real, synthetic = envelopes(60, seed=4), envelopes(200, seed=5)
     first = discriminative_accuracy(real, synthetic, PROMPT, seed=7)
     assert first.n == 120  # 60 of each: chance is 0.5
