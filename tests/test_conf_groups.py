@@ -74,18 +74,36 @@ def test_an_ablation_point_makes_the_config_its_old_file_made():
     assert none.generator.top_k is None and none.ablation.value == "none"
 
 
+def check_budget_and_window(cfg, generator: str) -> None:
+    built = instantiate(generator_config(cfg))
+    budget = cfg.budget.generator_train
+    assert {key: getattr(built.train, key) for key in budget} == dict(budget), generator
+    assert built.model.block_size == cfg.window.length, generator
+
+
 @pytest.mark.parametrize("experiment", EXPERIMENTS)
-def test_an_experiments_budget_and_window_reach_every_generator_that_trains(experiment):
+def test_an_experiments_budget_and_window_reach_its_generator(experiment):
     # every experiment is a case and the ones that cut no training skip: which ones do is
     # known only composed, and composing each while collecting cost every worker ~5 s
-    if "generator_train" not in compose_job([f"experiment={experiment}"]).get("budget", {}):
+    cfg = compose_job([f"experiment={experiment}"], with_hydra=True)
+    if "generator_train" not in cfg.get("budget", {}):
         pytest.skip(f"experiment={experiment} sets no generator training budget")
-    for generator in trained_generators():
+    generator = cfg.hydra.runtime.choices.generator
+    if "train" not in cfg.generator:  # its own generator does not train: the default one
+        generator = "chatemg"
         cfg = compose_job([f"experiment={experiment}", f"generator={generator}"])
-        built = instantiate(generator_config(cfg))
-        budget = cfg.budget.generator_train
-        assert {key: getattr(built.train, key) for key in budget} == dict(budget), generator
-        assert built.model.block_size == cfg.window.length, generator
+    check_budget_and_window(cfg, generator)
+
+
+def test_a_budget_and_window_reach_every_generator_that_trains():
+    """Every training generator under one budgeted experiment. With the test above (every
+    experiment's budget reaches its generator) the two factors are covered without their cross
+    product, ~70 compositions of ~0.3 s each: the budget is the experiment's, and whether it
+    reaches a train node is the generator's."""
+    for generator in trained_generators():
+        check_budget_and_window(
+            compose_job(["experiment=public", f"generator={generator}"]), generator
+        )
 
 
 def test_a_generator_keeps_its_recipe_where_no_experiment_sets_a_budget():
