@@ -22,7 +22,14 @@ In one run, on one model, one set of random prompts and one machine:
   ``compile_seconds``, what its first call takes beyond a compiled call, with inductor's disk
   cache empty (a fresh temporary folder: what a machine pays once), and ``warm_seconds``,
   the same after the in-process compile state is dropped with that disk cache filled (what
-  every later process pays); ``windows_per_s`` is then the compiled step's.
+  every later process pays); ``windows_per_s`` is then the compiled step's;
+- each engine of ``--engines`` (by default every installed one: inductor, openvino,
+  onnxruntime) at the realistic grouping, side by side in ``engines``: ``windows_per_s``,
+  ``efficiency``, ``speedup`` over the oracle, ``over_inductor``, ``compile_seconds`` (first
+  call minus best: inductor's with its disk cache empty, openvino's graph compile,
+  onnxruntime's export and session), and ``max_abs_logit_diff`` against the oracle's
+  teacher-forced logits (null where the engine's draws differ from the ones the oracle was
+  forced on, so that its sequences are other ones).
 
 Weights are a random initialisation: the cost of sampling does not depend on training. The
 machine's load average before and after is reported: another process on a shared core slows
@@ -30,6 +37,7 @@ multi-threaded small ops by up to 10x, so compare runs with similar loads (or ``
 
     .venv/bin/python benchmarks/generation.py --json
     .venv/bin/python benchmarks/generation.py --compile on --json
+    .venv/bin/python benchmarks/generation.py --engines --json  # no engines side by side
     .venv/bin/python benchmarks/generation.py --model chatemg_paper --device cuda --json
 
 Past measurements, the ones the sampler's design rests on among them: benchmarks/generation.md.
@@ -55,7 +63,12 @@ from chatemg.generators.decoding.cost import (
     window_flops,
 )
 from chatemg.generators.decoding.sampling import ChunkPlan, memory_budget
-from chatemg.generators.decoding.static_decoder import COMPILE_MODES, use_compiler
+from chatemg.generators.decoding.static_decoder import (
+    COMPILE_MODES,
+    ENGINES,
+    engine_installed,
+    use_compiler,
+)
 from chatemg.provenance import git_sha
 
 
@@ -145,6 +158,14 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         help="the cache's decoding step (sample's compile): off, the eager one; on, the "
         "compiled static one; auto, compiled where a grouping repays it",
     )
+    parser.add_argument(
+        "--engines",
+        nargs="*",
+        choices=ENGINES,
+        default=[e for e in ENGINES if engine_installed(e)],
+        help="engines timed side by side at the realistic grouping (default: every installed "
+        "one; none when given no names)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object last")
     args = parser.parse_args(argv)
 
@@ -168,28 +189,36 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     def draws() -> torch.Generator:
         return torch.Generator().manual_seed(args.seed)
 
-    def cached(grouping: Grouping, return_logits: bool = False) -> object:
+    def cached(
+        grouping: Grouping, return_logits: bool = False, compile: str = args.compile
+    ) -> object:
         return sample(
             model, prompts(grouping.prompts), args.length, CategoricalDraw(), generator=draws(),
             return_outputs=return_logits, n_per_prompt=grouping.completions,
-            max_cache_bytes=args.max_cache_bytes, compile=args.compile,
+            max_cache_bytes=args.max_cache_bytes, compile=compile,
         )  # fmt: skip
+
+    def timed(grouping: Grouping, compile: str = args.compile) -> dict[str, Any]:
+        """The grouping's first call (warm-up: pages, kernels, compiles) and its best."""
+
+        def run() -> object:
+            return cached(grouping, compile=compile)
+
+        first = _timed(run, device)[0]
+        return {"grouping": grouping, "seconds": _best(run, device, args.repeats), "first": first}
 
     def compiles(grouping: Grouping) -> bool:
         return use_compiler(args.compile, grouping.windows * (args.length - args.prompt), device)
 
     load_before = os.getloadavg()[0]
     hardware = [(read_bandwidth(device), matmul_rate(device))]
-    if args.compile != "off":  # cold: a disk cache of its own, empty
+    if args.compile != "off" or args.engines:  # cold: a disk cache of its own, empty
         os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="chatemg-inductor-")
 
-    measured: dict[str, dict[str, Any]] = {}
     groupings = {"realistic": Grouping(args.prompts, args.completions)}
     groupings["batch"] = Grouping(args.batch, 1)
-    for name, grouping in groupings.items():
-        first = _timed(lambda g=grouping: cached(g), device)[0]  # warm-up: pages, kernels
-        seconds = _best(lambda g=grouping: cached(g), device, args.repeats)
-        measured[name] = {"grouping": grouping, "seconds": seconds, "first": first}
+    measured = {name: timed(grouping) for name, grouping in groupings.items()}
+    engines = {engine: timed(groupings["realistic"], engine) for engine in args.engines}
     hardware.append((read_bandwidth(device), matmul_rate(device)))
     bandwidth = max(b for b, _ in hardware)
     flop_rate = max(f for _, f in hardware)
@@ -216,7 +245,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     naive_windows_per_s = oracle.windows / naive_s
 
     budget = memory_budget(device, args.max_cache_bytes)
-    for entry in measured.values():
+    for entry in [*measured.values(), *engines.values()]:
         grouping: Grouping = entry["grouping"]
         plan = ChunkPlan.fit(
             config, args.prompt, args.length, grouping.prompts, grouping.completions,
@@ -239,6 +268,23 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
             chunk=f"{plan.prompts} prompts x {plan.completions} completions",
         )
     realistic, batch = measured["realistic"], measured["batch"]
+    side_by_side: dict[str, dict[str, object]] = {}
+    for engine, entry in engines.items():
+        tokens, logits = cached(oracle, return_logits=True, compile=engine)
+        same_sequences = torch.equal(tokens, cached_tokens)  # those the oracle was forced on
+        diff = float((naive_logits - logits).abs().max()) if same_sequences else None
+        side_by_side[engine] = {
+            "windows_per_s": round(entry["windows_per_s"], 2),
+            "efficiency": round(entry["efficiency"], 3),
+            "speedup": round(entry["speedup"], 1),
+            "compile_seconds": round(entry["first"] - entry["seconds"], 2),
+            "max_abs_logit_diff": diff,
+            "samples_identical": bool(torch.equal(naive_tokens, tokens)),
+        }
+    if "inductor" in engines:
+        for engine, entry in engines.items():
+            ratio = entry["windows_per_s"] / engines["inductor"]["windows_per_s"]
+            side_by_side[engine]["over_inductor"] = round(ratio, 2)
 
     result: dict[str, object] = {
         "model": args.model,
@@ -264,6 +310,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "naive_timed": "one full run",
         "cached_timed": f"best of {args.repeats} after one warm-up run",
         "compile": args.compile,
+        "engines": side_by_side,
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
         "device": str(device),
         "torch": torch.__version__,

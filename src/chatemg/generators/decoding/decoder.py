@@ -60,7 +60,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from chatemg.generators.decoding.attention import attend, merge
+from chatemg.generators.decoding.attention import attend, attend_portable, merge
 from chatemg.generators.decoding.cost import BRANCHES
 from chatemg.generators.networks.channels import rotation_orders
 from chatemg.generators.networks.model import (
@@ -241,12 +241,15 @@ class RotationDecoder:
         shape = (c.n_layer, 2, rows, c.n_head, max(1, positions), c.n_embd // c.n_head)
         return self._carve(shape, storage)
 
-    def _embed(self, tokens: torch.Tensor) -> torch.Tensor:
+    def _embed(self, tokens: torch.Tensor, portable: bool = False) -> torch.Tensor:
         """Both branches' token sums of ``tokens`` (a, b, n): (2 * a * n * b, C), rows
-        ordered (branch, a, rotation, b)."""
+        ordered (branch, a, rotation, b); ``portable``: a gather and a sum instead of
+        ``embedding_bag``, which the ONNX exporter lowers to a loop over the rows."""
         n = self.config.n_channels
         bags = tokens[..., self.bag_channel].mul_(self.bag_keep).add_(self.bag_offset)
         bags = bags.permute(2, 0, 3, 1, 4).reshape(-1, n)  # (a, b, 2, r, j) -> (2, a, r, b, j)
+        if portable:
+            return F.embedding(bags, self.table).sum(dim=1)
         return F.embedding_bag(bags, self.table, mode="sum")
 
     def _finish_block(self, blk: _StackedBlock, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -341,25 +344,31 @@ class RotationDecoder:
         prefix: torch.Tensor,
         suffix: torch.Tensor | Sequence[torch.Tensor],
         attend_own: OwnAttention,
+        portable: bool = False,
     ) -> torch.Tensor:
         """:meth:`step`'s pass, given the step's position embeddings ``wpe`` (2, 1, C) and
         ``attend_own(kv_s, new, q)``, which stores this step's keys and values ``new``
         (2, B, nh, hs) in a layer's suffix ``kv_s`` and attends the queries ``q``
         (B, nh, 1, hs) to every generated position so far, this step's included: the one
         thing the growing and the static cache do differently. ``suffix`` yields one
-        layer's cache after another: a tensor, or the static step's one tensor per layer."""
+        layer's cache after another: a tensor, or the static step's one tensor per layer.
+        ``portable``: the same pass in ops an exporter lowers well (the ONNX step,
+        :mod:`~chatemg.generators.decoding.onnx_engine`): the prompt attention in plain ops
+        (:func:`~chatemg.generators.decoding.attention.attend_portable`) instead of the fused
+        CPU kernel, and the token sums without ``embedding_bag``."""
         p, m, n = tokens.shape
         R, C, nh = p * n * m, self.config.n_embd, self.n_head
         hs, P = C // nh, prefix.size(-2)
         G, B = BRANCHES * p * n, BRANCHES * R  # (branch, prompt, rotation) and all rows
-        x = self._embed(tokens).view(BRANCHES, R, C)  # rows (p, n, m)
+        x = self._embed(tokens, portable).view(BRANCHES, R, C)  # rows (p, n, m)
+        attend_prompt = attend_portable if portable else attend
         x = x.add_(wpe)
         for blk, kv_p, kv_s in zip(self.blocks, prefix, suffix, strict=True):
             h = F.layer_norm(x, (C,), eps=blk.eps_1)
             qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv).view(B, 3, nh, hs)
             q = qkv[:, 0]  # (B, nh, hs)
             y_own, lse_own = attend_own(kv_s, qkv[:, 1:].transpose(0, 1), q.view(B, nh, 1, hs))
-            y_prompt, lse_prompt = attend(  # (G, nh, m, hs): m queries per head, shared keys
+            y_prompt, lse_prompt = attend_prompt(  # (G, nh, m, hs): m queries per head, shared keys
                 q.view(G, m, nh, hs).transpose(1, 2),
                 kv_p[0].view(G, nh, P, hs),
                 kv_p[1].view(G, nh, P, hs),

@@ -23,8 +23,10 @@ and a sample does not depend on how the batch is chunked or on which other promp
 
 The cache has two decoding steps, picked by ``compile`` (``generator.compile``): the eager one
 (``off``, the default) and a static-shape one compiled once per chunk shape and block of
-positions (``on``; ``auto`` where the call repays the compile),
-:mod:`chatemg.generators.decoding.static_decoder`. Their outputs agree up to float rounding, so
+positions (``inductor`` or ``on``; ``auto`` where the call repays the compile),
+:mod:`chatemg.generators.decoding.static_decoder`, or run on another engine (``openvino``,
+``onnxruntime``: :mod:`~chatemg.generators.decoding.openvino_engine`,
+:mod:`~chatemg.generators.decoding.onnx_engine`). Their outputs agree up to float rounding, so
 their samples differ only where a draw is a near-tie.
 """
 
@@ -42,10 +44,11 @@ from functools import cache, partial
 import numpy as np
 import torch
 
-from chatemg.generators.decoding import static_decoder
+from chatemg.generators.decoding import openvino_engine, static_decoder
 from chatemg.generators.decoding.cost import kv_bytes_per_position
 from chatemg.generators.decoding.decoder import RotationDecoder
-from chatemg.generators.decoding.static_decoder import CompileMode
+from chatemg.generators.decoding.onnx_engine import OnnxStep
+from chatemg.generators.decoding.static_decoder import CompileMode, Engine
 from chatemg.generators.networks.channels import rotate_channels
 from chatemg.generators.networks.model import ChatEMGConfig, TwoBranchBackbone
 
@@ -312,11 +315,18 @@ def _complete(
         out[:, P + s] = tokens.view(S, n)
 
 
-def _static_step(decoder: RotationDecoder, length: int) -> Step:
-    """The compiled static step (:mod:`~chatemg.generators.decoding.static_decoder`) as a
-    :data:`Step`: position ``t`` passed as a 0-d tensor and the suffix as the block of it written so
-    far, so that steps differ in their graph only from block to block."""
-    step = static_decoder.compiled_step()
+def _static_step(
+    model: TwoBranchBackbone, decoder: RotationDecoder, length: int, engine: Engine
+) -> Step:
+    """The static step (:mod:`~chatemg.generators.decoding.static_decoder`) on ``engine`` as a
+    :data:`Step`. Through ``torch.compile`` (inductor, openvino): position ``t`` passed as a 0-d
+    tensor and the suffix as the block of it written so far, so that steps differ in their graph
+    only from block to block; ONNX Runtime's step (:class:`OnnxStep`) is its own."""
+    if engine == "onnxruntime":
+        return OnnxStep(model, decoder, length)
+    step = (
+        openvino_engine.openvino_step() if engine == "openvino" else static_decoder.compiled_step()
+    )
     positions = torch.arange(length, device=decoder.table.device)
 
     def static(
@@ -338,11 +348,11 @@ def _decode(
     n_per_prompt: int,
     plan: ChunkPlan,
     return_outputs: bool,
-    static: bool,
+    engine: Engine | None,
 ) -> tuple[torch.Tensor, torch.Tensor | None]:
     """The samples (N * n_per_prompt, length, n) of :func:`_sample_cached`, and the outputs
-    they were drawn from where asked, decoded chunk by chunk as ``plan`` has it; ``static``:
-    by the compiled static step, into caches that the static step needs zeroed."""
+    they were drawn from where asked, decoded chunk by chunk as ``plan`` has it; ``engine``:
+    by the static step on it, into caches that the static step needs zeroed (None: eager)."""
     N, P, n = prompts.shape
     total, steps = N * n_per_prompt, length - P
     out = torch.empty((total, length, n), dtype=torch.long, device=prompts.device)
@@ -355,9 +365,10 @@ def _decode(
     with _eval_mode(model):
         decoder = RotationDecoder(model)
         new_suffix = decoder.new_suffix
-        if static:
+        step: Step = decoder.step
+        if engine is not None:
             new_suffix = partial(static_decoder.new_static_suffix, decoder)
-        step = _static_step(decoder, length) if static else decoder.step
+            step = _static_step(model, decoder, length, engine)
         prefix_storage = decoder.new_prefix(plan.prompts, P)  # reused by every chunk
         suffix_storage = decoder.new_suffix(plan.prompts, plan.completions, length - 1 - P)
         for i in range(0, N, plan.prompts):
@@ -386,10 +397,11 @@ def _whole_chunks(
     n_per_prompt: int,
     plan: ChunkPlan,
     return_outputs: bool,
+    engine: Engine,
 ) -> tuple[torch.Tensor, torch.Tensor | None]:
-    """:func:`_decode` by the static step, every chunk at the plan's shape: a last, smaller
-    chunk is padded (copies of the last prompt, more completions, zero noise) and the padding
-    dropped afterwards, so a call compiles one graph, not two. Rows are decoded
+    """:func:`_decode` by the static step on ``engine``, every chunk at the plan's shape: a
+    last, smaller chunk is padded (copies of the last prompt, more completions, zero noise) and
+    the padding dropped afterwards, so a call compiles one graph, not two. Rows are decoded
     independently, so the padding changes no real row's samples."""
     N, n_pad = len(prompts), -(-n_per_prompt // plan.completions) * plan.completions
     N_pad = -(-N // plan.prompts) * plan.prompts
@@ -398,7 +410,7 @@ def _whole_chunks(
     padded_noise[:N, :n_per_prompt] = noise.view(N, n_per_prompt, *noise.shape[1:])
     out, outputs = _decode(
         model, padded, length, padded_noise.flatten(0, 1), draw, n_pad, plan,
-        return_outputs, static=True,
+        return_outputs, engine,
     )  # fmt: skip
 
     def real(x: torch.Tensor) -> torch.Tensor:
@@ -427,7 +439,7 @@ def _sample_cached(
     in chunks (:class:`ChunkPlan`) of at most ``max_batch`` samples whose caches and
     activations fit in :func:`memory_budget` (``max_cache_bytes`` at most), by the eager
     step or, where ``compile`` says so (:func:`~chatemg.generators.decoding.static_decoder.
-    use_compiler`), the compiled static one.
+    use_compiler`), the static one on the engine it names.
     """
     prompts = _checked(model, prompts, length, n_per_prompt)
     N, P, n = prompts.shape
@@ -438,10 +450,11 @@ def _sample_cached(
         model.config, P, length, N, n_per_prompt, model.n_outputs, budget, max_batch
     )
     args = (model, prompts, length, noise, draw, n_per_prompt, plan, return_outputs)
-    if static_decoder.use_compiler(compile, total * steps, prompts.device):
-        out, outputs = _whole_chunks(*args)
+    engine = static_decoder.use_compiler(compile, total * steps, prompts.device)
+    if engine is not None:
+        out, outputs = _whole_chunks(*args, engine)
     else:
-        out, outputs = _decode(*args, static=False)
+        out, outputs = _decode(*args, engine=None)
     return (out, outputs) if outputs is not None else out
 
 
@@ -476,12 +489,13 @@ def sample(
     rounding decides a near-tie draw either way, and a free run diverges after it.
 
     ``compile`` (``generator.compile``) picks the cache's step: ``off``, the eager one;
-    ``on``, the static-shape step compiled once per chunk shape and block
+    ``inductor`` (or ``on``), the static-shape step compiled once per chunk shape and block
     (:mod:`chatemg.generators.decoding.static_decoder`), whose outputs equal the eager step's up to
-    float rounding, so its samples differ only where a draw is a near-tie; ``auto``, the
-    compiled one for calls large enough to repay the compile
+    float rounding, so its samples differ only where a draw is a near-tie; ``openvino`` and
+    ``onnxruntime``, the same step on those engines (optional extras, slower on the CPUs
+    measured); ``auto``, the inductor one for calls large enough to repay the compile
     (:func:`~chatemg.generators.decoding.static_decoder.use_compiler`). ``off`` never imports the
-    compiler.
+    compiler nor an engine.
     """
     if not cached:
         return _sample_naive(

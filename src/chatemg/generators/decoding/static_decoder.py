@@ -32,14 +32,19 @@ in uninitialised memory would still be NaN.
 :func:`compiled_step` is that step compiled (inductor, ``dynamic=False``). The compiled
 function takes the decoder as an argument and reads its weights as graph inputs, so one
 compile serves every model of one config at one chunk shape and block. ``generator.compile``
-picks (:func:`use_compiler`): ``off`` never imports the compiler, ``on`` always compiles,
-``auto`` compiles when the call generates enough steps to repay a compile
-(:data:`AUTO_MIN_STEPS`). Inductor keeps what it compiled on disk (:func:`compile_cache_dir`),
-so a machine pays the full compile once, and later processes only load it.
+picks (:func:`use_compiler`): ``off`` never imports the compiler, ``inductor`` (or ``on``, its
+name from before there were other engines) always compiles, ``openvino`` and ``onnxruntime``
+run the step on those engines (:mod:`~chatemg.generators.decoding.openvino_engine`,
+:mod:`~chatemg.generators.decoding.onnx_engine`, optional extras, slower than inductor on the
+CPUs measured: benchmarks/generation.md), ``auto`` compiles with inductor when the call generates
+enough steps to repay a compile (:data:`AUTO_MIN_STEPS`). Inductor keeps what it compiled on
+disk (:func:`compile_cache_dir`), so a machine pays the full compile once, and later processes
+only load it.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 from collections.abc import Callable, Sequence
@@ -51,8 +56,14 @@ import torch
 
 from chatemg.generators.decoding.decoder import RotationDecoder
 
-CompileMode = Literal["auto", "on", "off"]
-COMPILE_MODES: tuple[str, ...] = ("auto", "on", "off")
+#: What runs the static step: torch.compile's inductor, or another engine (an optional extra).
+Engine = Literal["inductor", "openvino", "onnxruntime"]
+ENGINES: tuple[str, ...] = ("inductor", "openvino", "onnxruntime")
+#: ``generator.compile``: an engine, ``off`` (the eager step), ``auto`` (inductor where a call
+#: repays its compile) or ``on``, inductor's name from before there were other engines, kept
+#: because configs and scripts say it.
+CompileMode = Literal["auto", "on", "off", "inductor", "openvino", "onnxruntime"]
+COMPILE_MODES: tuple[str, ...] = ("auto", "on", "off", *ENGINES)
 
 #: ``auto`` compiles when a call generates at least this many (sample, step) pairs. Measured
 #: on 2 cores (benchmarks/generation.md, the ``chatemg`` preset, 106 new steps a window): the
@@ -96,15 +107,28 @@ def compile_mode(value: str | bool) -> CompileMode:
     return mode
 
 
-def use_compiler(mode: CompileMode | bool, generated_steps: int, device: torch.device) -> bool:
-    """Whether a sampling call that generates ``generated_steps`` (sample, step) pairs on
-    ``device`` compiles its step. ``auto`` also needs a C++ compiler on CPU (inductor emits
-    C++ there): without one the eager step is the only one that runs."""
+def use_compiler(
+    mode: CompileMode | bool, generated_steps: int, device: torch.device
+) -> Engine | None:
+    """The engine that runs the static step of a sampling call that generates
+    ``generated_steps`` (sample, step) pairs on ``device``, or None for the eager step.
+    ``auto`` picks inductor, the fastest engine measured (benchmarks/generation.md), and also
+    needs a C++ compiler on CPU (inductor emits C++ there): without one the eager step runs."""
     mode = compile_mode(mode)
+    if mode in ENGINES:
+        return mode
     if mode != "auto":
-        return mode == "on"
+        return "inductor" if mode == "on" else None
     has_cxx = any(shutil.which(c) for c in (os.environ.get("CXX") or "c++", "g++", "clang++"))
-    return generated_steps >= AUTO_MIN_STEPS and (device.type != "cpu" or has_cxx)
+    repays = generated_steps >= AUTO_MIN_STEPS and (device.type != "cpu" or has_cxx)
+    return "inductor" if repays else None
+
+
+def engine_installed(engine: Engine) -> bool:
+    """Whether ``engine``'s package is importable, found without importing it (an engine's
+    import costs seconds and, for openvino, starts its telemetry)."""
+    package = {"inductor": "torch", "openvino": "openvino", "onnxruntime": "onnxruntime"}[engine]
+    return importlib.util.find_spec(package) is not None
 
 
 def new_static_suffix(
@@ -128,13 +152,20 @@ def suffix_window(suffix: torch.Tensor, own: int) -> tuple[torch.Tensor, ...]:
     return tuple(layer[..., :capacity, :] for layer in suffix.unbind(0))
 
 
+#: The score a masked position gets: exp of it minus any finite log-sum-exp is exactly zero, and,
+#: unlike -inf, it leaves a row with no position written finite (a zero output, a log-sum-exp
+#: of about -1e30 that :func:`~chatemg.generators.decoding.attention.merge` weighs at zero), which
+#: the ONNX step needs (it attends to its own new key apart, :mod:`.onnx_engine`).
+MASKED_SCORE = -1e30
+
+
 def attend_written(
     q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, written: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """:func:`~chatemg.generators.decoding.attention.attend` over the positions where ``written``
-    (Lk,) is true, in plain ops (a compiler fuses the mask into the softmax): the others get a score
-    of -inf, so an exact zero weight."""
-    scores = torch.matmul(q, k.mT).masked_fill_(~written, float("-inf"))
+    (Lk,) is true, in plain ops (a compiler fuses the mask into the softmax): the others get
+    :data:`MASKED_SCORE`, so an exact zero weight."""
+    scores = torch.matmul(q, k.mT).masked_fill_(~written, MASKED_SCORE)
     lse = scores.logsumexp(dim=-1)
     return torch.matmul(scores.sub_(lse[..., None]).exp_(), v), lse
 
@@ -160,21 +191,35 @@ def static_step(
         # which inductor writes in place (an index_copy_ it copies)
         return attend_written(q, kv_s[0], kv_s[1], written)
 
-    wpe = decoder.wpe.index_select(2, t.view(1))[:, :, 0]  # (2, 1, C), no int read off t
-    return decoder.decode(tokens, previous, wpe, prefix, suffix, attend_own)
+    return decoder.decode(
+        tokens, previous, position_embedding(decoder, t), prefix, suffix, attend_own
+    )
+
+
+def position_embedding(decoder: RotationDecoder, t: torch.Tensor) -> torch.Tensor:
+    """Both branches' position embeddings (2, 1, C) at the 0-d position ``t``, read with a
+    tensor index: no Python int is read off ``t``, so a graph does not depend on its value."""
+    return decoder.wpe.index_select(2, t.view(1))[:, :, 0]
+
+
+def compile_static_step(backend: str, options: dict[str, object] | None = None) -> Callable:
+    """:func:`static_step` through ``torch.compile`` with ``backend``: dynamo keeps one graph
+    per chunk shape and block under it, up to :data:`RECOMPILE_LIMIT` (or the process's own
+    limit where higher), a limit patched into dynamo's config for the calls of this function
+    only, so that other compiled code in the process keeps its own."""
+    import torch._dynamo.config  # here, not at the top: compile off imports no compiler
+
+    config = torch._dynamo.config
+    compiled = torch.compile(
+        static_step, backend=backend, dynamic=False, fullgraph=True, options=options
+    )
+    return config.patch(recompile_limit=max(config.recompile_limit, RECOMPILE_LIMIT))(compiled)
 
 
 @cache
 def compiled_step() -> Callable[..., torch.Tensor]:
-    """:func:`static_step` through ``torch.compile``, made once per process: dynamo keeps
-    one graph per chunk shape and block under it, up to :data:`RECOMPILE_LIMIT` (or the
-    process's own limit where higher), a limit patched into dynamo's config for the calls of
-    this function only, so that other compiled code in the process keeps its own. Inductor's
-    disk cache is pointed at :func:`compile_cache_dir` first, unless
+    """:func:`static_step` through inductor (:func:`compile_static_step`), made once per
+    process. Inductor's disk cache is pointed at :func:`compile_cache_dir` first, unless
     ``TORCHINDUCTOR_CACHE_DIR`` already names one."""
-    import torch._dynamo.config  # here, not at the top: compile off imports no compiler
-
     os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(compile_cache_dir()))
-    config = torch._dynamo.config
-    compiled = torch.compile(static_step, backend="inductor", dynamic=False, fullgraph=True)
-    return config.patch(recompile_limit=max(config.recompile_limit, RECOMPILE_LIMIT))(compiled)
+    return compile_static_step("inductor")
