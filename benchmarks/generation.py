@@ -162,12 +162,16 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "--engines",
         nargs="*",
         choices=ENGINES,
-        default=[e for e in ENGINES if engine_installed(e)],
+        default=None,
         help="engines timed side by side at the realistic grouping (default: every installed "
-        "one; none when given no names)",
+        "one that runs on the device; none when given no names)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object last")
     args = parser.parse_args(argv)
+    if args.engines is None:  # openvino's GPU plugin is for Intel GPUs, not CUDA
+        on_cpu = torch.device(args.device).type == "cpu"
+        runs_here = ENGINES if on_cpu else ("inductor", "onnxruntime")
+        args.engines = [e for e in runs_here if engine_installed(e)]
 
     if args.threads is not None:
         torch.set_num_threads(args.threads)

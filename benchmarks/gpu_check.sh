@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The GPU path in one prepared script (issue 26 item 4), for a session that is lent a device:
 # the paper-size generator's sampling eager, compiled, and compiled with CUDA graphs
-# (benchmarks/generation.py), then a few hundred training steps of experiment=paper on the GPU
+# (benchmarks/generation.py), the engines side by side (issue 40: inductor, and ONNX Runtime's
+# CUDA provider where onnxruntime-gpu is installed; OpenVINO is left out, its GPU plugin is for
+# Intel GPUs, not CUDA), then a few hundred training steps of experiment=paper on the GPU
 # (one job: CIIL session adaptation, the synthetic method with ChatEMG, LDA), and ONE JSON line
 # on stdout with all of it. Each part's own output goes to $OUT (or a temporary folder) so the
 # line stays one line. On a machine without CUDA it prints {"cuda": false} and exits 0:
@@ -28,9 +30,15 @@ generation() {  # <name> <extra args...>
   "$PYTHON" benchmarks/generation.py --device cuda --model chatemg_paper --json "$@" \
     > "$LOGS/generation_$name.txt" 2>&1
 }
-generation eager --compile off
-generation compiled --compile on
-TORCHINDUCTOR_CUDAGRAPHS=1 generation cuda_graphs --compile on
+generation eager --compile off --engines
+generation compiled --compile on --engines
+TORCHINDUCTOR_CUDAGRAPHS=1 generation cuda_graphs --compile on --engines
+engines=(inductor)
+if "$PYTHON" -c 'import sys, onnxruntime as o; sys.exit("CUDAExecutionProvider" not in
+o.get_available_providers())' 2>/dev/null; then
+  engines+=(onnxruntime)
+fi
+generation engines --compile off --engines "${engines[@]}"
 
 # A few hundred steps of the paper experiment's generator on the GPU, one job, its own store
 # and MLflow database under $LOGS (nothing of the user's is touched), timed end to end.
@@ -56,6 +64,8 @@ for name in ("eager", "compiled", "cuda_graphs"):
     text = (logs / f"generation_{name}.txt").read_text().strip().splitlines()
     result = json.loads(text[-1])
     line[name] = {key: result.get(key) for key in keep if key in result}
+text = (logs / "generation_engines.txt").read_text().strip().splitlines()
+line["engines"] = json.loads(text[-1])["engines"]  # per engine, beside the eager step's above
 line["paper_job"] = {"rc": rc, "seconds": seconds, "generator_steps": steps}
 line["logs"] = str(logs)
 print(json.dumps(line))

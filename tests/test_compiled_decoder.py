@@ -124,6 +124,7 @@ PROBE = textwrap.dedent(
             assert calls
         new = set(sys.modules) - before
         compiler = ("torch._inductor", "torch._dynamo", "torch.compiler")
+        compiler += ("openvino", "onnx", "torch.onnx")  # onnx: onnxruntime, onnxscript too
         new = sorted(m for m in new if m.startswith(compiler))
         seen[mode] = {"called": bool(calls), "new": new}
     print(json.dumps(seen))
@@ -133,7 +134,8 @@ PROBE = textwrap.dedent(
 
 def test_compile_off_never_imports_or_calls_the_compiler():
     """Off: no call of ``torch.compile`` and no compiler module imported while sampling (the
-    ones lightning imports with the package are there before), in a fresh process with
+    ones lightning imports with the package are there before), nor an engine's (OpenVINO,
+    ONNX Runtime and their exporters' packages), in a fresh process with
     ``torch.compile`` replaced by a tripwire. The same probe trips with ``auto`` on a call
     large enough, so it can fail."""
     done = subprocess.run(

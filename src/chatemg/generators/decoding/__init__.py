@@ -3,10 +3,28 @@ generators themselves.
 
 ``decoder``: the inference-only network with a key-value cache over the channel rotations
 (``attention`` its two-set attention); ``static_decoder``: its step at fixed shapes for
-``torch.compile``; ``sampling``: the sampler and its memory plan; ``cost``: bytes and FLOPs per
-window, which the generation benchmark holds the decoder to.
+``torch.compile``; ``openvino_engine``, ``onnx_engine``: that step on OpenVINO and ONNX Runtime
+(optional extras, imported only when a sampling call names them); ``sampling``: the sampler and
+its memory plan; ``cost``: bytes and FLOPs per window, which the generation benchmark holds the
+decoder to.
 """
 
-from chatemg.generators.decoding import attention, cost, decoder, sampling, static_decoder
+from chatemg.generators.decoding import (
+    attention,
+    cost,
+    decoder,
+    onnx_engine,
+    openvino_engine,
+    sampling,
+    static_decoder,
+)
 
-__all__ = ["attention", "cost", "decoder", "sampling", "static_decoder"]
+__all__ = [
+    "attention",
+    "cost",
+    "decoder",
+    "onnx_engine",
+    "openvino_engine",
+    "sampling",
+    "static_decoder",
+]

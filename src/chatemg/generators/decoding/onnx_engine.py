@@ -77,7 +77,7 @@ class _Exported(torch.nn.Module):
 
 def _session(decoder: RotationDecoder, args: tuple[torch.Tensor, ...]) -> Any:
     """An ``InferenceSession`` of :func:`functional_step` exported at ``args``' shapes, on the
-    CUDA provider where the tensors are on a GPU and it is installed, at torch's intra-op
+    CUDA provider where the tensors are on a GPU (``onnxruntime-gpu``), at torch's intra-op
     thread count (ONNX Runtime's default is every core)."""
     try:
         import onnxruntime
@@ -91,8 +91,10 @@ def _session(decoder: RotationDecoder, args: tuple[torch.Tensor, ...]) -> Any:
     options.intra_op_num_threads = torch.get_num_threads()
     options.log_severity_level = 3  # the exporter leaves an unused constant it warns about
     providers = ["CPUExecutionProvider"]
-    if args[0].is_cuda and "CUDAExecutionProvider" in onnxruntime.get_available_providers():
-        providers.insert(0, "CUDAExecutionProvider")
+    if args[0].is_cuda:  # the caches stay where they are: the graph must run on the GPU
+        if "CUDAExecutionProvider" not in onnxruntime.get_available_providers():
+            raise RuntimeError("compile onnxruntime on a GPU needs pip install onnxruntime-gpu")
+        providers = ["CUDAExecutionProvider"]
     return onnxruntime.InferenceSession(
         program.model_proto.SerializeToString(), options, providers=providers
     )

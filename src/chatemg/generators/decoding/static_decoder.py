@@ -115,6 +115,8 @@ def use_compiler(
     ``auto`` picks inductor, the fastest engine measured (benchmarks/generation.md), and also
     needs a C++ compiler on CPU (inductor emits C++ there): without one the eager step runs."""
     mode = compile_mode(mode)
+    if mode == "openvino" and device.type != "cpu":
+        raise ValueError("compile openvino runs on CPU: OpenVINO's GPU plugin is for Intel GPUs")
     if mode in ENGINES:
         return mode
     if mode != "auto":

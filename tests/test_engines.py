@@ -1,0 +1,89 @@
+"""The static step on the optional engines (OpenVINO, ONNX Runtime): the oracle's logits to
+1e-4 on the very same sequences, picked by ``generator.compile``, skipped where not installed."""
+
+import pytest
+import torch
+
+from chatemg.generators import ChatEMG, preset, sample
+from chatemg.generators.decoding import onnx_engine, static_decoder
+from chatemg.generators.decoding.sampling import CategoricalDraw
+
+P, LENGTH = 6, 20
+ENGINE_PACKAGES = {"openvino": ("openvino",), "onnxruntime": ("onnxruntime", "onnxscript")}
+
+
+def sharp(model: ChatEMG, seed: int = 0) -> ChatEMG:
+    """Peaked logits: a wrong step would show, and near-tie draws are rare."""
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.copy_(torch.randn(p.shape, generator=gen, dtype=p.dtype) * 0.3 + (p.dim() == 1))
+    return model.eval()
+
+
+def tiny() -> ChatEMG:
+    """One layer, 16 wide, 24 positions: an engine compiles or exports it in seconds."""
+    return sharp(ChatEMG(preset("chatemg_tiny", n_layer=1, block_size=24)))
+
+
+def needs(engine: str) -> None:
+    """Skip the test, saying which package is missing, unless ``engine``'s are installed."""
+    for package in ENGINE_PACKAGES[engine]:
+        pytest.importorskip(package, reason=f"{engine} needs {package} (an optional extra)")
+
+
+PROMPTS = torch.randint(0, 1000, (2, P, 8), generator=torch.Generator().manual_seed(7))
+
+
+def cached(model: ChatEMG, compile: str) -> tuple[torch.Tensor, torch.Tensor]:
+    return sample(
+        model, PROMPTS, LENGTH, CategoricalDraw(), generator=torch.Generator().manual_seed(3),
+        n_per_prompt=3, return_outputs=True, compile=compile,
+    )  # fmt: skip
+
+
+def oracle(model: ChatEMG, forced: torch.Tensor) -> torch.Tensor:
+    """The reference algorithm's logits, teacher-forced on ``forced``: the same sequences."""
+    return sample(
+        model, PROMPTS, LENGTH, CategoricalDraw(), cached=False,
+        generator=torch.Generator().manual_seed(3), n_per_prompt=3, return_outputs=True,
+        forced=forced,
+    )[1]  # fmt: skip
+
+
+@pytest.mark.parametrize("engine", ["openvino", "onnxruntime"])
+def test_an_engines_logits_are_the_oracles(engine):
+    """Within 1e-4 of the oracle on the engine's own samples, and the eager step's tokens."""
+    needs(engine)
+    model = tiny()
+    tokens, logits = cached(model, engine)
+    torch.testing.assert_close(logits, oracle(model, tokens), rtol=0, atol=1e-4)
+    assert torch.equal(tokens, cached(model, "off")[0])
+    assert logits.std(dim=-1).amin() > 1.0  # peaked: a wrong step would show
+
+
+def test_the_onnx_step_is_exported_again_once_the_weights_change(monkeypatch):
+    """One export serves later calls on the same weights; a weight written in place (training,
+    a reloaded state) gets a new export, not the old weights' outputs."""
+    needs("onnxruntime")
+    exports = []
+    session = onnx_engine._session
+    monkeypatch.setattr(onnx_engine, "_session", lambda *a: exports.append(1) or session(*a))
+    model = tiny()
+    first = cached(model, "onnxruntime")[1]
+    torch.testing.assert_close(cached(model, "onnxruntime")[1], first, rtol=0, atol=0)
+    assert len(exports) == 1
+    sharp(model, seed=5)  # the same modules, their weights overwritten
+    tokens, logits = cached(model, "onnxruntime")
+    assert len(exports) == 2
+    torch.testing.assert_close(logits, oracle(model, tokens), rtol=0, atol=1e-4)
+
+
+def test_compile_names_an_engine_and_on_is_inductor():
+    cpu = torch.device("cpu")
+    for engine in static_decoder.ENGINES:  # named: that engine, however small the call
+        assert static_decoder.use_compiler(engine, 1, cpu) == engine
+    assert static_decoder.use_compiler("on", 1, cpu) == "inductor"
+    assert static_decoder.use_compiler(True, 1, cpu) == "inductor"
+    assert static_decoder.use_compiler("off", 10**9, cpu) is None
+    assert static_decoder.engine_installed("inductor")
