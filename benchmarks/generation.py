@@ -216,7 +216,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
 
     load_before = os.getloadavg()[0]
     hardware = [(read_bandwidth(device), matmul_rate(device))]
-    if args.compile != "off" or args.engines:  # cold: a disk cache of its own, empty
+    if args.compile != "off" or "inductor" in args.engines:  # cold: a disk cache of its own
         os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="chatemg-inductor-")
 
     groupings = {"realistic": Grouping(args.prompts, args.completions)}

@@ -33,6 +33,7 @@ from chatemg.classifiers import (
     TransformerClassifier,
 )
 from chatemg.config import compose_job
+from chatemg.generators import ChatEMG, preset
 from chatemg.intents import Intent
 from chatemg.synthesis.quality import DiscriminativePool
 
@@ -343,3 +344,20 @@ def load_benchmark(name: str) -> ModuleType:
     sys.modules[spec.name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def peaked(model: ChatEMG, seed: int = 0) -> ChatEMG:
+    """Weights redrawn so the logits are peaked: a near-tie draw, which float rounding decides
+    either way, is then rare enough that one seed's tokens must agree exactly across decoding
+    steps (eager, compiled, another engine), and a wrong step shows."""
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.copy_(torch.randn(p.shape, generator=gen, dtype=p.dtype) * 0.3 + (p.dim() == 1))
+    return model.eval()
+
+
+def tiny_peaked() -> ChatEMG:
+    """A :func:`peaked` network that compiles (or exports) in seconds: one layer, 16 wide, 24
+    positions."""
+    return peaked(ChatEMG(preset("chatemg_tiny", n_layer=1, block_size=24)))

@@ -14,22 +14,9 @@ from chatemg.generators.decoding import static_decoder
 from chatemg.generators.decoding.decoder import RotationDecoder
 from chatemg.generators.decoding.sampling import CategoricalDraw
 
+from builders import peaked, tiny_peaked
+
 P, LENGTH = 6, 20
-
-
-def sharp(model: ChatEMG, seed: int = 0) -> ChatEMG:
-    """Weights redrawn so the logits are peaked: a near-tie draw, which float rounding decides
-    either way, is then rare enough that one seed's tokens must agree exactly."""
-    gen = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.copy_(torch.randn(p.shape, generator=gen, dtype=p.dtype) * 0.3 + (p.dim() == 1))
-    return model.eval()
-
-
-def tiny() -> ChatEMG:
-    """A network that compiles in seconds: one layer, 16 wide, 24 positions."""
-    return sharp(ChatEMG(preset("chatemg_tiny", n_layer=1, block_size=24)))
 
 
 @pytest.mark.parametrize("block", [4, 32])
@@ -38,7 +25,7 @@ def test_the_masked_static_cache_equals_the_growing_cache(block, monkeypatch):
     at the end, every key and value both caches hold (float64, so only rounding differs),
     whether the step attends to blocks of 4 positions or to all 13 at once."""
     monkeypatch.setattr(static_decoder, "CAPACITY_BLOCK", block)
-    model = sharp(ChatEMG(preset("chatemg_tiny", head="mlp3", step_prior=True))).double()
+    model = peaked(ChatEMG(preset("chatemg_tiny", head="mlp3", step_prior=True))).double()
     gen = torch.Generator().manual_seed(1)
     p, m, n = 2, 3, 8
     tokens = torch.randint(0, 1000, (p, m, LENGTH, n), generator=gen)
@@ -82,7 +69,7 @@ def test_compiled_and_eager_steps_draw_the_same_tokens_and_compile_once(request,
             n_per_prompt=3, return_outputs=True, compile=compile,
         )  # fmt: skip
 
-    model = tiny()
+    model = tiny_peaked()
     graphs = counters["stats"]["unique_graphs"]
     compiled, compiled_logits = run(model, "on")
     assert counters["stats"]["unique_graphs"] == graphs + 2
@@ -92,7 +79,7 @@ def test_compiled_and_eager_steps_draw_the_same_tokens_and_compile_once(request,
     assert eager_logits.std(dim=-1).amin() > 1.0  # peaked: a wrong step would show
 
     again = ChatEMG(model.config)  # the same config, other weights: no second compile
-    assert torch.equal(run(sharp(again, seed=5), "on")[0], run(again, "off")[0])
+    assert torch.equal(run(peaked(again, seed=5), "on")[0], run(again, "off")[0])
     assert counters["stats"]["unique_graphs"] == graphs + 2
     assert torch._dynamo.config.recompile_limit == limit  # raised for the step's calls only
 

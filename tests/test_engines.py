@@ -4,26 +4,14 @@
 import pytest
 import torch
 
-from chatemg.generators import ChatEMG, preset, sample
+from chatemg.generators import ChatEMG, sample
 from chatemg.generators.decoding import onnx_engine, static_decoder
 from chatemg.generators.decoding.sampling import CategoricalDraw
 
+from builders import peaked, tiny_peaked
+
 P, LENGTH = 6, 20
 ENGINE_PACKAGES = {"openvino": ("openvino",), "onnxruntime": ("onnxruntime", "onnxscript")}
-
-
-def sharp(model: ChatEMG, seed: int = 0) -> ChatEMG:
-    """Peaked logits: a wrong step would show, and near-tie draws are rare."""
-    gen = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.copy_(torch.randn(p.shape, generator=gen, dtype=p.dtype) * 0.3 + (p.dim() == 1))
-    return model.eval()
-
-
-def tiny() -> ChatEMG:
-    """One layer, 16 wide, 24 positions: an engine compiles or exports it in seconds."""
-    return sharp(ChatEMG(preset("chatemg_tiny", n_layer=1, block_size=24)))
 
 
 def needs(engine: str) -> None:
@@ -55,7 +43,7 @@ def oracle(model: ChatEMG, forced: torch.Tensor) -> torch.Tensor:
 def test_an_engines_logits_are_the_oracles(engine):
     """Within 1e-4 of the oracle on the engine's own samples, and the eager step's tokens."""
     needs(engine)
-    model = tiny()
+    model = tiny_peaked()
     tokens, logits = cached(model, engine)
     torch.testing.assert_close(logits, oracle(model, tokens), rtol=0, atol=1e-4)
     assert torch.equal(tokens, cached(model, "off")[0])
@@ -69,11 +57,11 @@ def test_the_onnx_step_is_exported_again_once_the_weights_change(monkeypatch):
     exports = []
     session = onnx_engine._session
     monkeypatch.setattr(onnx_engine, "_session", lambda *a: exports.append(1) or session(*a))
-    model = tiny()
+    model = tiny_peaked()
     first = cached(model, "onnxruntime")[1]
     torch.testing.assert_close(cached(model, "onnxruntime")[1], first, rtol=0, atol=0)
     assert len(exports) == 1
-    sharp(model, seed=5)  # the same modules, their weights overwritten
+    peaked(model, seed=5)  # the same modules, their weights overwritten
     tokens, logits = cached(model, "onnxruntime")
     assert len(exports) == 2
     torch.testing.assert_close(logits, oracle(model, tokens), rtol=0, atol=1e-4)

@@ -1,16 +1,22 @@
 """The generation benchmark runs end to end and ends with one JSON line."""
 
+import importlib.util
 import json
 
 import torch
 
 from builders import load_benchmark
 
+ENGINE_PACKAGES = ("onnxruntime", "onnxscript")
+
 
 def test_benchmark_prints_its_json_last(capsys):
     module = load_benchmark("generation")
     argv = ["--model", "chatemg_tiny", "--batch", "2", "--prompt", "6", "--length", "14"]
     argv += ["--prompts", "2", "--completions", "3", "--naive-prompts", "2"]
+    # side by side: the engine that is quickest to make (an export of seconds), where installed
+    engines = ["onnxruntime"] if all(map(importlib.util.find_spec, ENGINE_PACKAGES)) else []
+    argv += ["--engines", *engines]
     threads = torch.get_num_threads()
     try:
         module.main([*argv, "--repeats", "1", "--threads", "1", "--weight-std", "0.3", "--json"])
@@ -28,3 +34,7 @@ def test_benchmark_prints_its_json_last(capsys):
     assert result["bytes_per_window"] < result["bytes_per_window_batch"]
     assert result["max_abs_logit_diff"] <= 1e-4 and result["samples_identical"]
     assert result["max_abs_logit"] > 1.0
+    assert set(result["engines"]) == set(engines)
+    for engine in result["engines"].values():
+        assert engine["max_abs_logit_diff"] <= 1e-4 and engine["samples_identical"]
+        assert engine["windows_per_s"] > 0 and engine["compile_seconds"] is not None

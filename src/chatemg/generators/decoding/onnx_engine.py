@@ -129,13 +129,9 @@ class OnnxStep:
         return tuple((p.data_ptr(), p._version) for p in self.model.parameters())
 
     def __call__(
-        self,
-        tokens: torch.Tensor,
-        previous: torch.Tensor,
-        t: int,
-        prefix: torch.Tensor,
+        self, tokens: torch.Tensor, previous: torch.Tensor, t: int, prefix: torch.Tensor,
         suffix: torch.Tensor,
-    ) -> torch.Tensor:
+    ) -> torch.Tensor:  # fmt: skip
         layers = suffix.unbind(0)  # each contiguous: (2, rows, nh, positions, hs)
         args = (tokens.contiguous(), previous.contiguous(), self.positions[t], prefix, *layers)
         sessions = _SESSIONS.setdefault(self.model, {})
