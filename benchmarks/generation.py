@@ -28,8 +28,9 @@ In one run, on one model, one set of random prompts and one machine:
   ``efficiency``, ``speedup`` over the oracle, ``over_inductor``, ``compile_seconds`` (first
   call minus best: inductor's with its disk cache empty, openvino's graph compile,
   onnxruntime's export and session), and ``max_abs_logit_diff`` against the oracle's
-  teacher-forced logits (null where the engine's draws differ from the ones the oracle was
-  forced on, so that its sequences are other ones).
+  teacher-forced logits, over the steps whose history is the one the oracle was forced on
+  (``steps_compared`` of them: a row's steps after one of its draws came out otherwise, a
+  near-tie that float rounding decided the other way, are other sequences).
 
 Weights are a random initialisation: the cost of sampling does not depend on training. The
 machine's load average before and after is reported: another process on a shared core slows
@@ -155,8 +156,9 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "--compile",
         choices=COMPILE_MODES,
         default="off",
-        help="the cache's decoding step (sample's compile): off, the eager one; on, the "
-        "compiled static one; auto, compiled where a grouping repays it",
+        help="the cache's decoding step (sample's compile): off, the eager one; inductor (or "
+        "on), the compiled static one; openvino / onnxruntime, that step on those engines; "
+        "auto, inductor where a grouping repays it",
     )
     parser.add_argument(
         "--engines",
@@ -275,14 +277,17 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     side_by_side: dict[str, dict[str, object]] = {}
     for engine, entry in engines.items():
         tokens, logits = cached(oracle, return_logits=True, compile=engine)
-        same_sequences = torch.equal(tokens, cached_tokens)  # those the oracle was forced on
-        diff = float((naive_logits - logits).abs().max()) if same_sequences else None
+        # a step's logits are compared where its whole history is the one the oracle was
+        # forced on: up to each row's first draw that differs (a near-tie rounded the other way)
+        drawn_apart = (tokens != cached_tokens)[:, args.prompt :].any(dim=-1)  # (rows, steps)
+        same_history = drawn_apart.cumsum(dim=1) - drawn_apart.long() == 0
         side_by_side[engine] = {
             "windows_per_s": round(entry["windows_per_s"], 2),
             "efficiency": round(entry["efficiency"], 3),
             "speedup": round(entry["speedup"], 1),
             "compile_seconds": round(entry["first"] - entry["seconds"], 2),
-            "max_abs_logit_diff": diff,
+            "max_abs_logit_diff": float((naive_logits - logits).abs()[same_history].max()),
+            "steps_compared": round(float(same_history.float().mean()), 3),
             "samples_identical": bool(torch.equal(naive_tokens, tokens)),
         }
     if "inductor" in engines:
