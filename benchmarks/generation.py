@@ -23,11 +23,14 @@ In one run, on one model, one set of random prompts and one machine:
   cache empty (a fresh temporary folder: what a machine pays once), and ``warm_seconds``,
   the same after the in-process compile state is dropped with that disk cache filled (what
   every later process pays); ``windows_per_s`` is then the compiled step's;
-- each engine of ``--engines`` (by default every installed one: inductor, openvino,
-  onnxruntime) at the realistic grouping, side by side in ``engines``: ``windows_per_s``,
-  ``efficiency``, ``speedup`` over the oracle, ``over_inductor``, ``compile_seconds`` (first
-  call minus best: inductor's with its disk cache empty, openvino's graph compile,
-  onnxruntime's export and session), and ``max_abs_logit_diff`` against the oracle's
+- each step of ``--engines`` (by default the eager one, ``off``, and every installed engine:
+  inductor, openvino, onnxruntime) at the realistic grouping, side by side in ``engines``,
+  timed in rounds (every step's first call, then each step once a round, the best of
+  ``--repeats`` rounds kept), so that another job's load falls on all of them alike:
+  ``windows_per_s``, ``efficiency``, ``speedup`` over the oracle, ``over_inductor``,
+  ``over_eager``, ``compile_seconds`` (first call minus best: inductor's with its disk cache
+  empty, openvino's graph compile, onnxruntime's export and session), and
+  ``max_abs_logit_diff`` against the oracle's
   teacher-forced logits, over the steps whose history is the one the oracle was forced on
   (``steps_compared`` of them: a row's steps after one of its draws came out otherwise, a
   near-tie that float rounding decided the other way, are other sequences).
@@ -163,17 +166,17 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     parser.add_argument(
         "--engines",
         nargs="*",
-        choices=ENGINES,
+        choices=("off", *ENGINES),
         default=None,
-        help="engines timed side by side at the realistic grouping (default: every installed "
-        "one that runs on the device; none when given no names)",
+        help="steps timed side by side at the realistic grouping (default: off, the eager one, "
+        "and every installed engine that runs on the device; none when given no names)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object last")
     args = parser.parse_args(argv)
     if args.engines is None:  # openvino's GPU plugin is for Intel GPUs, not CUDA
         on_cpu = torch.device(args.device).type == "cpu"
         runs_here = ENGINES if on_cpu else ("inductor", "onnxruntime")
-        args.engines = [e for e in runs_here if engine_installed(e)]
+        args.engines = ["off", *(e for e in runs_here if engine_installed(e))]
 
     if args.threads is not None:
         torch.set_num_threads(args.threads)
@@ -213,6 +216,18 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         first = _timed(run, device)[0]
         return {"grouping": grouping, "seconds": _best(run, device, args.repeats), "first": first}
 
+    def side_by_side_times(grouping: Grouping) -> dict[str, dict[str, Any]]:
+        """Each of ``--engines``'s first call, then rounds of one call each: the best kept."""
+
+        def run(engine: str) -> float:
+            return _timed(lambda: cached(grouping, compile=engine), device)[0]
+
+        times = {engine: {"grouping": grouping, "first": run(engine)} for engine in args.engines}
+        rounds = [{engine: run(engine) for engine in args.engines} for _ in range(args.repeats)]
+        for engine, entry in times.items():
+            entry["seconds"] = min(r[engine] for r in rounds)
+        return times
+
     def compiles(grouping: Grouping) -> bool:
         return use_compiler(args.compile, grouping.windows * (args.length - args.prompt), device)
 
@@ -224,7 +239,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     groupings = {"realistic": Grouping(args.prompts, args.completions)}
     groupings["batch"] = Grouping(args.batch, 1)
     measured = {name: timed(grouping) for name, grouping in groupings.items()}
-    engines = {engine: timed(groupings["realistic"], engine) for engine in args.engines}
+    engines = side_by_side_times(groupings["realistic"])
     hardware.append((read_bandwidth(device), matmul_rate(device)))
     bandwidth = max(b for b, _ in hardware)
     flop_rate = max(f for _, f in hardware)
@@ -285,15 +300,18 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
             "windows_per_s": round(entry["windows_per_s"], 2),
             "efficiency": round(entry["efficiency"], 3),
             "speedup": round(entry["speedup"], 1),
-            "compile_seconds": round(entry["first"] - entry["seconds"], 2),
+            "compile_seconds": None
+            if engine == "off"
+            else round(entry["first"] - entry["seconds"], 2),
             "max_abs_logit_diff": float((naive_logits - logits).abs()[same_history].max()),
             "steps_compared": round(float(same_history.float().mean()), 3),
             "samples_identical": bool(torch.equal(naive_tokens, tokens)),
         }
-    if "inductor" in engines:
+    for base, name in (("inductor", "over_inductor"), ("off", "over_eager")):
         for engine, entry in engines.items():
-            ratio = entry["windows_per_s"] / engines["inductor"]["windows_per_s"]
-            side_by_side[engine]["over_inductor"] = round(ratio, 2)
+            if base in engines:
+                ratio = entry["windows_per_s"] / engines[base]["windows_per_s"]
+                side_by_side[engine][name] = round(ratio, 2)
 
     result: dict[str, object] = {
         "model": args.model,

@@ -33,7 +33,7 @@ generation() {  # <name> <extra args...>
 generation eager --compile off --engines
 generation compiled --compile on --engines
 TORCHINDUCTOR_CUDAGRAPHS=1 generation cuda_graphs --compile on --engines
-engines=(inductor)
+engines=(off inductor)
 if "$PYTHON" -c 'import sys, onnxruntime as o; sys.exit("CUDAExecutionProvider" not in
 o.get_available_providers())' 2>/dev/null; then
   engines+=(onnxruntime)

@@ -39,32 +39,34 @@ def oracle(model: ChatEMG, forced: torch.Tensor) -> torch.Tensor:
     )[1]  # fmt: skip
 
 
-@pytest.mark.parametrize("engine", ["openvino", "onnxruntime"])
-def test_an_engines_logits_are_the_oracles(engine):
-    """Within 1e-4 of the oracle on the engine's own samples, and the eager step's tokens."""
-    needs(engine)
-    model = tiny_peaked()
+def assert_oracles(model: ChatEMG, engine: str) -> None:
+    """The engine's logits within 1e-4 of the oracle on the engine's own samples, and the eager
+    step's tokens (peaked logits: a wrong step would show, a near-tie draw is rare)."""
     tokens, logits = cached(model, engine)
     torch.testing.assert_close(logits, oracle(model, tokens), rtol=0, atol=1e-4)
     assert torch.equal(tokens, cached(model, "off")[0])
-    assert logits.std(dim=-1).amin() > 1.0  # peaked: a wrong step would show
+    assert logits.std(dim=-1).amin() > 1.0
 
 
-def test_the_onnx_step_is_exported_again_once_the_weights_change(monkeypatch):
-    """One export serves later calls on the same weights; a weight written in place (training,
-    a reloaded state) gets a new export, not the old weights' outputs."""
+def test_openvinos_logits_are_the_oracles():
+    needs("openvino")
+    assert_oracles(tiny_peaked(), "openvino")
+
+
+def test_onnx_runtimes_logits_are_the_oracles_and_follow_the_weights(monkeypatch):
+    """The oracle's logits; one export serves later calls on the same weights; a weight written
+    in place (training, a reloaded state) gets a new export, not the old weights' outputs."""
     needs("onnxruntime")
     exports = []
     session = onnx_engine._session
     monkeypatch.setattr(onnx_engine, "_session", lambda *a: exports.append(1) or session(*a))
     model = tiny_peaked()
-    first = cached(model, "onnxruntime")[1]
-    torch.testing.assert_close(cached(model, "onnxruntime")[1], first, rtol=0, atol=0)
+    assert_oracles(model, "onnxruntime")
+    assert_oracles(model, "onnxruntime")
     assert len(exports) == 1
     peaked(model, seed=5)  # the same modules, their weights overwritten
-    tokens, logits = cached(model, "onnxruntime")
+    assert_oracles(model, "onnxruntime")
     assert len(exports) == 2
-    torch.testing.assert_close(logits, oracle(model, tokens), rtol=0, atol=1e-4)
 
 
 def test_compile_names_an_engine_and_on_is_inductor():
