@@ -3,12 +3,14 @@
 OpenVINO registers a ``torch.compile`` backend (``import openvino.torch``): dynamo captures
 :func:`~chatemg.generators.decoding.static_decoder.static_step` as it does for inductor, one
 graph per chunk shape and block, and OpenVINO compiles each graph for its CPU plugin instead of
-inductor emitting C++. The cache writes stay in place, as with inductor: dynamo's graph returns
-the updated layers and the backend's wrapper copies them back into the graph inputs.
+inductor emitting C++. OpenVINO's partitioner leaves the ops it does not take (the cache write,
+the in-place ones, the fused CPU attention) to torch, which runs them eagerly between
+OpenVINO's regions: the cache is still written in place.
 
-Measured on the ``chatemg`` preset (benchmarks/generation.md): slower than inductor, so
-``auto`` does not pick it; it is here to be measured and for machines where OpenVINO's kernels
-win (recent Intel CPUs). The package is imported only when this engine runs.
+Measured on the ``chatemg`` preset (benchmarks/generation.md): 0.31x inductor's windows per
+second, slower than the eager step too (half of the step is those torch ops, and OpenVINO's
+own regions take twice inductor's whole step), so ``auto`` does not pick it. The package is
+imported only when this engine runs.
 """
 
 from __future__ import annotations
