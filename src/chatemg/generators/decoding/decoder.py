@@ -341,8 +341,8 @@ class RotationDecoder:
         tokens: torch.Tensor,
         previous: torch.Tensor,
         wpe: torch.Tensor,
-        prefix: torch.Tensor,
-        suffix: torch.Tensor | Sequence[torch.Tensor],
+        prefix: torch.Tensor | Sequence[Sequence[torch.Tensor]],
+        suffix: torch.Tensor | Sequence[torch.Tensor] | Sequence[Sequence[torch.Tensor]],
         attend_own: OwnAttention,
         portable: bool = False,
     ) -> torch.Tensor:
@@ -350,20 +350,22 @@ class RotationDecoder:
         ``attend_own(kv_s, new, q)``, which stores this step's keys and values ``new``
         (2, B, nh, hs) in a layer's suffix ``kv_s`` and attends the queries ``q``
         (B, nh, 1, hs) to every generated position so far, this step's included: the one
-        thing the growing and the static cache do differently. ``suffix`` yields one
-        layer's cache after another: a tensor, or the static step's one tensor per layer.
+        thing the growing and the static cache do differently. ``prefix`` and ``suffix`` yield
+        one layer's cache after another: a tensor, the static step's one tensor per layer, or
+        the ONNX step's (keys, values) per layer, each its own graph input.
         ``portable``: the same pass in ops an exporter lowers well (the ONNX step,
         :mod:`~chatemg.generators.decoding.onnx_engine`): the prompt attention in plain ops
         (:func:`~chatemg.generators.decoding.attention.attend_portable`) instead of the fused
         CPU kernel, and the token sums without ``embedding_bag``."""
         p, m, n = tokens.shape
         R, C, nh = p * n * m, self.config.n_embd, self.n_head
-        hs, P = C // nh, prefix.size(-2)
+        hs = C // nh
         G, B = BRANCHES * p * n, BRANCHES * R  # (branch, prompt, rotation) and all rows
         x = self._embed(tokens, portable).view(BRANCHES, R, C)  # rows (p, n, m)
         attend_prompt = attend_portable if portable else attend
         x = x.add_(wpe)
         for blk, kv_p, kv_s in zip(self.blocks, prefix, suffix, strict=True):
+            P = kv_p[0].size(-2)
             h = F.layer_norm(x, (C,), eps=blk.eps_1)
             qkv = torch.baddbmm(blk.b_qkv, h, blk.w_qkv).view(B, 3, nh, hs)
             q = qkv[:, 0]  # (B, nh, hs)

@@ -44,14 +44,18 @@ def functional_step(
     tokens: torch.Tensor,
     previous: torch.Tensor,
     t: torch.Tensor,
-    prefix: torch.Tensor,
-    *suffix: torch.Tensor,
+    *caches: torch.Tensor,
 ) -> tuple[torch.Tensor, ...]:
     """:func:`~chatemg.generators.decoding.static_decoder.static_step` at full capacity that
     writes nothing: ``(outputs, *new)``, ``new`` each layer's keys and values at ``t``
-    (2, B, nh, hs), for the caller to store at ``t``'s place in ``suffix``."""
-    own = (t - prefix.size(-2)).view(1)
-    before = torch.arange(suffix[0].size(-2), device=t.device) < own  # written by earlier steps
+    (2, B, nh, hs), for the caller to store at ``t``'s place in the suffix. ``caches``: keys,
+    values, keys, ... of the prefix's layers, then the suffix's, each its own input (one
+    tensor split into keys and values would be a copy of it in ONNX Runtime, which has no
+    views: a third of the step's time, measured)."""
+    pairs = list(zip(caches[0::2], caches[1::2], strict=True))  # (keys, values) per layer
+    prefix, suffix = pairs[: len(decoder.blocks)], pairs[len(decoder.blocks) :]
+    own = (t - prefix[0][0].size(-2)).view(1)
+    before = torch.arange(suffix[0][0].size(-2), device=t.device) < own  # written before t
     new_rows = []
 
     def attend_own(
@@ -135,8 +139,8 @@ class OnnxStep:
         self, tokens: torch.Tensor, previous: torch.Tensor, t: int, prefix: torch.Tensor,
         suffix: torch.Tensor,
     ) -> torch.Tensor:  # fmt: skip
-        layers = suffix.unbind(0)  # each contiguous: (2, rows, nh, positions, hs)
-        args = (tokens.contiguous(), previous.contiguous(), self.positions[t], prefix, *layers)
+        caches = [kv for layer in (*prefix, *suffix) for kv in layer]  # each contiguous
+        args = (tokens.contiguous(), previous.contiguous(), self.positions[t], *caches)
         sessions = _SESSIONS.setdefault(self.model, {})
         key = (self._fingerprint(), *(tuple(a.shape) for a in args))
         if key not in sessions:
@@ -149,7 +153,7 @@ class OnnxStep:
         rows, C = tokens.numel(), self.decoder.config.n_embd
         nh = self.decoder.n_head
         outputs = prefix.new_empty((rows, self.decoder.n_outputs))
-        new = prefix.new_empty((len(layers), 2, layers[0].size(1), nh, C // nh))
+        new = prefix.new_empty((suffix.size(0), 2, suffix.size(2), nh, C // nh))
         names = [meta.name for meta in session.get_outputs()]
         _bind(binding, names[0], outputs, output=True)
         for name, rows_of_layer in zip(names[1:], new, strict=True):
