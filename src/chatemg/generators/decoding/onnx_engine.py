@@ -18,11 +18,9 @@ attention kernel, and lowers ``embedding_bag`` to a loop over the rows); the wei
 graph's constants: one export (``torch.onnx.export``, the dynamo exporter, which needs
 ``onnxscript``) per model and chunk shape, kept while the model's weights stay as they are.
 
-Measured on the ``chatemg`` preset (benchmarks/generation.md): 0.34x inductor's windows per
-second, slower than the eager step too, so ``auto`` does not pick it. A third of its kernel time
-splits each layer's cache input into keys and values (ONNX Runtime has no views: a copy of the
-whole layer), a fifth is its log-sum-exp kernel. The packages are imported only when this
-engine runs.
+Measured on the ``chatemg`` preset (benchmarks/generation.md): 0.45x inductor's windows per
+second, slower than the eager step too, so ``auto`` does not pick it; ONNX Runtime's log-sum-exp
+kernel is 30% of its step. The packages are imported only when this engine runs.
 """
 
 from __future__ import annotations
