@@ -129,8 +129,9 @@ class OnnxStep:
         self.positions = torch.arange(length, device=decoder.table.device)
 
     def _fingerprint(self) -> tuple[tuple[int, int], ...]:
-        """Where the model's weights are and how often they were written: a trained or
-        reloaded model gets a new export, the same model in a later call the same one."""
+        """Where the model's weights are and how often they were written (torch's version
+        counter, which every in-place write bumps): a trained or reloaded model gets a new
+        export, the same model in a later call the same one."""
         return tuple((p.data_ptr(), p._version) for p in self.model.parameters())
 
     def __call__(
@@ -140,9 +141,11 @@ class OnnxStep:
         caches = [kv for layer in (*prefix, *suffix) for kv in layer]  # each contiguous
         args = (tokens.contiguous(), previous.contiguous(), self.positions[t], *caches)
         sessions = _SESSIONS.setdefault(self.model, {})
-        key = (self._fingerprint(), *(tuple(a.shape) for a in args))
+        fingerprint = self._fingerprint()
+        key = (fingerprint, *(tuple(a.shape) for a in args))
         if key not in sessions:
-            sessions.clear()  # an older fingerprint's sessions serve no later call
+            for stale in [k for k in sessions if k[0] != fingerprint]:
+                del sessions[stale]  # older weights' sessions serve no later call
             sessions[key] = _session(self.decoder, args)
         session = sessions[key]
         binding = session.io_binding()
