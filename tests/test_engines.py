@@ -48,11 +48,15 @@ def assert_oracles(model: ChatEMG, engine: str) -> None:
     assert logits.std(dim=-1).amin() > 1.0
 
 
+# the engines' own tests run with the slow suite (CI runs it): an export or a conversion is
+# seconds (ONNX Runtime's two ~8 s), and no default path decodes on an engine
+@pytest.mark.slow
 def test_openvinos_logits_are_the_oracles():
     needs("openvino")
     assert_oracles(tiny_peaked(), "openvino")
 
 
+@pytest.mark.slow
 def test_onnx_runtimes_logits_are_the_oracles_and_follow_the_weights(monkeypatch):
     """The oracle's logits; one export serves later calls on the same weights; a weight written
     in place (training, a reloaded state) gets a new export, not the old weights' outputs."""

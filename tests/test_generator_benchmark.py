@@ -3,19 +3,35 @@
 import importlib.util
 import json
 
+import pytest
 import torch
 
 from builders import load_benchmark
 
 ENGINE_PACKAGES = ("onnxruntime", "onnxscript")
+#: Side by side with an engine too: the one quickest to make (an export of ~8 s, so with the
+#: slow suite), where installed.
+ENGINES = [
+    pytest.param([], id="no-engine"),
+    pytest.param(
+        ["onnxruntime"],
+        id="onnxruntime",
+        marks=[
+            pytest.mark.slow,
+            pytest.mark.skipif(
+                not all(map(importlib.util.find_spec, ENGINE_PACKAGES)),
+                reason="onnxruntime needs onnxruntime and onnxscript (the onnx extra)",
+            ),
+        ],
+    ),
+]
 
 
-def test_benchmark_prints_its_json_last(capsys):
+@pytest.mark.parametrize("engines", ENGINES)
+def test_benchmark_prints_its_json_last(capsys, engines):
     module = load_benchmark("generation")
     argv = ["--model", "chatemg_tiny", "--batch", "2", "--prompt", "6", "--length", "14"]
     argv += ["--prompts", "2", "--completions", "3", "--naive-prompts", "2"]
-    # side by side: the engine that is quickest to make (an export of seconds), where installed
-    engines = ["onnxruntime"] if all(map(importlib.util.find_spec, ENGINE_PACKAGES)) else []
     argv += ["--engines", *engines]
     threads = torch.get_num_threads()
     try:
