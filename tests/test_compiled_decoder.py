@@ -47,6 +47,7 @@ def test_the_masked_static_cache_equals_the_growing_cache(block, monkeypatch):
     assert expected.std() > 0.1
 
 
+@pytest.mark.slow  # inductor compiles for real (~11 s); the static step's equality stays above
 def test_compiled_and_eager_steps_draw_the_same_tokens_and_compile_once(request, monkeypatch):
     """One compile per block for the whole call (every step index of a block shares its graph:
     13 new positions in blocks of 8, 2 graphs) and none for another model of the same config;
