@@ -127,6 +127,8 @@ class OnnxStep:
     def __init__(self, model: TwoBranchBackbone, decoder: RotationDecoder, length: int) -> None:
         self.model, self.decoder = model, decoder
         self.positions = torch.arange(length, device=decoder.table.device)
+        # once per sampling call, not per step: the weights do not change while one decodes
+        self.fingerprint = self._fingerprint()
 
     def _fingerprint(self) -> tuple[tuple[int, int], ...]:
         """Where the model's weights are and how often they were written (torch's version
@@ -140,8 +142,7 @@ class OnnxStep:
     ) -> torch.Tensor:  # fmt: skip
         caches = [kv for layer in (*prefix, *suffix) for kv in layer]  # each contiguous
         args = (tokens.contiguous(), previous.contiguous(), self.positions[t], *caches)
-        sessions = _SESSIONS.setdefault(self.model, {})
-        fingerprint = self._fingerprint()
+        sessions, fingerprint = _SESSIONS.setdefault(self.model, {}), self.fingerprint
         key = (fingerprint, *(tuple(a.shape) for a in args))
         if key not in sessions:
             for stale in [k for k in sessions if k[0] != fingerprint]:
