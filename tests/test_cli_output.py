@@ -16,7 +16,8 @@ from chatemg.bench import app
 from chatemg.bench.app import main as bench_main
 from chatemg.cli.common import run_command
 from chatemg.generators.networks.model import ChatEMG, preset
-from chatemg.generators.networks.training import TrainConfig, train_generator
+from chatemg.generators.networks.recipe import TrainConfig
+from chatemg.generators.networks.training import train_generator
 from chatemg.lightning_support import progress
 from chatemg.tracking import browse_line, runs_url
 

@@ -22,13 +22,8 @@ from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.generators.conditioned import ConditionedChatEMGGenerator
 from chatemg.generators.decoding.sampling import CategoricalDraw, sample
 from chatemg.generators.networks.model import ChatEMG, preset
-from chatemg.generators.networks.training import (
-    ChunkWindows,
-    GeneratorModule,
-    IntentChunks,
-    TrainConfig,
-    train_generator,
-)
+from chatemg.generators.networks.recipe import IntentChunks, TrainConfig
+from chatemg.generators.networks.training import ChunkWindows, GeneratorModule, train_generator
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import make_folds
@@ -42,7 +37,7 @@ from builders import tracking_uri
 
 WINDOW, PROMPT = WindowSpec(64, 8), 38
 TRAIN = {
-    "_target_": "chatemg.generators.networks.training.TrainConfig",
+    "_target_": "chatemg.generators.networks.recipe.TrainConfig",
     "max_steps": 4, "batch_size": 4, "warmup_steps": 1, "val_every_steps": 2, "val_batches": 1,
     "rotations": 2, "progress_bar": False,
 }  # fmt: skip

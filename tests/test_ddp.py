@@ -17,7 +17,8 @@ import torch
 
 from chatemg import lightning_support
 from chatemg.generators.networks.model import ChatEMG, preset
-from chatemg.generators.networks.training import TrainConfig, train_generator
+from chatemg.generators.networks.recipe import TrainConfig
+from chatemg.generators.networks.training import train_generator
 from chatemg.lightning_support import ValLossHistory
 
 from builders import run_bench

@@ -17,7 +17,7 @@ import torch
 
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.networks.model import preset
-from chatemg.generators.networks.training import TrainConfig
+from chatemg.generators.networks.recipe import TrainConfig
 from chatemg.intents import Intent
 from chatemg.zoo.reuse import fit_or_load, reuse_key
 from chatemg.zoo.store import TRAINING, GeneratorStore
@@ -36,7 +36,7 @@ from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.networks.model import preset
 from chatemg.zoo.reuse import fit_or_load
 from chatemg.zoo.store import GeneratorStore
-from chatemg.generators.networks.training import TrainConfig
+from chatemg.generators.networks.recipe import TrainConfig
 from chatemg.intents import Intent
 rngs = [np.random.default_rng(i) for i in range(4)]
 chunks = [rng.integers(10, 60, size=(300, 8)).astype(np.int16) for rng in rngs]

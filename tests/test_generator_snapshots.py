@@ -9,7 +9,7 @@ import torch
 
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.networks.model import preset
-from chatemg.generators.networks.training import TrainConfig
+from chatemg.generators.networks.recipe import TrainConfig
 from chatemg.intents import Intent
 from chatemg.zoo.reuse import fit_or_load, reuse_key
 from chatemg.zoo.store import GeneratorStore

@@ -9,12 +9,8 @@ import torch
 from chatemg.bench.figures import learning_curves_figure
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.networks.model import preset
-from chatemg.generators.networks.training import (
-    ChunkWindows,
-    TrainConfig,
-    lr_factor,
-    split_by_chunk,
-)
+from chatemg.generators.networks.recipe import TrainConfig, lr_factor, split_by_chunk
+from chatemg.generators.networks.training import ChunkWindows
 
 
 def sawtooth_chunks(n: int, length: int = 120, seed: int = 0) -> list[np.ndarray]:

@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from chatemg.generators.decoding.sampling import sample
-from chatemg.generators.networks.training import TrainConfig, train_generator
+from chatemg.generators.networks.recipe import TrainConfig
+from chatemg.generators.networks.training import train_generator
 from chatemg.generators.variational import (
     GaussianDraw,
     VariationalEMG,

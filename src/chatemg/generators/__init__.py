@@ -27,7 +27,7 @@ from chatemg.generators.decoding.sampling import CategoricalDraw, Draw, sample, 
 from chatemg.generators.interface import IntentGenerator, TrainedGenerator
 from chatemg.generators.networks.channels import flip_channels, rotate_channels, rotation_order
 from chatemg.generators.networks.model import PRESETS, ChatEMG, ChatEMGConfig, preset
-from chatemg.generators.networks.training import IntentChunks, TrainResult
+from chatemg.generators.networks.recipe import IntentChunks, TrainResult
 from chatemg.generators.scoring.scores import nrmse, persistence_forecast
 from chatemg.generators.trivial import Nearest, Persistence, RandomWalk
 

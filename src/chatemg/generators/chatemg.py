@@ -1,8 +1,9 @@
 """ChatEMG behind the benchmark's generator interface: train with Lightning, sample cached.
 
 One :class:`ChatEMGGenerator` is one intent's model. ``fit`` trains it on the intent's chunks
-(:mod:`chatemg.generators.networks.training`); ``complete`` prompts it with the first
-``prompt_length`` steps of real windows and samples the rest with the key-value-cached sampler
+(:mod:`chatemg.generators.networks.training`, imported by the first fit); ``complete`` prompts
+it with the first ``prompt_length`` steps of real windows and samples the rest with the
+key-value-cached sampler
 (:func:`chatemg.generators.decoding.sampling.sample`, checked against the reference algorithm).
 
 :class:`TwoBranchGenerator` is what it shares with the variational alternative
@@ -28,7 +29,7 @@ from chatemg.generators.decoding.static_decoder import CompileMode
 from chatemg.generators.interface import TrainedGenerator, check_windows
 from chatemg.generators.networks.channels import rotate_channels
 from chatemg.generators.networks.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone, preset
-from chatemg.generators.networks.training import TrainConfig, TrainResult, train_generator
+from chatemg.generators.networks.recipe import TrainConfig, TrainResult
 from chatemg.generators.scoring.scores import momentum_floor, step_change_log_probs
 
 WEIGHTS = "model.pt"
@@ -115,6 +116,10 @@ class TwoBranchGenerator(TrainedGenerator):
         logger: Any = False,
         checkpoint_dir: Path | None = None,
     ) -> None:
+        # Lightning is imported by the first fit, not with the package: sampling a stored
+        # generator never pays for it (chatemg.generators.networks.recipe)
+        from chatemg.generators.networks.training import train_generator
+
         torch.manual_seed(seed)  # the initial weights are part of what the seed fixes
         network = self._build()
         self._start_from(network, chunks)

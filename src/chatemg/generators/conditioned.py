@@ -25,7 +25,7 @@ import numpy as np
 from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.interface import IntentGenerator
 from chatemg.generators.networks.model import ChatEMGConfig, preset
-from chatemg.generators.networks.training import IntentChunks
+from chatemg.generators.networks.recipe import IntentChunks
 from chatemg.intents import INTENTS, Intent
 
 
@@ -36,7 +36,7 @@ class ConditionedChatEMGGenerator(ChatEMGGenerator):
 
     The data-dependent start (the step prior) reads the pooled chunks of every intent, as
     training does; the validation split holds out, per intent, the chunks that intent's own
-    model would (:func:`~chatemg.generators.networks.training.split_by_intent`).
+    model would (:func:`~chatemg.generators.networks.recipe.split_by_intent`).
     """
 
     model: ChatEMGConfig = field(default_factory=lambda: preset("chatemg", n_intents=len(INTENTS)))

@@ -20,7 +20,7 @@ import numpy as np
 from chatemg.recording import N_CHANNELS, VALUE_MAX
 
 if TYPE_CHECKING:  # the training module pulls in Lightning; the interface needs only the type
-    from chatemg.generators.networks.training import TrainResult
+    from chatemg.generators.networks.recipe import TrainResult
 
 
 class IntentGenerator(ABC):

@@ -40,7 +40,7 @@ from chatemg.generators.chatemg import TwoBranchGenerator
 from chatemg.generators.decoding.sampling import Draw
 from chatemg.generators.decoding.static_decoder import CompileMode
 from chatemg.generators.networks.model import ChatEMGConfig, TwoBranchBackbone, preset
-from chatemg.generators.networks.training import TrainConfig
+from chatemg.generators.networks.recipe import TrainConfig
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ model:
   momentum_reach: 20
   dropout: 0.0
 train:
-  _target_: chatemg.generators.networks.training.TrainConfig
+  _target_: chatemg.generators.networks.recipe.TrainConfig
   rotations: 8
   flip: false
   lr: 3.0e-3

@@ -8,7 +8,7 @@ model:
   name: chatemg_paper
   block_size: ${oc.select:window.length,256}  # the contexts it learns: the job's windows
 train:
-  _target_: chatemg.generators.networks.training.TrainConfig
+  _target_: chatemg.generators.networks.recipe.TrainConfig
   # the step budget: the experiment's (budget.generator_train), else this recipe's
   max_steps: ${oc.select:budget.generator_train.max_steps,20000}
   batch_size: ${oc.select:budget.generator_train.batch_size,64}

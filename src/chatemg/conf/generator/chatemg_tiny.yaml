@@ -7,7 +7,7 @@ model:
   name: chatemg_tiny
   block_size: ${oc.select:window.length,256}  # the contexts it learns: the job's windows
 train:
-  _target_: chatemg.generators.networks.training.TrainConfig
+  _target_: chatemg.generators.networks.recipe.TrainConfig
   lr: 3.0e-3
   # the step budget: the experiment's (budget.generator_train), else this recipe's
   max_steps: ${oc.select:budget.generator_train.max_steps,30}

@@ -10,7 +10,7 @@ model:
   block_size: ${oc.select:window.length,256}  # the contexts it learns: the job's windows
   kl_weight: 0.01
 train:
-  _target_: chatemg.generators.networks.training.TrainConfig
+  _target_: chatemg.generators.networks.recipe.TrainConfig
   rotations: 8
   flip: false
   # the step budget: the experiment's (budget.generator_train), else this recipe's
