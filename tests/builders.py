@@ -24,6 +24,7 @@ from types import ModuleType
 import numpy as np
 import pandas as pd
 import torch
+from omegaconf import DictConfig, OmegaConf
 
 from chatemg.classifiers import (
     FeatureLDAClassifier,
@@ -47,10 +48,24 @@ SMOKE_SYNTHETIC_JOB = ("experiment=smoke", "hydra.mode=RUN", "method=synthetic",
 
 
 @functools.cache
+def composed(*overrides: str) -> DictConfig:
+    """``compose_job(overrides, with_hydra=True)``, once per test process, and read-only.
+
+    A composition takes ~0.3 s, most of it Hydra reading and merging ~16 YAML files, and the
+    config tests compose the same configs again and again (every option composes, each
+    experiment's budget and sweep, the jobs a report test logs). Read-only, so that no test
+    changes what the next one reads: a test that changes one copies it first.
+    """
+    cfg = compose_job(list(overrides), with_hydra=True)
+    OmegaConf.set_readonly(cfg, True)
+    return cfg
+
+
+@functools.cache
 def smoke_job_count() -> int:
     """How many jobs the smoke sweep launches, read from its sweeper's grid, so a test that
     counts the sweep's runs follows the experiment when a classifier or method joins it."""
-    params = compose_job(["experiment=smoke"], with_hydra=True).hydra.sweeper.params
+    params = composed("experiment=smoke").hydra.sweeper.params
     count = 1
     for values in params.values():
         count *= len(str(values).split(","))
@@ -107,17 +122,29 @@ def raw_myo(n: int, intent: Intent, seed: int) -> np.ndarray:
     return np.clip(np.rint(rng.normal(0, scale, size=(n, 8))), -128, 127).astype(np.int16)
 
 
+#: Where the test run's template database is made: the folder its xdist workers share
+#: (conftest.share_the_tracking_template), or a folder of this process's own.
+TEMPLATE_FOLDER: Path | None = None
+
+
 @functools.cache
 def _migrated_tracking_db() -> Path:
-    """An empty MLflow SQLite database with its schema made, once per test process.
+    """An empty MLflow SQLite database with its schema made, once per test run.
 
-    Creating the schema (MLflow's migrations) takes seconds; a test's own database starts as a
-    copy of this one, which MLflow then finds up to date.
+    Creating the schema (MLflow's migrations) takes ~2.5 s; a test's own database starts as a
+    copy of this one, which MLflow then finds up to date. The first worker to ask makes it,
+    under a lock, and the others copy the same file.
     """
+    from filelock import FileLock
     from mlflow.tracking import MlflowClient
 
-    path = Path(tempfile.mkdtemp(prefix="chatemg-tests-")) / "template.db"
-    MlflowClient(tracking_uri=f"sqlite:///{path}").search_experiments()
+    folder = TEMPLATE_FOLDER or Path(tempfile.mkdtemp(prefix="chatemg-tests-"))
+    path = folder / "tracking-template.db"
+    with FileLock(folder / "tracking-template.lock"):
+        if not path.exists():
+            part = folder / "tracking-template.part.db"  # no worker copies a half-made one
+            MlflowClient(tracking_uri=f"sqlite:///{part}").search_experiments()
+            part.rename(path)
     return path
 
 

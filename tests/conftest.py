@@ -118,6 +118,16 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             item.add_marker(pytest.mark.xdist_group("smoke_sweep"))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def share_the_tracking_template(tmp_path_factory, worker_id) -> None:
+    """The run's xdist workers copy one migrated MLflow database (builders.tracking_uri), made
+    by the first to need one, rather than each migrating its own."""
+    import builders
+
+    base = tmp_path_factory.getbasetemp()
+    builders.TEMPLATE_FOLDER = base if worker_id == "master" else base.parent
+
+
 @pytest.fixture(scope="session")
 def smoke_sweep(tmp_path_factory, worker_id) -> tuple[Path, BenchResult]:
     """The smoke experiment, run once per test session in-process: (its folder, its result).

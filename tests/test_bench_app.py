@@ -20,11 +20,19 @@ from chatemg.bench import figures
 from chatemg.bench.app import cell_name, method_class
 from chatemg.bench.sources import data_source
 from chatemg.bench.spec import TrainingMethod
-from chatemg.config import compose_job, group_options
+from chatemg.config import group_options
 from chatemg.tracking import DISCRIMINATIVE_METRICS
 from chatemg.zoo.store import TRAINING, GeneratorStore
 
-from builders import SHORT_WINDOWS, SMOKE_SYNTHETIC_JOB, bench, bench_env, smoke_job_count, wait_for
+from builders import (
+    SHORT_WINDOWS,
+    SMOKE_SYNTHETIC_JOB,
+    bench,
+    bench_env,
+    composed,
+    smoke_job_count,
+    wait_for,
+)
 
 RF_SELF_FLOOR = 0.7  # measured 0.842 on the smoke sweep (chance 1/3)
 TINY = ["data.options.n_subjects=2", "data.options.recordings_per_condition=1", "tsne_max_iter=250"]
@@ -36,7 +44,7 @@ GROUPS = ["data", "scenario", "generator", "classifier", "method", "trainer", "e
 )
 def test_every_config_composes(override):
     first = ["experiment=single"] if not override.startswith("experiment=") else []
-    cfg = compose_job([*first, override], with_hydra=True)
+    cfg = composed(*first, override)
     assert issubclass(method_class(cfg), TrainingMethod)
     assert cfg.hydra.runtime.choices["generator"]
 
@@ -190,7 +198,7 @@ def test_same_config_and_seed_give_identical_metrics(smoke_sweep, tmp_path):
     [("condition", "myoarmband"), ("session", "ciil"), ("subject", "myoarmband")],
 )
 def test_public_data_routes_each_scenario_to_its_dataset(scenario, dataset):
-    cfg = compose_job(["experiment=public", f"scenario={scenario}"])
+    cfg = composed("experiment=public", f"scenario={scenario}")
     source = data_source(cfg)
     assert source.name == dataset and source.spec.held_out_subjects
 

@@ -8,8 +8,10 @@ from hydra.utils import instantiate
 
 from chatemg.bench.app import generator_config
 from chatemg.conf import options  # importing it makes the groups (before listing)
-from chatemg.config import compose_job, group_option, group_options
+from chatemg.config import group_option, group_options
 from chatemg.report.sweep import variants
+
+from builders import composed
 
 EXPERIMENTS = group_options("experiment")
 
@@ -24,7 +26,7 @@ def trained_generators() -> list[str]:
 
 @pytest.mark.parametrize("cell", group_options("cell"))
 def test_a_cell_is_a_method_and_for_a_method_that_takes_one_its_generator(cell):
-    cfg = compose_job(["experiment=single", f"+cell={cell}"], with_hydra=True)
+    cfg = composed("experiment=single", f"+cell={cell}")
     choices = cfg.hydra.runtime.choices
     paired = cell.startswith("synthetic_")  # the one method whose file says takes_generator
     generator = cell.removeprefix("synthetic_") if paired else "chatemg"  # bench.yaml's
@@ -47,12 +49,12 @@ def test_a_cell_override_chooses_the_cell_and_is_no_variant():
 
 @pytest.fixture(scope="module")
 def ablation_baseline():
-    return compose_job(["experiment=ablation"])
+    return composed("experiment=ablation")
 
 
 @pytest.mark.parametrize("option", group_options("ablation"))
 def test_each_ablation_point_sets_the_knob_it_names(option, ablation_baseline):
-    cfg = compose_job(["experiment=ablation", f"+ablation={option}"])
+    cfg = composed("experiment=ablation", f"+ablation={option}")
     assert f"{cfg.ablation.knob}_{cfg.ablation.value}" == option
     changed = {
         key
@@ -67,10 +69,10 @@ def test_each_ablation_point_sets_the_knob_it_names(option, ablation_baseline):
 
 def test_an_ablation_point_makes_the_config_its_old_file_made():
     """kl_weight_0.1 was ``override /generator: variational`` + ``generator.model.kl_weight``."""
-    cfg = compose_job(["experiment=ablation", "+ablation=kl_weight_0.1"], with_hydra=True)
+    cfg = composed("experiment=ablation", "+ablation=kl_weight_0.1")
     assert cfg.hydra.runtime.choices.generator == "variational"
     assert cfg.generator.model.kl_weight == 0.1 and cfg.ablation.value == "0.1"
-    none = compose_job(["experiment=ablation", "+ablation=top_k_none"])
+    none = composed("experiment=ablation", "+ablation=top_k_none")
     assert none.generator.top_k is None and none.ablation.value == "none"
 
 
@@ -85,13 +87,13 @@ def check_budget_and_window(cfg, generator: str) -> None:
 def test_an_experiments_budget_and_window_reach_its_generator(experiment):
     # every experiment is a case and the ones that cut no training skip: which ones do is
     # known only composed, and composing each while collecting cost every worker ~5 s
-    cfg = compose_job([f"experiment={experiment}"], with_hydra=True)
+    cfg = composed(f"experiment={experiment}")
     if "generator_train" not in cfg.get("budget", {}):
         pytest.skip(f"experiment={experiment} sets no generator training budget")
     generator = cfg.hydra.runtime.choices.generator
     if "train" not in cfg.generator:  # its own generator does not train: the default one
         generator = "chatemg"
-        cfg = compose_job([f"experiment={experiment}", f"generator={generator}"])
+        cfg = composed(f"experiment={experiment}", f"generator={generator}")
     check_budget_and_window(cfg, generator)
 
 
@@ -101,19 +103,17 @@ def test_a_budget_and_window_reach_every_generator_that_trains():
     product, ~70 compositions of ~0.3 s each: the budget is the experiment's, and whether it
     reaches a train node is the generator's."""
     for generator in trained_generators():
-        check_budget_and_window(
-            compose_job(["experiment=public", f"generator={generator}"]), generator
-        )
+        check_budget_and_window(composed("experiment=public", f"generator={generator}"), generator)
 
 
 def test_a_generator_keeps_its_recipe_where_no_experiment_sets_a_budget():
-    cfg = compose_job(["experiment=single", "generator=chatemg_tiny"])
+    cfg = composed("experiment=single", "generator=chatemg_tiny")
     built = instantiate(generator_config(cfg))
     assert (built.train.max_steps, built.train.batch_size, built.model.block_size) == (30, 16, 256)
 
 
 def test_an_augmentation_composes_in_a_sweep_that_sets_a_training_budget():
-    cfg = compose_job(["experiment=public", "+cell=synthetic_jitter"])
+    cfg = composed("experiment=public", "+cell=synthetic_jitter")
     assert cfg.budget.generator_train.max_steps == 400
     node = generator_config(cfg)
     assert "train" not in node and "model" not in node

@@ -16,7 +16,7 @@ from omegaconf import OmegaConf
 from chatemg.bench.app import job_name
 from chatemg.config import _hydra, compose_job, group_options
 
-from builders import bench, tracking_uri
+from builders import bench, composed, tracking_uri
 
 EXPERIMENTS = group_options("experiment")
 GROUPS = {"data", "scenario", "method", "generator", "classifier", "trainer", "cell", "ablation"}
@@ -33,7 +33,7 @@ TINY = (
 
 
 def sweep_params(experiment: str) -> dict[str, str]:
-    params = compose_job([f"experiment={experiment}"], with_hydra=True).hydra.sweeper.params
+    params = composed(f"experiment={experiment}").hydra.sweeper.params
     return dict(params or {})  # experiment=single sweeps nothing
 
 

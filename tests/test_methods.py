@@ -78,10 +78,12 @@ def assert_windows_equal(x, y, windows: Windows) -> None:
 
 def test_every_method_config_names_its_class():
     from chatemg.bench.app import method_class
-    from chatemg.config import compose_job, group_options
+    from chatemg.config import group_options
+
+    from builders import composed
 
     classes = {
-        name: method_class(compose_job(["experiment=single", f"method={name}"]))
+        name: method_class(composed("experiment=single", f"method={name}"))
         for name in group_options("method")
     }
     assert classes["self"] is SelfMethod and classes["synthetic"] is SyntheticMethod

@@ -5,9 +5,7 @@ hand-made tracking stores check the statistics and every bad input quickly.
 """
 
 import contextlib
-import copy
 import dataclasses
-import functools
 import json
 import re
 from pathlib import Path
@@ -17,7 +15,7 @@ import pandas as pd
 import pytest
 from mlflow.artifacts import download_artifacts
 from mlflow.tracking import MlflowClient
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 from scipy import stats
 
 from chatemg.bench.app import job_name, job_tags, log_result, method_class
@@ -25,7 +23,6 @@ from chatemg.bench.callbacks import SWEEP_ENV
 from chatemg.bench.cell import CellResult
 from chatemg.bench.spec import CellSpec
 from chatemg.cli.report import main as report_main
-from chatemg.config import compose_job
 from chatemg.generators.scoring.discriminative import Discrimination
 from chatemg.report import build
 from chatemg.report.sweep import variants
@@ -33,7 +30,7 @@ from chatemg.report.tables import format_p
 from chatemg.synthesis import DiscriminativeQuality, Quality
 from chatemg.tracking import CONTROLS, DISCRIMINATIVE_METRICS, QUALITY_METRICS, job_run
 
-from builders import tracking_uri
+from builders import composed, tracking_uri
 
 # a drawn figure's palette PNG is larger than an empty axes' (~3.8 KB at the same size)
 DRAWN_PNG_BYTES = 5_000
@@ -94,7 +91,7 @@ def log_run(store, tmp_path, monkeypatch):
         chosen = [f"method={method}", f"classifier={classifier}", f"scenario={scenario}"]
         chosen += [f"data={dataset}", *overrides]
         chosen += [f"generator={generator}"] if method == "synthetic" else []
-        cfg = copy.deepcopy(composed(tuple(chosen)))
+        cfg = composed("experiment=single", *chosen)  # once per process: 75 runs, 41 configs
         choices = cfg.hydra.runtime.choices
         name = job_name(cfg, choices)
         per_intent = {k: v for k, v in (metrics or {}).items() if "/" in k}
@@ -121,13 +118,6 @@ def log_run(store, tmp_path, monkeypatch):
         return run.run_id
 
     return log
-
-
-@functools.cache
-def composed(chosen: tuple[str, ...]) -> DictConfig:
-    """A logged job's config, composed once per test process: a Hydra composition takes
-    ~0.2 s and these tests log the same few jobs over and over (75 runs, 41 configs)."""
-    return compose_job(["experiment=single", *chosen], with_hydra=True)
 
 
 def logged_params(cfg) -> dict[str, str]:
