@@ -1,5 +1,7 @@
 """The one sampler: the reference semantics, and the cached algorithm equal to the oracle."""
 
+import functools
+
 import pytest
 import torch
 
@@ -60,22 +62,21 @@ def model(request) -> ChatEMG:
     return sharp(ChatEMG(preset("chatemg_tiny", head=request.param)))
 
 
-@pytest.fixture(
-    params=[
-        {"head": "linear"},
-        {"head": "mlp3"},
-        {"head": "linear", "step_prior": True},
-        {"head": "linear", "step_prior": True, "momentum_reach": 3},
-    ],
-    ids=["linear", "mlp3", "step prior", "momentum prior"],
-)
-def decoded(request) -> ChatEMG:
-    """Both heads, a step prior (whose logits depend on each row's current value) and a
-    momentum prior (on its previous value too): what the cached decoder must reproduce. The
-    priors are shaped like a real one, peaked at small changes, with each row of the momentum
-    prior peaked at a different change (a near-flat prior makes near-tie draws, which float
-    rounding decides either way)."""
-    model = sharp(ChatEMG(preset("chatemg_tiny", **request.param)))
+#: Both heads, a step prior (whose logits depend on each row's current value) and a momentum
+#: prior (on its previous value too): what the cached decoder must reproduce.
+DECODED = {
+    "linear": {"head": "linear"},
+    "mlp3": {"head": "mlp3"},
+    "step prior": {"head": "linear", "step_prior": True},
+    "momentum prior": {"head": "linear", "step_prior": True, "momentum_reach": 3},
+}
+
+
+def decoded_model(case: str) -> ChatEMG:
+    """The network of a :data:`DECODED` case. The priors are shaped like a real one, peaked at
+    small changes, with each row of the momentum prior peaked at a different change (a
+    near-flat prior makes near-tie draws, which float rounding decides either way)."""
+    model = sharp(ChatEMG(preset("chatemg_tiny", **DECODED[case])))
     if model.config.step_prior:
         rows, width = model.step_logits.shape
         change = torch.arange(width) - width // 2
@@ -85,19 +86,37 @@ def decoded(request) -> ChatEMG:
     return model
 
 
-@pytest.fixture
-def prompts() -> torch.Tensor:
+@pytest.fixture(params=list(DECODED))
+def case(request) -> str:
+    return request.param
+
+
+def the_prompts() -> torch.Tensor:
     return torch.randint(0, 1000, (3, P, 8), generator=seeded(7))
 
 
+@pytest.fixture
+def prompts() -> torch.Tensor:
+    return the_prompts()
+
+
+@functools.cache
+def oracle(case: str, n_per_prompt: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The naive algorithm's completions and logits for a case on :func:`the_prompts`: the
+    reference both decoding steps (eager, static) are held to, the same draw for either, so
+    computed once for the pair (it is most of these tests' time). Read, never written."""
+    return sample(
+        decoded_model(case), the_prompts(), LENGTH, CHATEMG, cached=False, generator=seeded(),
+        n_per_prompt=n_per_prompt, return_outputs=True,
+    )  # fmt: skip
+
+
 def test_cached_logits_match_the_oracle_at_every_step_and_samples_are_identical(
-    decoded, prompts, compile_mode
+    case, prompts, compile_mode
 ):
-    naive, naive_logits = sample(
-        decoded, prompts, LENGTH, CHATEMG, cached=False, generator=seeded(), return_outputs=True
-    )
+    naive, naive_logits = oracle(case, 1)
     cached, cached_logits = sample(
-        decoded, prompts, LENGTH, CHATEMG, generator=seeded(), return_outputs=True,
+        decoded_model(case), prompts, LENGTH, CHATEMG, generator=seeded(), return_outputs=True,
         compile=compile_mode,
     )  # fmt: skip
     assert naive_logits.shape == cached_logits.shape == (3, LENGTH - P, 8, 1000)
@@ -200,19 +219,19 @@ def test_chunked_sampling_equals_unchunked(model, prompts, limits, compile_mode)
 
 
 def test_completions_of_one_prompt_equal_repeated_prompts_and_the_oracle(
-    decoded, prompts, compile_mode
+    case, prompts, compile_mode
 ):
+    model = decoded_model(case)
+
     def cached(prompts, n_per_prompt):
         return sample(
-            decoded, prompts, LENGTH, CHATEMG, generator=seeded(), n_per_prompt=n_per_prompt,
+            model, prompts, LENGTH, CHATEMG, generator=seeded(), n_per_prompt=n_per_prompt,
             compile=compile_mode,
         )  # fmt: skip
 
     shared = cached(prompts, 4)
     repeated = cached(prompts.repeat_interleave(4, 0), 1)
-    naive = sample(
-        decoded, prompts, LENGTH, CHATEMG, cached=False, generator=seeded(), n_per_prompt=4
-    )
+    naive, _ = oracle(case, 4)
     assert torch.equal(shared, repeated) and torch.equal(shared, naive)
     assert not torch.equal(shared[0], shared[1])  # completions of one prompt differ
 

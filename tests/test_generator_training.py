@@ -60,18 +60,11 @@ def test_a_warmup_fraction_scales_with_the_step_budget():
 
 
 def tiny_generator(**train) -> ChatEMGGenerator:
-    config = TrainConfig(
-        max_steps=60,
-        batch_size=16,
-        warmup_steps=5,
-        val_every_steps=20,
-        val_batches=4,
-        rotations=2,
-        progress_bar=False,
-        lr=3e-3,
-        **train,
-    )
-    return ChatEMGGenerator(model=preset("chatemg_tiny"), train=config)
+    recipe = dict(
+        max_steps=60, batch_size=16, warmup_steps=5, val_every_steps=20, val_batches=4,
+        rotations=2, progress_bar=False, lr=3e-3,
+    )  # fmt: skip
+    return ChatEMGGenerator(model=preset("chatemg_tiny"), train=TrainConfig(**recipe | train))
 
 
 def test_training_lowers_validation_loss_and_round_trips(tmp_path):
@@ -95,7 +88,12 @@ def test_training_lowers_validation_loss_and_round_trips(tmp_path):
 
 
 def test_same_seed_same_weights():
-    a, b = tiny_generator(), tiny_generator()
+    # 12 steps, two validations: each step draws its batch and rotations from the seed as a
+    # 60th would
+    a, b = (
+        tiny_generator(max_steps=12, val_every_steps=6),
+        tiny_generator(max_steps=12, val_every_steps=6),
+    )
     a.fit(sawtooth_chunks(4), seed=3)
     b.fit(sawtooth_chunks(4), seed=3)
     for pa, pb in zip(a.network.parameters(), b.network.parameters(), strict=True):
