@@ -151,6 +151,22 @@ def smoke_sweep(tmp_path_factory, worker_id) -> tuple[Path, BenchResult]:
 
 
 @pytest.fixture
+def chatemg_data(capsys):
+    """``chatemg-data ARGS`` in this process (its ``main``, as the entry point calls it): its
+    exit status, stdout and stderr. test_cli_data checks the same once as the real process."""
+    import subprocess
+
+    from chatemg.cli.data import main
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        code = main(list(args))
+        out, err = capsys.readouterr()
+        return subprocess.CompletedProcess(args, code, out, err)
+
+    return run
+
+
+@pytest.fixture
 def few_discriminative_trees(monkeypatch):
     """Discriminative scores by forests of 5 trees, not 50, for a test of a cell that scores
     its pool (5-fold forests per intent and set: most of such a test's time) and reads nothing

@@ -1,8 +1,6 @@
 """The authors'-format CSV reader: a realistic recording, manifests, and every bad input."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pandas as pd
@@ -135,18 +133,9 @@ def test_manifest_errors(tmp_path):
         read_chatemg_csv(tmp_path)
 
 
-def _inspect(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "chatemg.cli.data", "inspect", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-
-
-def test_cli_inspect_json(recording_csv):
+def test_cli_inspect_json(recording_csv, chatemg_data):
     path, _ = recording_csv
-    result = _inspect("chatemg_csv", str(path.parent.parent), "--json")
+    result = chatemg_data("inspect", "chatemg_csv", str(path.parent.parent), "--json")
     assert result.returncode == 0, result.stderr
     data = json.loads(result.stdout)
     (recording,) = data["recordings"]
@@ -165,9 +154,9 @@ def test_cli_inspect_json(recording_csv):
     ]
 
 
-def test_cli_bad_input_is_one_line_exit_2(tmp_path):
+def test_cli_bad_input_is_one_line_exit_2(tmp_path, chatemg_data):
     path = _bad(tmp_path, lambda t: t.drop(columns="gt"))
-    result = _inspect("chatemg_csv", str(path))
+    result = chatemg_data("inspect", "chatemg_csv", str(path))
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0 and "Traceback" not in result.stderr
     assert str(path) in result.stderr and "gt" in result.stderr

@@ -11,20 +11,6 @@ import sys
 
 import pytest
 
-from chatemg.cli.data import main
-
-
-@pytest.fixture
-def chatemg_data(capsys):
-    """``chatemg-data ARGS`` in this process: its exit status, stdout and stderr."""
-
-    def run(*args: str) -> subprocess.CompletedProcess:
-        code = main(list(args))
-        out, err = capsys.readouterr()
-        return subprocess.CompletedProcess(args, code, out, err)
-
-    return run
-
 
 def test_inspect_simulated_without_a_root(chatemg_data):
     result = chatemg_data("inspect", "simulated")
