@@ -119,6 +119,34 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 
 @pytest.fixture(scope="session", autouse=True)
+def packaged_configs_parsed_once():
+    """Hydra parses each packaged YAML file again at every composition (~20 ms for bench.yaml,
+    a quarter of a composition's time), and the suite composes hundreds of times: an app job,
+    each config test, each run a report test logs. While the tests run, each file's parse is
+    kept and every composition gets its own deep copy (~6x cheaper than parsing), so Hydra
+    composes from exactly what it would have read. Only the packaged configs (``pkg://``); a
+    test's own config folder (a ``file://`` source, test_extension's) is read every time."""
+    import copy
+
+    from hydra._internal.core_plugins.importlib_resources_config_source import (
+        ImportlibResourcesConfigSource as Packaged,
+    )
+
+    read = Packaged.load_config
+    parsed: dict[tuple[str, str, str], object] = {}
+
+    def load_config(self, config_path: str):
+        key = (self.provider, self.path, config_path)
+        if key not in parsed:
+            parsed[key] = read(self, config_path)
+        return copy.deepcopy(parsed[key])
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(Packaged, "load_config", load_config)
+        yield
+
+
+@pytest.fixture(scope="session", autouse=True)
 def share_the_tracking_template(tmp_path_factory, worker_id) -> None:
     """The run's xdist workers copy one migrated MLflow database (builders.tracking_uri), made
     by the first to need one, rather than each migrating its own."""
