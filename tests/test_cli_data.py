@@ -87,3 +87,6 @@ def test_inspect_shared_recordings(shared_data, chatemg_data):
     by_id = {r["id"]: r["n_motions"] for r in trials}
     assert all(n == 2 for i, n in by_id.items() if not i.endswith("trial_0"))
     assert len(by_id) == 84 + 2
+    for row in myo + ciil:  # every shared recording has single-intent windows of every intent
+        assert set(row["pure_windows"]) == {"relax", "open", "close"}
+        assert min(row["pure_windows"].values()) > 0, row

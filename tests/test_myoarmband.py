@@ -1,7 +1,5 @@
 """The Myo Armband Dataset reader, on a fixture in its layout and on the shared recordings."""
 
-import json
-
 import numpy as np
 import pytest
 
@@ -100,19 +98,6 @@ def test_missing_and_empty_roots(tmp_path):
         read_myoarmband(tmp_path / "missing")
     with pytest.raises(DataError, match="Myo Armband layout"):
         read_myoarmband(tmp_path)
-
-
-@pytest.mark.realdata
-@pytest.mark.parametrize("dataset", ["myoarmband", "ciil"])
-def test_every_shared_recording_has_pure_windows_of_every_intent(shared_data, dataset, capsys):
-    from chatemg.cli.data import main
-
-    assert main(["inspect", dataset, str(shared_data / dataset), "--json"]) == 0
-    recordings = json.loads(capsys.readouterr().out)["recordings"]
-    assert len(recordings) > 50
-    for row in recordings:
-        assert set(row["pure_windows"]) == {"relax", "open", "close"}
-        assert min(row["pure_windows"].values()) > 0, row
 
 
 @pytest.mark.realdata
