@@ -103,7 +103,7 @@ def test_same_seed_same_weights():
 def test_early_stopping_ends_training_when_validation_stops_improving():
     """Steps far below a float32 weight's resolution change nothing, so validation never
     improves: training stops after ``patience`` checks instead of running to ``max_steps``."""
-    generator = tiny_generator(patience=2, min_lr=1e-12)
+    generator = tiny_generator(patience=2, min_lr=1e-12, val_every_steps=5)
     generator.train = dataclasses.replace(generator.train, lr=1e-12, max_steps=400)
     generator.fit(sawtooth_chunks(6), seed=0)
     result = generator.result
