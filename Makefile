@@ -38,7 +38,7 @@ test: install lint
 	$(BIN)/pytest -n 2 --dist loadgroup --durations=15
 
 # the end-to-end tests: the smoke sweep and what reads it, a resume after a kill, joblib, a real
-# mlflow server, DDP, a fresh venv serving a registered model
+# mlflow server, DDP, a fresh venv serving a registered model; and the public recordings' tests
 test-slow: install
 	$(BIN)/pytest -m slow --durations=10
 

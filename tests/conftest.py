@@ -111,11 +111,17 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     a corrupt store entry retrained). Its tests share one xdist worker (``--dist loadgroup``)
     where a run spreads them (``make test-all -n 2``), so no worker waits on the sweep's lock,
     and the sweep's scores stay in the process that reruns its synthetic job
-    (:func:`~builders.pooled_scores_once`)."""
+    (:func:`~builders.pooled_scores_once`).
+
+    So is a test of the shared public recordings (marker ``realdata``): each reads a whole
+    dataset (54 or 105 recordings, 2-5 s), and the readers, layouts and scenarios they check
+    are the default suite's on the fixtures' small copies of each layout."""
     for item in items:
         if "smoke_sweep" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.slow)
             item.add_marker(pytest.mark.xdist_group("smoke_sweep"))
+        if item.get_closest_marker("realdata"):
+            item.add_marker(pytest.mark.slow)
 
 
 @pytest.fixture(scope="session", autouse=True)
