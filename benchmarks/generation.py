@@ -71,7 +71,7 @@ from chatemg.generators.decoding.static_decoder import (
     COMPILE_MODES,
     ENGINES,
     engine_installed,
-    use_compiler,
+    step_engine,
 )
 from chatemg.provenance import git_sha
 
@@ -229,7 +229,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         return times
 
     def compiles(grouping: Grouping) -> bool:
-        return use_compiler(args.compile, grouping.windows * (args.length - args.prompt), device)
+        return step_engine(args.compile, grouping.windows * (args.length - args.prompt), device)
 
     load_before = os.getloadavg()[0]
     hardware = [(read_bandwidth(device), matmul_rate(device))]

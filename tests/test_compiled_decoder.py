@@ -138,8 +138,8 @@ def test_compile_off_never_imports_or_calls_the_compiler():
 def test_compile_modes_read_yaml_booleans_and_refuse_others():
     assert static_decoder.compile_mode(False) == "off" and static_decoder.compile_mode(True) == "on"
     cpu = torch.device("cpu")
-    assert not static_decoder.use_compiler("auto", static_decoder.AUTO_MIN_STEPS - 1, cpu)
-    assert static_decoder.use_compiler("on", 1, cpu) and not static_decoder.use_compiler(
+    assert not static_decoder.step_engine("auto", static_decoder.AUTO_MIN_STEPS - 1, cpu)
+    assert static_decoder.step_engine("on", 1, cpu) and not static_decoder.step_engine(
         "off", 10**9, cpu
     )
     with pytest.raises(ValueError, match="compile must be one of"):

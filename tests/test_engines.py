@@ -76,8 +76,8 @@ def test_onnx_runtimes_logits_are_the_oracles_and_follow_the_weights(monkeypatch
 def test_compile_names_an_engine_and_on_is_inductor():
     cpu = torch.device("cpu")
     for engine in static_decoder.ENGINES:  # named: that engine, however small the call
-        assert static_decoder.use_compiler(engine, 1, cpu) == engine
-    assert static_decoder.use_compiler("on", 1, cpu) == "inductor"
-    assert static_decoder.use_compiler(True, 1, cpu) == "inductor"
-    assert static_decoder.use_compiler("off", 10**9, cpu) is None
+        assert static_decoder.step_engine(engine, 1, cpu) == engine
+    assert static_decoder.step_engine("on", 1, cpu) == "inductor"
+    assert static_decoder.step_engine(True, 1, cpu) == "inductor"
+    assert static_decoder.step_engine("off", 10**9, cpu) is None
     assert static_decoder.engine_installed("inductor")

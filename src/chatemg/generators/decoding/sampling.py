@@ -439,7 +439,7 @@ def _sample_cached(
     in chunks (:class:`ChunkPlan`) of at most ``max_batch`` samples whose caches and
     activations fit in :func:`memory_budget` (``max_cache_bytes`` at most), by the eager
     step or, where ``compile`` says so (:func:`~chatemg.generators.decoding.static_decoder.
-    use_compiler`), the static one on the engine it names.
+    step_engine`), the static one on the engine it names.
     """
     prompts = _checked(model, prompts, length, n_per_prompt)
     N, P, n = prompts.shape
@@ -450,7 +450,7 @@ def _sample_cached(
         model.config, P, length, N, n_per_prompt, model.n_outputs, budget, max_batch
     )
     args = (model, prompts, length, noise, draw, n_per_prompt, plan, return_outputs)
-    engine = static_decoder.use_compiler(compile, total * steps, prompts.device)
+    engine = static_decoder.step_engine(compile, total * steps, prompts.device)
     if engine is not None:
         out, outputs = _whole_chunks(*args, engine)
     else:
@@ -494,7 +494,7 @@ def sample(
     float rounding, so its samples differ only where a draw is a near-tie; ``openvino`` and
     ``onnxruntime``, the same step on those engines (optional extras, slower on the CPUs
     measured); ``auto``, the inductor one for calls large enough to repay the compile
-    (:func:`~chatemg.generators.decoding.static_decoder.use_compiler`). ``off`` never imports the
+    (:func:`~chatemg.generators.decoding.static_decoder.step_engine`). ``off`` never imports the
     compiler nor an engine.
     """
     if not cached:

@@ -32,7 +32,7 @@ in uninitialised memory would still be NaN.
 :func:`compiled_step` is that step compiled (inductor, ``dynamic=False``). The compiled
 function takes the decoder as an argument and reads its weights as graph inputs, so one
 compile serves every model of one config at one chunk shape and block. ``generator.compile``
-picks (:func:`use_compiler`): ``off`` never imports the compiler, ``inductor`` (or ``on``, its
+picks (:func:`step_engine`): ``off`` never imports the compiler, ``inductor`` (or ``on``, its
 name from before there were other engines) always compiles, ``openvino`` and ``onnxruntime``
 run the step on those engines (:mod:`~chatemg.generators.decoding.openvino_engine`,
 :mod:`~chatemg.generators.decoding.onnx_engine`, optional extras, slower than inductor on the
@@ -107,7 +107,7 @@ def compile_mode(value: str | bool) -> CompileMode:
     return mode
 
 
-def use_compiler(
+def step_engine(
     mode: CompileMode | bool, generated_steps: int, device: torch.device
 ) -> Engine | None:
     """The engine that runs the static step of a sampling call that generates
