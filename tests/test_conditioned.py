@@ -29,6 +29,7 @@ from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
 from chatemg.session.adapt import AdaptSettings, adapt
+from chatemg.tracking import artifact_root
 from chatemg.zoo.registry import ModelRegistry, _load_pyfunc
 from chatemg.zoo.reuse import load_entry, load_generators, served_intents
 from chatemg.zoo.store import META, GeneratorStore
@@ -238,7 +239,8 @@ def test_registered_once_and_fetched_elsewhere_it_gives_every_intent(fitted, tmp
     key = made.keys[Intent.OPEN]
     uri = tracking_uri(tmp_path)
     client = MlflowClient(tracking_uri=uri)
-    run = client.create_run(client.create_experiment("conditioned")).info.run_id
+    experiment = client.create_experiment("conditioned", artifact_location=artifact_root(uri))
+    run = client.create_run(experiment).info.run_id
     folder = store.get(key)
     registry = ModelRegistry(uri, run, "simulated", "chatemg_conditioned")
     registry.publish(key, folder, load_entry(folder))

@@ -10,6 +10,7 @@ from chatemg.generators.scoring.scores import step_change_floor
 from chatemg.generators.trivial import Nearest, Persistence, RandomWalk
 from chatemg.intents import Intent
 from chatemg.protocol.windows import chunk_windows
+from chatemg.tracking import artifact_root
 from chatemg.zoo.registry import ModelRegistry
 from chatemg.zoo.reuse import fit_or_load, load_entry
 from chatemg.zoo.store import GeneratorStore
@@ -153,7 +154,8 @@ def test_registered_and_fetched_elsewhere_gives_the_same_completions(name, tmp_p
     make, config = CONFIGS[name]
     uri = tracking_uri(tmp_path)
     client = MlflowClient(tracking_uri=uri)
-    run = client.create_run(client.create_experiment("trivial")).info.run_id
+    experiment = client.create_experiment("trivial", artifact_location=artifact_root(uri))
+    run = client.create_run(experiment).info.run_id
     chunks, windows = pool(), queries(pool())
     registry = ModelRegistry(uri, run, "constructed", name)
     provenance = {"config": config, "scenario": "condition"}
