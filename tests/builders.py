@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from typing import TypeVar
 
 import numpy as np
 import pandas as pd
@@ -373,10 +374,15 @@ def load_benchmark(name: str) -> ModuleType:
     return module
 
 
-def peaked(model: ChatEMG, seed: int = 0) -> ChatEMG:
-    """Weights redrawn so the logits are peaked: a near-tie draw, which float rounding decides
-    either way, is then rare enough that one seed's tokens must agree exactly across decoding
-    steps (eager, compiled, another engine), and a wrong step shows."""
+#: A network :func:`peaked` redraws and hands back (a ChatEMG, a variational one).
+Network = TypeVar("Network", bound=torch.nn.Module)
+
+
+def peaked(model: Network, seed: int = 0) -> Network:
+    """Weights redrawn so the logits are peaked (a network's initial ones are near-flat): a
+    near-tie draw, which float rounding decides either way, is then rare enough that one seed's
+    tokens must agree exactly across decoding steps (eager, compiled, another engine), and
+    outputs depend strongly enough on inputs that a wrong step or cache shows."""
     gen = torch.Generator().manual_seed(seed)
     with torch.no_grad():
         for p in model.parameters():

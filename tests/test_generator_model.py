@@ -7,20 +7,13 @@ import torch
 
 from chatemg.generators import PRESETS, ChatEMG, ChatEMGConfig, preset
 
-
-def sharp(model: ChatEMG, std: float = 0.3, seed: int = 0) -> ChatEMG:
-    """Redraw every weight so outputs depend strongly on inputs (init logits are near-flat)."""
-    gen = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.copy_(torch.randn(p.shape, generator=gen) * std + (p.dim() == 1) * 1.0)
-    return model.eval()
+from builders import peaked
 
 
 @pytest.fixture
 def model() -> ChatEMG:
     torch.manual_seed(0)
-    return sharp(ChatEMG(preset("chatemg_tiny")))
+    return peaked(ChatEMG(preset("chatemg_tiny")))
 
 
 def test_forward_gives_next_value_logits_at_every_step_and_the_mean_loss(model):
@@ -138,7 +131,7 @@ def test_attention_dropout_reaches_sdpa_in_training_only(monkeypatch, attn_dropo
 
 def test_the_intent_embedding_changes_the_logits_and_folds_into_a_plain_model():
     torch.manual_seed(0)
-    conditioned = sharp(ChatEMG(preset("chatemg_tiny", n_intents=3)))
+    conditioned = peaked(ChatEMG(preset("chatemg_tiny", n_intents=3)))
     idx = torch.randint(0, 1000, (2, 12, 8))
     relax, _ = conditioned(idx, intent=torch.tensor([0, 0]))
     close, _ = conditioned(idx, intent=torch.tensor([2, 2]))

@@ -16,6 +16,8 @@ from chatemg.generators import (
 from chatemg.generators.decoding import static_decoder
 from chatemg.generators.decoding.sampling import CategoricalDraw, Draw
 
+from builders import peaked
+
 P, LENGTH = 12, 40  # a short prompt and completion, so the naive oracle runs in milliseconds
 
 
@@ -40,15 +42,6 @@ def compile_mode(request, monkeypatch) -> str:
     return "on"
 
 
-def sharp(model: ChatEMG, std: float = 0.3, seed: int = 0) -> ChatEMG:
-    """Redraw every weight so outputs depend strongly on inputs (init logits are near-flat)."""
-    gen = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.copy_(torch.randn(p.shape, generator=gen) * std + (p.dim() == 1) * 1.0)
-    return model.eval()
-
-
 def seeded(seed: int = 1) -> torch.Generator:
     return torch.Generator().manual_seed(seed)
 
@@ -59,7 +52,7 @@ GREEDY = CategoricalDraw(top_k=1)
 
 @pytest.fixture(params=["linear", "mlp3"])
 def model(request) -> ChatEMG:
-    return sharp(ChatEMG(preset("chatemg_tiny", head=request.param)))
+    return peaked(ChatEMG(preset("chatemg_tiny", head=request.param)))
 
 
 #: Both heads, a step prior (whose logits depend on each row's current value) and a momentum
@@ -76,7 +69,7 @@ def decoded_model(case: str) -> ChatEMG:
     """The network of a :data:`DECODED` case. The priors are shaped like a real one, peaked at
     small changes, with each row of the momentum prior peaked at a different change (a
     near-flat prior makes near-tie draws, which float rounding decides either way)."""
-    model = sharp(ChatEMG(preset("chatemg_tiny", **DECODED[case])))
+    model = peaked(ChatEMG(preset("chatemg_tiny", **DECODED[case])))
     if model.config.step_prior:
         rows, width = model.step_logits.shape
         change = torch.arange(width) - width // 2
@@ -237,7 +230,7 @@ def test_completions_of_one_prompt_equal_repeated_prompts_and_the_oracle(
 
 
 def test_sampling_turns_dropout_off_and_restores_training_mode(prompts):
-    model = sharp(ChatEMG(preset("chatemg_tiny", dropout=0.5))).train()
+    model = peaked(ChatEMG(preset("chatemg_tiny", dropout=0.5))).train()
     naive = sample(model, prompts, LENGTH, CHATEMG, cached=False, generator=seeded())
     cached = sample(model, prompts, LENGTH, CHATEMG, generator=seeded())
     assert torch.equal(naive, cached) and model.training

@@ -17,6 +17,8 @@ from chatemg.generators.variational import (
     variational_preset,
 )
 
+from builders import peaked
+
 P, LENGTH = 12, 40  # a short prompt and completion, so the naive oracle runs in milliseconds
 
 
@@ -45,13 +47,12 @@ def tiny(**overrides) -> VariationalEMG:
     return VariationalEMG(variational_preset("chatemg_tiny", **overrides))
 
 
-def sharp(model: VariationalEMG, std: float = 0.3, seed: int = 0) -> VariationalEMG:
-    """Redraw every weight so outputs depend strongly on inputs, then scale the Gaussian head
-    so the means spread inside the range and sigma is ~0.1 (~50 values): peaked but not flat."""
-    gen = torch.Generator().manual_seed(seed)
+def sharp(model: VariationalEMG, seed: int = 0) -> VariationalEMG:
+    """Redraw every weight so outputs depend strongly on inputs (:func:`~builders.peaked`),
+    then scale the Gaussian head so the means spread inside the range and sigma is ~0.1 (~50
+    values): peaked but not flat."""
+    peaked(model, seed)
     with torch.no_grad():
-        for p in model.parameters():
-            p.copy_(torch.randn(p.shape, generator=gen) * std + (p.dim() == 1) * 1.0)
         model.gauss_head.weight.mul_(torch.tensor([[0.2], [0.1]]))
         model.gauss_head.bias.copy_(torch.tensor([0.0, -5.0]))
     return model.eval()
