@@ -24,7 +24,6 @@ from hydra.types import RunMode
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from chatemg.bench.callbacks import sweep_id
 from chatemg.bench.cell import run_cell
 from chatemg.bench.figures import cached_tsne
 from chatemg.bench.job import cell_spec, classifier_config, generator_config, method_class
@@ -41,7 +40,6 @@ from chatemg.tracking import CurveLogger, JobRun, flatten, job_run
 from chatemg.zoo import GeneratorStore, ModelRegistry
 
 log = logging.getLogger(__name__)  # Hydra sends it to the console and to each job's log file
-OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)
 
 
 def run_job(cfg: DictConfig) -> float | None:

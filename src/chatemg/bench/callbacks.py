@@ -53,6 +53,11 @@ def sweep_id() -> str:
     return os.environ[SWEEP_ENV]
 
 
+#: bench.yaml's ``sweep_id: ${chatemg_sweep_id:}``: whatever reads a job's sweep id (the app,
+#: its tags) imports this module, so the resolver is there before the value is read.
+OmegaConf.register_new_resolver("chatemg_sweep_id", sweep_id, replace=True)
+
+
 def multirun_sweep_id(uri: str, experiment: str) -> str:
     """A new sweep id, or the one ``$CHATEMG_JOIN_SWEEP`` names if ``experiment`` has runs
     of it (else a :class:`ChatEMGError` naming the id)."""
