@@ -18,7 +18,6 @@ from mlflow.tracking import MlflowClient
 from omegaconf import OmegaConf
 from scipy import stats
 
-import chatemg.bench.app  # noqa: F401  (registers the sweep-id resolver the job configs name)
 from chatemg.bench.callbacks import SWEEP_ENV
 from chatemg.bench.cell import CellResult
 from chatemg.bench.job import method_class
