@@ -10,7 +10,9 @@ and the validation curve are reported per intent and summed over the intents (a 
 all three). Then each model completes ``--prompts`` real prompts (the first ``prompt_length``
 steps of windows cut from its chunks) ``--completions`` times each, as the synthetic method
 asks (``completions_per_prompt``), ``--repeats`` times: ``windows_per_s`` is the best repeat's
-windows over its wall time (the first call, which warms the allocator, is not timed).
+windows over its wall time, ``windows_per_cpu_s`` over the CPU time of the process (the first
+call, which warms the allocator, is not timed). ``train_cpu_seconds`` likewise: on a loaded
+machine, wall time measures the load as much as the generator.
 
 The machine is reported with the numbers (CPU model, cores usable, torch threads, load average
 before and after): on a shared machine another job's load slows both, so compare runs with
@@ -88,18 +90,22 @@ def flow_config(experiment: str | None, overrides: list[str]) -> Any:
 def time_sampling(
     generator: Any, windows: np.ndarray, prompt: int, completions: int, repeats: int
 ) -> dict[str, Any]:
-    """Windows per second of ``completions`` completions of each of ``windows``' prompts."""
+    """Windows per second of ``completions`` completions of each of ``windows``' prompts, in
+    wall time and per CPU second of this process (all its threads: on a machine that other
+    jobs load, what the sampler would reach on one quiet core)."""
     generator.complete_grouped(windows[:1], prompt, seed=0, n_per_window=2)  # warm-up
-    seconds = []
+    seconds, cpu_seconds = [], []
     for repeat in range(repeats):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         out = generator.complete_grouped(windows, prompt, seed=repeat, n_per_window=completions)
         seconds.append(time.perf_counter() - start)
-    best = min(seconds)
+        cpu_seconds.append(time.process_time() - cpu)
     return {
         "windows": len(out),
         "seconds": [round(s, 3) for s in seconds],
-        "windows_per_s": round(len(out) / best, 1),
+        "cpu_seconds": [round(s, 3) for s in cpu_seconds],
+        "windows_per_s": round(len(out) / min(seconds), 1),
+        "windows_per_cpu_s": round(len(out) / max(1e-9, min(cpu_seconds)), 1),
     }
 
 

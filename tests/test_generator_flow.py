@@ -1,6 +1,8 @@
 """The flow-matching generator: its network, loss, integrator and sampler, its training with
 the project's Lightning recipe, the store, and its config composed in a sweep."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -21,7 +23,7 @@ from chatemg.intents import Intent
 from chatemg.zoo.reuse import fit_or_load, reuse_key
 from chatemg.zoo.store import GeneratorStore
 
-from builders import composed
+from builders import composed, load_benchmark
 
 L, P = 64, 38  # the smoke experiment's windows and prompts: tiny contexts, quick steps
 
@@ -218,6 +220,7 @@ def trained() -> FlowGenerator:
 def test_generator_trains_completes_from_the_prompt_only_and_round_trips(trained, tmp_path):
     assert trained.result.best_val_loss == pytest.approx(min(trained.result.val_losses))
     assert trained.result.steps == 20
+    assert trained.result.val_floor is None  # a cross-entropy floor: not this loss's
     assert float(trained.network.scale) == pytest.approx(continuation_scale(wave_chunks(6), P, L))
     windows = windows_of(wave_chunks(2, seed=5))
     out = trained.complete(windows, P, seed=0)
@@ -323,3 +326,24 @@ def test_its_sampling_settings_are_typed_parameters_of_the_registered_model():
     params = {p.name: p for p in signature(FlowGenerator()).params}
     assert (params["steps"].dtype.name, params["steps"].default) == ("long", 4)
     assert (params["solver"].dtype.name, params["solver"].default) == ("string", "midpoint")
+
+
+def test_the_benchmark_trains_times_and_prints_its_json_last(capsys):
+    module = load_benchmark("flow_generator")
+    tiny = ["model.block_size=64", "model.prompt_length=38", "model.n_layer=1", "model.n_head=2"]
+    tiny += ["model.n_embd=16", "train.max_steps=2", "train.val_every_steps=1"]
+    tiny += ["train.val_batches=1"]
+    argv = ["--intents", "open", "--prompts", "2", "--completions", "2", "--repeats", "1"]
+    threads = torch.get_num_threads()
+    try:
+        module.main([*argv, "--threads", "1", "--set", *tiny])
+    finally:
+        torch.set_num_threads(threads)  # the benchmark sets it for the whole process
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["benchmark"] == "flow_generator" and summary["simulated"]
+    assert {"cpu_model", "cpus_usable", "torch_threads"} <= set(summary["machine"])
+    assert len(summary["load_average_before"]) == 3
+    (open_,) = summary["intents"].values()
+    assert open_["steps"] == 2 and open_["sampling"]["windows"] == 4
+    assert summary["windows_per_s_min"] == open_["sampling"]["windows_per_s"] > 0
+    assert (summary["window_length"], summary["prompt_length"]) == (64, 38)
