@@ -100,7 +100,7 @@ def test_the_loss_is_the_rectified_flow_mse_with_fixed_draws_in_evaluation():
     _, again = net(idx)
     assert torch.equal(loss, again)  # every validation scores the same draws
     memory = net.encode(idx[:, :P])
-    x1 = (idx[:, P:].float() - idx[:, P - 1 : P].float()) / net.scale
+    x1 = torch.diff(idx[:, P - 1 :].float(), dim=1) / net.scale  # the changes, from the prompt's
     rng = torch.Generator().manual_seed(0)
     t = torch.rand(4, generator=rng)
     x0 = torch.randn(x1.shape, generator=rng)
@@ -183,13 +183,39 @@ def test_any_prompt_and_window_length_up_to_the_block_is_completed():
         sample_flow(net, torch.zeros(1, P, 8, dtype=torch.long), L, steps=1, solver="rk4")
 
 
-def test_the_scale_is_the_rms_of_the_continuations_offsets_from_the_last_prompt_step():
+def test_the_scale_is_the_rms_of_the_continuations_changes_or_offsets():
     ramp = np.repeat(np.arange(100)[:, None] * 2, 8, axis=1).astype(np.int16)
+    assert continuation_scale([ramp], P, L) == pytest.approx(2.0)  # every change is 2
     # every window's offset k steps after its prompt is 2 (k + 1), k = 0 .. L - P - 1
     expected = np.sqrt(np.mean(np.square(2 * np.arange(1, L - P + 1))))
-    assert continuation_scale([ramp], P, L) == pytest.approx(expected)
-    assert continuation_scale([np.full((100, 8), 7)], P, L) == 1.0  # at least 1
-    assert continuation_scale([ramp[:10]], P, L) == 50.0  # no window: the default
+    assert continuation_scale([ramp], P, L, space="offsets") == pytest.approx(expected)
+    for space in ("changes", "offsets"):
+        assert continuation_scale([np.full((100, 8), 7)], P, L, space) == 1.0  # at least 1
+        assert continuation_scale([ramp[:10]], P, L, space) == 50.0  # no window: the default
+
+
+@pytest.mark.parametrize("space", ["changes", "offsets"])
+def test_the_data_space_maps_back_to_the_same_envelope_values(space):
+    net = FlowEMG(tiny_config(space=space))
+    net.scale.fill_(7.0)
+    values = torch.randint(0, 1000, (3, L - P, 8))
+    last = torch.randint(0, 1000, (3, 8)).float()
+    assert torch.equal(net.to_values(net.to_flow(values, last), last), values)
+
+
+@pytest.mark.parametrize("space", ["changes", "offsets"])
+def test_the_untrained_model_draws_a_random_walk_or_independent_offsets(space):
+    """Velocity 0 (the zero-initialised head) leaves the noise as it is: Gaussian changes of
+    the scale's size from the prompt's end (a random walk), or offsets from it."""
+    net = FlowEMG(tiny_config(space=space))
+    net.scale.fill_(4.0)
+    prompts = torch.full((400, P, 8), 500)
+    out = sample_flow(net, prompts, L, steps=2, generator=torch.Generator().manual_seed(0))
+    relative = out[:, P - 1 :].double() - 500
+    drawn = torch.diff(relative, dim=1) if space == "changes" else relative[:, 1:]
+    assert drawn.mean().abs() < 0.1 and drawn.std() == pytest.approx(4.0, rel=0.05)
+    lag_1 = torch.corrcoef(torch.stack((drawn[:, 1:].flatten(), drawn[:, :-1].flatten())))[0, 1]
+    assert lag_1.abs() < 0.05  # independent draws, step after step
 
 
 def test_bad_settings_are_refused():
@@ -199,6 +225,8 @@ def test_bad_settings_are_refused():
         FlowConfig(n_embd=30, n_head=4)
     with pytest.raises(ValueError, match="solver"):
         FlowGenerator(model=tiny_config(), solver="heun")
+    with pytest.raises(ValueError, match="space"):
+        tiny_config(space="levels")
 
 
 def test_train_generator_lowers_the_validation_loss():

@@ -8,25 +8,34 @@ intent, like ChatEMG; trained with the project's Lightning recipe
 (:func:`~chatemg.generators.networks.training.train_generator`: the split by chunk, the channel
 rotations, AdamW with warmup and cosine decay, early stopping on the validation loss).
 
-**Data space.** A window's continuation is taken relative to the prompt's last step and
-divided by a scale: ``y = (v[P:] - v[P - 1]) / scale`` (envelope values per unit), with
-``scale`` the root mean square of that offset over the training chunks' windows
-(:func:`continuation_scale`, set before training and stored with the weights). The prompt's
-last value is the persistence forecast, so the model learns the departures from it, in units
-where the data's spread is about 1, the noise's.
+**Data space** (``FlowConfig.space``). By default (``"changes"``) a window's continuation is
+its one-step changes, the first one from the prompt's last step, divided by a scale:
+``y_k = (v[P + k] - v[P + k - 1]) / scale``, ``scale`` the root mean square of those changes
+over the training chunks' windows (:func:`continuation_scale`, set before training and stored
+with the weights); a sample is put back together by summing its changes onto the last prompt
+value. The untrained model (velocity 0) thus draws Gaussian changes of the real changes'
+size: a random walk from the prompt's end, the trivial generator the benchmark already holds
+(``generator=random_walk``), and training spends its steps on what the prompt and the
+continuation's own course add (reversion, bursts, cross-channel correlation). The squared
+error then weighs every step's change alike, so a few integration steps keep the step size.
+``"offsets"`` is the alternative: ``y = (v[P:] - v[P - 1]) / scale``, the continuation's
+offsets from the prompt's last step in units of their RMS, whose loss weighs the slow drift
+and barely the steps: on simulated close chunks after 200 training steps its samples moved
+28 values a step where real ones move 3 (the changes' space: 5).
 
 **Network** (:class:`FlowEMG`): a small bidirectional transformer over patches of ``patch``
 steps x 8 channels. Prompt tokens are cut backwards from the prompt's end (the earliest one
 zero-padded, a mask feature saying which steps are real), continuation tokens forwards from
 it; each side has a learned position embedding counted from that boundary, so any prompt and
 window length up to ``block_size`` fit. A prompt token carries each step's level
-``v / 999 * 2 - 1``, its offset from the last prompt value over ``scale`` and the mask; a
-continuation token its noisy ``y_t`` and the mask. Prompt tokens attend only to each other
-and never see the flow time, so their keys and values are computed once per prompt
-(:meth:`FlowEMG.encode`) and read by every integration step and every completion of that
-prompt; continuation tokens attend to the prompt's tokens and to each other, their layer norms
-modulated by the flow time (adaptive layer norm, shift and scale from a sinusoidal embedding
-of ``t``, zero-initialised like the output layer, so the untrained velocity is 0).
+``v / 999 * 2 - 1``, the step in the data space (its change, or its offset from the last prompt
+value, over ``scale``) and the mask; a continuation token its noisy ``y_t`` and the mask.
+Prompt tokens attend only to each other and never see the flow time, so their keys and values
+are computed once per prompt (:meth:`FlowEMG.encode`) and read by every integration step and
+every completion of that prompt; continuation tokens attend to the prompt's tokens and to each
+other, their layer norms modulated by the flow time (adaptive layer norm, shift and scale from
+a sinusoidal embedding of ``t``, zero-initialised like the output layer, so the untrained
+velocity is 0).
 
 **Loss** (rectified flow, conditional flow matching with straight paths): ``x0 ~ N(0, I)``,
 ``x1 = y``, ``t ~ U(0, 1)``, ``x_t = (1 - t) x0 + t x1``; the network predicts the velocity
@@ -36,10 +45,11 @@ every validation of a run scores the same draws on the same windows.
 
 **Sampler** (:func:`sample_flow`): ``y`` starts at standard normal noise (one draw per window,
 step and channel, up front from the caller's generator) and is integrated from ``t = 0`` to
-``1`` in ``steps`` fixed steps, Euler (one velocity per step) or midpoint (two); then
-``v[P - 1] + scale * y`` is rounded and clipped to ``0..999``, and the prompt is put back in
-front unchanged. :class:`FlowGenerator` puts it behind the benchmark's generator interface;
-``conf/generator/flow.yaml`` is its config. It has no likelihood of the envelope's integers
+``1`` in ``steps`` fixed steps, Euler (one velocity per step) or midpoint (two); then back in
+envelope values (``v[P - 1] + scale * cumsum(y)``, or ``+ scale * y`` for offsets), rounded and
+clipped to ``0..999``, and the prompt is put back in front unchanged. :class:`FlowGenerator`
+puts it behind the benchmark's generator interface; ``conf/generator/flow.yaml`` is its config.
+It has no likelihood of the envelope's integers
 (:meth:`~chatemg.generators.interface.IntentGenerator.nll` is None).
 """
 
@@ -62,6 +72,8 @@ from chatemg.recording import N_CHANNELS, VALUE_MAX
 
 Solver = Literal["euler", "midpoint"]
 SOLVERS: tuple[str, ...] = ("euler", "midpoint")
+Space = Literal["changes", "offsets"]
+SPACES: tuple[str, ...] = ("changes", "offsets")
 
 
 @dataclass(frozen=True)
@@ -82,6 +94,8 @@ class FlowConfig:
     n_embd: int = 128
     dropout: float = 0.0
     time_frequencies: int = 32  # sinusoids of the flow time, before its MLP
+    # the flow's data space (module doc): one-step changes, or offsets from the last prompt step
+    space: Space = "changes"
 
     def __post_init__(self) -> None:
         if not 0 < self.prompt_length < self.block_size:
@@ -93,6 +107,8 @@ class FlowConfig:
             raise ValueError("patch, n_layer and time_frequencies must be >= 1")
         if self.n_embd % self.n_head:
             raise ValueError(f"n_embd {self.n_embd} is not a multiple of n_head {self.n_head}")
+        if self.space not in SPACES:
+            raise ValueError(f"space must be one of {SPACES}, got {self.space!r}")
 
     @property
     def n_tokens(self) -> int:
@@ -182,7 +198,7 @@ class FlowEMG(nn.Module):
         super().__init__()
         self.config = config
         d, p, c = config.n_embd, config.patch, N_CHANNELS
-        self.prompt_in = nn.Linear(p * (2 * c + 1), d)  # level, offset, mask per step
+        self.prompt_in = nn.Linear(p * (2 * c + 1), d)  # level, data-space step, mask per step
         self.noisy_in = nn.Linear(p * (c + 1), d)  # y_t, mask per step
         self.prompt_pos = nn.Embedding(config.n_tokens, d)  # counted back from the prompt's end
         self.noisy_pos = nn.Embedding(config.n_tokens, d)  # counted on from it
@@ -224,8 +240,11 @@ class FlowEMG(nn.Module):
         values = prompts.to(self.scale.dtype)
         last = values[:, -1]
         level = values / VALUE_MAX * 2 - 1
-        offset = (values - last[:, None]) / self.scale
-        tokens = self._patches(torch.cat((level, offset), dim=2), front=True)
+        if self.config.space == "changes":  # each step's change (the first one's: 0)
+            relative = torch.diff(values, dim=1, prepend=values[:, :1]) / self.scale
+        else:
+            relative = (values - last[:, None]) / self.scale
+        tokens = self._patches(torch.cat((level, relative), dim=2), front=True)
         T = tokens.shape[1]
         if self.config.n_tokens < T:
             raise ValueError(f"a prompt of {prompts.shape[1]} steps exceeds block_size")
@@ -275,11 +294,15 @@ class FlowEMG(nn.Module):
     def to_flow(self, values: torch.Tensor, last: torch.Tensor) -> torch.Tensor:
         """Continuation values (B, S, 8) -> the flow's data space, given the prompts' last
         steps (B, 8)."""
-        return (values.to(self.scale.dtype) - last[:, None]) / self.scale
+        values = values.to(self.scale.dtype)
+        if self.config.space == "changes":
+            return torch.diff(values, dim=1, prepend=last[:, None]) / self.scale
+        return (values - last[:, None]) / self.scale
 
     def to_values(self, y: torch.Tensor, last: torch.Tensor) -> torch.Tensor:
         """The flow's data space -> envelope integers ``0..999`` (int64), rounded and clipped."""
-        return (last[:, None] + self.scale * y).round().clamp(0, VALUE_MAX).long()
+        relative = self.scale * (y.cumsum(dim=1) if self.config.space == "changes" else y)
+        return (last[:, None] + relative).round().clamp(0, VALUE_MAX).long()
 
     @torch.no_grad()
     def integrate(
@@ -297,11 +320,17 @@ class FlowEMG(nn.Module):
 
 
 def continuation_scale(
-    chunks: Sequence[np.ndarray], prompt_length: int, length: int, stride: int = 8
+    chunks: Sequence[np.ndarray],
+    prompt_length: int,
+    length: int,
+    space: Space = "changes",
+    stride: int = 8,
 ) -> float:
-    """Root mean square of ``v[P + k] - v[P - 1]`` over the chunks' windows of ``length``
-    steps (starts ``stride`` apart), every continuation step and channel: envelope values per
-    unit of the flow's data space (at least 1; 50 where no chunk holds a window)."""
+    """Envelope values per unit of the flow's data space: the root mean square, over the
+    chunks' windows of ``length`` steps (starts ``stride`` apart), every continuation step and
+    channel, of the one-step change ``v[P + k] - v[P + k - 1]`` (``space="changes"``) or of
+    the offset ``v[P + k] - v[P - 1]`` (``"offsets"``); at least 1, and 50 where no chunk holds
+    a window."""
     total, count = 0.0, 0
     for chunk in chunks:
         values = np.asarray(chunk, dtype=np.float64)
@@ -310,9 +339,12 @@ def continuation_scale(
             continue
         steps = starts[:, None] + np.arange(prompt_length - 1, length)  # (W, 1 + S)
         windows = values[steps]  # (W, 1 + S, 8)
-        offsets = windows[:, 1:] - windows[:, :1]
-        total += float(np.square(offsets).sum())
-        count += offsets.size
+        if space == "changes":
+            relative = np.diff(windows, axis=1)
+        else:
+            relative = windows[:, 1:] - windows[:, :1]
+        total += float(np.square(relative).sum())
+        count += relative.size
     return max(1.0, math.sqrt(total / count)) if count else 50.0
 
 
@@ -407,7 +439,8 @@ class FlowGenerator(NetworkGenerator):
     def _start_from(self, network: nn.Module, chunks: Sequence[np.ndarray]) -> None:
         """The data space's scale from the training chunks (:func:`continuation_scale`)."""
         assert isinstance(network, FlowEMG)
-        scale = continuation_scale(chunks, self.model.prompt_length, self.model.block_size)
+        model = self.model
+        scale = continuation_scale(chunks, model.prompt_length, model.block_size, model.space)
         network.scale.fill_(scale)
 
     def _sample(

@@ -4,9 +4,11 @@
 # prompt_length steps (kept exactly): a bidirectional transformer over patches of 8 steps x 8
 # channels (4 blocks x 4 heads x 128 wide, ~1.1M parameters), the prompt's tokens encoded once,
 # the continuation's modulated by the flow time; rectified-flow loss (straight paths from
-# N(0, I) to the continuation's offsets from the last prompt step, in units of their RMS over
-# the training chunks); sampled by 4 midpoint steps (8 velocity evaluations), rounded and
-# clipped to 0..999 (chatemg.generators.flow). Trained with the project's Lightning recipe
+# N(0, I) to the continuation's one-step changes, the first from the last prompt step, in
+# units of their RMS over the training chunks: untrained, it is a random walk of real-sized
+# steps; model.space=offsets, the offsets from the last prompt step, is the alternative, whose
+# samples step far too wide); sampled by 4 midpoint steps (8 velocity evaluations), summed onto
+# the prompt's last step, rounded and clipped to 0..999 (chatemg.generators.flow). Trained with the project's Lightning recipe
 # (split by chunk, the 8 rotations, AdamW warmup + cosine, early stopping).
 # Its own budget, where no experiment sets one (budget.generator_train): 1200 steps of 32
 # windows, sized so that one intent's model trains in about 5 minutes on 2 cores and the three
@@ -24,6 +26,7 @@ model:
   n_head: 4
   n_embd: 128
   dropout: 0.0
+  space: changes  # the flow's data space: one-step changes (or offsets from the prompt's end)
 train:
   _target_: chatemg.generators.networks.recipe.TrainConfig
   rotations: 8
