@@ -1,6 +1,8 @@
 """The flow-matching generator: its network, loss, integrator and sampler, its training with
 the project's Lightning recipe, the store, and its config composed in a sweep."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -21,7 +23,7 @@ from chatemg.intents import Intent
 from chatemg.zoo.reuse import fit_or_load, reuse_key
 from chatemg.zoo.store import GeneratorStore
 
-from builders import composed
+from builders import composed, load_benchmark
 
 L, P = 64, 38  # the smoke experiment's windows and prompts: tiny contexts, quick steps
 
@@ -98,7 +100,7 @@ def test_the_loss_is_the_rectified_flow_mse_with_fixed_draws_in_evaluation():
     _, again = net(idx)
     assert torch.equal(loss, again)  # every validation scores the same draws
     memory = net.encode(idx[:, :P])
-    x1 = (idx[:, P:].float() - idx[:, P - 1 : P].float()) / net.scale
+    x1 = torch.diff(idx[:, P - 1 :].float(), dim=1) / net.scale  # the changes, from the prompt's
     rng = torch.Generator().manual_seed(0)
     t = torch.rand(4, generator=rng)
     x0 = torch.randn(x1.shape, generator=rng)
@@ -181,13 +183,39 @@ def test_any_prompt_and_window_length_up_to_the_block_is_completed():
         sample_flow(net, torch.zeros(1, P, 8, dtype=torch.long), L, steps=1, solver="rk4")
 
 
-def test_the_scale_is_the_rms_of_the_continuations_offsets_from_the_last_prompt_step():
+def test_the_scale_is_the_rms_of_the_continuations_changes_or_offsets():
     ramp = np.repeat(np.arange(100)[:, None] * 2, 8, axis=1).astype(np.int16)
+    assert continuation_scale([ramp], P, L) == pytest.approx(2.0)  # every change is 2
     # every window's offset k steps after its prompt is 2 (k + 1), k = 0 .. L - P - 1
     expected = np.sqrt(np.mean(np.square(2 * np.arange(1, L - P + 1))))
-    assert continuation_scale([ramp], P, L) == pytest.approx(expected)
-    assert continuation_scale([np.full((100, 8), 7)], P, L) == 1.0  # at least 1
-    assert continuation_scale([ramp[:10]], P, L) == 50.0  # no window: the default
+    assert continuation_scale([ramp], P, L, space="offsets") == pytest.approx(expected)
+    for space in ("changes", "offsets"):
+        assert continuation_scale([np.full((100, 8), 7)], P, L, space) == 1.0  # at least 1
+        assert continuation_scale([ramp[:10]], P, L, space) == 50.0  # no window: the default
+
+
+@pytest.mark.parametrize("space", ["changes", "offsets"])
+def test_the_data_space_maps_back_to_the_same_envelope_values(space):
+    net = FlowEMG(tiny_config(space=space))
+    net.scale.fill_(7.0)
+    values = torch.randint(0, 1000, (3, L - P, 8))
+    last = torch.randint(0, 1000, (3, 8)).float()
+    assert torch.equal(net.to_values(net.to_flow(values, last), last), values)
+
+
+@pytest.mark.parametrize("space", ["changes", "offsets"])
+def test_the_untrained_model_draws_a_random_walk_or_independent_offsets(space):
+    """Velocity 0 (the zero-initialised head) leaves the noise as it is: Gaussian changes of
+    the scale's size from the prompt's end (a random walk), or offsets from it."""
+    net = FlowEMG(tiny_config(space=space))
+    net.scale.fill_(4.0)
+    prompts = torch.full((400, P, 8), 500)
+    out = sample_flow(net, prompts, L, steps=2, generator=torch.Generator().manual_seed(0))
+    relative = out[:, P - 1 :].double() - 500
+    drawn = torch.diff(relative, dim=1) if space == "changes" else relative[:, 1:]
+    assert drawn.mean().abs() < 0.1 and drawn.std() == pytest.approx(4.0, rel=0.05)
+    lag_1 = torch.corrcoef(torch.stack((drawn[:, 1:].flatten(), drawn[:, :-1].flatten())))[0, 1]
+    assert lag_1.abs() < 0.05  # independent draws, step after step
 
 
 def test_bad_settings_are_refused():
@@ -197,6 +225,8 @@ def test_bad_settings_are_refused():
         FlowConfig(n_embd=30, n_head=4)
     with pytest.raises(ValueError, match="solver"):
         FlowGenerator(model=tiny_config(), solver="heun")
+    with pytest.raises(ValueError, match="space"):
+        tiny_config(space="levels")
 
 
 def test_train_generator_lowers_the_validation_loss():
@@ -218,6 +248,7 @@ def trained() -> FlowGenerator:
 def test_generator_trains_completes_from_the_prompt_only_and_round_trips(trained, tmp_path):
     assert trained.result.best_val_loss == pytest.approx(min(trained.result.val_losses))
     assert trained.result.steps == 20
+    assert trained.result.val_floor is None  # a cross-entropy floor: not this loss's
     assert float(trained.network.scale) == pytest.approx(continuation_scale(wave_chunks(6), P, L))
     windows = windows_of(wave_chunks(2, seed=5))
     out = trained.complete(windows, P, seed=0)
@@ -323,3 +354,24 @@ def test_its_sampling_settings_are_typed_parameters_of_the_registered_model():
     params = {p.name: p for p in signature(FlowGenerator()).params}
     assert (params["steps"].dtype.name, params["steps"].default) == ("long", 4)
     assert (params["solver"].dtype.name, params["solver"].default) == ("string", "midpoint")
+
+
+def test_the_benchmark_trains_times_and_prints_its_json_last(capsys):
+    module = load_benchmark("flow_generator")
+    tiny = ["model.block_size=64", "model.prompt_length=38", "model.n_layer=1", "model.n_head=2"]
+    tiny += ["model.n_embd=16", "train.max_steps=2", "train.val_every_steps=1"]
+    tiny += ["train.val_batches=1"]
+    argv = ["--intents", "open", "--prompts", "2", "--completions", "2", "--repeats", "1"]
+    threads = torch.get_num_threads()
+    try:
+        module.main([*argv, "--threads", "1", "--set", *tiny])
+    finally:
+        torch.set_num_threads(threads)  # the benchmark sets it for the whole process
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["benchmark"] == "flow_generator" and summary["simulated"]
+    assert {"cpu_model", "cpus_usable", "torch_threads"} <= set(summary["machine"])
+    assert len(summary["load_average_before"]) == 3
+    (open_,) = summary["intents"].values()
+    assert open_["steps"] == 2 and open_["sampling"]["windows"] == 4
+    assert summary["windows_per_s_min"] == open_["sampling"]["windows_per_s"] > 0
+    assert (summary["window_length"], summary["prompt_length"]) == (64, 38)
