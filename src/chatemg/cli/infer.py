@@ -10,7 +10,9 @@ or ``models:/NAME@ALIAS``, fetched from the tracking server).
 the running DC, :mod:`chatemg.data.causal`) and every sample goes through the bundle's causal
 preprocessing as it arrives, so no prediction sees a later sample. ``--lsl NAME``: instead of
 a recording, the live LSL stream ``NAME`` (always causal; :mod:`chatemg.session.live`), each
-prediction published on ``NAME-intent``.
+prediction published on ``NAME-intent`` (intent, state and the three probabilities) and its
+source sample -> published intent delay reported (``delay_ms``; ``latency_ms`` is the
+classifier call's alone).
 """
 
 from __future__ import annotations
@@ -93,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
             "predictions": len(result.predictions),
             "accuracy": result.accuracy,
             "latency_ms": result.latency_ms(),
+            "delay_ms": result.delay_ms(),  # live input: source sample -> published intent
             **felt,
             "out": str(args.out),
         }
@@ -100,13 +103,17 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps(summary))
         else:
             accuracy = "n/a" if result.accuracy is None else f"{result.accuracy:.3f}"
-            latency = result.latency_ms()
+            latency, delay = result.latency_ms(), summary["delay_ms"]
+            delayed = ""
+            if delay is not None:  # live input: source sample -> published intent
+                delayed = f", delay median {delay['median']:.2f} ms (p95 {delay['p95']:.2f} ms)"
             print(
                 f"{source}: {len(result.predictions)} predictions, accuracy {accuracy},"
                 f" latency median {latency['median']:.2f} ms (p95 {latency['p95']:.2f} ms),"
                 f" onset latency {_shown(felt['onset_latency_ms'], '.0f', ' ms')}"
                 f" ({_shown(felt['missed_onsets'], 'd', '')} missed), false activations"
-                f" {_shown(felt['false_activations_per_min'], '.2f', '/min')}; wrote {args.out}"
+                f" {_shown(felt['false_activations_per_min'], '.2f', '/min')}{delayed};"
+                f" wrote {args.out}"
             )
 
     return run_command("chatemg-infer", body)

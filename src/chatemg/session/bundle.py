@@ -73,13 +73,21 @@ class Bundle:
 
     def predict(self, windows: np.ndarray) -> np.ndarray:
         """Intents of windows ``(N, window_length, 8)``."""
+        return self.classifier.predict(self._windows(windows))
+
+    def predict_proba(self, windows: np.ndarray) -> np.ndarray:
+        """Probabilities ``(N, 3)`` of windows ``(N, window_length, 8)``, columns in intent
+        order (relax, open, close); :meth:`predict` is their argmax."""
+        return self.classifier.predict_proba(self._windows(windows))
+
+    def _windows(self, windows: np.ndarray) -> np.ndarray:
         windows = np.asarray(windows)
         if windows.ndim != 3 or windows.shape[1:] != (self.window_length, N_CHANNELS):
             raise BundleError(
                 f"the bundle takes windows of {self.window_length} steps x {N_CHANNELS}"
                 f" channels, got {windows.shape[1:]}"
             )
-        return self.classifier.predict(windows)
+        return windows
 
     def stream_recipe(self, raw: bool = False) -> StreamRecipe:
         """The causal preprocessing a stream of this bundle goes through (``chatemg.data.causal``):

@@ -3,7 +3,9 @@
 The classifier sees the last ``window_length`` samples whenever a prediction is due (every
 ``every`` steps) and its intent drives the orthosis by the paper's rule: *open* opens, *close*
 closes, *relax* holds the previous state. Each prediction is timed on its own, as on a
-device, so the latency is the one a patient would feel (plus the window's own length).
+device, so the latency is the one a patient would feel (plus the window's own length). Each
+row carries the classifier's probabilities (``p_relax``, ``p_open``, ``p_close``); the intent is
+their argmax.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from chatemg.classifiers import CLASSES
 from chatemg.data.causal import CausalStream
 from chatemg.intents import Intent
 from chatemg.recording import N_CHANNELS, SAMPLE_RATE_HZ
@@ -41,12 +44,23 @@ class StreamResult:
         return float((labelled["intent"] == labelled["label"]).mean())
 
     def latency_ms(self) -> dict[str, float]:
-        values = self.predictions["latency_ms"].to_numpy()
-        return {
-            "median": float(np.median(values)),
-            "p95": float(np.percentile(values, 95)),
-            "max": float(values.max()),
-        }
+        """The classifier call's time per prediction: median, p95, max."""
+        return _spread(self.predictions["latency_ms"].to_numpy())
+
+    def delay_ms(self) -> dict[str, float] | None:
+        """Live input's source sample -> published intent time per prediction (its
+        ``delay_ms`` column, :mod:`chatemg.session.live`): median, p95, max; None for a replay."""
+        if "delay_ms" not in self.predictions or self.predictions.empty:
+            return None
+        return _spread(self.predictions["delay_ms"].to_numpy())
+
+
+def _spread(values: np.ndarray) -> dict[str, float]:
+    return {
+        "median": float(np.median(values)),
+        "p95": float(np.percentile(values, 95)),
+        "max": float(values.max()),
+    }
 
 
 class Predictor:
@@ -80,7 +94,8 @@ class Predictor:
                 continue
             window = np.stack(self.buffer)[None]
             started = time.perf_counter()
-            intent = Intent(int(self.bundle.predict(window)[0]))
+            probabilities = self.bundle.predict_proba(window)[0]
+            intent = Intent(int(CLASSES[np.argmax(probabilities)]))
             latency = (time.perf_counter() - started) * 1000.0
             self.state = orthosis_state(self.state, intent)
             rows.append(
@@ -91,6 +106,7 @@ class Predictor:
                     "state": int(self.state),
                     "label": int(label),
                     "latency_ms": latency,
+                    **dict(zip(PROBABILITY_COLUMNS, map(float, probabilities), strict=True)),
                 }
             )
         return rows
@@ -128,4 +144,6 @@ def replay(
     return StreamResult(pd.DataFrame(rows, columns=COLUMNS))
 
 
-COLUMNS = ["step", "time_s", "intent", "state", "label", "latency_ms"]
+#: the probability columns of a prediction row, in intent order (relax, open, close)
+PROBABILITY_COLUMNS = tuple(f"p_{Intent(int(k)).label}" for k in CLASSES)
+COLUMNS = ["step", "time_s", "intent", "state", "label", "latency_ms", *PROBABILITY_COLUMNS]
