@@ -1,9 +1,12 @@
 """``chatemg-export``: a bundle as an embedded controller loads it (JSON + C header, or ONNX).
 
 ``--format json`` writes an LDA bundle's coefficients, intercepts, window scaling and
-flattening and the bundle's preprocessing recipe, and a C header with the same numbers beside it
-(``--format c``: the header alone); ``--format onnx`` writes any bundle (LDA, random forest,
-transformer) as an ONNX graph that takes raw envelope windows. The bundle is a folder
+flattening (or, for ``lda_features``, its window features) and the bundle's preprocessing
+recipe, and a C header with the same numbers beside it (``--format c``: the header alone);
+``--format onnx`` writes any bundle (both LDAs, random forest, transformer) as an ONNX graph
+that takes raw envelope windows. Before writing, each form is checked to predict as the bundle
+does on a batch of check windows (the C header compiled and run where a C compiler is found);
+a difference is a one-line error naming the bundle, and nothing is written. The bundle is a folder
 ``chatemg-adapt`` wrote or its registered model (``models:/NAME/VERSION``); it is checked as
 ``chatemg-infer`` checks it (the classifier files' SHA-256, skops' trusted types). What a
 controller must do with each format: docs/sessions.md.
@@ -46,8 +49,8 @@ def main(argv: list[str] | None = None) -> int:
             default = Path(folder) / f"controller{SUFFIX[args.format]}"
         if args.out is None and is_model_uri(args.bundle):
             default = Path(f"controller{SUFFIX[args.format]}")
-        written = export(bundle, args.format, args.out or default)
-        print(f"{args.bundle}: wrote {', '.join(map(str, written))}")
+        exported = export(bundle, args.format, args.out or default, name=args.bundle)
+        print(f"{args.bundle}: {exported.line()}")
 
     return run_command("chatemg-export", body)
 
