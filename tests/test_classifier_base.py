@@ -156,5 +156,6 @@ def test_cholesky_shrinkage_lda_is_scikit_learns_lsqr_lda(shrinkage):
     theirs.fit(features, y)
     np.testing.assert_allclose(ours.predict_proba(query), theirs.predict_proba(query), atol=1e-5)
     np.testing.assert_allclose(ours.means_, theirs.means_, atol=1e-6)
+    np.testing.assert_allclose(ours.covariance_, theirs.covariance_, rtol=1e-6, atol=1e-8)
     with pytest.raises(ValueError, match="pooled covariance is singular"):
         ShrinkageLDA(0.0).fit(features, y)  # 120 windows, 128 features, no shrinkage

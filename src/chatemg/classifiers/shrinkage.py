@@ -11,6 +11,12 @@ system is solved exactly by a Cholesky factorisation (~1/10 of the work). The co
 estimated with scikit-learn's public estimators (``StandardScaler``, ``ledoit_wolf``,
 ``empirical_covariance``, ``shrunk_covariance``) the way its LDA does; the tests check the
 probabilities against scikit-learn's ``lsqr`` LDA.
+
+A fixed shrinkage on fewer windows than features (the cross-validated search's 41 fits a
+recording: 8 shrinkages x 5 folds and the refit) skips even that: its pooled covariance is a
+ridge plus the windows' own low-rank scatter, so the Woodbury identity solves it through a
+windows x windows factorisation (3 s for a 250-window search against ~2.6 min, on the loaded
+2-core machine) and the covariance is formed only when asked for.
 """
 
 from __future__ import annotations
@@ -46,21 +52,61 @@ class ShrinkageLDA(ClassifierMixin, BaseEstimator):
         counts = np.bincount(indices).astype(np.float64)
         self.priors_ = counts / counts.sum() if self.priors is None else np.asarray(self.priors)
         self.means_ = np.stack([x[indices == k].mean(axis=0) for k in range(len(counts))])
-        self.covariance_ = sum(
-            prior * self._covariance(x[indices == k]) for k, prior in enumerate(self.priors_)
-        )
+        fixed = self.shrinkage != "auto" and 0.0 < float(self.shrinkage) < 1.0
+        if fixed and len(x) < x.shape[1]:
+            self._low_rank = self._low_rank_parts(x, indices)
+            self.coef_ = self._low_rank_solve(self.means_.T).T
+        else:
+            self._low_rank = None
+            self._covariance = sum(
+                prior * self._class_covariance(x[indices == k])
+                for k, prior in enumerate(self.priors_)
+            )
+            self.coef_ = self._cholesky_solve(self._covariance, self.means_.T).T
+        self.intercept_ = -0.5 * np.sum(self.means_ * self.coef_, axis=1) + np.log(self.priors_)
+        return self
+
+    @property
+    def covariance_(self) -> np.ndarray:
+        """The pooled covariance; formed on request where the fit solved without it."""
+        if self._low_rank is None:
+            return self._covariance
+        z, ridge = self._low_rank
+        return z.T @ z + ridge * np.eye(z.shape[1])
+
+    def _low_rank_parts(self, x: np.ndarray, indices: np.ndarray) -> tuple[np.ndarray, float]:
+        """A fixed shrinkage's pooled covariance as ``z.T @ z + ridge * I``: each class's
+        ``(1 - a) * empirical + a * mean variance * I``, weighted by its prior. With fewer
+        windows than features, ``z`` (windows x features) is far smaller than the covariance,
+        and the cross-validated search fits 41 of them a recording."""
+        a = float(self.shrinkage)
+        blocks, ridge = [], 0.0
+        for k, prior in enumerate(self.priors_):
+            centred = x[indices == k] - self.means_[k]
+            variance = np.einsum("ij,ij->", centred, centred) / len(centred)  # trace
+            blocks.append(np.sqrt(prior * (1 - a) / len(centred)) * centred)
+            ridge += prior * a * variance / x.shape[1]
+        return np.concatenate(blocks), ridge
+
+    def _low_rank_solve(self, rhs: np.ndarray) -> np.ndarray:
+        """``(z.T @ z + ridge * I)^-1 @ rhs`` by the Woodbury identity: one Cholesky of the
+        windows x windows ``ridge * I + z @ z.T`` instead of the features x features one."""
+        z, ridge = self._low_rank
+        inner = z @ z.T + ridge * np.eye(len(z))
+        return (rhs - z.T @ cho_solve(cho_factor(inner, lower=True), z @ rhs)) / ridge
+
+    @staticmethod
+    def _cholesky_solve(covariance: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         try:
-            factor = cho_factor(self.covariance_, lower=True)
+            factor = cho_factor(covariance, lower=True)
         except LinAlgError:  # shrinkage 0 on too few windows: singular, as lsqr would be too
             raise ValueError(
                 "the pooled covariance is singular (shrinkage 0 with fewer windows than"
                 " features); use shrinkage='auto' or a value above 0"
             ) from None
-        self.coef_ = cho_solve(factor, self.means_.T).T
-        self.intercept_ = -0.5 * np.sum(self.means_ * self.coef_, axis=1) + np.log(self.priors_)
-        return self
+        return cho_solve(factor, rhs)
 
-    def _covariance(self, x: np.ndarray) -> np.ndarray:
+    def _class_covariance(self, x: np.ndarray) -> np.ndarray:
         if self.shrinkage == "auto":  # Ledoit-Wolf on standardised features, scaled back
             scaler = StandardScaler().fit(x)
             covariance = ledoit_wolf(scaler.transform(x))[0]
