@@ -22,6 +22,7 @@ LENGTHS = {paper.WINDOW_LENGTH: "WINDOW_LENGTH", paper.PROMPT_LENGTH: "PROMPT_LE
 NOT_THE_PROTOCOL = {
     ("generators/networks/model.py", "n_embd=256"): "the paper network's width, not a length",
     ("report/plots.py", "quantize(256,"): "a PNG palette's colours",
+    ("session/export.py", "CHECK_WINDOWS = 256"): "the parity check's batch size, not a length",
 }
 
 
