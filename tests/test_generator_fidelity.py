@@ -95,6 +95,55 @@ def test_the_lag_one_autocorrelation_of_ar1_changes_is_its_coefficient():
     assert out["step_size"] < out["step_size_real"]  # sd 1 against 1 / sqrt(1 - 0.25)
 
 
+def _walk(changes: np.ndarray) -> np.ndarray:
+    """Windows ``(W, PROMPT + S, C)``: a flat prompt at 500, then the ``changes`` ``(W, S, C)``."""
+    flat = np.full((changes.shape[0], PROMPT, changes.shape[2]), 500.0)
+    return np.concatenate([flat, 500.0 + np.cumsum(changes, axis=1)], axis=1)
+
+
+def test_the_step_size_ratio_and_the_burst_rate_of_hand_made_changes():
+    # real: 19 changes of +1 and one of +20 per window and channel, mean |change| 39 / 20 = 1.95,
+    # so a burst is a change above 3 x 1.95 = 5.85: the +20, one in 20
+    real_changes = np.ones((4, 20, 8))
+    real_changes[:, 7] = 20.0
+    even = np.full((4, 20, 8), 2.0)  # steps of +2: a little larger, never a burst
+    bursty = even.copy()
+    bursty[:, ::5] = -6.0  # 4 of 20 changes of size 6, above 5.85
+    real = _walk(real_changes)
+    out = continuation_fidelity(real, _walk(even), PROMPT)
+    assert out["step_size_ratio"] == pytest.approx(2.0 / 1.95)
+    assert out["burst_rate_real"] == pytest.approx(0.05) and out["burst_rate"] == 0.0
+    out = continuation_fidelity(real, _walk(bursty), PROMPT)
+    assert out["burst_rate"] == pytest.approx(0.2)
+    np.testing.assert_allclose(out["burst_rate_per_channel"], 0.2)
+    assert out["step_size_ratio"] == pytest.approx((16 * 2 + 4 * 6) / 20 / 1.95)
+    # a real set that never moves has no step to compare with and no burst threshold
+    still = continuation_fidelity(_walk(np.zeros((4, 20, 8))), _walk(even), PROMPT)
+    assert math.isnan(still["step_size_ratio"]) and math.isnan(still["burst_rate"])
+
+
+def test_the_cross_channel_correlation_of_changes_is_one_when_channels_move_together():
+    rng = np.random.default_rng(4)
+    shared = rng.normal(0, 2, (50, 30, 1))
+    together = np.repeat(shared, 8, axis=2)  # every channel the same change at each step
+    alone = rng.normal(0, 2, (50, 30, 8))  # each channel its own
+    out = continuation_fidelity(_walk(together), _walk(alone), PROMPT)
+    assert out["cross_corr_changes_real"] == pytest.approx(1.0)
+    assert out["cross_corr_changes"] == pytest.approx(0.0, abs=0.03)
+    # half of each change shared: correlation var(shared) / (var(shared) + var(own)) = 1 / 2
+    half = continuation_fidelity(_walk(together), _walk(shared + alone), PROMPT)
+    assert half["cross_corr_changes"] == pytest.approx(0.5, abs=0.05)
+
+
+def test_the_lag_ten_autocorrelation_of_a_burst_and_its_reversion():
+    # ten steps up, ten down, five times over: each change is undone ten steps later
+    square = np.where(np.arange(100) % 20 < 10, 1.0, -1.0)
+    changes = np.broadcast_to(square[None, :, None], (3, 100, 8))
+    out = continuation_fidelity(_walk(changes), _walk(changes), PROMPT)
+    assert out["ac10_changes_real"] == pytest.approx(-90 / 100)  # -1 at each of 90 lags
+    assert out["ac10_changes"] == pytest.approx(out["ac10_changes_real"])
+
+
 def test_fidelity_refuses_unpaired_sets_and_a_continuation_of_one_step():
     with pytest.raises(ValueError, match="alike"):
         continuation_fidelity(np.zeros((3, 40, 8)), np.zeros((2, 40, 8)), PROMPT)
@@ -132,6 +181,8 @@ def test_the_report_table_bolds_a_matching_ac1_and_an_nll_below_the_momentum_flo
         "fidelity/ac1_changes_real": {"open": 0.35, "close": 0.40},
         "nll": {"open": 2.0, "close": 2.6},
         "nll_floor_momentum": {"open": 2.2, "close": 2.4},
+        "fidelity/cross_corr_changes": {"open": 0.06, "close": 0.0},  # the rotation's 0
+        "fidelity/cross_corr_changes_real": {"open": 0.07, "close": 0.07},
     }
     for metric in ("step_size", "step_size_real", "std", "std_real", "ks_changes"):
         values[f"fidelity/{metric}"] = {"open": 1.0, "close": 1.0}
@@ -143,6 +194,9 @@ def test_the_report_table_bolds_a_matching_ac1_and_an_nll_below_the_momentum_flo
     assert body[0][ac1].text == "0.30 / 0.35"
     assert [cells[nll].bold for cells in body] == [True, False]
     assert body[1][header.index("Corr. dist.")].text == "–"  # not logged
+    cross = header.index("Cross-corr. changes")
+    assert [cells[cross].bold for cells in body] == [True, False]  # within 0.02 of the real
+    assert body[0][header.index("Burst rate")].text == "– / –"  # not logged
 
 
 def test_the_report_copies_each_datasets_samples_panel_from_its_chatemg_run(tmp_path, monkeypatch):

@@ -35,10 +35,13 @@ from chatemg.provenance import git_sha
 #: The measures of ``chatemg.generators.scoring.fidelity`` a synthetic job logs per intent (fields
 #: of :class:`chatemg.synthesis.Quality`, metrics ``fidelity/<name>/<intent>``): the memory, size
 #: and spread of the generated one-step changes beside the real ones, and what is lost across
-#: channels. ``benchmarks/generator_quality.py`` prints them all.
+#: channels: how the changes of one step correlate across channels, the step size ratio, the
+#: reversion ten steps on (lag-10 autocorrelation of changes) and the burst rate.
+#: ``benchmarks/generator_quality.py`` prints them all.
 FIDELITY_FIELDS = (
     "ac1_changes", "ac1_changes_real", "step_size", "step_size_real", "std", "std_real",
-    "ks_changes", "corr_distance",
+    "ks_changes", "corr_distance", "cross_corr_changes", "cross_corr_changes_real",
+    "step_size_ratio", "ac10_changes", "ac10_changes_real", "burst_rate", "burst_rate_real",
 )  # fmt: skip
 
 #: What a synthetic job logs per intent as ``<metric>/<intent>``: each field of

@@ -26,6 +26,8 @@ from chatemg.report.tables import Cell, QualityRow, in_brackets
 SAMPLES_ARTIFACT = "figures/samples.png"
 #: The lag-1 autocorrelation of the generated changes counts as matching the real one within this.
 AC1_TOLERANCE = 0.1
+#: The cross-channel correlation of changes counts as matching the real one within this (issue 49).
+CROSS_CORR_TOLERANCE = 0.02
 #: (column, generated metric, its real twin or None, how close to it is bold or None)
 FIDELITY_COLUMNS = (
     ("AC1 changes", "fidelity/ac1_changes", "fidelity/ac1_changes_real", AC1_TOLERANCE),
@@ -33,7 +35,14 @@ FIDELITY_COLUMNS = (
     ("Std", "fidelity/std", "fidelity/std_real", None),
     ("KS changes", "fidelity/ks_changes", None, None),
     ("Corr. dist.", "fidelity/corr_distance", None, None),
-)
+    (
+        "Cross-corr. changes", "fidelity/cross_corr_changes", "fidelity/cross_corr_changes_real",
+        CROSS_CORR_TOLERANCE,
+    ),
+    ("Step ratio", "fidelity/step_size_ratio", None, None),
+    ("AC10 changes", "fidelity/ac10_changes", "fidelity/ac10_changes_real", None),
+    ("Burst rate", "fidelity/burst_rate", "fidelity/burst_rate_real", None),
+)  # fmt: skip
 
 CAPTION = (
     "Generated against real continuations of the same query prompts (generated / real; steps"
@@ -43,8 +52,12 @@ CAPTION = (
     " Std: standard deviation over the generated steps of a window; KS changes: two-sample"
     " Kolmogorov-Smirnov distance between the generated and real one-step changes (0 ="
     " same distribution); Corr. dist.: Frobenius distance between the generated and real"
-    " cross-channel correlation matrices. NLL (momentum floor): teacher-forced cross-entropy"
-    " beside a predictor of the next change from the previous one fitted on the training chunks"
+    " cross-channel correlation matrices; Cross-corr. changes: mean correlation of two channels'"
+    f" changes at one step (bold = within {CROSS_CORR_TOLERANCE} of the real); Step ratio:"
+    " generated over real step size; AC10 changes: lag-10 autocorrelation of the changes (negative:"
+    " a burst reverts ten steps on); Burst rate: share of changes larger than three times the"
+    " real step size of the channel. NLL (momentum floor): teacher-forced cross-entropy beside"
+    " a predictor of the next change from the previous one fitted on the training chunks"
     " (bold = below it)."
 )
 

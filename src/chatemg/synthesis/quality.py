@@ -72,6 +72,13 @@ class Quality:
     std_real: float
     ks_changes: float
     corr_distance: float
+    cross_corr_changes: float
+    cross_corr_changes_real: float
+    step_size_ratio: float
+    ac10_changes: float
+    ac10_changes_real: float
+    burst_rate: float
+    burst_rate_real: float
 
 
 def continuation_quality(

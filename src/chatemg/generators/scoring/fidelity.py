@@ -16,13 +16,23 @@ twin, of the real continuations of the same prompts:
   channels rolled by one, the error a generator that mixed up the channels would make;
 - ``std``: standard deviation over the generated steps, per window;
 - ``ac1``, ``ac10`` (values) and ``ac1_changes``, ``ac10_changes`` (one-step changes):
-  autocorrelation at lag 1 and 10, each window demeaned, pooled over windows;
+  autocorrelation at lag 1 and 10, each window demeaned, pooled over windows (a negative
+  ``ac10_changes`` is the reversion of a burst ten steps later);
 - ``ks_changes``: two-sample Kolmogorov-Smirnov distance between the generated and the real
   one-step changes; ``step_size``: their mean absolute value; ``boundary_jump``: the size of
-  the first one, from the last prompt step;
+  the first one, from the last prompt step; ``step_size_ratio``: the generated ``step_size``
+  over the real one (both means over channels; 1 when steps have the real size, NaN when the
+  real continuations do not move);
+- ``burst_rate``: the share of one-step changes whose absolute value exceeds
+  :data:`BURST_FACTOR` times the real continuations' ``step_size`` of that channel, the same
+  threshold for both sets, so that a generator whose steps are too small or too evenly sized
+  bursts too rarely (real envelopes move in bursts; a Laplace distribution of changes has
+  e^-3 = 5 % of them there, a Gaussian 1.7 %); NaN for a channel whose real continuations do
+  not move;
 - ``corr_distance`` (values) and ``corr_distance_changes``: Frobenius distance between the
-  generated and the real cross-channel correlation matrices; ``cross_corr_changes``: the mean
-  off-diagonal correlation of the changes (0 when channels move independently);
+  generated and the real cross-channel correlation matrices; ``cross_corr_changes`` (and its
+  twin ``cross_corr_changes_real``): the mean off-diagonal correlation of the changes of one
+  step (0 when channels move independently, as the plain rotation draws them);
 - ``reversion`` (with the training pool's mean level per channel): the least-squares slope of
   ``level`` on the distance from the prompt's end to the pool's level, 0 when a continuation
   stays where the patient's prompt left off and 1 when it returns to the pool's level.
@@ -37,10 +47,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import ks_2samp
 
+#: A one-step change is a burst when its size exceeds this many times the real continuations'
+#: mean absolute change of its channel (``burst_rate``, the module doc).
+BURST_FACTOR = 3.0
+
 #: Measures that :func:`continuation_fidelity` also returns per channel, as ``<name>_per_channel``.
 PER_CHANNEL = (
     "level_error", "std", "std_real", "step_size", "step_size_real",
-    "ac1_changes", "ac1_changes_real",
+    "ac1_changes", "ac1_changes_real", "burst_rate", "burst_rate_real",
 )  # fmt: skip
 
 
@@ -75,6 +89,13 @@ def _correlation(series: np.ndarray) -> np.ndarray:
 def _off_diagonal_mean(matrix: np.ndarray) -> float:
     """The mean correlation between two different channels."""
     return float(matrix[~np.eye(len(matrix), dtype=bool)].mean())
+
+
+def _burst_rate(changes: np.ndarray, threshold: np.ndarray) -> np.ndarray:
+    """Per channel ``(C,)``: the share of ``changes`` ``(W, S, C)`` whose absolute value exceeds
+    ``threshold`` ``(C,)``; NaN where the threshold is 0 (a channel the real set never moves)."""
+    rate = (np.abs(changes) > threshold).mean(axis=(0, 1))
+    return np.where(threshold > 0, rate, np.nan)
 
 
 def _side(
@@ -156,6 +177,9 @@ def continuation_fidelity(
     channels["level_error_rolled"] = np.abs(np.roll(made["levels"], 1, axis=1) - paired).mean(
         axis=0
     )
+    threshold = BURST_FACTOR * actual["step_size"]  # the real set's, for both sets
+    channels["burst_rate"] = _burst_rate(made["changes"], threshold)
+    channels["burst_rate_real"] = _burst_rate(actual["changes"], threshold)
     channels["ks_changes"] = np.array(
         [
             ks_2samp(made["changes"][..., c].ravel(), actual["changes"][..., c].ravel()).statistic
@@ -170,4 +194,6 @@ def continuation_fidelity(
     )
     out["cross_corr_changes"] = _off_diagonal_mean(made["corr_changes"])
     out["cross_corr_changes_real"] = _off_diagonal_mean(actual["corr_changes"])
+    real_step = out["step_size_real"]
+    out["step_size_ratio"] = out["step_size"] / real_step if real_step > 0 else float("nan")
     return out
