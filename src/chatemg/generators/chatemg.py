@@ -9,6 +9,12 @@ key-value-cached sampler
 :class:`TwoBranchGenerator` is what it shares with the variational alternative
 (:class:`chatemg.generators.variational.VariationalGenerator`): seeded training, completion,
 save, load and settings; a subclass names its network and its sampler.
+
+``generator=chatemg_joint`` is ChatEMG with the channels of a step drawn jointly
+(``model.joint_channels``, :mod:`chatemg.generators.networks.model`): trained, stored and
+reloaded like the others, its option part of its reuse key (left out of the key while off, so
+the models stored before it keep theirs). It decodes with the eager step only: ``compile``
+``auto`` decodes it eagerly, and an engine's name is refused when the generator is made.
 """
 
 from __future__ import annotations
@@ -53,6 +59,11 @@ class TwoBranchGenerator(TrainedGenerator):
         # checked here, not at the first sampling call: a mode that names nothing fails
         # before the training run, not after it
         self.compile = compile_mode(self.compile)
+        if getattr(self.model, "joint_channels", False) and self.compile not in ("off", "auto"):
+            raise ValueError(
+                f"compile {self.compile!r}: model.joint_channels (channels drawn jointly)"
+                " decodes with the eager step only; use compile off"
+            )
         self.network: TwoBranchBackbone | None = None
         self.result: TrainResult | None = None
         self.snapshots: dict[int, dict[str, torch.Tensor]] = {}  # filled by fit, saved
@@ -102,7 +113,7 @@ class TwoBranchGenerator(TrainedGenerator):
         train = asdict(self.train)
         if not train["snapshot_steps"]:  # a run without snapshots keeps the key it always had
             del train["snapshot_steps"]
-        return {"model": asdict(self.model), "train": train} | snapshot
+        return {"model": self.model.recorded(), "train": train} | snapshot
 
     def context_length(self) -> int:
         """The network's ``block_size``: the steps it attends over."""
@@ -177,7 +188,8 @@ class TwoBranchGenerator(TrainedGenerator):
             raise RuntimeError(f"{type(self).__name__}.save() before fit()")
         torch.save(self.network.state_dict(), directory / WEIGHTS)
         result = asdict(self.result) if self.result else None
-        (directory / CONFIG).write_text(json.dumps({"model": asdict(self.model), "result": result}))
+        saved = {"model": self.model.recorded(), "result": result}
+        (directory / CONFIG).write_text(json.dumps(saved))
         if self.snapshots:
             (directory / SNAPSHOTS).mkdir()
             for step, state in self.snapshots.items():
@@ -246,7 +258,9 @@ class ChatEMGGenerator(TwoBranchGenerator):
         ``windows`` is ``(N, L <= block_size + 1, 8)``; every channel takes its turn at index 0
         (the rotations generation uses), and every step after the first is predicted from the
         steps before it: the same targets as
-        :meth:`~chatemg.generators.scoring.scores.StepChangeFloor.nll` on the same windows.
+        :meth:`~chatemg.generators.scoring.scores.StepChangeFloor.nll` on the same windows. A
+        joint model predicts channel ``r`` also from channels ``0..r-1`` of the same step, as it
+        draws them, so its mean over the channels is the joint likelihood of a step per value.
         """
         if self.network is None:
             raise RuntimeError(f"{type(self).__name__}.nll() before fit() or load()")
@@ -257,10 +271,14 @@ class ChatEMGGenerator(TwoBranchGenerator):
             )
         total, count = 0.0, 0
         self.network.eval()
+        joint = self.model.joint_channels
         for r in range(x.shape[2]):
             rotated = rotate_channels(x, r)
             for part in rotated.to(self.device).split(batch_size):
-                logits, _ = self.network(part[:, :-1])
+                if joint:  # channels 0..r-1 of each next step drawn before channel r
+                    logits, _ = self.network(part[:, :-1], part[:, 1:], drawn=r)
+                else:
+                    logits, _ = self.network(part[:, :-1])
                 total += float(
                     F.cross_entropy(
                         logits.reshape(-1, logits.size(-1)), part[:, 1:, 0].reshape(-1),

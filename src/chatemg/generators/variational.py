@@ -55,6 +55,8 @@ class VariationalConfig(ChatEMGConfig):
             raise ValueError(f"kl_weight must be >= 0, got {self.kl_weight}")
         if self.step_prior:
             raise ValueError("step_prior biases ChatEMG's value logits; the variational has none")
+        if self.joint_channels:
+            raise ValueError("joint_channels is ChatEMG's joint draw; the variational has none")
 
 
 def variational_preset(name: str, **overrides: Any) -> VariationalConfig:

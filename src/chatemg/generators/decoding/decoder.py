@@ -48,6 +48,13 @@ off their defaults included, so a change to either that the other does not follo
 
 The results equal the model's own forward pass up to float rounding. The decoder snapshots the
 backbone's weights: build a new one after the model changes.
+
+A model whose channels are drawn jointly (``ChatEMGConfig.joint_channels``) needs, for channel
+``k``, the changes of the channels drawn before it at the same step, which the pass over the
+rotations cannot know: for such a model the decoder's outputs are the head's first (latent)
+layer, one row per (sample, rotation) as always, and the sampler finishes the head channel by
+channel (:meth:`~chatemg.generators.networks.model.ChatEMG.joint_logits`). The transformer pass
+and its cache are the same.
 """
 
 from __future__ import annotations
@@ -209,6 +216,8 @@ class RotationDecoder:
         self.head_rest = model.head[1:]  # empty for head="linear"; GELU MLP for "mlp3"
         self.readout = model.readout  # the final projection: ChatEMG's tied LM head, or other
         self.n_outputs = model.n_outputs
+        # joint draw: the outputs are the latent layer's, the sampler finishes the head
+        self.joint = bool(getattr(config, "joint_channels", False))
 
     def _carve(self, shape: tuple[int, ...], storage: torch.Tensor | None) -> torch.Tensor:
         """An uninitialised tensor of ``shape``, from the front of ``storage`` when given, so
@@ -262,10 +271,13 @@ class RotationDecoder:
 
     def _head(self, x: torch.Tensor, current: torch.Tensor, previous: torch.Tensor) -> torch.Tensor:
         """Both branches' last hidden states (2, R, C) and each row's current and previous
-        channel-0 values (R,) -> the model's outputs (R, n_outputs)."""
+        channel-0 values (R,) -> the model's outputs (R, n_outputs); for a joint model the
+        head's latent layer (R, C), which the sampler finishes (module doc)."""
         R, C = x.size(1), self.config.n_embd
         x = F.layer_norm(x, (C,), eps=self.eps_f)
         z = torch.addmm(self.b_head, x.transpose(0, 1).reshape(R, BRANCHES * C), self.w_head)
+        if self.joint:
+            return z
         return self.readout(self.head_rest(z), current, previous)
 
     @torch.inference_mode()

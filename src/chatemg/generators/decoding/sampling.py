@@ -26,6 +26,17 @@ The cache has two decoding steps, picked by ``compile`` (``generator.compile``):
 (:mod:`~chatemg.generators.decoding.static_decoder`), run by the engine the mode names, asked
 once per call (:mod:`~chatemg.generators.decoding.engines`). Their outputs agree up to float
 rounding, so their samples differ only where a draw is a near-tie.
+
+A ChatEMG whose channels are drawn jointly (``ChatEMGConfig.joint_channels``) draws a step's
+channels in the order 0..7, channel ``k`` from logits that read the changes of channels
+``0..k-1`` just drawn (:meth:`~chatemg.generators.networks.model.ChatEMG.joint_logits`). Both
+algorithms do so: the reference runs rotation ``k`` after channel ``k - 1`` is drawn; the cache
+keeps its one batched pass over the rotations per step, which gives the head's latent layer
+(the pass cannot depend on the step it predicts), and then re-runs only the rest of the head, one
+rotation's rows at a time. The random numbers are the same ``(sample, step, channel)`` ones, so
+a joint model whose joint table is zero samples exactly what its plain twin does. The joint draw
+runs on the eager step only: ``compile`` ``auto`` decodes it eagerly and an engine's name is
+refused.
 """
 
 from __future__ import annotations
@@ -45,8 +56,8 @@ import torch
 from chatemg.generators.decoding import engines, static_decoder
 from chatemg.generators.decoding.cost import kv_bytes_per_position
 from chatemg.generators.decoding.decoder import RotationDecoder
-from chatemg.generators.decoding.engines import CompileMode, Engine, Step
-from chatemg.generators.networks.channels import rotate_channels
+from chatemg.generators.decoding.engines import CompileMode, Engine, Step, compile_mode
+from chatemg.generators.networks.channels import rotate_channels, rotation_order
 from chatemg.generators.networks.model import ChatEMGConfig, TwoBranchBackbone
 
 Samples = torch.Tensor | tuple[torch.Tensor, torch.Tensor]
@@ -160,6 +171,11 @@ class CategoricalDraw(Draw):
         return sample_next(outputs, noise, self.temperature, self.top_k)
 
 
+def _joint(model: TwoBranchBackbone) -> bool:
+    """Whether the model draws a step's channels jointly (``ChatEMGConfig.joint_channels``)."""
+    return bool(getattr(model.config, "joint_channels", False))
+
+
 def _checked(
     model: TwoBranchBackbone, prompts: torch.Tensor, length: int, n_per_prompt: int
 ) -> torch.Tensor:
@@ -215,10 +231,19 @@ def _sample_naive(
     with _eval_mode(model):
         for s in range(steps):
             seq = history[:, : P + s]
-            rotations = [model.next_output(rotate_channels(seq, r)) for r in range(n)]
-            outputs = torch.stack(rotations, dim=1)  # (total, n, n_outputs)
-            tokens = draw(outputs.view(total * n, -1), noise[:, s].reshape(-1))
-            out[:, P + s] = tokens.view(total, n)
+            if _joint(model):  # channel r after 0..r-1, reading their (drawn or forced) tokens
+                rotations = []
+                for r in range(n):
+                    order = rotation_order(n, r)
+                    following = history[:, P + s][:, order]
+                    rotations.append(model.next_output(rotate_channels(seq, r), following, r))
+                    out[:, P + s, r] = draw(rotations[-1], noise[:, s, r])
+                outputs = torch.stack(rotations, dim=1)
+            else:
+                rotations = [model.next_output(rotate_channels(seq, r)) for r in range(n)]
+                outputs = torch.stack(rotations, dim=1)  # (total, n, n_outputs)
+                tokens = draw(outputs.view(total * n, -1), noise[:, s].reshape(-1))
+                out[:, P + s] = tokens.view(total, n)
             if return_outputs:
                 all_outputs.append(outputs)
     return (out, torch.stack(all_outputs, dim=1)) if return_outputs else out
@@ -279,6 +304,33 @@ def _even(total: int, most: int) -> int:
     return -(-total // parts)
 
 
+def _draw_jointly(
+    model: TwoBranchBackbone,
+    latents: torch.Tensor,
+    out: torch.Tensor,
+    t: int,
+    noise: torch.Tensor,
+    draw: Draw,
+    outputs: torch.Tensor | None,
+) -> None:
+    """Step ``t + 1`` of ``out`` (S, length, n), one channel after another in the order
+    0..n-1: ``latents`` (S, n, C) is the head's latent layer of each (sample, rotation), and
+    rotation r's logits read the changes of channels 0..r-1 just drawn (the module doc);
+    ``noise`` (S, n); the logits go into ``outputs`` (S, n, V) where given."""
+    n = out.size(2)
+    current = out[:, t]
+    previous = out[:, t - 1] if t > 0 else current  # as previous_values() has it
+    following = out[:, t + 1]  # a view: each channel's draw lands in out
+    for r in range(n):
+        order = rotation_order(n, r)
+        logits = model.joint_logits(
+            latents[:, r], current[:, order], previous[:, r], following[:, order], r
+        )
+        if outputs is not None:
+            outputs[:, r] = logits
+        following[:, r] = draw(logits, noise[:, r])
+
+
 def _complete(
     step: Step,
     prefix: torch.Tensor,
@@ -288,10 +340,12 @@ def _complete(
     noise: torch.Tensor,
     outputs_out: torch.Tensor | None,
     draw: Draw,
+    joint: TwoBranchBackbone | None = None,
 ) -> None:
     """Decode p * m samples into ``out`` (p * m, length, n), prompt-major, whose p prompts
     are in ``prefix``; ``first_outputs`` (p * n, K) is the prefill's prediction of the first
-    new step, shared by each prompt's m completions."""
+    new step, shared by each prompt's m completions. ``joint``: the model whose head finishes
+    a joint draw (:func:`_draw_jointly`; the outputs are then its latent layer's)."""
     S, length, n = out.shape
     p, P = prefix.size(3), prefix.size(-2)
     m = S // p
@@ -301,6 +355,10 @@ def _complete(
             t = P + s - 1
             current, previous = out[:, t].view(p, m, n), out[:, t - 1].view(p, m, n)
             outputs = step(current, previous, t, prefix, suffix)  # (S * n, K)
+        if joint is not None:
+            kept = outputs_out[:, s] if outputs_out is not None else None
+            _draw_jointly(joint, outputs.view(S, n, -1), out, P + s - 1, noise[:, s], draw, kept)
+            continue
         if outputs_out is not None:
             outputs_out[:, s] = outputs.view(S, n, -1)
         tokens = draw(outputs, noise[:, s].reshape(-1))
@@ -351,7 +409,7 @@ def _decode(
                 chunk_outputs = outputs_out[rows] if outputs_out is not None else None
                 _complete(
                     step, prefix, suffix, first_outputs, out[rows], noise[rows],
-                    chunk_outputs, draw,
+                    chunk_outputs, draw, model if decoder.joint else None,
                 )  # fmt: skip
     return out, outputs_out
 
@@ -418,7 +476,12 @@ def _sample_cached(
         model.config, P, length, N, n_per_prompt, model.n_outputs, budget, max_batch
     )
     args = (model, prompts, length, noise, draw, n_per_prompt, plan, return_outputs)
-    engine = engines.step_engine(compile, total * steps, prompts.device)
+    if _joint(model) and compile_mode(compile) not in ("off", "auto"):
+        raise ValueError(
+            f"compile {compile!r}: a model whose channels are drawn jointly"
+            " (model.joint_channels) decodes with the eager step only; use compile off"
+        )
+    engine = None if _joint(model) else engines.step_engine(compile, total * steps, prompts.device)
     if engine is not None:
         out, outputs = _whole_chunks(*args, engine)
     else:
@@ -461,7 +524,8 @@ def sample(
     up to float rounding, so its samples differ only where a draw is a near-tie; ``auto``, the
     static step compiled for calls large enough to repay the compile (the modes and engines:
     :mod:`chatemg.generators.decoding.engines`). ``off`` never imports the compiler nor an
-    engine.
+    engine. A joint model (``model.joint_channels``, the module doc) decodes eagerly: ``auto``
+    runs the eager step for it and an engine's name is refused.
     """
     if not cached:
         return _sample_naive(

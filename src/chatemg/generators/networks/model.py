@@ -19,12 +19,31 @@ gets the other channels by rotating the electrodes so each one in turn sits at i
 :class:`TwoBranchBackbone` is everything up to the head's latent layer; a subclass adds the
 readout (the final projection): :class:`ChatEMG` the tied LM head (logits over the 1000 values),
 the variational alternative (:mod:`chatemg.generators.variational`) a mean and a log-variance.
+
+*Channels drawn jointly* (``joint_channels``, ChatEMG only; off in every preset): the rotation
+draws each channel alone at every step, so the changes of two channels at one step are
+independent given the past, where real ones correlate. A joint model draws the channels of a
+step in the fixed order 0..7 and lets channel ``k`` read the changes of channels ``0..k-1``
+already drawn at that step. In the frame of rotation ``k`` (which predicts channel ``k``) those
+are the last ``k`` positions ``n - k .. n - 1``, so the model reads, per position ``j = 1..n-1``
+of the next step, the change ``x[t+1, j] - x[t, j]`` clipped to ``-joint_reach..joint_reach``
+where ``j >= n - drawn``, and a "not drawn yet" mark elsewhere (position 0, the one predicted,
+is never read). One row of :attr:`ChatEMG.joint_table` per (position, change or mark) holds two
+things, summed over the positions: a shift of the head's latent layer's output (what the rest of
+the head and the LM head read), and a logit per change ``-joint_reach..joint_reach`` from the
+current value (added like the step prior's). The second is what makes the draw follow the
+channels before it: a tied LM head reads the latent as a function of the *value*, and no fixed
+latent shift moves a peaked distribution by ``+d`` from wherever the current value is. The table
+starts at zero, so an untrained joint model is its plain twin. Training is teacher-forced (the
+true same-step changes, :meth:`ChatEMG.forward`), the transformer pass and its cache are
+unchanged, and sampling re-runs only the head per channel
+(:func:`chatemg.generators.decoding.sampling.sample`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Any, Literal
 
 import torch
@@ -135,6 +154,12 @@ class ChatEMGConfig:
     # > 0 (with step_prior): one row of those logits per previous change, clipped to
     # -momentum_reach..momentum_reach, started at the momentum floor (scores.momentum_floor)
     momentum_reach: int = 0
+    # channels drawn jointly within a step, 0..7 in turn, each reading the changes of those
+    # drawn before it (module doc); off: every channel drawn alone, as the paper's rotation
+    joint_channels: bool = False
+    # the same-step changes a joint model reads, and the change logits it adds, span
+    # -joint_reach..joint_reach (a larger change reads as the largest)
+    joint_reach: int = 20
 
     def __post_init__(self) -> None:
         if self.n_embd % self.n_head != 0:
@@ -149,6 +174,8 @@ class ChatEMGConfig:
             raise ValueError(
                 f"momentum_reach must be 0, or > 0 with step_prior=True; got {self.momentum_reach}"
             )
+        if self.joint_reach < 1:
+            raise ValueError(f"joint_reach must be >= 1, got {self.joint_reach}")
         for name in ("dropout", "attn_dropout"):
             p = getattr(self, name)
             if p is not None and not 0.0 <= p < 1.0:
@@ -158,6 +185,15 @@ class ChatEMGConfig:
     def attention_dropout(self) -> float:
         """The dropout probability on the attention weights (``attn_dropout`` resolved)."""
         return self.dropout if self.attn_dropout is None else self.attn_dropout
+
+    def recorded(self) -> dict[str, Any]:
+        """The fields that say which model this is (a reuse key's and a stored config's): all of
+        them, but the joint draw's while it is off, so that a model trained before the option
+        existed keeps its key."""
+        fields = asdict(self)
+        if not self.joint_channels:
+            del fields["joint_channels"], fields["joint_reach"]
+        return fields
 
 
 PRESETS: dict[str, ChatEMGConfig] = {
@@ -372,6 +408,10 @@ class ChatEMG(TwoBranchBackbone):
     at every value separately (the diagnosis in ``benchmarks/generator_quality.md``: 400 steps
     did not teach it). Started at :func:`~chatemg.generators.scoring.scores.momentum_floor`, the
     untrained model is the momentum floor.
+
+    With ``joint_channels`` the prediction also reads the changes of the channels drawn before
+    channel 0 at the step it predicts (the module doc): :meth:`joint_logits`, taught by
+    :meth:`forward` on the true next step and drawn channel by channel by the sampler.
     """
 
     def _make_readout(self) -> None:
@@ -380,6 +420,59 @@ class ChatEMG(TwoBranchBackbone):
         self.wte.weight = self.lm_head.weight  # weight tying, as nanoGPT and the reference
         if self.config.step_prior:  # changes -(V-1)..V-1, a row per previous change
             self.step_logits = nn.Parameter(torch.zeros(self.prior_rows, 2 * V - 1))
+        if self.config.joint_channels:
+            n, reach = self.config.n_channels, self.config.joint_reach
+            # a row per (position 1..n-1, change -reach..reach or "not drawn yet"); columns: the
+            # latent shift (n_embd), then a logit per change -reach..reach from the current
+            # value; zeros, which the weight init leaves alone: untrained, the plain model
+            width = self.config.n_embd + 2 * reach + 1
+            self.joint_table = nn.Parameter(torch.zeros((n - 1) * (2 * reach + 2), width))
+            offsets = torch.arange(n - 1) * (2 * reach + 2)
+            self.register_buffer("joint_offsets", offsets, persistent=False)
+
+    def joint_rows(
+        self, current: torch.Tensor, following: torch.Tensor, drawn: int | torch.Tensor
+    ) -> torch.Tensor:
+        """The rows of :attr:`joint_table` (..., n - 1) that positions ``1 .. n - 1`` read.
+
+        ``current`` (..., n) holds the tokens of the step predicted from, ``following`` (..., n)
+        the next step's, read only at the ``drawn`` (an int, or (...) int64) last positions:
+        the channels drawn before position 0 (rotation ``k`` draws after channels ``0..k-1``,
+        which it puts at positions ``n - k .. n - 1``). The others read "not drawn yet".
+        """
+        n, reach = self.config.n_channels, self.config.joint_reach
+        change = (following[..., 1:] - current[..., 1:]).clamp(-reach, reach) + reach
+        drawn = torch.as_tensor(drawn, device=current.device)
+        known = torch.arange(1, n, device=current.device) >= n - drawn[..., None]
+        return torch.where(known, change, 2 * reach + 1) + self.joint_offsets
+
+    def joint_logits(
+        self,
+        z: torch.Tensor,
+        current: torch.Tensor,
+        previous: torch.Tensor,
+        following: torch.Tensor,
+        drawn: int | torch.Tensor,
+    ) -> torch.Tensor:
+        """A joint model's logits (..., vocab) from ``z`` (..., n_embd), the output of the
+        head's first (latent) layer, ``current`` (..., n) the tokens predicted from,
+        ``previous`` (...) the channel-0 value before ``current``'s (:func:`previous_values`),
+        and ``following`` and ``drawn`` as :meth:`joint_rows` takes them."""
+        C, V, reach = self.config.n_embd, self.config.vocab_size, self.config.joint_reach
+        rows = self.joint_rows(current, following, drawn)
+        term = F.embedding(rows, self.joint_table).sum(dim=-2)  # (..., C + 2 reach + 1)
+        logits = self.readout(self.head[1:](z + term[..., :C]), current[..., 0], previous)
+        values = current[..., :1] + torch.arange(-reach, reach + 1, device=current.device)
+        inside = (values >= 0) & (values < V)  # changes that stay in the vocabulary
+        return logits.scatter_add(-1, values.clamp(0, V - 1), term[..., C:] * inside)
+
+    def teacher_drawn(self, idx: torch.Tensor) -> torch.Tensor:
+        """(B, T) int64: how many channels precede channel 0 at each training position,
+        ``(b + t) % n``: every count ``0 .. n - 1`` equally often, as generation draws them,
+        staggered over a batch's rows so that no position always has the same."""
+        B, T = idx.shape[:2]
+        rows, steps = torch.arange(B, device=idx.device), torch.arange(T, device=idx.device)
+        return (rows[:, None] + steps) % self.config.n_channels
 
     @property
     def prior_rows(self) -> int:
@@ -422,22 +515,54 @@ class ChatEMG(TwoBranchBackbone):
         idx: torch.Tensor,
         targets: torch.Tensor | None = None,
         intent: torch.Tensor | None = None,
+        drawn: int | torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Logits (B, T, vocab) for the next channel-0 value at every step; loss if targets.
 
         ``targets`` (B, T) holds channel 0 shifted by one step; the loss is the cross-entropy
         averaged over all B * T positions. ``intent`` (B,): see :meth:`features`.
+
+        A joint model (``joint_channels``) is teacher-forced on the whole next step: ``targets``
+        is then (B, T, n), its channel 0 the target and its last ``drawn`` channels (an int, or
+        (B, T); :meth:`teacher_drawn` by default) the ones drawn before it (:meth:`joint_rows`);
+        without targets no channel is drawn.
         """
-        latent = self.head(self.features(idx, intent))
-        logits = self.readout(latent, idx[:, :, 0], previous_values(idx[:, :, 0]))  # (B, T, V)
+        features = self.features(idx, intent)
+        previous = previous_values(idx[:, :, 0])
+        if self.config.joint_channels:
+            if targets is not None and targets.dim() != 3:
+                raise ValueError(
+                    "a joint model (joint_channels) is taught with the whole next step as"
+                    f" targets (B, T, {self.config.n_channels}), got {tuple(targets.shape)}"
+                )
+            if drawn is None:
+                drawn = 0 if targets is None else self.teacher_drawn(idx)
+            following = idx if targets is None else targets  # read only where drawn
+            logits = self.joint_logits(self.head[0](features), idx, previous, following, drawn)
+            targets = None if targets is None else targets[..., 0]
+        else:
+            logits = self.readout(self.head(features), idx[:, :, 0], previous)  # (B, T, V)
         if targets is None:
             return logits, None
         loss = F.cross_entropy(logits.view(-1, logits.size(-1)), targets.reshape(-1))
         return logits, loss
 
-    def next_logits(self, idx: torch.Tensor) -> torch.Tensor:
-        """Logits (B, vocab) at the last step only: generation needs no more (as the reference)."""
-        return super().next_output(idx)
+    def next_logits(
+        self, idx: torch.Tensor, following: torch.Tensor | None = None, drawn: int = 0
+    ) -> torch.Tensor:
+        """Logits (B, vocab) at the last step only: generation needs no more (as the reference).
 
-    def next_output(self, idx: torch.Tensor) -> torch.Tensor:
-        return self.next_logits(idx)  # so a subclass overriding next_logits steers the sampler
+        A joint model also reads ``following`` (B, n), the next step, at its last ``drawn``
+        channels (:meth:`joint_rows`; none without it)."""
+        if not self.config.joint_channels:
+            return super().next_output(idx)
+        z = self.head[0](self.features(idx)[:, -1])
+        current, previous = idx[:, -1], previous_values(idx[:, -2:, 0])[:, -1]
+        if following is None:
+            following, drawn = current, 0
+        return self.joint_logits(z, current, previous, following, drawn)
+
+    def next_output(self, idx: torch.Tensor, *joint: Any) -> torch.Tensor:
+        # so a subclass overriding next_logits steers the sampler; ``joint``: a joint model's
+        # ``following, drawn``
+        return self.next_logits(idx, *joint)

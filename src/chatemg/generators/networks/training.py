@@ -15,6 +15,11 @@ chunks of several intents each with its intent: every batch then carries the win
 as a third tensor, passed to the model's forward as ``intent``, and each intent's chunks are
 split on their own, as that intent's model would split them. Unlabelled chunks take exactly the
 path they always took (the same windows, batches and random draws).
+
+A model whose channels are drawn jointly (``ChatEMGConfig.joint_channels``) is teacher-forced on
+the true changes of the channels drawn before channel 0 at the step it predicts: its targets are
+the whole next step (all channels, rotated as the input), of which the loss scores channel 0
+(:meth:`~chatemg.generators.networks.model.ChatEMG.forward`).
 """
 
 from __future__ import annotations
@@ -48,12 +53,19 @@ from chatemg.recording import N_CHANNELS
 
 class ChunkWindows(Dataset):
     """Every (chunk, start, rotation, flip) window of the chunks, fetched a batch at a time;
-    with :class:`IntentChunks`, each window's intent index comes with it."""
+    with :class:`IntentChunks`, each window's intent index comes with it. ``whole_step``: the
+    targets are every channel of the next step (a joint model's), not channel 0 alone."""
 
     def __init__(
-        self, chunks: Sequence[np.ndarray], length: int, stride: int, rotations: int, flip: bool
+        self,
+        chunks: Sequence[np.ndarray],
+        length: int,
+        stride: int,
+        rotations: int,
+        flip: bool,
+        whole_step: bool = False,
     ) -> None:
-        self.length = length
+        self.length, self.whole_step = length, whole_step
         self.data = torch.from_numpy(np.concatenate(chunks).astype(np.int64))  # (S, 8)
         offsets = np.cumsum([0] + [len(c) for c in chunks[:-1]])
         kept = [i for i, c in enumerate(chunks) if len(c) >= length]
@@ -72,17 +84,19 @@ class ChunkWindows(Dataset):
         return int(self.starts.numel()) * self.variants
 
     def __getitems__(self, indices: list[int]) -> tuple[torch.Tensor, ...]:
-        """``(x, y)``: inputs (B, L - 1, 8) and channel-0 targets (B, L - 1); then the
-        windows' intent indices (B,) when the chunks are :class:`IntentChunks`."""
+        """``(x, y)``: inputs (B, L - 1, 8) and channel-0 targets (B, L - 1) (with
+        ``whole_step``, the next steps (B, L - 1, 8)); then the windows' intent indices (B,)
+        when the chunks are :class:`IntentChunks`."""
         index = torch.as_tensor(indices)
         starts, variants = self.starts[index // self.variants], index % self.variants
         steps = starts[:, None] + torch.arange(self.length)  # (B, L)
         windows = self.data[steps]  # (B, L, 8)
         order = self.orders[variants][:, None, :].expand(-1, self.length, -1)
         windows = torch.gather(windows, 2, order)
+        targets = windows[:, 1:] if self.whole_step else windows[:, 1:, 0]
         if self.intents is None:
-            return windows[:, :-1], windows[:, 1:, 0]
-        return windows[:, :-1], windows[:, 1:, 0], self.intents[index // self.variants]
+            return windows[:, :-1], targets
+        return windows[:, :-1], targets, self.intents[index // self.variants]
 
     def __getitem__(self, index: int) -> tuple[torch.Tensor, ...]:
         return tuple(part[0] for part in self.__getitems__([index]))
@@ -93,10 +107,16 @@ def _identity_collate(batch: Any) -> Any:
 
 
 class ChunkDataModule(L.LightningDataModule):
-    """Training and validation windows from chunks split by chunk (see module doc)."""
+    """Training and validation windows from chunks split by chunk (see module doc);
+    ``whole_step``: targets of every channel (:class:`ChunkWindows`)."""
 
     def __init__(
-        self, chunks: Sequence[np.ndarray], block_size: int, config: TrainConfig, seed: int
+        self,
+        chunks: Sequence[np.ndarray],
+        block_size: int,
+        config: TrainConfig,
+        seed: int,
+        whole_step: bool = False,
     ) -> None:
         super().__init__()
         split = split_by_intent if isinstance(chunks, IntentChunks) else split_by_chunk
@@ -104,10 +124,11 @@ class ChunkDataModule(L.LightningDataModule):
         self.train_chunks, self.val_chunks = train, val
         length = block_size + 1
         self.config, self.seed = config, seed
+        rotations, flip = config.rotations, config.flip
         self.train_set = ChunkWindows(
-            train, length, config.train_stride, config.rotations, config.flip
+            train, length, config.train_stride, rotations, flip, whole_step
         )
-        self.val_set = ChunkWindows(val, length, config.val_stride, config.rotations, config.flip)
+        self.val_set = ChunkWindows(val, length, config.val_stride, rotations, flip, whole_step)
         if not len(self.train_set):
             raise ValueError(f"no training chunk holds {length} samples")
 
@@ -218,7 +239,8 @@ def train_generator(
             " trains on nothing else"
         )
     L.seed_everything(seed, workers=True, verbose=False)
-    data = ChunkDataModule(chunks, model.config.block_size, config, seed)
+    joint = bool(getattr(model.config, "joint_channels", False))  # taught the whole next step
+    data = ChunkDataModule(chunks, model.config.block_size, config, seed, whole_step=joint)
     with tempfile.TemporaryDirectory(dir=work_dir) as tmp, quiet_lightning():
         root = Path(checkpoint_dir) if checkpoint_dir is not None else Path(tmp)
         kept = StepSnapshots(config.snapshot_steps)
