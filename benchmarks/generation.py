@@ -35,6 +35,12 @@ In one run, on one model, one set of random prompts and one machine:
   (``steps_compared`` of them: a row's steps after one of its draws came out otherwise, a
   near-tie that float rounding decided the other way, are other sequences).
 
+``--joint`` measures the same for the model whose channels are drawn jointly
+(``model.joint_channels``, ``generator=chatemg_joint``): the same transformer pass per step, then
+the head once per channel (:mod:`chatemg.generators.decoding.sampling`); it decodes eagerly only,
+so ``--engines`` is just ``off`` and ``--compile`` ``off``. Run once with and once without it on
+the same machine to put its cost per window beside the plain rotation's.
+
 Weights are a random initialisation: the cost of sampling does not depend on training. The
 machine's load average before and after is reported: another process on a shared core slows
 multi-threaded small ops by up to 10x, so compare runs with similar loads (or ``--threads 1``).
@@ -43,6 +49,7 @@ multi-threaded small ops by up to 10x, so compare runs with similar loads (or ``
     .venv/bin/python benchmarks/generation.py --compile on --json
     .venv/bin/python benchmarks/generation.py --engines --json  # no engines side by side
     .venv/bin/python benchmarks/generation.py --model chatemg_paper --device cuda --json
+    .venv/bin/python benchmarks/generation.py --joint --engines --json  # the joint draw
 
 Past measurements, the ones the sampler's design rests on among them: benchmarks/generation.md.
 """
@@ -165,8 +172,18 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         help="steps timed side by side at the realistic grouping (default: off, the eager one, "
         "and every installed engine that runs on the device; none when given no names)",
     )
+    parser.add_argument(
+        "--joint",
+        action="store_true",
+        help="the model with the channels of a step drawn jointly (model.joint_channels; "
+        "eager decoding only)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object last")
     args = parser.parse_args(argv)
+    if args.joint:
+        if args.compile != "off" or set(args.engines or ()) - {"off"}:
+            parser.error("--joint decodes with the eager step only: --compile off, --engines off")
+        args.engines = ["off"] if args.engines is None else args.engines
     if args.engines is None:
         on_cpu = torch.device(args.device).type == "cpu"
         runs_here = [n for n, e in ENGINES.items() if (on_cpu or not e.cpu_only) and e.installed()]
@@ -176,7 +193,11 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     torch.manual_seed(args.seed)
-    config = preset(args.model, block_size=max(args.length, PRESETS[args.model].block_size))
+    config = preset(
+        args.model,
+        block_size=max(args.length, PRESETS[args.model].block_size),
+        joint_channels=args.joint,
+    )
     model = ChatEMG(config)
     if args.weight_std is not None:
         with torch.no_grad():
@@ -309,6 +330,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
 
     result: dict[str, object] = {
         "model": args.model,
+        "joint_channels": args.joint,
         "params": model.num_params(),
         "prompt": args.prompt,
         "length": args.length,

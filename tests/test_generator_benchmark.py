@@ -54,3 +54,20 @@ def test_benchmark_prints_its_json_last(capsys, engines):
     for engine in result["engines"].values():
         assert engine["max_abs_logit_diff"] <= 1e-4 and engine["samples_identical"]
         assert engine["windows_per_s"] > 0 and engine["compile_seconds"] is not None
+
+
+def test_the_joint_draw_is_timed_against_its_own_oracle(capsys):
+    module = load_benchmark("generation")
+    argv = ["--model", "chatemg_tiny", "--batch", "2", "--prompt", "6", "--length", "10"]
+    argv += ["--prompts", "2", "--completions", "2", "--naive-prompts", "1", "--joint"]
+    threads = torch.get_num_threads()
+    try:
+        module.main([*argv, "--repeats", "1", "--threads", "1", "--weight-std", "0.3", "--json"])
+    finally:
+        torch.set_num_threads(threads)
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["joint_channels"] is True and set(result["engines"]) == {"off"}
+    assert result["max_abs_logit_diff"] <= 1e-4 and result["samples_identical"]
+    assert result["windows_per_s"] > 0
+    with pytest.raises(SystemExit):
+        module.main([*argv, "--compile", "inductor"])
