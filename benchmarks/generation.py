@@ -38,8 +38,10 @@ In one run, on one model, one set of random prompts and one machine:
 ``--joint`` measures the same for the model whose channels are drawn jointly
 (``model.joint_channels``, ``generator=chatemg_joint``): the same transformer pass per step, then
 the head once per channel (:mod:`chatemg.generators.decoding.sampling`); it decodes eagerly only,
-so ``--engines`` is just ``off`` and ``--compile`` ``off``. Run once with and once without it on
-the same machine to put its cost per window beside the plain rotation's.
+so ``--engines`` is just ``off`` and ``--compile`` ``off``. Its plain twin (the same weights, every
+channel drawn alone: today's sampler) is timed in the same rounds at the realistic grouping,
+so that another job's load falls on both alike: ``plain_windows_per_s`` and
+``joint_over_plain``, the joint draw's windows per second over the plain one's.
 
 Weights are a random initialisation: the cost of sampling does not depend on training. The
 machine's load average before and after is reported: another process on a shared core slows
@@ -62,6 +64,7 @@ import os
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import torch
@@ -124,6 +127,21 @@ def _rates(entry: dict[str, Any], suffix: str = "") -> dict[str, object]:
     }  # None: the eager step, nothing compiled
     layout = {f"bound{suffix}": entry["bound"], f"chunk{suffix}": entry["chunk"]}
     return rates | compile_times | layout
+
+
+def _beside_plain(
+    plain: dict[str, Any] | None, engines: dict[str, dict[str, Any]]
+) -> dict[str, object]:
+    """``--joint``: the plain twin's windows per second in the same rounds as the joint
+    model's eager step, and the joint one's over it (nothing without ``--joint``)."""
+    if plain is None or "off" not in engines:
+        return {}
+    plain_rate = plain["grouping"].windows / plain["seconds"]
+    joint_rate = engines["off"]["windows_per_s"]
+    return {
+        "plain_windows_per_s": round(plain_rate, 2),
+        "joint_over_plain": round(joint_rate / plain_rate, 3),
+    }
 
 
 def _drop_compiled() -> None:
@@ -205,6 +223,11 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
                 if p.dim() >= 2:
                     p.normal_(0.0, args.weight_std)
     model = model.to(device).eval()
+    plain = None  # --joint: its plain twin, timed beside it
+    if args.joint:
+        plain = ChatEMG(replace(config, joint_channels=False))
+        plain.load_state_dict(model.state_dict(), strict=False)  # all but the joint table
+        plain = plain.to(device).eval()
 
     def prompts(n: int) -> torch.Tensor:
         shape = (n, args.prompt, config.n_channels)
@@ -214,10 +237,13 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         return torch.Generator().manual_seed(args.seed)
 
     def cached(
-        grouping: Grouping, return_logits: bool = False, compile: str = args.compile
+        grouping: Grouping,
+        return_logits: bool = False,
+        compile: str = args.compile,
+        network: ChatEMG = model,
     ) -> object:
         return sample(
-            model, prompts(grouping.prompts), args.length, CategoricalDraw(), generator=draws(),
+            network, prompts(grouping.prompts), args.length, CategoricalDraw(), generator=draws(),
             return_outputs=return_logits, n_per_prompt=grouping.completions,
             max_cache_bytes=args.max_cache_bytes, compile=compile,
         )  # fmt: skip
@@ -235,10 +261,13 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         """Each of ``--engines``'s first call, then rounds of one call each: the best kept."""
 
         def run(engine: str) -> float:
+            if engine == "plain":  # --joint: the plain twin, eager
+                return _timed(lambda: cached(grouping, compile="off", network=plain), device)[0]
             return _timed(lambda: cached(grouping, compile=engine), device)[0]
 
-        times = {engine: {"grouping": grouping, "first": run(engine)} for engine in args.engines}
-        rounds = [{engine: run(engine) for engine in args.engines} for _ in range(args.repeats)]
+        names = [*args.engines, *(["plain"] if plain is not None else [])]
+        times = {engine: {"grouping": grouping, "first": run(engine)} for engine in names}
+        rounds = [{engine: run(engine) for engine in names} for _ in range(args.repeats)]
         for engine, entry in times.items():
             entry["seconds"] = min(r[engine] for r in rounds)
         return times
@@ -255,6 +284,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     groupings["batch"] = Grouping(args.batch, 1)
     measured = {name: timed(grouping) for name, grouping in groupings.items()}
     engines = side_by_side_times(groupings["realistic"])
+    beside = engines.pop("plain", None)  # --joint: the plain twin's round times
     hardware.append((read_bandwidth(device), matmul_rate(device)))
     bandwidth = max(b for b, _ in hardware)
     flop_rate = max(f for _, f in hardware)
@@ -354,6 +384,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "cached_timed": f"best of {args.repeats} after one warm-up run",
         "compile": args.compile,
         "engines": side_by_side,
+        **_beside_plain(beside, engines),
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
         "device": str(device),
         "torch": torch.__version__,

@@ -68,6 +68,7 @@ def test_the_joint_draw_is_timed_against_its_own_oracle(capsys):
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert result["joint_channels"] is True and set(result["engines"]) == {"off"}
     assert result["max_abs_logit_diff"] <= 1e-4 and result["samples_identical"]
-    assert result["windows_per_s"] > 0
+    assert result["windows_per_s"] > 0 and result["plain_windows_per_s"] > 0  # same rounds
+    assert result["joint_over_plain"] > 0
     with pytest.raises(SystemExit):
         module.main([*argv, "--compile", "inductor"])
