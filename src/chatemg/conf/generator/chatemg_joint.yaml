@@ -21,4 +21,4 @@ display:
   label: ChatEMG (joint)
   order: 120
   primary: true  # a ChatEMG model: its comparisons make a table's primary family
-  colour: teal
+  colour: darkcyan  # teal is the flow generator's; C0-C9 are taken
