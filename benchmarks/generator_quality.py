@@ -23,7 +23,13 @@ retraining); then it is scored on real single-intent windows of the ``--heldout`
   against the real continuations (generated, and ``_real``; ``reversion`` against the training
   chunks' mean level), and ``baselines``: the energy score and fidelity of persistence, the
   random walks and the nearest training continuations on the same prompts, the trivial
-  generators every fidelity number is read against.
+  generators every fidelity number is read against;
+- ``discriminative``: :func:`chatemg.generators.scoring.discriminative.discriminative_accuracy`
+  of the held-out recordings' real windows (cut every ``--length - --prompt`` steps, so their
+  generated parts never overlap, up to ``--disc-windows`` per recording) against one completion
+  of each one's prompt, each recording a group (a fold holds out whole recordings), beside the
+  floor (two halves of the real windows) and persistence and a random walk on the same prompts;
+  accuracy with its Wilson interval and the windows scored (None where too few).
 
     .venv/bin/python benchmarks/generator_quality.py --dataset myoarmband \
         --root $CHATEMG_DATA_DIR/myoarmband --train condition=training0 \
@@ -58,6 +64,11 @@ from chatemg.bench.job import generator_config
 from chatemg.bench.sources import job_data
 from chatemg.config import compose_job
 from chatemg.data.datasets import read_dataset
+from chatemg.generators.scoring.discriminative import (
+    discriminative_accuracy,
+    discriminative_floor,
+    scorable,
+)
 from chatemg.generators.scoring.fidelity import continuation_fidelity
 from chatemg.generators.scoring.scores import (
     continuation_scores,
@@ -167,6 +178,50 @@ def baselines(
     }
 
 
+def discrimination(
+    generator: object,
+    heldout: RecordingSet,
+    intent: Intent,
+    chunks: list[np.ndarray],
+    args: argparse.Namespace,
+) -> dict[str, object] | None:
+    """The discriminative accuracy of the generator's completions and of the trivial
+    generators' against the real continuations of the same prompts (the module doc), or None
+    where the held-out recordings hold too few windows for the floor's halves."""
+    prompt, rng = args.prompt, np.random.default_rng(args.seed)
+    real, groups = [], []
+    for g, recording in enumerate(heldout):
+        runs = intent_chunks(recording, intent, args.length)
+        if not runs:
+            continue
+        x = chunk_windows(runs, args.length, stride=args.length - prompt)
+        x = x[np.sort(rng.permutation(len(x))[: args.disc_windows])]
+        real.append(x)
+        groups.append(np.full(len(x), g))
+    if not real:
+        return None
+    real, groups = np.concatenate(real), np.concatenate(groups)
+    if not scorable(np.unique(groups, return_counts=True)[1] // 2):
+        return None
+    drawn = {
+        "generator": generator.complete(real, prompt, seed=args.seed + 1),
+        "persistence": persistence_forecast(real, prompt),
+        "random_walk": random_walk(real, prompt, chunks, 1, args.seed)[:, 0],
+    }
+    score = partial(discriminative_accuracy, real, prompt_length=prompt, seed=args.seed,
+                    real_groups=groups, synthetic_groups=groups)  # fmt: skip
+    found = {name: score(windows) for name, windows in drawn.items()}
+    found["floor"] = discriminative_floor(real, prompt, args.seed, groups)
+    return {
+        name: {
+            "accuracy": round(d.accuracy, 4),
+            "ci": [round(d.ci_low, 4), round(d.ci_high, 4)],
+            "n": d.n,
+        }
+        for name, d in found.items()
+    } | {"real_windows": len(real), "recordings": len(np.unique(groups))}
+
+
 def main(argv: list[str] | None = None) -> dict[str, object]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", default="simulated")
@@ -186,6 +241,10 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     parser.add_argument("--windows", type=int, default=40, help="held-out prompts per intent")
     parser.add_argument("--samples", type=int, default=8, help="completions per prompt")
     parser.add_argument("--nll-windows", type=int, default=64, help="teacher-forced windows")
+    parser.add_argument(
+        "--disc-windows", type=int, default=20,
+        help="most real windows per held-out recording and intent for the discriminative score",
+    )  # fmt: skip
     parser.add_argument("--prompt", type=int, default=150)
     parser.add_argument("--length", type=int, default=256)
     parser.add_argument("--seed", type=int, default=0)
@@ -248,6 +307,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
                 continuation_fidelity(real, samples, args.prompt, pool_level=pool_level)
             ),
             "baselines": baselines(real, args.prompt, chunks, args.samples, args.seed, pool_level),
+            "discriminative": discrimination(generator, heldout, intent, chunks, args),
         }
         if not args.json:
             print(intent.label, json.dumps(results[intent.label]))
@@ -260,7 +320,9 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "heldout_recordings": list(heldout.ids),
         "generator": args.generator,
         "experiment": args.experiment,
-        "train_config": OmegaConf.to_container(config.train, resolve=True),
+        "train_config": (
+            OmegaConf.to_container(config.train, resolve=True) if "train" in config else None
+        ),  # None: a generator that does not train
         "overrides": args.set,
         "threads": torch.get_num_threads(),
         "git_sha": git_sha(),
