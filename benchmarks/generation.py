@@ -35,6 +35,14 @@ In one run, on one model, one set of random prompts and one machine:
   (``steps_compared`` of them: a row's steps after one of its draws came out otherwise, a
   near-tie that float rounding decided the other way, are other sequences).
 
+``--joint`` measures the same for the model whose channels are drawn jointly
+(``model.joint_channels``, ``generator=chatemg_joint``): the same transformer pass per step, then
+the head once per channel (:mod:`chatemg.generators.decoding.sampling`); it decodes eagerly only,
+so ``--engines`` is just ``off`` and ``--compile`` ``off``. Its plain twin (the same weights, every
+channel drawn alone: today's sampler) is timed in the same rounds at the realistic grouping,
+so that another job's load falls on both alike: ``plain_windows_per_s`` and
+``joint_over_plain``, the joint draw's windows per second over the plain one's.
+
 Weights are a random initialisation: the cost of sampling does not depend on training. The
 machine's load average before and after is reported: another process on a shared core slows
 multi-threaded small ops by up to 10x, so compare runs with similar loads (or ``--threads 1``).
@@ -43,6 +51,7 @@ multi-threaded small ops by up to 10x, so compare runs with similar loads (or ``
     .venv/bin/python benchmarks/generation.py --compile on --json
     .venv/bin/python benchmarks/generation.py --engines --json  # no engines side by side
     .venv/bin/python benchmarks/generation.py --model chatemg_paper --device cuda --json
+    .venv/bin/python benchmarks/generation.py --joint --engines --json  # the joint draw
 
 Past measurements, the ones the sampler's design rests on among them: benchmarks/generation.md.
 """
@@ -55,6 +64,7 @@ import os
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import torch
@@ -119,6 +129,21 @@ def _rates(entry: dict[str, Any], suffix: str = "") -> dict[str, object]:
     return rates | compile_times | layout
 
 
+def _beside_plain(
+    plain: dict[str, Any] | None, engines: dict[str, dict[str, Any]]
+) -> dict[str, object]:
+    """``--joint``: the plain twin's windows per second in the same rounds as the joint
+    model's eager step, and the joint one's over it (nothing without ``--joint``)."""
+    if plain is None or "off" not in engines:
+        return {}
+    plain_rate = plain["grouping"].windows / plain["seconds"]
+    joint_rate = engines["off"]["windows_per_s"]
+    return {
+        "plain_windows_per_s": round(plain_rate, 2),
+        "joint_over_plain": round(joint_rate / plain_rate, 3),
+    }
+
+
 def _drop_compiled() -> None:
     """Forget every compiled graph and inductor's in-memory caches, as a fresh process would
     start (torch's own ``fresh_cache`` clears the same); the disk cache stays."""
@@ -165,8 +190,18 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         help="steps timed side by side at the realistic grouping (default: off, the eager one, "
         "and every installed engine that runs on the device; none when given no names)",
     )
+    parser.add_argument(
+        "--joint",
+        action="store_true",
+        help="the model with the channels of a step drawn jointly (model.joint_channels; "
+        "eager decoding only)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object last")
     args = parser.parse_args(argv)
+    if args.joint:
+        if args.compile != "off" or set(args.engines or ()) - {"off"}:
+            parser.error("--joint decodes with the eager step only: --compile off, --engines off")
+        args.engines = ["off"] if args.engines is None else args.engines
     if args.engines is None:
         on_cpu = torch.device(args.device).type == "cpu"
         runs_here = [n for n, e in ENGINES.items() if (on_cpu or not e.cpu_only) and e.installed()]
@@ -176,7 +211,11 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     torch.manual_seed(args.seed)
-    config = preset(args.model, block_size=max(args.length, PRESETS[args.model].block_size))
+    config = preset(
+        args.model,
+        block_size=max(args.length, PRESETS[args.model].block_size),
+        joint_channels=args.joint,
+    )
     model = ChatEMG(config)
     if args.weight_std is not None:
         with torch.no_grad():
@@ -184,6 +223,11 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
                 if p.dim() >= 2:
                     p.normal_(0.0, args.weight_std)
     model = model.to(device).eval()
+    plain = None  # --joint: its plain twin, timed beside it
+    if args.joint:
+        plain = ChatEMG(replace(config, joint_channels=False))
+        plain.load_state_dict(model.state_dict(), strict=False)  # all but the joint table
+        plain = plain.to(device).eval()
 
     def prompts(n: int) -> torch.Tensor:
         shape = (n, args.prompt, config.n_channels)
@@ -193,10 +237,13 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         return torch.Generator().manual_seed(args.seed)
 
     def cached(
-        grouping: Grouping, return_logits: bool = False, compile: str = args.compile
+        grouping: Grouping,
+        return_logits: bool = False,
+        compile: str = args.compile,
+        network: ChatEMG = model,
     ) -> object:
         return sample(
-            model, prompts(grouping.prompts), args.length, CategoricalDraw(), generator=draws(),
+            network, prompts(grouping.prompts), args.length, CategoricalDraw(), generator=draws(),
             return_outputs=return_logits, n_per_prompt=grouping.completions,
             max_cache_bytes=args.max_cache_bytes, compile=compile,
         )  # fmt: skip
@@ -214,10 +261,13 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         """Each of ``--engines``'s first call, then rounds of one call each: the best kept."""
 
         def run(engine: str) -> float:
+            if engine == "plain":  # --joint: the plain twin, eager
+                return _timed(lambda: cached(grouping, compile="off", network=plain), device)[0]
             return _timed(lambda: cached(grouping, compile=engine), device)[0]
 
-        times = {engine: {"grouping": grouping, "first": run(engine)} for engine in args.engines}
-        rounds = [{engine: run(engine) for engine in args.engines} for _ in range(args.repeats)]
+        names = [*args.engines, *(["plain"] if plain is not None else [])]
+        times = {engine: {"grouping": grouping, "first": run(engine)} for engine in names}
+        rounds = [{engine: run(engine) for engine in names} for _ in range(args.repeats)]
         for engine, entry in times.items():
             entry["seconds"] = min(r[engine] for r in rounds)
         return times
@@ -234,6 +284,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     groupings["batch"] = Grouping(args.batch, 1)
     measured = {name: timed(grouping) for name, grouping in groupings.items()}
     engines = side_by_side_times(groupings["realistic"])
+    beside = engines.pop("plain", None)  # --joint: the plain twin's round times
     hardware.append((read_bandwidth(device), matmul_rate(device)))
     bandwidth = max(b for b, _ in hardware)
     flop_rate = max(f for _, f in hardware)
@@ -309,6 +360,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
 
     result: dict[str, object] = {
         "model": args.model,
+        "joint_channels": args.joint,
         "params": model.num_params(),
         "prompt": args.prompt,
         "length": args.length,
@@ -332,6 +384,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "cached_timed": f"best of {args.repeats} after one warm-up run",
         "compile": args.compile,
         "engines": side_by_side,
+        **_beside_plain(beside, engines),
         "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
         "device": str(device),
         "torch": torch.__version__,

@@ -13,6 +13,12 @@ names its network and how it samples. :class:`TwoBranchGenerator` is one that sa
 two-branch network step by step with the cached decoder, what ChatEMG shares with the
 variational alternative (:class:`chatemg.generators.variational.VariationalGenerator`); a
 subclass names its network and its draw.
+
+``generator=chatemg_joint`` is ChatEMG with the channels of a step drawn jointly
+(``model.joint_channels``, :mod:`chatemg.generators.networks.model`): trained, stored and
+reloaded like the others, its option part of its reuse key (left out of the key while off, so
+the models stored before it keep theirs). It decodes with the eager step only: ``compile``
+``auto`` decodes it eagerly, and an engine's name is refused when the generator is made.
 """
 
 from __future__ import annotations
@@ -39,6 +45,14 @@ from chatemg.generators.scoring.scores import momentum_floor, step_change_log_pr
 WEIGHTS = "model.pt"
 CONFIG = "config.json"
 SNAPSHOTS = "snapshots"  # a run's raw weights at train.snapshot_steps: step_<s>.pt
+
+
+def _recorded(model: Any) -> dict[str, Any]:
+    """The fields of a network's config that say which model it is (a reuse key's and a
+    stored config's): its ``recorded()`` where it has one (``ChatEMGConfig``'s leaves the joint
+    draw out while it is off), else all of them."""
+    recorded = getattr(model, "recorded", None)
+    return recorded() if recorded is not None else asdict(model)
 
 
 class NetworkGenerator(TrainedGenerator):
@@ -87,7 +101,7 @@ class NetworkGenerator(TrainedGenerator):
         train = asdict(self.train)
         if not train["snapshot_steps"]:  # a run without snapshots keeps the key it always had
             del train["snapshot_steps"]
-        return {"model": asdict(self.model), "train": train} | snapshot
+        return {"model": _recorded(self.model), "train": train} | snapshot
 
     def context_length(self) -> int:
         """The network's ``block_size``: the steps it attends over."""
@@ -162,7 +176,8 @@ class NetworkGenerator(TrainedGenerator):
             raise RuntimeError(f"{type(self).__name__}.save() before fit()")
         torch.save(self.network.state_dict(), directory / WEIGHTS)
         result = asdict(self.result) if self.result else None
-        (directory / CONFIG).write_text(json.dumps({"model": asdict(self.model), "result": result}))
+        saved = {"model": _recorded(self.model), "result": result}
+        (directory / CONFIG).write_text(json.dumps(saved))
         if self.snapshots:
             (directory / SNAPSHOTS).mkdir()
             for step, state in self.snapshots.items():
@@ -200,6 +215,11 @@ class TwoBranchGenerator(NetworkGenerator):
         # checked here, not at the first sampling call: a mode that names nothing fails
         # before the training run, not after it
         self.compile = compile_mode(self.compile)
+        if getattr(self.model, "joint_channels", False) and self.compile not in ("off", "auto"):
+            raise ValueError(
+                f"compile {self.compile!r}: model.joint_channels (channels drawn jointly)"
+                " decodes with the eager step only; use compile off"
+            )
         super().__post_init__()
 
     @abstractmethod
@@ -273,7 +293,9 @@ class ChatEMGGenerator(TwoBranchGenerator):
         ``windows`` is ``(N, L <= block_size + 1, 8)``; every channel takes its turn at index 0
         (the rotations generation uses), and every step after the first is predicted from the
         steps before it: the same targets as
-        :meth:`~chatemg.generators.scoring.scores.StepChangeFloor.nll` on the same windows.
+        :meth:`~chatemg.generators.scoring.scores.StepChangeFloor.nll` on the same windows. A
+        joint model predicts channel ``r`` also from channels ``0..r-1`` of the same step, as it
+        draws them, so its mean over the channels is the joint likelihood of a step per value.
         """
         if self.network is None:
             raise RuntimeError(f"{type(self).__name__}.nll() before fit() or load()")
@@ -284,10 +306,14 @@ class ChatEMGGenerator(TwoBranchGenerator):
             )
         total, count = 0.0, 0
         self.network.eval()
+        joint = self.model.joint_channels
         for r in range(x.shape[2]):
             rotated = rotate_channels(x, r)
             for part in rotated.to(self.device).split(batch_size):
-                logits, _ = self.network(part[:, :-1])
+                if joint:  # channels 0..r-1 of each next step drawn before channel r
+                    logits, _ = self.network(part[:, :-1], part[:, 1:], drawn=r)
+                else:
+                    logits, _ = self.network(part[:, :-1])
                 total += float(
                     F.cross_entropy(
                         logits.reshape(-1, logits.size(-1)), part[:, 1:, 0].reshape(-1),
