@@ -4,10 +4,10 @@ scikit-learn's ``LinearDiscriminantAnalysis(solver="lsqr", shrinkage=...)`` esti
 pooled within-class covariance (each class's, Ledoit-Wolf-shrunk on standardised features,
 weighted by the priors) and then solves ``covariance @ coef.T = means.T`` with
 ``scipy.linalg.lstsq``, an SVD-based least-squares solver. On the benchmark's 2048 features that
-solve took ~45 s of a ~50 s fit on one contended core of the CI machine, against 0.7 s for the
-``svd`` solver - every Self and ChatEMG cell fits one LDA per recording. A shrunk covariance
-is symmetric positive definite (shrinkage > 0 adds a multiple of the identity), so the same
-system is solved exactly by a Cholesky factorisation (~1/10 of the work). The covariance is
+solve is most of the fit, several times the ``svd`` solver's whole fit (benchmarks/kernels.md)
+- and every Self and ChatEMG cell fits one LDA per recording. A shrunk covariance is
+symmetric positive definite (shrinkage > 0 adds a multiple of the identity), so the same
+system is solved exactly by a Cholesky factorisation, a fraction of the work. The covariance is
 estimated with scikit-learn's public estimators (``StandardScaler``, ``ledoit_wolf``,
 ``empirical_covariance``, ``shrunk_covariance``) the way its LDA does; the tests check the
 probabilities against scikit-learn's ``lsqr`` LDA.

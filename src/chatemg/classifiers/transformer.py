@@ -46,10 +46,9 @@ from chatemg.lightning_support import early_stopping_trainer, quiet_lightning
 from chatemg.recording import N_CHANNELS, VALUE_MAX
 
 #: The head width the fused attention kernel is given at least. PyTorch's CPU flash kernel
-#: runs forward and backward ~1.5x faster on heads of 16 numbers than of 8 (the default
-#: d_model 32 / 4 heads; attention over 64 windows of 256 steps, forward and backward: 93
-#: against 148 ms on 1 thread, 2026-12-18), and attention is three quarters of a training
-#: step at that width (benchmarks/transformer_training.py times whole trainings).
+#: runs forward and backward faster on heads of 16 numbers than of 8 (the default d_model 32 /
+#: 4 heads), and attention is most of a training step at that width: benchmarks/kernels.md
+#: (the kernel alone) and benchmarks/session.md (whole trainings) have the measurements.
 MIN_HEAD_WIDTH = 16
 
 

@@ -9,8 +9,8 @@ union, given each part's log-sum-exp of scores (:func:`merge`).
 On CPU :func:`attend` is PyTorch's fused flash-attention kernel, which also returns the
 log-sum-exp: scores stay in per-thread blocks instead of going out to memory and back, and its
 per-head loop costs less than batched matmuls' per-matrix dispatch at a decoding step's sizes
-(many rows of few short heads; see benchmarks/generation.md). Elsewhere it is the same
-arithmetic in plain ops.
+(many rows of few short heads) on the decoder's two threads, not on one (benchmarks/kernels.md).
+Elsewhere it is the same arithmetic in plain ops.
 """
 
 from __future__ import annotations

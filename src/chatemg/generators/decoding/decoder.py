@@ -120,7 +120,7 @@ _GELU_K1 = _GELU_K0 * 0.044715
 def _gelu_tanh_(x: torch.Tensor) -> torch.Tensor:
     """``F.gelu(x, approximate="tanh")``, computed in place as ``x * sigmoid(2 z)`` (the same
     function: ``(1 + tanh z) / 2 = sigmoid(2 z)``): on CPU ``tanh`` costs more than
-    ``sigmoid``, so the four-op form beats the fused kernel (benchmarks/generation.md)."""
+    ``sigmoid``, so the four-op form beats the fused kernel (benchmarks/kernels.md)."""
     z = x * x
     return x.mul_(z.mul_(_GELU_K1).add_(_GELU_K0).mul_(x).sigmoid_())
 

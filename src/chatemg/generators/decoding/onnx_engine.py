@@ -18,9 +18,10 @@ attention kernel, and lowers ``embedding_bag`` to a loop over the rows); the wei
 graph's constants: one export (``torch.onnx.export``, the dynamo exporter, which needs
 ``onnxscript``) per model and chunk shape, kept while the model's weights stay as they are.
 
-Measured on the ``chatemg`` preset (benchmarks/generation.md): 0.45x inductor's windows per
-second, slower than the eager step too, so ``auto`` does not pick it; ONNX Runtime's log-sum-exp
-kernel is 30% of its step. The packages are imported only when this engine runs.
+Measured on the ``chatemg`` preset (benchmarks/generation.md, "Engines side by side"): slower
+than inductor and than the eager step too, so ``auto`` does not pick it; ONNX Runtime's
+log-sum-exp kernel is the largest share of its step. The packages are imported only when this
+engine runs.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def functional_step(
     (2, B, nh, hs), for the caller to store at ``t``'s place in the suffix. ``caches``: keys,
     values, keys, ... of the prefix's layers, then the suffix's, each its own input (one
     tensor split into keys and values would be a copy of it in ONNX Runtime, which has no
-    views: a third of the step's time, measured)."""
+    views: benchmarks/generation.md)."""
     pairs = list(zip(caches[0::2], caches[1::2], strict=True))  # (keys, values) per layer
     prefix, suffix = pairs[: len(decoder.blocks)], pairs[len(decoder.blocks) :]
     own = (t - prefix[0][0].size(-2)).view(1)

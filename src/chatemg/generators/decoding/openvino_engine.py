@@ -7,10 +7,10 @@ inductor emitting C++. OpenVINO's partitioner leaves the ops it does not take (t
 the in-place ones, the fused CPU attention) to torch, which runs them eagerly between
 OpenVINO's regions: the cache is still written in place.
 
-Measured on the ``chatemg`` preset (benchmarks/generation.md): 0.30x inductor's windows per
-second, slower than the eager step too (half of the step is those torch ops, and OpenVINO's
-own regions take twice inductor's whole step), so ``auto`` does not pick it. The package is
-imported only when this engine runs.
+Measured on the ``chatemg`` preset (benchmarks/generation.md, "Engines side by side"): slower
+than inductor and than the eager step too (much of the step is those torch ops, and OpenVINO's
+own regions alone take longer than inductor's whole step), so ``auto`` does not pick it. The
+package is imported only when this engine runs.
 """
 
 from __future__ import annotations

@@ -73,8 +73,9 @@ def kth_largest(x: torch.Tensor, k: int) -> torch.Tensor:
     """The ``k``-th largest value of each row of ``x`` (R, V), as (R, 1).
 
     On CPU ``torch.topk`` costs more per row than a cached decoding step spends on everything
-    else; numpy's introselect gives the same value faster, and splitting the rows over torch's
-    intra-op threads (numpy lets go of the GIL) faster still (benchmarks/generation.md).
+    else; numpy's introselect gives the same value faster (benchmarks/kernels.md), and the rows
+    are split over torch's intra-op threads (numpy lets go of the GIL) so that the cores share
+    them.
     """
     if x.device.type != "cpu":
         return torch.topk(x, k, dim=-1, sorted=False).values.amin(dim=-1, keepdim=True)
@@ -102,7 +103,7 @@ def sample_next(
     The CDF is the running sum of ``exp(logit - max)`` times a 0/1 keep factor, scaled to
     its total by the uniform: the softmax's division is not needed, and the keep factor is
     float arithmetic (``sign``), which on CPU costs far less than a boolean mask's compare and
-    fill over the (R, V) logits (benchmarks/generation.md).
+    fill over the (R, V) logits (benchmarks/kernels.md).
     """
     x = logits / temperature
     weights = x - x.amax(dim=-1, keepdim=True)

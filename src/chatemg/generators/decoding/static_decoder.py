@@ -16,7 +16,7 @@ at 8 prompts x 16 completions (benchmarks/generation.md):
 - **Each layer's cache is its own graph input** (:func:`suffix_window`). Handed the suffix as
   one tensor, the graph writes into a per-layer view of an input, which AOTAutograd
   functionalizes into a copy of the whole cache per layer and step (440 MB here): the compiled
-  step ran 10x slower than the eager one. As separate inputs, inductor writes in place, as
+  step ran far slower than the eager one. As separate inputs, inductor writes in place, as
   gpt-fast's per-layer caches do.
 - **The step attends to the written positions rounded up to a block** (:data:`CAPACITY_BLOCK`),
   not to the full capacity: reading every position of the cache from the first step on
@@ -65,14 +65,12 @@ ENGINES: tuple[str, ...] = ("inductor", "openvino", "onnxruntime")
 CompileMode = Literal["auto", "on", "off", "inductor", "openvino", "onnxruntime"]
 COMPILE_MODES: tuple[str, ...] = ("auto", "on", "off", *ENGINES)
 
-#: ``auto`` compiles when a call generates at least this many (sample, step) pairs. Measured
-#: on 2 cores (benchmarks/generation.md, the ``chatemg`` preset, 106 new steps a window): the
-#: compiled step saves ~10 ms a window (27.6 against 21.6 windows/s); its compile costs ~31 s
-#: with an empty disk cache and ~3 s with a warm one (plus a few seconds of inductor's start
-#: in a fresh process). 50 000 is ~470 windows: a warm compile is repaid, a cold one is not
-#: until ~3000 windows, which a session's adaptation (3000 windows) just reaches
-#: (benchmarks/session.md: 147 s cold, 118 s warm, against 144 s eager); a test or a quick
-#: look stays eager.
+#: ``auto`` compiles when a call generates at least this many (sample, step) pairs: ~470
+#: windows of the ``chatemg`` preset (106 new steps a window). What the compiled step saves a
+#: window, and what its compile costs with an empty and with a warm disk cache, are measured
+#: in benchmarks/generation.md ("The compiled step"): at ~470 windows a warm compile is repaid;
+#: a cold one only at about a session's 3000 windows, which the adaptation times with a cold
+#: and a warm cache in benchmarks/session.md show. A test or a quick look stays eager.
 AUTO_MIN_STEPS = 50_000
 
 #: The step attends to the positions written so far rounded up to a multiple of this (at most

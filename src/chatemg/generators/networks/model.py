@@ -164,7 +164,8 @@ PRESETS: dict[str, ChatEMGConfig] = {
     # the paper and reference code: 12 blocks per branch, 8 heads, width 256 (~21.5M parameters)
     "chatemg_paper": ChatEMGConfig(n_layer=12, n_head=8, n_embd=256, dropout=0.2),
     # the same architecture sized so one intent model trains in minutes on 2 CPU cores; no
-    # attention dropout, whose CPU kernel makes a step ~4-5x slower (ChatEMGConfig docstring)
+    # attention dropout, whose CPU kernel makes a step several times slower (ChatEMGConfig
+    # docstring; benchmarks/generator_sweep.md)
     "chatemg": ChatEMGConfig(n_layer=4, n_head=4, n_embd=64, dropout=0.2, attn_dropout=0.0),
     # for tests: every code path, milliseconds per forward pass
     "chatemg_tiny": ChatEMGConfig(n_layer=2, n_head=2, n_embd=16, block_size=64, dropout=0.0),

@@ -5,7 +5,7 @@
 the split of chunks into training and validation, the learning-rate schedule and
 :class:`TrainResult`. They are here, not in :mod:`chatemg.generators.networks.training`,
 because sampling, loading and scoring a generator read them too, and importing Lightning
-(~3 s with torchmetrics) is a cost only training should pay: a process that samples a stored
+(seconds, with torchmetrics) is a cost only training should pay: a process that samples a stored
 generator (``chatemg-adapt``, the compiled decoder's probe) never imports it.
 """
 

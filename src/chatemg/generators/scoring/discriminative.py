@@ -6,9 +6,10 @@ synthetic ones, read on the generated steps only (after the prompt), beside the 
 two halves of the real windows (:func:`discriminative_floor`, near 0.5 when nothing is wrong
 with the procedure). 0.5 = indistinguishable, 1.0 = always told apart. What it takes to rank:
 
-- **Enough windows.** A held-out split of ~10 + 10 windows saturates (issue 28 measured 0.46-0.50
-  of ``|0.5 - accuracy|`` for ChatEMG and jitter alike): every window the caller has is used,
-  in 5-fold stratified cross-validation, each one predicted once by a model that never saw it.
+- **Enough windows.** A held-out split of ~10 + 10 windows saturates (it told ChatEMG and
+  jitter alike from real windows almost always; benchmarks/discriminative.md): every window the
+  caller has is used, in 5-fold stratified cross-validation, each one predicted once by a model
+  that never saw it.
 - **Features that see what differs.** The per-channel features myoelectric control uses
   (Hudgins et al. 1993): mean absolute value, waveform length, zero crossings and slope-sign
   changes (:func:`control_features`), plus the raw generated steps (subsampled), for a random
@@ -38,8 +39,9 @@ from chatemg.recording import VALUE_MAX
 
 #: Folds of the cross-validation (each class needs at least this many windows).
 FOLDS = 5
-#: Trees of the forest: on a few hundred windows 50 trees vote as 100 do (measured on random
-#: walks of two step sizes: the same out-of-fold accuracy) in half the time, about 0.5 s a score.
+#: Trees of the forest: on a few hundred windows 50 take half the time of 100 and score a few
+#: points below them where the sets are hard to tell apart (random walks of two step sizes:
+#: benchmarks/discriminative.md); every generator and baseline of a cell gets the same forest.
 TREES = 50
 #: A zero crossing or slope-sign change counts only where the step it rests on is at least this
 #: many values (of 0..999): an integer envelope wobbles by +-1 from rounding, which is not a
@@ -123,7 +125,8 @@ def discriminative_accuracy(
     from) a group's windows stay in one fold (:data:`FOLDS` folds, fewer if there are fewer
     groups): windows of one recording share its levels, and a forest that has seen a window's
     neighbour of the same class scores it by the neighbour rather than by what real and
-    synthetic windows differ in (on the simulator, random folds put the floor at 0.35).
+    synthetic windows differ in (on the simulator, random folds put the floor far below 0.5:
+    benchmarks/discriminative.md).
 
     The interval is Wilson's over the pooled out-of-fold predictions, not a t interval over the
     folds' accuracies: the pooled predictions give all ``n`` trials to the binomial count,
@@ -179,8 +182,9 @@ def discriminative_floor(
 ) -> Discrimination:
     """:func:`discriminative_accuracy` of two random halves of ``real`` (seeded; halves of each
     group with ``groups``, an odd window out left out): what the score reads when nothing tells
-    the sets apart. About 0.5, a little below rather than above: cross-validated accuracy on
-    sets that cannot be told apart is biased low (0.44-0.49 on three sets of 240 random walks).
+    the sets apart. About 0.5, more often a little below than above: cross-validated accuracy
+    on sets that cannot be told apart is biased low (random walks:
+    benchmarks/discriminative.md).
 
     A floor far from 0.5 says the folds leak (a window's neighbour or near-copy on the other
     side of a fold), and a generator's score means little until that is fixed.
