@@ -20,8 +20,8 @@ graph's constants: one export (``torch.onnx.export``, the dynamo exporter, which
 
 Measured on the ``chatemg`` preset (benchmarks/generation.md, "Engines side by side"): slower
 than inductor and than the eager step too, so ``auto`` does not pick it; ONNX Runtime's
-log-sum-exp kernel is the largest share of its step. The packages are imported only when this
-engine runs.
+log-sum-exp kernel is a large share of its step, beside the matmuls. The packages are imported
+only when this engine runs.
 """
 
 from __future__ import annotations
