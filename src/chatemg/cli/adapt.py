@@ -32,20 +32,17 @@ from chatemg.cli.window_args import add_window_arguments, check_lengths, window_
 from chatemg.config import group_option
 from chatemg.data.lineage import recordings_dataset
 from chatemg.errors import ChatEMGError, ConfigError
-from chatemg.generators import ChatEMGGenerator, IntentGenerator
-from chatemg.generators.decoding.static_decoder import COMPILE_MODES
+from chatemg.generators import IntentGenerator, TwoBranchGenerator
+from chatemg.generators.decoding.engines import COMPILE_MODES
 from chatemg.intents import INTENTS, Intent
 from chatemg.mlflow_models import resolve_version
+from chatemg.paper import N_SYNTHETIC
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha
 from chatemg.recording import RecordingSet
-from chatemg.session.adapt import (
-    PAPER_WINDOWS_PER_INTENT,
-    AdaptSettings,
-    adapt,
-    default_windows_per_intent,
-)
+from chatemg.session.adapt import AdaptSettings, adapt, default_n_synthetic, windows_reason
 from chatemg.session.logged import bundle_name, log_bundle
+from chatemg.synthesis import check_n_synthetic
 from chatemg.tracking import browse_line, check_reachable, job_run, source_tags
 from chatemg.zoo import (
     GeneratorStore,
@@ -80,12 +77,12 @@ def parser() -> argparse.ArgumentParser:
     count = p.add_mutually_exclusive_group()
     count.add_argument(
         "--n-synthetic", type=int, default=None,
-        help="windows per intent (default: the classifier's count in conf/session_windows.yaml,"
-        " chosen from the measured dose of windows in reports/paper)",
+        help="windows per intent, 0 for none (Self (balanced)); default: the classifier's count"
+        " in conf/session_windows.yaml, chosen from the decided study it names (reports/confirm)",
     )  # fmt: skip
     count.add_argument(
         "--paper-windows", action="store_true",
-        help=f"the paper's {PAPER_WINDOWS_PER_INTENT} windows per intent",
+        help=f"the paper's {N_SYNTHETIC} windows per intent",
     )  # fmt: skip
     p.add_argument("--support-seconds", type=float, default=None, help="support budget")
     add_window_arguments(p)
@@ -94,8 +91,8 @@ def parser() -> argparse.ArgumentParser:
         "--compile",
         choices=COMPILE_MODES,
         default="auto",
-        help="the ChatEMG generators' decoding step (generator.compile): auto compiles it"
-        " where the call repays a compile, as the paper's 1000 windows per intent do",
+        help="the generators' decoding step (generator.compile): auto compiles it"
+        f" where the call repays a compile, as the paper's {N_SYNTHETIC} windows per intent do",
     )
     p.add_argument("--out", type=Path, required=True, help="bundle folder to write")
     add_tracking_argument(p)
@@ -117,16 +114,14 @@ def classifier_config(name: str, seed: int) -> DictConfig:
     return OmegaConf.create({**root, "classifier": classifier}).classifier
 
 
-def windows_per_intent(args: argparse.Namespace) -> int:
+def n_synthetic(args: argparse.Namespace) -> int:
     """``--n-synthetic``, else the paper's count with ``--paper-windows``, else the classifier's
-    count chosen from data (:func:`~chatemg.session.adapt.default_windows_per_intent`)."""
+    count chosen from data (:func:`~chatemg.session.adapt.default_n_synthetic`)."""
     if args.n_synthetic is not None:
-        if args.n_synthetic < 1:
-            raise ConfigError(f"--n-synthetic {args.n_synthetic}: must be >= 1")
-        return args.n_synthetic
+        return check_n_synthetic(args.n_synthetic, "--n-synthetic")
     if args.paper_windows:
-        return PAPER_WINDOWS_PER_INTENT
-    return default_windows_per_intent(args.classifier)
+        return N_SYNTHETIC
+    return default_n_synthetic(args.classifier)
 
 
 def _parse_pairs(text: str) -> dict[str, str]:
@@ -220,16 +215,18 @@ def main(argv: list[str] | None = None) -> int:
         check_reachable(args.tracking_uri)
         generators, provenance, runs = _generators(args)
         for generator in generators.values():  # how it decodes: no part of what it learned
-            if isinstance(generator, ChatEMGGenerator):
+            if isinstance(generator, TwoBranchGenerator):  # ChatEMG's and the variational
                 generator.compile = args.compile
         window, prompt = window_lengths(args, args.tracking_uri, runs)
         check_lengths(window, prompt, generators)
         recording = read_recording(args)
         classifier_cfg = classifier_config(args.classifier, args.seed)
         load_seconds = time.perf_counter() - started
+        if args.n_synthetic is None and not args.paper_windows:
+            print(f"windows: {windows_reason(args.classifier)}")
         settings = AdaptSettings(
             classifier_name=args.classifier,
-            n_synthetic=windows_per_intent(args),
+            n_synthetic=n_synthetic(args),
             window=WindowSpec(window.value),
             prompt_length=prompt.value,
             support_seconds=args.support_seconds,
