@@ -31,9 +31,7 @@ import argparse
 import datetime
 import json
 import os
-import platform
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -41,6 +39,7 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
+from chatemg import provenance
 from chatemg.bench.app import generator_config
 from chatemg.config import compose_job, group_option
 from chatemg.data.datasets import read_dataset
@@ -50,25 +49,10 @@ from chatemg.provenance import git_sha
 
 
 def machine() -> dict[str, Any]:
-    """What ran it: CPU model, logical cores (all and usable), torch's threads, the platform."""
-    model = platform.processor() or "unknown"
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.is_file():
-        names = [
-            line.split(":", 1)[1].strip()
-            for line in cpuinfo.read_text().splitlines()
-            if line.startswith("model name")
-        ]
-        model = names[0] if names else model
+    """What ran it: :func:`chatemg.provenance.machine` (CPU model, logical cores, load average,
+    Python, torch, platform), with the cores usable and torch's threads."""
     usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return {
-        "cpu_model": model,
-        "cpu_count": os.cpu_count(),
-        "cpus_usable": usable,
-        "torch_threads": torch.get_num_threads(),
-        "torch": torch.__version__,
-        "platform": platform.platform(),
-    }
+    return {**provenance.machine(), "cpus_usable": usable, "torch_threads": torch.get_num_threads()}
 
 
 def load_average() -> list[float]:

@@ -147,18 +147,6 @@ def spread(values) -> dict[str, float] | None:
     }
 
 
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or "unknown"
-
-
 def echo(name: str, max_samples: int, max_seconds: float, **_) -> object:
     """The floor: each sample republished as it arrives, nothing computed (module doc)."""
     import pandas as pd
@@ -250,21 +238,21 @@ def main(argv: list[str] | None = None) -> int:
         config = Path(tempfile.mkdtemp(prefix="chatemg-lsl-")) / "lsl_api.cfg"
         config.write_text(LOOPBACK_CONFIG)
         os.environ["LSLAPICFG"] = str(config)  # before pylsl loads, here and in the child
-    from chatemg.provenance import git_sha
+    from chatemg.provenance import git_sha, machine
 
     load_before, started = os.getloadavg(), time.perf_counter()
     measured = measure(args.seconds, args.window, args.every, floor=args.echo)
     added = measured["added_delay_ms"]
+    ran_on = machine()  # provenance.machine(): CPU model, cores, load average, versions
     row = {
         **measured,
         "meets_target": bool(added and added["median"] < 5 and added["p95"] < 10),
         "loop": "echo (bare pylsl republisher)" if args.echo else "chatemg.session.live.run_lsl",
         "options": {"seconds": args.seconds, "window": args.window, "every": args.every},
         "machine": {
-            "cpu": cpu_model(),
-            "cores": os.cpu_count(),
+            **ran_on,
             "load_before": [round(v, 2) for v in load_before],
-            "load_after": [round(v, 2) for v in os.getloadavg()],
+            "load_after": ran_on["load_average"],
         },
         "seconds": time.perf_counter() - started,
         "date": datetime.now(UTC).isoformat(timespec="seconds"),

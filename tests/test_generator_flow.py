@@ -369,7 +369,8 @@ def test_the_benchmark_trains_times_and_prints_its_json_last(capsys):
         torch.set_num_threads(threads)  # the benchmark sets it for the whole process
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["benchmark"] == "flow_generator" and summary["simulated"]
-    assert {"cpu_model", "cpus_usable", "torch_threads"} <= set(summary["machine"])
+    machine = {"cpu", "cores", "load_average", "cpus_usable", "torch_threads"}  # provenance's
+    assert machine <= set(summary["machine"])
     assert len(summary["load_average_before"]) == 3
     (open_,) = summary["intents"].values()
     assert open_["steps"] == 2 and open_["sampling"]["windows"] == 4

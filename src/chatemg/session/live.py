@@ -13,7 +13,8 @@ What the loop does to keep out of the way (:func:`pump`):
   (``pull_chunk(timeout=0.0)``) and, when nothing is there, waits for the next sample with
   ``pull_sample``, which returns the moment one arrives (at most :data:`POLL_S`, to check its
   bounds). liblsl's ``pull_chunk`` with a timeout would instead fill the chunk until the timeout
-  ran out: at 100 Hz that added a median 52 ms to every intent.
+  ran out, which at 100 Hz delayed every intent by tens of ms (benchmarks/lsl_loopback.md,
+  the loop before issue 50).
 - **One clock.** The source's stamps are mapped to this machine's LSL clock
   (``pylsl.local_clock()``) by the inlet's ``time_correction()`` (the offset between the two
   clocks, estimated by liblsl in the background; read again every
