@@ -613,8 +613,8 @@ def onnx_intents(model: bytes, windows: np.ndarray) -> np.ndarray:
     """onnxruntime's ``intent`` for ``windows``, one thread, the CPU."""
     try:
         import onnxruntime
-    except ImportError:
-        raise _needs_extra("onnxruntime") from None
+    except ImportError as missing:  # named by the error: engines.py alone spells the engines
+        raise _needs_extra(str(missing.name)) from None
     options = onnxruntime.SessionOptions()
     options.intra_op_num_threads = options.inter_op_num_threads = 1
     options.log_severity_level = 3  # errors only: the graph's unused branches are fine
