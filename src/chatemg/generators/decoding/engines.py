@@ -124,14 +124,12 @@ COMPILE_MODES: tuple[CompileMode, ...] = ("auto", "off", *ENGINES)
 #: torch's own, so no extra to install.
 AUTO_ENGINE: EngineName = "inductor"
 
-#: ``auto`` compiles when a call generates at least this many (sample, step) pairs. Measured
-#: on 2 cores (benchmarks/generation.md, the ``chatemg`` preset, 106 new steps a window): the
-#: compiled step saves ~10 ms a window (27.6 against 21.6 windows/s); its compile costs ~31 s
-#: with an empty disk cache and ~3 s with a warm one (plus a few seconds of inductor's start
-#: in a fresh process). 50 000 is ~470 windows: a warm compile is repaid, a cold one is not
-#: until ~3000 windows, which a session's adaptation (3000 windows) just reaches
-#: (benchmarks/session.md: 147 s cold, 118 s warm, against 144 s eager); a test or a quick
-#: look stays eager.
+#: ``auto`` compiles when a call generates at least this many (sample, step) pairs: ~470
+#: windows of the ``chatemg`` preset (106 new steps a window). What the compiled step saves a
+#: window, and what its compile costs with an empty and with a warm disk cache, are measured
+#: in benchmarks/generation.md ("The compiled step"): at ~470 windows a warm compile is repaid;
+#: a cold one only at about a session's 3000 windows, which the adaptation times with a cold
+#: and a warm cache in benchmarks/session.md show. A test or a quick look stays eager.
 AUTO_MIN_STEPS = 50_000
 
 

@@ -16,7 +16,7 @@ at 8 prompts x 16 completions (benchmarks/generation.md):
 - **Each layer's cache is its own graph input** (:func:`suffix_window`). Handed the suffix as
   one tensor, the graph writes into a per-layer view of an input, which AOTAutograd
   functionalizes into a copy of the whole cache per layer and step (440 MB here): the compiled
-  step ran 10x slower than the eager one. As separate inputs, inductor writes in place, as
+  step ran far slower than the eager one. As separate inputs, inductor writes in place, as
   gpt-fast's per-layer caches do.
 - **The step attends to the written positions rounded up to a block** (:data:`CAPACITY_BLOCK`),
   not to the full capacity: reading every position of the cache from the first step on
