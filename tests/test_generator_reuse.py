@@ -1,6 +1,7 @@
 """fit_or_load trains once, reloads after, and retrains over a corrupt entry."""
 
 import json
+import os
 import threading
 import time
 from dataclasses import replace
@@ -19,7 +20,7 @@ from chatemg.intents import Intent
 from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import make_folds
 from chatemg.zoo.reuse import fit_or_load, reuse_key
-from chatemg.zoo.store import GeneratorStore
+from chatemg.zoo.store import GeneratorStore, StoreBusy
 
 
 class CountingGenerator(TrainedGenerator):
@@ -141,3 +142,30 @@ def test_two_jobs_of_one_scenario_share_its_training_and_get_the_numbers_of_one_
         pd.testing.assert_frame_equal(result.recordings, alone.recordings)
         assert result.quality.keys() == alone.quality.keys()
         assert result.discrimination == alone.discrimination
+
+
+def test_the_stores_log_says_who_trained_who_found_it_busy_and_who_loaded(tmp_path, chunks):
+    store = GeneratorStore(tmp_path)
+    key = reuse_key(CountingGenerator(), chunks, Intent.OPEN, 0)
+    other_job = GeneratorStore(tmp_path)
+    with other_job.training_lock(key), pytest.raises(StoreBusy):  # it is training the model
+        fit_or_load(CountingGenerator(), chunks, Intent.OPEN, 0, store.without_waiting())
+    fit_or_load(CountingGenerator(), chunks, Intent.OPEN, 0, store)
+    fit_or_load(CountingGenerator(), chunks, Intent.OPEN, 0, store)
+    log = store.log()
+    assert [line["event"] for line in log] == ["busy", "training", "trained", "loaded"]
+    assert {line["key"] for line in log} == {key}
+    assert log[1]["checkpoint"] is False  # nothing to resume
+    assert log[2]["steps"] is None  # CountingGenerator keeps no training result
+    assert all(line["job"] == f"pid {os.getpid()}" and line["waited_s"] >= 0 for line in log[1::2])
+
+
+def test_a_line_of_the_stores_log_cut_short_is_left_out(tmp_path, monkeypatch):
+    monkeypatch.setenv("SLURM_ARRAY_JOB_ID", "7")
+    monkeypatch.setenv("SLURM_ARRAY_TASK_ID", "3")
+    store = GeneratorStore(tmp_path)
+    store.note("trained", "k", steps=30)
+    with (tmp_path / ".log.jsonl").open("a") as log:
+        log.write('{"event": "trai')  # killed mid-write
+    (line,) = store.log()
+    assert line["job"] == "7_3" and line["steps"] == 30 and line["event"] == "trained"

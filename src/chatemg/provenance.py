@@ -1,11 +1,14 @@
-"""Where a number came from: the code version that produced it.
+"""Where a number came from: the code version that produced it, and the job that ran it.
 
 Every benchmark, run and report records the git commit of the code (with a ``-dirty`` mark
-when the working tree had uncommitted changes), so a number can be traced to the code.
+when the working tree had uncommitted changes), so a number can be traced to the code; a run
+made by a SLURM job, and each line of the generator store's log, name that job
+(:func:`job_label`).
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -46,3 +49,12 @@ def package_version() -> str:
         return version("chatemg")
     except PackageNotFoundError:
         return "unknown"
+
+
+def job_label() -> str:
+    """The job this process is: a SLURM array task ``<array job>_<task>`` (what ``scancel``
+    and ``squeue`` name it by), a SLURM job's id, or outside a scheduler ``pid <pid>``."""
+    array, task = os.environ.get("SLURM_ARRAY_JOB_ID"), os.environ.get("SLURM_ARRAY_TASK_ID")
+    if array and task:
+        return f"{array}_{task}"
+    return os.environ.get("SLURM_JOB_ID") or f"pid {os.getpid()}"

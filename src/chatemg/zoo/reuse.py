@@ -9,6 +9,11 @@ resumes from its last checkpoint (kept under the store's ``.training/<key>/``) w
 again. A conditioned model is one entry, keyed by every intent's chunks; its ``meta.json`` lists
 the intents it serves (``intents``), and :func:`load_generators` gives each its view.
 
+Each model asked of the store leaves lines in its log (:meth:`GeneratorStore.note`): ``busy``
+(another job holds its lock), ``loaded`` or ``fetched`` (with the seconds waited for the lock),
+``training`` (whether a checkpoint was there to resume) and ``trained`` (steps, the step it
+resumed from, seconds).
+
 The store is a local cache: with a ``remote`` (the tracking server's model registry,
 :class:`chatemg.zoo.registry.ModelRegistry`), a key missing locally is fetched from it
 before anything trains, and a model trained here is published to it.
@@ -18,8 +23,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
 import warnings
 from collections.abc import Mapping, Sequence
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -29,7 +36,7 @@ from hydra.utils import instantiate
 from chatemg.errors import ChatEMGError
 from chatemg.generators import IntentGenerator, IntentModel, TrainedGenerator, intent_models
 from chatemg.intents import INTENTS, Intent
-from chatemg.zoo.store import META, GeneratorStore, chunks_digest, content_key
+from chatemg.zoo.store import META, GeneratorStore, StoreBusy, chunks_digest, content_key
 
 
 class GeneratorStoreError(ChatEMGError):
@@ -116,13 +123,21 @@ def fit_or_load_model(
     if getattr(generator, "snapshot", None) is not None:
         return _snapshot_of_run(model, chunks, seed, store, provenance, logger, remote)
     key = model_key(model, chunks, seed)
-    with store.training_lock(key):  # a parallel job training the same model: wait for it
-        folder = store.get(key)
+    asked = time.perf_counter()
+    with ExitStack() as held:
+        try:  # a parallel job training the same model: wait for it
+            held.enter_context(store.training_lock(key))
+        except StoreBusy:
+            store.note("busy", key)  # another job holds it: this one comes back for it later
+            raise
+        waited = round(time.perf_counter() - asked, 3)
+        folder, origin = store.get(key), "loaded"
         if folder is None and remote is not None:
-            folder = remote.fetch(key, store)
+            folder, origin = remote.fetch(key, store), "fetched"
         if folder is not None:
             try:
                 generator.load(folder)
+                store.note(origin, key, waited_s=waited)
                 return True
             except Exception as exc:  # any unreadable entry is retrained, never trusted
                 warnings.warn(
@@ -132,10 +147,20 @@ def fit_or_load_model(
                     stacklevel=2,
                 )
                 store.discard(key)
-        generator.fit(training, seed, logger, checkpoint_dir=store.checkpoints(key))
+        checkpoints = store.checkpoints(key)
+        resumable = (checkpoints / "last.ckpt").is_file()  # left by an interrupted training
+        store.note("training", key, waited_s=waited, checkpoint=resumable)
+        started = time.perf_counter()
+        generator.fit(training, seed, logger, checkpoint_dir=checkpoints)
         meta = {**_entry_meta(model, key, seed), **(provenance or {})}
         folder = store.put(key, meta, generator.save)
         store.finish_training(key)
+        result = generator.training_result()
+        store.note(
+            "trained", key, seconds=round(time.perf_counter() - started, 3),
+            steps=result.steps if result else None,
+            resumed_from_step=result.resumed_from_step if result else None,
+        )  # fmt: skip
         if remote is not None:
             remote.publish(key, folder, generator)
     return False

@@ -8,6 +8,11 @@ its files are written to a temporary folder then renamed into place, so a reader
 half-written model, even when parallel jobs train the same key at once. Each entry's
 ``meta.json`` also holds a digest of its files, so an entry that arrives from elsewhere (the
 tracking server, :mod:`chatemg.zoo.registry`) is checked before it is served.
+
+The store keeps a log of what happened to its models (``.log.jsonl``, one JSON object a line:
+when, which job on which host, what, which key; :meth:`GeneratorStore.note`), so that who
+trained a model, who waited for it and who loaded it can be read back after parallel jobs
+(``benchmarks/cluster_check.sh`` counts the trainings of two SLURM jobs from it).
 """
 
 from __future__ import annotations
@@ -16,9 +21,11 @@ import hashlib
 import json
 import os
 import shutil
+import socket
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -26,9 +33,11 @@ import numpy as np
 from filelock import FileLock, Timeout
 
 from chatemg.errors import ChatEMGError
+from chatemg.provenance import job_label
 
 META = "meta.json"
 FILES_DIGEST = "files_sha256"
+LOG = ".log.jsonl"  # the store's own log (module doc); a dot: not an entry
 
 
 class StoreIntegrityError(ChatEMGError):
@@ -87,6 +96,43 @@ class GeneratorStore:
         the other in lockstep, idle.
         """
         return GeneratorStore(self.root, wait=False)
+
+    def note(self, event: str, key: str, **details: Any) -> None:
+        """Append one line to the store's log: the time, this job (:func:`job_label`), host and
+        process, ``event`` (``training``, ``trained``, ``loaded``, ...), ``key`` and ``details``.
+
+        One ``write`` of one line to a file opened for appending, so lines of parallel jobs
+        on one machine never interleave (on a network file system appends from two nodes
+        may). A log that cannot be written is skipped: it records, it never stops a job.
+        """
+        line = {
+            "time": datetime.now(UTC).isoformat(timespec="milliseconds"),
+            "job": job_label(),
+            "host": socket.gethostname(),
+            "pid": os.getpid(),
+            "event": event,
+            "key": key,
+            **details,
+        }
+        with suppress(OSError):
+            self.root.mkdir(parents=True, exist_ok=True)
+            descriptor = os.open(self.root / LOG, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+            try:
+                os.write(descriptor, (json.dumps(line, default=str) + "\n").encode())
+            finally:
+                os.close(descriptor)
+
+    def log(self) -> list[dict[str, Any]]:
+        """The store's log, oldest first (a line cut short by a kill is left out)."""
+        try:
+            lines = (self.root / LOG).read_text().splitlines()
+        except FileNotFoundError:
+            return []
+        entries = []
+        for line in lines:
+            with suppress(ValueError):
+                entries.append(json.loads(line))
+        return entries
 
     def get(self, key: str) -> Path | None:
         """The folder of a complete entry, or None."""
