@@ -18,8 +18,10 @@ from mlflow.tracking import MlflowClient
 
 from chatemg.bench import figures
 from chatemg.bench.app import cell_name, method_class
+from chatemg.bench.callbacks import JOIN_ENV
 from chatemg.bench.sources import data_source
 from chatemg.bench.spec import TrainingMethod
+from chatemg.classifiers import FeatureLDAClassifier
 from chatemg.config import group_options
 from chatemg.tracking import DISCRIMINATIVE_METRICS
 from chatemg.zoo.store import TRAINING, GeneratorStore
@@ -152,6 +154,32 @@ def test_sigterm_ends_the_run_failed(tmp_path):
     (run,) = runs(tmp_path).to_dict("records")
     assert run["status"] == "FAILED"
     assert "terminated by signal SIGTERM" in run["tags.error"]
+
+
+@pytest.mark.slow
+def test_a_sweep_joined_again_runs_only_its_failed_cell_and_resumes_that_run(tmp_path, monkeypatch):
+    """The same multirun again, joined to its sweep (CHATEMG_JOIN_SWEEP): the FINISHED cell is
+    kept, not run again; the FAILED one runs again in its own run, which ends FINISHED."""
+
+    def exploding(self, *args, **kwargs):
+        raise RuntimeError("feature LDA exploded")
+
+    monkeypatch.setattr(FeatureLDAClassifier, "fit", exploding)
+    command = ("-m", "experiment=single", "method=self", "classifier=lda,lda_features", *TINY)
+    assert bench(tmp_path, *command).returncode == 1
+    before = runs(tmp_path).set_index("tags.classifier")
+    assert before.loc["lda_features", "status"] == "FAILED"
+    monkeypatch.undo()
+    again = bench(tmp_path, *command, env={JOIN_ENV: before["tags.sweep_id"].iloc[0]})
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "2 runs finished, 0 failed" in again.stdout
+    after = runs(tmp_path).set_index("tags.classifier")
+    assert len(after) == 2 and set(after["status"]) == {"FINISHED"}
+    assert (after["run_id"] == before["run_id"]).all()  # the same two runs
+    assert after.loc["lda", "end_time"] == before.loc["lda", "end_time"]  # kept as it was
+    resumed = after.loc["lda_features"]
+    assert resumed["tags.attempt"] == "2" and "exploded" in resumed["tags.error_attempt_1"]
+    assert pd.isna(resumed.get("tags.error"))
 
 
 @pytest.mark.slow

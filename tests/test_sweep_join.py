@@ -1,7 +1,9 @@
 """``CHATEMG_JOIN_SWEEP``: a second multirun tags its jobs with an earlier sweep's id, so one
-report holds both; an id the experiment has no runs of is refused, not silently started. And
-the jobs of one sweep, started together, log the same datasets into one store."""
+report holds both; an id the experiment has no runs of is refused, not silently started. A
+sweep joined by its own command again finds each cell's earlier run (kept if FINISHED, else
+resumed). And the jobs of one sweep, started together, log the same datasets into one store."""
 
+import json
 import re
 
 import mlflow
@@ -10,7 +12,7 @@ from mlflow.entities import Dataset
 from mlflow.exceptions import MlflowException
 from sqlalchemy.exc import IntegrityError
 
-from chatemg.bench.callbacks import JOIN_ENV, multirun_sweep_id
+from chatemg.bench.callbacks import JOIN_ENV, cell_attempt, multirun_sweep_id
 from chatemg.errors import ChatEMGError
 from chatemg.tracking import ensure_experiment, start_run
 
@@ -77,3 +79,47 @@ def test_another_store_error_while_logging_datasets_is_not_retried(uri, monkeypa
     with pytest.raises(MlflowException, match="locked"):
         run.log_datasets({"training": Dataset("recordings", "d", "local", "{}")})
     assert len(calls) == 1
+
+
+def test_a_cells_attempt_in_a_sweep_is_its_finished_run_else_its_latest(uri):
+    overrides = ["experiment=smoke", "classifier=lda", "method=synthetic"]
+
+    def attempt(name, status, sweep="s1", cell=overrides):
+        tags = {"sweep_id": sweep, "overrides": json.dumps(cell)}
+        run = start_run(uri, "chatemg", name, tags)
+        run.end(status)
+        return run.run_id
+
+    assert cell_attempt(uri, "chatemg", "s1", "c/synthetic/lda", overrides) is None
+    first = attempt("c/synthetic/lda", "FAILED")
+    attempt("c/synthetic/lda", "FINISHED", sweep="s2")  # another sweep
+    attempt("c/synthetic/lda", "FINISHED", cell=[*overrides, "seed=1"])  # another cell
+    attempt("c/self/lda", "FINISHED")
+    shuffled = [overrides[2], overrides[0], overrides[1]]  # a job's overrides in any order
+    assert cell_attempt(uri, "chatemg", "s1", "c/synthetic/lda", shuffled).info.run_id == first
+    second = attempt("c/synthetic/lda", "KILLED")
+    assert cell_attempt(uri, "chatemg", "s1", "c/synthetic/lda", overrides).info.run_id == second
+    done = attempt("c/synthetic/lda", "FINISHED")
+    attempt("c/synthetic/lda", "FAILED")  # started after the finished one: the finished wins
+    found = cell_attempt(uri, "chatemg", "s1", "c/synthetic/lda", overrides)
+    assert found.info.run_id == done and found.info.status == "FINISHED"
+
+
+def test_a_resumed_run_keeps_what_it_logged_and_moves_its_error_aside(uri):
+    client = mlflow.MlflowClient(tracking_uri=uri)
+    run = start_run(uri, "chatemg", "job", {"sweep_id": "s1", "mlflow.parentRunId": "p1"})
+    run.log_params({"seed": "0", "store": "/a"})
+    client.set_tag(run.run_id, "error", "Terminated: terminated by signal SIGTERM")
+    run.end("FAILED")
+    again = start_run(uri, "chatemg", "job", {"mlflow.parentRunId": "p2"}, resume=run.run_id)
+    assert again.run_id == run.run_id
+    assert client.get_run(run.run_id).info.status == "RUNNING"
+    again.log_params({"seed": "0", "store": "/b", "n_synthetic": "30"})  # MLflow refuses "/b"
+    again.end("FINISHED")
+    resumed = client.get_run(run.run_id)
+    assert resumed.info.status == "FINISHED"
+    assert resumed.data.params == {"seed": "0", "store": "/a", "n_synthetic": "30"}
+    tags = resumed.data.tags
+    assert tags["attempt"] == "2" and tags["params_changed"] == "store"
+    assert tags["mlflow.parentRunId"] == "p2" and "error" not in tags
+    assert tags["error_attempt_1"] == "Terminated: terminated by signal SIGTERM"

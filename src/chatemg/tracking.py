@@ -202,14 +202,35 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
     return flat
 
 
-class JobRun:
-    """A started MLflow run with the few calls a benchmark job needs."""
+#: A resumed run's attempt (2 for the first resumption), and where each earlier attempt's
+#: ``error`` tag moves to (``error_attempt_<n>``)
+ATTEMPT_TAG = "attempt"
 
-    def __init__(self, client: MlflowClient, run_id: str, uri: str) -> None:
+
+class JobRun:
+    """A started MLflow run with the few calls a benchmark job needs.
+
+    ``logged_params``: what an earlier attempt of a resumed run logged (:func:`start_run`);
+    MLflow refuses to change a param, so those are not logged again, and any whose value
+    differs now is named in a ``params_changed`` tag instead.
+    """
+
+    def __init__(
+        self,
+        client: MlflowClient,
+        run_id: str,
+        uri: str,
+        logged_params: Mapping[str, str] | None = None,
+    ) -> None:
         self.client, self.run_id, self.uri = client, run_id, uri
+        self.logged_params = dict(logged_params or {})
 
     def log_params(self, params: Mapping[str, str]) -> None:
-        items = [Param(k, v) for k, v in params.items()]
+        known = self.logged_params
+        changed = sorted(k for k, v in params.items() if k in known and known[k] != v)
+        if changed:
+            self.set_tags({"params_changed": ", ".join(changed)[:MAX_PARAM_LENGTH]})
+        items = [Param(k, v) for k, v in params.items() if k not in known]
         for i in range(0, len(items), MAX_BATCH):
             self.client.log_batch(self.run_id, params=items[i : i + MAX_BATCH])
 
@@ -257,21 +278,49 @@ class JobRun:
         self.client.set_terminated(self.run_id, status)
 
 
-def start_run(uri: str, experiment: str, run_name: str, tags: Mapping[str, str]) -> JobRun:
-    """A new run of ``experiment``; the caller ends it (:meth:`JobRun.end`)."""
+def start_run(
+    uri: str,
+    experiment: str,
+    run_name: str,
+    tags: Mapping[str, str],
+    resume: str | None = None,
+) -> JobRun:
+    """A new run of ``experiment``, or the run ``resume`` (one that did not finish) running
+    again with ``tags`` set; the caller ends it (:meth:`JobRun.end`).
+
+    A resumed run keeps what its earlier attempts logged; its ``attempt`` tag counts them and
+    the last one's ``error`` moves to ``error_attempt_<n>``.
+    """
     experiment_id = ensure_experiment(uri, experiment)
     client = MlflowClient(tracking_uri=uri)
     try:
-        run = client.create_run(experiment_id, run_name=run_name, tags=dict(tags))
+        if resume is None:
+            run = client.create_run(experiment_id, run_name=run_name, tags=dict(tags))
+            return JobRun(client, run.info.run_id, uri)
+        earlier = client.get_run(resume)
+        attempt = int(earlier.data.tags.get(ATTEMPT_TAG, "1")) + 1
+        again = {**tags, ATTEMPT_TAG: str(attempt)}
+        if "error" in earlier.data.tags:
+            again[f"error_attempt_{attempt - 1}"] = earlier.data.tags["error"]
+            client.delete_tag(resume, "error")
+        client.update_run(resume, status="RUNNING")
+        client.log_batch(resume, tags=[RunTag(k, str(v)) for k, v in again.items()])
     except MlflowException as exc:
         raise TrackingError(f"tracking store {uri} cannot be used: {first_line(exc)}") from None
-    return JobRun(client, run.info.run_id, uri)
+    return JobRun(client, resume, uri, earlier.data.params)
 
 
 @contextmanager
-def job_run(uri: str, experiment: str, run_name: str, tags: Mapping[str, str]) -> Iterator[JobRun]:
-    """A run that ends FINISHED, or FAILED with an ``error`` tag when the body raises."""
-    job = start_run(uri, experiment, run_name, tags)
+def job_run(
+    uri: str,
+    experiment: str,
+    run_name: str,
+    tags: Mapping[str, str],
+    resume: str | None = None,
+) -> Iterator[JobRun]:
+    """A run that ends FINISHED, or FAILED with an ``error`` tag when the body raises;
+    ``resume``: the run to run again (:func:`start_run`)."""
+    job = start_run(uri, experiment, run_name, tags, resume)
     try:
         yield job
     except BaseException as exc:

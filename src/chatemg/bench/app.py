@@ -5,6 +5,10 @@ the cell over every fold and intent-inferral recording (:mod:`chatemg.bench.cell
 the run: tags (what the cell is, which sweep, simulated or real, git sha), the flattened config
 as params, accuracy metrics per subject, generator NRMSE, the per-recording table and figures.
 A job that fails ends its run FAILED with the error as a tag; in a sweep the other jobs go on.
+SIGTERM (``kill``, ``scancel``, a SLURM time limit) is such an error, caught by the job itself,
+so that a job SLURM runs through submitit ends its run FAILED too. A multirun that joins its own
+sweep again (``CHATEMG_JOIN_SWEEP``) runs only the cells that did not finish: a cell's FINISHED
+run is kept, its FAILED one is resumed (:func:`chatemg.bench.callbacks.cell_attempt`).
 """
 
 from __future__ import annotations
@@ -16,8 +20,10 @@ import shlex
 import signal
 import sys
 import tempfile
+import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +35,7 @@ from hydra.types import RunMode
 from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from chatemg.bench.callbacks import PARENT_ENV, sweep_id
+from chatemg.bench.callbacks import JOIN_ENV, PARENT_ENV, cell_attempt, sweep_id
 from chatemg.bench.cell import FELT, CellResult, run_cell
 from chatemg.bench.figures import (
     cached_tsne,
@@ -43,7 +49,7 @@ from chatemg.config import CONFIG_PATH, DISPLAY, buildable, display_text
 from chatemg.errors import ChatEMGError, ConfigError
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
-from chatemg.provenance import git_sha, package_version
+from chatemg.provenance import git_sha, job_label, package_version
 from chatemg.stats import summarize_subjects
 from chatemg.synthesis import Quality
 from chatemg.tracking import (
@@ -170,23 +176,53 @@ def job_tags(cfg: DictConfig, choices: Mapping[str, Any], overrides: list[str]) 
     tags |= source_tags("chatemg-bench")
     if os.environ.get(PARENT_ENV):  # a sweep's job: a child of the sweep's run
         tags[PARENT_TAG] = os.environ[PARENT_ENV]
+    if os.environ.get("SLURM_JOB_ID"):  # the SLURM job that ran it (scancel, squeue name it)
+        tags["slurm_job"] = job_label()
     return tags
 
 
 def run_job(cfg: DictConfig) -> float | None:
-    """One benchmark cell, tracked; returns its mean accuracy (None if it failed in a sweep)."""
+    """One benchmark cell, tracked; returns its mean accuracy (None if it failed in a sweep).
+
+    SIGTERM ends the job's run FAILED (:class:`Terminated`). A SLURM job of a sweep (submitit
+    runs it, ``SUBMITIT_EXECUTOR`` is set) then returns like any failed job of a sweep, so
+    submitit records the job's end and the sweep goes on to its report (without accounting,
+    ``sacct`` cannot tell submitit that a job is gone); elsewhere the signal stops the process.
+    """
     hydra_cfg = HydraConfig.get()
     choices = hydra_cfg.runtime.choices
     name = job_name(cfg, choices)
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
     try:
-        tags = job_tags(cfg, choices, list(hydra_cfg.overrides.task))
+        with sigterm_raises():
+            return _run_job(cfg, name, multirun, list(hydra_cfg.overrides.task))
+    except Terminated as exc:
+        if multirun and os.environ.get("SUBMITIT_EXECUTOR"):
+            return _failed(name, exc, multirun)
+        raise
+
+
+def _run_job(cfg: DictConfig, name: str, multirun: bool, overrides: list[str]) -> float | None:
+    choices = HydraConfig.get().runtime.choices
+    try:
+        tags = job_tags(cfg, choices, overrides)
     except ChatEMGError as exc:
         return _failed(name, exc, multirun)
-    log.info("[start] %s", name)
+    uri, experiment = cfg.tracking.uri, cfg.tracking.experiment
+    earlier = None
+    if multirun and os.environ.get(JOIN_ENV):  # the sweep run again: only what did not finish
+        try:
+            earlier = cell_attempt(uri, experiment, cfg.sweep_id, name, overrides)
+        except Exception as exc:
+            return _failed(name, exc, multirun)
+        if earlier is not None and earlier.info.status == "FINISHED":
+            log.info("[done] %s: FINISHED before (run %s), kept", name, earlier.info.run_id)
+            return earlier.data.metrics.get("accuracy")
+    log.info("[start] %s%s", name, f" (resuming run {earlier.info.run_id})" if earlier else "")
     started = time.perf_counter()
+    resume = earlier.info.run_id if earlier is not None else None
     try:
-        with job_run(cfg.tracking.uri, cfg.tracking.experiment, name, tags) as run:
+        with job_run(uri, experiment, name, tags, resume=resume) as run:
             accuracy = _run_tracked(cfg, method_class(cfg), run, name)
     except Exception as exc:
         return _failed(name, exc, multirun)
@@ -194,7 +230,7 @@ def run_job(cfg: DictConfig) -> float | None:
     return accuracy
 
 
-def _failed(name: str, exc: Exception, multirun: bool) -> None:
+def _failed(name: str, exc: BaseException, multirun: bool) -> None:
     """Report a failed job in one line; in a single run, exit (2 for bad input)."""
     message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     print(f"[failed] {name}: {message}", file=sys.stderr, flush=True)
@@ -338,16 +374,44 @@ def bench(cfg: DictConfig) -> float | None:
 
 
 class Terminated(BaseException):
-    """SIGTERM (a scheduler's time limit, ``kill``): the job's run ends FAILED, then we exit."""
+    """SIGTERM (a scheduler's time limit, ``scancel``, ``kill``): the job's run ends FAILED,
+    then the job ends (:func:`run_job`)."""
+
+
+#: Set by the first SIGTERM of a job: those after it (srun passes SLURM's SIGTERM on to the job
+#: again) must not cut short the first one's ending of the run. A flag, not SIG_IGN, because
+#: Lightning puts the handlers it found back when a training it runs ends, this one included.
+_TERMINATING = threading.Event()
 
 
 def _terminate(signum: int, frame: object) -> None:
+    if _TERMINATING.is_set():
+        return
+    _TERMINATING.set()
     raise Terminated(f"terminated by signal {signal.Signals(signum).name}")
+
+
+@contextmanager
+def sigterm_raises() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated` in the block, wherever the job runs: in this process
+    (``main`` sets the same handler), or in a worker a launcher started (a joblib worker, a
+    SLURM job, where submitit's handler would only log the signal); the handler before is
+    restored after. Only the main thread can set a handler: elsewhere, nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _TERMINATING.clear()
+    before = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, before)
 
 
 def main() -> None:
     """``chatemg-bench``: Hydra's app, with ``--version`` answered before Hydra parses, and
-    Ctrl-C as one line and exit status 130 (the interrupted job's run has ended FAILED)."""
+    Ctrl-C or SIGTERM as one line and exit status 130 or 143 (the interrupted job's run has
+    ended FAILED)."""
     if "--version" in sys.argv[1:]:
         print(f"chatemg-bench {package_version()}")
         return
@@ -357,6 +421,9 @@ def main() -> None:
     except KeyboardInterrupt:
         print("chatemg-bench: interrupted", file=sys.stderr)
         sys.exit(130)
+    except Terminated as exc:
+        print(f"chatemg-bench: {exc}", file=sys.stderr)
+        sys.exit(128 + signal.SIGTERM)
 
 
 if __name__ == "__main__":

@@ -13,11 +13,16 @@ A multirun can *join* an earlier sweep instead of starting one (``CHATEMG_JOIN_S
 id>``): its jobs are tagged with that id, so one report holds both, e.g. the seeds of a costly
 cell swept over more values than the cheap cells (Hydra's sweeper runs one product per
 command). The joined sweep must exist in the experiment: a mistyped id would otherwise start a
-sweep no report can find with the runs it was meant to join.
+sweep no report can find with the runs it was meant to join. Joining a sweep with the command
+that made it runs it again to complete it: a job whose cell (its run name and overrides) has a
+FINISHED run there keeps it and is not run again, and a job whose cell's run did not finish
+(cancelled, past its time limit, failed) resumes that run (:func:`cell_attempt`), so the
+report holds every cell once.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shlex
 import sys
@@ -28,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
+from mlflow.entities import Run
 from mlflow.tracking import MlflowClient
 from omegaconf import DictConfig, OmegaConf
 
@@ -72,6 +78,31 @@ def multirun_sweep_id(uri: str, experiment: str) -> str:
     return joined
 
 
+def cell_attempt(
+    uri: str, experiment: str, sweep: str, run_name: str, overrides: list[str]
+) -> Run | None:
+    """The run of sweep ``sweep`` made by a job with this run name and these overrides (in any
+    order): a FINISHED one if there is one, else the latest to start; None if there is none."""
+    client = MlflowClient(tracking_uri=uri)
+    found = client.get_experiment_by_name(experiment)
+    if found is None:
+        return None
+    query = f"tags.sweep_id = '{sweep}'"
+    if "'" not in run_name:  # a quote cannot be written in a filter: compared below instead
+        query += f" and attributes.run_name = '{run_name}'"
+    runs = client.search_runs([found.experiment_id], query, max_results=50000)
+    same = [
+        run
+        for run in runs
+        if run.info.run_name == run_name
+        and sorted(json.loads(run.data.tags.get("overrides", "null")) or []) == sorted(overrides)
+    ]
+    if not same:
+        return None
+    finished = [run for run in same if run.info.status == "FINISHED"]
+    return (finished or sorted(same, key=lambda run: run.info.start_time))[-1]
+
+
 class TrackingCallback(Callback):
     def __init__(self) -> None:
         self.parent: JobRun | None = None
@@ -102,7 +133,8 @@ class TrackingCallback(Callback):
             filter_string=f"tags.sweep_id = '{os.environ[SWEEP_ENV]}'",
             max_results=10000,
         )
-        failed = [r.info.run_name for r in runs if r.info.status == "FAILED"]
+        # a job killed before it could end its run leaves it RUNNING: not finished either
+        failed = [r.info.run_name for r in runs if r.info.status != "FINISHED"]
         sweep = os.environ[SWEEP_ENV]
         print(f"sweep {sweep}: {len(runs) - len(failed)} runs finished, {len(failed)} failed")
         report = _write_report(config, sweep) if len(runs) > len(failed) else None
