@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 LOCK := constraints.txt
 FLOORS := .floors-venv
 
-.PHONY: install lock test test-slow test-all test-floors bench confirm lint clean
+.PHONY: install lock test test-slow test-all test-floors cluster-check bench confirm lint clean
 
 install: $(STAMP)
 
@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml $(LOCK)
 lock:
 	$(PYTHON) -m venv .lock-venv
 	.lock-venv/bin/pip install --quiet pip-tools
-	.lock-venv/bin/pip-compile --quiet --upgrade --extra test --strip-extras \
+	.lock-venv/bin/pip-compile --quiet --upgrade --extra cluster --extra test --strip-extras \
 		--no-emit-index-url --no-emit-find-links --output-file $(LOCK) pyproject.toml
 
 lint: install
@@ -54,6 +54,13 @@ test-floors:
 	$(FLOORS)/bin/pip install -c $(FLOORS)/floors.txt -e '.[test]'
 	$(FLOORS)/bin/pytest -n 2 --dist loadgroup -q
 
+# the cluster check (benchmarks/cluster_check.sh; docs/mlflow.md, "On a cluster"), as root: it
+# installs slurm-wlm, munge and postgresql where missing and the cluster extra, brings up a
+# one-node SLURM cluster, PostgreSQL and an mlflow server on it, runs the smoke sweep there as
+# SLURM CPU jobs with a job cancelled and one past its time limit, and stops all it started
+cluster-check: install
+	bash benchmarks/cluster_check.sh
+
 bench: install
 	$(BIN)/chatemg-bench
 
@@ -68,4 +75,4 @@ confirm: install
 	CHATEMG_JOIN_SWEEP=$$sweep $(BIN)/chatemg-bench experiment=confirm_session seed=1,2 +cell=$(DRAWN)
 
 clean:
-	rm -rf $(VENV) .lock-venv $(FLOORS) build src/*.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) .lock-venv $(FLOORS) .cluster build src/*.egg-info .pytest_cache .ruff_cache

@@ -1,14 +1,20 @@
-"""Scale-out: launchers compose, parallel jobs share one SQLite store, a real tracking server.
+"""Scale-out: launchers compose, parallel jobs share one SQLite store, a real tracking server;
+docs/mlflow.md's cluster commands are the ones the cluster check runs.
 
-The end-to-end tests are slow-marked: each runs the smoke experiment.
+The end-to-end tests are slow-marked: each runs the smoke experiment. The cluster itself (SLURM,
+PostgreSQL, an mlflow server on it) is benchmarks/cluster_check.sh's, run by ``make
+cluster-check``.
 """
 
 import json
+import re
 import shutil
+from pathlib import Path
 
 import mlflow
 import pytest
 from mlflow.tracking import MlflowClient
+from omegaconf import OmegaConf
 
 from chatemg.cli.adapt import main as adapt_main
 from chatemg.cli.infer import main as infer_main
@@ -17,18 +23,54 @@ from chatemg.config import compose_job
 from builders import mlflow_server, run_bench, smoke_job_count
 
 INTENTS = ("relax", "open", "close")
+ROOT = Path(__file__).resolve().parents[1]
+SLURM = "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher"
 
 
 @pytest.mark.parametrize(
     ("launcher", "target"),
     [
         ("joblib", "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher"),
-        ("slurm", "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher"),
+        ("slurm", SLURM),
+        ("slurm_cpu", SLURM),
     ],
 )
 def test_launchers_compose(launcher, target):
     cfg = compose_job(["experiment=smoke", f"hydra/launcher={launcher}"], with_hydra=True)
     assert cfg.hydra.launcher._target_ == target
+
+
+def test_the_cpu_launcher_is_the_gpu_one_without_its_gpu():
+    def launcher(name):
+        cfg = compose_job(["experiment=smoke", f"hydra/launcher={name}"], with_hydra=True)
+        return OmegaConf.to_container(cfg.hydra.launcher)  # unresolved: no sweep id here
+
+    gpu, cpu = launcher("slurm"), launcher("slurm_cpu")
+    assert gpu["gpus_per_node"] == 1 and cpu["gpus_per_node"] is None
+    assert {k for k in gpu if gpu[k] != cpu[k]} == {"gpus_per_node", "cpus_per_task", "mem_gb"}
+
+
+def shell_commands(text: str) -> list[str]:
+    """The commands of a bash text: continued lines joined, comments and blank lines left out,
+    runs of blanks as one."""
+    commands = []
+    for line in text.replace("\\\n", " ").splitlines():
+        line = re.sub(r"\s+#\s.*$", "", line).strip()
+        if line and not line.startswith("#"):
+            commands.append(" ".join(line.split()))
+    return commands
+
+
+def test_every_command_of_the_cluster_section_is_one_the_cluster_check_runs():
+    """docs/mlflow.md's cluster commands, each as it stands in benchmarks/cluster_check.sh (the
+    check runs it there, with its own values for the variables the docs explain)."""
+    text = (ROOT / "docs" / "mlflow.md").read_text()
+    section = text[text.index("- **On a cluster**") : text.index("- **Generator training")]
+    shown = shell_commands("\n".join(re.findall(r"```bash\n(.*?)```", section, re.S)))
+    assert len(shown) >= 5
+    script = shell_commands((ROOT / "benchmarks" / "cluster_check.sh").read_text())
+    missing = [command for command in shown if not any(command in line for line in script)]
+    assert not missing
 
 
 def check_smoke_runs(uri: str) -> None:

@@ -2,4 +2,4 @@
 accelerator: gpu
 devices: 1
 strategy: auto
-threads: null
+threads: ${oc.env:SLURM_CPUS_PER_TASK,null}  # a SLURM job: the CPUs it was given
