@@ -171,13 +171,14 @@ PASSWORD=$("$PY" -c 'import secrets; print(secrets.token_hex(16))')
 as_postgres psql -q -h "$STATE/pg/run" -p "$PG_PORT" -U postgres -v ON_ERROR_STOP=1 \
   -c "CREATE ROLE mlflow LOGIN PASSWORD '$PASSWORD'" -c "CREATE DATABASE mlflow OWNER mlflow"
 
-# the tracking server, as docs/mlflow.md runs it; 2 workers and no GenAI job runner (chatemg
-# uses none) spare the 2 cores
+# the tracking server, as docs/mlflow.md runs it; one worker (uvicorn's supervisor of several
+# restarts, again and again, workers that start slower than its 5 s health check, as they do
+# on a loaded 2-core machine) and no GenAI job runner (chatemg uses none)
 BIND=127.0.0.1
 SERVER=127.0.0.1
 DB="postgresql://mlflow:$PASSWORD@127.0.0.1:$PG_PORT/mlflow"
 SHARED="$STATE/shared"
-export MLFLOW_WORKERS=2 MLFLOW_SERVER_ENABLE_JOB_EXECUTION=false
+export MLFLOW_WORKERS=1 MLFLOW_SERVER_ENABLE_JOB_EXECUTION=false
 start mlflow mlflow server --host "$BIND" --port "$PORT" --backend-store-uri "$DB" --artifacts-destination "$SHARED/mlartifacts"
 wait_for "the mlflow server" 600 curl -sf "http://$SERVER:$PORT/health"
 passed "munge, SLURM (node $NODE, $CPUS CPUs, partition debug), PostgreSQL and mlflow server up"
@@ -201,7 +202,7 @@ show() { tail -n "${2:-25}" "$STATE/logs/$1.log" >&2; }
 say "the smoke sweep on SLURM (16 jobs, 1 CPU each); a job training a generator gets scancel"
 timeout "$BENCH_TIMEOUT" chatemg-bench experiment=smoke hydra/launcher=slurm_cpu hydra.launcher.partition=debug > "$STATE/logs/sweep.log" 2>&1 &
 sweep_pid=$!
-"$PY" "$REPO/benchmarks/cluster_check.py" cancel --store "$CHATEMG_STORE" --pid "$sweep_pid" \
+"$PY" "$REPO/benchmarks/cluster_check.py" cancel --store "$CHATEMG_STORE" --pid "$sweep_pid" --timeout "$BENCH_TIMEOUT" \
   > "$STATE/results/cancel.json" || { kill "$sweep_pid" 2>/dev/null; fail "no job to cancel"; }
 say "cancelled $(cat "$STATE/results/cancel.json")"
 rc=0
