@@ -63,7 +63,7 @@ def smoke_job_count() -> int:
 
 
 def store_log(store: Path) -> list[dict[str, Any]]:
-    from chatemg.zoo.store import GeneratorStore
+    from chatemg.zoo import GeneratorStore
 
     return GeneratorStore(store).log()
 
