@@ -13,7 +13,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from mlflow.tracking import MlflowClient
 from omegaconf import OmegaConf
 
-from chatemg.bench.app import job_name
+from chatemg.bench.naming import job_name
 from chatemg.config import _hydra, compose_job, group_options
 
 from builders import bench, composed, tracking_uri
@@ -62,10 +62,12 @@ def test_every_value_a_sweep_chooses_is_an_option_of_its_group(experiment):
 
 
 def test_a_sweep_that_pairs_generators_runs_each_baseline_once():
-    for experiment in ("public", "headroom"):
+    for experiment, bound in (("public", []), ("headroom", ["oracle"]), ("confirm", ["oracle"])):
         cells = swept("+cell", sweep_params(experiment)["+cell"])
         baselines = [c for c in cells if not c.startswith("synthetic_")]
-        assert sorted(baselines) == ["finetune", "self", "self_balanced"], experiment
+        assert sorted(baselines) == sorted(["finetune", "self", "self_balanced", *bound]), (
+            experiment
+        )
         assert {"synthetic_chatemg", "synthetic_jitter"} <= set(cells)
 
 

@@ -22,11 +22,12 @@ import numpy as np
 from chatemg.classifiers import IntentClassifier
 from chatemg.errors import ConfigError
 from chatemg.generators import IntentGenerator, TrainResult
+from chatemg.paper import N_SYNTHETIC, PROMPT_LENGTH
 from chatemg.protocol.scenarios import Fold
 from chatemg.protocol.splits import SupportQuery
 from chatemg.protocol.windows import Windows, WindowSpec
 from chatemg.recording import Recording, RecordingSet
-from chatemg.synthesis import DiscriminativeQuality, Quality
+from chatemg.synthesis import DiscriminativeQuality, Quality, check_n_synthetic
 from chatemg.zoo import GeneratorStore, RemoteModels
 
 
@@ -41,11 +42,21 @@ class QueryMode(StrEnum):
     scored on the later part, and the earlier part is held out as the oracle method's real
     windows (:class:`~chatemg.bench.methods.OracleMethod`) and TSTR's real reference; a
     recording with one query motion then has nothing to cut and is not scored.
+    ``later_oracle``: the oracle split of a new session (a dataset whose recordings hold one
+    query motion each, as CIIL's): of the later recordings, the first is held out for the
+    oracle and TSTR's real reference and never scored, and every method is scored on the
+    rest; a recording with fewer than two later ones is not scored.
     """
 
     SAME_RECORDING = "same_recording"
     LATER_RECORDINGS = "later_recordings"
     ORACLE_SPLIT = "oracle_split"
+    LATER_ORACLE = "later_oracle"
+
+    @property
+    def holds_out(self) -> bool:
+        """Whether the mode holds real windows of the new context out for the oracle."""
+        return self in (QueryMode.ORACLE_SPLIT, QueryMode.LATER_ORACLE)
 
 
 @dataclass(frozen=True)
@@ -55,8 +66,8 @@ class CellSpec:
 
     method: type[TrainingMethod]
     window: WindowSpec = WindowSpec()
-    prompt_length: int = 150
-    n_synthetic: int = 1000
+    prompt_length: int = PROMPT_LENGTH
+    n_synthetic: int = N_SYNTHETIC
     pretrain_stride: int = 32
     nrmse_windows: int = 100
     nrmse_recordings: int = 3
@@ -73,8 +84,7 @@ class CellSpec:
             raise ConfigError(f"support_seconds must be > 0, got {self.support_seconds}")
         if self.quality_samples < 1:
             raise ConfigError(f"quality_samples must be >= 1, got {self.quality_samples}")
-        if self.n_synthetic < 0:
-            raise ConfigError(f"n_synthetic must be >= 0, got {self.n_synthetic}")
+        check_n_synthetic(self.n_synthetic)
         if not 0 < self.prompt_length < self.window.length:
             raise ConfigError(
                 f"prompt_length ({self.prompt_length}) must lie between 0 and window.length"

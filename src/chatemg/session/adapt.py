@@ -6,7 +6,7 @@ The new recording's first open-relax-close motion (optionally only its first
 windows. Every stage is timed, because the point is that this fits in a hospital session.
 
 How many windows per intent a session makes unless told is chosen from data per classifier
-(:func:`default_windows_per_intent`): generating them is most of the patient's wait.
+(:func:`default_n_synthetic`): generating them is most of the patient's wait.
 """
 
 from __future__ import annotations
@@ -23,14 +23,12 @@ from chatemg.classifiers import IntentClassifier
 from chatemg.data.causal import StreamRecipe
 from chatemg.generators import IntentGenerator
 from chatemg.intents import Intent
+from chatemg.paper import N_SYNTHETIC, PROMPT_LENGTH
 from chatemg.protocol.splits import support_windows
-from chatemg.protocol.windows import Windows, WindowSpec
+from chatemg.protocol.windows import Windows, WindowSpec, balanced
 from chatemg.recording import Recording
 from chatemg.session.bundle import Bundle
 from chatemg.synthesis import synthesize
-
-#: The paper's synthetic windows per intent (``chatemg-adapt --paper-windows``).
-PAPER_WINDOWS_PER_INTENT = 1000
 
 
 def session_windows_table() -> dict[str, Any]:
@@ -40,20 +38,32 @@ def session_windows_table() -> dict[str, Any]:
     return yaml.safe_load(text)
 
 
-def default_windows_per_intent(classifier_name: str) -> int:
+def default_n_synthetic(classifier_name: str) -> int:
     """The windows per intent a session with ``classifier_name`` makes unless told: the
-    smallest count within the margin of the best in the measured dose, or the paper's for a
-    classifier the dose did not measure."""
+    count the decided study gives it (0 where ChatEMG's windows were not shown to help), or
+    the paper's for a classifier the study did not measure."""
     table = session_windows_table()
     return int(table["per_classifier"].get(classifier_name, table["unmeasured"]))
+
+
+def windows_reason(classifier_name: str) -> str:
+    """One line of why :func:`default_n_synthetic` gives its count: the verdict, the
+    shift with its interval, the subjects and the report."""
+    table = session_windows_table()
+    if classifier_name in table["why"]:
+        return str(table["why"][classifier_name])
+    return (
+        f"{table['unmeasured']} windows per intent: the paper's count ({table['report']} did"
+        f" not measure {classifier_name})"
+    )
 
 
 @dataclass(frozen=True)
 class AdaptSettings:
     classifier_name: str
-    n_synthetic: int = PAPER_WINDOWS_PER_INTENT
+    n_synthetic: int = N_SYNTHETIC
     window: WindowSpec = WindowSpec()
-    prompt_length: int = 150
+    prompt_length: int = PROMPT_LENGTH
     support_seconds: float | None = None
     seed: int = 0
 
@@ -79,7 +89,12 @@ def adapt(
     seconds["generate"] = time.perf_counter() - started
 
     started = time.perf_counter()
-    training = Windows.concatenate([support, synthetic], settings.window.length)
+    # no synthetic window (the count where the evidence says they hurt): Self (balanced)
+    training = (
+        Windows.concatenate([support, synthetic], settings.window.length)
+        if len(synthetic)
+        else balanced(support, settings.seed)
+    )
     classifier = make_classifier().fit(training.x, training.y)
     seconds["train"] = time.perf_counter() - started
 
@@ -94,6 +109,7 @@ def adapt(
             "subject": recording.subject,
             "support_windows": len(support),
             "synthetic_windows": len(synthetic),
+            # bundle.json's name for n_synthetic since its first bundles (a persisted format)
             "n_synthetic_per_intent": settings.n_synthetic,
             "support_seconds": settings.support_seconds,
             "prompt_length": settings.prompt_length,
