@@ -1,9 +1,10 @@
-"""Where a number came from: the code version that produced it, and the machine.
+"""Where a number came from: the code version that produced it, the machine, and the job.
 
 Every benchmark, run and report records the git commit of the code (with a ``-dirty`` mark
 when the working tree had uncommitted changes), so a number can be traced to the code; every
 script under ``benchmarks/`` also prints the machine it ran on (:func:`machine`), since a
-time means little without the CPU and the load beside it.
+time means little without the CPU and the load beside it; a run made by a SLURM job, and each
+line of the generator store's log, name that job (:func:`job_label`).
 """
 
 from __future__ import annotations
@@ -50,6 +51,15 @@ def package_version() -> str:
         return version("chatemg")
     except PackageNotFoundError:
         return "unknown"
+
+
+def job_label() -> str:
+    """The job this process is: a SLURM array task ``<array job>_<task>`` (what ``scancel``
+    and ``squeue`` name it by), a SLURM job's id, or outside a scheduler ``pid <pid>``."""
+    array, task = os.environ.get("SLURM_ARRAY_JOB_ID"), os.environ.get("SLURM_ARRAY_TASK_ID")
+    if array and task:
+        return f"{array}_{task}"
+    return os.environ.get("SLURM_JOB_ID") or f"pid {os.getpid()}"
 
 
 def cpu_model() -> str:

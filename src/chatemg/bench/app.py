@@ -6,12 +6,18 @@ and intent-inferral recording (:mod:`chatemg.bench.cell`) and records the run: i
 (:mod:`chatemg.bench.naming`), its tags (:mod:`chatemg.bench.tags`), the flattened config as
 params, the data it read, and what the cell measured (:mod:`chatemg.bench.results`). A job
 that fails ends its run FAILED with the error as a tag; in a sweep the other jobs go on.
+SIGTERM (``kill``, ``scancel``, a SLURM time limit) is such an error, caught by the job itself
+(:mod:`chatemg.bench.termination`), so that a job SLURM runs through submitit ends its run
+FAILED too. A multirun that joins its own sweep again (``CHATEMG_JOIN_SWEEP``) runs only the
+cells that did not finish: a cell's FINISHED run is kept, its FAILED one is resumed
+(:func:`chatemg.bench.callbacks.cell_attempt`).
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import os
 import signal
 import sys
 import time
@@ -24,6 +30,7 @@ from hydra.types import RunMode
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from chatemg.bench.callbacks import JOIN_ENV, cell_attempt
 from chatemg.bench.cell import run_cell
 from chatemg.bench.figures import cached_tsne
 from chatemg.bench.job import cell_spec, classifier_config, generator_config, method_class
@@ -32,6 +39,7 @@ from chatemg.bench.results import log_result
 from chatemg.bench.sources import job_data
 from chatemg.bench.spec import GeneratorSide, TrainingMethod
 from chatemg.bench.tags import job_tags
+from chatemg.bench.termination import Terminated, sigterm_raises, terminate
 from chatemg.config import CONFIG_PATH
 from chatemg.errors import ChatEMGError
 from chatemg.protocol.scenarios import make_folds
@@ -43,19 +51,47 @@ log = logging.getLogger(__name__)  # Hydra sends it to the console and to each j
 
 
 def run_job(cfg: DictConfig) -> float | None:
-    """One benchmark cell, tracked; returns its mean accuracy (None if it failed in a sweep)."""
+    """One benchmark cell, tracked; returns its mean accuracy (None if it failed in a sweep).
+
+    SIGTERM ends the job's run FAILED (:class:`Terminated`). A SLURM job of a sweep (submitit
+    runs it, ``SUBMITIT_EXECUTOR`` is set) then returns like any failed job of a sweep, so
+    submitit records the job's end and the sweep goes on to its report (without accounting,
+    ``sacct`` cannot tell submitit that a job is gone); elsewhere the signal stops the process.
+    """
     hydra_cfg = HydraConfig.get()
     choices = hydra_cfg.runtime.choices
     name = job_name(cfg, choices)
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
     try:
-        tags = job_tags(cfg, choices, list(hydra_cfg.overrides.task))
+        with sigterm_raises():
+            return _run_job(cfg, name, multirun, list(hydra_cfg.overrides.task))
+    except Terminated as exc:
+        if multirun and os.environ.get("SUBMITIT_EXECUTOR"):
+            return _failed(name, exc, multirun)
+        raise
+
+
+def _run_job(cfg: DictConfig, name: str, multirun: bool, overrides: list[str]) -> float | None:
+    choices = HydraConfig.get().runtime.choices
+    try:
+        tags = job_tags(cfg, choices, overrides)
     except ChatEMGError as exc:
         return _failed(name, exc, multirun)
-    log.info("[start] %s", name)
+    uri, experiment = cfg.tracking.uri, cfg.tracking.experiment
+    earlier = None
+    if multirun and os.environ.get(JOIN_ENV):  # the sweep run again: only what did not finish
+        try:
+            earlier = cell_attempt(uri, experiment, cfg.sweep_id, name, overrides)
+        except Exception as exc:
+            return _failed(name, exc, multirun)
+        if earlier is not None and earlier.info.status == "FINISHED":
+            log.info("[done] %s: FINISHED before (run %s), kept", name, earlier.info.run_id)
+            return earlier.data.metrics.get("accuracy")
+    log.info("[start] %s%s", name, f" (resuming run {earlier.info.run_id})" if earlier else "")
     started = time.perf_counter()
+    resume = earlier.info.run_id if earlier is not None else None
     try:
-        with job_run(cfg.tracking.uri, cfg.tracking.experiment, name, tags) as run:
+        with job_run(uri, experiment, name, tags, resume=resume) as run:
             accuracy = _run_tracked(cfg, method_class(cfg), run, name)
     except Exception as exc:
         return _failed(name, exc, multirun)
@@ -63,7 +99,7 @@ def run_job(cfg: DictConfig) -> float | None:
     return accuracy
 
 
-def _failed(name: str, exc: Exception, multirun: bool) -> None:
+def _failed(name: str, exc: BaseException, multirun: bool) -> None:
     """Report a failed job in one line; in a single run, exit (2 for bad input)."""
     message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     print(f"[failed] {name}: {message}", file=sys.stderr, flush=True)
@@ -122,26 +158,22 @@ def bench(cfg: DictConfig) -> float | None:
     return run_job(cfg)
 
 
-class Terminated(BaseException):
-    """SIGTERM (a scheduler's time limit, ``kill``): the job's run ends FAILED, then we exit."""
-
-
-def _terminate(signum: int, frame: object) -> None:
-    raise Terminated(f"terminated by signal {signal.Signals(signum).name}")
-
-
 def main() -> None:
     """``chatemg-bench``: Hydra's app, with ``--version`` answered before Hydra parses, and
-    Ctrl-C as one line and exit status 130 (the interrupted job's run has ended FAILED)."""
+    Ctrl-C or SIGTERM as one line and exit status 130 or 143 (the interrupted job's run has
+    ended FAILED)."""
     if "--version" in sys.argv[1:]:
         print(f"chatemg-bench {package_version()}")
         return
-    signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGTERM, terminate)
     try:
         bench()
     except KeyboardInterrupt:
         print("chatemg-bench: interrupted", file=sys.stderr)
         sys.exit(130)
+    except Terminated as exc:
+        print(f"chatemg-bench: {exc}", file=sys.stderr)
+        sys.exit(128 + signal.SIGTERM)
 
 
 if __name__ == "__main__":

@@ -3,9 +3,10 @@ variants apart, and how they show each row.
 
 A run is tagged with its cell (dataset, scenario, method, generator, classifier), its sweep,
 whether its data are simulated, the commit and command that made it, its own overrides (what
-tells a sweep's variants apart), the study design and ablation point it belongs to, and the
-display blocks of its method, generator and classifier (``method_label``, ``generator_order``,
-...): the report shows a run's rows by these, read from the run itself.
+tells a sweep's variants apart), the study design and ablation point it belongs to, the SLURM
+job that ran it, and the display blocks of its method, generator and classifier
+(``method_label``, ``generator_order``, ...): the report shows a run's rows by these, read from
+the run itself.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from chatemg.bench.callbacks import PARENT_ENV
 from chatemg.bench.naming import generator_name
 from chatemg.bench.sources import dataset_names, dataset_tag
 from chatemg.config import DISPLAY, display_text
-from chatemg.provenance import git_sha
+from chatemg.provenance import git_sha, job_label
 from chatemg.tracking import NO_GENERATOR, PARENT_TAG, source_tags
 
 
@@ -73,4 +74,6 @@ def job_tags(cfg: DictConfig, choices: Mapping[str, Any], overrides: list[str]) 
     tags |= source_tags("chatemg-bench")
     if os.environ.get(PARENT_ENV):  # a sweep's job: a child of the sweep's run
         tags[PARENT_TAG] = os.environ[PARENT_ENV]
+    if os.environ.get("SLURM_JOB_ID"):  # the SLURM job that ran it (scancel, squeue name it)
+        tags["slurm_job"] = job_label()
     return tags
