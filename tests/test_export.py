@@ -17,13 +17,10 @@ from chatemg.classifiers.linear import LDAClassifier
 from chatemg.cli.export import main as export_main
 from chatemg.cli.infer import main as infer_main
 from chatemg.session import export as export_module
+from chatemg.session import export_c, export_onnx, export_spec
 from chatemg.session.bundle import Bundle, BundleError, _own_class, sha256
-from chatemg.session.export import (
-    FEATURES_JSON_FORMAT,
-    check_batch,
-    lda_predict,
-    lda_spec,
-)
+from chatemg.session.export import check_batch
+from chatemg.session.export_spec import FEATURES_JSON_FORMAT, lda_predict, lda_spec
 
 from builders import (
     envelope_for,
@@ -304,7 +301,7 @@ def test_the_features_json_and_c_header_predict_exactly_what_the_bundle_predicts
 
     header = (tmp_path / "features.h").read_text()
     np.testing.assert_array_equal(
-        export_module._header_numbers(header, "chatemg_coef"), np.ravel(spec["coef"])
+        export_c._header_numbers(header, "chatemg_coef"), np.ravel(spec["coef"])
     )
     program = compile_header(tmp_path / "features.h", tmp_path)
     if program is None:
@@ -323,13 +320,14 @@ def test_an_export_that_predicts_unlike_the_bundle_is_one_line_and_writes_nothin
     """The parity check runs at export time: coefficients swapped between two intents (an
     exporter bug) make every format fail, naming the bundle, before any file is written."""
     _, folder = saved(name)
-    weights = export_module.lda_weights
+    weights = export_spec.lda_weights
 
     def swapped(classifier):
         coef, intercepts = weights(classifier)
         return coef[[1, 0, 2]], intercepts[[1, 0, 2]]
 
-    monkeypatch.setattr(export_module, "lda_weights", swapped)
+    for module in (export_spec, export_onnx):  # where the JSON and C, and the ONNX, read them
+        monkeypatch.setattr(module, "lda_weights", swapped)
     out = tmp_path / f"x.{fmt}"
     assert export_main([str(folder), "--format", fmt, "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -345,7 +343,7 @@ def test_an_export_that_predicts_unlike_the_bundle_is_one_line_and_writes_nothin
 def test_without_a_working_c_compiler_the_header_is_checked_on_its_own_numbers(
     compiler, said, saved, tmp_path, capsys, monkeypatch
 ):
-    monkeypatch.setattr(export_module, "c_compiler", lambda: compiler)
+    monkeypatch.setattr(export_c, "c_compiler", lambda: compiler)
     for name in ("lda", "lda_features"):
         _, folder = saved(name)
         out = tmp_path / f"{name}.h"
@@ -353,7 +351,7 @@ def test_without_a_working_c_compiler_the_header_is_checked_on_its_own_numbers(
         assert f"the C header (its numbers in numpy: {said}" in capsys.readouterr().out
         bundle = Bundle.load(folder)
         windows = check_batch(LENGTH)
-        agree = export_module.header_intents(lda_spec(bundle), out.read_text(), windows)
+        agree = export_c.header_intents(lda_spec(bundle), out.read_text(), windows)
         assert np.mean(agree == bundle.predict(windows)) >= 0.99
 
 

@@ -17,7 +17,7 @@ from chatemg.cli.infer import main as infer_main
 from chatemg.data.datasets import read_dataset
 from chatemg.intents import Intent
 from chatemg.session.bundle import Bundle, BundleError
-from chatemg.session.export import lda_predict
+from chatemg.session.export_spec import lda_predict
 from chatemg.session.patient_metrics import patient_metrics
 from chatemg.session.stream import orthosis_state, replay
 
