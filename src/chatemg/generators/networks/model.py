@@ -20,24 +20,9 @@ gets the other channels by rotating the electrodes so each one in turn sits at i
 readout (the final projection): :class:`ChatEMG` the tied LM head (logits over the 1000 values),
 the variational alternative (:mod:`chatemg.generators.variational`) a mean and a log-variance.
 
-*Channels drawn jointly* (``joint_channels``, ChatEMG only; off in every preset): the rotation
-draws each channel alone at every step, so the changes of two channels at one step are
-independent given the past, where real ones correlate. A joint model draws the channels of a
-step in the fixed order 0..7 and lets channel ``k`` read the changes of channels ``0..k-1``
-already drawn at that step. In the frame of rotation ``k`` (which predicts channel ``k``) those
-are the last ``k`` positions ``n - k .. n - 1``, so the model reads, per position ``j = 1..n-1``
-of the next step, the change ``x[t+1, j] - x[t, j]`` clipped to ``-joint_reach..joint_reach``
-where ``j >= n - drawn``, and a "not drawn yet" mark elsewhere (position 0, the one predicted,
-is never read). One row of :attr:`ChatEMG.joint_table` per (position, change or mark) holds two
-things, summed over the positions: a shift of the head's latent layer's output (what the rest of
-the head and the LM head read), and a logit per change ``-joint_reach..joint_reach`` from the
-current value (added like the step prior's). The second is what makes the draw follow the
-channels before it: a tied LM head reads the latent as a function of the *value*, and no fixed
-latent shift moves a peaked distribution by ``+d`` from wherever the current value is. The table
-starts at zero, so an untrained joint model is its plain twin. Training is teacher-forced (the
-true same-step changes, :meth:`ChatEMG.forward`), the transformer pass and its cache are
-unchanged, and sampling re-runs only the head per channel
-(:func:`chatemg.generators.decoding.sampling.sample`).
+*Channels drawn jointly* (``joint_channels``, ChatEMG only; off in every preset): channel ``k``
+of a step drawn after channels ``0..k-1`` and reading their changes, through a table of its own
+(:mod:`~chatemg.generators.networks.joint_head`, mixed into :class:`ChatEMG`).
 """
 
 from __future__ import annotations
@@ -50,6 +35,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from chatemg.generators.networks.joint_head import JointChannels
 from chatemg.paper import WINDOW_LENGTH
 from chatemg.recording import N_CHANNELS, VALUE_MAX
 
@@ -156,7 +142,7 @@ class ChatEMGConfig:
     # -momentum_reach..momentum_reach, started at the momentum floor (scores.momentum_floor)
     momentum_reach: int = 0
     # channels drawn jointly within a step, 0..7 in turn, each reading the changes of those
-    # drawn before it (module doc); off: every channel drawn alone, as the paper's rotation
+    # drawn before it (joint_head's doc); off: every channel drawn alone, as the paper's rotation
     joint_channels: bool = False
     # the same-step changes a joint model reads, and the change logits it adds, span
     # -joint_reach..joint_reach (a larger change reads as the largest)
@@ -394,7 +380,7 @@ def previous_values(values: torch.Tensor) -> torch.Tensor:
     return torch.cat((values[:, :1], values[:, :-1]), dim=1)
 
 
-class ChatEMG(TwoBranchBackbone):
+class ChatEMG(JointChannels, TwoBranchBackbone):
     """Next value of channel 0 at every time step, from channel 0 alone and from all channels.
 
     With ``step_prior`` the logit of value ``v`` after the current value ``u`` also gets
@@ -412,8 +398,9 @@ class ChatEMG(TwoBranchBackbone):
     untrained model is the momentum floor.
 
     With ``joint_channels`` the prediction also reads the changes of the channels drawn before
-    channel 0 at the step it predicts (the module doc): :meth:`joint_logits`, taught by
-    :meth:`forward` on the true next step and drawn channel by channel by the sampler.
+    channel 0 at the step it predicts (:mod:`~chatemg.generators.networks.joint_head`):
+    :meth:`joint_logits`, taught by :meth:`forward` on the true next step and drawn channel by
+    channel by the sampler.
     """
 
     def _make_readout(self) -> None:
@@ -423,58 +410,7 @@ class ChatEMG(TwoBranchBackbone):
         if self.config.step_prior:  # changes -(V-1)..V-1, a row per previous change
             self.step_logits = nn.Parameter(torch.zeros(self.prior_rows, 2 * V - 1))
         if self.config.joint_channels:
-            n, reach = self.config.n_channels, self.config.joint_reach
-            # a row per (position 1..n-1, change -reach..reach or "not drawn yet"); columns: the
-            # latent shift (n_embd), then a logit per change -reach..reach from the current
-            # value; zeros, which the weight init leaves alone: untrained, the plain model
-            width = self.config.n_embd + 2 * reach + 1
-            self.joint_table = nn.Parameter(torch.zeros((n - 1) * (2 * reach + 2), width))
-            offsets = torch.arange(n - 1) * (2 * reach + 2)
-            self.register_buffer("joint_offsets", offsets, persistent=False)
-
-    def joint_rows(
-        self, current: torch.Tensor, following: torch.Tensor, drawn: int | torch.Tensor
-    ) -> torch.Tensor:
-        """The rows of :attr:`joint_table` (..., n - 1) that positions ``1 .. n - 1`` read.
-
-        ``current`` (..., n) holds the tokens of the step predicted from, ``following`` (..., n)
-        the next step's, read only at the ``drawn`` (an int, or (...) int64) last positions:
-        the channels drawn before position 0 (rotation ``k`` draws after channels ``0..k-1``,
-        which it puts at positions ``n - k .. n - 1``). The others read "not drawn yet".
-        """
-        n, reach = self.config.n_channels, self.config.joint_reach
-        change = (following[..., 1:] - current[..., 1:]).clamp(-reach, reach) + reach
-        drawn = torch.as_tensor(drawn, device=current.device)
-        known = torch.arange(1, n, device=current.device) >= n - drawn[..., None]
-        return torch.where(known, change, 2 * reach + 1) + self.joint_offsets
-
-    def joint_logits(
-        self,
-        z: torch.Tensor,
-        current: torch.Tensor,
-        previous: torch.Tensor,
-        following: torch.Tensor,
-        drawn: int | torch.Tensor,
-    ) -> torch.Tensor:
-        """A joint model's logits (..., vocab) from ``z`` (..., n_embd), the output of the
-        head's first (latent) layer, ``current`` (..., n) the tokens predicted from,
-        ``previous`` (...) the channel-0 value before ``current``'s (:func:`previous_values`),
-        and ``following`` and ``drawn`` as :meth:`joint_rows` takes them."""
-        C, V, reach = self.config.n_embd, self.config.vocab_size, self.config.joint_reach
-        rows = self.joint_rows(current, following, drawn)
-        term = F.embedding(rows, self.joint_table).sum(dim=-2)  # (..., C + 2 reach + 1)
-        logits = self.readout(self.head[1:](z + term[..., :C]), current[..., 0], previous)
-        values = current[..., :1] + torch.arange(-reach, reach + 1, device=current.device)
-        inside = (values >= 0) & (values < V)  # changes that stay in the vocabulary
-        return logits.scatter_add(-1, values.clamp(0, V - 1), term[..., C:] * inside)
-
-    def teacher_drawn(self, idx: torch.Tensor) -> torch.Tensor:
-        """(B, T) int64: how many channels precede channel 0 at each training position,
-        ``(b + t) % n``: every count ``0 .. n - 1`` equally often, as generation draws them,
-        staggered over a batch's rows so that no position always has the same."""
-        B, T = idx.shape[:2]
-        rows, steps = torch.arange(B, device=idx.device), torch.arange(T, device=idx.device)
-        return (rows[:, None] + steps) % self.config.n_channels
+            self._make_joint_table()
 
     @property
     def prior_rows(self) -> int:
@@ -532,16 +468,7 @@ class ChatEMG(TwoBranchBackbone):
         features = self.features(idx, intent)
         previous = previous_values(idx[:, :, 0])
         if self.config.joint_channels:
-            if targets is not None and targets.dim() != 3:
-                raise ValueError(
-                    "a joint model (joint_channels) is taught with the whole next step as"
-                    f" targets (B, T, {self.config.n_channels}), got {tuple(targets.shape)}"
-                )
-            if drawn is None:
-                drawn = 0 if targets is None else self.teacher_drawn(idx)
-            following = idx if targets is None else targets  # read only where drawn
-            logits = self.joint_logits(self.head[0](features), idx, previous, following, drawn)
-            targets = None if targets is None else targets[..., 0]
+            logits, targets = self.teacher_forced(features, idx, previous, targets, drawn)
         else:
             logits = self.readout(self.head(features), idx[:, :, 0], previous)  # (B, T, V)
         if targets is None:
