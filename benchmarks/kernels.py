@@ -8,8 +8,8 @@ after a warm-up call of each, so that another job's load falls on both alike) an
 ratio (``_ratio``: the alternative's time over the choice's, so above 1 the choice is faster):
 
 - ``kth``: the ``--k``-th largest of each of ``--rows`` rows of ``--vocab`` logits (top-k's
-  threshold in ``sampling.sample_next``): ``torch.topk`` against numpy's introselect
-  (``np.partition``) on one thread, and ``sampling.kth_largest`` itself (the rows split over
+  threshold in ``draws.sample_next``): ``torch.topk`` against numpy's introselect
+  (``np.partition``) on one thread, and ``draws.kth_largest`` itself (the rows split over
   torch's intra-op threads where there are enough);
 - ``keep``: top-k's 0/1 keep factor over the (rows, vocab) logits as float arithmetic
   (``sign``, as ``sample_next`` computes it) against a boolean mask's compare and fill;
@@ -45,7 +45,7 @@ from torch.nn import functional as F
 from chatemg.classifiers import ShrinkageLDA
 from chatemg.generators.decoding.attention import attend
 from chatemg.generators.decoding.decoder import _gelu_tanh_
-from chatemg.generators.decoding.sampling import kth_largest
+from chatemg.generators.decoding.draws import kth_largest
 from chatemg.provenance import git_sha, machine, machine_line
 
 

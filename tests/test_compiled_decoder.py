@@ -12,7 +12,7 @@ import torch
 from chatemg.generators import ChatEMG, preset, sample
 from chatemg.generators.decoding import engines, static_decoder
 from chatemg.generators.decoding.decoder import RotationDecoder
-from chatemg.generators.decoding.sampling import CategoricalDraw
+from chatemg.generators.decoding.draws import CategoricalDraw
 
 from builders import peaked, tiny_peaked
 
@@ -91,7 +91,7 @@ PROBE = textwrap.dedent(
     import torch
     from chatemg.generators import ChatEMG, preset, sample
     from chatemg.generators.decoding import engines
-    from chatemg.generators.decoding.sampling import CategoricalDraw
+    from chatemg.generators.decoding.draws import CategoricalDraw
 
     calls = []
 

@@ -20,7 +20,8 @@ from chatemg.classifiers.linear import LDAClassifier
 from chatemg.cli.adapt import main as adapt_main
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.generators.conditioned import ConditionedChatEMGGenerator
-from chatemg.generators.decoding.sampling import CategoricalDraw, sample
+from chatemg.generators.decoding.draws import CategoricalDraw
+from chatemg.generators.decoding.sampling import sample
 from chatemg.generators.networks.model import ChatEMG, preset
 from chatemg.generators.networks.recipe import IntentChunks, TrainConfig
 from chatemg.generators.networks.training import ChunkWindows, GeneratorModule, train_generator

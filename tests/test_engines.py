@@ -14,7 +14,7 @@ from chatemg.cli import adapt
 from chatemg.errors import ChatEMGError
 from chatemg.generators import ChatEMG, ChatEMGGenerator, Persistence, sample
 from chatemg.generators.decoding import engines, onnx_engine
-from chatemg.generators.decoding.sampling import CategoricalDraw
+from chatemg.generators.decoding.draws import CategoricalDraw
 from chatemg.generators.variational import VariationalGenerator
 from chatemg.intents import Intent
 

@@ -15,7 +15,8 @@ from chatemg.generators import ChatEMG, preset, rotate_channels
 from chatemg.generators.decoding import engines, static_decoder
 from chatemg.generators.decoding.attention import attend, attend_portable, merge
 from chatemg.generators.decoding.decoder import RotationDecoder, _gelu_tanh_
-from chatemg.generators.decoding.sampling import Draw, _row_pool, kth_largest, sample
+from chatemg.generators.decoding.draws import Draw, _row_pool, kth_largest
+from chatemg.generators.decoding.sampling import sample
 from chatemg.generators.networks.model import TwoBranchBackbone
 from chatemg.generators.variational import VariationalEMG, variational_preset
 

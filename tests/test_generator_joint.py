@@ -12,7 +12,7 @@ from hydra.utils import instantiate
 from chatemg.config import group_option
 from chatemg.generators import ChatEMG, preset, sample
 from chatemg.generators.chatemg import ChatEMGGenerator
-from chatemg.generators.decoding.sampling import CategoricalDraw
+from chatemg.generators.decoding.draws import CategoricalDraw
 from chatemg.generators.networks.channels import rotate_channels
 from chatemg.generators.networks.recipe import TrainConfig
 from chatemg.generators.networks.training import ChunkWindows

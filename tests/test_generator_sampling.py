@@ -14,7 +14,7 @@ from chatemg.generators import (
     sample_next,
 )
 from chatemg.generators.decoding import engines, static_decoder
-from chatemg.generators.decoding.sampling import CategoricalDraw, Draw
+from chatemg.generators.decoding.draws import CategoricalDraw, Draw
 
 from builders import peaked
 

@@ -11,9 +11,9 @@ velocity field from noise, the prompt kept; their configs name them). Their room
 sub-package with its own face (docs/architecture.md, rule 3): ``scoring`` (how close samples
 are to real data, how they differ, whether a classifier tells them apart), ``networks`` (the
 two-branch networks, channel rotations and training) and ``decoding`` (the key-value-cache
-decoder, its compiled step and its engines, sampling and the memory plan and roofline the
-generation benchmark measures). Trained models are kept by
-:mod:`chatemg.zoo`, not here.
+decoder, its compiled step and its engines, sampling and its draws, the memory plan and
+roofline the generation benchmark measures). Trained models are kept by :mod:`chatemg.zoo`, not
+here.
 """
 
 from chatemg.generators import decoding, networks, scoring
@@ -26,7 +26,8 @@ from chatemg.generators.conditioned import (
 )
 from chatemg.generators.decoding.cost import cache_bytes_per_sample
 from chatemg.generators.decoding.decoder import RotationDecoder
-from chatemg.generators.decoding.sampling import CategoricalDraw, Draw, sample, sample_next
+from chatemg.generators.decoding.draws import CategoricalDraw, Draw, sample_next
+from chatemg.generators.decoding.sampling import sample
 from chatemg.generators.interface import IntentGenerator, TrainedGenerator
 from chatemg.generators.networks.channels import flip_channels, rotate_channels, rotation_order
 from chatemg.generators.networks.model import PRESETS, ChatEMG, ChatEMGConfig, preset

@@ -34,8 +34,9 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from chatemg.generators.decoding.draws import CategoricalDraw, Draw
 from chatemg.generators.decoding.engines import CompileMode, compile_mode
-from chatemg.generators.decoding.sampling import CategoricalDraw, Draw, sample
+from chatemg.generators.decoding.sampling import sample
 from chatemg.generators.interface import TrainedGenerator, check_windows
 from chatemg.generators.networks.channels import rotate_channels
 from chatemg.generators.networks.model import ChatEMG, ChatEMGConfig, TwoBranchBackbone, preset

@@ -37,8 +37,8 @@ from torch import nn
 from torch.nn import functional as F
 
 from chatemg.generators.chatemg import TwoBranchGenerator
+from chatemg.generators.decoding.draws import Draw
 from chatemg.generators.decoding.engines import CompileMode
-from chatemg.generators.decoding.sampling import Draw
 from chatemg.generators.networks.model import ChatEMGConfig, TwoBranchBackbone, preset
 from chatemg.generators.networks.recipe import TrainConfig
 
@@ -136,7 +136,7 @@ class GaussianDraw(Draw):
 
     ``temperature`` scales the variance (0: the rounded mean, deterministic). One standard
     normal per (sample, new step, channel), drawn up front like
-    :class:`~chatemg.generators.decoding.sampling.CategoricalDraw`'s uniforms. ``value_max``: the
+    :class:`~chatemg.generators.decoding.draws.CategoricalDraw`'s uniforms. ``value_max``: the
     model's (:attr:`VariationalEMG.value_max`).
     """
 

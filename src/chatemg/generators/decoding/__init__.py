@@ -6,14 +6,15 @@ generators themselves.
 ``torch.compile``; ``engines``: ``generator.compile``'s modes and the one table of the engines
 that run that step; ``openvino_engine``, ``onnx_engine``: the step on OpenVINO and ONNX Runtime
 (optional extras, imported only when a sampling call names them); ``sampling``: the sampler and
-its memory plan; ``cost``: bytes and FLOPs per window, which the generation benchmark holds the
-decoder to.
+its memory plan; ``draws``: how a step's outputs become tokens (ChatEMG's top-k draw); ``cost``:
+bytes and FLOPs per window, which the generation benchmark holds the decoder to.
 """
 
 from chatemg.generators.decoding import (
     attention,
     cost,
     decoder,
+    draws,
     engines,
     onnx_engine,
     openvino_engine,
@@ -25,6 +26,7 @@ __all__ = [
     "attention",
     "cost",
     "decoder",
+    "draws",
     "engines",
     "onnx_engine",
     "openvino_engine",
