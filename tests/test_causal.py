@@ -8,9 +8,15 @@ import pytest
 
 from chatemg.classifiers.linear import LDAClassifier
 from chatemg.cli.infer import main as infer_main
-from chatemg.data.causal import CausalMedianFilter, CausalMyoEnvelope, StreamRecipe
+from chatemg.data.causal import (
+    CausalMedianFilter,
+    CausalMyoEnvelope,
+    StreamRecipe,
+    streamed_envelope,
+)
 from chatemg.data.datasets import read_dataset
 from chatemg.data.envelope import MedianFilter, MyoEnvelope
+from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.session.bundle import Bundle
 from chatemg.session.stream import replay
 
@@ -97,6 +103,43 @@ def test_causality_black_box_a_recording_and_its_first_half(causal_bundle, tmp_p
     np.testing.assert_array_equal(whole["intent"], direct.predictions["intent"])
 
 
+def test_the_default_chatemg_infer_predicts_a_recording_as_its_first_half(
+    causal_bundle, tmp_path, capsys
+):
+    """The acceptance check of issue 50: no flag, a recording and its first half, identical
+    predictions (intent, decision, state, confidence) on their common samples."""
+    labels = protocol_labels(motions=2)
+    emg = envelope_for(labels, seed=4)
+    half = len(labels) // 2
+    full = write_authors_csv(tmp_path / "full" / "rec.csv", labels, emg)
+    first = write_authors_csv(tmp_path / "half" / "rec.csv", labels[:half], emg[:half])
+    whole = _infer(causal_bundle, full, tmp_path / "full.csv")
+    assert json.loads(capsys.readouterr().out.splitlines()[-1])["causal"] is True
+    part = _infer(causal_bundle, first, tmp_path / "half.csv")
+    common = whole[whole["step"] <= part["step"].max()].reset_index(drop=True)
+    assert len(common) == len(part) == half - 63
+    columns = ["step", "intent", "confidence", "decision", "state", "label"]
+    pd.testing.assert_frame_equal(common[columns], part[columns])
+
+
+def test_the_offline_replay_is_a_flag_that_looks_ahead(causal_bundle, tmp_path, capsys):
+    """--offline-lookahead replays the reader's centred envelope: the JSON says it is not
+    causal, and its predictions are the stream's a bundle would make from the future."""
+    labels = protocol_labels(motions=1)
+    emg = envelope_for(labels, seed=5)
+    csv = write_authors_csv(tmp_path / "rec" / "rec.csv", labels, emg)
+    offline = _infer(causal_bundle, csv, tmp_path / "offline.csv", "--offline-lookahead")
+    assert json.loads(capsys.readouterr().out.splitlines()[-1])["causal"] is False
+    bundle = Bundle.load(causal_bundle)
+    centred = replay(bundle, read_dataset("chatemg_csv", csv)[0].envelope, labels)
+    np.testing.assert_array_equal(offline["intent"], centred.predictions["intent"])
+    causal = _infer(causal_bundle, csv, tmp_path / "causal.csv")
+    assert (causal["intent"] != offline["intent"]).any()  # 40 ms later at the edges
+    with pytest.raises(SystemExit) as exited:  # argparse's own exit for a usage error
+        infer_main([str(causal_bundle), str(csv), "--offline-lookahead", "--causal"])
+    assert exited.value.code == 2 and "not allowed with argument" in capsys.readouterr().err
+
+
 @pytest.mark.realdata
 def test_causality_on_a_held_out_public_recording(shared_data, causal_bundle, tmp_path):
     """The black-box check on a Myo Armband recording (causal DC, unfiltered), as a CSV: its
@@ -123,3 +166,28 @@ def test_causal_reader_options_build_the_causal_envelope():
         "simulated", filtering=MedianFilter(1), n_subjects=1, recordings_per_condition=1
     )
     np.testing.assert_array_equal(b.envelope, CausalMedianFilter()(unfiltered[0].envelope))
+
+
+@pytest.mark.parametrize("kernel", [1, 3, 9])
+def test_the_causal_median_follows_from_the_centred_one_alone(kernel):
+    rng = np.random.default_rng(kernel)
+    causal = CausalMedianFilter(kernel)
+    for length in (0, 2, 7, 300):
+        x = rng.integers(0, 1200, size=(length, 8))
+        np.testing.assert_array_equal(causal.from_centred(MedianFilter(kernel)(x)), causal(x))
+
+
+def test_a_recordings_stream_comes_from_what_its_reader_recorded(myoarmband_root):
+    config = SimulatorConfig(n_subjects=1, recordings_per_condition=1)
+    (recording, *_) = simulate(config)
+    (unfiltered, *_) = simulate(config, filtering=MedianFilter(1))
+    expected = CausalMedianFilter()(unfiltered.envelope)
+    np.testing.assert_array_equal(streamed_envelope(recording), expected)
+    (causal, *_) = simulate(config, filtering=CausalMedianFilter())
+    assert streamed_envelope(causal) is causal.envelope  # causal already
+    (zeros, *_) = simulate(config, filtering=MedianFilter(edge="zeros"))
+    assert streamed_envelope(zeros) is None  # the zero padding hides the first samples
+    offline = read_dataset("myoarmband", myoarmband_root)[0]
+    assert streamed_envelope(offline) is None  # the whole file's DC needs the raw samples
+    live = read_dataset("myoarmband", myoarmband_root, causal=True)[0]
+    assert streamed_envelope(live) is live.envelope

@@ -17,8 +17,11 @@ from mlflow.tracking import MlflowClient
 from chatemg.bench.methods import SyntheticMethod, fit_generators
 from chatemg.bench.spec import CellSpec, GeneratorSide
 from chatemg.classifiers.linear import LDAClassifier
+from chatemg.cli.adapt import classifier_config
 from chatemg.cli.adapt import main as adapt_main
+from chatemg.data.datasets import read_dataset
 from chatemg.data.simulated import SimulatorConfig, simulate
+from chatemg.generators import ChatEMGGenerator
 from chatemg.generators.conditioned import ConditionedChatEMGGenerator
 from chatemg.generators.decoding.sampling import CategoricalDraw, sample
 from chatemg.generators.networks.model import ChatEMG, preset
@@ -29,6 +32,7 @@ from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
 from chatemg.session.adapt import AdaptSettings, adapt
+from chatemg.session.bundle import Bundle
 from chatemg.tracking import artifact_root
 from chatemg.zoo.registry import ModelRegistry, _load_pyfunc
 from chatemg.zoo.reuse import load_entry, load_generators, served_intents
@@ -221,6 +225,31 @@ def test_chatemg_adapt_loads_a_conditioned_model_named_for_every_intent(
     meta = json.loads((tmp_path / "bundle" / "bundle.json").read_text())
     assert meta["summary"]["synthetic_windows"] == 3 * len(INTENTS)
     assert set(meta["generators"]["keys"].values()) == {key}
+
+
+def test_chatemg_adapt_trains_on_the_causal_envelope(recordings, fitted, tmp_path, capsys):
+    """The bundle chatemg-adapt writes is the one adapt() makes from the recording's causal
+    envelope (the one its stream delivers), not from the centred one its reader computes."""
+    store, made = fitted
+    key = made.keys[Intent.RELAX]
+    keys = ",".join(f"{i.label}={key}" for i in INTENTS)
+    rec_id = recordings.ids[-1]
+    args = [rec_id, "--dataset", "simulated", "--generator-keys", keys,
+            "--store", str(store.root), "--tracking-uri", tracking_uri(tmp_path),
+            "--n-synthetic", "3", "--window-length", str(WINDOW.length),
+            "--prompt-length", str(PROMPT), "--out", str(tmp_path / "bundle")]  # fmt: skip
+    assert adapt_main(args) == 0, capsys.readouterr().err
+    written = Bundle.load(tmp_path / "bundle")
+    causal = read_dataset("simulated", causal=True)[rec_id]
+    generators = load_generators(dict.fromkeys(INTENTS, store.get(key)))
+    for generator in generators.values():  # as the command sets it
+        if isinstance(generator, ChatEMGGenerator):
+            generator.compile = "auto"
+    settings = AdaptSettings("lda", n_synthetic=3, window=WindowSpec(WINDOW.length),
+                             prompt_length=PROMPT)  # fmt: skip
+    expected = adapt(causal, generators, lambda: instantiate(classifier_config("lda", 0)), settings)
+    windows = np.stack([causal.envelope[s : s + WINDOW.length] for s in range(0, 3000, 150)])
+    np.testing.assert_allclose(written.predict_proba(windows), expected.predict_proba(windows))
 
 
 def test_the_registered_model_generates_the_intent_it_is_asked_for(fitted):

@@ -174,10 +174,41 @@ def test_infer_prints_what_a_patient_feels(bundle, csv_root, tmp_path, capsys):
     assert summary["onset_latency_ms"] == pytest.approx(expected.onset_latency_ms)
     assert summary["false_activations_per_min"] == pytest.approx(expected.false_activations_per_min)
     assert 0 < summary["onset_latency_ms"] < 1000  # the cue-aligned envelope moves at once
+    # and what the decisions did (LibEMG's and ReactEMG's errors), from the same table
+    decided = patient_metrics(
+        labels, table["step"], table["state"], decisions=table["decision"]
+    ).summary()
+    for key in ("onsets", "completion_rate", "active_error", "instability", "transition_accuracy"):
+        assert summary[key] == pytest.approx(decided[key])
+    assert summary["rejection_rate"] is None and summary["controller"] == {
+        "reject_below": None,
+        "vote": 1,
+    }
+    assert summary["causal"] is True
     assert infer_main(args) == 0
     line = capsys.readouterr().out
     assert f"onset latency {expected.onset_latency_ms:.0f} ms" in line
     assert f"({expected.missed_onsets} missed), false activations" in line
+    assert f"transition accuracy {decided['transition_accuracy']:.2f}" in line
+
+
+def test_infer_flags_override_the_bundles_controller(bundle, csv_root, tmp_path, capsys):
+    bundle, _, _ = bundle
+    folder = bundle.save(tmp_path / "b")
+    recording, out = csv_root / "P01" / "rec1.csv", tmp_path / "pred.csv"
+    args = [str(folder), str(recording), "--every", "4", "--out", str(out), "--json"]
+    assert infer_main([*args, "--reject-below", "0.999", "--vote", "3"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["controller"] == {"reject_below": 0.999, "vote": 3}
+    table = pd.read_csv(out)
+    assert summary["rejection_rate"] == pytest.approx((table["decision"] == -1).mean())
+    assert infer_main([*args, "--reject-below", "0"]) == 0  # 0: reject nothing
+    assert json.loads(capsys.readouterr().out.strip())["controller"]["reject_below"] is None
+    assert infer_main([*args, "--vote", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert (
+        err == "chatemg-infer: error: --reject-below / --vote: vote must be >= 1 predictions, got 0"
+    )
 
 
 def test_adapt_window_flags_win_over_the_runs_lengths(trained_run, csv_root, tmp_path, capsys):

@@ -44,6 +44,7 @@ from chatemg.errors import ChatEMGError, ConfigError
 from chatemg.protocol.scenarios import make_folds
 from chatemg.protocol.windows import WindowSpec
 from chatemg.provenance import git_sha, package_version
+from chatemg.session.controller import Controller
 from chatemg.stats import summarize_subjects
 from chatemg.synthesis import Quality
 from chatemg.tracking import (
@@ -221,7 +222,17 @@ def cell_spec(cfg: DictConfig, method: type[TrainingMethod]) -> CellSpec:
         support_seconds=cfg.scenario.get("support_seconds"),
         query=QueryMode(cfg.scenario.get("query", QueryMode.SAME_RECORDING)),
         stream_every=cfg.get("stream_every", CellSpec.stream_every),
+        controller=_controller(cfg),
     )
+
+
+def _controller(cfg: DictConfig) -> Controller:
+    """``controller`` (bench.yaml): what stands between the felt replay's classifier and the
+    orthosis."""
+    try:
+        return Controller.from_params(cfg.get("controller"))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"controller: {exc}") from None
 
 
 def _run_tracked(cfg: DictConfig, method: type[TrainingMethod], run: JobRun, name: str) -> float:

@@ -20,8 +20,11 @@ windows of the recording's held-out part: TSTR's reference that single-intent wi
 On continuous recordings (one span: the simulator, the authors' CSV format; not the public
 datasets' recordings stitched from per-gesture files) each recording also gets what a patient
 feels (:data:`FELT`, :mod:`chatemg.session.patient_metrics`): the stretch its query windows
-were cut from is replayed through its classifier and the orthosis rule, predicting every
-``stream_every`` steps from the stretch's first full window on; NaN for the others.
+were cut from is replayed as a live loop would see it (its causal envelope,
+:func:`~chatemg.data.causal.streamed_envelope`: no step looks ahead) through its classifier,
+the cell's controller (``spec.controller``: confidence rejection, a majority vote) and the
+orthosis rule, predicting every ``stream_every`` steps from the stretch's first full window on;
+NaN for the others.
 """
 
 from __future__ import annotations
@@ -36,12 +39,14 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from chatemg.bench.spec import Cell, CellSpec, GeneratorSide, QueryMode, ScoredRecording
 from chatemg.classifiers import IntentClassifier
+from chatemg.data.causal import streamed_envelope
 from chatemg.errors import ScenarioError
 from chatemg.generators import TrainResult
 from chatemg.protocol.scenarios import Fold
 from chatemg.protocol.splits import oracle_split, query_regions, split_support_query
 from chatemg.protocol.windows import Windows, WindowSpec, extract_windows, single_intent_mask
 from chatemg.recording import Interval, Recording, RecordingSet
+from chatemg.session.controller import DIRECT, Controller
 from chatemg.session.patient_metrics import (
     NAN_SUMMARY,
     PatientMetrics,
@@ -50,14 +55,14 @@ from chatemg.session.patient_metrics import (
 )
 from chatemg.synthesis import DiscriminativeQuality, Quality
 
+#: What a patient feels, per recording (continuous recordings only; NaN for the others).
+FELT = tuple(NAN_SUMMARY)
 RESULT_COLUMNS = (
     "fold", "subject", "session", "condition", "recording", "n_support", "n_synthetic",
     "n_query", "accuracy", "balanced_accuracy", "n_query_pure", "accuracy_pure",
     "balanced_accuracy_pure", "tstr", "trtr", "tstr_real", "tstr_pure", "trtr_pure",
-    "tstr_real_pure", "onset_latency_ms", "missed_onsets", "false_activations_per_min",
+    "tstr_real_pure", *FELT,
 )  # fmt: skip
-#: What a patient feels, per recording (continuous recordings only; NaN for the others).
-FELT = tuple(NAN_SUMMARY)
 #: Why a query mode found no recording to score, by mode (same_recording always has one: the
 #: split refuses a recording without a query).
 NOTHING_TO_SCORE = {
@@ -150,7 +155,13 @@ def run_cell(
                 "balanced_accuracy_pure": balanced_accuracy(query.y[pure], predicted[pure]),
             }
             | controls  # the method's TSTR, TRTR (and real), if it has them; NaN otherwise
-            | felt(trained.classifier, item.streams, spec.window.length, spec.stream_every)
+            | felt(
+                trained.classifier,
+                item.streams,
+                spec.window.length,
+                spec.stream_every,
+                spec.controller,
+            )
         )
         progress(f"{item.fold.name} {recording.id}: accuracy {accuracy:.3f}")
     result.discrimination = method.finish()
@@ -163,19 +174,32 @@ def felt(
     streams: tuple[tuple[Recording, Interval], ...],
     length: int,
     every: int,
+    controller: Controller = DIRECT,
 ) -> dict[str, float]:
-    """What a patient feels over ``streams`` (pooled), each replayed through ``classifier``
-    and the orthosis rule as :func:`chatemg.session.stream.replay` does (a window ending at
-    every ``every``-th step, from the first full one); NaN each without a stream."""
+    """What a patient feels over ``streams`` (pooled), each replayed causally through
+    ``classifier``, ``controller`` and the orthosis rule as the default
+    :func:`chatemg.session.stream.replay` of ``chatemg-infer`` does (a window ending at every
+    ``every``-th step, from the first full one); NaN each without a stream a live loop could
+    have seen."""
     parts = []
     for recording, (start, stop) in streams:
-        envelope, labels = recording.envelope[start:stop], recording.labels[start:stop]
-        if len(envelope) < length:
+        streamed = streamed_envelope(recording)
+        if streamed is None or stop - start < length:
             continue
+        envelope, labels = streamed[start:stop], recording.labels[start:stop]
         ends = np.arange(length - 1, len(envelope), every)
         windows = sliding_window_view(envelope, length, axis=0)[ends - (length - 1)]
-        intents = classifier.predict(windows.transpose(0, 2, 1))  # (n, 8, L) -> (n, L, 8)
-        parts.append(patient_metrics(labels, ends, orthosis_states(intents)))
+        probabilities = classifier.predict_proba(windows.transpose(0, 2, 1))  # (n, L, 8)
+        decisions = controller.decide(probabilities)
+        parts.append(
+            patient_metrics(
+                labels,
+                ends,
+                orthosis_states(decisions),
+                decisions=decisions,
+                rejecting=controller.rejects,
+            )
+        )
     if not parts:
         return dict(NAN_SUMMARY)
     return PatientMetrics.pool(parts).summary()

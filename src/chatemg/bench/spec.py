@@ -26,6 +26,7 @@ from chatemg.protocol.scenarios import Fold
 from chatemg.protocol.splits import SupportQuery
 from chatemg.protocol.windows import Windows, WindowSpec
 from chatemg.recording import Recording, RecordingSet
+from chatemg.session.controller import DIRECT, Controller
 from chatemg.synthesis import DiscriminativeQuality, Quality
 from chatemg.zoo import GeneratorStore, RemoteModels
 
@@ -65,6 +66,7 @@ class CellSpec:
     support_seconds: float | None = None
     query: QueryMode = QueryMode.SAME_RECORDING
     stream_every: int = 4  # the query's replay through the orthosis rule predicts every N steps
+    controller: Controller = DIRECT  # between the replay's classifier and the orthosis
 
     def __post_init__(self) -> None:
         if self.stream_every < 1:

@@ -224,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
                 generator.compile = args.compile
         window, prompt = window_lengths(args, args.tracking_uri, runs)
         check_lengths(window, prompt, generators)
-        recording = read_recording(args)
+        recording = read_recording(args, causal=True)  # the envelope a live loop sees
         classifier_cfg = classifier_config(args.classifier, args.seed)
         load_seconds = time.perf_counter() - started
         settings = AdaptSettings(

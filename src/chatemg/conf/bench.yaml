@@ -25,6 +25,12 @@ quality_samples: 8  # completions per quality prompt: the energy score compares 
 # each recording's classifier and the orthosis rule, predicting every stream_every steps (4 =
 # 40 ms at 100 Hz, a quarter of the windows of predicting every step: keeps cells cheap).
 stream_every: 4
+# ... through a controller (docs/sessions.md, "The controller"): reject_below a confidence in
+# (0, 1] holds the hand instead of a hesitant prediction (null: none), vote the majority of the
+# last N decisions (1: each prediction as it is); the defaults pass every prediction on.
+controller:
+  reject_below: null
+  vote: 1
 tsne_max_iter: 1000  # the t-SNE figure's iterations (sklearn's default; 250 is its least)
 # An experiment cuts training to its machine with `budget`: transformer_epochs,
 # transformer_adapt_epochs, forest_trees and

@@ -16,6 +16,9 @@ removed with the whole file's mean. The causal recipe sees only past samples:
 Both apply to a whole array (vectorised, for readers and benchmarks) and, through
 :class:`CausalStream`, one input sample at a time (for a replayed or live stream); the two give
 identical integers, so a recording's causal envelope is the one a live loop would have seen.
+:func:`streamed_envelope` gets that envelope from a recording as the offline recipe read it,
+where it can (the causal median is the centred one delayed), so a benchmark scores streams
+causally without reading its data twice.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from typing import Any, Literal
 import numpy as np
 
 from chatemg.data.envelope import MedianFilter, MyoEnvelope
-from chatemg.recording import N_CHANNELS, SAMPLE_RATE_HZ, VALUE_MAX
+from chatemg.recording import N_CHANNELS, SAMPLE_RATE_HZ, VALUE_MAX, Recording
 
 
 @dataclass(frozen=True)
@@ -64,8 +67,21 @@ class CausalMedianFilter:
         windows = np.lib.stride_tricks.sliding_window_view(padded, self.kernel, axis=0)
         return np.median(windows, axis=-1).astype(np.int16)
 
+    def from_centred(self, filtered: np.ndarray) -> np.ndarray:
+        """This filter's output from the centred filter's (:class:`MedianFilter` of the same
+        kernel, ``edge="nearest"``) on the same input, without the input: the centred output
+        delayed by :attr:`delay_samples`, its first sample repeated before it. Exact: past the
+        first ``kernel - 1`` steps both take the median of the same 9 samples, and before them
+        the first sample fills a majority of either window."""
+        filtered = np.asarray(filtered)
+        return filtered[np.maximum(np.arange(len(filtered)) - int(self.delay_samples), 0)]
+
     def params(self) -> dict[str, Any]:
         return {**asdict(self), "causal": True}
+
+
+#: How a causal conversion's parameters name its DC (:class:`CausalMyoEnvelope`).
+RUNNING_DC = "cumulative running mean"
 
 
 @dataclass(frozen=True)
@@ -76,11 +92,39 @@ class CausalMyoEnvelope(MyoEnvelope):
         return np.cumsum(x, axis=0) / np.arange(1, len(x) + 1)[:, None]
 
     def params(self) -> dict[str, Any]:
-        return {**asdict(self), "dc": "cumulative running mean"}
+        return {**asdict(self), "dc": RUNNING_DC}
 
 
 #: the readers' raw Myo recipe (:class:`MyoEnvelope`'s defaults), for a stream of raw samples
 MYO_ENVELOPE = MyoEnvelope().params()
+
+
+def streamed_envelope(recording: Recording) -> np.ndarray | None:
+    """The envelope a live stream of ``recording`` would have delivered, its own recipe made
+    causal, computed from the recording as read (its metadata names the recipe):
+
+    - median-filtered offline (the simulator, the authors' CSV, a raw conversion: kernel k,
+      ``edge="nearest"``): :meth:`CausalMedianFilter.from_centred`;
+    - filtered causally already (``edge="first"``), or not at all (kernel 1; no recipe
+      recorded): the envelope as it is;
+    - None where the stream needs the raw samples back: a raw Myo conversion whose DC is the
+      whole file's mean, a zero-padded median (``edge="zeros"``).
+    """
+    meta = recording.meta
+    conversion = meta.get("conversion", {})
+    envelope = conversion.get("envelope")
+    whole_file_dc = envelope is not None and envelope.get("remove_dc", True)
+    if whole_file_dc and envelope.get("dc") != RUNNING_DC:
+        return None
+    median = conversion.get("median_filter") or {
+        "kernel": meta.get("median_kernel", 1), "edge": meta.get("median_edge")
+    }  # fmt: skip
+    kernel, edge = int(median["kernel"]), median.get("edge")
+    if kernel == 1 or edge == "first":
+        return recording.envelope
+    if edge == "nearest":
+        return CausalMedianFilter(kernel).from_centred(recording.envelope)
+    return None
 
 
 def median_filter_of(params: dict[str, Any]) -> CausalMedianFilter:

@@ -4,9 +4,10 @@ A bundle is one folder: ``classifier.skops`` (the trained classifier, written by
 pickle), for the transformer ``network.npz`` (its weights as plain arrays), and ``bundle.json``
 (what was trained on what: the window length, the label map, the preprocessing recipe the
 envelope must follow, the causal recipe a stream goes through (:meth:`Bundle.stream_recipe`),
-the generators' provenance, the adaptation's timings, and the SHA-256 of
-every classifier file). A bundle written on one machine loads in a fresh process on another
-one with the same chatemg installed and predicts the same intents.
+the controller between the classifier and the hand (:mod:`chatemg.session.controller`:
+confidence rejection, a majority vote), the generators' provenance, the adaptation's timings,
+and the SHA-256 of every classifier file). A bundle written on one machine loads in a fresh
+process on another one with the same chatemg installed and predicts the same intents.
 
 Loading runs no code from the folder: each classifier file must match the SHA-256 that
 ``bundle.json`` records (an altered or truncated file is refused), ``classifier.skops`` may hold
@@ -39,6 +40,7 @@ from chatemg.data.causal import MYO_ENVELOPE, StreamRecipe
 from chatemg.errors import ChatEMGError
 from chatemg.intents import INTENTS
 from chatemg.recording import N_CHANNELS
+from chatemg.session.controller import DIRECT, Controller
 
 FORMAT = 2
 MODEL_FILE = "classifier.skops"
@@ -70,16 +72,25 @@ class Bundle:
     generators: dict[str, Any] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
     labels: dict[int, str] = field(default_factory=lambda: dict(LABELS))
+    controller: Controller = DIRECT
 
     def predict(self, windows: np.ndarray) -> np.ndarray:
         """Intents of windows ``(N, window_length, 8)``."""
+        return self.classifier.predict(self._checked(windows))
+
+    def predict_proba(self, windows: np.ndarray) -> np.ndarray:
+        """Probabilities ``(N, 3)`` (relax, open, close) of windows ``(N, window_length, 8)``:
+        what the controller's confidence rejection reads."""
+        return self.classifier.predict_proba(self._checked(windows))
+
+    def _checked(self, windows: np.ndarray) -> np.ndarray:
         windows = np.asarray(windows)
         if windows.ndim != 3 or windows.shape[1:] != (self.window_length, N_CHANNELS):
             raise BundleError(
                 f"the bundle takes windows of {self.window_length} steps x {N_CHANNELS}"
                 f" channels, got {windows.shape[1:]}"
             )
-        return self.classifier.predict(windows)
+        return windows
 
     def stream_recipe(self, raw: bool = False) -> StreamRecipe:
         """The causal preprocessing a stream of this bundle goes through (``chatemg.data.causal``):
@@ -141,7 +152,16 @@ class Bundle:
             generators=meta["generators"],
             summary=meta["summary"],
             labels={int(k): v for k, v in meta["labels"].items()},
+            controller=_controller(folder, meta.get("controller")),
         )
+
+
+def _controller(folder: Path, params: Any) -> Controller:
+    """The bundle's controller options (the defaults for a bundle written before them)."""
+    try:
+        return Controller.from_params(params)
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise BundleError(f"{folder}: {META_FILE} has a bad controller ({exc})") from None
 
 
 def sha256(path: Path) -> str:

@@ -1,9 +1,12 @@
 """Replaying a recording through a bundle as a device would: one 100 Hz step at a time.
 
 The classifier sees the last ``window_length`` samples whenever a prediction is due (every
-``every`` steps) and its intent drives the orthosis by the paper's rule: *open* opens, *close*
-closes, *relax* holds the previous state. Each prediction is timed on its own, as on a
-device, so the latency is the one a patient would feel (plus the window's own length).
+``every`` steps); the bundle's controller (:mod:`chatemg.session.controller`) turns its intent
+and confidence into a decision (rejected below the confidence threshold, voted over the last
+predictions) and the decision drives the orthosis by the paper's rule: *open* opens, *close*
+closes, anything else holds the previous state. Each prediction (classifier and controller) is
+timed on its own, as on a device, so the latency is the one a patient would feel (plus the
+window's own length).
 """
 
 from __future__ import annotations
@@ -19,16 +22,14 @@ from chatemg.data.causal import CausalStream
 from chatemg.intents import Intent
 from chatemg.recording import N_CHANNELS, SAMPLE_RATE_HZ
 from chatemg.session.bundle import Bundle, BundleError
-
-
-def orthosis_state(previous: Intent, intent: Intent) -> Intent:
-    """Open -> open, close -> close, relax -> keep the previous state."""
-    return previous if intent == Intent.RELAX else intent
+from chatemg.session.controller import orthosis_state
 
 
 @dataclass(frozen=True)
 class StreamResult:
-    """Per-prediction rows (step, time, intent, state, label, latency) and their summary."""
+    """Per-prediction rows (:data:`COLUMNS`: step, time, the classifier's intent and its
+    confidence, the controller's decision, the orthosis state, label, latency) and their
+    summary."""
 
     predictions: pd.DataFrame
 
@@ -62,7 +63,8 @@ class Predictor:
             raise BundleError(f"predictions every {every} steps: must be >= 1")
         self.bundle, self.every, self.stream = bundle, every, stream
         self.buffer: deque[np.ndarray] = deque(maxlen=bundle.window_length)
-        self.state = Intent.RELAX
+        self.decider = bundle.controller.start()
+        self.state = int(Intent.RELAX)
         self.step = -1  # the index of the last envelope sample
 
     def push(self, sample: np.ndarray, label: int = int(Intent.NONE)) -> list[dict]:
@@ -80,15 +82,17 @@ class Predictor:
                 continue
             window = np.stack(self.buffer)[None]
             started = time.perf_counter()
-            intent = Intent(int(self.bundle.predict(window)[0]))
+            intent, confidence, decision = self.decider.push(self.bundle.predict_proba(window)[0])
             latency = (time.perf_counter() - started) * 1000.0
-            self.state = orthosis_state(self.state, intent)
+            self.state = orthosis_state(self.state, decision)
             rows.append(
                 {
                     "step": self.step,
                     "time_s": self.step / SAMPLE_RATE_HZ,
-                    "intent": int(intent),
-                    "state": int(self.state),
+                    "intent": intent,
+                    "confidence": confidence,
+                    "decision": decision,
+                    "state": self.state,
                     "label": int(label),
                     "latency_ms": latency,
                 }
@@ -128,4 +132,6 @@ def replay(
     return StreamResult(pd.DataFrame(rows, columns=COLUMNS))
 
 
-COLUMNS = ["step", "time_s", "intent", "state", "label", "latency_ms"]
+COLUMNS = [
+    "step", "time_s", "intent", "confidence", "decision", "state", "label", "latency_ms",
+]  # fmt: skip
