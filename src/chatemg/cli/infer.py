@@ -5,9 +5,10 @@ bundle's controller (confidence rejection and a majority vote, :mod:`chatemg.ses
 ``--reject-below`` and ``--vote`` override it), applies the orthosis rule (open opens, close
 closes, anything else holds), writes one CSV row per prediction and prints the accuracy against
 the recording's labels (when it has them), what a patient feels
-(:mod:`chatemg.session.patient_metrics`) and the latency per prediction. The bundle is a folder
-``chatemg-adapt`` wrote or its registered model (``models:/NAME/VERSION`` or
-``models:/NAME@ALIAS``, fetched from the tracking server).
+(:mod:`chatemg.session.patient_metrics`) and the latency per prediction; ``--plot`` draws the
+session (:mod:`chatemg.session.view`). The bundle is a folder ``chatemg-adapt`` wrote or its
+registered model (``models:/NAME/VERSION`` or ``models:/NAME@ALIAS``, fetched from the
+tracking server).
 
 A replay is causal, as a live loop is: the recording is read without its offline median filter
 (raw Myo readers: with the running DC, :mod:`chatemg.data.causal`) and every sample goes
@@ -76,6 +77,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--every", type=int, default=1, help="predict every N steps (default 1)")
     p.add_argument("--out", type=Path, default=Path("predictions.csv"), help="CSV to write")
     p.add_argument("--json", action="store_true", help="print one JSON summary line")
+    p.add_argument(
+        "--plot", type=Path, metavar="PNG",
+        help="write a timeline of cues, decisions, confidence and orthosis state",
+    )  # fmt: skip
     add_tracking_argument(p)  # where a models:/ bundle is registered
     return p
 
@@ -125,6 +130,14 @@ def main(argv: list[str] | None = None) -> int:
             **felt,
             "out": str(args.out),
         }
+        if args.plot is not None:  # matplotlib only for a picture
+            from chatemg.session.view import session_figure, write_session_view
+
+            title = f"{source}: {bundle.classifier_name}, {felt_line(felt)}"
+            figure = session_figure(
+                result.predictions, labels, title, bundle.controller.reject_below
+            )
+            summary["plot"] = str(write_session_view(args.plot, figure))
         if args.json:
             print(json.dumps(summary))
         else:
@@ -165,7 +178,7 @@ def felt_metrics(
 
 
 def felt_line(felt: dict[str, float | int | None]) -> str:
-    """The felt metrics in one line of text (the summary line)."""
+    """The felt metrics in one line of text (the summary line, the plot's title)."""
     line = (
         f"onset latency {_shown(felt['onset_latency_ms'], '.0f', ' ms')}"
         f" ({_shown(felt['missed_onsets'], 'd', '')} missed), false activations"
