@@ -32,15 +32,11 @@ from chatemg.cli.adapt import classifier_config
 from chatemg.config import group_option
 from chatemg.data.simulated import SimulatorConfig, simulate
 from chatemg.generators import ChatEMGGenerator
-from chatemg.generators.decoding.static_decoder import COMPILE_MODES
+from chatemg.generators.decoding.engines import COMPILE_MODES
 from chatemg.intents import INTENTS, Intent
-from chatemg.provenance import git_sha
-from chatemg.session.adapt import (
-    PAPER_WINDOWS_PER_INTENT,
-    AdaptSettings,
-    adapt,
-    default_windows_per_intent,
-)
+from chatemg.paper import N_SYNTHETIC
+from chatemg.provenance import git_sha, machine, machine_line
+from chatemg.session.adapt import AdaptSettings, adapt, default_n_synthetic
 from chatemg.session.stream import replay
 from chatemg.synthesis import synthesize
 
@@ -73,7 +69,7 @@ def window_counts(n_synthetic: int | None, classifier: str) -> dict[str, int]:
     and the paper's."""
     if n_synthetic is not None:
         return {str(n_synthetic): n_synthetic}
-    return {"default": default_windows_per_intent(classifier), "paper": PAPER_WINDOWS_PER_INTENT}
+    return {"default": default_n_synthetic(classifier), "paper": N_SYNTHETIC}
 
 
 def time_adapt(
@@ -166,6 +162,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "device": device,
         "threads": torch.get_num_threads(),
         "load_average": os.getloadavg(),
+        "machine": machine(),
         "n_synthetic": counts,
         "compile": args.compile,
         "adapt_seconds": adapt_seconds,
@@ -176,6 +173,8 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     }
     if args.json:
         print(json.dumps(result))
+    else:
+        print(machine_line(result["machine"]))
     return result
 
 

@@ -11,7 +11,6 @@ from chatemg.bench.methods import (
     FineTuneMethod,
     SelfMethod,
     SyntheticMethod,
-    balanced,
     evenly_drawn,
 )
 from chatemg.bench.spec import Cell, CellSpec, GeneratorSide, TrainingMethod
@@ -24,7 +23,7 @@ from chatemg.generators.variational import VariationalGenerator, variational_pre
 from chatemg.intents import INTENTS
 from chatemg.protocol.dataset_scenarios import scenario_for
 from chatemg.protocol.scenarios import make_folds
-from chatemg.protocol.windows import Windows, WindowSpec
+from chatemg.protocol.windows import Windows, WindowSpec, balanced
 from chatemg.synthesis import synthesize
 
 WINDOW = WindowSpec(64, 8)
@@ -77,7 +76,7 @@ def assert_windows_equal(x, y, windows: Windows) -> None:
 
 
 def test_every_method_config_names_its_class():
-    from chatemg.bench.app import method_class
+    from chatemg.bench.job import method_class
     from chatemg.config import group_options
 
     from builders import composed

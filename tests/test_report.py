@@ -18,15 +18,18 @@ from mlflow.tracking import MlflowClient
 from omegaconf import OmegaConf
 from scipy import stats
 
-from chatemg.bench.app import job_name, job_tags, log_result, method_class
 from chatemg.bench.callbacks import SWEEP_ENV
 from chatemg.bench.cell import CellResult
+from chatemg.bench.job import method_class
+from chatemg.bench.naming import job_name
+from chatemg.bench.results import log_result
 from chatemg.bench.spec import CellSpec
+from chatemg.bench.tags import job_tags
 from chatemg.cli.report import main as report_main
 from chatemg.generators.scoring.discriminative import Discrimination
 from chatemg.report import build
+from chatemg.report.formatting import format_p
 from chatemg.report.sweep import variants
-from chatemg.report.tables import format_p
 from chatemg.synthesis import DiscriminativeQuality, Quality
 from chatemg.tracking import CONTROLS, DISCRIMINATIVE_METRICS, QUALITY_METRICS, job_run
 
@@ -271,7 +274,8 @@ def test_holm_runs_over_the_primary_family_and_stouffer_over_disjoint_scenarios(
         ("ChatEMG", "Fine-tune"), ("ChatEMG", "Self"), ("ChatEMG", "Self (balanced)"),
     ]  # fmt: skip
     # 3 two-sided tests over 6 subjects reach at best 3 x 2/64 = 0.094: helps / hurts cannot
-    # be decided, equivalence (3 x 1/64 = 0.047) can
+    # be decided, equivalence (3 x 1/64 = 0.047) could, so by the symmetric rule the rows read
+    # not testable (issue 47: no "equivalent" where "hurts" is out of reach)
     family = table["primary_family"]
     assert (family["members"], family["tested"], family["equivalence_tested"]) == (3, False, True)
     assert family["holm_floor"] == pytest.approx(6 / 64)
@@ -279,7 +283,7 @@ def test_holm_runs_over_the_primary_family_and_stouffer_over_disjoint_scenarios(
     assert all(c["p_holm"] is None and c["p_signed_rank"] is None for c in primary.values())
     raw = np.array([c["p_equivalence"] for c in primary.values()])
     np.testing.assert_allclose([c["p_equivalence_holm"] for c in primary.values()], holm(raw))
-    assert {c["verdict"] for c in primary.values()} <= {"equivalent", "inconclusive"}
+    assert {c["verdict"] for c in primary.values()} == {"not testable"}
     for key, c in found.items():
         if key not in primary:  # secondary: unadjusted p, no Holm, not in the family
             assert c["p_holm"] is None and 0 < c["p_signed_rank"] <= 1, key
@@ -744,11 +748,11 @@ def test_html_and_run_panels_go_to_a_report_run_in_mlflow(log_run, store, tmp_pa
 
 
 def test_a_variant_becomes_one_short_title_line_per_override():
-    from chatemg.report.plots import _variant_lines
+    from chatemg.report.plots import variant_lines
 
     variant = "scenario.query=later_recordings, scenario.support_seconds=1.3"
-    assert _variant_lines(variant) == "\nquery=later_recordings\nsupport_seconds=1.3"
-    assert _variant_lines("") == ""
+    assert variant_lines(variant) == "\nquery=later_recordings\nsupport_seconds=1.3"
+    assert variant_lines("") == ""
 
 
 def test_the_quality_table_bolds_what_beats_its_baselines(log_run, store, tmp_path):
@@ -784,11 +788,12 @@ def test_the_quality_table_bolds_what_beats_its_baselines(log_run, store, tmp_pa
     assert [by_intent["open"][c] for c in columns[4:11]] == [
         "2.000", "2.500", "2.200", "0.300", "0.400", "0.350", "0.250",
     ]  # fmt: skip
-    assert by_intent["close"]["E nearest"] == "–"
+    assert by_intent["close"]["E Nearest"] == "–"
     assert columns[-2:] == ["TSTR / TRTR LDA", "TSTR / TRTR RF"]  # each classifier's run
     assert by_intent["open"]["TSTR / TRTR LDA"] == "62.0 / 70.0"
     assert by_intent["close"]["TSTR / TRTR RF"] == "55.0 / 80.0"
-    assert [by_intent["open"][c] for c in ("Discr.", "D floor", "D persist.", "D walk")] == [
+    discriminative = ("Discr.", "D floor", "D Persistence", "D Random walk")
+    assert [by_intent["open"][c] for c in discriminative] == [
         "0.700", "0.480", "0.990", "0.900",
     ]  # fmt: skip
     assert "| open | **2.000** | 2.500 | 2.200 | **0.300** | 0.400 |" in markdown
@@ -906,7 +911,7 @@ def test_a_family_too_large_for_its_subjects_says_so_beside_its_inconclusive_row
 ):
     """9 primary comparisons (ChatEMG vs Self, Self (balanced), Fine-tune x 3 classifiers) over
     8 subjects: the smallest Holm value is 9 x 2 / 2^8 = 0.07, so an interval wholly below zero
-    still reads inconclusive, and the first screen says why."""
+    reads not testable (and equivalence is not read either), and the first screen says why."""
     hurt = shifted(SELF8, {s: [-0.05 - 0.01 * i, -0.04] for i, s in enumerate(SELF8)})
     for classifier in ("lda", "lda_svd", "rf"):
         for method, accuracies in (
@@ -918,7 +923,7 @@ def test_a_family_too_large_for_its_subjects_says_so_beside_its_inconclusive_row
     assert report_main(["--tracking-uri", store, "--out", str(out)]) == 0
     summary = json.loads((out / "report.json").read_text())["summary"]
     assert len(summary) == 3 and all(e["ci_high"] < 0 for e in summary)
-    assert {e["verdict"] for e in summary} == {"inconclusive"}
+    assert {e["verdict"] for e in summary} == {"not testable"}
     assert {e["tested"] for e in summary} == {False}
     assert summary[0]["holm_floor"] == pytest.approx(9 * 2 / 2**8)
     first = " ".join(" ".join((out / "report.md").read_text().splitlines()[:40]).split())

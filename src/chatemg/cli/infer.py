@@ -17,7 +17,9 @@ and a recording cut short predicts as its first part did. ``--offline-lookahead`
 recording as the readers preprocess it offline instead (the centred median filter sees 40 ms
 ahead; raw Myo: the whole file's DC), to compare with offline accuracies, never to stand for a
 live loop. ``--lsl NAME``: instead of a recording, the live LSL stream ``NAME`` (always causal;
-:mod:`chatemg.session.live`), each prediction published on ``NAME-intent``.
+:mod:`chatemg.session.live`), each prediction published on ``NAME-intent`` (intent, state and
+the three probabilities) and its source sample -> published intent delay reported
+(``delay_ms``; ``latency_ms`` is the classifier call's alone).
 """
 
 from __future__ import annotations
@@ -127,6 +129,7 @@ def main(argv: list[str] | None = None) -> int:
             "predictions": len(result.predictions),
             "accuracy": result.accuracy,
             "latency_ms": result.latency_ms(),
+            "delay_ms": result.delay_ms(),  # live input: source sample -> published intent
             **felt,
             "out": str(args.out),
         }
@@ -142,11 +145,14 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps(summary))
         else:
             accuracy = "n/a" if result.accuracy is None else f"{result.accuracy:.3f}"
-            latency = result.latency_ms()
+            latency, delay = result.latency_ms(), summary["delay_ms"]
+            delayed = ""
+            if delay is not None:  # live input: source sample -> published intent
+                delayed = f", delay median {delay['median']:.2f} ms (p95 {delay['p95']:.2f} ms)"
             print(
                 f"{source}: {len(result.predictions)} predictions, accuracy {accuracy},"
                 f" latency median {latency['median']:.2f} ms (p95 {latency['p95']:.2f} ms),"
-                f" {felt_line(felt)}; wrote {args.out}"
+                f" {felt_line(felt)}{delayed}; wrote {args.out}"
             )
 
     return run_command("chatemg-infer", body)

@@ -76,14 +76,15 @@ class Bundle:
 
     def predict(self, windows: np.ndarray) -> np.ndarray:
         """Intents of windows ``(N, window_length, 8)``."""
-        return self.classifier.predict(self._checked(windows))
+        return self.classifier.predict(self._windows(windows))
 
     def predict_proba(self, windows: np.ndarray) -> np.ndarray:
-        """Probabilities ``(N, 3)`` (relax, open, close) of windows ``(N, window_length, 8)``:
-        what the controller's confidence rejection reads."""
-        return self.classifier.predict_proba(self._checked(windows))
+        """Probabilities ``(N, 3)`` of windows ``(N, window_length, 8)``, columns in intent
+        order (relax, open, close); :meth:`predict` is their argmax, the controller's confidence
+        rejection reads their largest."""
+        return self.classifier.predict_proba(self._windows(windows))
 
-    def _checked(self, windows: np.ndarray) -> np.ndarray:
+    def _windows(self, windows: np.ndarray) -> np.ndarray:
         windows = np.asarray(windows)
         if windows.ndim != 3 or windows.shape[1:] != (self.window_length, N_CHANNELS):
             raise BundleError(

@@ -6,7 +6,8 @@ and confidence into a decision (rejected below the confidence threshold, voted o
 predictions) and the decision drives the orthosis by the paper's rule: *open* opens, *close*
 closes, anything else holds the previous state. Each prediction (classifier and controller) is
 timed on its own, as on a device, so the latency is the one a patient would feel (plus the
-window's own length).
+window's own length). Each row carries the classifier's probabilities (``p_relax``, ``p_open``,
+``p_close``); the intent is their argmax.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from chatemg.classifiers import CLASSES
 from chatemg.data.causal import CausalStream
 from chatemg.intents import Intent
 from chatemg.recording import N_CHANNELS, SAMPLE_RATE_HZ
@@ -42,12 +44,23 @@ class StreamResult:
         return float((labelled["intent"] == labelled["label"]).mean())
 
     def latency_ms(self) -> dict[str, float]:
-        values = self.predictions["latency_ms"].to_numpy()
-        return {
-            "median": float(np.median(values)),
-            "p95": float(np.percentile(values, 95)),
-            "max": float(values.max()),
-        }
+        """The classifier call's time per prediction: median, p95, max."""
+        return _spread(self.predictions["latency_ms"].to_numpy())
+
+    def delay_ms(self) -> dict[str, float] | None:
+        """Live input's source sample -> published intent time per prediction (its
+        ``delay_ms`` column, :mod:`chatemg.session.live`): median, p95, max; None for a replay."""
+        if "delay_ms" not in self.predictions or self.predictions.empty:
+            return None
+        return _spread(self.predictions["delay_ms"].to_numpy())
+
+
+def _spread(values: np.ndarray) -> dict[str, float]:
+    return {
+        "median": float(np.median(values)),
+        "p95": float(np.percentile(values, 95)),
+        "max": float(values.max()),
+    }
 
 
 class Predictor:
@@ -82,7 +95,8 @@ class Predictor:
                 continue
             window = np.stack(self.buffer)[None]
             started = time.perf_counter()
-            intent, confidence, decision = self.decider.push(self.bundle.predict_proba(window)[0])
+            probabilities = self.bundle.predict_proba(window)[0]
+            intent, confidence, decision = self.decider.push(probabilities)
             latency = (time.perf_counter() - started) * 1000.0
             self.state = orthosis_state(self.state, decision)
             rows.append(
@@ -95,6 +109,7 @@ class Predictor:
                     "state": self.state,
                     "label": int(label),
                     "latency_ms": latency,
+                    **dict(zip(PROBABILITY_COLUMNS, map(float, probabilities), strict=True)),
                 }
             )
         return rows
@@ -132,6 +147,9 @@ def replay(
     return StreamResult(pd.DataFrame(rows, columns=COLUMNS))
 
 
+#: the probability columns of a prediction row, in intent order (relax, open, close)
+PROBABILITY_COLUMNS = tuple(f"p_{Intent(int(k)).label}" for k in CLASSES)
 COLUMNS = [
     "step", "time_s", "intent", "confidence", "decision", "state", "label", "latency_ms",
+    *PROBABILITY_COLUMNS,
 ]  # fmt: skip
