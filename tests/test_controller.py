@@ -46,6 +46,21 @@ def test_the_vote_outlasts_a_flicker_and_a_tie_goes_to_the_latest():
 
 
 @pytest.mark.parametrize(
+    "controller", [DIRECT, Controller(0.6), Controller(vote=4), Controller(0.5, 7)], ids=str
+)
+def test_a_whole_stream_is_decided_as_one_prediction_at_a_time(controller):
+    rng = np.random.default_rng(0)
+    # runs of one intent with flickers and near-ties, as a stream's probabilities come
+    probabilities = rng.dirichlet([1.0, 1.0, 1.0], size=400)
+    probabilities[::7] = [0.4, 0.4, 0.2]  # ties: the first wins
+    decider = controller.start()
+    one_by_one = [decider.push(row)[2] for row in probabilities]
+    assert controller.decide(probabilities).tolist() == one_by_one
+    assert controller.decide(probabilities[:3]).tolist() == one_by_one[:3]  # shorter than a vote
+    assert controller.decide(np.zeros((0, 3))).tolist() == []
+
+
+@pytest.mark.parametrize(
     "options", [{"reject_below": 0}, {"reject_below": 1.5}, {"vote": 0}], ids=str
 )
 def test_options_outside_their_range_are_refused(options):

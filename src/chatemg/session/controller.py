@@ -76,9 +76,26 @@ class Controller:
 
     def decide(self, probabilities: np.ndarray) -> np.ndarray:
         """The decisions ``(N,)`` of one stream's predictions in order, from their class
-        probabilities ``(N, 3)``, as a :class:`Decider` makes them one by one."""
-        decider = self.start()
-        return np.array([decider.push(row)[2] for row in np.asarray(probabilities)], np.int64)
+        probabilities ``(N, 3)``: those a :class:`Decider` makes one by one
+        (``tests/test_controller.py`` checks they are equal), computed over the whole stream at
+        once, because a benchmark decides millions of predictions."""
+        probabilities = np.asarray(probabilities)
+        best = np.argmax(probabilities, axis=1)
+        outputs = CLASSES[best].astype(np.int64)
+        if self.rejects:
+            confidence = np.take_along_axis(probabilities, best[:, None], axis=1)[:, 0]
+            outputs[confidence < self.reject_below] = REJECTED
+        if self.vote == 1 or len(outputs) == 0:
+            return outputs
+        codes = np.array([REJECTED, *CLASSES], dtype=np.int64)
+        seen = outputs[:, None] == codes  # (N, 4): which output each prediction is
+        total = np.cumsum(seen, axis=0)
+        earlier = np.vstack([np.zeros((self.vote, len(codes)), np.int64), total[: -self.vote]])
+        counts = total - earlier[: len(total)]  # of each output among the last `vote`
+        steps = np.arange(len(outputs))[:, None]
+        latest = np.maximum.accumulate(np.where(seen, steps, -1), axis=0)
+        tied = counts == counts.max(axis=1, keepdims=True)
+        return codes[np.argmax(np.where(tied, latest, -2), axis=1)]
 
 
 #: The controller that passes every prediction on: a bundle's, and a benchmark cell's, default.
