@@ -14,6 +14,7 @@ from chatemg.bench.spec import CellSpec, QueryMode, TrainingMethod
 from chatemg.config import buildable
 from chatemg.errors import ConfigError
 from chatemg.protocol.windows import WindowSpec
+from chatemg.session.controller import Controller
 
 
 def method_class(cfg: DictConfig) -> type[TrainingMethod]:
@@ -72,4 +73,14 @@ def cell_spec(cfg: DictConfig, method: type[TrainingMethod]) -> CellSpec:
         support_seconds=cfg.scenario.get("support_seconds"),
         query=QueryMode(cfg.scenario.get("query", QueryMode.SAME_RECORDING)),
         stream_every=cfg.get("stream_every", CellSpec.stream_every),
+        controller=_controller(cfg),
     )
+
+
+def _controller(cfg: DictConfig) -> Controller:
+    """``controller`` (bench.yaml): what stands between the felt replay's classifier and the
+    orthosis."""
+    try:
+        return Controller.from_params(cfg.get("controller"))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"controller: {exc}") from None

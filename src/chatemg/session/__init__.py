@@ -1,9 +1,10 @@
-"""One patient's session: adapt a classifier to a new recording, bundle it, replay a stream
-or read a live one, export it for a controller."""
+"""One patient's session: adapt a classifier to a new recording, bundle it with its controller,
+replay a stream or read a live one, see it, export it for a controller."""
 
 __all__ = [
     "adapt",
     "bundle",
+    "controller",
     "export",
     "export_c",
     "export_onnx",
@@ -12,4 +13,5 @@ __all__ = [
     "logged",
     "patient_metrics",
     "stream",
+    "view",
 ]

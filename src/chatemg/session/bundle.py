@@ -4,9 +4,10 @@ A bundle is one folder: ``classifier.skops`` (the trained classifier, written by
 pickle), for the transformer ``network.npz`` (its weights as plain arrays), and ``bundle.json``
 (what was trained on what: the window length, the label map, the preprocessing recipe the
 envelope must follow, the causal recipe a stream goes through (:meth:`Bundle.stream_recipe`),
-the generators' provenance, the adaptation's timings, and the SHA-256 of
-every classifier file). A bundle written on one machine loads in a fresh process on another
-one with the same chatemg installed and predicts the same intents.
+the controller between the classifier and the hand (:mod:`chatemg.session.controller`:
+confidence rejection, a majority vote), the generators' provenance, the adaptation's timings,
+and the SHA-256 of every classifier file). A bundle written on one machine loads in a fresh
+process on another one with the same chatemg installed and predicts the same intents.
 
 Loading runs no code from the folder: each classifier file must match the SHA-256 that
 ``bundle.json`` records (an altered or truncated file is refused), ``classifier.skops`` may hold
@@ -39,6 +40,7 @@ from chatemg.data.causal import MYO_ENVELOPE, StreamRecipe
 from chatemg.errors import ChatEMGError
 from chatemg.intents import INTENTS
 from chatemg.recording import N_CHANNELS
+from chatemg.session.controller import DIRECT, Controller
 
 FORMAT = 2
 MODEL_FILE = "classifier.skops"
@@ -70,6 +72,7 @@ class Bundle:
     generators: dict[str, Any] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
     labels: dict[int, str] = field(default_factory=lambda: dict(LABELS))
+    controller: Controller = DIRECT
 
     def predict(self, windows: np.ndarray) -> np.ndarray:
         """Intents of windows ``(N, window_length, 8)``."""
@@ -77,7 +80,8 @@ class Bundle:
 
     def predict_proba(self, windows: np.ndarray) -> np.ndarray:
         """Probabilities ``(N, 3)`` of windows ``(N, window_length, 8)``, columns in intent
-        order (relax, open, close); :meth:`predict` is their argmax."""
+        order (relax, open, close); :meth:`predict` is their argmax, the controller's confidence
+        rejection reads their largest."""
         return self.classifier.predict_proba(self._windows(windows))
 
     def _windows(self, windows: np.ndarray) -> np.ndarray:
@@ -149,7 +153,16 @@ class Bundle:
             generators=meta["generators"],
             summary=meta["summary"],
             labels={int(k): v for k, v in meta["labels"].items()},
+            controller=_controller(folder, meta.get("controller")),
         )
+
+
+def _controller(folder: Path, params: Any) -> Controller:
+    """The bundle's controller options (the defaults for a bundle written before them)."""
+    try:
+        return Controller.from_params(params)
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise BundleError(f"{folder}: {META_FILE} has a bad controller ({exc})") from None
 
 
 def sha256(path: Path) -> str:

@@ -1,11 +1,13 @@
 """Replaying a recording through a bundle as a device would: one 100 Hz step at a time.
 
 The classifier sees the last ``window_length`` samples whenever a prediction is due (every
-``every`` steps) and its intent drives the orthosis by the paper's rule: *open* opens, *close*
-closes, *relax* holds the previous state. Each prediction is timed on its own, as on a
-device, so the latency is the one a patient would feel (plus the window's own length). Each
-row carries the classifier's probabilities (``p_relax``, ``p_open``, ``p_close``); the intent is
-their argmax.
+``every`` steps); the bundle's controller (:mod:`chatemg.session.controller`) turns its intent
+and confidence into a decision (rejected below the confidence threshold, voted over the last
+predictions) and the decision drives the orthosis by the paper's rule: *open* opens, *close*
+closes, anything else holds the previous state. Each prediction (classifier and controller) is
+timed on its own, as on a device, so the latency is the one a patient would feel (plus the
+window's own length). Each row carries the classifier's probabilities (``p_relax``, ``p_open``,
+``p_close``); the intent is their argmax.
 """
 
 from __future__ import annotations
@@ -22,16 +24,14 @@ from chatemg.data.causal import CausalStream
 from chatemg.intents import Intent
 from chatemg.recording import N_CHANNELS, SAMPLE_RATE_HZ
 from chatemg.session.bundle import Bundle, BundleError
-
-
-def orthosis_state(previous: Intent, intent: Intent) -> Intent:
-    """Open -> open, close -> close, relax -> keep the previous state."""
-    return previous if intent == Intent.RELAX else intent
+from chatemg.session.controller import orthosis_state
 
 
 @dataclass(frozen=True)
 class StreamResult:
-    """Per-prediction rows (step, time, intent, state, label, latency) and their summary."""
+    """Per-prediction rows (:data:`COLUMNS`: step, time, the classifier's intent and its
+    confidence, the controller's decision, the orthosis state, label, latency) and their
+    summary."""
 
     predictions: pd.DataFrame
 
@@ -76,7 +76,8 @@ class Predictor:
             raise BundleError(f"predictions every {every} steps: must be >= 1")
         self.bundle, self.every, self.stream = bundle, every, stream
         self.buffer: deque[np.ndarray] = deque(maxlen=bundle.window_length)
-        self.state = Intent.RELAX
+        self.decider = bundle.controller.start()
+        self.state = int(Intent.RELAX)
         self.step = -1  # the index of the last envelope sample
 
     def push(self, sample: np.ndarray, label: int = int(Intent.NONE)) -> list[dict]:
@@ -95,15 +96,17 @@ class Predictor:
             window = np.stack(self.buffer)[None]
             started = time.perf_counter()
             probabilities = self.bundle.predict_proba(window)[0]
-            intent = Intent(int(CLASSES[np.argmax(probabilities)]))
+            intent, confidence, decision = self.decider.push(probabilities)
             latency = (time.perf_counter() - started) * 1000.0
-            self.state = orthosis_state(self.state, intent)
+            self.state = orthosis_state(self.state, decision)
             rows.append(
                 {
                     "step": self.step,
                     "time_s": self.step / SAMPLE_RATE_HZ,
-                    "intent": int(intent),
-                    "state": int(self.state),
+                    "intent": intent,
+                    "confidence": confidence,
+                    "decision": decision,
+                    "state": self.state,
                     "label": int(label),
                     "latency_ms": latency,
                     **dict(zip(PROBABILITY_COLUMNS, map(float, probabilities), strict=True)),
@@ -146,4 +149,7 @@ def replay(
 
 #: the probability columns of a prediction row, in intent order (relax, open, close)
 PROBABILITY_COLUMNS = tuple(f"p_{Intent(int(k)).label}" for k in CLASSES)
-COLUMNS = ["step", "time_s", "intent", "state", "label", "latency_ms", *PROBABILITY_COLUMNS]
+COLUMNS = [
+    "step", "time_s", "intent", "confidence", "decision", "state", "label", "latency_ms",
+    *PROBABILITY_COLUMNS,
+]  # fmt: skip
