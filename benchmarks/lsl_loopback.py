@@ -49,14 +49,6 @@ from types import SimpleNamespace
 
 import numpy as np
 
-LOOPBACK_CONFIG = """\
-[ports]
-IPv6 = disable
-[multicast]
-ResolveScope = machine
-[lab]
-KnownPeers = {127.0.0.1}
-"""
 RATE_HZ = 100
 
 
@@ -235,8 +227,10 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.child_out).write_text(json.dumps(served))
         return 0
     if "LSLAPICFG" not in os.environ:
+        from chatemg.session.live import MACHINE_ONLY_CONFIG  # imports no pylsl
+
         config = Path(tempfile.mkdtemp(prefix="chatemg-lsl-")) / "lsl_api.cfg"
-        config.write_text(LOOPBACK_CONFIG)
+        config.write_text(MACHINE_ONLY_CONFIG)
         os.environ["LSLAPICFG"] = str(config)  # before pylsl loads, here and in the child
     from chatemg.provenance import git_sha, machine
 

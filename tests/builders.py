@@ -37,6 +37,8 @@ from chatemg.classifiers import (
 from chatemg.config import compose_job
 from chatemg.generators import ChatEMG, preset
 from chatemg.intents import Intent
+from chatemg.session.bundle import Bundle
+from chatemg.session.controller import DIRECT, Controller
 from chatemg.synthesis.quality import DiscriminativePool
 
 RATE = 100
@@ -394,3 +396,14 @@ def tiny_peaked() -> ChatEMG:
     """A :func:`peaked` network that compiles (or exports) in seconds: one layer, 16 wide, 24
     positions."""
     return peaked(ChatEMG(preset("chatemg_tiny", n_layer=1, block_size=24)))
+
+
+def protocol_lda_bundle(controller: Controller = DIRECT) -> tuple[Bundle, np.ndarray, np.ndarray]:
+    """An LDA bundle of 64-step windows fitted on 300 seeded windows of the protocol's
+    envelope, with that envelope and its labels: a replay scores it on what it learned from."""
+    labels = protocol_labels()
+    envelope = envelope_for(labels).astype(np.int16)
+    starts = np.random.default_rng(0).integers(0, len(labels) - 64, 300)
+    x = np.stack([envelope[s : s + 64] for s in starts])
+    classifier = LDAClassifier().fit(x, labels[starts + 63])
+    return Bundle(classifier, "lda", 64, {}, controller=controller), envelope, labels

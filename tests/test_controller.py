@@ -7,14 +7,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from chatemg.classifiers.linear import LDAClassifier
 from chatemg.intents import Intent
 from chatemg.session.bundle import Bundle, BundleError
 from chatemg.session.controller import DIRECT, REJECTED, Controller, orthosis_state
 from chatemg.session.patient_metrics import orthosis_states, patient_metrics
 from chatemg.session.stream import replay
 
-from builders import envelope_for, protocol_labels
+from builders import protocol_lda_bundle
 
 R, OP, C, X = int(Intent.RELAX), int(Intent.OPEN), int(Intent.CLOSE), REJECTED
 
@@ -77,12 +76,7 @@ def test_options_are_read_back_and_default_to_passing_every_prediction_on():
 
 @pytest.fixture
 def bundle():
-    labels = protocol_labels()
-    envelope = envelope_for(labels).astype(np.int16)
-    starts = np.random.default_rng(0).integers(0, len(labels) - 64, 300)
-    x = np.stack([envelope[s : s + 64] for s in starts])
-    classifier = LDAClassifier().fit(x, labels[starts + 63])
-    return Bundle(classifier, "lda", 64, {}), envelope, labels
+    return protocol_lda_bundle()
 
 
 def test_a_bundle_carries_its_controller(bundle, tmp_path):

@@ -17,26 +17,24 @@ from chatemg.classifiers.linear import LDAClassifier
 from chatemg.cli.infer import main as infer_main
 from chatemg.data.causal import StreamRecipe
 from chatemg.session.bundle import Bundle
-from chatemg.session.live import LIVE_COLUMNS, OUTLET_CHANNELS, POLL_S, input_sample, pump
+from chatemg.session.live import (
+    LIVE_COLUMNS,
+    MACHINE_ONLY_CONFIG,
+    OUTLET_CHANNELS,
+    POLL_S,
+    input_sample,
+    pump,
+)
 from chatemg.session.stream import PROBABILITY_COLUMNS, Predictor, replay
 
 from builders import envelope_for, protocol_labels
-
-LOOPBACK_CONFIG = """\
-[ports]
-IPv6 = disable
-[multicast]
-ResolveScope = machine
-[lab]
-KnownPeers = {127.0.0.1}
-"""
 
 
 @pytest.fixture(scope="module")
 def pylsl(tmp_path_factory):
     """pylsl confined to this machine; a clean skip where it or its liblsl is missing."""
     config = tmp_path_factory.mktemp("lsl") / "lsl_api.cfg"
-    config.write_text(LOOPBACK_CONFIG)
+    config.write_text(MACHINE_ONLY_CONFIG)
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("LSLAPICFG", str(config))  # read by liblsl at its first use
         try:

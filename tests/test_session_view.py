@@ -2,30 +2,22 @@
 
 import json
 
-import numpy as np
 import pandas as pd
 import pytest
 
-from chatemg.classifiers.linear import LDAClassifier
 from chatemg.cli.infer import main as infer_main
-from chatemg.session.bundle import Bundle
 from chatemg.session.controller import Controller
 from chatemg.session.stream import replay
 from chatemg.session.view import session_figure, write_session_view
 
-from builders import envelope_for, protocol_labels
+from builders import protocol_lda_bundle
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture
 def bundle():
-    labels = protocol_labels()
-    envelope = envelope_for(labels).astype(np.int16)
-    starts = np.random.default_rng(0).integers(0, len(labels) - 64, 300)
-    x = np.stack([envelope[s : s + 64] for s in starts])
-    classifier = LDAClassifier().fit(x, labels[starts + 63])
-    return Bundle(classifier, "lda", 64, {}, controller=Controller(0.95, 3)), envelope, labels
+    return protocol_lda_bundle(Controller(0.95, 3))
 
 
 def test_infer_writes_the_session_view(bundle, csv_root, tmp_path, capsys):

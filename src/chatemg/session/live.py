@@ -55,6 +55,17 @@ OUTLET_CHANNELS = ("intent", "state", *PROBABILITY_COLUMNS)
 LIVE_COLUMNS = [*COLUMNS, "lsl_time", "source_time", "delay_ms"]
 POLL_S = 0.1  # the longest one wait for the next sample lasts before the bounds are checked
 TIME_CORRECTION_EVERY_S = 1.0  # how often the clock offset is read again from the inlet
+#: An ``lsl_api.cfg`` (``$LSLAPICFG``) that keeps liblsl on this machine: no IPv6, streams
+#: resolved on the loopback only, so a test or a loopback benchmark neither sees nor disturbs
+#: the streams of a lab's network.
+MACHINE_ONLY_CONFIG = """\
+[ports]
+IPv6 = disable
+[multicast]
+ResolveScope = machine
+[lab]
+KnownPeers = {127.0.0.1}
+"""
 
 
 class LiveError(ChatEMGError):
