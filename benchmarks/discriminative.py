@@ -27,7 +27,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from chatemg.generators.scoring import discriminative
-from chatemg.provenance import git_sha, machine, machine_line
+from chatemg.provenance import git_sha, machine, result_text
 
 
 def random_walks(n: int, length: int, step: float, seed: int) -> np.ndarray:
@@ -93,12 +93,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     result |= forest_size(args)
     result["floor"] = floors(args)
     result["machine"] = machine()
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for key, value in result.items():
-            print(f"{key:>16}: {value}")
-        print(machine_line(result["machine"]))
+    print(json.dumps(result) if args.json else result_text(result, 16))
     return result
 
 

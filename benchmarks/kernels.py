@@ -46,7 +46,7 @@ from chatemg.classifiers import ShrinkageLDA
 from chatemg.generators.decoding.attention import attend
 from chatemg.generators.decoding.decoder import _gelu_tanh_
 from chatemg.generators.decoding.draws import kth_largest
-from chatemg.provenance import git_sha, machine, machine_line
+from chatemg.provenance import git_sha, machine, result_text
 
 
 def best_ms(*calls: Callable[[], object], repeats: int) -> list[float]:
@@ -197,12 +197,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     if args.lda:
         lda(args, result)
     result["machine"] = machine()
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for key, value in result.items():
-            print(f"{key:>28}: {value}")
-        print(machine_line(result["machine"]))
+    print(json.dumps(result) if args.json else result_text(result, 28))
     return result
 
 

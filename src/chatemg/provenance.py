@@ -100,3 +100,10 @@ def machine_line(found: dict[str, object] | None = None) -> str:
         f"machine: {m['cpu']}, {m['cores']} cores, load {load} (1/5/15 min),"
         f" python {m['python']}, torch {m['torch']}"
     )
+
+
+def result_text(result: dict[str, object], width: int) -> str:
+    """A benchmark's result dict as plain text: one ``key: value`` line each, names
+    right-aligned to ``width``, and its ``machine`` in one line at the end."""
+    lines = [f"{key:>{width}}: {value}" for key, value in result.items()]
+    return "\n".join([*lines, machine_line(result["machine"])])
