@@ -107,6 +107,15 @@ def test_a_budget_and_window_reach_every_generator_that_trains():
         check_budget_and_window(composed("experiment=public", f"generator={generator}"), generator)
 
 
+def test_the_flow_model_takes_its_own_budget_where_an_experiment_sets_one():
+    """experiment=families trains ChatEMG at the confirmatory 400 x 8 and the flow model at
+    budget.flow_train (its yaml's 1200 x 32), each read from its own node."""
+    flow = instantiate(generator_config(composed("experiment=families", "generator=flow")))
+    joint = composed("experiment=families", "generator=chatemg_joint")
+    assert (flow.train.max_steps, flow.train.batch_size) == (1200, 32)
+    check_budget_and_window(joint, "chatemg_joint")
+
+
 def test_a_generator_keeps_its_recipe_where_no_experiment_sets_a_budget():
     cfg = composed("experiment=single", "generator=chatemg_tiny")
     built = instantiate(generator_config(cfg))

@@ -14,7 +14,8 @@
 # windows, sized so that one intent's model trains in about 5 minutes on 2 cores and the three
 # of a fold in about 15 (benchmarks/flow_generator.md). An experiment's budget replaces it, as
 # for every generator that trains; the experiments' budgets were sized for ChatEMG, whose
-# every window gives 256 next-value targets, where a flow model's gives one continuation.
+# every window gives 256 next-value targets, where a flow model's gives one continuation, so
+# an experiment's budget.flow_train, where it sets one, comes first (experiment=families).
 _target_: chatemg.generators.flow.FlowGenerator
 _convert_: all
 model:
@@ -33,13 +34,14 @@ train:
   flip: false
   lr: 1.0e-3
   warmup_fraction: 0.025
-  # the step budget: the experiment's (budget.generator_train), else this recipe's
-  max_steps: ${oc.select:budget.generator_train.max_steps,1200}
-  batch_size: ${oc.select:budget.generator_train.batch_size,32}
-  warmup_steps: ${oc.select:budget.generator_train.warmup_steps,50}
-  val_every_steps: ${oc.select:budget.generator_train.val_every_steps,100}
-  val_batches: ${oc.select:budget.generator_train.val_batches,20}
-  patience: ${oc.select:budget.generator_train.patience,3}
+  # the step budget: the experiment's for the flow model (budget.flow_train), else its budget
+  # for every generator (budget.generator_train), else this recipe's
+  max_steps: ${oc.select:budget.flow_train.max_steps,${oc.select:budget.generator_train.max_steps,1200}}
+  batch_size: ${oc.select:budget.flow_train.batch_size,${oc.select:budget.generator_train.batch_size,32}}
+  warmup_steps: ${oc.select:budget.flow_train.warmup_steps,${oc.select:budget.generator_train.warmup_steps,50}}
+  val_every_steps: ${oc.select:budget.flow_train.val_every_steps,${oc.select:budget.generator_train.val_every_steps,100}}
+  val_batches: ${oc.select:budget.flow_train.val_batches,${oc.select:budget.generator_train.val_batches,20}}
+  patience: ${oc.select:budget.flow_train.patience,${oc.select:budget.generator_train.patience,3}}
   # a dose-response's steps (experiment=scaling): the run's raw weights kept at each
   snapshot_steps: ${oc.select:budget.generator_train.snapshot_steps,[]}
 # which of those steps this job's generator is (null: the run's best weights)
