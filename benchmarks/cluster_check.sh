@@ -12,8 +12,8 @@
 #      which ends FINISHED; chatemg-report builds the report from the server, every cell once;
 #      the generator the cancel interrupted was resumed from its checkpoint (the store's log);
 #   3. one job past its timeout_min: SLURM stops it (SIGTERM), its run ends FAILED the same way;
-#   4. two SLURM jobs that need the same generators, on an empty store: each generator trained
-#      once, the other job loading it (the store's log, .log.jsonl).
+#   4. two SLURM jobs that need the same generators, on an empty store and a seed no earlier part
+#      trained: each generator trained once, the other job loading it (the store's log, .log.jsonl).
 # Everything it starts it stops by process id (its own process groups), also when it fails; a
 # run first stops what an earlier one left running (pid files under $STATE/run, each pid
 # checked to be that service still) and starts afresh. Only loopback addresses are used.
@@ -240,7 +240,9 @@ passed "the job past its time limit was stopped by SLURM, its run FAILED"
 
 # ---- 4. two jobs, one generator store ------------------------------------------------------
 say "two SLURM jobs that need the same generators, on an empty store"
-bench lock env CHATEMG_STORE="$STATE/store-lock" chatemg-bench experiment=smoke \
+# seed 7: generators no earlier part trained, so none is in the server's registry either (an
+# empty local store fetches a model the registry holds instead of training it)
+bench lock env CHATEMG_STORE="$STATE/store-lock" chatemg-bench experiment=smoke seed=7 \
   method=synthetic classifier=lda,rf hydra/launcher=slurm_cpu hydra.launcher.partition=debug
 [ "$rc" = 0 ] || { show lock; fail "the two-job sweep exited $rc"; }
 "$PY" "$REPO/benchmarks/cluster_check.py" lock --uri "$MLFLOW_TRACKING_URI" \

@@ -11,7 +11,8 @@ checkout's ``.venv``) with ``PYTHONPATH`` set to the worktree's ``src``.
 
 Prints the machine (CPU model, cores, load average), the commits, and per commit: wall seconds
 of each round, tests passed / failed / skipped, and the common tests' summed seconds; then the
-ratios after / before, as one JSON object (``--json``) or ``key: value`` lines.
+ratios after / before, as one JSON object (``--json``) or ``key: value`` lines; pytest's own
+output goes to stderr.
 
     python benchmarks/suite_time.py --before 173e9e8 --after HEAD --json
 """
@@ -68,7 +69,9 @@ def run_suite(tree: Path, junit: Path, data_dir: str | None) -> SuiteRun:
         env["CHATEMG_DATA_DIR"] = data_dir
     command = [sys.executable, "-m", "pytest", "-n", "2", "--dist", "loadgroup", "-q"]
     start = time.perf_counter()
-    subprocess.run([*command, f"--junitxml={junit}"], cwd=tree, env=env, check=False)
+    subprocess.run(
+        [*command, f"--junitxml={junit}"], cwd=tree, env=env, check=False, stdout=sys.stderr
+    )
     wall = time.perf_counter() - start
     seconds, outcomes = read_junit(junit)
     return SuiteRun(wall, seconds, outcomes)
