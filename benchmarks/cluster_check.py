@@ -273,10 +273,10 @@ def main(argv: list[str] | None = None) -> int:
             print(" ".join(str(p) for p in ports(args.count)))
             return 0
         if args.what == "summary":
-            from chatemg.provenance import machine
+            from chatemg.provenance import git_sha, machine
 
             merged = {f.stem: json.loads(f.read_text()) for f in args.files}
-            print(json.dumps({**merged, "machine": machine()}))
+            print(json.dumps({**merged, "commit": git_sha(), "machine": machine()}))
             return 0
         if args.what == "cancel":
             found = cancel(args.store, args.pid, args.timeout)

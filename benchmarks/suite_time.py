@@ -32,6 +32,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+#: How many of the common tests that slowed most the result lists.
+MOST_CHANGED = 10
 sys.path.insert(0, str(REPO / "src"))
 
 from chatemg.provenance import machine, result_text  # noqa: E402
@@ -96,6 +98,12 @@ def summary(before: list[SuiteRun], after: list[SuiteRun]) -> dict[str, object]:
         }
 
     a, b = side(before), side(after)
+
+    def mean_seconds(runs: list[SuiteRun], node: str) -> float:
+        return sum(r.seconds[node] for r in runs) / len(runs)
+
+    change = {n: mean_seconds(after, n) - mean_seconds(before, n) for n in common}
+    most = sorted(change, key=change.get, reverse=True)[:MOST_CHANGED]
     return {
         "before": a,
         "after": b,
@@ -104,6 +112,10 @@ def summary(before: list[SuiteRun], after: list[SuiteRun]) -> dict[str, object]:
         "common_tests_ratio_after_over_before": round(
             b["common_tests_s_mean"] / a["common_tests_s_mean"], 3
         ),
+        # where the common tests' time went: the ones that slowed most, seconds before -> after
+        "slowed_most": {
+            n: [round(mean_seconds(before, n), 2), round(mean_seconds(after, n), 2)] for n in most
+        },
     }
 
 

@@ -40,3 +40,4 @@ def test_the_ratio_counts_only_the_tests_both_commits_hold():
     assert found["wall_ratio_after_over_before"] == 1.5
     assert found["common_tests_ratio_after_over_before"] == 0.8
     assert found["after"]["tests"] == {"passed": 3, "failed": 0, "skipped": 0}
+    assert list(found["slowed_most"]) == ["b", "a"] and found["slowed_most"]["a"] == [2.0, 1.0]
