@@ -151,3 +151,36 @@ def test_the_design_was_registered_before_the_runs_of_its_report():
     (runs,) = numbers["commits"]
     assert numbers["design"]["registered"] == design.registered and runs != design.registered
     assert _git("merge-base", "--is-ancestor", design.registered, runs).returncode == 0
+
+
+def test_a_family_of_two_contrasts_tallies_each_apart():
+    """experiment=families' primary family holds two generators' contrasts: one tally over
+    both would mix them, so the sentence gives each its own, and names the contrast of a row
+    short of power."""
+    from chatemg.report.confirmatory import sentences
+    from chatemg.report.design import DecidedRow
+    from chatemg.report.display import Display
+
+    def row(contrast: str, verdict: str, power: str, shortfall: float | None) -> DecidedRow:
+        return DecidedRow(
+            family="primary", contrast=contrast, metric="accuracy", classifier="lda",
+            where="condition/myoarmband", tables=("t",), n_subjects=18, minuend=0.9,
+            subtrahend=0.9, estimate=-0.01, ci_low=-0.03, ci_high=0.01, ci_level=0.95,
+            subjects_above=5, subjects_below=13, p_two_sided=0.2, p_equivalence=0.3,
+            p_holm=0.4, p_equivalence_holm=0.5, members=2, floor_directional=1e-4,
+            floor_equivalence=1e-4, mde_80=0.05, verdict=verdict, power=power,
+            shortfall=shortfall, margin=0.02,
+        )  # fmt: skip
+
+    rows = [
+        row("ChatEMG (joint) - Self (balanced)", "hurts", "decided", None),
+        row("Flow matching - Self (balanced)", "inconclusive", "underpowered", 0.04),
+    ]
+    first, short = sentences(rows, Display({}))[:2]
+    assert first == (
+        "Primary family, 2 rows, 1 decided: ChatEMG (joint) - Self (balanced) 1 hurts of 1;"
+        " Flow matching - Self (balanced) 1 inconclusive of 1."
+    )
+    assert short.startswith("Underpowered (1): Flow matching - Self (balanced), LDA condition")
+    one = sentences(rows[:1], Display({}))[0]
+    assert one == "ChatEMG (joint) - Self (balanced), primary family: 1 hurts of 1 rows; 1 decided."

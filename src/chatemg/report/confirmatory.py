@@ -180,11 +180,20 @@ def sentences(rows: list[DecidedRow], display: Display) -> list[str]:
     primary = family(rows, "primary")
     if not primary:
         return ["The sweep holds no table with both rows of the design's primary contrast."]
-    contrast = primary[0].contrast
-    out = [
-        f"{contrast}, primary family: {tally(r.verdict for r in primary)} of {len(primary)}"
-        f" rows; {decided(primary)} decided."
-    ]
+    contrasts = list(dict.fromkeys(r.contrast for r in primary))
+    if len(contrasts) == 1:
+        out = [
+            f"{contrasts[0]}, primary family: {tally(r.verdict for r in primary)} of"
+            f" {len(primary)} rows; {decided(primary)} decided."
+        ]
+    else:  # each contrast's verdicts apart: one tally over two generators would mix them
+        parts = []
+        for c in contrasts:
+            mine = [r for r in primary if r.contrast == c]
+            parts.append(f"{c} {tally(r.verdict for r in mine)} of {len(mine)}")
+        out = [
+            f"Primary family, {len(primary)} rows, {decided(primary)} decided: {'; '.join(parts)}."
+        ]
     pooled = [r for r in primary if r.where == POOLED]
     if pooled:
         out.append(
@@ -202,8 +211,8 @@ def sentences(rows: list[DecidedRow], display: Display) -> list[str]:
         out.append(
             f"Underpowered ({len(short)}): "
             + "; ".join(
-                f"{_where(r, display)} mde₈₀ {_points(r.mde_80)} against a shift of"
-                f" {100 * abs(r.estimate):.1f}"
+                f"{r.contrast + ', ' if len(contrasts) > 1 else ''}{_where(r, display)} mde₈₀"
+                f" {_points(r.mde_80)} against a shift of {100 * abs(r.estimate):.1f}"
                 for r in short
             )
             + "."
