@@ -11,8 +11,8 @@
 # the prompt's last step, rounded and clipped to 0..999 (chatemg.generators.flow). Trained with the project's Lightning recipe
 # (split by chunk, the 8 rotations, AdamW warmup + cosine, early stopping).
 # Its own budget, where no experiment sets one (budget.generator_train): 1200 steps of 32
-# windows, sized so that one intent's model trains in about 5 minutes on 2 cores and the three
-# of a fold in about 15 (benchmarks/flow_generator.md). An experiment's budget replaces it, as
+# windows, sized so that the three models of a fold train within issue 49's 15 minutes on 2
+# cores (what they take: benchmarks/flow_generator.md). An experiment's budget replaces it, as
 # for every generator that trains; the experiments' budgets were sized for ChatEMG, whose
 # every window gives 256 next-value targets, where a flow model's gives one continuation, so
 # an experiment's budget.flow_train, where it sets one, comes first (experiment=families).
