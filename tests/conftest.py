@@ -221,3 +221,16 @@ def one_thread():
     with threadpool_limits(1):
         yield
     torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread_per_module():
+    """A module of tiny models on a shared 2-core machine: a second intra-op thread only waits
+    for the core another process holds (~10x slower). Set once for the module (the per-test
+    ``one_thread`` costs a threadpool switch per test), the count restored after it."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

@@ -73,14 +73,7 @@ def intent_chunks_of(seed: int = 0) -> IntentChunks:
     )  # fmt: skip
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """A tiny model on a shared 2-core machine: a second intra-op thread only waits for the
-    core another process holds (10x slower); the count is restored for the session."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread_per_module")
 
 
 @pytest.fixture(scope="module")

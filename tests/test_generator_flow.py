@@ -28,13 +28,7 @@ from builders import composed, load_benchmark
 L, P = 64, 38  # the smoke experiment's windows and prompts: tiny contexts, quick steps
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny tensors: intra-op threads only add waits (see test_generator_sampling)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread_per_module")
 
 
 def tiny_config(**overrides) -> FlowConfig:

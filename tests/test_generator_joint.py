@@ -29,13 +29,7 @@ P, LENGTH = 6, 12  # a short prompt and completion: the oracle runs in a second
 DRAW = CategoricalDraw()
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny tensors: intra-op threads only add waits. Restored afterwards."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread_per_module")
 
 
 def seeded(seed: int = 1) -> torch.Generator:

@@ -21,14 +21,7 @@ from builders import peaked
 P, LENGTH = 12, 40  # a short prompt and completion, so the naive oracle runs in milliseconds
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny tensors: intra-op threads only add waits, long ones when another process has the
-    other core. Restored afterwards for the rest of the session."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread_per_module")
 
 
 @pytest.fixture(params=["off", "static"], ids=["eager step", "static step"])

@@ -22,13 +22,7 @@ from builders import peaked
 P, LENGTH = 12, 40  # a short prompt and completion, so the naive oracle runs in milliseconds
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny tensors: intra-op threads only add waits (see test_generator_sampling)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread_per_module")
 
 
 def sawtooth_chunks(n: int, length: int = 120, seed: int = 0) -> list[np.ndarray]:
