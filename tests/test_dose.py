@@ -21,6 +21,7 @@ from chatemg.report.sweep import SETTINGS, Sweep, variants
 from test_experiments import sweep_params, swept
 
 STEPS, SEEDS, CLASSIFIERS = (0, 50, 200, 800), (0, 1, 2), ("lda", "rf")
+FAMILIES, RUN_SEEDS = ("synthetic_chatemg_conditioned", "synthetic_flow"), (0, 1)  # the sweep's
 SUBJECTS = ("A", "B", "C", "D", "E", "F")
 SKILL = {0: 0.05, 50: 0.10, 200: 0.20, 800: 0.30}  # a snapshot's energy skill
 ANCHORS = {"random_walk": 0.08, "persistence": 0.0, "nearest": -0.2}
@@ -34,17 +35,22 @@ def fewer_resamples(monkeypatch):
     monkeypatch.setattr(dose, "RESAMPLES", 10)
 
 
-def test_the_sweep_is_four_snapshots_by_three_seeds_of_one_run_per_seed():
+def test_the_sweep_is_two_families_of_four_snapshots_by_two_seeds_of_one_run_per_seed():
     params = sweep_params("scaling")
     keys = list(params)
     jobs = [dict(zip(keys, values, strict=True)) for values in
             itertools.product(*(swept(k, params[k]) for k in keys))]  # fmt: skip
-    grid = {(int(j["budget.generator_snapshot"]), int(j["seed"]), j["classifier"]) for j in jobs}
-    assert grid == set(itertools.product(STEPS, SEEDS, CLASSIFIERS)) and len(jobs) == 24
-    assert [int(j["seed"]) for j in jobs[:3]] == [0, 1, 2]  # the runs train side by side
-    cfg = compose_job(["experiment=scaling", "+cell=synthetic_chatemg_conditioned"])
-    assert cfg.generator.train.snapshot_steps == list(STEPS) and cfg.generator.snapshot == 800
-    assert cfg.generator.train.max_steps == 800 and cfg.generator.train.patience == 1000
+    grid = {(j["+cell"], int(j["budget.generator_snapshot"]), int(j["seed"]), j["classifier"])
+            for j in jobs}  # fmt: skip
+    assert grid == set(itertools.product(FAMILIES, STEPS, RUN_SEEDS, CLASSIFIERS))
+    assert len(jobs) == 32
+    assert [int(j["seed"]) for j in jobs[:2]] == [0, 1]  # the runs train side by side
+    assert [j["+cell"] for j in jobs[:16]] == [FAMILIES[0]] * 16  # one family at a time
+    for cell, batch in zip(FAMILIES, (8, 32), strict=True):
+        cfg = compose_job(["experiment=scaling", f"+cell={cell}"])
+        assert cfg.generator.train.snapshot_steps == list(STEPS) and cfg.generator.snapshot == 800
+        assert cfg.generator.train.max_steps == 800 and cfg.generator.train.patience == 1000
+        assert cfg.generator.train.batch_size == batch
     assert cfg.scenario.query == "oracle_split" and cfg.report.out == "reports/scaling"
 
 

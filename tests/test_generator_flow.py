@@ -324,7 +324,7 @@ def test_the_config_builds_the_documented_generator():
     [
         (("experiment=public", "+cell=synthetic_flow"), 256, 150, 400, 8),
         (("experiment=smoke", "+cell=synthetic_flow"), 64, 38, 1200, 32),
-        (("experiment=scaling", "generator=flow"), 256, 150, 800, 8),
+        (("experiment=scaling", "generator=flow"), 256, 150, 800, 32),
     ],
 )
 def test_it_composes_in_a_sweep_with_the_jobs_window_prompt_and_budget(

@@ -10,6 +10,7 @@ from chatemg.generators.chatemg import ChatEMGGenerator
 from chatemg.generators.networks.model import ChatEMG, preset, smooth_value_features
 from chatemg.generators.scoring.scores import (
     energy_score,
+    energy_score_real,
     momentum_floor,
     nearest_continuations,
     random_walk,
@@ -45,6 +46,28 @@ def test_spread_that_covers_the_truth_scores_better_than_a_wrong_point():
 def test_energy_score_rejects_mismatched_shapes():
     with pytest.raises(ValueError, match="samples"):
         energy_score(np.zeros((2, 5, 8)), np.zeros((2, 3, 4, 8)), 2)
+
+
+def test_real_reference_scores_other_windows_continuations_from_the_prompts_last_step():
+    # three windows of three chunks; each continues flat from its own level, so re-based to
+    # the scored prompt's last step every completion equals the truth: the reference is 0
+    windows = np.stack([np.full((6, 2), level) for level in (100, 400, 700)])
+    origins = np.array([[0, 0], [1, 0], [2, 0]])
+    assert energy_score_real(windows, origins, np.arange(3), 3, m=2, seed=0) == 0.0
+
+
+def test_real_reference_never_draws_a_window_that_shares_a_sample_with_the_scored_one():
+    rng = np.random.default_rng(0)
+    windows = rng.integers(0, 1000, (4, 6, 2))
+    # windows 0-2 overlap in one chunk (starts 0, 2, 4; length 6), window 3 lies apart: window 0
+    # has one window apart, too few for an ensemble; window 3 has all three
+    origins = np.array([[0, 0], [0, 2], [0, 4], [1, 0]])
+    assert energy_score_real(windows, origins, np.array([0]), 3, m=8, seed=0) is None
+    drawn = energy_score_real(windows, origins, np.array([3]), 3, m=8, seed=0)
+    shifted = windows[:3] + (windows[3, 2] - windows[:3, 2])[:, None]
+    completions = np.repeat(windows[3][None], 3, axis=0)
+    completions[:, 3:] = np.clip(shifted[:, 3:], 0, 999)
+    assert drawn == pytest.approx(energy_score(windows[3:], completions[None], 3)[0])
 
 
 def test_floor_learns_the_one_step_changes_and_keeps_unseen_ones_finite():

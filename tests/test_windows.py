@@ -9,6 +9,7 @@ from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.splits import split_support_query
 from chatemg.protocol.windows import (
     WindowSpec,
+    chunk_window_origins,
     chunk_windows,
     extract_windows,
     intent_chunks,
@@ -109,6 +110,16 @@ def test_chunk_windows_cut_every_stride_and_skip_short_chunks():
     assert x.shape == (3, 4, 8)
     np.testing.assert_array_equal(x[:, 0, 0], [0, 3, 6])
     assert chunk_windows([chunk[:3]], length=4, stride=1).shape == (0, 4, 8)
+
+
+def test_window_origins_name_the_chunk_and_first_sample_of_each_window_in_order():
+    chunk = np.tile(np.arange(10, dtype=np.int16)[:, None], (1, 8))
+    chunks = [chunk, chunk[:3], chunk[:7]]
+    origins = chunk_window_origins(chunks, length=4, stride=3)
+    windows = chunk_windows(chunks, length=4, stride=3)
+    assert origins.tolist() == [[0, 0], [0, 3], [0, 6], [2, 0], [2, 3]]
+    np.testing.assert_array_equal(windows[:, 0, 0], origins[:, 1])
+    assert chunk_window_origins([chunk[:3]], length=4, stride=1).shape == (0, 2)
 
 
 def test_support_is_the_first_motion_and_query_the_rest():

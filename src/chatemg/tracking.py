@@ -51,7 +51,7 @@ QUALITY_METRICS = {
     "energy_score_persistence": "energy_persistence",
     "energy_score_random_walk": "energy_random_walk", "energy_score_nearest": "energy_nearest",
     "nrmse": "nrmse", "nrmse_persistence": "nrmse_persistence",
-    "nll_floor_momentum": "nll_floor_momentum",
+    "nll_floor_momentum": "nll_floor_momentum", "energy_score_real": "energy_real",
     **{name: f"fidelity/{name}" for name in FIDELITY_FIELDS},
 }  # fmt: skip
 

@@ -199,6 +199,19 @@ def chunk_windows(chunks: Iterable[np.ndarray], length: int, stride: int) -> np.
     return np.ascontiguousarray(np.concatenate(parts).transpose(0, 2, 1))
 
 
+def chunk_window_origins(chunks: Iterable[np.ndarray], length: int, stride: int) -> np.ndarray:
+    """``(N, 2)`` (chunk index, first sample) of each window :func:`chunk_windows` cuts from
+    the same arguments, in its order: which windows share samples, so that a real window is
+    never scored against a neighbour that contains it (the real-vs-real reference)."""
+    parts = [
+        np.column_stack((np.full(len(starts), index), starts))
+        for index, c in enumerate(chunks)
+        if len(c) >= length
+        for starts in [np.arange(0, len(c) - length + 1, stride)]
+    ]
+    return np.concatenate(parts) if parts else np.zeros((0, 2), dtype=np.int64)
+
+
 def balanced(windows: Windows, seed: int) -> Windows:
     """Every window of ``windows`` once, plus copies drawn with replacement (seeded) of the
     windows of each smaller intent until it has as many as the largest intent.

@@ -26,6 +26,7 @@ from chatemg.generators.scoring.discriminative import (
 from chatemg.generators.scoring.fidelity import continuation_fidelity
 from chatemg.generators.scoring.scores import (
     continuation_scores,
+    energy_score_real,
     momentum_floor,
     persistence_forecast,
     random_walk,
@@ -33,7 +34,7 @@ from chatemg.generators.scoring.scores import (
 )
 from chatemg.intents import Intent
 from chatemg.protocol.splits import query_regions
-from chatemg.protocol.windows import Windows, chunk_windows, intent_chunks
+from chatemg.protocol.windows import Windows, chunk_window_origins, chunk_windows, intent_chunks
 from chatemg.recording import Recording
 from chatemg.tracking import DISCRIMINATIVE_METRICS, FIDELITY_FIELDS
 from chatemg.zoo import GeneratorStore, chunks_digest, content_key
@@ -52,6 +53,9 @@ class Quality:
     fields of :data:`chatemg.tracking.FIDELITY_FIELDS` are those of
     :func:`~chatemg.generators.scoring.fidelity.continuation_fidelity` (generated, and real as
     ``_real``), the measures that say why a generator misses its baselines.
+    ``energy_score_real`` is the real-vs-real reference on the same prompts
+    (:func:`~chatemg.generators.scoring.scores.energy_score_real`; None where the recording
+    holds too few windows apart): what a perfect generator scores, the top of the dose axis.
     """
 
     nrmse: float
@@ -79,6 +83,7 @@ class Quality:
     ac10_changes_real: float
     burst_rate: float
     burst_rate_real: float
+    energy_score_real: float | None = None
 
 
 def continuation_quality(
@@ -104,11 +109,12 @@ def continuation_quality(
     shared by every job that scores the same generator on the same recording.
     """
     chunks = intent_chunks(recording, intent, length, regions=query_regions(recording))
-    real = chunk_windows(chunks, length, stride=length // 4)
-    if len(real) == 0:
+    every = chunk_windows(chunks, length, stride=length // 4)
+    if len(every) == 0:
         return None
     rng = np.random.default_rng(seed)
-    real = real[np.sort(rng.permutation(len(real))[:max_windows])]
+    picked = np.sort(rng.permutation(len(every))[:max_windows])
+    real = every[picked]
     make = partial(generator.complete, np.repeat(real, samples, axis=0), prompt_length, seed=seed)
     if store is None or key is None:
         generated = make()
@@ -120,6 +126,8 @@ def continuation_quality(
         generated = store.windows(content_key({**identity, "seed": seed}), make)
     drawn = generated.reshape(len(real), samples, *real.shape[1:])
     scores = continuation_scores(real, drawn, prompt_length, train_chunks, seed)
+    origins = chunk_window_origins(chunks, length, stride=length // 4)
+    reference = energy_score_real(every, origins, picked, prompt_length, samples, seed)
     fidelity = continuation_fidelity(real, drawn, prompt_length)
     context = generator.context_length()
     block = (length if context is None else context) + 1
@@ -128,6 +136,7 @@ def continuation_quality(
         teacher = real
     return Quality(
         **scores,
+        energy_score_real=reference,
         nll=generator.nll(teacher),
         nll_floor=step_change_floor(train_chunks).nll(teacher),
         nll_floor_momentum=momentum_floor(train_chunks).nll(teacher),

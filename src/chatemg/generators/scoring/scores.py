@@ -228,6 +228,46 @@ def energy_score(real: np.ndarray, samples: np.ndarray, prompt_length: int) -> n
     return accuracy - 0.5 * pairs
 
 
+def energy_score_real(
+    windows: np.ndarray,
+    origins: np.ndarray,
+    scored: np.ndarray,
+    prompt_length: int,
+    m: int,
+    seed: int,
+) -> float | None:
+    """The real-vs-real reference: the mean energy score of the ``scored`` windows, each
+    completed by up to ``m`` other real ``windows`` of the same context (seeded draw).
+
+    A perfect sampler's expected energy score is half the mean distance between two real
+    continuations of the prompt, above 0, so a skill measured against 0 never reaches 1.
+    Scoring real continuations as if a generator had made them measures where the top is.
+    Each prompt's completions are other windows' continuations, shifted per channel so that
+    they start from this prompt's last step (the prompt fixes the level; a perfect sampler
+    continues from it), clipped to 0..999. A window that shares a sample with the scored one
+    (``origins``: chunk and first sample, :func:`~chatemg.protocol.windows.chunk_window_origins`)
+    is never drawn: it would contain the answer. Prompts with fewer than two such windows are
+    left out; None when none is left.
+    """
+    windows = np.asarray(windows, dtype=np.int64)
+    length = windows.shape[1]
+    rng = np.random.default_rng(seed)
+    scores = []
+    for i in scored:
+        chunk, start = origins[i]
+        apart = (origins[:, 0] != chunk) | (np.abs(origins[:, 1] - start) >= length)
+        others = np.flatnonzero(apart)
+        if len(others) < 2:
+            continue
+        drawn = windows[rng.choice(others, size=min(m, len(others)), replace=False)]
+        shift = windows[i, prompt_length - 1] - drawn[:, prompt_length - 1]
+        completions = np.repeat(windows[i][None], len(drawn), axis=0)
+        continued = drawn[:, prompt_length:] + shift[:, None]
+        completions[:, prompt_length:] = np.clip(continued, 0, VALUE_MAX)
+        scores.append(energy_score(windows[i][None], completions[None], prompt_length)[0])
+    return float(np.mean(scores)) if scores else None
+
+
 def random_walk(
     windows: np.ndarray,
     prompt_length: int,
