@@ -64,10 +64,12 @@ def gain_of(skill: float, subject: str, slope: float) -> float:
 
 
 def quality(skill: float) -> dict[str, float]:
-    """Energy and persistence per intent with 1 - energy / persistence = ``skill``."""
+    """Energy, persistence and the real-vs-real reference per intent with
+    (persistence - energy) / (persistence - reference) = ``skill``."""
     out = {}
     for intent in ("relax", "open", "close"):
-        out |= {f"metrics.energy_persistence/{intent}": 1.0, f"metrics.energy/{intent}": 1 - skill}
+        out |= {f"metrics.energy_persistence/{intent}": 1.0, f"metrics.energy_real/{intent}": 0.5,
+                f"metrics.energy/{intent}": 1 - 0.5 * skill}  # fmt: skip
     return (
         out
         | {f"metrics.nll/{i}": 2.0 - skill for i in ("relax", "open", "close")}
@@ -75,8 +77,9 @@ def quality(skill: float) -> dict[str, float]:
     )
 
 
-def dose_sweep(slope: float = 0.4) -> Sweep:
-    """A scaling sweep's runs: the snapshots, the anchors, the oracle and the control."""
+def dose_sweep(slope: float = 0.4, families: tuple[str, ...] = ("chatemg_conditioned",)) -> Sweep:
+    """A scaling sweep's runs: each family's snapshots, the anchors, the oracle and the
+    control (a second family's skills sit 0.02 above the first's)."""
     rows, tags, recordings = [], [], []
 
     def add(run_id, method, generator, classifier, seed, step, metrics, gain):
@@ -96,9 +99,9 @@ def dose_sweep(slope: float = 0.4) -> Sweep:
         )  # fmt: skip
 
     for classifier in CLASSIFIERS:
-        for step, seed in itertools.product(STEPS, SEEDS):
-            skill = SKILL[step]
-            add(f"m-{classifier}-{step}-{seed}", "synthetic", "chatemg_conditioned", classifier,
+        for (index, family), step, seed in itertools.product(enumerate(families), STEPS, SEEDS):
+            skill = SKILL[step] + 0.02 * index
+            add(f"m-{family}-{classifier}-{step}-{seed}", "synthetic", family, classifier,
                 seed, step, quality(skill), lambda s, k=skill: gain_of(k, s, slope))  # fmt: skip
         for generator, skill in ANCHORS.items():
             add(f"a-{classifier}-{generator}", "synthetic", generator, classifier, 0, None,
@@ -133,6 +136,50 @@ def test_the_mixed_model_finds_the_slope_and_the_gain_crosses_zero_where_it_must
     # the mean gain -0.05 + 0.025 + 0.4 q is 0 at q = 0.0625
     assert lda.zero_crossing["value"] == pytest.approx(0.025 / 0.4, abs=1e-6)
     assert lda.zero_crossing["ci_low"] <= lda.zero_crossing["value"] <= lda.zero_crossing["ci_high"]
+
+
+def test_skill_is_one_where_a_generator_scores_as_real_windows_of_its_context_do():
+    runs = pd.DataFrame([quality(1.0) | quality(0.0) | {"metrics.energy/open": 0.5}])
+    # relax and close at skill 0 (energy = persistence), open at the reference: 1
+    assert dose._skill(runs) == pytest.approx(1 / 3)
+    no_axis = pd.DataFrame([quality(0.4) | {"metrics.energy_real/relax": 1.2}])
+    assert dose._skill(no_axis) == pytest.approx(0.4)  # relax's reference misses persistence
+    without = pd.DataFrame([{k: v for k, v in quality(0.4).items() if "energy_real" not in k}])
+    assert dose._skill(without) is None
+
+
+def test_a_crossing_outside_the_measured_skills_is_not_reported_but_its_distance_is():
+    levels, _, _ = dose_points(dose_sweep(slope=0.05))
+    (lda, _) = dose_fits(levels)
+    # the mean gain -0.025 + 0.05 q is 0 at q = 0.5, 0.2 above the highest level (0.30)
+    crossing = lda.zero_crossing
+    assert crossing["value"] is None and crossing["estimate"] == pytest.approx(0.5, abs=1e-6)
+    assert crossing["distance"] == pytest.approx(0.2, abs=1e-6)
+    assert "0.20 above the highest measured skill (0.30)" in crossing["reason"]
+
+
+def test_two_families_share_one_axis_and_each_is_fitted_alone_too(tmp_path):
+    sweep = dose_sweep(families=("chatemg_conditioned", "flow"))
+    levels, models, _ = dose_points(sweep)
+    families = [p.generator for p in levels]  # each family's four levels together
+    assert sorted(families) == ["chatemg_conditioned"] * 4 + ["flow"] * 4
+    assert families[:4] == [families[0]] * 4 and len(models) == 24
+    assert [p.skill for p in levels if p.generator == "flow"] == pytest.approx(
+        [SKILL[s] + 0.02 for s in STEPS]
+    )
+    fits = dose_fits(levels)
+    keys = {"lda", "rf"} | {
+        f"{c}/{g}" for c in CLASSIFIERS for g in ("chatemg_conditioned", "flow")
+    }
+    assert {f.key for f in fits} == keys and [f.family for f in fits[:2]] == [None, None]
+    assert all(f.mixed_model["slope"] == pytest.approx(0.4, abs=1e-6) for f in fits)
+    assert fits[0].n_levels == 8 and fits[2].n_levels == 4
+    out = write_report(sweep, tmp_path / "scaling").parent
+    numbers = json.loads((out / "report.json").read_text())
+    assert set(numbers["zero_crossing"]) == {f.key for f in fits}
+    first = " ".join((out / "report.md").read_text().split()[:1500])  # prose is wrapped
+    assert "every family's snapshots" in first and "Each family alone:" in first
+    assert "Flow matching, LDA: slope +40.0" in first
 
 
 def test_a_flat_dose_response_has_no_zero_crossing_and_says_why():

@@ -203,7 +203,7 @@ def _build(
     if levels:  # a scaling sweep's dose-response (chatemg.report.dose)
         numbers["points"] = [point.numbers() for point in [*levels, *models, *anchors]]
         for key in ("trend", "mixed_model", "zero_crossing"):
-            numbers[key] = {fit.classifier: getattr(fit, key) for fit in fits}
+            numbers[key] = {fit.key: getattr(fit, key) for fit in fits}
     numbers = without_key(numbers, "interval_method") | {"interval_method": INTERVAL_METHOD}
     # indent 0: a line per value, so a regenerated report diffs by line, without the nesting
     # blanks (a fifth of the file at 8 subjects x 3 scenarios x 4 metrics)

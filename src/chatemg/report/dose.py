@@ -1,24 +1,34 @@
 """The dose-response section: downstream gain against generator quality (experiment=scaling).
 
-A scaling sweep keeps one training run per seed at several steps (``budget.generator_snapshot``
-on each job: 0, the untrained momentum chain, up to the longest run) and scores every snapshot
-downstream beside Self (balanced), with the anchors - the sweep's other generators (random
-walk, persistence, nearest) and the oracle's held-out real windows - on the same axis. Whether
-a better generator buys accuracy, and how good it must be to stop losing, is read here:
+A scaling sweep keeps, per generator family, one training run per seed at several steps
+(``budget.generator_snapshot`` on each job: 0, the untrained network, up to the longest run)
+and scores every snapshot downstream beside Self (balanced), with the anchors - the sweep's
+other generators (random walk, persistence, nearest) and the oracle's held-out real windows -
+on the same axis. Whether a better generator buys accuracy, and how good it must be to stop
+losing, is read here:
 
-- **quality**, a score every point has: the energy-score skill against persistence,
-  ``1 - energy / energy_persistence`` per intent, averaged over intents (0 = persistence,
-  1 = the real continuation; the oracle, whose windows are real, sits at 1 by definition); the
-  NLL gap to the momentum floor where the point has a likelihood;
+- **quality**, a score every point has: the energy-score skill calibrated by the real-vs-real
+  reference, ``(E_persistence - E) / (E_persistence - E_real)`` per intent, averaged over
+  intents. 0 is persistence; 1 is what real continuations of the same context score on the
+  same prompts (``energy_real``, :func:`chatemg.generators.scoring.scores.energy_score_real`),
+  so a perfect generator stands at 1 by measurement, not by definition: a skill against 0
+  (``1 - E / E_persistence``) never reaches 1, since a perfect sampler's expected energy score
+  is half the distance between two real draws. The oracle, whose windows are those real
+  windows of the same context, stands at 1. An intent whose reference does not beat
+  persistence has no axis and is left out; a run without the reference has no skill. The NLL
+  gap to the momentum floor where the point has a likelihood;
 - **gain** per subject: its accuracy (a subject's recordings averaged, a level's seeds
   averaged before that: generator seeds are replicates, never matched to a seed of Self) minus
   Self (balanced) with the same classifier;
-- per classifier, over the levels (anchors stand beside them, outside every fit): a **trend**
-  over subjects (each subject's Spearman correlation of gain with quality, then a two-sided
-  signed-rank test of those correlations), a **mixed model** ``gain ~ quality + (1 | subject)``
-  (statsmodels, REML) with a subject-cluster bootstrap interval of its slope, and the quality
-  **q\\*** where the fitted gain crosses zero, with the same bootstrap's interval, or "not
-  identifiable" and why (no trend, or a crossing beyond what was measured or past the oracle);
+- per classifier, over the levels of every family (one axis for all; anchors stand beside
+  them, outside every fit), and over each family's own where a sweep has two or more: a
+  **trend** over subjects (each subject's Spearman correlation of gain with quality, then a
+  two-sided signed-rank test of those correlations), a **mixed model**
+  ``gain ~ quality + (1 | subject)`` (statsmodels, REML) with a subject-cluster bootstrap
+  interval of its slope, and the quality **q\\*** where the fitted gain crosses zero, with the
+  same bootstrap's interval, reported only inside the measured range of the levels' skills;
+  otherwise "not identifiable" and why: no trend, or the estimate and how far outside the
+  measured range it lies;
 - each level and anchor against Self (balanced) with the verdict rules of the ablation points
   (:mod:`chatemg.report.ablation`), which report.json's ``summary`` carries.
 """
@@ -57,7 +67,8 @@ class DosePoint:
     anchor; its quality and, per classifier, its gain per subject over Self (balanced)."""
 
     name: str
-    anchor: str | None  # the anchor's name; None for the trained generator's points
+    anchor: str | None  # the anchor's name; None for a trained generator's points
+    generator: str | None  # the trained generator's config name (the family); None: anchors
     step: int | None
     seed: int | None  # None for a level (every seed) and the anchors
     seeds: int
@@ -75,24 +86,35 @@ class DosePoint:
 
 @dataclass(frozen=True)
 class DoseFit:
-    """One classifier's dose-response over the levels."""
+    """One classifier's dose-response over the levels of every family (``family`` None) or
+    of one family (its generator's config name)."""
 
     classifier: str
+    family: str | None
     n_subjects: int
     n_levels: int
     trend: dict[str, float | None]  # median rho over subjects, its signed-rank p (two-sided)
     mixed_model: dict[str, float | None]  # slope, its interval, intercept
     zero_crossing: dict[str, object]  # value and interval, or None with the reason
 
+    @property
+    def key(self) -> str:
+        """Its report.json key: the classifier, then the family where the fit is one's."""
+        return self.classifier if self.family is None else f"{self.classifier}/{self.family}"
+
 
 def _skill(runs: pd.DataFrame) -> float | None:
-    """Energy-score skill against persistence, mean over the intents the runs scored."""
+    """Energy-score skill between persistence (0) and the real-vs-real reference (1), mean
+    over the intents the runs scored with a reference that beats persistence."""
     skills = []
     for intent in INTENTS:
-        energy = f"metrics.energy/{intent.label}"
-        persistence = f"metrics.energy_persistence/{intent.label}"
-        if energy in runs and persistence in runs and runs[energy].notna().any():
-            skills.append(1 - runs[energy].mean() / runs[persistence].mean())
+        columns = [f"metrics.{m}/{intent.label}" for m in ("energy", "energy_persistence",
+                                                           "energy_real")]  # fmt: skip
+        if not all(c in runs and runs[c].notna().any() for c in columns):
+            continue
+        energy, persistence, real = (runs[c].mean() for c in columns)
+        if persistence > real:
+            skills.append((persistence - energy) / (persistence - real))
     return float(np.mean(skills)) if skills else None
 
 
@@ -126,6 +148,7 @@ def _gains(
 def _point(
     name: str,
     anchor: str | None,
+    generator: str | None,
     step: int | None,
     seed: int | None,
     runs: pd.DataFrame,
@@ -139,20 +162,24 @@ def _point(
     gain = _gains(runs, scores, controls)
     seeds = int(runs["params.seed"].nunique()) if "params.seed" in runs else 1
     return DosePoint(
-        name, anchor, step, seed, seeds, _skill(runs) if skill is None else skill,
+        name, anchor, generator, step, seed, seeds, _skill(runs) if skill is None else skill,
         _nll_gap(runs), gain, {c: float(np.mean(list(g.values()))) for c, g in gain.items()},
         list(runs["run_id"]), colour,
     )  # fmt: skip
 
 
 def dose_points(sweep: Sweep) -> tuple[list[DosePoint], list[DosePoint], list[DosePoint]]:
-    """The sweep's levels, models and anchors (all empty for a sweep without snapshots)."""
+    """The sweep's levels, models and anchors (all empty for a sweep without snapshots).
+
+    A trained generator is one whose runs carry a snapshot step; the levels and models are
+    each family's (in display order), the anchors every other generator and the oracle.
+    """
     runs, display = sweep.runs, sweep.display
     if SNAPSHOT not in runs:
         return [], [], []
     steps = pd.to_numeric(runs[SNAPSHOT], errors="coerce")
-    trained = runs["generator"].map(display.primary).astype(bool)
-    models = runs[trained & steps.notna()].assign(step=steps[trained & steps.notna()].astype(int))
+    trained = steps.notna() & (runs["generator"] != NO_GENERATOR)
+    models = runs[trained].assign(step=steps[trained].astype(int))
     if models.empty:
         return [], [], []
     scores = run_scores(sweep.recordings, "accuracy")
@@ -160,36 +187,43 @@ def dose_points(sweep: Sweep) -> tuple[list[DosePoint], list[DosePoint], list[Do
         str(c): mean_over_runs(scores, [r for r in g["run_id"] if r in scores])
         for c, g in runs[runs["method"] == display.control].groupby("classifier")
     }
-    trained_generator = str(models["generator"].iloc[0])
-    label = display.label("generator", trained_generator)
-    colour = display.colour("generator", trained_generator)
+    families = sorted(set(models["generator"]), key=lambda g: (display.order("generator", g), g))
     levels, each = [], []
-    for step, level in models.groupby("step", sort=True):
-        name = f"{label} step {step}"
-        levels.append(_point(name, None, int(step), None, level, scores, controls, colour=colour))
-        for seed, model in level.groupby("params.seed", sort=True):
-            each.append(_point(f"{label} step {step} seed {seed}", None, int(step), int(seed),
-                               model, scores, controls, colour=colour))  # fmt: skip
+    for family in families:
+        label, colour = display.label("generator", family), display.colour("generator", family)
+        for step, level in models[models["generator"] == family].groupby("step", sort=True):
+            name = f"{label} step {step}"
+            levels.append(_point(name, None, family, int(step), None, level, scores, controls,
+                                 colour=colour))  # fmt: skip
+            for seed, model in level.groupby("params.seed", sort=True):
+                each.append(_point(f"{name} seed {seed}", None, family, int(step), int(seed),
+                                   model, scores, controls, colour=colour))  # fmt: skip
     anchors = []  # the other generators, in display order, then the oracle
     others = runs[~trained & (runs["generator"] != NO_GENERATOR)]
     ordered = sorted(set(others["generator"]), key=lambda g: (display.order("generator", g), g))
     for generator in ordered:
         name = display.label("generator", generator)
         mine = others[others["generator"] == generator]
-        anchors.append(_point(name, name, None, None, mine, scores, controls,
+        anchors.append(_point(name, name, None, None, None, mine, scores, controls,
                               colour=display.colour("generator", generator)))  # fmt: skip
     oracle = runs[runs["method"] == display.bound]
-    if not oracle.empty:
+    if not oracle.empty:  # its windows are the reference's: real ones of the same context
         name = display.label("method", display.bound)
-        anchors.append(_point(name, name, None, None, oracle, scores, controls, skill=1.0,
+        anchors.append(_point(name, name, None, None, None, oracle, scores, controls, skill=1.0,
                               colour=display.colour("method", display.bound)))  # fmt: skip
     return levels, each, anchors
 
 
 def dose_fits(levels: list[DosePoint]) -> list[DoseFit]:
-    """Per classifier: trend, mixed model and zero crossing over the levels."""
+    """Per classifier: trend, mixed model and zero crossing over every family's levels, then,
+    where there are two families or more, over each family's own."""
     classifiers = list(dict.fromkeys(c for p in levels for c in p.gain))
-    return [_fit(levels, c) for c in classifiers]
+    families = list(dict.fromkeys(p.generator for p in levels))
+    fits = [_fit(levels, c, None) for c in classifiers]
+    if len(families) > 1:
+        fits += [_fit([p for p in levels if p.generator == f], c, f)
+                 for f in families for c in classifiers]  # fmt: skip
+    return fits
 
 
 def _frame(levels: list[DosePoint], classifier: str) -> pd.DataFrame:
@@ -216,19 +250,19 @@ def _mixed(frame: pd.DataFrame) -> tuple[float, float] | None:
     return (intercept, slope) if np.isfinite([intercept, slope]).all() else None
 
 
-def _fit(levels: list[DosePoint], classifier: str) -> DoseFit:
+def _fit(levels: list[DosePoint], classifier: str, family: str | None) -> DoseFit:
     frame = _frame(levels, classifier)
     subjects = sorted(frame["subject"].unique()) if len(frame) else []
     n_levels = frame["quality"].nunique() if len(frame) else 0
-    empty = DoseFit(classifier, len(subjects), n_levels, {}, {}, {"value": None})
     if n_levels < MIN_LEVELS or len(subjects) < 2:
         reason = f"{n_levels} quality levels and {len(subjects)} subjects: too few to fit"
-        return DoseFit(**{**vars(empty), "zero_crossing": {"value": None, "reason": reason}})
+        return DoseFit(classifier, family, len(subjects), n_levels, {}, {},
+                       {"value": None, "reason": reason})  # fmt: skip
     trend = _trend(frame)
     fitted = _mixed(frame)
     if fitted is None:
         reason = "the mixed model did not fit"
-        return DoseFit(classifier, len(subjects), n_levels, trend, {},
+        return DoseFit(classifier, family, len(subjects), n_levels, trend, {},
                        {"value": None, "reason": reason})  # fmt: skip
     intercept, slope = fitted
     draws = _bootstrap(frame, subjects)
@@ -236,7 +270,7 @@ def _fit(levels: list[DosePoint], classifier: str) -> DoseFit:
     mixed = {"intercept": intercept, "slope": slope, "slope_ci_low": float(low),
              "slope_ci_high": float(high), "resamples": len(draws)}  # fmt: skip
     return DoseFit(
-        classifier, len(subjects), n_levels, trend, mixed,
+        classifier, family, len(subjects), n_levels, trend, mixed,
         _crossing(intercept, slope, draws, frame["quality"], low, high),
     )  # fmt: skip
 
@@ -281,16 +315,19 @@ def _bootstrap(frame: pd.DataFrame, subjects: list[str]) -> np.ndarray:
 def _crossing(
     intercept: float, slope: float, draws: np.ndarray, quality: pd.Series, low: float, high: float
 ) -> dict[str, object]:
-    """q* where the fitted gain is 0, with the bootstrap's interval, or None and why."""
+    """q* where the fitted gain is 0, with the bootstrap's interval, where it lies inside the
+    measured skills; else None with the estimate, how far outside them it lies and why."""
     if not low > 0 and not high < 0:
         return {"value": None, "reason": "no trend: the slope's 95 % interval includes 0"}
     value = -intercept / slope
     lowest, highest = float(quality.min()), float(quality.max())
-    reach = (lowest - (highest - lowest), 1.0)  # the measured range widened once, the oracle
-    if not reach[0] <= value <= reach[1]:
-        where = "past the oracle's skill of 1" if value > 1 else "far below the measured range"
-        return {"value": None, "estimate": value,
-                "reason": f"the fitted crossing q* = {value:.2f} lies {where}"}  # fmt: skip
+    if not lowest <= value <= highest:
+        distance = value - highest if value > highest else lowest - value
+        side = "above the highest" if value > highest else "below the lowest"
+        edge = highest if value > highest else lowest
+        reason = (f"the fitted crossing q* = {value:.2f} lies {distance:.2f} {side} measured"
+                  f" skill ({edge:.2f})")  # fmt: skip
+        return {"value": None, "estimate": value, "distance": distance, "reason": reason}
     crossings = -draws[:, 0] / draws[:, 1]
     ci = np.percentile(crossings[np.isfinite(crossings)], [2.5, 97.5])
     return {"value": value, "ci_low": float(ci[0]), "ci_high": float(ci[1])}
@@ -334,45 +371,57 @@ def dose_grid(
     return header, body
 
 
-def dose_sentence(fits: list[DoseFit], display: Display) -> str:
-    """The measured relationship per classifier, in one sentence."""
-    parts = []
-    for f in fits:
-        label = display.classifier(f.classifier)
-        if not f.mixed_model:
-            parts.append(f"{label}: {f.zero_crossing.get('reason', 'no fit')}")
-            continue
-        m, z, t = f.mixed_model, f.zero_crossing, f.trend
-        slope = (f"slope {_signed(m['slope'])} points per unit of skill"
-                 f" [{_signed(m['slope_ci_low'])}, {_signed(m['slope_ci_high'])}]")  # fmt: skip
-        crossing = (
-            f"q* = {z['value']:.2f} [{z['ci_low']:.2f}, {z['ci_high']:.2f}]"
-            if z.get("value") is not None
-            else f"q* not identifiable ({z['reason']})"
-        )
-        trend = (
-            f"per-subject trend median ρ {t['median_rho']:+.2f} (p {t['p_two_sided']:.2g})"
-            if t.get("median_rho") is not None
-            else "no subject's gain varies with quality"
-        )
-        parts.append(f"{label}: {slope}, {trend}, {crossing}")
-    return (
-        "Dose-response over the trained generator's snapshots (gain ~ skill + (1 | subject),"
-        f" subject-cluster bootstrap of {RESAMPLES}): " + "; ".join(parts) + "."
+def _fit_phrase(fit: DoseFit, display: Display) -> str:
+    """One fit in words: its slope, trend and zero crossing."""
+    label = display.classifier(fit.classifier)
+    if fit.family is not None:
+        label = f"{display.label('generator', fit.family)}, {label}"
+    if not fit.mixed_model:
+        return f"{label}: {fit.zero_crossing.get('reason', 'no fit')}"
+    m, z, t = fit.mixed_model, fit.zero_crossing, fit.trend
+    slope = (f"slope {_signed(m['slope'])} points per unit of skill"
+             f" [{_signed(m['slope_ci_low'])}, {_signed(m['slope_ci_high'])}]")  # fmt: skip
+    crossing = (
+        f"q* = {z['value']:.2f} [{z['ci_low']:.2f}, {z['ci_high']:.2f}]"
+        if z.get("value") is not None
+        else f"q* not identifiable ({z['reason']})"
     )
+    trend = (
+        f"per-subject trend median ρ {t['median_rho']:+.2f} (p {t['p_two_sided']:.2g})"
+        if t.get("median_rho") is not None
+        else "no subject's gain varies with quality"
+    )
+    return f"{label}: {slope}, {trend}, {crossing}"
+
+
+def dose_sentence(fits: list[DoseFit], display: Display) -> str:
+    """The measured relationship per classifier over every family's levels, in one sentence;
+    then, where there are two families or more, each family's own in a second."""
+    pooled = [f for f in fits if f.family is None]
+    own = [f for f in fits if f.family is not None]
+    over = "every family's snapshots" if own else "the trained generator's snapshots"
+    text = (
+        f"Dose-response over {over} (gain ~ skill + (1 | subject), subject-cluster bootstrap"
+        f" of {RESAMPLES}): " + "; ".join(_fit_phrase(f, display) for f in pooled) + "."
+    )
+    if own:
+        text += " Each family alone: " + "; ".join(_fit_phrase(f, display) for f in own) + "."
+    return text
 
 
 def dose_figure(levels, each, anchors, fits, display: Display) -> Figure:
     """Gain over Self (balanced) against skill, one panel per classifier: the models (one
-    line per seed through its steps), the levels' means, the anchors, the fitted line."""
-    classifiers = [f.classifier for f in fits]
-    figure = Figure(figsize=(5.0 * max(1, len(classifiers)), 4.4))
-    axes = figure.subplots(1, max(1, len(classifiers)), squeeze=False).ravel()
-    for ax, fit in zip(axes, fits, strict=False):
+    line per family and seed through its steps), the levels' means, the anchors, the line
+    fitted over every family (solid) and each family's own (dashed, its colour)."""
+    pooled = [f for f in fits if f.family is None]
+    figure = Figure(figsize=(5.0 * max(1, len(pooled)), 4.4))
+    axes = figure.subplots(1, max(1, len(pooled)), squeeze=False).ravel()
+    for ax, fit in zip(axes, pooled, strict=False):
         c = fit.classifier
-        for seed in sorted({p.seed for p in each}):
-            mine = [p for p in each if p.seed == seed and c in p.mean_gain]
-            mine = sorted((p for p in mine if p.skill is not None), key=lambda p: p.step)
+        for family, seed in sorted({(p.generator or "", p.seed) for p in each}):
+            mine = [p for p in each if (p.generator or "", p.seed) == (family, seed)]
+            mine = [p for p in mine if c in p.mean_gain and p.skill is not None]
+            mine = sorted(mine, key=lambda p: p.step)
             colour = mine[0].colour if mine else NEUTRAL_COLOUR  # the trained generator's
             ax.plot([p.skill for p in mine], [100 * p.mean_gain[c] for p in mine], "o-",
                     color=colour, alpha=0.35, linewidth=1)  # fmt: skip
@@ -385,13 +434,16 @@ def dose_figure(levels, each, anchors, fits, display: Display) -> Figure:
             if c in p.mean_gain and p.skill is not None:
                 ax.scatter(p.skill, 100 * p.mean_gain[c], marker="s", color=p.colour,
                            label=p.anchor, zorder=3)  # fmt: skip
-        if fit.mixed_model:
-            xs = np.linspace(min(0.0, *(p.skill for p in levels if p.skill is not None)), 1.0, 50)
-            m = fit.mixed_model
-            ax.plot(xs, 100 * (m["intercept"] + m["slope"] * xs), color="black", linewidth=1)
+        skills = [p.skill for p in levels if p.skill is not None]
+        xs = np.linspace(min(0.0, *skills), max(1.0, *skills), 50)
+        for line in (f for f in fits if f.classifier == c and f.mixed_model):
+            m = line.mixed_model
+            colour = "black" if line.family is None else display.colour("generator", line.family)
+            ax.plot(xs, 100 * (m["intercept"] + m["slope"] * xs), color=colour, linewidth=1,
+                    linestyle="-" if line.family is None else "--")  # fmt: skip
         ax.axhline(0, color="gray", linewidth=1)
         ax.set_title(display.classifier(c), fontsize=10)
-        ax.set_xlabel("energy-score skill vs persistence (1 = real)")
+        ax.set_xlabel("energy-score skill (0 = persistence, 1 = real-vs-real reference)")
         ax.set_ylabel(f"accuracy - {display.control_label} (points)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
@@ -402,8 +454,9 @@ def dose_figure(levels, each, anchors, fits, display: Display) -> Figure:
 CAPTION = (
     "Each snapshot level (its seeds averaged) and anchor against Self (balanced), the subject"
     " the unit: Hodges-Lehmann shift with its exact interval and the ablation points' verdict"
-    " rules (reports/README.md). Skill = 1 - energy / energy of persistence, mean over intents"
-    " (the oracle's windows are real: 1)."
+    " rules (reports/README.md). Skill = (E_persistence - E) / (E_persistence - E_real), mean"
+    " over intents: 0 = persistence, 1 = the real-vs-real reference (other real windows of the"
+    " same context completing the same prompts), which the oracle's real windows are."
 )
 
 
