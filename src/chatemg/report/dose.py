@@ -11,12 +11,14 @@ losing, is read here:
   reference, ``(E_persistence - E) / (E_persistence - E_real)`` per intent, averaged over
   intents. 0 is persistence; 1 is what real continuations of the same context score on the
   same prompts (``energy_real``, :func:`chatemg.generators.scoring.scores.energy_score_real`),
-  so a perfect generator stands at 1 by measurement, not by definition: a skill against 0
+  so real windows stand at 1 by measurement, not by definition: a skill against 0
   (``1 - E / E_persistence``) never reaches 1, since a perfect sampler's expected energy score
-  is half the distance between two real draws. The oracle, whose windows are those real
-  windows of the same context, stands at 1. An intent whose reference does not beat
-  persistence has no axis and is left out; a run without the reference has no skill. The NLL
-  gap to the momentum floor where the point has a likelihood;
+  is half the distance between two real draws. The reference bounds that score from above (its
+  windows share the prompt's context, not its state), so a generator that reads the prompt can
+  stand above 1. The oracle, whose windows are real windows of the same context, stands at 1.
+  An intent whose reference does not beat persistence has no axis and is left out; a run
+  without the reference has no skill. The NLL gap to the momentum floor where the point has a
+  likelihood;
 - **gain** per subject: its accuracy (a subject's recordings averaged, a level's seeds
   averaged before that: generator seeds are replicates, never matched to a seed of Self) minus
   Self (balanced) with the same classifier;

@@ -241,7 +241,10 @@ def energy_score_real(
 
     A perfect sampler's expected energy score is half the mean distance between two real
     continuations of the prompt, above 0, so a skill measured against 0 never reaches 1.
-    Scoring real continuations as if a generator had made them measures where the top is.
+    Scoring real continuations as if a generator had made them measures that level from above:
+    the windows share the prompt's context, not its state, so a generator that reads the prompt
+    can score below this reference (the perfect sampler's own score would need two real
+    continuations of one prompt).
     Each prompt's completions are other windows' continuations, shifted per channel so that
     they start from this prompt's last step (the prompt fixes the level; a perfect sampler
     continues from it), clipped to 0..999. A window that shares a sample with the scored one
