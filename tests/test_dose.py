@@ -77,9 +77,12 @@ def quality(skill: float) -> dict[str, float]:
     )
 
 
-def dose_sweep(slope: float = 0.4, families: tuple[str, ...] = ("chatemg_conditioned",)) -> Sweep:
+def dose_sweep(
+    slope: float = 0.4, families: tuple[str, ...] = ("chatemg_conditioned",), shift: float = 0.0
+) -> Sweep:
     """A scaling sweep's runs: each family's snapshots, the anchors, the oracle and the
-    control (a second family's skills sit 0.02 above the first's)."""
+    control (a second family's skills sit 0.02 above the first's, its gains ``shift`` off the
+    first family's line)."""
     rows, tags, recordings = [], [], []
 
     def add(run_id, method, generator, classifier, seed, step, metrics, gain):
@@ -102,7 +105,8 @@ def dose_sweep(slope: float = 0.4, families: tuple[str, ...] = ("chatemg_conditi
         for (index, family), step, seed in itertools.product(enumerate(families), STEPS, SEEDS):
             skill = SKILL[step] + 0.02 * index
             add(f"m-{family}-{classifier}-{step}-{seed}", "synthetic", family, classifier,
-                seed, step, quality(skill), lambda s, k=skill: gain_of(k, s, slope))  # fmt: skip
+                seed, step, quality(skill),
+                lambda s, k=skill, o=shift * index: gain_of(k, s, slope) + o)  # fmt: skip
         for generator, skill in ANCHORS.items():
             add(f"a-{classifier}-{generator}", "synthetic", generator, classifier, 0, None,
                 quality(skill), lambda s, k=skill: gain_of(k, s, slope))  # fmt: skip
@@ -177,9 +181,24 @@ def test_two_families_share_one_axis_and_each_is_fitted_alone_too(tmp_path):
     out = write_report(sweep, tmp_path / "scaling").parent
     numbers = json.loads((out / "report.json").read_text())
     assert set(numbers["zero_crossing"]) == {f.key for f in fits}
+    offsets = numbers["family_offset"]  # one line: the families do not differ at equal skill
+    assert [o["classifier"] for o in offsets] == list(CLASSIFIERS)
+    assert {(o["family"], o["reference"]) for o in offsets} == {(families[-1], families[0])}
+    assert all(abs(o["offset"]) < 1e-6 for o in offsets)
     first = " ".join((out / "report.md").read_text().split()[:1500])  # prose is wrapped
     assert "every family's snapshots" in first and "Each family alone:" in first
     assert "Flow matching, LDA: slope +40.0" in first
+
+
+def test_a_family_off_the_first_familys_line_is_measured_at_equal_skill():
+    levels, _, _ = dose_points(dose_sweep(families=("chatemg_conditioned", "flow"), shift=-0.05))
+    offsets = dose.family_offsets(levels)
+    assert len(offsets) == 2 and {o.reference for o in offsets} == {levels[0].generator}
+    for offset in offsets:  # the flow's gains lie 0.05 below, whichever family is the first
+        expected = -0.05 if offset.family == "flow" else 0.05
+        assert offset.offset == pytest.approx(expected, abs=1e-6)
+        assert offset.ci_low <= expected + 1e-6 and offset.ci_high >= expected - 1e-6
+    assert dose.family_offsets(dose_points(dose_sweep())[0]) == []  # one family: no offset
 
 
 def test_a_flat_dose_response_has_no_zero_crossing_and_says_why():

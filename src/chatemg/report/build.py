@@ -63,7 +63,13 @@ from chatemg.report.document import (
     Table,
     to_markdown,
 )
-from chatemg.report.dose import dose_fits, dose_points, dose_section, dose_summary
+from chatemg.report.dose import (
+    dose_fits,
+    dose_points,
+    dose_section,
+    dose_summary,
+    family_offsets,
+)
 from chatemg.report.extras import panel_runs, panels_section, publish_extras
 from chatemg.report.fidelity import fidelity_section
 from chatemg.report.findings import (
@@ -146,13 +152,13 @@ def _build(
     quality = quality_rows(sweep)
     headline = findings(tables, margin)
     levels, models, anchors = dose_points(sweep)
-    fits = dose_fits(levels)
+    fits, offsets = dose_fits(levels), family_offsets(levels)
     dose_rows = dose_summary(levels, anchors, margin)
     title = title_of(sweep)
     (folder / "tables").mkdir()
     blocks: list[Block] = [Heading(title, 1)]
     dose = dose_section(
-        levels, models, anchors, fits, dose_rows, folder, FIRST_SCREEN_WIDTH, display
+        levels, models, anchors, fits, offsets, dose_rows, folder, FIRST_SCREEN_WIDTH, display
     )
     ablation = ablation_points(sweep, margin)
     first = dose + ablation_findings(ablation, folder, display)
@@ -204,6 +210,7 @@ def _build(
         numbers["points"] = [point.numbers() for point in [*levels, *models, *anchors]]
         for key in ("trend", "mixed_model", "zero_crossing"):
             numbers[key] = {fit.key: getattr(fit, key) for fit in fits}
+        numbers["family_offset"] = [vars(offset) for offset in offsets]
     numbers = without_key(numbers, "interval_method") | {"interval_method": INTERVAL_METHOD}
     # indent 0: a line per value, so a regenerated report diffs by line, without the nesting
     # blanks (a fifth of the file at 8 subjects x 3 scenarios x 4 metrics)

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -231,25 +232,31 @@ def dose_fits(levels: list[DosePoint]) -> list[DoseFit]:
 def _frame(levels: list[DosePoint], classifier: str) -> pd.DataFrame:
     """One row per (subject, level): its quality and gain."""
     return pd.DataFrame(
-        {"subject": s, "quality": p.skill, "gain": g}
+        {"subject": s, "family": p.generator, "quality": p.skill, "gain": g}
         for p in levels
         if p.skill is not None
         for s, g in p.gain.get(classifier, {}).items()
     )
 
 
-def _mixed(frame: pd.DataFrame) -> tuple[float, float] | None:
-    """(intercept, slope) of gain ~ quality + (1 | subject) by REML, None where it fails."""
+#: The mixed model's fixed effects: the line, and the line with a shift per family.
+LINE = ("Intercept", "quality")
+
+
+def _mixed(frame: pd.DataFrame, terms: tuple[str, ...] = LINE) -> tuple[float, ...] | None:
+    """The fixed effects ``terms`` of gain ~ ``terms`` + (1 | subject) by REML (intercept,
+    slope, then any 0/1 columns of ``frame`` named in ``terms``), None where it fails."""
     from statsmodels.formula.api import mixedlm  # heavy: only where a dose-response is read
 
+    formula = "gain ~ " + " + ".join(terms[1:])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # convergence chatter on near-singular resamples
         try:
-            fit = mixedlm("gain ~ quality", frame, groups=frame["subject"]).fit(reml=True)
+            fit = mixedlm(formula, frame, groups=frame["subject"]).fit(reml=True)
         except (ValueError, np.linalg.LinAlgError):
             return None
-    intercept, slope = float(fit.params["Intercept"]), float(fit.params["quality"])
-    return (intercept, slope) if np.isfinite([intercept, slope]).all() else None
+    values = tuple(float(fit.params[t]) for t in terms)
+    return values if np.isfinite(values).all() else None
 
 
 def _fit(levels: list[DosePoint], classifier: str, family: str | None) -> DoseFit:
@@ -297,9 +304,11 @@ def _trend(frame: pd.DataFrame) -> dict[str, float | None]:
     }
 
 
-def _bootstrap(frame: pd.DataFrame, subjects: list[str]) -> np.ndarray:
-    """(intercept, slope) of the mixed model on subject-cluster resamples (a drawn subject
-    twice is two subjects), seeded; failed fits left out."""
+def _bootstrap(
+    frame: pd.DataFrame, subjects: list[str], terms: tuple[str, ...] = LINE
+) -> np.ndarray:
+    """The mixed model's ``terms`` on subject-cluster resamples (a drawn subject twice is two
+    subjects), seeded; failed fits left out."""
     rng = np.random.default_rng(STATS_SEED)
     by_subject = {s: g for s, g in frame.groupby("subject")}
     draws = []
@@ -308,10 +317,10 @@ def _bootstrap(frame: pd.DataFrame, subjects: list[str]) -> np.ndarray:
         resample = pd.concat(
             [by_subject[s].assign(subject=f"{s}#{i}") for i, s in enumerate(picked)]
         )
-        fitted = _mixed(resample)
+        fitted = _mixed(resample, terms)
         if fitted is not None:
             draws.append(fitted)
-    return np.array(draws).reshape(-1, 2)
+    return np.array(draws).reshape(-1, len(terms))
 
 
 def _crossing(
@@ -333,6 +342,45 @@ def _crossing(
     crossings = -draws[:, 0] / draws[:, 1]
     ci = np.percentile(crossings[np.isfinite(crossings)], [2.5, 97.5])
     return {"value": value, "ci_low": float(ci[0]), "ci_high": float(ci[1])}
+
+
+@dataclass(frozen=True)
+class FamilyOffset:
+    """At equal skill, how far one family's gain lies from the first family's: the shift of
+    ``gain ~ quality + family + (1 | subject)`` over both families' levels, with a
+    subject-cluster bootstrap interval. An axis on which gain depends on skill alone puts it
+    at 0; an interval that excludes 0 says the families differ where their skill does not."""
+
+    classifier: str
+    family: str
+    reference: str
+    offset: float
+    ci_low: float
+    ci_high: float
+    resamples: int
+
+
+def family_offsets(levels: list[DosePoint]) -> list[FamilyOffset]:
+    """Per classifier, each family's offset from the first family's (none with one family,
+    or where the model does not fit)."""
+    families = list(dict.fromkeys(p.generator for p in levels))
+    classifiers = list(dict.fromkeys(c for p in levels for c in p.gain))
+    out = []
+    for classifier in classifiers if len(families) > 1 else []:
+        frame = _frame(levels, classifier)
+        columns = [f"family_{i}" for i in range(1, len(families))]
+        for column, family in zip(columns, families[1:], strict=True):
+            frame[column] = (frame["family"] == family).astype(float)
+        terms = (*LINE, *columns)
+        fitted = _mixed(frame, terms)
+        if fitted is None:
+            continue
+        draws = _bootstrap(frame, sorted(frame["subject"].unique()), terms)
+        for index, family in enumerate(families[1:], start=len(LINE)):
+            low, high = np.percentile(draws[:, index], [2.5, 97.5]) if len(draws) else (np.nan,) * 2
+            out.append(FamilyOffset(classifier, str(family), str(families[0]), fitted[index],
+                                    float(low), float(high), len(draws)))  # fmt: skip
+    return out
 
 
 def dose_summary(
@@ -396,9 +444,10 @@ def _fit_phrase(fit: DoseFit, display: Display) -> str:
     return f"{label}: {slope}, {trend}, {crossing}"
 
 
-def dose_sentence(fits: list[DoseFit], display: Display) -> str:
+def dose_sentence(fits: list[DoseFit], offsets: list[FamilyOffset], display: Display) -> str:
     """The measured relationship per classifier over every family's levels, in one sentence;
-    then, where there are two families or more, each family's own in a second."""
+    then, where there are two families or more, each family's own in a second, and how far
+    apart they lie at equal skill in a third."""
     pooled = [f for f in fits if f.family is None]
     own = [f for f in fits if f.family is not None]
     over = "every family's snapshots" if own else "the trained generator's snapshots"
@@ -408,6 +457,15 @@ def dose_sentence(fits: list[DoseFit], display: Display) -> str:
     )
     if own:
         text += " Each family alone: " + "; ".join(_fit_phrase(f, display) for f in own) + "."
+    if offsets:
+        label = partial(display.label, "generator")
+        parts = [
+            f"{label(o.family)} - {label(o.reference)}, {display.classifier(o.classifier)}:"
+            f" {_signed(o.offset)} points [{_signed(o.ci_low)}, {_signed(o.ci_high)}]"
+            for o in offsets
+        ]
+        text += (" At equal skill (gain ~ skill + family + (1 | subject), the same bootstrap): "
+                 + "; ".join(parts) + ".")  # fmt: skip
     return text
 
 
@@ -464,8 +522,8 @@ CAPTION = (
 
 def dose_section(
     levels: list[DosePoint], each: list[DosePoint], anchors: list[DosePoint],
-    fits: list[DoseFit], rows: list[dict[str, object]], folder: Path, width: int,
-    display: Display,
+    fits: list[DoseFit], offsets: list[FamilyOffset], rows: list[dict[str, object]],
+    folder: Path, width: int, display: Display,
 ) -> list[Block]:  # fmt: skip
     """A scaling sweep's findings (its first screen): the sentence, the table, the figure,
     prose wrapped at ``width``; nothing for a sweep without snapshots."""
@@ -474,7 +532,7 @@ def dose_section(
     header, body = dose_grid(rows, display)
     png = save(dose_figure(levels, each, anchors, fits, display), folder / "figures", "dose")
     return [
-        Paragraph(dose_sentence(fits, display), width),
+        Paragraph(dose_sentence(fits, offsets, display), width),
         Table(header, body, CAPTION, width),
         Image(png.relative_to(folder), "Gain over Self (balanced) against skill"),
     ]
