@@ -525,7 +525,7 @@ def dose_section(
     fits: list[DoseFit], offsets: list[FamilyOffset], rows: list[dict[str, object]],
     folder: Path, width: int, display: Display,
 ) -> list[Block]:  # fmt: skip
-    """A scaling sweep's findings (its first screen): the sentence, the table, the figure,
+    """A scaling sweep's findings (its first screen): the sentence, the figure, the table,
     prose wrapped at ``width``; nothing for a sweep without snapshots."""
     if not levels:
         return []
@@ -533,6 +533,6 @@ def dose_section(
     png = save(dose_figure(levels, each, anchors, fits, display), folder / "figures", "dose")
     return [
         Paragraph(dose_sentence(fits, offsets, display), width),
-        Table(header, body, CAPTION, width),
         Image(png.relative_to(folder), "Gain over Self (balanced) against skill"),
+        Table(header, body, CAPTION, width),  # a row per level and anchor: below the figure
     ]
