@@ -14,9 +14,10 @@ import pandas as pd
 import pytest
 
 from chatemg.config import compose_job
-from chatemg.report import dose
+from chatemg.report import dose, dose_fit
 from chatemg.report.build import write_report
-from chatemg.report.dose import SNAPSHOT, dose_fits, dose_points, dose_summary
+from chatemg.report.dose import SNAPSHOT, dose_points, dose_summary
+from chatemg.report.dose_fit import dose_fits
 from chatemg.report.sweep import SETTINGS, Sweep, variants
 from test_experiments import sweep_params, swept
 
@@ -32,7 +33,7 @@ def fewer_resamples(monkeypatch):
     """The bootstrap's 300 refits take a minute a report. These sweeps' gains are linear in
     skill plus a subject offset, so every subject resample refits the same slope: 10 take the
     bootstrap's path as 300 do (0.07 s a mixed-model fit)."""
-    monkeypatch.setattr(dose, "RESAMPLES", 10)
+    monkeypatch.setattr(dose_fit, "RESAMPLES", 10)
 
 
 def test_the_sweep_is_two_families_of_four_snapshots_by_two_seeds_of_one_run_per_seed():
@@ -192,13 +193,13 @@ def test_two_families_share_one_axis_and_each_is_fitted_alone_too(tmp_path):
 
 def test_a_family_off_the_first_familys_line_is_measured_at_equal_skill():
     levels, _, _ = dose_points(dose_sweep(families=("chatemg_conditioned", "flow"), shift=-0.05))
-    offsets = dose.family_offsets(levels)
+    offsets = dose_fit.family_offsets(levels)
     assert len(offsets) == 2 and {o.reference for o in offsets} == {levels[0].generator}
     for offset in offsets:  # the flow's gains lie 0.05 below, whichever family is the first
         expected = -0.05 if offset.family == "flow" else 0.05
         assert offset.offset == pytest.approx(expected, abs=1e-6)
         assert offset.ci_low <= expected + 1e-6 and offset.ci_high >= expected - 1e-6
-    assert dose.family_offsets(dose_points(dose_sweep())[0]) == []  # one family: no offset
+    assert dose_fit.family_offsets(dose_points(dose_sweep())[0]) == []  # one family: no offset
 
 
 def test_a_flat_dose_response_has_no_zero_crossing_and_says_why():

@@ -63,13 +63,8 @@ from chatemg.report.document import (
     Table,
     to_markdown,
 )
-from chatemg.report.dose import (
-    dose_fits,
-    dose_points,
-    dose_section,
-    dose_summary,
-    family_offsets,
-)
+from chatemg.report.dose import dose_points, dose_section, dose_summary
+from chatemg.report.dose_fit import dose_fits, family_offsets
 from chatemg.report.extras import panel_runs, panels_section, publish_extras
 from chatemg.report.fidelity import fidelity_section
 from chatemg.report.findings import (
@@ -206,7 +201,7 @@ def _build(
     # a combination of one table repeats that table's comparisons (its p the table's mid-p)
     numbers["combined"] = [row.numbers() for row in combined if row.pooled]
     numbers["ablation"] = [vars(point) for point in ablation]
-    if levels:  # a scaling sweep's dose-response (chatemg.report.dose)
+    if levels:  # a scaling sweep's dose-response (chatemg.report.dose, .dose_fit)
         numbers["points"] = [point.numbers() for point in [*levels, *models, *anchors]]
         for key in ("trend", "mixed_model", "zero_crossing"):
             numbers[key] = {fit.key: getattr(fit, key) for fit in fits}
