@@ -190,13 +190,19 @@ def chunk_windows(chunks: Iterable[np.ndarray], length: int, stride: int) -> np.
     joints of a stitched motion.
     """
     parts = [
-        np.lib.stride_tricks.sliding_window_view(c, length, axis=0)[::stride]
+        np.lib.stride_tricks.sliding_window_view(c, length, axis=0)[_starts(c, length, stride)]
         for c in chunks
         if len(c) >= length
     ]
     if not parts:
         return np.zeros((0, length, N_CHANNELS), dtype=np.int16)
     return np.ascontiguousarray(np.concatenate(parts).transpose(0, 2, 1))
+
+
+def _starts(chunk: np.ndarray, length: int, stride: int) -> np.ndarray:
+    """The first sample of each window cut from ``chunk``: every ``stride``, the last one
+    ending inside it."""
+    return np.arange(0, len(chunk) - length + 1, stride)
 
 
 def chunk_window_origins(chunks: Iterable[np.ndarray], length: int, stride: int) -> np.ndarray:
@@ -207,7 +213,7 @@ def chunk_window_origins(chunks: Iterable[np.ndarray], length: int, stride: int)
         np.column_stack((np.full(len(starts), index), starts))
         for index, c in enumerate(chunks)
         if len(c) >= length
-        for starts in [np.arange(0, len(c) - length + 1, stride)]
+        for starts in [_starts(c, length, stride)]
     ]
     return np.concatenate(parts) if parts else np.zeros((0, 2), dtype=np.int64)
 

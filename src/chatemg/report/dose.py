@@ -257,13 +257,13 @@ def dose_figure(levels, each, anchors, fits, display: Display) -> Figure:
     axes = figure.subplots(1, max(1, len(pooled)), squeeze=False).ravel()
     for ax, fit in zip(axes, pooled, strict=False):
         c = fit.classifier
-        for family, seed in sorted({(p.generator or "", p.seed) for p in each}):
-            mine = [p for p in each if (p.generator or "", p.seed) == (family, seed)]
-            mine = [p for p in mine if c in p.mean_gain and p.skill is not None]
-            mine = sorted(mine, key=lambda p: p.step)
-            colour = mine[0].colour if mine else NEUTRAL_COLOUR  # the trained generator's
+        lines: dict[tuple[str, int], list[DosePoint]] = {}  # a model's generator and seed
+        for p in sorted(each, key=lambda p: p.step or 0):
+            if c in p.mean_gain and p.skill is not None:
+                lines.setdefault((str(p.generator), int(p.seed or 0)), []).append(p)
+        for _, mine in sorted(lines.items()):  # the colour is the trained generator's
             ax.plot([p.skill for p in mine], [100 * p.mean_gain[c] for p in mine], "o-",
-                    color=colour, alpha=0.35, linewidth=1)  # fmt: skip
+                    color=mine[0].colour, alpha=0.35, linewidth=1)  # fmt: skip
         for p in levels:
             if c in p.mean_gain and p.skill is not None:
                 ax.scatter(p.skill, 100 * p.mean_gain[c], color=p.colour, s=40, zorder=3)

@@ -78,11 +78,24 @@ class DoseFit:
         return self.classifier if self.family is None else f"{self.classifier}/{self.family}"
 
 
+def _classifiers_and_families(levels: list[DosePoint]) -> tuple[list[str], list[str | None]]:
+    """The classifiers and the families of the levels, in their order."""
+    classifiers = list(dict.fromkeys(c for p in levels for c in p.gain))
+    return classifiers, list(dict.fromkeys(p.generator for p in levels))
+
+
+def _interval(draws: np.ndarray, column: int) -> tuple[float, float]:
+    """The 95 % percentile interval of one term's bootstrap draws (NaN without draws)."""
+    if not len(draws):
+        return (np.nan, np.nan)
+    low, high = np.percentile(draws[:, column], [2.5, 97.5])
+    return (float(low), float(high))
+
+
 def dose_fits(levels: list[DosePoint]) -> list[DoseFit]:
     """Per classifier: trend, mixed model and zero crossing over every family's levels, then,
     where there are two families or more, over each family's own."""
-    classifiers = list(dict.fromkeys(c for p in levels for c in p.gain))
-    families = list(dict.fromkeys(p.generator for p in levels))
+    classifiers, families = _classifiers_and_families(levels)
     fits = [_fit(levels, c, None) for c in classifiers]
     if len(families) > 1:
         fits += [_fit([p for p in levels if p.generator == f], c, f)
@@ -136,9 +149,9 @@ def _fit(levels: list[DosePoint], classifier: str, family: str | None) -> DoseFi
                        {"value": None, "reason": reason})  # fmt: skip
     intercept, slope = fitted
     draws = _bootstrap(frame, subjects)
-    low, high = np.percentile(draws[:, 1], [2.5, 97.5]) if len(draws) else (np.nan, np.nan)
-    mixed = {"intercept": intercept, "slope": slope, "slope_ci_low": float(low),
-             "slope_ci_high": float(high), "resamples": len(draws)}  # fmt: skip
+    low, high = _interval(draws, 1)
+    mixed = {"intercept": intercept, "slope": slope, "slope_ci_low": low,
+             "slope_ci_high": high, "resamples": len(draws)}  # fmt: skip
     return DoseFit(
         classifier, family, len(subjects), n_levels, trend, mixed,
         _crossing(intercept, slope, draws, frame["quality"], low, high),
@@ -224,10 +237,11 @@ class FamilyOffset:
 def family_offsets(levels: list[DosePoint]) -> list[FamilyOffset]:
     """Per classifier, each family's offset from the first family's (none with one family,
     or where the model does not fit)."""
-    families = list(dict.fromkeys(p.generator for p in levels))
-    classifiers = list(dict.fromkeys(c for p in levels for c in p.gain))
+    classifiers, families = _classifiers_and_families(levels)
+    if len(families) < 2:
+        return []
     out = []
-    for classifier in classifiers if len(families) > 1 else []:
+    for classifier in classifiers:
         frame = _frame(levels, classifier)
         columns = [f"family_{i}" for i in range(1, len(families))]
         for column, family in zip(columns, families[1:], strict=True):
@@ -238,7 +252,6 @@ def family_offsets(levels: list[DosePoint]) -> list[FamilyOffset]:
             continue
         draws = _bootstrap(frame, sorted(frame["subject"].unique()), terms)
         for index, family in enumerate(families[1:], start=len(LINE)):
-            low, high = np.percentile(draws[:, index], [2.5, 97.5]) if len(draws) else (np.nan,) * 2
             out.append(FamilyOffset(classifier, str(family), str(families[0]), fitted[index],
-                                    float(low), float(high), len(draws)))  # fmt: skip
+                                    *_interval(draws, index), len(draws)))  # fmt: skip
     return out

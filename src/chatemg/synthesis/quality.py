@@ -55,7 +55,8 @@ class Quality:
     ``_real``), the measures that say why a generator misses its baselines.
     ``energy_score_real`` is the real-vs-real reference on the same prompts
     (:func:`~chatemg.generators.scoring.scores.energy_score_real`; None where the recording
-    holds too few windows apart): what a perfect generator scores, the top of the dose axis.
+    holds too few windows apart): what real windows of the context score, the 1 of the dose
+    axis (an upper bound of a perfect generator's score).
     """
 
     nrmse: float
@@ -83,7 +84,7 @@ class Quality:
     ac10_changes_real: float
     burst_rate: float
     burst_rate_real: float
-    energy_score_real: float | None = None
+    energy_score_real: float | None
 
 
 def continuation_quality(
@@ -109,7 +110,8 @@ def continuation_quality(
     shared by every job that scores the same generator on the same recording.
     """
     chunks = intent_chunks(recording, intent, length, regions=query_regions(recording))
-    every = chunk_windows(chunks, length, stride=length // 4)
+    stride = length // 4
+    every = chunk_windows(chunks, length, stride)
     if len(every) == 0:
         return None
     rng = np.random.default_rng(seed)
@@ -126,7 +128,7 @@ def continuation_quality(
         generated = store.windows(content_key({**identity, "seed": seed}), make)
     drawn = generated.reshape(len(real), samples, *real.shape[1:])
     scores = continuation_scores(real, drawn, prompt_length, train_chunks, seed)
-    origins = chunk_window_origins(chunks, length, stride=length // 4)
+    origins = chunk_window_origins(chunks, length, stride)
     reference = energy_score_real(every, origins, picked, prompt_length, samples, seed)
     fidelity = continuation_fidelity(real, drawn, prompt_length)
     context = generator.context_length()
