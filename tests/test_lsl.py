@@ -310,11 +310,15 @@ def test_a_live_intent_is_published_with_its_probabilities_and_its_delay(
         labels.append(channel.child_value("label"))
         channel = channel.next_sibling()
     assert tuple(labels) == OUTLET_CHANNELS
-    received = {round(stamp, 6): values for values, stamp, _ in got.get("samples", [])}
+    received = {stamp: values for values, stamp, _ in got.get("samples", [])}
     assert len(received) > len(live) / 2  # the reader joins a little after the first intents
-    by_stamp = live.set_index(live["lsl_time"].round(6))
+    stamps = live["lsl_time"].to_numpy()
     for stamp, values in received.items():
-        row = by_stamp.loc[stamp]
+        # the CSV's stamp and the inlet's agree to a microsecond, not to their last digit:
+        # rounding both to 6 places split a pair at a rounding edge now and then
+        nearest = int(np.argmin(np.abs(stamps - stamp)))
+        assert abs(stamps[nearest] - stamp) < 1e-6
+        row = live.iloc[nearest]
         assert values[:2] == [row["intent"], row["state"]]
         np.testing.assert_allclose(values[2:], row[list(PROBABILITY_COLUMNS)], rtol=1e-6)
 
