@@ -255,15 +255,14 @@ def test_the_joint_nll_reads_the_channels_before_each_one():
     assert joint < generator.nll(windows) - 0.1
 
 
-def test_the_joint_preset_is_chatemgs_recipe_with_the_option_and_decodes_eagerly():
-    joint = instantiate(group_option("generator", "chatemg_joint"))
+def test_the_joint_table_keeps_stored_keys_and_decodes_eagerly():
     cpu = instantiate(group_option("generator", "chatemg"))
-    assert joint.model == replace(cpu.model, joint_channels=True)
-    assert joint.train == cpu.train and joint.compile == "off"
+    table = replace(cpu.model, joint_channels=True)
     assert "joint_channels" not in cpu.settings()["model"]  # stored models keep their keys
+    assert cpu.settings()["model"] != ChatEMGGenerator(model=table).settings()["model"]
     with pytest.raises(ValueError, match="joint_channels"):
-        ChatEMGGenerator(model=joint.model, compile="inductor")
-    assert ChatEMGGenerator(model=joint.model, compile="auto").compile == "auto"  # eager then
+        ChatEMGGenerator(model=table, compile="inductor")
+    assert ChatEMGGenerator(model=table, compile="auto").compile == "auto"  # eager then
     with pytest.raises(ValueError, match="joint_channels"):
         sample(
             joint_model(),

@@ -19,6 +19,9 @@ subclass names its network and its draw.
 reloaded like the others, its option part of its reuse key (left out of the key while off, so
 the models stored before it keep theirs). It decodes with the eager step only: ``compile``
 ``auto`` decodes it eagerly, and an engine's name is refused when the generator is made.
+``coupling`` draws a step's channels jointly another way, through a Gaussian copula fitted on
+the training chunks (:mod:`chatemg.generators.coupling`), the network and its decoding as the
+plain model's.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from chatemg.generators.coupling import CoupledDraw, fit_coupling
 from chatemg.generators.decoding.draws import CategoricalDraw, Draw
 from chatemg.generators.decoding.engines import CompileMode, compile_mode
 from chatemg.generators.decoding.sampling import sample
@@ -46,6 +50,7 @@ from chatemg.generators.scoring.scores import momentum_floor, step_change_log_pr
 WEIGHTS = "model.pt"
 CONFIG = "config.json"
 SNAPSHOTS = "snapshots"  # a run's raw weights at train.snapshot_steps: step_<s>.pt
+COUPLING = "coupling.npy"  # a coupled ChatEMG's copula correlation (generators.coupling)
 
 
 def _recorded(model: Any) -> dict[str, Any]:
@@ -265,9 +270,46 @@ class ChatEMGGenerator(TwoBranchGenerator):
     # a step of train.snapshot_steps: this generator is the run's raw weights at that step
     # (a dose-response point); None: the run's best weights
     snapshot: int | None = None
+    # the channels of a step drawn jointly, through a Gaussian copula fitted on the training
+    # chunks (chatemg.generators.coupling); off: each channel drawn alone, as the paper's
+    coupling: bool = False
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.correlation: np.ndarray | None = None  # the copula's, fitted with the network
 
     def _build(self) -> ChatEMG:
         return ChatEMG(self.model)
+
+    def settings(self) -> dict[str, Any]:
+        """The network's settings, and the coupling where it is on (a model stored before the
+        option keeps its key)."""
+        return super().settings() | ({"coupling": True} if self.coupling else {})
+
+    def fit(
+        self,
+        chunks: Sequence[np.ndarray],
+        seed: int,
+        logger: Any = False,
+        checkpoint_dir: Path | None = None,
+    ) -> None:
+        """The network trained, then (with ``coupling``) the copula fitted on the same chunks."""
+        super().fit(chunks, seed, logger=logger, checkpoint_dir=checkpoint_dir)
+        self.correlation = fit_coupling(chunks, seed) if self.coupling else None
+
+    def save(self, directory: Path) -> None:
+        super().save(directory)
+        if self.correlation is not None:
+            np.save(directory / COUPLING, self.correlation)
+
+    def load(self, directory: Path) -> None:
+        super().load(directory)
+        self.correlation = None
+        if self.coupling:
+            path = directory / COUPLING
+            if not path.is_file():
+                raise ValueError(f"{path}: a coupled ChatEMG's folder lacks its copula")
+            self.correlation = np.load(path, allow_pickle=False)
 
     def _start_from(self, network: TwoBranchBackbone, chunks: Sequence[np.ndarray]) -> None:
         """The step prior starts at the floor it must beat: the change histogram, or with a
@@ -325,4 +367,8 @@ class ChatEMGGenerator(TwoBranchGenerator):
         return total / count
 
     def _draw(self) -> CategoricalDraw:
-        return CategoricalDraw(self.temperature, self.top_k)
+        if not self.coupling:
+            return CategoricalDraw(self.temperature, self.top_k)
+        if self.correlation is None:
+            raise RuntimeError(f"{type(self).__name__}: coupling on but no copula fitted")
+        return CoupledDraw(self.temperature, self.top_k, torch.from_numpy(self.correlation))

@@ -48,6 +48,11 @@ class ConditionedChatEMGGenerator(ChatEMGGenerator):
                 f"a conditioned generator serves the {len(INTENTS)} intents; got"
                 f" n_intents={self.model.n_intents}"
             )
+        if self.coupling:
+            raise ValueError(
+                "coupling: the copula is fitted on one intent's chunks; use one model per"
+                " intent (generator=chatemg_joint), not the conditioned one"
+            )
 
     def view(self, intent: Intent) -> ChatEMGGenerator:
         """The generator of ``intent``: this one's settings, the network with the intent's

@@ -1,22 +1,22 @@
-# ChatEMG with the channels of a step drawn jointly: generator=chatemg's recipe (the defaults
-# below: the same network, prior, learning rate, budget and sampling) with model.joint_channels,
-# so that channel k of a step is drawn after channels 0..k-1 of that step and reads their changes
-# (clipped to +-model.joint_reach): a latent shift added to the head and a logit per change from
-# the current value, one row of a table per (channel position, change), started at zero
-# (chatemg.generators.networks.model). Taught with the true same-step changes (teacher forcing);
-# sampling keeps the one batched transformer pass and its cache per step and re-runs only the
-# head once per channel. The plain rotation draws every channel alone, so its generated changes
-# do not correlate across channels at one step; real ones do (issue 49).
-# Eager decoding only: compile "auto" decodes eagerly, and naming an engine (inductor,
-# openvino, onnxruntime) is refused with an error naming model.joint_channels.
+# ChatEMG with the channels of a step drawn jointly: generator=chatemg's network, prior,
+# learning rate and budget (the defaults below), its draws coupled across the channels of a step
+# by a Gaussian copula fitted on the training chunks (coupling: chatemg.generators.coupling), so
+# that channel k is drawn conditioned on channels 0..k-1 of that step and each channel's
+# distribution stays the network's. The plain rotation draws every channel alone, so its
+# generated changes do not correlate across channels at one step; real ones do (issue 49).
+# Temperature 1.0, not chatemg's 0.8: chosen on the validation split of the Myo pool
+# (benchmarks/generator_quality.md), where 0.8 halves the step size (ratio 0.42-0.59 to the
+# real) and 1.0 gives it (0.92-1.03); the recipe's 0.8 was chosen on the energy score, which
+# rewards narrow draws near the conditional mean. The copula changes only the draw's random
+# numbers, so every decoding step and engine runs it.
+# model.joint_channels is the first try at the joint draw (a learned same-step table; measured
+# in benchmarks/generator_quality.md: it learned a tenth of the real correlation in the budget).
 defaults:
   - chatemg
   - _self_
 
-model:
-  joint_channels: true
-  joint_reach: 20
-compile: "off"
+coupling: true
+temperature: 1.0
 display:
   label: ChatEMG (joint)
   order: 120
