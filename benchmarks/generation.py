@@ -43,6 +43,12 @@ channel drawn alone: today's sampler) is timed in the same rounds at the realist
 so that another job's load falls on both alike: ``plain_windows_per_s`` and
 ``joint_over_plain``, the joint draw's windows per second over the plain one's.
 
+``--coupled`` measures the other joint draw, the copula of ``generator=chatemg_joint``
+(:mod:`chatemg.generators.coupling`; a correlation of 0.1 between every two channels): the same
+network and decoding step, only the draw's random numbers coupled, every engine; the same
+model with the plain draw is timed in the same rounds (``plain_windows_per_s``,
+``joint_over_plain``).
+
 Weights are a random initialisation: the cost of sampling does not depend on training. The
 machine's load average before and after is reported: another process on a shared core slows
 multi-threaded small ops by up to 10x, so compare runs with similar loads (or ``--threads 1``).
@@ -51,7 +57,8 @@ multi-threaded small ops by up to 10x, so compare runs with similar loads (or ``
     .venv/bin/python benchmarks/generation.py --compile on --json
     .venv/bin/python benchmarks/generation.py --engines --json  # no engines side by side
     .venv/bin/python benchmarks/generation.py --model chatemg_paper --device cuda --json
-    .venv/bin/python benchmarks/generation.py --joint --engines --json  # the joint draw
+    .venv/bin/python benchmarks/generation.py --joint --engines --json  # the joint table
+    .venv/bin/python benchmarks/generation.py --coupled --json  # the copula
 
 Past measurements, the ones the sampler's design rests on among them: benchmarks/generation.md.
 """
@@ -70,6 +77,7 @@ from typing import Any
 import torch
 
 from chatemg.generators import PRESETS, CategoricalDraw, ChatEMG, preset, sample
+from chatemg.generators.coupling import CoupledDraw
 from chatemg.generators.decoding.cost import (
     Grouping,
     roofline_windows_per_s,
@@ -196,8 +204,15 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         help="the model with the channels of a step drawn jointly (model.joint_channels; "
         "eager decoding only)",
     )
+    parser.add_argument(
+        "--coupled",
+        action="store_true",
+        help="the channels of a step drawn through a Gaussian copula (generator=chatemg_joint)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object last")
     args = parser.parse_args(argv)
+    if args.joint and args.coupled:
+        parser.error("--joint and --coupled are two joint draws: time one a run")
     if args.joint:
         if args.compile != "off" or set(args.engines or ()) - {"off"}:
             parser.error("--joint decodes with the eager step only: --compile off, --engines off")
@@ -236,14 +251,19 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     def draws() -> torch.Generator:
         return torch.Generator().manual_seed(args.seed)
 
+    n = config.n_channels  # --coupled: every two channels correlate 0.1
+    coupling = torch.full((n, n), 0.1, dtype=torch.float64).fill_diagonal_(1.0)
+    the_draw = CoupledDraw(correlation=coupling) if args.coupled else CategoricalDraw()
+
     def cached(
         grouping: Grouping,
         return_logits: bool = False,
         compile: str = args.compile,
         network: ChatEMG = model,
+        draw: CategoricalDraw = the_draw,
     ) -> object:
         return sample(
-            network, prompts(grouping.prompts), args.length, CategoricalDraw(), generator=draws(),
+            network, prompts(grouping.prompts), args.length, draw, generator=draws(),
             return_outputs=return_logits, n_per_prompt=grouping.completions,
             max_cache_bytes=args.max_cache_bytes, compile=compile,
         )  # fmt: skip
@@ -261,11 +281,16 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         """Each of ``--engines``'s first call, then rounds of one call each: the best kept."""
 
         def run(engine: str) -> float:
-            if engine == "plain":  # --joint: the plain twin, eager
-                return _timed(lambda: cached(grouping, compile="off", network=plain), device)[0]
+            if engine == "plain":  # --joint: the plain twin; --coupled: the plain draw; eager
+                twin = plain if plain is not None else model
+                return _timed(
+                    lambda: cached(grouping, compile="off", network=twin, draw=CategoricalDraw()),
+                    device,
+                )[0]
             return _timed(lambda: cached(grouping, compile=engine), device)[0]
 
-        names = [*args.engines, *(["plain"] if plain is not None else [])]
+        beside_plain = plain is not None or args.coupled
+        names = [*args.engines, *(["plain"] if beside_plain else [])]
         times = {engine: {"grouping": grouping, "first": run(engine)} for engine in names}
         rounds = [{engine: run(engine) for engine in names} for _ in range(args.repeats)]
         for engine, entry in times.items():
@@ -284,7 +309,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     groupings["batch"] = Grouping(args.batch, 1)
     measured = {name: timed(grouping) for name, grouping in groupings.items()}
     engines = side_by_side_times(groupings["realistic"])
-    beside = engines.pop("plain", None)  # --joint: the plain twin's round times
+    beside = engines.pop("plain", None)  # --joint, --coupled: the plain draw's round times
     hardware.append((read_bandwidth(device), matmul_rate(device)))
     bandwidth = max(b for b, _ in hardware)
     flop_rate = max(f for _, f in hardware)
@@ -302,7 +327,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
 
     def naive() -> object:  # teacher-forced on the cached samples: the very same sequences
         return sample(
-            model, prompts(oracle.prompts), args.length, CategoricalDraw(), cached=False,
+            model, prompts(oracle.prompts), args.length, the_draw, cached=False,
             generator=draws(), return_outputs=True, n_per_prompt=oracle.completions,
             forced=cached_tokens,
         )  # fmt: skip
@@ -361,6 +386,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     result: dict[str, object] = {
         "model": args.model,
         "joint_channels": args.joint,
+        "coupled": args.coupled,
         "params": model.num_params(),
         "prompt": args.prompt,
         "length": args.length,

@@ -20,6 +20,8 @@ from chatemg.intents import Intent
 from chatemg.zoo.reuse import fit_or_load, reuse_key
 from chatemg.zoo.store import GeneratorStore
 
+from builders import load_benchmark
+
 pytestmark = pytest.mark.usefixtures("one_torch_thread_per_module")
 
 P, LENGTH = 6, 40
@@ -152,3 +154,19 @@ def test_the_joint_preset_is_chatemgs_network_with_the_copula_at_temperature_one
     assert joint.temperature == 1.0 and cpu.temperature == 0.8
     with pytest.raises(ValueError, match="copula is fitted on one intent's chunks"):
         ConditionedChatEMGGenerator(coupling=True)
+
+
+def test_the_fit_benchmark_keeps_each_windows_marginals_and_couples_them():
+    bench = load_benchmark("coupling_fit")
+    rng = np.random.default_rng(0)
+    changes = rng.integers(-5, 6, size=(3, 60, 8)).astype(float)
+    coupled = bench.through_marginals(np.full((8, 8), 0.9) + 0.1 * np.eye(8), changes, rng)
+    for window, made in zip(changes, coupled, strict=True):
+        for k in range(8):
+            assert set(made[:, k]) <= set(window[:, k])  # the window's own values, no others
+    alone = bench.through_marginals(np.eye(8), changes, rng)
+    assert bench.cross_corr(coupled, 10) > 0.6 and abs(bench.cross_corr(alone, 10)) < 0.1
+    scores = bench.normal_scores(changes[0], rng)
+    assert np.allclose(np.sort(scores[:, 0]), np.sort(scores[:, 1]))  # ranks: one set per channel
+    lower = changes[0][:, None, 0] < changes[0][None, :, 0]  # a smaller change, a lower score
+    assert np.all((scores[:, None, 0] < scores[None, :, 0])[lower])

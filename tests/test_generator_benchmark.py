@@ -72,3 +72,20 @@ def test_the_joint_draw_is_timed_against_its_own_oracle(capsys):
     assert result["joint_over_plain"] > 0
     with pytest.raises(SystemExit):
         module.main([*argv, "--compile", "inductor"])
+
+
+def test_the_coupled_draw_is_timed_beside_the_plain_draw_and_matches_its_oracle(capsys):
+    module = load_benchmark("generation")
+    argv = ["--model", "chatemg_tiny", "--batch", "2", "--prompt", "6", "--length", "10"]
+    argv += ["--prompts", "2", "--completions", "2", "--naive-prompts", "1", "--coupled"]
+    threads = torch.get_num_threads()
+    try:
+        module.main([*argv, "--engines", "off", "--repeats", "1", "--threads", "1", "--json"])
+    finally:
+        torch.set_num_threads(threads)
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["coupled"] is True and result["joint_channels"] is False
+    assert result["samples_identical"] and result["engines"]["off"]["samples_identical"]
+    assert result["plain_windows_per_s"] > 0 and result["joint_over_plain"] > 0
+    with pytest.raises(SystemExit):
+        module.main([*argv, "--joint"])

@@ -16,7 +16,7 @@ Nelson 1997): for every channel pair, the normal correlation whose draws, sent t
 channels' pooled distributions of one-step changes, correlate as the pool's changes do (Pearson,
 each chunk demeaned, as ``fidelity.cross_corr_changes`` measures). The normal-score correlation
 alone falls short of that: real changes co-burst, and a Gaussian copula on their heavy-tailed
-marginals passes on 50-75 % of the correlation (measured on the Myo pool, docs/method.md §4).
+marginals passes on too little of it (benchmarks/coupling_fit.py; docs/method.md §3).
 """
 
 from __future__ import annotations

@@ -7,8 +7,7 @@
 # windows labelled by their last step, LDA, LDA on features and RF), beside ChatEMG, the
 # trivial generators (persistence, random walk, nearest: TSTR's floor), the oracle (which gives
 # tstr_real, TSTR's reference) and Self (balanced). One intent-inferral recording a subject
-# (Test0; confirm scores two), seed 0: the joint model decodes eagerly, and a second
-# recording's windows would double the sweep. The ChatEMG generators and windows are
+# (Test0; confirm scores two), seed 0: a second recording's windows would double the sweep. The ChatEMG generators and windows are
 # experiment=confirm's (the same keys: a store shared with that sweep reuses them,
 # CHATEMG_STORE). The flow model trains at its own budget (budget.flow_train: its yaml's 1200
 # steps of 32 windows), not ChatEMG's 400 of 8, which would leave it a twelfth of the windows
