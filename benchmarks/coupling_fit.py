@@ -7,9 +7,10 @@ normal-score correlation of their changes (ranks within each chunk, ties broken 
 by NORTA (``fit_coupling``). Each is then sent through the *held-out* continuations' own
 one-step changes (per window and channel, the empirical quantile at the copula's uniforms) and
 the mean cross-channel correlation of the changes made (``fidelity.cross_corr_changes``) is
-printed beside the real one of the same continuations and the pool's. A generator whose
-marginals were exactly the real ones would correlate its changes as the copula column does: the
-ceiling of a pool-fitted copula, separate from what the network's marginals cost.
+printed beside the real one of the same continuations (and of every held-out window) and the
+pool's (its chunks, and ``--pool-windows`` windows cut from them as the held-out ones are). A
+generator whose marginals were exactly the real ones would correlate its changes as the copula
+column does: the ceiling of a pool-fitted copula, apart from what the network's marginals cost.
 
     CHATEMG_DATA_DIR=/work/shared/data python benchmarks/coupling_fit.py --validate condition
 """
@@ -27,9 +28,10 @@ from scipy.special import ndtr, ndtri
 sys.path.insert(0, str(Path(__file__).parent))
 from chatemg.generators.coupling import change_correlation, fit_coupling
 from chatemg.generators.scoring.fidelity import continuation_fidelity
-from chatemg.intents import INTENTS
+from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.windows import intent_chunks
 from chatemg.provenance import git_sha, machine
+from chatemg.recording import RecordingSet
 from generator_quality import heldout_windows, validation_data
 
 
@@ -61,11 +63,23 @@ def cross_corr(changes: np.ndarray, prompt: int) -> float:
     return float(continuation_fidelity(windows, windows[:, None], prompt)["cross_corr_changes"])
 
 
+def continuations(
+    recordings: RecordingSet, intent: Intent, n: int | None, args: argparse.Namespace
+) -> float:
+    """``cross_corr_changes`` of the real continuations of ``n`` windows (None: every one) cut
+    from ``recordings`` as the held-out ones are: the measure's own window, not a chunk's."""
+    windows = heldout_windows(recordings, intent, n or 1 << 30, args.length, args.seed)
+    return cross_corr(np.diff(windows[:, args.prompt - 1 :].astype(float), axis=1), args.prompt)
+
+
 def main(argv: list[str] | None = None) -> dict[str, object]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--validate", default="condition", metavar="SCENARIO")
     parser.add_argument("--experiment", default="public")
     parser.add_argument("--windows", type=int, default=40, help="held-out windows per intent")
+    parser.add_argument(
+        "--pool-windows", type=int, default=400, help="pool windows cut as the held-out ones"
+    )
     parser.add_argument("--prompt", type=int, default=150)
     parser.add_argument("--length", type=int, default=256)
     parser.add_argument("--seed", type=int, default=0)
@@ -83,7 +97,9 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         off = ~np.eye(len(by_norta), dtype=bool)
         rows[intent.label] = {
             "real": round(cross_corr(changes, args.prompt), 3),
+            "real_all_windows": round(continuations(heldout, intent, None, args), 3),
             "pool": round(float(change_correlation(chunks)[off].mean()), 3),
+            "pool_windows": round(continuations(fit, intent, args.pool_windows, args), 3),
             "copula_normal_scores": round(
                 cross_corr(through_marginals(by_scores, changes, rng), args.prompt), 3
             ),
