@@ -379,6 +379,18 @@ def test_a_report_over_its_budget_leaves_the_comparisons_to_the_appendix(
     assert comparisons in (out / "appendix.md").read_text()
 
 
+def test_over_budget_the_combined_table_goes_to_the_appendix_and_its_forest_stays():
+    from pathlib import Path
+
+    from chatemg.report.combined import COMBINED_IN_APPENDIX, combined_pointer
+    from chatemg.report.document import Heading, Image, Paragraph, Table
+
+    heading, forest = Heading("Comparisons combined"), Image(Path("figures/forest.png"), "f")
+    section = [heading, Table(["a"], [["1"]], "caption"), Paragraph("note"), forest]
+    assert combined_pointer(section) == [heading, Paragraph(COMBINED_IN_APPENDIX), forest]
+    assert combined_pointer([]) == []
+
+
 def test_pure_accuracy_gets_tables_and_comparisons_of_its_own(log_run, store, tmp_path):
     uri = store
     self_pure = {"A": [0.7, 0.8], "B": [0.75, 0.9]}
@@ -443,6 +455,18 @@ def test_where_a_run_was_logged_makes_no_variant():
         "temperature=0.8",
         "temperature=1.0",
     ]
+
+
+def test_an_override_that_goes_with_the_data_makes_no_variant():
+    """A CIIL half joined with ``scenario.query=same_recording`` beside a Myo half without it:
+    the override never varies within one table's data, so it splits none; within one it does."""
+    runs = ['["+cell=self"]', '["+cell=self", "scenario.query=same_recording"]']
+    assert variants(runs, ["condition/myoarmband", "session/ciil"]) == ["", ""]
+    assert variants(runs, ["session/ciil", "session/ciil"]) == [
+        "scenario.query=default",
+        "scenario.query=same_recording",
+    ]
+    assert variants(runs) == ["scenario.query=default", "scenario.query=same_recording"]
 
 
 def test_a_joined_commands_tracking_path_stays_out_of_the_report():

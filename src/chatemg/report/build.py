@@ -47,6 +47,7 @@ from chatemg.report.combined import (
     CombinedRow,
     combined_appendix,
     combined_comparisons,
+    combined_pointer,
     combined_section,
 )
 from chatemg.report.confirmatory import family_sections, first_screen
@@ -170,12 +171,18 @@ def _build(
     figures = accuracy_files(tables, folder)
     shown = APPENDIX_ONLY if ablation else WITH_COMPARISONS
     accuracy = accuracy_section(tables, shown, figures, display)
-    rest = combined_section(combined, folder, display, primary_labels(tables))
-    rest += quality_section(quality, folder, display)
+    pooled = combined_section(combined, folder, display, primary_labels(tables))
+    rest = quality_section(quality, folder, display)
     rest += ablation_section(ablation, display) + _settings_section(sweep)
-    if len(to_markdown(blocks + accuracy + rest).encode()) > REPORT_MD_BUDGET:
+
+    def over_budget() -> bool:
+        return len(to_markdown(blocks + accuracy + pooled + rest).encode()) > REPORT_MD_BUDGET
+
+    if over_budget():  # first the paired comparisons go to the appendix, then the pooled ones
         accuracy = accuracy_section(tables, TABLES_ONLY, figures, display)
-    blocks += accuracy + rest
+    if over_budget():
+        pooled = combined_pointer(pooled)
+    blocks += accuracy + pooled + rest
     panels = panel_runs(sweep)
     appendix = _appendix(sweep, tables, combined, title)
     appendix += family_sections(decisions, [], display, ("exploratory",))

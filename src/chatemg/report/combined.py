@@ -227,6 +227,19 @@ def combined_section(
     return blocks
 
 
+def combined_pointer(section: list[Block]) -> list[Block]:
+    """:func:`combined_section` for a report over its size budget: its heading and forest
+    plots kept, its table and notes left to the appendix (which holds every combined row)."""
+    if not section:
+        return []
+    figures = [block for block in section if isinstance(block, Image)]
+    return [section[0], Paragraph(COMBINED_IN_APPENDIX), *figures]
+
+
+COMBINED_IN_APPENDIX = (
+    "This report is over its size budget: the combined comparisons' table is in"
+    " [appendix.md](appendix.md) (every combined comparison), the forest plots below."
+)
 NOTHING_COMBINED = (
     "No two tables of one variant and metric have disjoint recordings, so no comparison is"
     " pooled and no forest plot is drawn: each table's comparisons above are the findings, and"

@@ -111,7 +111,10 @@ def load_sweep(tracking_uri: str, experiment: str, sweep_id: str | None = None) 
             f"sweep {sweep_id!r} has no FINISHED run ({len(runs)} run(s), none finished)"
         )
     table = pd.DataFrame([_run_row(r) for r in finished])
-    table["variant"] = variants([r.data.tags.get("overrides", "[]") for r in finished])
+    table["variant"] = variants(
+        [r.data.tags.get("overrides", "[]") for r in finished],
+        [f"{r.data.tags.get('scenario', '')}/{r.data.tags.get('dataset', '')}" for r in finished],
+    )
     table = table.sort_values(["variant", "run_name"])
     results = pd.concat([_recordings(r, tracking_uri) for r in finished], ignore_index=True)
     results = results.merge(table[["run_id", "variant"]], on="run_id")
@@ -121,10 +124,13 @@ def load_sweep(tracking_uri: str, experiment: str, sweep_id: str | None = None) 
     return Sweep(tracking_uri, experiment, sweep_id, table.reset_index(drop=True), results, failed)
 
 
-def variants(overrides: list[str]) -> list[str]:
+def variants(overrides: list[str], tables: list[str] | None = None) -> list[str]:
     """Per run, ``key=value`` of its non-cell overrides whose values vary across the runs
     (a seed excepted: runs differing only in it are one cell's replicates; and where a run was
-    logged, :data:`BOOKKEEPING_OVERRIDES`)."""
+    logged, :data:`BOOKKEEPING_OVERRIDES`). With ``tables`` (each run's scenario and dataset),
+    only across the runs of one of them: an override that goes with the data (a CIIL half
+    joined with ``scenario.query=same_recording``, as experiment=confirm_session's yaml sets
+    it) varies nothing a table compares."""
     parsed = []
     for text in overrides:
         pairs = {}
@@ -137,7 +143,15 @@ def variants(overrides: list[str]) -> list[str]:
                 pairs[key] = value
         parsed.append(pairs)
     keys = sorted({k for pairs in parsed for k in pairs})
-    varying = [k for k in keys if len({pairs.get(k) for pairs in parsed}) > 1]
+    groups = tables if tables is not None else [""] * len(parsed)
+    varying = [
+        k
+        for k in keys
+        if any(
+            len({pairs.get(k) for pairs, g in zip(parsed, groups, strict=True) if g == group}) > 1
+            for group in set(groups)
+        )
+    ]
     return [", ".join(f"{k}={pairs.get(k, 'default')}" for k in varying) for pairs in parsed]
 
 

@@ -11,8 +11,14 @@
 # experiment=confirm's (the same keys: a store shared with that sweep reuses them,
 # CHATEMG_STORE). The flow model trains at its own budget (budget.flow_train: its yaml's 1200
 # steps of 32 windows), not ChatEMG's 400 of 8, which would leave it a twelfth of the windows
-# (benchmarks/flow_generator.md, "The budget under an experiment"):
+# (benchmarks/flow_generator.md, "The budget under an experiment"). The CIIL session half
+# joins the same sweep with the overrides experiment=confirm_session makes to confirm (no
+# oracle there: a CIIL recording has one query motion):
 #   chatemg-bench experiment=families
+#   CHATEMG_JOIN_SWEEP=<id> chatemg-bench experiment=families data=ciil scenario=session \
+#     scenario.query=same_recording +cell=synthetic_chatemg_joint,synthetic_flow,\
+#     synthetic_chatemg,synthetic_persistence,synthetic_random_walk,synthetic_nearest,\
+#     self_balanced classifier=lda,lda_features,rf
 defaults:
   - confirm
   - _self_
