@@ -26,7 +26,7 @@ import numpy as np
 from scipy.special import ndtr, ndtri
 
 sys.path.insert(0, str(Path(__file__).parent))
-from chatemg.generators.coupling import change_correlation, fit_coupling
+from chatemg.generators import change_correlation, fit_coupling
 from chatemg.generators.scoring.fidelity import continuation_fidelity
 from chatemg.intents import INTENTS, Intent
 from chatemg.protocol.windows import intent_chunks

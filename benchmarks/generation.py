@@ -76,8 +76,7 @@ from typing import Any
 
 import torch
 
-from chatemg.generators import PRESETS, CategoricalDraw, ChatEMG, preset, sample
-from chatemg.generators.coupling import CoupledDraw
+from chatemg.generators import PRESETS, CategoricalDraw, ChatEMG, CoupledDraw, preset, sample
 from chatemg.generators.decoding.cost import (
     Grouping,
     roofline_windows_per_s,

@@ -1,19 +1,20 @@
 """Generators of synthetic EMG: the generators themselves, and their rooms by role.
 
 The generators (this level): the interface every one has (:class:`IntentGenerator`), the
-ChatEMG model and its presets (:class:`TwoBranchGenerator`, what it shares with the
-variational one: training, the decoding settings, save and load), the intent-conditioned model
+ChatEMG model and its presets (:class:`TwoBranchGenerator`, what it shares with the variational
+one: training, the decoding settings, save and load), the intent-conditioned model
 (:class:`ConditionedChatEMGGenerator`) and the models a fold trains (:class:`IntentModel`,
 :func:`intent_models`), the trivial generators it is compared with (:class:`Persistence`,
 :class:`RandomWalk`, :class:`Nearest`), the variational and augmentation ones and the
 flow-matching family (``flow``: a window's continuation drawn at once by integrating a learned
-velocity field from noise, the prompt kept; their configs name them). Their rooms, each a
-sub-package with its own face (docs/architecture.md, rule 3): ``scoring`` (how close samples
-are to real data, how they differ, whether a classifier tells them apart), ``networks`` (the
-two-branch networks, channel rotations and training) and ``decoding`` (the key-value-cache
-decoder, its compiled step and its engines, sampling and its draws, the memory plan and
-roofline the generation benchmark measures). Trained models are kept by :mod:`chatemg.zoo`, not
-here.
+velocity field from noise, the prompt kept; their configs name them), and the copula that draws
+a step's channels jointly (``coupling``: :class:`CoupledDraw`, :func:`fit_coupling`). Their
+rooms, each a sub-package with its own face (docs/architecture.md, rule 3): ``scoring`` (how
+close samples are to real data, how they differ, whether a classifier tells them apart),
+``networks`` (the two-branch networks, channel rotations and training) and ``decoding`` (the
+key-value-cache decoder, its compiled step and its engines, sampling and its draws, the memory
+plan and roofline the generation benchmark measures). Trained models are kept by
+:mod:`chatemg.zoo`, not here.
 """
 
 from chatemg.generators import decoding, networks, scoring
@@ -24,6 +25,7 @@ from chatemg.generators.conditioned import (
     SharedIntentModel,
     intent_models,
 )
+from chatemg.generators.coupling import CoupledDraw, change_correlation, fit_coupling
 from chatemg.generators.decoding.cost import cache_bytes_per_sample
 from chatemg.generators.decoding.decoder import RotationDecoder
 from chatemg.generators.decoding.draws import CategoricalDraw, Draw, sample_next
@@ -42,6 +44,7 @@ __all__ = [
     "ChatEMGConfig",
     "ChatEMGGenerator",
     "ConditionedChatEMGGenerator",
+    "CoupledDraw",
     "Draw",
     "IntentChunks",
     "IntentGenerator",
@@ -55,7 +58,9 @@ __all__ = [
     "TrainedGenerator",
     "TwoBranchGenerator",
     "cache_bytes_per_sample",
+    "change_correlation",
     "decoding",
+    "fit_coupling",
     "flip_channels",
     "intent_models",
     "networks",
