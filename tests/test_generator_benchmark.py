@@ -56,16 +56,26 @@ def test_benchmark_prints_its_json_last(capsys, engines):
         assert engine["windows_per_s"] > 0 and engine["compile_seconds"] is not None
 
 
-def test_the_joint_draw_is_timed_against_its_own_oracle(capsys):
-    module = load_benchmark("generation")
-    argv = ["--model", "chatemg_tiny", "--batch", "2", "--prompt", "6", "--length", "10"]
-    argv += ["--prompts", "2", "--completions", "2", "--naive-prompts", "1", "--joint"]
+#: A joint draw's run: the tiny model, a few short windows.
+SMALL = ["--model", "chatemg_tiny", "--batch", "2", "--prompt", "6", "--length", "10"]
+SMALL += ["--prompts", "2", "--completions", "2", "--naive-prompts", "1"]
+
+
+def last_json(capsys, module, argv: list[str]) -> dict:
+    """The benchmark's last JSON line for ``argv``, run once a round on one thread (the
+    thread count restored: the benchmark sets it for the whole process)."""
     threads = torch.get_num_threads()
     try:
-        module.main([*argv, "--repeats", "1", "--threads", "1", "--weight-std", "0.3", "--json"])
+        module.main([*argv, "--repeats", "1", "--threads", "1", "--json"])
     finally:
         torch.set_num_threads(threads)
-    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+def test_the_joint_draw_is_timed_against_its_own_oracle(capsys):
+    module = load_benchmark("generation")
+    argv = [*SMALL, "--joint"]
+    result = last_json(capsys, module, [*argv, "--weight-std", "0.3"])
     assert result["joint_channels"] is True and set(result["engines"]) == {"off"}
     assert result["max_abs_logit_diff"] <= 1e-4 and result["samples_identical"]
     assert result["windows_per_s"] > 0 and result["plain_windows_per_s"] > 0  # same rounds
@@ -76,14 +86,8 @@ def test_the_joint_draw_is_timed_against_its_own_oracle(capsys):
 
 def test_the_coupled_draw_is_timed_beside_the_plain_draw_and_matches_its_oracle(capsys):
     module = load_benchmark("generation")
-    argv = ["--model", "chatemg_tiny", "--batch", "2", "--prompt", "6", "--length", "10"]
-    argv += ["--prompts", "2", "--completions", "2", "--naive-prompts", "1", "--coupled"]
-    threads = torch.get_num_threads()
-    try:
-        module.main([*argv, "--engines", "off", "--repeats", "1", "--threads", "1", "--json"])
-    finally:
-        torch.set_num_threads(threads)
-    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    argv = [*SMALL, "--coupled"]
+    result = last_json(capsys, module, [*argv, "--engines", "off"])
     assert result["coupled"] is True and result["joint_channels"] is False
     assert result["samples_identical"] and result["engines"]["off"]["samples_identical"]
     assert result["plain_windows_per_s"] > 0 and result["joint_over_plain"] > 0

@@ -139,6 +139,7 @@ class NetworkGenerator(TrainedGenerator):
         self.network = network.to(self.device).eval()
         if self.chosen_snapshot() is not None:
             self._use_snapshot(self.snapshots.get(self.chosen_snapshot()), "the training run")
+        self._after_training(chunks, seed)
 
     def _use_snapshot(self, state: dict[str, torch.Tensor] | None, where: str) -> None:
         """The network takes the chosen snapshot's weights, or a ValueError says it is not in
@@ -154,6 +155,10 @@ class NetworkGenerator(TrainedGenerator):
 
     def _start_from(self, network: torch.nn.Module, chunks: Sequence[np.ndarray]) -> None:
         """Data-dependent initialisation before training; none unless a subclass adds one."""
+
+    def _after_training(self, chunks: Sequence[np.ndarray], seed: int) -> None:
+        """What a fit does once the network is trained (the chunks and seed it trained on);
+        nothing unless a subclass adds something."""
 
     def generate(
         self, prompts: np.ndarray, length: int, seed: int, n_per_prompt: int = 1
@@ -286,15 +291,8 @@ class ChatEMGGenerator(TwoBranchGenerator):
         option keeps its key)."""
         return super().settings() | ({"coupling": True} if self.coupling else {})
 
-    def fit(
-        self,
-        chunks: Sequence[np.ndarray],
-        seed: int,
-        logger: Any = False,
-        checkpoint_dir: Path | None = None,
-    ) -> None:
-        """The network trained, then (with ``coupling``) the copula fitted on the same chunks."""
-        super().fit(chunks, seed, logger=logger, checkpoint_dir=checkpoint_dir)
+    def _after_training(self, chunks: Sequence[np.ndarray], seed: int) -> None:
+        """With ``coupling``, the copula fitted on the chunks the network trained on."""
         self.correlation = fit_coupling(chunks, seed) if self.coupling else None
 
     def save(self, directory: Path) -> None:

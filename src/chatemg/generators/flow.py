@@ -58,7 +58,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -424,17 +423,10 @@ class FlowGenerator(NetworkGenerator):
     def _build(self) -> FlowEMG:
         return FlowEMG(self.model)
 
-    def fit(
-        self,
-        chunks: Sequence[np.ndarray],
-        seed: int,
-        logger: Any = False,
-        checkpoint_dir: Path | None = None,
-    ) -> None:
-        """:meth:`NetworkGenerator.fit`, its result without the step-change floor: that is a
-        next-value cross-entropy (nats), this loss a velocity's squared error, and a learning
-        curve drawn against it would read as one."""
-        super().fit(chunks, seed, logger, checkpoint_dir)
+    def _after_training(self, chunks: Sequence[np.ndarray], seed: int) -> None:
+        """The result without the step-change floor: that is a next-value cross-entropy
+        (nats), this loss a velocity's squared error, and a learning curve drawn against it
+        would read as one."""
         self.result = replace(self.result, val_floor=None)
 
     def _start_from(self, network: nn.Module, chunks: Sequence[np.ndarray]) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -144,14 +145,11 @@ def variants(overrides: list[str], tables: list[str] | None = None) -> list[str]
         parsed.append(pairs)
     keys = sorted({k for pairs in parsed for k in pairs})
     groups = tables if tables is not None else [""] * len(parsed)
-    varying = [
-        k
-        for k in keys
-        if any(
-            len({pairs.get(k) for pairs, g in zip(parsed, groups, strict=True) if g == group}) > 1
-            for group in set(groups)
-        )
-    ]
+    values: dict[tuple[str, str], set[str | None]] = defaultdict(set)  # (key, table): values
+    for pairs, group in zip(parsed, groups, strict=True):
+        for k in keys:
+            values[k, group].add(pairs.get(k))
+    varying = [k for k in keys if any(len(values[k, g]) > 1 for g in groups)]
     return [", ".join(f"{k}={pairs.get(k, 'default')}" for k in varying) for pairs in parsed]
 
 
